@@ -1,0 +1,36 @@
+# Racecar, sensors, labels and rates (sim/racecar.py, sim/sensors.py, sim/labels.py).
+physics_hz: 240
+control_dt: 0.2              # s; data and control at 5 Hz
+max_episode_steps: 300
+car:
+  # motor force per mass (Cm1 - Cm2 V) D, the structure of the paper's vehicle model;
+  # tuned so that full throttle on flat road settles near 3 m/s
+  cm1: 9.0
+  cm2: 2.6
+  max_steer_rad: 0.55
+  steer_rate_rad_s: 4.0
+  wheel_friction: 1.0
+sensors:
+  camera:
+    width: 128
+    height: 72
+    fov_h_deg: 100.0
+    height_m: 0.3            # above the ground contact plane
+    forward_m: 0.3            # ahead of the base origin (the front axle is at 0.325)
+    tilt_down_deg: 12.0
+    far_m: 35.0
+    noise_std: 2.0           # uint8 levels of Gaussian pixel noise
+  imu:
+    accel_noise_std: 0.05    # m/s^2
+    gyro_noise_std: 0.005    # rad/s
+  gps:
+    origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}
+    noise_std_m: 0.3
+    rate_hz: 5.0
+  heading_noise_std_rad: 0.01
+  wheel_speed_noise_std: 0.02
+labels:
+  near_distance_m: 1.0       # obstacle class when this close to the car's footprint
+  bumpy_threshold: 7.0       # m/s^2 RMS vertical acceleration over a step (flat-road floor is about 4)
+  airborne_fraction: 0.25    # share of physics steps without wheel contact that means "jump"
+goal_radius_m: 1.5

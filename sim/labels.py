@@ -1,0 +1,59 @@
+"""Per-step labels: event class, collision, bumpiness.
+
+The event rule, in priority order (documented in the README):
+  1. an obstacle class (tree, other_obstacle, human) when the car is within `near_distance_m`
+     of that obstacle or touches it; the nearest such obstacle wins;
+  2. else `jump` when the car touched a ramp during the step, or had no wheel on the ground
+     for at least `airborne_fraction` of the step's physics steps;
+  3. else the surface under the car's centre (road, grass, mud, wet_leaves, waterhole).
+Collision is contact of any part of the car with an obstacle (never the ground or a ramp).
+Bumpiness is the RMS of the world-vertical acceleration over the step; `bumpy` flags it
+above `bumpy_threshold`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from offroad_types import EVENT_INDEX
+
+
+@dataclass(frozen=True)
+class StepLabels:
+    """Labels of one control step (row t: what happened up to time t)."""
+
+    event: int
+    collision: bool
+    bumpiness: float
+    bumpy: bool
+    nearest_obstacle_m: float  # distance to the nearest obstacle within reach, inf if none
+
+
+def event_label(nearest: tuple[str, float] | None, near_distance: float, touched_ramp: bool,
+                airborne_share: float, airborne_fraction: float, surface: int) -> int:
+    """Apply the event rule above; `nearest` is (obstacle class, distance m) or None."""
+    if nearest is not None and nearest[1] <= near_distance:
+        return EVENT_INDEX[nearest[0]]
+    if touched_ramp or airborne_share >= airborne_fraction:
+        return EVENT_INDEX["jump"]
+    return surface
+
+
+def bumpiness(vertical_accel: np.ndarray) -> float:
+    """RMS vertical acceleration (m/s^2) over a step's physics samples."""
+    return float(np.sqrt(np.mean(np.square(vertical_accel)))) if len(vertical_accel) else 0.0
+
+
+def nearest_obstacle(client, car: int, obstacle_event: dict[int, str], candidates: list[int],
+                     reach: float) -> tuple[str, float] | None:
+    """Closest obstacle (class, distance) among candidates within `reach` m of any car part."""
+    best: tuple[str, float] | None = None
+    for body in candidates:
+        points = client.getClosestPoints(car, body, reach)
+        if points:
+            d = max(0.0, min(pt[8] for pt in points))
+            if best is None or d < best[1]:
+                best = (obstacle_event[body], d)
+    return best

@@ -1,0 +1,157 @@
+"""bullet3's racecar driven by the project's command: steering servo plus a motor whose force
+falls with speed, `F = m (Cm1 - Cm2 V) D` (the structure of the paper's vehicle model), and
+surface effects (rolling resistance, water drag, lateral grip) applied from the surface map.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import deque
+import tempfile
+from dataclasses import dataclass
+from typing import Callable
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+from omegaconf import DictConfig, OmegaConf
+
+from offroad_types import EVENT_CLASSES, Command
+
+WHEELS = (2, 3, 5, 7)
+STEERING_HINGES = (4, 6)
+WHEEL_RADIUS = 0.05
+# wheel contacts jitter at the physics rate; differencing velocity over ~50 ms filters that out
+ACCEL_WINDOW = 12
+# the stock URDF gives the chassis no collision shape; this box makes the body hit obstacles
+_CHASSIS_COLLISION = (
+    '<collision><origin rpy="0 0 0" xyz="0.16 0 0.045"/>'
+    '<geometry><box size="0.44 0.2 0.08"/></geometry></collision>'
+)
+
+
+def racecar_urdf() -> Path:
+    """The stock racecar URDF with absolute mesh paths and a chassis collision box (cached)."""
+    source = Path(pybullet_data.getDataPath()) / "racecar" / "racecar.urdf"
+    target = Path(tempfile.gettempdir()) / "offroad_racecar" / "racecar_collision.urdf"
+    if not target.exists():
+        text = source.read_text()
+        text = re.sub(r'filename="meshes/', f'filename="{source.parent}/meshes/', text)
+        text = text.replace('<material name="blue"/>\n    </visual>\n  </link>',
+                            f'<material name="blue"/>\n    </visual>\n    {_CHASSIS_COLLISION}\n  </link>', 1)
+        # the lidar and steering-hinge meshes are thousands of triangles the cameras never need
+        for link in ("laser", "left_steering_hinge", "right_steering_hinge"):
+            text = re.sub(rf'(<link name="{link}">.*?)<visual>.*?</visual>', r"\1", text, count=1, flags=re.S)
+        # spheres roll smoothly where bullet's cylinder contacts jitter at every step
+        text = text.replace('<cylinder length="0.045" radius="0.05"/>', '<sphere radius="0.05"/>')
+        if _CHASSIS_COLLISION not in text:
+            raise RuntimeError(f"unexpected racecar URDF layout in {source}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_suffix(f".{np.random.randint(1 << 30)}.tmp")
+        tmp.write_text(text)
+        tmp.replace(target)
+    return target
+
+
+@dataclass
+class CarState:
+    """Kinematic state of the car in ENU; accel is body-frame specific force (what an IMU reads)."""
+
+    position: np.ndarray  # (3,) base position, m
+    quaternion: np.ndarray  # (4,) x, y, z, w
+    velocity: np.ndarray  # (3,) world frame, m/s
+    gyro: np.ndarray  # (3,) body frame, rad/s
+    accel: np.ndarray  # (3,) body frame specific force, m/s^2 (about [0, 0, +9.81] at rest, FLU)
+    yaw: float
+    pitch: float
+    roll: float
+    forward_speed: float
+
+
+class Racecar:
+    """The racecar in one PyBullet client: command in, physics forces out, state queries."""
+
+    def __init__(self, client, car_cfg: DictConfig, surfaces_cfg: DictConfig, physics_dt: float):
+        self.client, self.physics_dt = client, physics_dt
+        self.cfg = SimpleNamespace(**OmegaConf.to_container(car_cfg))  # plain floats: read every physics step
+        self.surface_params = [SimpleNamespace(**surfaces_cfg[name]) if name in surfaces_cfg else None
+                               for name in EVENT_CLASSES]
+        self.body = -1
+        self.steer_angle = 0.0
+        self._surface_of_wheel = [-1] * len(WHEELS)
+        self._velocities: deque[np.ndarray] = deque(maxlen=ACCEL_WINDOW + 1)
+
+    def spawn(self, x: float, y: float, z: float, yaw: float) -> None:
+        """Load the car at a pose, wheels touching the ground at height z."""
+        orn = self.client.getQuaternionFromEuler([0, 0, yaw])
+        self.body = self.client.loadURDF(str(racecar_urdf()), [x, y, z + 0.005], orn)
+        self.mass = sum(self.client.getDynamicsInfo(self.body, link)[0] for link in range(-1, self.client.getNumJoints(self.body)))
+        for wheel in WHEELS:
+            self.client.setJointMotorControl2(self.body, wheel, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
+            self.client.changeDynamics(self.body, wheel, lateralFriction=self.cfg.wheel_friction)
+        self.steer_angle = 0.0
+        self._surface_of_wheel = [-1] * len(WHEELS)
+        self._velocities.clear()
+
+    def apply(self, command: Command, surface_id: int) -> None:
+        """Set steering, motor torque and the surface's resistance for the next physics step."""
+        target = command.steer * self.cfg.max_steer_rad
+        max_delta = self.cfg.steer_rate_rad_s * self.physics_dt
+        self.steer_angle += float(np.clip(target - self.steer_angle, -max_delta, max_delta))
+        self.client.setJointMotorControlArray(self.body, STEERING_HINGES, p.POSITION_CONTROL,
+                                              targetPositions=[self.steer_angle] * 2, forces=[20.0] * 2)
+        (vx, vy, _), _ = self.client.getBaseVelocity(self.body)
+        pos, orn = self.client.getBasePositionAndOrientation(self.body)
+        yaw = self.client.getEulerFromQuaternion(orn)[2]
+        forward = vx * math.cos(yaw) + vy * math.sin(yaw)
+        force = self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * command.throttle
+        torque = force * WHEEL_RADIUS / len(WHEELS)
+        # positive joint torque drives the car forward (checked in tests)
+        self.client.setJointMotorControlArray(self.body, WHEELS, p.TORQUE_CONTROL, forces=[torque] * len(WHEELS))
+        surface = self.surface_params[surface_id]
+        speed = math.hypot(vx, vy)
+        if speed > 1e-3:  # rolling resistance and drag, opposite to motion
+            magnitude = self.mass * (surface.rolling * math.tanh(speed / 0.3) + surface.drag_quadratic * speed**2)
+            self.client.applyExternalForce(self.body, -1, [-magnitude * vx / speed, -magnitude * vy / speed, 0.0],
+                                           pos, p.WORLD_FRAME)
+
+    def update_grip(self, surface_under: Callable[[float, float], int]) -> None:
+        """Scale each wheel's sideways friction by the grip of the surface under it."""
+        for i, wheel in enumerate(WHEELS):
+            wx, wy, _ = self.client.getLinkState(self.body, wheel)[0]
+            sid = surface_under(wx, wy)
+            if sid != self._surface_of_wheel[i]:
+                # the wheel frame's z is the axle: scale friction along it (sideways) only
+                grip = self.surface_params[sid].lateral_grip
+                self.client.changeDynamics(self.body, wheel, anisotropicFriction=[1.0, 1.0, grip])
+                self._surface_of_wheel[i] = sid
+
+    def after_physics_step(self) -> None:
+        """Record the velocity; acceleration is differenced over a window (a low-pass, as an IMU's)."""
+        self._velocities.append(np.array(self.client.getBaseVelocity(self.body)[0]))
+
+    @property
+    def accel_world(self) -> np.ndarray:
+        """World-frame acceleration over the last ACCEL_WINDOW physics steps (m/s^2)."""
+        if len(self._velocities) < 2:
+            return np.zeros(3)
+        return (self._velocities[-1] - self._velocities[0]) / ((len(self._velocities) - 1) * self.physics_dt)
+
+    def state(self) -> CarState:
+        """Pose, velocities and IMU-like readings right now."""
+        pos, orn = self.client.getBasePositionAndOrientation(self.body)
+        lin, ang = self.client.getBaseVelocity(self.body)
+        rot = np.array(self.client.getMatrixFromQuaternion(orn)).reshape(3, 3)  # body -> world
+        roll, pitch, yaw = self.client.getEulerFromQuaternion(orn)
+        specific_force = rot.T @ (self.accel_world + np.array([0.0, 0.0, 9.81]))
+        lin = np.array(lin)
+        return CarState(np.array(pos), np.array(orn), lin, rot.T @ np.array(ang), specific_force,
+                        yaw, -pitch, roll, float(lin @ rot[:, 0]))
+
+    def wheel_contacts(self, ground: set[int]) -> int:
+        """Number of wheels touching a ground body (terrain or ramp)."""
+        touching = {c[3] for c in self.client.getContactPoints(bodyA=self.body) if c[2] in ground}
+        return sum(1 for w in WHEELS if w in touching)

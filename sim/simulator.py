@@ -1,0 +1,193 @@
+"""OffroadSim: one PyBullet client holding a world and the racecar, stepped at the control
+rate (physics at its own, finer rate), returning an Observation and labels every step.
+
+Every reset rebuilds the client from scratch, so an episode depends only on
+(world seed, episode seed) and never on what ran before in the same process.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import pybullet as p
+from omegaconf import DictConfig
+from pybullet_utils.bullet_client import BulletClient
+
+from offroad_types import Command, Observation, NEUTRAL
+from sim.config import as_config
+from sim.labels import StepLabels, bumpiness, event_label, nearest_obstacle
+from sim.layout import Layout, generate_layout
+from sim.racecar import CarState, Racecar
+from sim.sensors import Camera, Gps, imu_reading
+from sim.terrain import Terrain, build_terrain
+from sim.world import World
+
+END_REASONS = ("collision", "flip", "goal", "out_of_map", "step_limit")
+
+
+@dataclass
+class SimStep:
+    """What one control step produced: the observation, its labels and whether the episode ended."""
+
+    observation: Observation
+    labels: StepLabels
+    pose: np.ndarray  # float32 (5,): x, y, yaw, z, pitch (true, not noisy)
+    command: Command  # applied during the step that ended here (NEUTRAL after reset)
+    done: bool
+    end_reason: str | None
+
+
+class OffroadSim:
+    """The simulated car in a procedural world. Not thread-safe; one per process or worker."""
+
+    def __init__(self, world_cfg: Mapping[str, Any] | DictConfig | str = "default",
+                 sim_cfg: Mapping[str, Any] | DictConfig | str = "default", world_cache: int = 4):
+        self.world_cfg = as_config(world_cfg, "world")
+        self.cfg = as_config(sim_cfg, "sim")
+        self.physics_dt = 1.0 / self.cfg.physics_hz
+        self.substeps = int(round(self.cfg.control_dt / self.physics_dt))
+        if self.substeps < 1 or abs(self.substeps * self.physics_dt - self.cfg.control_dt) > 1e-9:
+            raise ValueError(f"control_dt {self.cfg.control_dt} must be a multiple of 1/physics_hz")
+        self.control_dt = self.substeps * self.physics_dt
+        self.client = BulletClient(connection_mode=p.DIRECT)
+        self._cache: OrderedDict[int, tuple[Layout, Terrain]] = OrderedDict()
+        self._cache_size = world_cache
+        self.world: World | None = None
+        self.car = Racecar(self.client, self.cfg.car, self.world_cfg.surfaces, self.physics_dt)
+
+    # ---- episode ---------------------------------------------------------------------------
+    def world_for(self, world_seed: int) -> tuple[Layout, Terrain]:
+        """Layout and terrain of a world seed (cached: generating them is pure and costs ~0.2 s)."""
+        if world_seed not in self._cache:
+            layout = generate_layout(self.world_cfg, world_seed)
+            self._cache[world_seed] = (layout, build_terrain(layout, self.world_cfg, world_seed))
+            while len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        self._cache.move_to_end(world_seed)
+        return self._cache[world_seed]
+
+    def reset(self, world_seed: int, episode_seed: int,
+              start: tuple[float, float, float] | None = None) -> SimStep:
+        """Build the world afresh, place the car (at `start` or a seeded pose near the layout's start)."""
+        layout, terrain = self.world_for(world_seed)
+        self.rng = np.random.default_rng(np.random.SeedSequence([world_seed, episode_seed, 0xE715]))
+        c = self.client
+        c.resetSimulation()
+        c.setGravity(0, 0, -9.81)
+        c.setTimeStep(self.physics_dt)
+        c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSolverIterations=10, deterministicOverlappingPairs=1)
+        self.world = World(c, layout, terrain, self.world_cfg, world_seed)
+        if start is None:
+            sx, sy, syaw = layout.start
+            start = (sx + self.rng.uniform(-1.5, 1.5), sy + self.rng.uniform(-1.5, 1.5), syaw + self.rng.uniform(-0.6, 0.6))
+        gx, gy = layout.goal
+        self.goal = (gx + float(self.rng.uniform(-2, 2)), gy + float(self.rng.uniform(-2, 2)))
+        self.car.spawn(start[0], start[1], terrain.height_at(start[0], start[1]), start[2])
+        self.camera = Camera(c, self.cfg.sensors.camera)
+        self.gps = Gps(self.cfg.sensors.gps)
+        self.time = 0.0
+        self.steps = 0
+        self._obstacle_ids = list(self.world.bodies.obstacle_event)
+        for _ in range(int(0.3 / self.physics_dt)):  # let the suspension settle before t = 0
+            self.step_physics(NEUTRAL)
+        self.time = 0.0
+        labels = self._labels(vertical=np.zeros(1), touched_ramp=False, airborne=0, collided=False)
+        return self._step_result(NEUTRAL, labels)
+
+    def step(self, command: Command) -> SimStep:
+        """Apply a command for one control period and return the labelled result."""
+        if not command.is_valid():
+            raise ValueError(f"invalid command {command}; clamp it at the vehicle boundary")
+        ground, obstacles = self.world.bodies.ground, self.world.bodies.obstacle_event
+        ramps = self.world.bodies.ramps
+        vertical = np.empty(self.substeps)
+        touched_ramp, collided, airborne = False, False, 0
+        for k in range(self.substeps):
+            self.step_physics(command, update_grip=(k % 8 == 0))
+            vertical[k] = self.car.accel_world[2]
+            touching = {pt[2] for pt in self.client.getContactPoints(bodyA=self.car.body)}
+            touched_ramp |= bool(touching & ramps)
+            collided |= any(b in obstacles for b in touching)
+            airborne += not (touching & ground)
+        self.world.update_humans(self.time)
+        self.steps += 1
+        labels = self._labels(vertical, touched_ramp, airborne / self.substeps, collided)
+        return self._step_result(command, labels)
+
+    def step_physics(self, command: Command, n_steps: int = 1, update_grip: bool = True) -> None:
+        """Advance physics by n_steps of physics_dt with a command (for lockstep bridges)."""
+        for _ in range(n_steps):
+            if update_grip:
+                self.car.update_grip(self.world.surface_at)
+            pos = self.client.getBasePositionAndOrientation(self.car.body)[0]
+            self.car.apply(command, self.world.surface_at(pos[0], pos[1]))
+            self.client.stepSimulation()
+            self.car.after_physics_step()
+            self.time += self.physics_dt
+
+    def car_state(self) -> CarState:
+        """True kinematic state of the car (ENU, body-frame IMU quantities)."""
+        return self.car.state()
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client."""
+        self.client.disconnect()
+
+    # ---- labels and observation ------------------------------------------------------------
+    def _labels(self, vertical: np.ndarray, touched_ramp: bool, airborne: float, collided: bool) -> StepLabels:
+        near = self.cfg.labels.near_distance_m
+        pos = self.client.getBasePositionAndOrientation(self.car.body)[0]
+        candidates = self._obstacles_within(pos[0], pos[1], near + 2.5)
+        nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, candidates, near)
+        surface = self.world.surface_at(pos[0], pos[1])
+        event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
+        if collided and nearest is None:  # touching an obstacle always names it
+            nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, self._obstacle_ids, 0.05)
+            event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
+        bump = bumpiness(vertical)
+        return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold,
+                          nearest[1] if nearest else math.inf)
+
+    def _obstacles_within(self, x: float, y: float, radius: float) -> list[int]:
+        out = []
+        for body in self._obstacle_ids:
+            (ox, oy, _), _ = self.client.getBasePositionAndOrientation(body)
+            if (ox - x) ** 2 + (oy - y) ** 2 < (radius + 2.0) ** 2:  # 2 m covers the longest half-extent
+                out.append(body)
+        return out
+
+    def _step_result(self, command: Command, labels: StepLabels) -> SimStep:
+        state = self.car.state()
+        sensors = self.cfg.sensors
+        accel, gyro = imu_reading(state, sensors.imu, self.rng)
+        lat, lon = self.gps.read(self.time, state.position[0], state.position[1], self.rng)
+        obs = Observation(
+            image=self.camera.render(state, self.world.light_direction, self.rng),
+            timestamp=round(self.time, 9),
+            x=float(state.position[0]), y=float(state.position[1]),
+            yaw=float(state.yaw + self.rng.normal(0, sensors.heading_noise_std_rad)),
+            speed=float(state.forward_speed + self.rng.normal(0, sensors.wheel_speed_noise_std)),
+            accel=accel, gyro=gyro, pitch=float(state.pitch), lat=lat, lon=lon, goal_xy=self.goal,
+        )
+        pose = np.array([state.position[0], state.position[1], state.yaw, state.position[2], state.pitch], np.float32)
+        reason = self._end_reason(state, labels)
+        return SimStep(obs, labels, pose, command, reason is not None, reason)
+
+    def _end_reason(self, state: CarState, labels: StepLabels) -> str | None:
+        if labels.collision:
+            return "collision"
+        rot = np.array(self.client.getMatrixFromQuaternion(state.quaternion)).reshape(3, 3)
+        if rot[2, 2] < 0.3:
+            return "flip"
+        x, y = state.position[:2]
+        if math.hypot(x - self.goal[0], y - self.goal[1]) < self.cfg.goal_radius_m:
+            return "goal"
+        if max(abs(x), abs(y)) > self.world_cfg.size_m / 2 - 1.0:
+            return "out_of_map"
+        if self.steps >= self.cfg.max_episode_steps:
+            return "step_limit"
+        return None

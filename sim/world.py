@@ -1,0 +1,195 @@
+"""Build a layout and its terrain into a PyBullet client; move the humans; answer "what is here".
+
+The collision heightfield carries the fine roughness and is invisible; a coarser textured
+mesh is what the camera sees (TinyRenderer's cost grows with triangles, physics' doesn't).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pybullet as p
+from omegaconf import DictConfig
+
+from sim import meshes
+from sim.appearance import ground_texture, pick_colour
+from sim.layout import HumanPath, Layout, Obstacle, Ramp
+from sim.terrain import Terrain
+
+_TEXTURE_DIR = Path(tempfile.gettempdir()) / "offroad_textures"
+
+
+@dataclass
+class WorldBodies:
+    """PyBullet ids of what was built, grouped by the role they play in labels and physics."""
+
+    terrain: int
+    obstacle_event: dict[int, str] = field(default_factory=dict)  # body id -> event class
+    ramps: set[int] = field(default_factory=set)
+    humans: list[tuple[int, int, HumanPath]] = field(default_factory=list)  # (body, head, path)
+
+    @property
+    def ground(self) -> set[int]:
+        """Bodies the car may touch without it counting as a collision."""
+        return {self.terrain} | self.ramps
+
+
+class World:
+    """A built world in one PyBullet client: bodies, light, and queries used by labels and physics."""
+
+    def __init__(self, client: p, layout: Layout, terrain: Terrain, cfg: DictConfig, seed: int):
+        self.client, self.layout, self.terrain, self.cfg = client, layout, terrain, cfg
+        self.palette = cfg.appearance.palette
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0xC0102]))
+        self.light_direction = _light_direction(rng, cfg.appearance.light_elevation_deg)
+        self.bodies = WorldBodies(self._build_terrain(rng, seed))
+        self.water_level: dict[int, float] = {}
+        self._build_water()
+        for ramp in layout.ramps:
+            self.bodies.ramps.add(self._build_ramp(ramp))
+        for obstacle in layout.obstacles:
+            self.bodies.obstacle_event[self._build_obstacle(obstacle)] = obstacle.event
+        for path in layout.humans:
+            body, head = self._build_human(path)
+            self.bodies.obstacle_event[body] = "human"
+            self.bodies.humans.append((body, head, path))
+        self.update_humans(0.0)
+
+    # ---- queries -------------------------------------------------------------------------
+    def surface_at(self, x: float, y: float) -> int:
+        """Surface class id under a point."""
+        return self.terrain.surface_at(x, y)
+
+    def update_humans(self, t: float) -> None:
+        """Place every walking person where their path puts them at time t."""
+        for body, head, path in self.bodies.humans:
+            x, y, heading = path.position(t)
+            z = self.terrain.height_at(x, y)
+            orn = self.client.getQuaternionFromEuler([0, 0, heading])
+            self.client.resetBasePositionAndOrientation(body, [x, y, z], orn)
+            self.client.resetBasePositionAndOrientation(head, [x, y, z + path.height - 0.12], orn)
+
+    # ---- building ------------------------------------------------------------------------
+    def _body(self, collision: int, visual: int, pos, yaw: float = 0.0) -> int:
+        orn = self.client.getQuaternionFromEuler([0, 0, yaw])
+        return self.client.createMultiBody(0, collision, visual, basePosition=pos, baseOrientation=orn)
+
+    def _mesh(self, mesh: tuple[np.ndarray, np.ndarray], colour) -> int:
+        return self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[*colour, 1.0], **meshes.flat_shaded(*mesh))
+
+    def _build_terrain(self, rng: np.random.Generator, seed: int) -> int:
+        t = self.terrain
+        n = t.heights.shape[0]
+        lo, hi = float(t.heights.min()), float(t.heights.max())
+        collision = self.client.createCollisionShape(
+            p.GEOM_HEIGHTFIELD, meshScale=[t.cell, t.cell, 1.0], heightfieldData=t.heights.ravel().tolist(),
+            numHeightfieldRows=n, numHeightfieldColumns=n)
+        body = self.client.createMultiBody(0, collision, basePosition=[0, 0, (lo + hi) / 2])
+        self.client.changeVisualShape(body, -1, rgbaColor=[0, 0, 0, 0])  # invisible: the mesh below is drawn
+        self.client.changeDynamics(body, -1, lateralFriction=1.0)
+        step = max(1, int(round(self.cfg.visual_resolution_m / t.cell)))
+        visual = self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[1, 1, 1, 1],
+                                               **meshes.grid_mesh(t.smooth_heights[::step, ::step], t.size))
+        mesh_body = self.client.createMultiBody(0, -1, visual)
+        self.client.changeVisualShape(mesh_body, -1, textureUniqueId=self._texture(rng, seed))
+        return body
+
+    def _texture(self, rng: np.random.Generator, seed: int) -> int:
+        upsample = max(1, int(round(self.cfg.texture_px_per_m * self.terrain.surface_cell)))
+        image = ground_texture(self.terrain.surfaces, self.palette, rng, upsample)
+        _TEXTURE_DIR.mkdir(parents=True, exist_ok=True)
+        path = _TEXTURE_DIR / f"{self.cfg.name}_{seed}_{upsample}.png"
+        if not path.exists():
+            tmp = path.with_suffix(f".{np.random.randint(1 << 30)}.png")
+            cv2.imwrite(str(tmp), cv2.cvtColor(np.flipud(image), cv2.COLOR_RGB2BGR))
+            tmp.replace(path)
+        return self.client.loadTexture(str(path))
+
+    def _build_water(self) -> None:
+        for patch in self.layout.patches:
+            if patch.surface != "waterhole":
+                continue
+            rim = [self.terrain.height_at(patch.x + patch.radius * math.cos(a), patch.y + patch.radius * math.sin(a))
+                   for a in np.linspace(0, 2 * math.pi, 12, endpoint=False)]
+            level = min(rim) - 0.04
+            colour = pick_colour(self.palette, "waterhole", np.random.default_rng(int(patch.x * 1000) & 0xFFFF))
+            visual = self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[*colour, 1.0],
+                                                   **meshes.flat_shaded(*meshes.prism(14, patch.radius * 0.95, 0.005)))
+            self.water_level[len(self.water_level)] = level
+            self._body(-1, visual, [patch.x, patch.y, level])
+
+    def _build_ramp(self, ramp: Ramp) -> int:
+        v, f = meshes.wedge(ramp.length, ramp.width, ramp.height)
+        collision = self.client.createCollisionShape(p.GEOM_MESH, vertices=v.tolist())
+        colour = pick_colour(self.palette, "ramp", np.random.default_rng(int(abs(ramp.x) * 1000)))
+        c, s = math.cos(ramp.yaw), math.sin(ramp.yaw)
+        corners = [(ramp.x + c * dx - s * dy, ramp.y + s * dx + c * dy)
+                   for dx in (-ramp.length / 2, ramp.length / 2) for dy in (-ramp.width / 2, ramp.width / 2)]
+        z = min(self.terrain.height_at(x, y) for x, y in corners) - 0.01
+        body = self._body(collision, self._mesh((v, f), colour), [ramp.x, ramp.y, z], ramp.yaw)
+        self.client.changeDynamics(body, -1, lateralFriction=1.0)
+        return body
+
+    def _build_obstacle(self, ob: Obstacle) -> int:
+        rng = np.random.default_rng(ob.colour_seed)
+        z = self.terrain.height_at(ob.x, ob.y)
+        shape = self.cfg.appearance
+        if ob.shape == "trunk":
+            radius, height, canopy = ob.size
+            collision = self.client.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=height,
+                                                         collisionFramePosition=[0, 0, height / 2])
+            body = self._body(collision, self._mesh(meshes.prism(6, radius, height), pick_colour(self.palette, "trunk", rng)),
+                              [ob.x, ob.y, z - 0.05])
+            leaves = pick_colour(self.palette, "canopy", rng)
+            if shape.tree_shape == "conifer":
+                crown, crown_z = meshes.cone(7, canopy * 0.8, height * 0.75), z + height * 0.3
+            else:
+                crown, crown_z = meshes.blob(canopy, rng, bumpiness=0.15, squash=0.8), z + height - canopy * 0.5
+            self._body(-1, self._mesh(crown, leaves), [ob.x, ob.y, crown_z], float(rng.uniform(0, math.pi)))
+            return body
+        if ob.shape == "rock":
+            radius, squash = ob.size[0], ob.size[1] / ob.size[0] if shape.rock_shape == "boulder" else 0.35
+            collision = self.client.createCollisionShape(p.GEOM_SPHERE, radius=radius)
+            visual = self._mesh(meshes.blob(radius, rng, bumpiness=0.2, squash=1.0), pick_colour(self.palette, "rock", rng))
+            body = self._body(collision, visual, [ob.x, ob.y, z + radius * (squash - 0.8)], ob.yaw)
+            return body
+        if ob.shape == "log":
+            length, radius = ob.size[0], ob.size[1]
+            collision = self.client.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=length,
+                                                         collisionFrameOrientation=p.getQuaternionFromEuler([0, math.pi / 2, 0]))
+            v, f = meshes.prism(6, radius, length)
+            v = v[:, [2, 1, 0]] - [length / 2, 0, 0]  # lay the prism along x
+            orn = self.client.getQuaternionFromEuler([0, 0, ob.yaw])
+            return self.client.createMultiBody(0, collision, self._mesh((v, f[:, ::-1]), pick_colour(self.palette, "log", rng)),
+                                               basePosition=[ob.x, ob.y, z + radius * 0.7], baseOrientation=orn)
+        if ob.shape == "fence":
+            length, height, thickness = ob.size
+            half = [length / 2, thickness, height / 2]
+        else:  # crate
+            half = [ob.size[0] / 2, ob.size[1] / 2, ob.size[2] / 2]
+        part = "fence" if ob.shape == "fence" else "crate"
+        collision = self.client.createCollisionShape(p.GEOM_BOX, halfExtents=half)
+        visual = self.client.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[*pick_colour(self.palette, part, rng), 1])
+        return self._body(collision, visual, [ob.x, ob.y, z + half[2] - 0.03], ob.yaw)
+
+    def _build_human(self, path: HumanPath) -> tuple[int, int]:
+        rng = np.random.default_rng(path.colour_seed)
+        body_height = path.height - 0.22
+        collision = self.client.createCollisionShape(p.GEOM_CYLINDER, radius=0.22, height=body_height,
+                                                     collisionFramePosition=[0, 0, body_height / 2])
+        v, f = meshes.prism(6, 0.2, body_height)
+        v[:, 0] *= 0.7  # flatter front to back
+        body = self.client.createMultiBody(0, collision, self._mesh((v, f), pick_colour(self.palette, "clothes", rng)))
+        head = self.client.createMultiBody(0, -1, self._mesh(meshes.blob(0.12), pick_colour(self.palette, "skin", rng)))
+        return body, head
+
+
+def _light_direction(rng: np.random.Generator, elevation_range) -> list[float]:
+    elevation = math.radians(rng.uniform(*elevation_range))
+    azimuth = rng.uniform(-math.pi, math.pi)
+    return [math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation)]
