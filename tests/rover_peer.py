@@ -1,0 +1,373 @@
+"""A MAVLink peer for the tests that behaves as ArduPilot Rover documents, with a car that really moves.
+
+What it reproduces (ArduPilot sources named in docs/vehicle.md): HEARTBEAT as MAV_TYPE_GROUND_ROVER /
+MAV_AUTOPILOT_ARDUPILOTMEGA with the Rover mode number in custom_mode and the armed flag;
+COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE and MAV_CMD_SET_MESSAGE_INTERVAL;
+arming refused (FAILED + "PreArm: ..." STATUSTEXT) until its checks pass; RC_CHANNELS_OVERRIDE accepted
+only from SYSID_MYGCS and ignored after RC_OVERRIDE_TIME; telemetry only at requested intervals;
+MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS. MANUAL mode maps RC1/RC3 PWM
+to the car (steering positive right in ArduPilot, so the project's steer is its negative).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from offroad_types import NEUTRAL, Command, GeoOrigin
+from vehicle_link.connection import mavutil
+from vehicle_link.pwm import UINT16_MAX, ChannelMap
+from vehicle_link.rover import ROVER_MODE_NAMES, ROVER_MODES
+from vehicle_link.signing import allow_unsigned
+
+mav = mavutil.mavlink
+G0 = 9.80665
+DEFAULT_INTERVALS = {mav.MAVLINK_MSG_ID_HEARTBEAT: 1.0}  # everything else streams only when requested
+
+
+@dataclass
+class CarTruth:
+    """True car state in ENU / body FLU, as both backends report it."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    yaw: float
+    pitch: float = 0.0
+    roll: float = 0.0
+
+
+class SimCar:
+    """The project's PyBullet racecar (sim.make_sim), stepped in physics_dt increments."""
+
+    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, start: tuple[float, float, float] | None = None) -> None:
+        from sim import make_sim
+
+        self.sim = make_sim(world=world)
+        self.sim.reset(world_seed=world_seed, episode_seed=episode_seed, start=start)
+        self.physics_dt = self.sim.physics_dt
+
+    def step(self, command: Command, n_steps: int) -> None:
+        """Advance n physics steps under a command."""
+        self.sim.step_physics(command, n_steps)
+
+    def truth(self) -> CarTruth:
+        """Current true state."""
+        s = self.sim.car_state()
+        return CarTruth(s.position.copy(), s.velocity.copy(), s.gyro.copy(), s.accel.copy(), float(s.yaw), float(s.pitch), float(s.roll))
+
+    def close(self) -> None:
+        """Release the PyBullet client."""
+        self.sim.close()
+
+
+class KinematicCar:
+    """Kinematic bicycle on flat ground (a light stand-in with the racecar's rates) for link-only tests."""
+
+    def __init__(self, physics_dt: float = 1.0 / 240.0, wheelbase: float = 0.33, max_steer_rad: float = 0.55, top_speed: float = 3.0, tau_s: float = 0.4) -> None:
+        self.physics_dt = physics_dt
+        self.wheelbase, self.max_steer, self.top_speed, self.tau = wheelbase, max_steer_rad, top_speed, tau_s
+        self.x = self.y = self.yaw = self.v = self.yaw_rate = self.accel_fwd = 0.0
+
+    def step(self, command: Command, n_steps: int) -> None:
+        """Integrate n steps of physics_dt."""
+        dt = self.physics_dt
+        for _ in range(n_steps):
+            dv = (command.throttle * self.top_speed - self.v) / self.tau
+            self.v += dv * dt
+            self.accel_fwd = dv
+            self.yaw_rate = self.v * math.tan(command.steer * self.max_steer) / self.wheelbase
+            self.yaw += self.yaw_rate * dt
+            self.x += self.v * math.cos(self.yaw) * dt
+            self.y += self.v * math.sin(self.yaw) * dt
+
+    def truth(self) -> CarTruth:
+        """Current state; accel is specific force (+g up at rest, centripetal to the left)."""
+        velocity = np.array([self.v * math.cos(self.yaw), self.v * math.sin(self.yaw), 0.0])
+        accel = np.array([self.accel_fwd, self.v * self.yaw_rate, G0])
+        return CarTruth(np.array([self.x, self.y, 0.0]), velocity, np.array([0.0, 0.0, self.yaw_rate]), accel, self.yaw)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+@dataclass
+class PeerLog:
+    """What the peer saw, for assertions."""
+
+    overrides: list = field(default_factory=list)  # (monotonic t, sysid, chan1, chan3)
+    ignored_overrides: int = 0
+    rejected_signature: int = 0
+    commands: list = field(default_factory=list)  # (command id, param1, param2, result)
+    gcs_heartbeats: int = 0
+
+
+class RoverPeer:
+    """Runs in a thread: MAVLink in, physics, telemetry out at the requested intervals."""
+
+    def __init__(
+        self,
+        url: str,
+        car=None,
+        sysid: int = 1,
+        sysid_my_gcs: int = 255,
+        rc_override_time_s: float = 3.0,
+        prearm_s: float = 0.5,
+        never_arm: bool = False,
+        signing_key: bytes | None = None,
+        home: GeoOrigin = GeoOrigin(),
+        tick_steps: int = 4,
+    ) -> None:
+        self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1, dialect="ardupilotmega")
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
+        self.car = car if car is not None else KinematicCar()
+        self.sysid, self.sysid_my_gcs = sysid, sysid_my_gcs
+        self.rc_override_time_s = rc_override_time_s
+        self.prearm_s, self.never_arm = prearm_s, never_arm
+        self.home = home
+        self.tick_s = tick_steps * self.car.physics_dt
+        self.tick_steps = tick_steps
+        self.mode = ROVER_MODES["MANUAL"]
+        self.armed = False
+        self.muted = False
+        self.log = PeerLog()
+        self.intervals: dict[int, float] = dict(DEFAULT_INTERVALS)  # message id -> interval s
+        self._due: dict[int, float] = {}
+        self._override: dict[int, tuple[int, float]] = {}  # channel -> (pwm, time)
+        self._steer_map, self._throttle_map = ChannelMap(1), ChannelMap(3)
+        self._boot = time.monotonic()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="rover-peer", daemon=True)
+
+    # ---------------------------------------------------------------- control
+    def start(self) -> "RoverPeer":
+        """Start the peer thread."""
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop the thread, close the socket and the car."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.conn.close()
+        self.car.close()
+
+    def __enter__(self) -> "RoverPeer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def truth(self) -> CarTruth:
+        """True car state (thread-safe copy)."""
+        with self._lock:
+            return self.car.truth()
+
+    def rc_input(self, channel: int, now: float | None = None) -> int | None:
+        """Override PWM in force on a channel, None when released or timed out (RC_Channel::has_override)."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            value, t = self._override.get(channel, (0, -math.inf))
+        if value == 0 or self.rc_override_time_s == 0:
+            return None
+        if self.rc_override_time_s > 0 and now - t >= self.rc_override_time_s:
+            return None
+        return value
+
+    def motor_command(self) -> Command:
+        """What the car is driven with now: MANUAL and armed only; no RC input means neutral."""
+        if not self.armed or self.mode != ROVER_MODES["MANUAL"]:
+            return NEUTRAL
+        steer_pwm, throttle_pwm = self.rc_input(1), self.rc_input(3)
+        steer = 0.0 if steer_pwm is None else -self._steer_map.to_value(steer_pwm)
+        throttle = 0.0 if throttle_pwm is None else max(0.0, self._throttle_map.to_value(throttle_pwm))
+        return Command(steer, throttle)
+
+    # ---------------------------------------------------------------- loop
+    def _run(self) -> None:
+        next_tick = time.monotonic()
+        while not self._stop.is_set():
+            self._receive()
+            command = self.motor_command()
+            with self._lock:
+                self.car.step(command, self.tick_steps)
+            if not self.muted:
+                self._send_due(time.monotonic())
+            next_tick += self.tick_s
+            delay = next_tick - time.monotonic()
+            if delay < -0.5:
+                next_tick, delay = time.monotonic(), 0.0
+            self._stop.wait(max(0.0, delay))
+
+    def _receive(self) -> None:
+        while True:
+            msg = self.conn.recv_msg()
+            if msg is None:
+                return
+            self._handle(msg)
+
+    def _handle(self, msg) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            if "signature" in str(getattr(msg, "reason", "")):
+                self.log.rejected_signature += 1
+            return
+        now = time.monotonic()
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == self.sysid_my_gcs:
+            self.log.gcs_heartbeats += 1
+        elif kind == "RC_CHANNELS_OVERRIDE":
+            self._on_override(msg, now)
+        elif kind == "COMMAND_LONG" and msg.target_system in (0, self.sysid):
+            self._on_command(msg, now)
+        elif kind == "SET_MODE" and msg.target_system == self.sysid and msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self._set_mode(int(msg.custom_mode))
+
+    def _on_override(self, msg, now: float) -> None:
+        if msg.get_srcSystem() != self.sysid_my_gcs:  # GCS_Common.cpp: only accept control from our gcs
+            self.log.ignored_overrides += 1
+            return
+        if msg.target_system not in (0, self.sysid):
+            return
+        values = [getattr(msg, f"chan{i}_raw") for i in range(1, 19)]
+        with self._lock:
+            for i, v in enumerate(values):
+                if i < 8 and v != UINT16_MAX:
+                    self._override[i + 1] = (v, now)  # 0 releases the channel
+                elif i >= 8 and v not in (0, UINT16_MAX):
+                    self._override[i + 1] = (0 if v == UINT16_MAX - 1 else v, now)
+        self.log.overrides.append((now, msg.get_srcSystem(), values[0], values[2]))
+
+    def _on_command(self, msg, now: float) -> None:
+        cmd = msg.command
+        if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = self._arm(now) if msg.param1 == 1 else self._disarm()
+        elif cmd == mav.MAV_CMD_DO_SET_MODE:
+            result = self._set_mode(int(msg.param2)) if int(msg.param1) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else mav.MAV_RESULT_DENIED
+        elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(int(msg.param1), int(msg.param2), now)
+        else:
+            result = mav.MAV_RESULT_UNSUPPORTED
+        self.log.commands.append((cmd, msg.param1, msg.param2, result))
+        if not self.muted:
+            self.conn.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def _arm(self, now: float) -> int:
+        if self.armed:
+            return mav.MAV_RESULT_ACCEPTED
+        if self.never_arm:
+            return self._refuse("PreArm: Hardware safety switch")
+        if now - self._boot < self.prearm_s:
+            return self._refuse("PreArm: AHRS: waiting for home")
+        throttle = self.rc_input(3)
+        if throttle is not None and throttle != self._throttle_map.trim:
+            return self._refuse("Arm: Throttle (RC3) is not neutral")
+        self.armed = True
+        self._statustext(mav.MAV_SEVERITY_INFO, "Throttle armed")
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _refuse(self, text: str) -> int:
+        self._statustext(mav.MAV_SEVERITY_CRITICAL, text)
+        return mav.MAV_RESULT_FAILED
+
+    def _disarm(self) -> int:
+        if self.armed:
+            self.armed = False
+            self._statustext(mav.MAV_SEVERITY_INFO, "Throttle disarmed")
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _set_mode(self, number: int) -> int:
+        if number not in ROVER_MODE_NAMES or number == ROVER_MODES["INITIALISING"]:
+            return mav.MAV_RESULT_FAILED
+        self.mode = number
+        return mav.MAV_RESULT_ACCEPTED
+
+    def _set_interval(self, msg_id: int, interval_us: int, now: float) -> int:
+        if msg_id not in self._senders():
+            return mav.MAV_RESULT_FAILED  # set_message_interval: unknown message id
+        if interval_us == 0 and msg_id in DEFAULT_INTERVALS:
+            self.intervals[msg_id] = DEFAULT_INTERVALS[msg_id]  # 0 = back to the default rate
+        elif interval_us in (0, -1):
+            self.intervals.pop(msg_id, None)  # no default stream here / -1 = stop
+        else:
+            self.intervals[msg_id] = max(interval_us, 1000) / 1e6
+            self._due[msg_id] = now
+        return mav.MAV_RESULT_ACCEPTED
+
+    # ---------------------------------------------------------------- telemetry
+    def _statustext(self, severity: int, text: str) -> None:
+        if not self.muted:
+            self.conn.mav.statustext_send(severity, text.encode())
+
+    def _send_due(self, now: float) -> None:
+        senders = self._senders()
+        truth = self.truth()
+        for msg_id, interval in list(self.intervals.items()):
+            if now >= self._due.get(msg_id, now):
+                self._due[msg_id] = max(self._due.get(msg_id, now) + interval, now - interval)
+                senders[msg_id](truth, now)
+
+    def _senders(self) -> dict:
+        return {
+            mav.MAVLINK_MSG_ID_HEARTBEAT: self._send_heartbeat,
+            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._send_position,
+            mav.MAVLINK_MSG_ID_ATTITUDE: self._send_attitude,
+            mav.MAVLINK_MSG_ID_SCALED_IMU: self._send_imu,
+            mav.MAVLINK_MSG_ID_VFR_HUD: self._send_vfr_hud,
+            mav.MAVLINK_MSG_ID_SYS_STATUS: self._send_sys_status,
+            mav.MAVLINK_MSG_ID_GPS_RAW_INT: self._send_gps_raw,
+        }
+
+    def _boot_ms(self, now: float) -> int:
+        return int((now - self._boot) * 1000) & 0xFFFFFFFF
+
+    def _latlon(self, truth: CarTruth) -> tuple[float, float]:
+        return self.home.to_latlon(float(truth.position[0]), float(truth.position[1]))
+
+    @staticmethod
+    def _yaw_ned(truth: CarTruth) -> float:
+        return (math.pi / 2.0 - truth.yaw) % (2.0 * math.pi)
+
+    def _send_heartbeat(self, truth: CarTruth, now: float) -> None:
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+        state = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
+        self.conn.mav.heartbeat_send(mav.MAV_TYPE_GROUND_ROVER, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, state)
+
+    def _send_position(self, truth: CarTruth, now: float) -> None:
+        lat, lon = self._latlon(truth)
+        ve, vn, vu = truth.velocity
+        hdg = int(round(math.degrees(self._yaw_ned(truth)) * 100)) % 36000
+        self.conn.mav.global_position_int_send(
+            self._boot_ms(now), int(round(lat * 1e7)), int(round(lon * 1e7)),
+            int((self.home.alt + truth.position[2]) * 1000), int(truth.position[2] * 1000),
+            int(round(vn * 100)), int(round(ve * 100)), int(round(-vu * 100)), hdg)
+
+    def _send_attitude(self, truth: CarTruth, now: float) -> None:
+        g = truth.gyro
+        yaw = self._yaw_ned(truth)
+        self.conn.mav.attitude_send(self._boot_ms(now), truth.roll, truth.pitch, yaw if yaw <= math.pi else yaw - 2 * math.pi, g[0], -g[1], -g[2])
+
+    def _send_imu(self, truth: CarTruth, now: float) -> None:
+        a = truth.accel * (1000.0 / G0)
+        g = truth.gyro * 1000.0
+        self.conn.mav.scaled_imu_send(self._boot_ms(now), int(a[0]), int(-a[1]), int(-a[2]), int(g[0]), int(-g[1]), int(-g[2]), 0, 0, 0)
+
+    def _send_vfr_hud(self, truth: CarTruth, now: float) -> None:
+        speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
+        hdg = int(math.degrees(self._yaw_ned(truth))) % 360
+        self.conn.mav.vfr_hud_send(0.0, speed, hdg, int(self.motor_command().throttle * 100), float(truth.position[2]), float(truth.velocity[2]))
+
+    def _send_sys_status(self, truth: CarTruth, now: float) -> None:
+        self.conn.mav.sys_status_send(0, 0, 0, 200, 12100, 1500, 90, 0, 0, 0, 0, 0, 0)
+
+    def _send_gps_raw(self, truth: CarTruth, now: float) -> None:
+        lat, lon = self._latlon(truth)
+        speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
+        self.conn.mav.gps_raw_int_send(int((now - self._boot) * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
+                                       int(self.home.alt * 1000), 80, 120, int(speed * 100), UINT16_MAX, 12)

@@ -1,0 +1,508 @@
+"""`vehicle=mavlink`: drive an ArduPilot Rover (real car, SITL, or anything speaking MAVLink like it) as a GCS.
+
+Threads: a receiver folding telemetry into state, a 1 Hz GCS heartbeat, and an RC override
+streamer (default 20 Hz, so RC_OVERRIDE_TIME never lapses) that also runs the watchdog.
+`command()` additionally sends at once, so latency is one socket write.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from offroad_types import NEUTRAL, Command, GeoOrigin, Observation
+from vehicle_link import watchdog as wd
+from vehicle_link.base import Vehicle, VehicleStatus
+from vehicle_link.camera import CameraReader
+from vehicle_link.connection import describe, mavutil, open_connection
+from vehicle_link.errors import ArmingError, LinkError
+from vehicle_link.limits import CommandGate
+from vehicle_link.pwm import ChannelMap, override_fields, release_fields
+from vehicle_link.rover import DEFAULT_GCS_SYSID, MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER, mode_name, mode_number
+from vehicle_link.signing import allow_unsigned, load_key
+from vehicle_link.telemetry import DEFAULT_RATES_HZ, Telemetry
+from vehicle_link.threads import PeriodicThread
+from vehicle_link.tlog import TlogWriter
+
+log = logging.getLogger(__name__)
+mav = mavutil.mavlink
+
+
+def _plain(value: Any) -> Any:
+    """Hydra DictConfig/ListConfig to plain Python (other values unchanged)."""
+    try:
+        from omegaconf import OmegaConf
+
+        if OmegaConf.is_config(value):
+            return OmegaConf.to_container(value, resolve=True)
+    except ImportError:
+        pass
+    return value
+
+
+def result_name(result: int | None) -> str:
+    """MAV_RESULT name for an ack result, 'NO_ACK' for None."""
+    if result is None:
+        return "NO_ACK"
+    entry = mav.enums["MAV_RESULT"].get(result)
+    return entry.name.replace("MAV_RESULT_", "") if entry else str(result)
+
+
+class MavlinkVehicle(Vehicle):
+    """ArduPilot Rover over MAVLink: RC override steering/throttle, telemetry as ENU observations."""
+
+    def __init__(
+        self,
+        url: str = "udpin:0.0.0.0:14550",
+        baud: int = 57600,
+        gcs_sysid: int = DEFAULT_GCS_SYSID,
+        gcs_compid: int = MAV_COMP_ID_MISSIONPLANNER,
+        vehicle_sysid: int | None = 1,
+        vehicle_compid: int = MAV_COMP_ID_AUTOPILOT1,
+        connect_timeout_s: float = 10.0,
+        heartbeat_timeout_s: float = 1.0,
+        ack_timeout_s: float = 1.0,
+        telemetry_rates_hz: dict[str, float] | None = None,
+        mode: str | int | None = "MANUAL",
+        arm: bool = False,
+        arm_timeout_s: float = 20.0,
+        arm_retry_s: float = 1.0,
+        steer_channel: dict | None = None,
+        throttle_channel: dict | None = None,
+        stream_hz: float = 20.0,
+        planner_deadline_s: float = 0.5,
+        resume_healthy_s: float = 2.0,
+        failsafe_hold: bool = False,
+        throttle_cap: float = 0.5,
+        geofence_radius_m: float | None = 50.0,
+        origin: dict | None = None,
+        require_fix: bool = True,
+        fix_timeout_s: float = 15.0,
+        signing_key_file: str | None = None,
+        signing_key_env: str | None = None,
+        tlog: str | None = None,
+        camera: int | str | None = None,
+        image_width: int = 160,
+        image_height: int = 120,
+    ) -> None:
+        if stream_hz < 10.0:
+            raise ValueError(f"stream_hz={stream_hz}: RC overrides must be streamed at >= 10 Hz")
+        self.url, self.baud = str(url), int(baud)
+        self.gcs_sysid, self.gcs_compid = int(gcs_sysid), int(gcs_compid)
+        self.target_sysid = None if vehicle_sysid is None else int(vehicle_sysid)
+        self.target_compid = int(vehicle_compid)
+        self.connect_timeout_s, self.ack_timeout_s = float(connect_timeout_s), float(ack_timeout_s)
+        rates = _plain(telemetry_rates_hz)
+        self.telemetry_rates_hz = dict(DEFAULT_RATES_HZ if rates is None else rates)
+        self.drive_mode = None if mode is None else mode_number(mode)
+        self.arm_requested, self.arm_timeout_s, self.arm_retry_s = bool(arm), float(arm_timeout_s), float(arm_retry_s)
+        self.steer_map = ChannelMap(**(_plain(steer_channel) or {"channel": 1}))
+        self.throttle_map = ChannelMap(**(_plain(throttle_channel) or {"channel": 3}))
+        self.stream_hz = float(stream_hz)
+        self.failsafe_hold = bool(failsafe_hold)
+        self.geofence_radius_m = None if geofence_radius_m is None else float(geofence_radius_m)
+        origin = _plain(origin)
+        self.origin = GeoOrigin(**origin) if origin else None
+        self.require_fix, self.fix_timeout_s = bool(require_fix), float(fix_timeout_s)
+        self.signing_key = load_key(signing_key_file, signing_key_env)
+        self.tlog_path = tlog
+        self.camera_source = camera
+        self.image_shape = (int(image_height), int(image_width), 3)
+
+        self.gate = CommandGate(throttle_cap)
+        self.watchdog = wd.Watchdog(planner_deadline_s, heartbeat_timeout_s, resume_healthy_s)
+        self.telemetry = Telemetry()
+        self.interval_results: dict[str, str] = {}
+        self.counters: Counter = Counter()
+        self.other_systems: set[int] = set()
+        self._lock = threading.RLock()
+        self._ack_cond = threading.Condition(self._lock)
+        self._acks: dict[int, tuple[int, float]] = {}
+        self._send_lock = threading.Lock()
+        self._heartbeat_seen = threading.Event()
+        self._target: Command = NEUTRAL
+        self.last_sent: Command | None = None
+        self.last_sent_pwm: tuple[int, int] | None = None
+        self._last_state = wd.WAITING
+        self._hold_engaged = False
+        self._armed_by_us = False
+        self._started = self._stopped = self._closed = False
+        self._rx_stop = threading.Event()
+        self._conn = None
+        self._tlog: TlogWriter | None = None
+        self._camera: CameraReader | None = None
+        self._rx_thread: threading.Thread | None = None
+        self._heartbeat_thread: PeriodicThread | None = None
+        self._streamer: PeriodicThread | None = None
+
+    # ----------------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        """Open the link, wait for the vehicle, request telemetry, set the mode, stream neutral, arm if configured."""
+        if self._started:
+            return
+        self._started = True
+        try:
+            self._open()
+            self._wait_heartbeat()
+            self._request_telemetry()
+            if self.drive_mode is not None:
+                self.set_mode(self.drive_mode)
+            self._streamer = PeriodicThread("rc-override", 1.0 / self.stream_hz, self._stream_tick, self._thread_error)
+            self._streamer.start()
+            if self.require_fix:
+                self._wait_fix()
+            if self.arm_requested:
+                self._arm()
+            if self.camera_source is not None:
+                self._camera = CameraReader(self.camera_source, self.image_shape[1], self.image_shape[0]).start()
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self) -> None:
+        if self.tlog_path:
+            self._tlog = TlogWriter(self.tlog_path)
+        self._conn = open_connection(self.url, self.baud, self.gcs_sysid, self.gcs_compid)
+        if self.signing_key is not None:
+            self._conn.setup_signing(self.signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
+        self._conn.mav.set_send_callback(self._on_sent)
+        self._rx_thread = threading.Thread(target=self._receive_loop, name="mavlink-rx", daemon=True)
+        self._rx_thread.start()
+        self._heartbeat_thread = PeriodicThread("gcs-heartbeat", 1.0, self._send_heartbeat, self._thread_error)
+        self._heartbeat_thread.start()
+
+    def stop(self) -> None:
+        """Neutral, release the RC overrides, HOLD if configured, disarm if this link armed the vehicle."""
+        if self._stopped or self._conn is None:
+            return
+        self._stopped = True
+        with self._lock:
+            self.watchdog.stop()
+            self._target = NEUTRAL
+        try:
+            for _ in range(3):
+                self._send_override(NEUTRAL)
+                time.sleep(0.02)
+            for _ in range(3):
+                self._send("rc_channels_override_send", self._tsys(), self.target_compid, *release_fields([self.steer_map.channel, self.throttle_map.channel]))
+                time.sleep(0.02)
+            if self.failsafe_hold:
+                self._send_set_mode(mode_number("HOLD"))
+            if self._armed_by_us:
+                self._disarm()
+        except Exception:  # the link may already be gone; stop must not raise
+            log.exception("error while stopping the vehicle on %s", self.describe())
+
+    def close(self) -> None:
+        """Stop, end every thread, close the link, the camera and the tlog."""
+        if self._closed:
+            return
+        self.stop()
+        self._closed = True
+        for thread in (self._streamer, self._heartbeat_thread):
+            if thread is not None:
+                thread.stop()
+        self._rx_stop.set()
+        if self._rx_thread is not None and self._rx_thread.is_alive():
+            self._rx_thread.join(timeout=5.0)
+        if self._camera is not None:
+            self._camera.close()
+        if self._conn is not None:
+            self._conn.close()
+        if self._tlog is not None:
+            self._tlog.close()
+
+    def describe(self) -> str:
+        """The connection as shown in messages."""
+        return describe(self.url, self.baud)
+
+    # ----------------------------------------------------------------- driving
+    def command(self, steer: float, throttle: float) -> bool:
+        """Clamp/refuse, remember as the target, send at once; False when refused or held at neutral."""
+        cmd = self.gate.check(steer, throttle)
+        now = time.monotonic()
+        with self._lock:
+            if cmd is None:
+                self._target = NEUTRAL
+                log.warning("refused non-finite command steer=%r throttle=%r", steer, throttle)
+                return False
+            self._target = cmd
+            self.watchdog.command(now)
+            allowed = self._drive_allowed(now)
+        if not self._stopped:
+            self._send_override(cmd if allowed else NEUTRAL)
+        return allowed
+
+    def resume(self) -> bool:
+        """After a latched trip: drive again if the link has been healthy long enough (re-enters the drive mode)."""
+        with self._lock:
+            ok = self.watchdog.resume(time.monotonic())
+        if ok and self._hold_engaged and self.drive_mode is not None:
+            self.set_mode(self.drive_mode)
+            self._hold_engaged = False
+        return ok
+
+    def _drive_allowed(self, now: float) -> bool:
+        self._check_geofence()
+        return self.watchdog.evaluate(now).drive_allowed
+
+    def _check_geofence(self) -> None:
+        if self.geofence_radius_m is None or self.origin is None or not self.telemetry.has_fix():
+            return
+        x, y = self.origin.to_local(self.telemetry.lat, self.telemetry.lon)
+        distance = math.hypot(x, y)
+        if distance > self.geofence_radius_m:
+            self.watchdog.fault(wd.GEOFENCE, f"{distance:.1f} m from origin > geofence {self.geofence_radius_m:.1f} m")
+
+    def _stream_tick(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            allowed = self._drive_allowed(now)
+            state = self.watchdog.evaluate(now)
+            cmd = self._target if allowed else NEUTRAL
+            previous, self._last_state = self._last_state, state.state
+        if state.state != previous:
+            self._on_state_change(previous, state)
+        if not self._stopped:
+            self._send_override(cmd)
+
+    def _on_state_change(self, previous: str, state: wd.WatchdogState) -> None:
+        level = logging.INFO if state.drive_allowed or state.state == wd.WAITING else logging.WARNING
+        log.log(level, "watchdog %s -> %s (%s)", previous, state.state, state.reason)
+        tripped = state.state in (wd.PLANNER_STALE, wd.LINK_LOST, wd.FAULT, wd.GEOFENCE, wd.AWAITING_RESUME)
+        if tripped and self.failsafe_hold and not self._hold_engaged:
+            self._hold_engaged = True
+            self._send_set_mode(mode_number("HOLD"))
+        if state.drive_allowed and self._hold_engaged and self.drive_mode is not None:
+            self._hold_engaged = False
+            self._send_set_mode(self.drive_mode)
+
+    def _thread_error(self, exc: BaseException) -> None:
+        with self._lock:
+            self.counters["thread_errors"] += 1
+            self.watchdog.fault(wd.FAULT, f"{type(exc).__name__}: {exc}")
+
+    # ----------------------------------------------------------------- observations
+    def observe(self) -> Observation:
+        """Newest telemetry as an ENU Observation, with the camera frame and its age."""
+        with self._lock:
+            t = self.telemetry
+            origin = self.origin or GeoOrigin()
+            state = t.enu_state(origin)
+            lat, lon = (t.lat, t.lon) if t.has_fix() else (None, None)
+            extras = {
+                "mode": self._mode_name(),
+                "armed": t.armed,
+                "fix_type": t.fix_type,
+                "satellites": t.satellites,
+                "battery_v": t.battery_v,
+                "groundspeed": t.groundspeed,
+            }
+        image, age = self._camera.latest() if self._camera is not None else (None, float("inf"))
+        if image is None:
+            image = np.zeros(self.image_shape, dtype=np.uint8)
+        return Observation(image=image, timestamp=time.monotonic(), lat=lat, lon=lon, image_age=age, extras=extras, **state)
+
+    def status(self) -> VehicleStatus:
+        """Link, mode, arming and watchdog state with message ages."""
+        now = time.monotonic()
+        with self._lock:
+            state = self.watchdog.evaluate(now)
+            ages = {kind: now - t for kind, t in self.telemetry.times.items()}
+            return VehicleStatus(
+                connected=self._conn is not None and not self._closed,
+                armed=self.telemetry.armed,
+                mode=self._mode_name(),
+                link_healthy=state.link_healthy,
+                watchdog=state.state,
+                drive_allowed=state.drive_allowed,
+                can_resume=state.can_resume,
+                reason=state.reason,
+                heartbeat_age=ages.get("HEARTBEAT", float("inf")),
+                message_ages=ages,
+                refused_commands=self.gate.refused,
+                clamped_commands=self.gate.clamped,
+                watchdog_trips=self.watchdog.trips,
+            )
+
+    def _mode_name(self) -> str:
+        return "UNKNOWN" if self.telemetry.custom_mode is None else mode_name(self.telemetry.custom_mode)
+
+    # ----------------------------------------------------------------- receive
+    def _receive_loop(self) -> None:
+        while not self._rx_stop.is_set():
+            try:
+                msg = self._conn.recv_match(blocking=True, timeout=0.05)
+            except Exception:  # a broken socket/serial read: count it, keep going until closed
+                self.counters["rx_errors"] += 1
+                self._rx_stop.wait(0.05)
+                continue
+            if msg is not None:
+                self._handle(msg)
+
+    def _handle(self, msg) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            self.counters["bad_signature" if "signature" in reason else "bad_data"] += 1
+            return
+        if self._tlog is not None:
+            self._tlog.write(msg.get_msgbuf())
+        src = msg.get_srcSystem()
+        if self.target_sysid is None and kind == "HEARTBEAT" and msg.type != mav.MAV_TYPE_GCS and msg.autopilot != mav.MAV_AUTOPILOT_INVALID:
+            self.target_sysid = src
+        if src != self.target_sysid:
+            self.counters["ignored_other_system"] += 1
+            self.other_systems.add(src)
+            return
+        if kind == "HEARTBEAT" and msg.get_srcComponent() != self.target_compid:
+            self.counters["ignored_other_component"] += 1
+            return
+        now = time.monotonic()
+        with self._lock:
+            self.counters["received"] += 1
+            self.telemetry.update(msg, now)
+            if kind == "HEARTBEAT":
+                self.watchdog.heartbeat(now)
+                self._heartbeat_seen.set()
+            elif kind == "COMMAND_ACK":
+                self._acks[msg.command] = (msg.result, now)
+                self._ack_cond.notify_all()
+
+    # ----------------------------------------------------------------- send
+    def _on_sent(self, msg) -> None:
+        if self._tlog is not None:
+            self._tlog.write(msg.get_msgbuf())
+
+    def _send(self, method: str, *args) -> None:
+        with self._send_lock:
+            getattr(self._conn.mav, method)(*args)
+
+    def _tsys(self) -> int:
+        return self.target_sysid or 0
+
+    def _send_heartbeat(self) -> None:
+        self._send("heartbeat_send", mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+
+    def _send_override(self, cmd: Command) -> None:
+        # ArduPilot steering is positive to the right (Rover/mode.h); the project's steer is positive left.
+        steer_pwm = self.steer_map.to_pwm(-cmd.steer)
+        throttle_pwm = self.throttle_map.to_pwm(cmd.throttle)  # throttle 0 -> trim (stopped), never reverse
+        fields = override_fields({self.steer_map.channel: steer_pwm, self.throttle_map.channel: throttle_pwm})
+        self._send("rc_channels_override_send", self._tsys(), self.target_compid, *fields)
+        self.last_sent, self.last_sent_pwm = cmd, (steer_pwm, throttle_pwm)
+        self.counters["overrides_sent"] += 1
+
+    def _send_set_mode(self, number: int) -> None:
+        self._send("command_long_send", self._tsys(), self.target_compid, mav.MAV_CMD_DO_SET_MODE, 0,
+                   mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0)
+
+    def command_long(self, command: int, params: list[float], timeout: float | None = None) -> int | None:
+        """Send COMMAND_LONG and wait for its COMMAND_ACK; the MAV_RESULT, or None on timeout."""
+        timeout = self.ack_timeout_s if timeout is None else timeout
+        p = (list(params) + [0.0] * 7)[:7]
+        sent_at = time.monotonic()
+        self._send("command_long_send", self._tsys(), self.target_compid, command, 0, *p)
+        deadline = sent_at + timeout
+        with self._ack_cond:
+            while True:
+                ack = self._acks.get(command)
+                if ack is not None and ack[1] >= sent_at:
+                    return ack[0]
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self._ack_cond.wait(remaining)
+
+    def _wait_for(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                if predicate():
+                    return True
+            time.sleep(0.02)
+        with self._lock:
+            return predicate()
+
+    # ----------------------------------------------------------------- start-up steps
+    def _wait_heartbeat(self) -> None:
+        if self._heartbeat_seen.wait(self.connect_timeout_s):
+            return
+        hints = []
+        if self.counters["bad_signature"]:
+            hints.append(f"{self.counters['bad_signature']} packets failed the signature check (signing key mismatch, or the vehicle does not sign)")
+        if self.other_systems:
+            hints.append(f"heard MAVLink systems {sorted(self.other_systems)} but not the configured vehicle_sysid={self.target_sysid}")
+        if self.counters["bad_data"] and not self.counters["received"]:
+            hints.append(f"{self._conn.mav.total_bytes_received} bytes arrived but no valid MAVLink packet: wrong baud rate ({self.baud}) or not a MAVLink port")
+        if not hints:
+            hints.append("nothing received: check the connection string, that the vehicle or router is running and sends MAVLink 2 (SERIALn_PROTOCOL=2)")
+        raise LinkError(f"no heartbeat from the vehicle on {self.describe()} within {self.connect_timeout_s:.1f} s; " + "; ".join(hints))
+
+    def _request_telemetry(self) -> None:
+        for name, rate in self.telemetry_rates_hz.items():
+            msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}")
+            interval_us = 1e6 / float(rate) if rate > 0 else -1
+            result = None
+            for _ in range(2):
+                result = self.command_long(mav.MAV_CMD_SET_MESSAGE_INTERVAL, [msg_id, interval_us])
+                if result is not None:
+                    break
+            self.interval_results[name] = result_name(result)
+            if result != mav.MAV_RESULT_ACCEPTED:
+                log.warning("SET_MESSAGE_INTERVAL %s at %.1f Hz: %s", name, rate, result_name(result))
+        if self.interval_results and all(r == "NO_ACK" for r in self.interval_results.values()):
+            hint = " (is signing configured the same on both ends?)" if self.signing_key is None else " (does the vehicle have the same signing key?)"
+            raise LinkError(f"vehicle on {self.describe()} sends heartbeats but acknowledged no MAV_CMD_SET_MESSAGE_INTERVAL{hint}")
+
+    def set_mode(self, mode: str | int, timeout: float = 5.0) -> None:
+        """Set a Rover mode by name or number; waits for COMMAND_ACK and the HEARTBEAT showing it."""
+        number = mode_number(mode)
+        t0 = time.monotonic()
+        result = None
+        while time.monotonic() - t0 < timeout:
+            result = self.command_long(mav.MAV_CMD_DO_SET_MODE, [mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number])
+            if result == mav.MAV_RESULT_ACCEPTED and self._wait_for(lambda: self.telemetry.custom_mode == number, 2.0):
+                return
+            if result is not None and result != mav.MAV_RESULT_ACCEPTED:
+                break
+        texts = self.telemetry.texts_since(t0)
+        raise ArmingError(f"vehicle on {self.describe()} did not enter {mode_name(number)}: ack {result_name(result)}; vehicle said: {texts or 'nothing'}")
+
+    def _wait_fix(self) -> None:
+        if not self._wait_for(self.telemetry.has_fix, self.fix_timeout_s):
+            raise LinkError(f"no position (GLOBAL_POSITION_INT with a fix) from the vehicle on {self.describe()} within {self.fix_timeout_s:.1f} s")
+        with self._lock:
+            if self.origin is None:
+                self.origin = GeoOrigin(self.telemetry.lat, self.telemetry.lon, self.telemetry.alt or 0.0)
+        log.info("local ENU origin %s", self.origin)
+
+    def _arm(self) -> None:
+        t0 = time.monotonic()
+        result = None
+        while time.monotonic() - t0 < self.arm_timeout_s:
+            result = self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1])
+            if result == mav.MAV_RESULT_ACCEPTED and self._wait_for(lambda: self.telemetry.armed, 2.0):
+                self._armed_by_us = True
+                log.info("armed %s", self.describe())
+                return
+            time.sleep(self.arm_retry_s)
+        texts = self.telemetry.texts_since(t0)
+        raise ArmingError(
+            f"vehicle on {self.describe()} did not arm within {self.arm_timeout_s:.1f} s: last ack {result_name(result)}; "
+            f"vehicle said: {list(dict.fromkeys(texts)) or 'nothing'}"
+        )
+
+    def _disarm(self) -> None:
+        result = self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0], timeout=2.0)
+        if result == mav.MAV_RESULT_ACCEPTED and self._wait_for(lambda: not self.telemetry.armed, 2.0):
+            self._armed_by_us = False
+            log.info("disarmed %s", self.describe())
+        else:
+            log.error("disarm on %s not confirmed (ack %s): disarm the vehicle by hand", self.describe(), result_name(result))

@@ -1,0 +1,126 @@
+"""Vehicle telemetry state from MAVLink messages, and the NED/FRD -> ENU/FLU conversions for observations."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from offroad_types import GeoOrigin, wrap_angle
+
+G0 = 9.80665  # m/s^2 per g; ArduPilot reports IMU accelerations in mG
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+# Messages the observation needs, with the rate (Hz) requested by default via MAV_CMD_SET_MESSAGE_INTERVAL.
+# HEARTBEAT is in ArduPilot's streamable map (GCS_Common.cpp): 4 Hz keeps a 1 s loss timeout meaningful.
+DEFAULT_RATES_HZ: dict[str, float] = {
+    "HEARTBEAT": 4.0,
+    "GLOBAL_POSITION_INT": 10.0,
+    "ATTITUDE": 20.0,
+    "SCALED_IMU": 20.0,
+    "VFR_HUD": 5.0,
+    "SYS_STATUS": 1.0,
+    "GPS_RAW_INT": 2.0,
+}
+
+
+def frd_to_flu(v) -> np.ndarray:
+    """Body forward-right-down (ArduPilot) vector to forward-left-up (the project's body frame)."""
+    return np.array([v[0], -v[1], -v[2]], dtype=np.float64)
+
+
+def yaw_ned_to_enu(yaw_ned: float) -> float:
+    """Heading clockwise from north (NED) to counter-clockwise from east (ENU), wrapped."""
+    return wrap_angle(math.pi / 2.0 - yaw_ned)
+
+
+@dataclass
+class Telemetry:
+    """Latest value of everything the link reads from the vehicle; times are monotonic seconds."""
+
+    lat: float | None = None
+    lon: float | None = None
+    alt: float | None = None
+    vel_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw_ned: float | None = None
+    heading_ned: float | None = None
+    accel_frd: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -G0]))
+    gyro_frd: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    groundspeed: float = 0.0
+    fix_type: int = 0
+    satellites: int = 0
+    battery_v: float | None = None
+    armed: bool = False
+    custom_mode: int | None = None
+    times: dict[str, float] = field(default_factory=dict)
+    statustext: deque = field(default_factory=lambda: deque(maxlen=32))
+
+    def update(self, msg, now: float) -> None:
+        """Fold one message from the vehicle into the state."""
+        kind = msg.get_type()
+        self.times[kind] = now
+        handler = getattr(self, f"_on_{kind.lower()}", None)
+        if handler is not None:
+            handler(msg, now)
+
+    def has_fix(self) -> bool:
+        """True once a position with non-zero lat/lon has arrived."""
+        return self.lat is not None and self.lon is not None and not (self.lat == 0.0 and self.lon == 0.0)
+
+    def texts_since(self, t0: float) -> list[str]:
+        """STATUSTEXT lines received at or after monotonic time t0."""
+        return [text for t, _sev, text in self.statustext if t >= t0]
+
+    def enu_state(self, origin: GeoOrigin) -> dict:
+        """Local ENU pose, forward speed and FLU IMU vectors (the Observation's physical fields)."""
+        x, y = origin.to_local(self.lat, self.lon) if self.has_fix() else (0.0, 0.0)
+        yaw_source = self.yaw_ned if self.yaw_ned is not None else (self.heading_ned or 0.0)
+        yaw = yaw_ned_to_enu(yaw_source)
+        v_east, v_north = self.vel_ned[1], self.vel_ned[0]
+        speed = v_east * math.cos(yaw) + v_north * math.sin(yaw)
+        return {
+            "x": x,
+            "y": y,
+            "yaw": yaw,
+            "speed": float(speed),
+            "pitch": float(self.pitch),
+            "accel": frd_to_flu(self.accel_frd),
+            "gyro": frd_to_flu(self.gyro_frd),
+        }
+
+    def _on_heartbeat(self, msg, now: float) -> None:
+        self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+        self.custom_mode = int(msg.custom_mode)
+
+    def _on_global_position_int(self, msg, now: float) -> None:
+        self.lat, self.lon, self.alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
+        self.vel_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64) * 0.01
+        if msg.hdg != 65535:
+            self.heading_ned = math.radians(msg.hdg * 0.01)
+
+    def _on_attitude(self, msg, now: float) -> None:
+        self.roll, self.pitch, self.yaw_ned = float(msg.roll), float(msg.pitch), float(msg.yaw)
+        self.gyro_frd = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=np.float64)
+
+    def _on_scaled_imu(self, msg, now: float) -> None:
+        self.accel_frd = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=np.float64) * (G0 / 1000.0)
+        self.gyro_frd = np.array([msg.xgyro, msg.ygyro, msg.zgyro], dtype=np.float64) * 1e-3
+
+    _on_raw_imu = _on_scaled_imu  # ArduPilot fills RAW_IMU in the same mG and mrad/s units
+
+    def _on_vfr_hud(self, msg, now: float) -> None:
+        self.groundspeed = float(msg.groundspeed)
+
+    def _on_gps_raw_int(self, msg, now: float) -> None:
+        self.fix_type, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
+
+    def _on_sys_status(self, msg, now: float) -> None:
+        self.battery_v = msg.voltage_battery * 1e-3 if msg.voltage_battery != 65535 else None
+
+    def _on_statustext(self, msg, now: float) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
+        self.statustext.append((now, int(msg.severity), text.rstrip("\x00")))
