@@ -1,0 +1,198 @@
+"""Synthetic data collection: episodes in worker processes, one shard each, a manifest that
+always matches the shards on disk, and resume by skipping episodes already written.
+
+An episode depends only on (seed, episode index): its world seed and episode seed are
+derived from them, and the simulator rebuilds its client at every reset, so the data is
+the same whatever the number of workers or the order episodes ran in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from offroad_types import EVENT_CLASSES
+from sim.dataset_writer import SHARD_DIR, EpisodeRecorder, code_version, shard_path
+from sim.exploration import ExplorationPolicy
+from sim.simulator import OffroadSim
+
+MANIFEST = "manifest.json"
+
+
+class CollectionError(ValueError):
+    """Bad collection input, reported before any work starts."""
+
+
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """What the manifest needs of a written shard."""
+
+    index: int
+    samples: int
+    class_counts: tuple[int, ...]
+    world_seed: int
+    end_reason: str
+
+
+def episode_seeds(seed: int, index: int, episodes_per_world: int) -> tuple[int, int]:
+    """(world seed, episode seed) of an episode: a pure function of the collection seed and index."""
+    world = int(np.random.SeedSequence([seed, index // episodes_per_world, 0xA11D]).generate_state(1)[0])
+    episode = int(np.random.SeedSequence([seed, index, 0xE9]).generate_state(1)[0])
+    return world, episode
+
+
+def config_fingerprint(cfg: DictConfig) -> str:
+    """Hash of everything that changes the data of an episode (not its count or workers)."""
+    keyed = {"world": OmegaConf.to_container(cfg.world, resolve=True), "sim": OmegaConf.to_container(cfg.sim, resolve=True),
+             "seed": cfg.seed, "episodes_per_world": cfg.episodes_per_world}
+    return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def run_episode(sim: OffroadSim, seed: int, index: int, episodes_per_world: int, root: Path) -> EpisodeSummary:
+    """Drive one exploration episode and write its shard."""
+    world_seed, episode_seed = episode_seeds(seed, index, episodes_per_world)
+    step = sim.reset(world_seed, episode_seed)
+    policy = ExplorationPolicy(sim.world.layout, np.random.default_rng(episode_seed), sim.control_dt)
+    recorder = EpisodeRecorder()
+    recorder.add(step)
+    while not step.done:
+        step = sim.step(policy.act(step.observation))
+        recorder.add(step)
+    attrs = {"episode_index": index, "episode_seed": episode_seed, "world_seed": world_seed,
+             "world": str(sim.world_cfg.name), "dt": sim.control_dt, "goal_xy": np.array(sim.goal),
+             "end_reason": step.end_reason, "code_version": code_version()}
+    arrays = recorder.write(shard_path(root, index), attrs)
+    counts = np.bincount(arrays["event"], minlength=len(EVENT_CLASSES))
+    return EpisodeSummary(index, len(arrays["event"]), tuple(int(c) for c in counts), world_seed, step.end_reason)
+
+
+def read_summary(path: Path) -> EpisodeSummary:
+    """Summary of an existing shard (for resume and manifest rebuilds)."""
+    with h5py.File(path, "r") as f:
+        counts = np.bincount(f["event"][:], minlength=len(EVENT_CLASSES))
+        return EpisodeSummary(int(f.attrs["episode_index"]), int(len(f["event"])), tuple(int(c) for c in counts),
+                              int(f.attrs["world_seed"]), str(f.attrs["end_reason"]))
+
+
+# ---- worker processes -------------------------------------------------------------------
+_worker_sim: OffroadSim | None = None
+
+
+def _init_worker(world_cfg: dict, sim_cfg: dict) -> None:
+    global _worker_sim
+    _worker_sim = OffroadSim(OmegaConf.create(world_cfg), OmegaConf.create(sim_cfg))
+
+
+def _work(args: tuple[int, int, int, str]) -> EpisodeSummary:
+    seed, index, per_world, root = args
+    return run_episode(_worker_sim, seed, index, per_world, Path(root))
+
+
+# ---- orchestration ----------------------------------------------------------------------
+def validate(cfg: DictConfig) -> Path:
+    """Check counts and the output directory before any work starts; return the dataset root."""
+    for key in ("episodes", "workers", "episodes_per_world"):
+        if not isinstance(cfg[key], int) or cfg[key] <= 0:
+            raise CollectionError(f"{key} must be a positive integer, got {cfg[key]!r}")
+    if cfg.out_dir is None or str(cfg.out_dir).strip() == "":
+        raise CollectionError("out_dir is required, e.g. out_dir=data/run1")
+    root = Path(cfg.out_dir)
+    manifest = root / MANIFEST
+    if manifest.exists() and not cfg.overwrite:
+        old = json.loads(manifest.read_text())
+        if old.get("fingerprint") != config_fingerprint(cfg):
+            raise CollectionError(f"{root} holds a dataset made with a different config or seed "
+                                  f"(fingerprint {old.get('fingerprint')}); pass overwrite=true to replace it")
+    elif root.exists() and not cfg.overwrite and any((root / SHARD_DIR).glob("*.h5")):
+        raise CollectionError(f"{root} holds shards but no manifest; pass overwrite=true to replace them")
+    return root
+
+
+def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSummary], fps: float) -> dict:
+    """Write manifest.json (atomically) describing exactly the shards in `summaries`."""
+    counts = np.sum([s.class_counts for s in summaries.values()], axis=0) if summaries else np.zeros(len(EVENT_CLASSES))
+    manifest = {
+        "samples": int(sum(s.samples for s in summaries.values())),
+        "episodes": len(summaries),
+        "episodes_requested": int(cfg.episodes),
+        "complete": all(i in summaries for i in range(cfg.episodes)),
+        "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
+        "end_reasons": {r: sum(1 for s in summaries.values() if s.end_reason == r) for r in
+                        sorted({s.end_reason for s in summaries.values()})},
+        "frames_per_second": round(fps, 2),
+        "image_shape": [cfg.sim.sensors.camera.height, cfg.sim.sensors.camera.width, 3],
+        "dt": cfg.sim.control_dt,
+        "seed": int(cfg.seed),
+        "world": str(cfg.world.name),
+        "world_seeds": {str(i): s.world_seed for i, s in sorted(summaries.items())},
+        "fingerprint": config_fingerprint(cfg),
+        "code_version": code_version(),
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
+    tmp = root / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=2))
+    os.replace(tmp, root / MANIFEST)
+    return manifest
+
+
+def collect(cfg: DictConfig) -> dict:
+    """Collect the requested episodes (skipping those already on disk); returns the manifest."""
+    root = validate(cfg)
+    shards = root / SHARD_DIR
+    if cfg.overwrite and shards.exists():
+        for old in shards.glob("*.h5"):
+            old.unlink()
+    shards.mkdir(parents=True, exist_ok=True)
+    for stale in shards.glob("*.tmp"):  # left by an interrupted run: never complete
+        stale.unlink()
+    summaries = {s.index: s for s in map(read_summary, sorted(shards.glob("*.h5"))) if s.index < cfg.episodes}
+    todo = [i for i in range(cfg.episodes) if i not in summaries]
+    write_manifest(root, cfg, summaries, 0.0)
+    started, written = time.perf_counter(), 0
+    jobs = [(int(cfg.seed), i, int(cfg.episodes_per_world), str(root)) for i in todo]
+    world_cfg = OmegaConf.to_container(cfg.world, resolve=True)
+    sim_cfg = OmegaConf.to_container(cfg.sim, resolve=True)
+    bar = tqdm(total=cfg.episodes, initial=len(summaries), unit="ep", desc="collect", disable=not cfg.progress)
+    pool = None
+    try:
+        if cfg.workers == 1:
+            _init_worker(world_cfg, sim_cfg)
+            results = map(_work, jobs)
+        else:
+            pool = mp.get_context("spawn").Pool(cfg.workers, _init_worker, (world_cfg, sim_cfg))
+            results = pool.imap_unordered(_work, jobs)
+        for summary in results:
+            summaries[summary.index] = summary
+            written += summary.samples
+            fps = written / (time.perf_counter() - started)
+            write_manifest(root, cfg, summaries, fps)
+            bar.update(1)
+            bar.set_postfix(samples=sum(s.samples for s in summaries.values()), fps=f"{fps:.0f}")
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        for stale in shards.glob("*.tmp"):
+            stale.unlink()
+    fps = written / max(time.perf_counter() - started, 1e-9) if written else 0.0
+    return write_manifest(root, cfg, summaries, fps)
+
+
+def class_table(manifest: dict) -> str:
+    """The class distribution as a Markdown table (like the paper's Table II)."""
+    total = max(manifest["samples"], 1)
+    rows = ["| class | samples | share |", "|---|---:|---:|"]
+    rows += [f"| {name} | {count} | {100 * count / total:.1f}% |" for name, count in manifest["class_counts"].items()]
+    rows.append(f"| total | {manifest['samples']} | 100% |")
+    return "\n".join(rows)

@@ -1,0 +1,42 @@
+"""`python -m tools.collect out_dir=DIR episodes=N workers=W seed=S world=default [preview=true]`
+
+Collects synthetic driving data from the procedural sim into HDF5 shards + manifest.json
+(docs/dataset.md). Rerunning the same command resumes an interrupted collection.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import hydra
+from omegaconf import DictConfig
+
+from sim.collection import CollectionError, class_table, collect
+from sim.dataset_writer import SHARD_DIR
+from sim.preview import write_preview
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="collect")
+def main(cfg: DictConfig) -> None:
+    try:
+        manifest = collect(cfg)
+    except CollectionError as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: complete shards are kept in {cfg.out_dir}; rerun the same command to resume",
+              file=sys.stderr)
+        sys.exit(130)
+    print(f"\n{class_table(manifest)}\n")
+    print(f"{manifest['samples']} samples in {manifest['episodes']} episodes, "
+          f"{manifest['frames_per_second']:.1f} labelled frames/s; dataset at {cfg.out_dir}")
+    if cfg.preview:
+        from pathlib import Path
+
+        root = Path(cfg.out_dir)
+        out = write_preview(sorted((root / SHARD_DIR).glob("*.h5")), root / "preview.png", cfg.preview_frames, cfg.seed)
+        print(f"preview written to {out}")
+
+
+if __name__ == "__main__":
+    main()
