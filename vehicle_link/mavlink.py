@@ -12,7 +12,6 @@ import math
 import threading
 import time
 from collections import Counter
-from typing import Any
 
 import numpy as np
 
@@ -20,6 +19,7 @@ from offroad_types import NEUTRAL, Command, GeoOrigin, Observation
 from vehicle_link import watchdog as wd
 from vehicle_link.base import Vehicle, VehicleStatus
 from vehicle_link.camera import CameraReader
+from vehicle_link.config import plain
 from vehicle_link.connection import describe, mavutil, open_connection
 from vehicle_link.errors import ArmingError, LinkError
 from vehicle_link.limits import CommandGate
@@ -32,18 +32,6 @@ from vehicle_link.tlog import TlogWriter
 
 log = logging.getLogger(__name__)
 mav = mavutil.mavlink
-
-
-def _plain(value: Any) -> Any:
-    """Hydra DictConfig/ListConfig to plain Python (other values unchanged)."""
-    try:
-        from omegaconf import OmegaConf
-
-        if OmegaConf.is_config(value):
-            return OmegaConf.to_container(value, resolve=True)
-    except ImportError:
-        pass
-    return value
 
 
 def result_name(result: int | None) -> str:
@@ -98,16 +86,16 @@ class MavlinkVehicle(Vehicle):
         self.target_sysid = None if vehicle_sysid is None else int(vehicle_sysid)
         self.target_compid = int(vehicle_compid)
         self.connect_timeout_s, self.ack_timeout_s = float(connect_timeout_s), float(ack_timeout_s)
-        rates = _plain(telemetry_rates_hz)
+        rates = plain(telemetry_rates_hz)
         self.telemetry_rates_hz = dict(DEFAULT_RATES_HZ if rates is None else rates)
         self.drive_mode = None if mode is None else mode_number(mode)
         self.arm_requested, self.arm_timeout_s, self.arm_retry_s = bool(arm), float(arm_timeout_s), float(arm_retry_s)
-        self.steer_map = ChannelMap(**(_plain(steer_channel) or {"channel": 1}))
-        self.throttle_map = ChannelMap(**(_plain(throttle_channel) or {"channel": 3}))
+        self.steer_map = ChannelMap(**(plain(steer_channel) or {"channel": 1}))
+        self.throttle_map = ChannelMap(**(plain(throttle_channel) or {"channel": 3}))
         self.stream_hz = float(stream_hz)
         self.failsafe_hold = bool(failsafe_hold)
         self.geofence_radius_m = None if geofence_radius_m is None else float(geofence_radius_m)
-        origin = _plain(origin)
+        origin = plain(origin)
         self.origin = GeoOrigin(**origin) if origin else None
         self.require_fix, self.fix_timeout_s = bool(require_fix), float(fix_timeout_s)
         self.signing_key = load_key(signing_key_file, signing_key_env)

@@ -1,0 +1,16 @@
+# python -m tools.drive vehicle=sim|mavlink|sitl planner=pursuit goal=[x,y] duration_s=60
+# Logs (drive.jsonl, summary.json, vehicle.tlog for MAVLink) go to Hydra's output dir.
+defaults:
+  - vehicle: sim
+  - planner: pursuit
+  - _self_
+
+checkpoint: null            # model checkpoint for learned planners (pursuit ignores it)
+goal: null                  # [x, y] local ENU metres; null = the vehicle's goal (sim) or goal_latlon
+goal_latlon: null           # [lat, lon] degrees, converted with the vehicle's own GPS fix
+duration_s: 60.0            # hard time limit of the run
+rate_hz: 5.0                # control loop rate (the sim's control period is 0.2 s)
+pace: true                  # hold the loop to rate_hz; pace=false runs the lockstep sim flat out
+print_every_s: 1.0
+stop_at_goal: true          # end the run when the planner reports status at_goal
+resume_after_link_loss: false  # true: after a link loss, ask to resume once the link is healthy again

@@ -1,0 +1,13 @@
+# Bring-up planner: pure pursuit straight to the goal at a fixed throttle.
+_target_: planner.pursuit.PursuitPlanner
+goal: ${goal}
+goal_latlon: ${goal_latlon}
+throttle: 0.3
+wheelbase_m: 0.33
+max_steer_rad: 0.55           # steering angle at steer = 1 (the sim racecar's max_steer_rad)
+lookahead_m: 3.0
+goal_tolerance_m: 1.0
+slow_radius_m: 3.0            # throttle tapers linearly inside this distance
+require_camera: false         # true: stale/missing camera frames slow the car and stop it
+image_slow_after_s: 0.5
+image_stop_after_s: 1.5

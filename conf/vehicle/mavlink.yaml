@@ -1,0 +1,39 @@
+# A real ArduPilot Rover (or anything speaking MAVLink like it). Nothing arms unless arm=true.
+_target_: vehicle_link.mavlink.MavlinkVehicle
+url: udpin:0.0.0.0:14550      # udpin/udpout/tcp/tcpin HOST:PORT, or a serial device: /dev/ttyUSB0 (baud below)
+baud: 57600                   # serial only: SiK radios 57600, USB 115200
+gcs_sysid: 255                # must equal the vehicle's SYSID_MYGCS, or RC overrides are ignored
+vehicle_sysid: 1              # SYSID_THISMAV; null = first autopilot heard
+vehicle_compid: 1
+connect_timeout_s: 10.0
+heartbeat_timeout_s: 1.0      # heartbeat loss -> neutral (HEARTBEAT requested at 4 Hz below)
+ack_timeout_s: 1.0
+telemetry_rates_hz:           # MAV_CMD_SET_MESSAGE_INTERVAL requests
+  HEARTBEAT: 4.0
+  GLOBAL_POSITION_INT: 10.0
+  ATTITUDE: 20.0
+  SCALED_IMU: 20.0
+  VFR_HUD: 5.0
+  SYS_STATUS: 1.0
+  GPS_RAW_INT: 2.0
+mode: MANUAL                  # Rover mode set at start (by number: MANUAL 0, HOLD 4, GUIDED 15)
+arm: false                    # arm only when explicitly asked: vehicle.arm=true
+arm_timeout_s: 20.0
+arm_retry_s: 1.0
+steer_channel: {channel: 1, min: 1100, trim: 1500, max: 1900, reversed: false}     # match RC1_MIN/TRIM/MAX
+throttle_channel: {channel: 3, min: 1100, trim: 1500, max: 1900, reversed: false}  # throttle 0 -> trim
+stream_hz: 20.0               # RC_CHANNELS_OVERRIDE rate (>= 10 Hz; Rover RC_OVERRIDE_TIME default 3 s)
+planner_deadline_s: 0.5       # no planner command for this long -> neutral
+resume_healthy_s: 2.0         # after link loss: healthy this long before resume is allowed
+failsafe_hold: false          # also switch to HOLD on any watchdog trip and on stop
+throttle_cap: 0.5             # max throttle sent, whatever the planner asks
+geofence_radius_m: 50.0       # farther than this from the origin -> neutral, latched
+origin: null                  # {lat, lon, alt} of local ENU (0, 0); null = first GPS fix
+require_fix: true
+fix_timeout_s: 15.0
+signing_key_file: null        # MAVLink2 signing key file (outside the repo), or
+signing_key_env: null         # the name of an environment variable holding the key
+tlog: ${hydra:runtime.output_dir}/vehicle.tlog
+camera: null                  # OpenCV source: device index (0), file, or stream URL
+image_width: 160
+image_height: 120

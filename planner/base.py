@@ -1,0 +1,44 @@
+"""The planner interface every planner implements (pursuit bring-up, hybrid CMA-ES/NMPC), plus shared guards.
+
+A planner sees only Observations and returns Commands, so the same object drives the sim
+and the real car (DESIGN.md: planner imports neither sim nor vehicle_link).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+
+from offroad_types import Command, GeoOrigin, Observation
+
+
+class Planner(ABC):
+    """plan(observation) -> (command, diagnostics); diagnostics are JSON-ready scalars for the run log."""
+
+    @abstractmethod
+    def plan(self, observation: Observation) -> tuple[Command, dict]:
+        """Next command for this observation and what the planner wants logged about it."""
+
+    def reset(self) -> None:
+        """Forget internal state before a new run (stateless planners need nothing)."""
+
+
+def image_age_scale(image_age: float, slow_after_s: float, stop_after_s: float) -> float:
+    """Throttle factor for camera staleness: 1 while fresh, linear down to 0 at stop_after_s, 0 beyond."""
+    if not math.isfinite(image_age) or image_age >= stop_after_s:
+        return 0.0
+    if image_age <= slow_after_s:
+        return 1.0
+    return (stop_after_s - image_age) / (stop_after_s - slow_after_s)
+
+
+def goal_in_local(observation: Observation, goal_xy: tuple[float, float] | None, goal_latlon: tuple[float, float] | None) -> tuple[float, float] | None:
+    """Goal in the observation's local ENU frame: explicit x/y, else lat/lon via the observation's own fix, else the vehicle's goal."""
+    if goal_xy is not None:
+        return float(goal_xy[0]), float(goal_xy[1])
+    if goal_latlon is not None:
+        if observation.lat is None or observation.lon is None:
+            return None
+        dx, dy = GeoOrigin(observation.lat, observation.lon).to_local(float(goal_latlon[0]), float(goal_latlon[1]))
+        return observation.x + dx, observation.y + dy
+    return observation.goal_xy

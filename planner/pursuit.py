@@ -1,0 +1,70 @@
+"""`planner=pursuit`: pure pursuit straight to the goal at a fixed throttle (bring-up and baseline)."""
+
+from __future__ import annotations
+
+import math
+
+from offroad_types import NEUTRAL, Command, Observation, wrap_angle
+from planner.base import Planner, goal_in_local, image_age_scale
+
+
+class PursuitPlanner(Planner):
+    """Steers along the pure-pursuit arc to the goal; fixed throttle, stop inside the goal tolerance.
+
+    With `require_camera`, stale or missing frames slow the car down and stop it
+    (`image_slow_after_s` .. `image_stop_after_s`), the same guard a learned planner needs.
+    """
+
+    def __init__(
+        self,
+        goal: list[float] | tuple[float, float] | None = None,
+        goal_latlon: list[float] | tuple[float, float] | None = None,
+        throttle: float = 0.3,
+        wheelbase_m: float = 0.33,
+        max_steer_rad: float = 0.55,
+        lookahead_m: float = 3.0,
+        goal_tolerance_m: float = 1.0,
+        slow_radius_m: float = 3.0,
+        require_camera: bool = False,
+        image_slow_after_s: float = 0.5,
+        image_stop_after_s: float = 1.5,
+    ) -> None:
+        if goal is not None and goal_latlon is not None:
+            raise ValueError("give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both")
+        self.goal = None if goal is None else (float(goal[0]), float(goal[1]))
+        self.goal_latlon = None if goal_latlon is None else (float(goal_latlon[0]), float(goal_latlon[1]))
+        self.throttle = float(throttle)
+        self.wheelbase_m, self.max_steer_rad = float(wheelbase_m), float(max_steer_rad)
+        self.lookahead_m = float(lookahead_m)
+        self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
+        self.require_camera = bool(require_camera)
+        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
+
+    def plan(self, observation: Observation) -> tuple[Command, dict]:
+        """Pure-pursuit steering toward the goal, fixed throttle tapered near the goal and on stale frames."""
+        goal = goal_in_local(observation, self.goal, self.goal_latlon)
+        if goal is None:
+            return NEUTRAL, {"status": "no_goal"}
+        dx, dy = goal[0] - observation.x, goal[1] - observation.y
+        distance = math.hypot(dx, dy)
+        alpha = wrap_angle(math.atan2(dy, dx) - observation.yaw)
+        lookahead = max(min(self.lookahead_m, distance), 1e-3)
+        delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), lookahead)
+        steer = max(-1.0, min(1.0, delta / self.max_steer_rad))
+        throttle = self.throttle * min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else self.throttle
+        camera_scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s) if self.require_camera else 1.0
+        status = "driving"
+        if distance <= self.goal_tolerance_m:
+            steer, throttle, status = 0.0, 0.0, "at_goal"
+        elif camera_scale < 1.0:
+            status = "camera_stale" if camera_scale > 0.0 else "camera_lost"
+        throttle *= camera_scale
+        diagnostics = {
+            "status": status,
+            "goal_x": goal[0],
+            "goal_y": goal[1],
+            "distance_to_goal": distance,
+            "heading_error": alpha,
+            "camera_scale": camera_scale,
+        }
+        return Command(steer, max(0.0, min(1.0, throttle))), diagnostics

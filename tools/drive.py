@@ -1,0 +1,143 @@
+"""`python -m tools.drive vehicle=... planner=... goal=[x,y] duration_s=...`: run the control loop on any vehicle.
+
+Every tick: observe, plan, command, and log observation, command and planner diagnostics as
+JSON lines in Hydra's output dir (the MAVLink vehicle writes its .tlog beside it). Ctrl-C,
+errors, the time limit and the goal all end in vehicle.stop() and close().
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from offroad_types import Command, Observation
+
+log = logging.getLogger(__name__)
+
+
+def _json_value(value):
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if hasattr(value, "tolist"):
+        return _json_value(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _json_value(v) for k, v in value.items()}
+    return value
+
+
+def observation_record(obs: Observation) -> dict:
+    """Everything of an observation but the pixels (shape and mean brightness stand in for them)."""
+    return _json_value({
+        "timestamp": obs.timestamp, "x": obs.x, "y": obs.y, "yaw": obs.yaw, "speed": obs.speed,
+        "accel": obs.accel, "gyro": obs.gyro, "pitch": obs.pitch, "lat": obs.lat, "lon": obs.lon,
+        "goal_xy": obs.goal_xy, "image_age": obs.image_age, "image_shape": list(obs.image.shape),
+        "image_mean": float(obs.image.mean()), "extras": obs.extras,
+    })
+
+
+class DriveLoop:
+    """The control loop: fixed rate, safe on every way out, logging as it goes."""
+
+    def __init__(self, vehicle, planner, cfg: DictConfig, out_dir: Path) -> None:
+        self.vehicle, self.planner, self.cfg, self.out_dir = vehicle, planner, cfg, out_dir
+        self.ticks = 0
+        self.last_diag: dict = {}
+        self.started = time.monotonic()
+
+    def run(self) -> str:
+        """Drive until the time limit, the goal, the end of the episode or a link loss; returns the end reason."""
+        period = 1.0 / float(self.cfg.rate_hz)
+        next_print = 0.0
+        with open(self.out_dir / "drive.jsonl", "w") as log_file:
+            self.started = next_tick = time.monotonic()
+            while True:
+                elapsed = time.monotonic() - self.started
+                if elapsed >= float(self.cfg.duration_s):
+                    return "duration"
+                status = self.vehicle.status()
+                if status.done:
+                    return f"episode_{status.end_reason}"
+                if status.watchdog == "awaiting_resume":
+                    if not self.cfg.resume_after_link_loss:
+                        return f"link_lost ({status.reason})"
+                    if status.can_resume:
+                        self.vehicle.resume()
+                obs = self.vehicle.observe()
+                cmd, diag = self.planner.plan(obs)
+                accepted = self.vehicle.command(cmd.steer, cmd.throttle)
+                self.ticks += 1
+                self.last_diag = diag
+                log_file.write(json.dumps(self._record(elapsed, obs, cmd, accepted, diag, status)) + "\n")
+                if elapsed >= next_print:
+                    print(self._line(elapsed, status, cmd, diag), flush=True)
+                    next_print = elapsed + float(self.cfg.print_every_s)
+                if self.cfg.stop_at_goal and diag.get("status") == "at_goal":
+                    return "goal"
+                next_tick += period
+                if self.cfg.pace:
+                    time.sleep(max(0.0, next_tick - time.monotonic()))
+
+    @staticmethod
+    def _record(elapsed: float, obs: Observation, cmd: Command, accepted: bool, diag: dict, status) -> dict:
+        return {
+            "t": round(elapsed, 4),
+            "observation": observation_record(obs),
+            "command": {"steer": cmd.steer, "throttle": cmd.throttle, "accepted": accepted},
+            "diagnostics": _json_value(diag),
+            "status": _json_value(status.as_dict()),
+        }
+
+    @staticmethod
+    def _line(elapsed: float, status, cmd: Command, diag: dict) -> str:
+        link = "ok" if status.link_healthy else "LOST"
+        dist = diag.get("distance_to_goal")
+        dist_text = f"{dist:6.1f} m" if isinstance(dist, (int, float)) else "   n/a"
+        return (f"t={elapsed:6.1f}s link={link:4s} mode={status.mode:7s} armed={'yes' if status.armed else 'no ':3s} "
+                f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}")
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="drive")
+def main(cfg: DictConfig) -> None:
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    planner = instantiate(cfg.planner)
+    vehicle = instantiate(cfg.vehicle)
+    loop = DriveLoop(vehicle, planner, cfg, out_dir)
+    reason, error = "not_started", None
+    try:
+        vehicle.start()
+        print(f"vehicle ready: {vehicle.status().mode}, armed={vehicle.status().armed}; driving for up to {cfg.duration_s} s", flush=True)
+        reason = loop.run()
+    except KeyboardInterrupt:
+        reason = "interrupted"
+    except Exception as exc:  # logged and re-raised after the vehicle is safe
+        reason, error = "error", exc
+    finally:
+        vehicle.stop()
+        final = vehicle.status()
+        vehicle.close()
+    summary = {
+        "end_reason": reason,
+        "error": None if error is None else f"{type(error).__name__}: {error}",
+        "ticks": loop.ticks,
+        "elapsed_s": round(time.monotonic() - loop.started, 3),
+        "final_diagnostics": _json_value(loop.last_diag),
+        "final_status": _json_value(final.as_dict()),
+    }
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"run ended: {reason}; vehicle stopped safely. results written to {out_dir}", flush=True)
+    if error is not None:
+        raise error
+
+
+if __name__ == "__main__":
+    main()

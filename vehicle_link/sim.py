@@ -1,0 +1,77 @@
+"""`vehicle=sim`: the PyBullet racecar in-process, behind the same Vehicle interface as the real car.
+
+The only vehicle_link module that imports `sim`. The simulation is lockstep: each accepted
+`command()` advances it by one control period, so the loop's pace never changes what happens.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from offroad_types import NEUTRAL, GeoOrigin, Observation
+from vehicle_link.base import Vehicle, VehicleStatus
+from vehicle_link.config import plain
+from vehicle_link.limits import CommandGate
+
+
+class SimVehicle(Vehicle):
+    """OffroadSim episode driven through the Vehicle interface; refused commands step it at neutral."""
+
+    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, throttle_cap: float = 1.0, sim_overrides: dict[str, Any] | None = None) -> None:
+        self.world, self.world_seed, self.episode_seed = world, int(world_seed), int(episode_seed)
+        self.sim_overrides = plain(sim_overrides) or {}
+        self.gate = CommandGate(throttle_cap)
+        self.sim = None
+        self._step = None
+        self._stopped = False
+        self.steps = 0
+
+    def start(self) -> None:
+        """Build the sim and reset the episode."""
+        from sim import make_sim
+
+        self.sim = make_sim(world=self.world, **self.sim_overrides)
+        self._step = self.sim.reset(world_seed=self.world_seed, episode_seed=self.episode_seed)
+        self.origin = GeoOrigin(**plain(self.sim.cfg.sensors.gps.origin))
+
+    def observe(self) -> Observation:
+        """Observation of the latest step (rendered at that step: image_age 0)."""
+        return self._step.observation
+
+    def command(self, steer: float, throttle: float) -> bool:
+        """Advance one control period with the (clamped) command, or at neutral when refused."""
+        if self._stopped or self._step.done:
+            return False
+        cmd = self.gate.check(steer, throttle)
+        self._step = self.sim.step(NEUTRAL if cmd is None else cmd)
+        self.steps += 1
+        return cmd is not None
+
+    def status(self) -> VehicleStatus:
+        """Always linked; done when the episode ended (collision, flip, goal, ...)."""
+        done = self._step is not None and self._step.done
+        state = "stopped" if self._stopped else ("done" if done else "ok")
+        return VehicleStatus(
+            connected=self.sim is not None,
+            armed=not self._stopped,
+            mode="SIM",
+            link_healthy=True,
+            watchdog=state,
+            drive_allowed=state == "ok",
+            heartbeat_age=0.0,
+            refused_commands=self.gate.refused,
+            clamped_commands=self.gate.clamped,
+            done=done,
+            end_reason=self._step.end_reason if done else None,
+        )
+
+    def stop(self) -> None:
+        """No further steps are taken."""
+        self._stopped = True
+
+    def close(self) -> None:
+        """Release the PyBullet client."""
+        self.stop()
+        if self.sim is not None:
+            self.sim.close()
+            self.sim = None
