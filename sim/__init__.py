@@ -7,7 +7,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium
+
 from sim.simulator import OffroadSim, SimStep
+
+if "OffroadRacecar-v0" not in gymnasium.registry:
+    gymnasium.register(id="OffroadRacecar-v0", entry_point="sim.env:OffroadRacecarEnv")
 
 
 def make_sim(world: str = "default", sim: str = "default", **sim_overrides: Any) -> OffroadSim:

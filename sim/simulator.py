@@ -70,6 +70,10 @@ class OffroadSim:
         self._cache.move_to_end(world_seed)
         return self._cache[world_seed]
 
+    def add_world(self, world_seed: int, layout: Layout) -> None:
+        """Register a hand-built layout under a world seed (terrain generated from it), e.g. for tests."""
+        self._cache[world_seed] = (layout, build_terrain(layout, self.world_cfg, world_seed))
+
     def reset(self, world_seed: int, episode_seed: int,
               start: tuple[float, float, float] | None = None) -> SimStep:
         """Build the world afresh, place the car (at `start` or a seeded pose near the layout's start)."""

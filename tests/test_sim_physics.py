@@ -1,0 +1,102 @@
+"""The car feels the surfaces; the same seed gives the same world, images and labels bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from offroad_types import Command
+from sim.layout import Layout, Patch, Road
+from sim.simulator import OffroadSim
+
+
+def surface_world(surface: str | None) -> Layout:
+    """Flat world: a long straight road along x at y=0, or one huge patch of `surface` there."""
+    patches = [] if surface is None else [Patch(surface, 10.0, 0.0, 14.0, (0.0,) * 3, (0.0,) * 3)]
+    road_y = 0.0 if surface is None else 35.0
+    road = Road(np.array([[-20.0, road_y], [30.0, road_y]]), 6.0)
+    return Layout(80.0, (0.0, 0.0, 0.0), (35.0, 0.0), [road], patches)
+
+
+def drive(world_cfg, surface: str | None, command: Command, steps: int = 20) -> tuple[float, float]:
+    """Mean forward speed and mean lateral slip speed over the second half of a drive."""
+    sim = OffroadSim(world_cfg, "default")
+    sim.add_world(3, surface_world(surface))
+    sim.reset(3, 0, start=(0.0, 0.0, 0.0))
+    speeds, slips = [], []
+    for k in range(steps):
+        sim.step(command)
+        state = sim.car_state()
+        heading = np.array([math.cos(state.yaw), math.sin(state.yaw)])
+        if k >= steps // 2:
+            speeds.append(state.velocity[:2] @ heading)
+            slips.append(abs(state.velocity[0] * -heading[1] + state.velocity[1] * heading[0]))
+    sim.close()
+    return float(np.mean(speeds)), float(np.mean(slips))
+
+
+def test_top_speed_on_flat_road_is_about_3_mps(empty_world_cfg):
+    speed, _ = drive(empty_world_cfg, None, Command(0.0, 1.0), steps=30)
+    assert 2.5 < speed < 3.5
+
+
+@pytest.mark.parametrize("surface", ["mud", "waterhole"])
+def test_mud_and_water_are_slower_than_road_at_the_same_throttle(empty_world_cfg, surface):
+    road, _ = drive(empty_world_cfg, None, Command(0.0, 0.8))
+    slow, _ = drive(empty_world_cfg, surface, Command(0.0, 0.8))
+    assert slow < 0.7 * road
+
+
+def test_wet_leaves_slip_sideways_more_than_road(empty_world_cfg):
+    _, road_slip = drive(empty_world_cfg, None, Command(0.8, 0.8))
+    _, leaf_slip = drive(empty_world_cfg, "wet_leaves", Command(0.8, 0.8))
+    assert leaf_slip > 1.5 * road_slip
+
+
+def test_same_seed_same_bytes_and_other_seed_other_world(fast_sim_cfg):
+    def rollout(world_seed: int):
+        sim = OffroadSim("default", fast_sim_cfg)
+        steps = [sim.reset(world_seed, 5)]
+        steps += [sim.step(Command(0.3, 0.7)) for _ in range(6)]
+        sim.close()
+        return np.stack([s.observation.image for s in steps]), np.stack([s.pose for s in steps]), \
+            [s.labels for s in steps]
+
+    a, b, c = rollout(11), rollout(11), rollout(12)
+    assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes() and a[2] == b[2]
+    assert a[0].tobytes() != c[0].tobytes()
+
+
+def test_reset_does_not_depend_on_what_ran_before(fast_sim_cfg):
+    fresh = OffroadSim("default", fast_sim_cfg)
+    first = fresh.reset(21, 1).observation.image
+    fresh.close()
+    used = OffroadSim("default", fast_sim_cfg)
+    used.reset(99, 4)
+    for _ in range(5):
+        used.step(Command(-0.5, 1.0))
+    again = used.reset(21, 1).observation.image
+    used.close()
+    assert first.tobytes() == again.tobytes()
+
+
+def test_goal_is_30_to_60_m_from_the_start_and_gps_matches_position():
+    sim = OffroadSim("default", "default")
+    for seed in range(5):
+        step = sim.reset(seed, 0)
+        gx, gy = sim.goal
+        assert 27.0 < math.hypot(gx - step.pose[0], gy - step.pose[1]) < 63.0
+        x, y = sim.gps.origin.to_local(step.observation.lat, step.observation.lon)
+        assert math.hypot(x - step.pose[0], y - step.pose[1]) < 2.0
+    sim.close()
+
+
+def test_at_rest_the_imu_reads_gravity_up(empty_world_cfg):
+    sim = OffroadSim(empty_world_cfg, "default")
+    sim.add_world(3, surface_world(None))
+    sim.reset(3, 0, start=(0.0, 0.0, 0.0))
+    step = sim.step(Command(0.0, 0.0))
+    sim.close()
+    assert np.allclose(step.observation.accel, [0.0, 0.0, 9.81], atol=0.5)
