@@ -6,15 +6,18 @@ COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE and MAV_CMD_SE
 arming refused (FAILED + "PreArm: ..." STATUSTEXT) until its checks pass; RC_CHANNELS_OVERRIDE accepted
 only from SYSID_MYGCS and ignored after RC_OVERRIDE_TIME; telemetry only at requested intervals;
 MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS. MANUAL mode maps RC1/RC3 PWM
-to the car (steering positive right in ArduPilot, so the project's steer is its negative).
+to the project's PyBullet racecar (steering positive right in ArduPilot, so the project's steer
+is its negative).
 """
 
 from __future__ import annotations
 
 import math
+import socket
 import threading
 import time
-from dataclasses import dataclass, field
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -27,6 +30,13 @@ from vehicle_link.signing import allow_unsigned
 mav = mavutil.mavlink
 G0 = 9.80665
 DEFAULT_INTERVALS = {mav.MAVLINK_MSG_ID_HEARTBEAT: 1.0}  # everything else streams only when requested
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    """A currently free loopback port (UDP by default, socket.SOCK_STREAM for TCP)."""
+    with socket.socket(socket.AF_INET, kind) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
 
 
 @dataclass
@@ -45,7 +55,7 @@ class CarTruth:
 class SimCar:
     """The project's PyBullet racecar (sim.make_sim), stepped in physics_dt increments."""
 
-    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, start: tuple[float, float, float] | None = None) -> None:
+    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, start: tuple[float, float, float] | None = (0.0, 0.0, 0.0)) -> None:
         from sim import make_sim
 
         self.sim = make_sim(world=world)
@@ -64,36 +74,6 @@ class SimCar:
     def close(self) -> None:
         """Release the PyBullet client."""
         self.sim.close()
-
-
-class KinematicCar:
-    """Kinematic bicycle on flat ground (a light stand-in with the racecar's rates) for link-only tests."""
-
-    def __init__(self, physics_dt: float = 1.0 / 240.0, wheelbase: float = 0.33, max_steer_rad: float = 0.55, top_speed: float = 3.0, tau_s: float = 0.4) -> None:
-        self.physics_dt = physics_dt
-        self.wheelbase, self.max_steer, self.top_speed, self.tau = wheelbase, max_steer_rad, top_speed, tau_s
-        self.x = self.y = self.yaw = self.v = self.yaw_rate = self.accel_fwd = 0.0
-
-    def step(self, command: Command, n_steps: int) -> None:
-        """Integrate n steps of physics_dt."""
-        dt = self.physics_dt
-        for _ in range(n_steps):
-            dv = (command.throttle * self.top_speed - self.v) / self.tau
-            self.v += dv * dt
-            self.accel_fwd = dv
-            self.yaw_rate = self.v * math.tan(command.steer * self.max_steer) / self.wheelbase
-            self.yaw += self.yaw_rate * dt
-            self.x += self.v * math.cos(self.yaw) * dt
-            self.y += self.v * math.sin(self.yaw) * dt
-
-    def truth(self) -> CarTruth:
-        """Current state; accel is specific force (+g up at rest, centripetal to the left)."""
-        velocity = np.array([self.v * math.cos(self.yaw), self.v * math.sin(self.yaw), 0.0])
-        accel = np.array([self.accel_fwd, self.v * self.yaw_rate, G0])
-        return CarTruth(np.array([self.x, self.y, 0.0]), velocity, np.array([0.0, 0.0, self.yaw_rate]), accel, self.yaw)
-
-    def close(self) -> None:
-        """Nothing to release."""
 
 
 @dataclass
@@ -126,7 +106,7 @@ class RoverPeer:
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1, dialect="ardupilotmega")
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
-        self.car = car if car is not None else KinematicCar()
+        self.car = car if car is not None else SimCar()
         self.sysid, self.sysid_my_gcs = sysid, sysid_my_gcs
         self.rc_override_time_s = rc_override_time_s
         self.prearm_s, self.never_arm = prearm_s, never_arm
@@ -371,3 +351,44 @@ class RoverPeer:
         speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
         self.conn.mav.gps_raw_int_send(int((now - self._boot) * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
                                        int(self.home.alt * 1000), 80, 120, int(speed * 100), UINT16_MAX, 12)
+
+
+def drive_for(vehicle, seconds: float, steer: float, throttle: float, rate_hz: float = 10.0) -> None:
+    """Call vehicle.command at rate_hz for `seconds`, as a control loop would."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        vehicle.command(steer, throttle)
+        time.sleep(1.0 / rate_hz)
+
+
+def wait_until(predicate, timeout: float, poll: float = 0.01) -> float | None:
+    """Seconds until predicate() was true, or None when `timeout` passed first."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if predicate():
+            return time.monotonic() - t0
+        time.sleep(poll)
+    return None
+
+
+@contextmanager
+def rover_and_link(peer_kwargs: dict | None = None, peer_url: str | None = None, link_url: str | None = None, **vehicle_kwargs):
+    """A started RoverPeer and an unstarted MavlinkVehicle pointed at it (udpout -> udpin on a free port)."""
+    from vehicle_link.mavlink import MavlinkVehicle
+
+    port = free_port()
+    peer = RoverPeer(peer_url or f"udpout:127.0.0.1:{port}", **(peer_kwargs or {})).start()
+    options = {
+        "url": link_url or f"udpin:127.0.0.1:{port}",
+        "origin": asdict(peer.home),
+        "connect_timeout_s": 5.0,
+        "arm_timeout_s": 5.0,
+        "throttle_cap": 1.0,
+    }
+    options.update(vehicle_kwargs)
+    vehicle = MavlinkVehicle(**options)
+    try:
+        yield peer, vehicle
+    finally:
+        vehicle.close()
+        peer.close()

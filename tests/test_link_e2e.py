@@ -1,0 +1,201 @@
+"""The MAVLink link end to end against the Rover-like peer backed by the PyBullet racecar."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from rover_peer import drive_for, free_port, rover_and_link, wait_until
+from vehicle_link import watchdog as wd
+from vehicle_link.errors import LinkError
+from vehicle_link.rover import ROVER_MODES
+
+TRIM = 1500
+
+
+def neutral_since(peer, t0: float) -> bool:
+    """True when the newest override the peer got after t0 is neutral throttle."""
+    recent = [o for o in peer.log.overrides if o[0] >= t0]
+    return bool(recent) and recent[-1][3] == TRIM
+
+
+@pytest.mark.timeout(60)
+def test_connect_arm_drive_telemetry_in_enu_and_tlog(tmp_path):
+    tlog = tmp_path / "run.tlog"
+    with rover_and_link(arm=True, tlog=str(tlog)) as (peer, vehicle):
+        vehicle.start()
+        status = vehicle.status()
+        assert status.armed and status.mode == "MANUAL" and peer.armed
+        assert set(vehicle.interval_results.values()) == {"ACCEPTED"}
+        t0 = time.monotonic()
+        drive_for(vehicle, 3.0, steer=0.0, throttle=0.6)
+        obs, truth = vehicle.observe(), peer.truth()
+        # the racecar started at (0, 0) facing east: it moved east by metres
+        assert truth.position[0] > 2.0
+        assert obs.x == pytest.approx(truth.position[0], abs=0.5)
+        assert obs.y == pytest.approx(truth.position[1], abs=0.5)
+        assert abs(math.remainder(obs.yaw - truth.yaw, 2 * math.pi)) < 0.15
+        assert obs.speed > 0.5
+        assert obs.lat is not None and obs.lon is not None
+        stream = [o for o in peer.log.overrides if t0 + 1.0 <= o[0] <= t0 + 2.0]
+        assert len(stream) >= 10, "RC overrides must arrive at >= 10 Hz"
+        assert {o[1] for o in stream} == {255}
+        samples = []
+        for _ in range(20):
+            vehicle.command(0.0, 0.0)
+            samples.append(vehicle.observe().accel[2])
+            time.sleep(0.05)
+        assert sum(samples) / len(samples) == pytest.approx(9.8, abs=2.5)  # body FLU specific force: +g up
+    assert not peer.armed, "close() disarms what it armed"
+    assert peer.rc_input(1) is None and peer.rc_input(3) is None, "close() releases the overrides"
+
+    types = {}
+    log = mavutil.mavlink_connection(str(tlog))
+    while (msg := log.recv_match()) is not None:
+        types.setdefault(msg.get_type(), set()).add(msg.get_srcSystem())
+    assert types["HEARTBEAT"] == {1, 255}  # received and sent
+    assert types["RC_CHANNELS_OVERRIDE"] == {255}
+    assert {"GLOBAL_POSITION_INT", "ATTITUDE", "SCALED_IMU", "COMMAND_ACK", "COMMAND_LONG"} <= set(types)
+    dump = subprocess.run(["mavlogdump.py", "--types", "COMMAND_ACK", str(tlog)], capture_output=True, text=True, timeout=30)
+    assert dump.returncode == 0 and "COMMAND_ACK" in dump.stdout
+
+
+@pytest.mark.timeout(60)
+def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
+    with rover_and_link(arm=True, heartbeat_timeout_s=1.0, resume_healthy_s=0.5) as (peer, vehicle):
+        vehicle.start()
+        drive_for(vehicle, 1.0, 0.0, 0.6)
+        assert peer.rc_input(3) > TRIM
+        peer.muted = True
+        t_loss = time.monotonic()
+        end = t_loss + 2.0
+        while time.monotonic() < end:
+            vehicle.command(0.0, 0.6)
+            time.sleep(0.05)
+            if neutral_since(peer, time.monotonic() - 0.04) and vehicle.status().watchdog == wd.LINK_LOST:
+                break
+        elapsed = time.monotonic() - t_loss
+        assert vehicle.status().watchdog == wd.LINK_LOST and not vehicle.status().link_healthy
+        assert elapsed < 1.0 + 0.25 + 0.3, f"neutral after {elapsed:.2f} s"
+        assert peer.rc_input(3) == TRIM
+
+        peer.muted = False
+        assert wait_until(lambda: vehicle.status().link_healthy, 2.0) is not None
+        assert vehicle.command(0.0, 0.6) is False, "no resume by itself"
+        assert vehicle.status().watchdog == wd.AWAITING_RESUME
+        assert wait_until(lambda: vehicle.status().can_resume, 2.0) is not None
+        assert vehicle.resume()
+        drive_for(vehicle, 0.3, 0.0, 0.6)
+        assert peer.rc_input(3) > TRIM
+
+
+@pytest.mark.timeout(60)
+def test_planner_stall_goes_neutral_and_nan_is_refused():
+    with rover_and_link(arm=True, planner_deadline_s=0.3, throttle_cap=0.5) as (peer, vehicle):
+        vehicle.start()
+        drive_for(vehicle, 0.5, 0.0, 0.8)
+        assert peer.rc_input(3) == 1700, "throttle capped at 0.5 -> 1500 + 0.5 * 400"
+        t_stall = time.monotonic()
+        took = wait_until(lambda: peer.rc_input(3) == TRIM, 1.5)
+        assert took is not None and took < 0.3 + 0.2
+        assert vehicle.status().watchdog == wd.PLANNER_STALE
+
+        assert vehicle.command(float("nan"), 0.5) is False
+        assert vehicle.command(0.0, float("inf")) is False
+        assert vehicle.status().refused_commands == 2
+        time.sleep(0.2)
+        assert peer.rc_input(3) == TRIM and all(o[3] == TRIM for o in peer.log.overrides if o[0] > t_stall + 0.3)
+
+        assert vehicle.command(-3.0, 0.25) is True  # clamped: full right is steer -1 -> RC1 max
+        assert vehicle.status().clamped_commands == 1
+        assert wait_until(lambda: peer.rc_input(1) == 1900 and peer.rc_input(3) == 1600, 0.5) is not None
+
+
+@pytest.mark.timeout(60)
+def test_failsafe_hold_and_geofence():
+    with rover_and_link(arm=True, planner_deadline_s=0.3, failsafe_hold=True, geofence_radius_m=4.0) as (peer, vehicle):
+        vehicle.start()
+        drive_for(vehicle, 0.3, 0.0, 0.5)
+        assert wait_until(lambda: peer.mode == ROVER_MODES["HOLD"], 1.5) is not None, "planner stall -> HOLD"
+        drive_for(vehicle, 0.3, 0.0, 0.5)
+        assert wait_until(lambda: peer.mode == ROVER_MODES["MANUAL"], 1.5) is not None, "fresh commands -> back to MANUAL"
+        end = time.monotonic() + 10.0
+        while vehicle.status().watchdog != wd.GEOFENCE and time.monotonic() < end:
+            vehicle.command(0.0, 0.6)
+            time.sleep(0.1)
+        assert vehicle.status().watchdog == wd.GEOFENCE
+        assert wait_until(lambda: peer.rc_input(3) == TRIM, 0.5) is not None
+        assert not vehicle.resume(), "a geofence breach never resumes"
+
+
+@pytest.mark.timeout(60)
+def test_signing_same_key_accepted(tmp_path, monkeypatch):
+    key = bytes(range(32))
+    monkeypatch.setenv("TEST_MAVLINK_KEY", key.hex())
+    with rover_and_link(peer_kwargs={"signing_key": key}, arm=True, signing_key_env="TEST_MAVLINK_KEY") as (peer, vehicle):
+        vehicle.start()
+        drive_for(vehicle, 0.5, 0.0, 0.5)
+        assert peer.armed and peer.rc_input(3) == 1700
+        assert peer.log.rejected_signature == 0 and peer.conn.mav.signing.goodsig_count > 10
+        assert vehicle.counters["bad_signature"] == 0
+
+
+@pytest.mark.timeout(60)
+def test_signing_wrong_key_rejected(tmp_path):
+    key_file = tmp_path / "mav.key"
+    key_file.write_text("correct horse battery staple")
+    with rover_and_link(peer_kwargs={"signing_key": b"\x07" * 32}, arm=True, signing_key_file=str(key_file), connect_timeout_s=2.0) as (peer, vehicle):
+        with pytest.raises(LinkError, match="signature"):
+            vehicle.start()
+        assert peer.log.rejected_signature > 0
+        assert not peer.armed and peer.log.overrides == [] and peer.log.commands == []
+
+
+@pytest.mark.timeout(60)
+def test_unsigned_link_rejected_by_signing_vehicle():
+    with rover_and_link(peer_kwargs={"signing_key": b"\x05" * 32}, arm=True) as (peer, vehicle):
+        with pytest.raises(LinkError, match="acknowledged no"):
+            vehicle.start()
+        assert peer.log.rejected_signature > 0
+        assert peer.log.overrides == [] and not peer.armed
+
+
+@pytest.mark.timeout(60)
+def test_messages_from_other_systems_are_ignored():
+    with rover_and_link() as (peer, vehicle):
+        vehicle.start()
+        port = int(vehicle.url.rsplit(":", 1)[1])
+        rogue = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=7, source_component=1, dialect="ardupilotmega")
+        try:
+            for _ in range(5):
+                rogue.mav.heartbeat_send(10, 3, 128 | 1, 4, 4)
+                rogue.mav.global_position_int_send(0, 470000000, 80000000, 0, 0, 0, 0, 0, 0)
+                time.sleep(0.02)
+        finally:
+            rogue.close()
+        time.sleep(0.3)
+        obs, status = vehicle.observe(), vehicle.status()
+        assert abs(obs.x) < 1.0 and abs(obs.y) < 1.0
+        assert not status.armed and status.mode == "MANUAL"
+        assert vehicle.counters["ignored_other_system"] >= 10 and 7 in vehicle.other_systems
+
+
+@pytest.mark.timeout(30)
+def test_peer_honours_sysid_my_gcs_and_rc_override_time():
+    port = free_port()
+    from rover_peer import RoverPeer
+
+    with RoverPeer(f"udpin:127.0.0.1:{port}", rc_override_time_s=0.5) as peer:
+        for sysid, expected in ((200, None), (255, 1600)):
+            gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190, dialect="ardupilotmega")
+            gcs.mav.rc_channels_override_send(1, 1, 65535, 65535, 1600, *([65535] * 15))
+            time.sleep(0.1)
+            gcs.close()
+            assert peer.rc_input(3) == expected
+        assert peer.log.ignored_overrides == 1
+        took = wait_until(lambda: peer.rc_input(3) is None, 1.0)
+        assert took is not None and took < 0.5
