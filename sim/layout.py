@@ -77,7 +77,7 @@ class HumanPath:
 
 @dataclass(frozen=True)
 class Ramp:
-    """A jump ramp: a wedge rising along its yaw direction."""
+    """A jump: a mound with sloped sides (sim/meshes.py `mound`), oriented by yaw."""
 
     x: float
     y: float

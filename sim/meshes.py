@@ -72,11 +72,14 @@ def blob(radius: float, rng: np.random.Generator | None = None, bumpiness: float
     return v, np.array(faces)
 
 
-def wedge(length: float, width: float, height: float) -> tuple[np.ndarray, np.ndarray]:
-    """Ramp wedge centred on its footprint, rising along +x from 0 to `height`."""
+def mound(length: float, width: float, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """Jump mound centred on its footprint: a frustum the car can climb from any side and fly off."""
     l, w = length / 2, width / 2
-    v = np.array([[-l, -w, 0], [l, -w, 0], [l, w, 0], [-l, w, 0], [l, -w, height], [l, w, height]], dtype=float)
-    faces = np.array([[0, 2, 1], [0, 3, 2], [0, 1, 4], [0, 4, 5], [0, 5, 3], [1, 2, 5], [1, 5, 4], [3, 5, 2]])
+    tl, tw = 0.25 * l, 0.25 * w
+    v = np.array([[-l, -w, 0], [l, -w, 0], [l, w, 0], [-l, w, 0],
+                  [-tl, -tw, height], [tl, -tw, height], [tl, tw, height], [-tl, tw, height]], dtype=float)
+    faces = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7],
+                      [0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
     return v, faces
 
 

@@ -124,7 +124,7 @@ class World:
             self._body(-1, visual, [patch.x, patch.y, level])
 
     def _build_ramp(self, ramp: Ramp) -> int:
-        v, f = meshes.wedge(ramp.length, ramp.width, ramp.height)
+        v, f = meshes.mound(ramp.length, ramp.width, ramp.height)
         collision = self.client.createCollisionShape(p.GEOM_MESH, vertices=v.tolist())
         colour = pick_colour(self.palette, "ramp", np.random.default_rng(int(abs(ramp.x) * 1000)))
         c, s = math.cos(ramp.yaw), math.sin(ramp.yaw)

@@ -32,5 +32,5 @@ sensors:
 labels:
   near_distance_m: 1.0       # obstacle class when this close to the car's footprint
   bumpy_threshold: 7.0       # m/s^2 RMS vertical acceleration over a step (flat-road floor is about 4)
-  airborne_fraction: 0.25    # share of physics steps without wheel contact that means "jump"
+  airborne_fraction: 0.5     # share of physics steps without ground contact that means "jump"
 goal_radius_m: 1.5

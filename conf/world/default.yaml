@@ -24,13 +24,13 @@ patches:                     # count and radius range of each patch surface
   waterhole:  {count: 6, radius_m: [1.4, 2.6]}
 obstacles:
   tree:           {count: 45, trunk_radius_m: [0.12, 0.3], height_m: [3.0, 7.0]}
-  other_obstacle: {count: 30, kinds: [rock, log, fence, crate]}
+  other_obstacle: {count: 40, kinds: [rock, log, fence, crate]}
   human:          {count: 6, speed_mps: [0.5, 1.5], path_length_m: [6.0, 16.0]}
 jumps:
   count: 7
-  length_m: [1.2, 1.8]
-  width_m: [1.0, 1.4]
-  height_m: [0.14, 0.24]
+  length_m: [1.6, 2.4]
+  width_m: [1.4, 2.0]
+  height_m: [0.18, 0.3]
 corridor_fraction: 0.7       # share of features placed near the start-goal corridor
 corridor_width_m: 14.0
 start_clear_radius_m: 3.0

@@ -1,0 +1,90 @@
+"""tools.collect end to end: shards and manifest, worker-count independence, resume after a kill,
+shard atomicity, and bad input refused before any work."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = ["sim.max_episode_steps=10", "progress=false"]
+
+
+def collect(out: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "tools.collect", f"out_dir={out}", f"hydra.run.dir={out}_hydra", *FAST, *args]
+    result = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=400)
+    if check:
+        assert result.returncode == 0, result.stderr[-2000:]
+    return result
+
+
+def shard_bytes(root: Path) -> dict[str, bytes]:
+    out = {}
+    for path in sorted((root / "shards").glob("*.h5")):
+        with h5py.File(path, "r") as f:
+            out[path.name] = b"".join(f[k][:].tobytes() for k in sorted(f.keys()))
+    return out
+
+
+def test_collection_writes_shards_manifest_and_preview_independent_of_workers(tmp_path):
+    one, two = tmp_path / "w1", tmp_path / "w2"
+    result = collect(one, "episodes=3", "workers=1", "seed=3", "preview=true", "preview_frames=8")
+    collect(two, "episodes=3", "workers=2", "seed=3")
+    manifest = json.loads((one / "manifest.json").read_text())
+    assert manifest["episodes"] == 3 and manifest["complete"]
+    assert sum(manifest["class_counts"].values()) == manifest["samples"] > 0
+    assert list(manifest["class_counts"]) == ["tree", "other_obstacle", "human", "waterhole", "mud", "jump",
+                                              "grass", "road", "wet_leaves"]
+    assert manifest["frames_per_second"] > 0 and "world_seeds" in manifest
+    assert "| class | samples | share |" in result.stdout
+    assert (one / "preview.png").stat().st_size > 10_000
+    assert shard_bytes(one) == shard_bytes(two)
+    with h5py.File(one / "shards" / "episode_000000.h5", "r") as f:
+        n = len(f["event"])
+        assert f["images"].shape == (n, 72, 128, 3) and f["images"].dtype == np.uint8
+        assert f["actions"].shape == (n, 2) and f["pose"].shape == (n, 5)
+        assert f.attrs["end_reason"] in ("collision", "flip", "goal", "out_of_map", "step_limit")
+
+
+def test_killed_collection_keeps_complete_shards_and_resumes_to_the_same_data(tmp_path):
+    reference, killed = tmp_path / "ref", tmp_path / "killed"
+    collect(reference, "episodes=4", "workers=1", "seed=5")
+    cmd = [sys.executable, "-m", "tools.collect", f"out_dir={killed}", f"hydra.run.dir={killed}_hydra",
+           "episodes=4", "workers=1", "seed=5", *FAST]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((killed / "shards").glob("*.h5")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    (killed / "shards" / "episode_000003.h5.tmp").write_bytes(b"half a shard")  # as a kill mid-write leaves
+    partial = json.loads((killed / "manifest.json").read_text())
+    assert partial["episodes"] <= len(list((killed / "shards").glob("*.h5")))
+    collect(killed, "episodes=4", "workers=1", "seed=5")
+    assert not list((killed / "shards").glob("*.tmp"))
+    assert shard_bytes(killed) == shard_bytes(reference)
+    assert json.loads((killed / "manifest.json").read_text())["samples"] == \
+        json.loads((reference / "manifest.json").read_text())["samples"]
+
+
+def test_bad_input_is_refused_before_any_work(tmp_path):
+    for args, message in [(["episodes=0"], "episodes must be a positive integer"),
+                          (["workers=-2"], "workers must be a positive integer"),
+                          (["world=nowhere"], "nowhere")]:
+        result = collect(tmp_path / "bad", *args, check=False)
+        assert result.returncode != 0 and message in result.stderr, result.stderr[-800:]
+        assert not (tmp_path / "bad" / "shards").exists()
+    out = tmp_path / "ds"
+    collect(out, "episodes=1", "seed=1", "workers=1")
+    refused = collect(out, "episodes=1", "seed=2", "workers=1", check=False)
+    assert refused.returncode == 2 and "different config" in refused.stderr
+    collect(out, "episodes=1", "seed=2", "workers=1", "overwrite=true")
+    assert json.loads((out / "manifest.json").read_text())["seed"] == 2
