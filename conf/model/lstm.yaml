@@ -1,0 +1,12 @@
+# BADGR baseline: the image embedding initialises the LSTM state, actions are its inputs.
+kind: lstm
+image_size: [48, 80]
+conv_channels: [16, 32, 48, 64]
+embed_dim: 32
+num_layers: 1
+num_heads: 2          # unused by the LSTM, kept so both configs have the same keys
+ff_dim: 64            # unused by the LSTM
+dropout: 0.0
+causal: true          # an LSTM is causal by construction
+logvar_min: -6.0
+logvar_max: 3.0

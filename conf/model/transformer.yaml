@@ -1,0 +1,12 @@
+# Transformer sequence core (the paper's model): state token + H action tokens, causal mask.
+kind: transformer
+image_size: [48, 80]
+conv_channels: [16, 32, 48, 64]
+embed_dim: 32
+num_layers: 2
+num_heads: 2
+ff_dim: 64
+dropout: 0.0
+causal: true          # false = the ablation where step t also sees later actions
+logvar_min: -6.0      # bounds of the displacement log-variance (normalised units)
+logvar_max: 3.0

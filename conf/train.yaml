@@ -1,0 +1,45 @@
+# python -m tools.train data_dir=DIR model=transformer horizon=20 ensemble.size=5 epochs=E
+# Rerunning the same command resumes from the run dir's last checkpoint.
+defaults:
+  - model: transformer
+  - _self_
+
+data_dir: ???
+horizon: 20
+seed: 0
+epochs: 10
+batch_size: 32
+samples_per_epoch: null   # null = one pass over all training windows
+strides: [1, 2, 3]        # 0.2 / 0.4 / 0.6 s steps, drawn per sample
+ensemble:
+  size: 5
+  bootstrap: true         # each member weights samples by its own bootstrap resample of episodes
+split:
+  by: episode             # or world_seed
+  val_fraction: 0.15
+  test_fraction: 0.15
+  seed: 0
+augment:
+  flip: true              # mirrors image, steering, lateral displacement
+  jitter: 0.2             # brightness / contrast / saturation
+optim:
+  lr: 1.0e-3
+  weight_decay: 1.0e-4
+  grad_clip: 10.0         # per member
+class_weighting: sqrt_inverse   # none | inverse | sqrt_inverse
+loss:
+  event: 1.0
+  collision: 1.0
+  bumpy: 0.5
+  displacement: 0.5
+num_workers: 2
+threads: 2
+progress: true
+run_name: ${model.kind}_h${horizon}_m${ensemble.size}_s${seed}
+
+hydra:
+  run:
+    dir: outputs/train/${run_name}
+  sweep:
+    dir: multirun/train
+    subdir: ${run_name}

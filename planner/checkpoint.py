@@ -1,0 +1,103 @@
+"""One-file ensemble checkpoint: all members' weights, model config, class list, normalisation.
+
+Saved as plain tensors, numbers and strings so `torch.load(weights_only=True)` reads it;
+loading validates every part and raises CheckpointError with a readable message.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+from offroad_types import EVENT_CLASSES
+from planner.ensemble import Ensemble, Normalization
+from planner.model_config import ModelConfig
+
+FORMAT = "offroad-ensemble"
+VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, unreadable, or does not match what the caller expects."""
+
+
+def save_checkpoint(path: str | Path, ensemble: Ensemble, info: dict) -> Path:
+    """Write the ensemble and `info` (training/data provenance) atomically to `path`."""
+    path = Path(path)
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "model_config": ensemble.cfg.to_dict(),
+        "ensemble_size": ensemble.size,
+        "classes": list(EVENT_CLASSES),
+        "normalization": ensemble.normalization().to_dict(ensemble.cfg.horizon),
+        "weights": {name: t.clone() for name, t in ensemble.stacked_state().items()},
+        "info": info,
+    }
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """Load the raw checkpoint dict with weights_only=True and check its format and classes."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for corrupt or foreign files
+        raise CheckpointError(f"checkpoint {path} cannot be read safely: {exc}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not an {FORMAT} checkpoint")
+    if payload.get("version") != VERSION:
+        raise CheckpointError(f"{path} has checkpoint version {payload.get('version')}, this code reads {VERSION}")
+    missing = [k for k in ("model_config", "ensemble_size", "classes", "normalization", "weights", "info") if k not in payload]
+    if missing:
+        raise CheckpointError(f"{path} lacks {missing}")
+    if list(payload["classes"]) != list(EVENT_CLASSES):
+        raise CheckpointError(f"{path} was trained for classes {payload['classes']}, this code uses {list(EVENT_CLASSES)}")
+    return payload
+
+
+def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None) -> tuple[Ensemble, dict]:
+    """Rebuild the ensemble from `path`; with `expect_config`, refuse a checkpoint of another config.
+
+    Returns (ensemble in eval mode, info dict).
+    """
+    payload = read_checkpoint(path)
+    try:
+        cfg = ModelConfig.from_dict(payload["model_config"])
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: invalid model config: {exc}") from exc
+    if expect_config is not None and cfg != expect_config:
+        diff = {
+            k: (v, expect_config.to_dict()[k]) for k, v in cfg.to_dict().items() if expect_config.to_dict()[k] != v
+        }
+        raise CheckpointError(f"{path} holds a model of another config (checkpoint vs requested: {diff})")
+    norm = payload["normalization"]
+    scale = norm.get("disp_scale")
+    if not isinstance(scale, torch.Tensor) or tuple(scale.shape) != (cfg.horizon, 2):
+        raise CheckpointError(f"{path}: normalization.disp_scale must be a ({cfg.horizon}, 2) tensor")
+    if len(norm.get("image_mean", ())) != 3 or len(norm.get("image_std", ())) != 3:
+        raise CheckpointError(f"{path}: normalization needs 3 image_mean and 3 image_std values")
+    ensemble = Ensemble(
+        cfg,
+        int(payload["ensemble_size"]),
+        normalization=Normalization(tuple(norm["image_mean"]), tuple(norm["image_std"]), scale),
+    )
+    expected = {n: tuple(t.shape) for n, t in ensemble.stacked_state().items()}
+    got = {n: tuple(t.shape) for n, t in payload["weights"].items()}
+    if expected.keys() != got.keys():
+        raise CheckpointError(
+            f"{path}: weight names differ from the model config (missing {sorted(expected.keys() - got.keys())[:5]}, "
+            f"unexpected {sorted(got.keys() - expected.keys())[:5]})"
+        )
+    bad = [n for n in expected if expected[n] != got[n]]
+    if bad:
+        raise CheckpointError(f"{path}: weight shapes differ from the model config, e.g. {bad[0]}: {got[bad[0]]} vs {expected[bad[0]]}")
+    ensemble.load_stacked_state(payload["weights"])
+    return ensemble.eval(), payload["info"]

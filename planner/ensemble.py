@@ -1,0 +1,182 @@
+"""A real ensemble of independently initialised members, evaluated together with vmap.
+
+Member weights are stacked along a leading axis (torch.func.stack_module_state) and the
+member network is run with torch.func.functional_call under torch.func.vmap, so all
+members process a batch in one call. For planning, the image is encoded once per member
+and the embedding is broadcast over the candidate action sequences.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn as nn
+from torch.func import functional_call, stack_module_state, vmap
+
+from planner.images import to_model_input
+from planner.model_config import ModelConfig
+from planner.models import Member
+from planner.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
+
+
+@dataclass(frozen=True)
+class Normalization:
+    """Data normalisation stored with the weights: image channel stats, per-step displacement scale."""
+
+    image_mean: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    image_std: tuple[float, float, float] = (0.25, 0.25, 0.25)
+    disp_scale: torch.Tensor | None = None  # (H, 2) metres; None = 1 m everywhere
+
+    def to_dict(self, horizon: int) -> dict:
+        """Plain dict for the checkpoint."""
+        scale = self.disp_scale if self.disp_scale is not None else torch.ones(horizon, 2)
+        return {"image_mean": list(self.image_mean), "image_std": list(self.image_std), "disp_scale": scale.float()}
+
+
+@dataclass
+class Prediction:
+    """Per-member predictions for N action sequences over H steps (member axis first)."""
+
+    event_probs: torch.Tensor  # (M, N, H, C)
+    collision: torch.Tensor  # (M, N, H) probability
+    bumpy: torch.Tensor  # (M, N, H) probability
+    disp_mean: torch.Tensor  # (M, N, H, 2) metres in the start frame
+    disp_var: torch.Tensor  # (M, N, H, 2) m^2
+
+    def mean(self) -> dict[str, torch.Tensor]:
+        """Ensemble-averaged event probabilities, collision/bumpy probabilities, displacement, bearing."""
+        disp = self.disp_mean.mean(0)
+        return {
+            "event_probs": self.event_probs.mean(0),
+            "collision": self.collision.mean(0),
+            "bumpy": self.bumpy.mean(0),
+            "displacement": disp,
+            "bearing": torch.atan2(disp[..., 1], disp[..., 0]),
+        }
+
+    def uncertainty(self) -> dict[str, torch.Tensor]:
+        """Epistemic uncertainty per sequence and step (N, H), in nats."""
+        return {
+            "event_mi": categorical_mi(self.event_probs),
+            "collision_mi": bernoulli_mi(self.collision),
+            "bumpy_mi": bernoulli_mi(self.bumpy),
+            "kl_paide": kl_paide(self.disp_mean, self.disp_var),
+            "bhattacharyya_paide": bhattacharyya_paide(self.disp_mean, self.disp_var),
+        }
+
+
+class Ensemble(nn.Module):
+    """M members of one ModelConfig with stacked weights; `forward` trains, `predict` plans."""
+
+    def __init__(self, cfg: ModelConfig, size: int, seed: int = 0, normalization: Normalization | None = None) -> None:
+        """Initialise each member from its own seed (seed * 1009 + member) without touching global RNG."""
+        super().__init__()
+        if size < 1:
+            raise ValueError(f"ensemble size must be >= 1, got {size}")
+        self.cfg = cfg
+        self.size = size
+        members = []
+        with torch.random.fork_rng(devices=[]):
+            for m in range(size):
+                torch.manual_seed(seed * 1009 + m)
+                members.append(Member(cfg))
+        params, _ = stack_module_state(members)
+        self.names = list(params)
+        self.weights = nn.ParameterList(nn.Parameter(params[n]) for n in self.names)
+        self._base = [copy.deepcopy(members[0])]  # structure and buffers only; hidden from parameters()
+        norm = normalization or Normalization()
+        stats = norm.to_dict(cfg.horizon)
+        self.register_buffer("image_mean", torch.tensor(stats["image_mean"]).view(3, 1, 1))
+        self.register_buffer("image_std", torch.tensor(stats["image_std"]).view(3, 1, 1))
+        self.register_buffer("disp_scale", stats["disp_scale"].clone())
+
+    @property
+    def base(self) -> Member:
+        """The member module whose structure functional_call runs with stacked weights."""
+        return self._base[0]
+
+    def train(self, mode: bool = True) -> "Ensemble":
+        """Switch train/eval mode, including the hidden base module (dropout)."""
+        super().train(mode)
+        self.base.train(mode)
+        return self
+
+    def normalization(self) -> Normalization:
+        """The normalisation this ensemble applies."""
+        return Normalization(
+            tuple(self.image_mean.flatten().tolist()), tuple(self.image_std.flatten().tolist()), self.disp_scale.clone()
+        )
+
+    def stacked_state(self) -> dict[str, torch.Tensor]:
+        """Member weights by parameter name, each stacked to (M, ...)."""
+        return {n: p.detach() for n, p in zip(self.names, self.weights)}
+
+    def load_stacked_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Copy stacked weights in (names and shapes must match; see planner.checkpoint)."""
+        with torch.no_grad():
+            for n, p in zip(self.names, self.weights):
+                p.copy_(state[n])
+
+    def _split(self) -> tuple[dict, dict]:
+        enc = {n[len("encoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("encoder.")}
+        dec = {n[len("decoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("decoder.")}
+        return enc, dec
+
+    def _run(self, images: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
+        enc, dec = self._split()
+        x = (images - self.image_mean) / self.image_std
+        encode = lambda p, img: functional_call(self.base.encoder, p, (img,))
+        decode = lambda p, s, a: functional_call(self.base.decoder, p, (s, a))
+        state = vmap(encode, in_dims=(0, None), randomness="different")(enc, x)
+        if state.shape[1] != actions.shape[-3]:
+            state = state.expand(-1, actions.shape[-3], -1)
+        return vmap(decode, in_dims=(0, 0, 0 if actions.ndim == 4 else None), randomness="different")(dec, state, actions)
+
+    def forward(self, images: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Raw outputs (M, B, H, ...) for images (B, 3, h, w) in [0, 1] and actions (B, H, 2) or (M, B, H, 2).
+
+        Displacement outputs are in normalised units (divide metres by `disp_scale`).
+        """
+        return self._run(images, actions)
+
+    def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:
+        """Turn raw outputs into probabilities and metres."""
+        return Prediction(
+            event_probs=raw["event_logits"].softmax(-1),
+            collision=torch.sigmoid(raw["collision_logit"]),
+            bumpy=torch.sigmoid(raw["bumpy_logit"]),
+            disp_mean=raw["disp_mean"] * self.disp_scale,
+            disp_var=raw["disp_logvar"].exp() * self.disp_scale**2,
+        )
+
+    @torch.inference_mode()
+    def predict_batch(self, images: torch.Tensor, actions: torch.Tensor) -> Prediction:
+        """Evaluation: B images (B, 3, h, w) in [0, 1], each with its own actions (B, H, 2)."""
+        return self.to_prediction(self._run(images, actions))
+
+    @torch.inference_mode()
+    def predict(self, image: np.ndarray | torch.Tensor, actions: torch.Tensor) -> Prediction:
+        """Planning: one camera image (uint8 HxWx3) and N candidate action sequences (N, H, 2).
+
+        The image is resized and encoded once per member; the embedding is shared by all
+        candidates. Actions are [steer, throttle feature] as in `planner.windows`.
+        """
+        if isinstance(image, np.ndarray) or image.dtype == torch.uint8:
+            image = to_model_input(image, self.cfg.image_size)
+        images = image.reshape(1, *image.shape[-3:])
+        actions = torch.as_tensor(actions, dtype=torch.float32)
+        if actions.ndim != 3 or actions.shape[1:] != (self.cfg.horizon, self.cfg.action_dim):
+            raise ValueError(f"actions must be (N, {self.cfg.horizon}, {self.cfg.action_dim}), got {tuple(actions.shape)}")
+        return self.to_prediction(self._run(images, actions))
+
+    def unstack(self) -> list[Member]:
+        """Independent copies of the members as plain modules (for loops, tests and export)."""
+        members = []
+        for m in range(self.size):
+            member = copy.deepcopy(self.base)
+            member.load_state_dict({n: p[m].detach().clone() for n, p in zip(self.names, self.weights)}, strict=True)
+            members.append(member.train(self.training))
+        return members

@@ -1,0 +1,80 @@
+"""Classification and ranking metrics used by evaluation: AUROC, macro P/R/F1, confusion, CIs.
+
+Implemented here (a few lines each) so the project needs no scikit-learn.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def auroc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """Area under the ROC curve by the rank-sum (Mann-Whitney U) formula, ties counted half.
+
+    Returns NaN when only one class is present (the AUROC is undefined then).
+    """
+    scores = np.asarray(scores, dtype=np.float64).ravel()
+    labels = np.asarray(labels).astype(bool).ravel()
+    n_pos = int(labels.sum())
+    n_neg = labels.size - n_pos
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    order = np.argsort(scores, kind="mergesort")
+    ranks = np.empty(scores.size, dtype=np.float64)
+    sorted_scores = scores[order]
+    # average rank over each run of tied scores (1-based ranks)
+    starts = np.r_[0, np.flatnonzero(np.diff(sorted_scores)) + 1]
+    ends = np.r_[starts[1:], scores.size]
+    avg = (starts + ends + 1) / 2.0
+    ranks[order] = np.repeat(avg, ends - starts)
+    return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+def confusion_matrix(true: np.ndarray, pred: np.ndarray, num_classes: int) -> np.ndarray:
+    """Counts (num_classes, num_classes): rows are the true class, columns the predicted one."""
+    idx = np.asarray(true, dtype=np.int64) * num_classes + np.asarray(pred, dtype=np.int64)
+    return np.bincount(idx.ravel(), minlength=num_classes * num_classes).reshape(num_classes, num_classes)
+
+
+def classification_report(true: np.ndarray, pred: np.ndarray, num_classes: int) -> dict:
+    """Accuracy and macro precision/recall/F1 over the classes present in `true` or `pred`.
+
+    A class neither present nor predicted carries no information and is left out of the
+    macro average (as scikit-learn does by default); one predicted but absent scores 0.
+    """
+    cm = confusion_matrix(true, pred, num_classes).astype(np.float64)
+    tp = np.diag(cm)
+    support = cm.sum(1)
+    predicted = cm.sum(0)
+    used = (support + predicted) > 0
+    precision = np.divide(tp, predicted, out=np.zeros_like(tp), where=predicted > 0)
+    recall = np.divide(tp, support, out=np.zeros_like(tp), where=support > 0)
+    denom = precision + recall
+    f1 = np.divide(2 * precision * recall, denom, out=np.zeros_like(tp), where=denom > 0)
+    total = cm.sum()
+    return {
+        "accuracy": float(tp.sum() / total) if total else float("nan"),
+        "macro_precision": float(precision[used].mean()) if used.any() else float("nan"),
+        "macro_recall": float(recall[used].mean()) if used.any() else float("nan"),
+        "macro_f1": float(f1[used].mean()) if used.any() else float("nan"),
+    }
+
+
+def grouped_bootstrap_ci(
+    values: np.ndarray, groups: np.ndarray, reps: int = 1000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """Mean of `values` with a percentile bootstrap CI that resamples whole groups (episodes).
+
+    Frames of one episode are correlated, so resampling episodes rather than frames keeps
+    the interval honest. Returns (mean, low, high).
+    """
+    values = np.asarray(values, dtype=np.float64).ravel()
+    _, inverse = np.unique(np.asarray(groups).ravel(), return_inverse=True)
+    sums = np.bincount(inverse, weights=values)
+    counts = np.bincount(inverse).astype(np.float64)
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(0, sums.size, size=(reps, sums.size))
+    boot = sums[pick].sum(1) / counts[pick].sum(1)
+    tail = (1.0 - level) / 2.0
+    low, high = np.quantile(boot, [tail, 1.0 - tail])
+    return float(values.mean()), float(low), float(high)

@@ -1,0 +1,58 @@
+"""The predictive model's configuration: one frozen dataclass, stored verbatim in checkpoints."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from offroad_types import EVENT_CLASSES
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Architecture of one ensemble member (`kind` picks the sequence core)."""
+
+    kind: str = "transformer"  # "transformer" or "lstm"
+    horizon: int = 20
+    image_size: tuple[int, int] = (48, 80)
+    conv_channels: tuple[int, ...] = (16, 32, 48, 64)
+    embed_dim: int = 32
+    num_layers: int = 2
+    num_heads: int = 2
+    ff_dim: int = 64
+    dropout: float = 0.0
+    causal: bool = True
+    logvar_min: float = -6.0
+    logvar_max: float = 3.0
+    num_classes: int = len(EVENT_CLASSES)
+    action_dim: int = 2
+
+    def __post_init__(self) -> None:
+        """Check the values that would otherwise fail deep inside torch."""
+        if self.kind not in ("transformer", "lstm"):
+            raise ValueError(f"model kind must be 'transformer' or 'lstm', got {self.kind!r}")
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.kind == "transformer" and self.embed_dim % self.num_heads:
+            raise ValueError(f"embed_dim {self.embed_dim} is not divisible by num_heads {self.num_heads}")
+        if not self.logvar_min < self.logvar_max:
+            raise ValueError("logvar_min must be below logvar_max")
+
+    def to_dict(self) -> dict:
+        """Plain dict (lists, ints, floats, str) for checkpoints and logs."""
+        out = asdict(self)
+        out["image_size"] = list(self.image_size)
+        out["conv_channels"] = list(self.conv_channels)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ModelConfig":
+        """Build from a dict such as `to_dict()` output or a Hydra `model` node plus `horizon`."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown model config keys {unknown}")
+        values = dict(data)
+        for key in ("image_size", "conv_channels"):
+            if key in values:
+                values[key] = tuple(int(v) for v in values[key])
+        return cls(**values)

@@ -1,0 +1,176 @@
+"""One ensemble member: image encoder, per-step action embedding, sequence core, output heads.
+
+Written with plain linear/conv layers and explicit attention so that `torch.func.vmap`
+over stacked member weights runs every operation batched (no per-member fallback loops).
+Outputs per future step: 9 event logits, collision logit, bumpiness logit, and a
+Gaussian over the normalised planar displacement (mean, bounded log-variance).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from planner.model_config import ModelConfig
+
+HEAD_NAMES = ("event_logits", "collision_logit", "bumpy_logit", "disp_mean", "disp_logvar")
+
+
+class ImageEncoder(nn.Module):
+    """Small strided conv net (BADGR-like) -> one embedding per image, spatial layout kept."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        """Conv(5x5, s2) then 3x3 stride-2 convs with ReLU; flatten; linear to embed_dim.
+
+        No per-image normalisation layer: it would erase the absolute colour and brightness
+        that tell water from mud.
+        """
+        super().__init__()
+        layers: list[nn.Module] = []
+        channels = 3
+        for i, out in enumerate(cfg.conv_channels):
+            kernel = 5 if i == 0 else 3
+            layers += [nn.Conv2d(channels, out, kernel, stride=2, padding=kernel // 2), nn.ReLU()]
+            channels = out
+        self.conv = nn.Sequential(*layers)
+        h, w = cfg.image_size
+        for _ in cfg.conv_channels:
+            h, w = (h + 1) // 2, (w + 1) // 2
+        self.proj = nn.Linear(channels * h * w, cfg.embed_dim)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 3, h, w) normalised image -> (B, embed_dim)."""
+        return F.relu(self.proj(self.conv(image).flatten(1)))
+
+
+class SelfAttention(nn.Module):
+    """Multi-head self-attention with an additive mask (0 = may attend, -inf = may not)."""
+
+    def __init__(self, dim: int, heads: int) -> None:
+        """Fused q/k/v projection and output projection."""
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.out = nn.Linear(dim, dim)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(B, L, D) -> (B, L, D); `mask` is (L, L)."""
+        b, length, dim = x.shape
+        dh = dim // self.heads
+        q, k, v = self.qkv(x).view(b, length, 3, self.heads, dh).permute(2, 0, 3, 1, 4).reshape(3, b * self.heads, length, dh)
+        scores = torch.baddbmm(mask, q, k.transpose(-1, -2), alpha=1.0 / math.sqrt(dh))
+        out = torch.bmm(scores.softmax(-1), v).view(b, self.heads, length, dh)
+        return self.out(out.transpose(1, 2).reshape(b, length, dim))
+
+
+class TransformerBlock(nn.Module):
+    """Pre-norm transformer encoder block."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        """Attention and a GELU feed-forward, each with a residual connection."""
+        super().__init__()
+        self.norm1 = nn.LayerNorm(cfg.embed_dim)
+        self.attn = SelfAttention(cfg.embed_dim, cfg.num_heads)
+        self.norm2 = nn.LayerNorm(cfg.embed_dim)
+        self.ff = nn.Sequential(nn.Linear(cfg.embed_dim, cfg.ff_dim), nn.GELU(), nn.Linear(cfg.ff_dim, cfg.embed_dim))
+        self.drop = nn.Dropout(cfg.dropout)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(B, L, D) -> (B, L, D)."""
+        x = x + self.drop(self.attn(self.norm1(x), mask))
+        return x + self.drop(self.ff(self.norm2(x)))
+
+
+class TransformerCore(nn.Module):
+    """State token from the image, then H action tokens with learned positions; causal by default."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        """Blocks plus a final LayerNorm; the mask lets token j see the image and actions 1..j."""
+        super().__init__()
+        self.position = nn.Parameter(torch.randn(cfg.horizon + 1, cfg.embed_dim) * 0.02)
+        self.blocks = nn.ModuleList(TransformerBlock(cfg) for _ in range(cfg.num_layers))
+        self.norm = nn.LayerNorm(cfg.embed_dim)
+        length = cfg.horizon + 1
+        allowed = torch.ones(length, length, dtype=torch.bool)
+        if cfg.causal:
+            allowed = allowed.tril()
+        mask = torch.zeros(length, length).masked_fill(~allowed, float("-inf"))
+        self.register_buffer("mask", mask, persistent=False)
+
+    def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """state (B, D), embedded actions (B, H, D) -> per-step features (B, H, D)."""
+        x = torch.cat([state.unsqueeze(1), actions], dim=1) + self.position
+        for block in self.blocks:
+            x = block(x, self.mask)
+        return self.norm(x[:, 1:])
+
+
+class LSTMCore(nn.Module):
+    """BADGR's core: the image embedding sets the LSTM state, the actions are its inputs."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        """One LSTM layer per `num_layers`, written out so it vmaps over members."""
+        super().__init__()
+        dim = cfg.embed_dim
+        self.init_state = nn.Linear(dim, 2 * dim * cfg.num_layers)
+        self.inputs = nn.ModuleList(nn.Linear(dim, 4 * dim) for _ in range(cfg.num_layers))
+        self.recurrent = nn.ModuleList(nn.Linear(dim, 4 * dim, bias=False) for _ in range(cfg.num_layers))
+
+    def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """state (B, D), embedded actions (B, H, D) -> per-step hidden states (B, H, D)."""
+        init = torch.tanh(self.init_state(state)).chunk(2 * len(self.inputs), dim=-1)
+        x = actions
+        for layer, (inp, rec) in enumerate(zip(self.inputs, self.recurrent)):
+            h, c = init[2 * layer], init[2 * layer + 1]
+            gates_in = inp(x)  # (B, H, 4D), the input part for all steps at once
+            outputs = []
+            for t in range(x.shape[1]):
+                i, f, g, o = (gates_in[:, t] + rec(h)).chunk(4, dim=-1)
+                c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+                h = torch.sigmoid(o) * torch.tanh(c)
+                outputs.append(h)
+            x = torch.stack(outputs, dim=1)
+        return x
+
+
+class ActionDecoder(nn.Module):
+    """Everything after the image: linear action embedding, sequence core, per-step heads."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        """Heads output 9 + 1 + 1 + 2 + 2 numbers per step."""
+        super().__init__()
+        self.cfg = cfg
+        self.action_embed = nn.Linear(cfg.action_dim, cfg.embed_dim)
+        self.core = TransformerCore(cfg) if cfg.kind == "transformer" else LSTMCore(cfg)
+        self.head = nn.Linear(cfg.embed_dim, cfg.num_classes + 6)
+
+    def forward(self, state: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
+        """state (B, D), actions (B, H, 2) -> dict of per-step outputs, each (B, H, ...)."""
+        out = self.head(self.core(state, self.action_embed(actions)))
+        c = self.cfg.num_classes
+        span = self.cfg.logvar_max - self.cfg.logvar_min
+        return {
+            "event_logits": out[..., :c],
+            "collision_logit": out[..., c],
+            "bumpy_logit": out[..., c + 1],
+            "disp_mean": out[..., c + 2 : c + 4],
+            # bounded log-variance: cannot explode or collapse, gradient never vanishes abruptly
+            "disp_logvar": self.cfg.logvar_min + span * torch.sigmoid(out[..., c + 4 : c + 6]),
+        }
+
+
+class Member(nn.Module):
+    """One predictive model: `encoder` (image -> state) and `decoder` (state, actions -> outputs)."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        """Build encoder and decoder from one config."""
+        super().__init__()
+        self.encoder = ImageEncoder(cfg)
+        self.decoder = ActionDecoder(cfg)
+
+    def forward(self, image: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
+        """image (B, 3, h, w) normalised, actions (B, H, 2) -> per-step outputs (B, H, ...)."""
+        return self.decoder(self.encoder(image), actions)

@@ -1,0 +1,296 @@
+"""Train an ensemble on a dataset directory: split, normalise, fit, validate, checkpoint, resume.
+
+Deterministic for a seed: member initialisation, bootstrap resamples, sample order,
+strides, augmentation and dropout are all drawn from generators seeded by (seed, epoch),
+so a resumed run ends with the same weights as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, RandomSampler
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
+
+from offroad_types import EVENT_CLASSES
+from planner.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from planner.data import WindowDataset, WindowSpec
+from planner.ensemble import Ensemble, Normalization
+from planner.losses import LossWeights, class_weights, ensemble_loss, per_sample_loss, positive_weight
+from planner.metrics import classification_report
+from planner.model_config import ModelConfig
+from planner.shards import DataError, DatasetInfo, Episode, load_dataset
+from planner.splits import bootstrap_counts, split_episodes
+from planner.windows import make_window
+
+CHECKPOINT_NAME = "ensemble.pt"
+BEST_NAME = "ensemble_best.pt"
+STATE_NAME = "train_state.pt"
+
+
+@dataclass(frozen=True)
+class SplitSpec:
+    """How episodes are split; stored in the checkpoint so evaluation uses the same test set."""
+
+    by: str = "episode"
+    val_fraction: float = 0.15
+    test_fraction: float = 0.15
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Everything `train` needs; built from the Hydra config by `tools.train`."""
+
+    data_dir: str
+    model: ModelConfig
+    ensemble_size: int = 5
+    bootstrap: bool = True
+    seed: int = 0
+    epochs: int = 10
+    batch_size: int = 32
+    samples_per_epoch: int | None = None
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    grad_clip: float = 1.0
+    strides: tuple[int, ...] = (1, 2, 3)
+    split: SplitSpec = field(default_factory=SplitSpec)
+    flip: bool = True
+    jitter: float = 0.2
+    class_weighting: str = "sqrt_inverse"
+    loss: LossWeights = field(default_factory=LossWeights)
+    num_workers: int = 2
+    threads: int = 2
+    progress: bool = True
+
+
+@dataclass
+class TrainResult:
+    """Where training wrote its outputs and how it went."""
+
+    checkpoint: Path
+    best_checkpoint: Path
+    tensorboard_dir: Path
+    history: list[dict]
+    resumed_from_epoch: int
+
+
+def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
+    """Train (or resume) the ensemble described by `settings`, writing into `out_dir`."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(settings.threads)
+    cfg = settings.model
+    info = load_dataset(settings.data_dir)
+    split = split_episodes(
+        info.episodes, settings.split.by, settings.split.val_fraction, settings.split.test_fraction, settings.split.seed
+    )
+    train_eps = episodes_of(info, split["train"])
+    val_eps = episodes_of(info, split["val"])
+    if not train_eps:
+        raise DataError(f"{settings.data_dir}: the split leaves no training episodes")
+    base_spec = WindowSpec(horizon=cfg.horizon, strides=settings.strides, image_size=cfg.image_size, seed=settings.seed)
+    train_ds = WindowDataset(train_eps, WindowSpec(**{**base_spec.__dict__, "flip": settings.flip, "jitter": settings.jitter}))
+    val_ds = WindowDataset(val_eps, base_spec) if val_eps else None
+
+    ckpt_path, state_path = out_dir / CHECKPOINT_NAME, out_dir / STATE_NAME
+    provenance = _provenance(settings, info, split)
+    if ckpt_path.exists():
+        ensemble, history, opt_state = _resume(ckpt_path, state_path, settings, provenance)
+    else:
+        ensemble = Ensemble(cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, window_statistics(train_ds)))
+        history, opt_state = [], None
+    optimizer = torch.optim.AdamW(ensemble.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    if opt_state is not None:
+        optimizer.load_state_dict(opt_state)
+    start_epoch = len(history)
+
+    counts = torch.from_numpy(bootstrap_counts(len(train_eps), settings.ensemble_size, settings.seed, settings.bootstrap))
+    stats = window_statistics(train_ds)
+    loss_args = {
+        "event_weight": torch.from_numpy(class_weights(stats["event_counts"], settings.class_weighting)),
+        "collision_pos_weight": positive_weight(stats["collision_rate"]),
+        "bumpy_pos_weight": positive_weight(stats["bumpy_rate"]),
+        "weights": settings.loss,
+    }
+    writer = SummaryWriter(str(out_dir / "tb"))
+    best_path = out_dir / BEST_NAME
+    try:
+        for epoch in range(start_epoch, settings.epochs):
+            _set_lr(optimizer, settings.lr * 0.5 * (1 + math.cos(math.pi * epoch / settings.epochs)))
+            train_stats = _train_epoch(ensemble, optimizer, train_ds, counts, loss_args, settings, epoch)
+            val_stats = evaluate_loss(ensemble, val_ds, loss_args, settings) if val_ds else {}
+            record = {"epoch": epoch + 1, **{f"train/{k}": v for k, v in train_stats.items()}}
+            record.update({f"val/{k}": v for k, v in val_stats.items()})
+            history.append(record)
+            for key, value in record.items():
+                if key != "epoch":
+                    writer.add_scalar(key, value, epoch + 1)
+            writer.flush()
+            torch.save({"epoch": epoch + 1, "optimizer": optimizer.state_dict()}, state_path.with_suffix(".tmp"))
+            os.replace(state_path.with_suffix(".tmp"), state_path)
+            save_checkpoint(ckpt_path, ensemble, {**provenance, "epoch": epoch + 1, "history": history})
+            score = [h.get("val/total", h["train/total"]) for h in history]
+            if score[-1] <= min(score):
+                shutil.copyfile(ckpt_path, best_path)
+    finally:
+        writer.close()
+    return TrainResult(ckpt_path, best_path, out_dir / "tb", history, start_epoch)
+
+
+def _provenance(settings: TrainSettings, info: DatasetInfo, split: dict) -> dict:
+    """What a checkpoint records about its data and training, checked again on resume."""
+    return {
+        "data_dir": str(Path(settings.data_dir).resolve()),
+        "data": info.fingerprint(),
+        "split_spec": dict(settings.split.__dict__),
+        "split": split,
+        "strides": list(settings.strides),
+        "seed": settings.seed,
+        "bootstrap": settings.bootstrap,
+        "epochs": settings.epochs,
+    }
+
+
+def _resume(ckpt_path: Path, state_path: Path, settings: TrainSettings, provenance: dict) -> tuple[Ensemble, list, dict]:
+    """Load the last checkpoint and optimizer state; refuse if they belong to another run."""
+    ensemble, saved = load_checkpoint(ckpt_path, expect_config=settings.model)
+    if ensemble.size != settings.ensemble_size:
+        raise CheckpointError(f"{ckpt_path} has {ensemble.size} members, the config asks for {settings.ensemble_size}")
+    for key in ("data", "split", "strides", "seed", "bootstrap"):
+        if saved.get(key) != provenance[key]:
+            raise CheckpointError(
+                f"{ckpt_path} was trained with another {key} ({saved.get(key)!r:.200} vs {provenance[key]!r:.200}); "
+                "use a new output dir (hydra.run.dir=...) to start a fresh run"
+            )
+    if not state_path.exists():
+        raise CheckpointError(f"{ckpt_path} exists but {state_path} (optimizer state) is missing; cannot resume")
+    state = torch.load(state_path, map_location="cpu", weights_only=True)
+    if state.get("epoch") != saved.get("epoch"):
+        raise CheckpointError(f"{state_path} is from epoch {state.get('epoch')}, {ckpt_path} from {saved.get('epoch')}")
+    return ensemble, list(saved.get("history", [])), state["optimizer"]
+
+
+def window_statistics(dataset: WindowDataset, max_windows: int = 4000) -> dict:
+    """Label statistics over evenly spaced windows at every stride they allow.
+
+    Returns per-step displacement RMS (H, 2) in metres, collision and bumpy step rates,
+    and event-class counts over the window targets (what the loss actually sees).
+    """
+    spec = dataset.spec
+    picks = np.linspace(0, len(dataset) - 1, min(max_windows, len(dataset))).astype(int)
+    windows = []
+    for i in picks:
+        pos, start, count = (int(v) for v in dataset.index[i])
+        for k in spec.strides[:count]:
+            windows.append(make_window(dataset.episodes[pos], start, k, spec.horizon, spec.strides[-1]))
+    disp = np.stack([w["displacement"] for w in windows])
+    return {
+        "disp_rms": np.sqrt(np.mean(disp**2, axis=0)),
+        "collision_rate": float(np.mean([w["collision"].mean() for w in windows])),
+        "bumpy_rate": float(np.mean([w["bumpy"].mean() for w in windows])),
+        "event_counts": np.bincount(np.concatenate([w["event"] for w in windows]), minlength=len(EVENT_CLASSES)),
+    }
+
+
+def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int = 256) -> Normalization:
+    """Image channel mean/std from evenly spaced unaugmented frames; displacement scale = per-step RMS (floor 5 cm)."""
+    spec = dataset.spec
+    plain = WindowDataset(dataset.episodes, WindowSpec(spec.horizon, spec.strides, spec.image_size, seed=spec.seed))
+    picks = np.linspace(0, len(plain) - 1, min(max_images, len(plain))).astype(int)
+    images = torch.stack([plain[int(i)]["image"] for i in picks])
+    mean = images.mean((0, 2, 3))
+    std = images.std((0, 2, 3)).clamp_min(0.02)
+    scale = torch.from_numpy(stats["disp_rms"].clip(min=0.05).astype(np.float32))
+    return Normalization(tuple(mean.tolist()), tuple(std.tolist()), scale)
+
+
+def _set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+
+
+def _loader(dataset: WindowDataset, settings: TrainSettings, generator: torch.Generator | None) -> DataLoader:
+    sampler = None
+    if generator is not None:
+        sampler = RandomSampler(dataset, num_samples=settings.samples_per_epoch, generator=generator)
+    return DataLoader(dataset, batch_size=settings.batch_size, sampler=sampler, num_workers=settings.num_workers)
+
+
+def clip_per_member(ensemble: Ensemble, max_norm: float) -> None:
+    """Clip each member's gradient to `max_norm` separately (members stay independent)."""
+    grads = [p.grad for p in ensemble.parameters() if p.grad is not None]
+    sq = sum(g.pow(2).flatten(1).sum(1) for g in grads)
+    scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.view(-1, *([1] * (g.ndim - 1))))
+
+
+def train_step(
+    ensemble: Ensemble, optimizer: torch.optim.Optimizer, batch: dict, sample_weights: torch.Tensor, loss_args: dict,
+    grad_clip: float,
+) -> dict[str, float]:
+    """One optimisation step of all members on a shared batch; returns the mean loss terms."""
+    raw = ensemble(batch["image"], batch["actions"])
+    terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
+    loss, parts = ensemble_loss(terms, sample_weights)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip > 0:
+        clip_per_member(ensemble, grad_clip)
+    optimizer.step()
+    return parts
+
+
+def _train_epoch(
+    ensemble: Ensemble, optimizer: torch.optim.Optimizer, dataset: WindowDataset, counts: torch.Tensor, loss_args: dict,
+    settings: TrainSettings, epoch: int,
+) -> dict[str, float]:
+    """One pass over the training windows (or `samples_per_epoch` of them)."""
+    ensemble.train()
+    torch.manual_seed(settings.seed * 7919 + epoch)  # dropout
+    dataset.epoch = epoch
+    generator = torch.Generator().manual_seed(settings.seed * 104729 + epoch)
+    sums: dict[str, float] = {}
+    batches = 0
+    bar = tqdm(_loader(dataset, settings, generator), desc=f"epoch {epoch + 1}/{settings.epochs}",
+               disable=not settings.progress, leave=False)
+    for batch in bar:
+        parts = train_step(ensemble, optimizer, batch, counts[:, batch["episode"]], loss_args, settings.grad_clip)
+        for k, v in parts.items():
+            sums[k] = sums.get(k, 0.0) + v
+        batches += 1
+        bar.set_postfix(loss=f"{parts['total']:.3f}")
+    return {k: v / max(batches, 1) for k, v in sums.items()}
+
+
+@torch.no_grad()
+def evaluate_loss(ensemble: Ensemble, dataset: WindowDataset, loss_args: dict, settings: TrainSettings) -> dict[str, float]:
+    """Validation: mean loss terms over members (no bootstrap weights) and step-0 event metrics."""
+    ensemble.eval()
+    sums: dict[str, float] = {}
+    true, pred = [], []
+    for batch in _loader(dataset, settings, None):
+        raw = ensemble(batch["image"], batch["actions"])
+        terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + float(v.mean(0).sum())
+        true.append(batch["event"][:, 0])
+        pred.append(raw["event_logits"].softmax(-1).mean(0)[:, 0].argmax(-1))
+    stats = {k: v / len(dataset) for k, v in sums.items()}
+    report = classification_report(torch.cat(true).numpy(), torch.cat(pred).numpy(), len(EVENT_CLASSES))
+    stats.update({"event_accuracy_step0": report["accuracy"], "event_macro_f1_step0": report["macro_f1"]})
+    return stats
+
+
+def episodes_of(info: DatasetInfo, indices: list[int]) -> list[Episode]:
+    """The episodes of `info` with the given indices, in that order."""
+    by_index = {ep.index: ep for ep in info.episodes}
+    return [by_index[i] for i in indices]

@@ -1,0 +1,56 @@
+"""Cut an episode into prediction windows: H future actions and the labels they lead to.
+
+A window starts at row t with a stride of k frames (k = 1, 2, 3 stands for 1x, 2x, 3x
+speed). Step j = 1..H covers rows t+(j-1)k+1 .. t+jk: its action is the mean of the
+actions applied over those frames, its event class and displacement are those of row
+t+jk, and it is a collision (bumpy) step if any covered row is. Windows never cross an
+episode boundary. An episode that ends in a collision is padded as BADGR does: rows past
+the end repeat the last row (collision stays 1, the car stays put) and the action is the
+last one applied; every other episode only yields windows that fit inside it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.shards import Episode
+
+
+def valid_strides(episode: Episode, horizon: int, strides: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Window starts of an episode and, per start, how many of the sorted `strides` fit there."""
+    last = episode.length - 1
+    starts = np.arange(max(last, 0))
+    if episode.ends_in_collision:
+        count = np.full(starts.shape, len(strides))
+    else:
+        count = sum(((starts + horizon * k) <= last).astype(np.int64) for k in strides)
+    keep = count > 0
+    return starts[keep], np.asarray(count)[keep]
+
+
+def make_window(episode: Episode, start: int, stride: int, horizon: int, max_stride: int) -> dict[str, np.ndarray]:
+    """Actions (H, 2) and targets of the window at `start` with `stride` (see module doc).
+
+    The throttle feature is the mean throttle times stride / max_stride, so throttle 1 at
+    the largest stride means the fastest speed the data shows.
+    """
+    last = episode.length - 1
+    steps = np.arange(1, horizon + 1)
+    covered = start + (steps[:, None] - 1) * stride + 1 + np.arange(stride)[None, :]  # (H, k) rows
+    rows = np.minimum(covered, last)
+    applied = np.minimum(covered - 1, max(last - 1, 0))  # actions[t'] acts from t' to t'+1
+    actions = episode.actions[applied].mean(axis=1)
+    actions[:, 1] *= stride / max_stride
+    target = rows[:, -1]
+    x0, y0, yaw0 = episode.pose[start, 0], episode.pose[start, 1], episode.pose[start, 2]
+    dx = episode.pose[target, 0] - x0
+    dy = episode.pose[target, 1] - y0
+    c, s = np.cos(yaw0), np.sin(yaw0)
+    displacement = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+    return {
+        "actions": actions.astype(np.float32),
+        "event": episode.event[target].astype(np.int64),
+        "collision": episode.collision[rows].max(axis=1).astype(np.float32),
+        "bumpy": episode.bumpy[rows].max(axis=1).astype(np.float32),
+        "displacement": displacement.astype(np.float32),
+    }

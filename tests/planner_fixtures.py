@@ -1,0 +1,123 @@
+"""Schema-conformant synthetic shards (docs/dataset.md) with learnable content, for planner tests.
+
+Each episode drives through segments of event classes. The lower half of an image is the
+colour of the current class, the upper half the colour of the next segment's class (what
+the camera sees ahead), so events are predictable from the image; position follows a
+kinematic car from the actions, so displacement is predictable from the actions.
+Episodes with `collision` end on a tree with collision = 1 in the last row.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from offroad_types import EVENT_CLASSES
+
+PALETTE = np.array(
+    [[20, 90, 20], [120, 120, 120], [230, 180, 150], [40, 60, 200], [110, 70, 30],
+     [250, 250, 0], [60, 200, 60], [90, 90, 100], [200, 120, 40]],
+    dtype=np.uint8,
+)
+BUMPY_CLASSES = (4, 5, 8)  # mud, jump, wet_leaves
+
+
+def write_episode(path: Path, index: int, frames: int, rng: np.random.Generator, image_shape, collision: bool,
+                  world_seed: int, palette: np.ndarray, dt: float = 0.2) -> np.ndarray:
+    """Write one shard (via .tmp + rename as the contract says); returns its event labels."""
+    surfaces = [3, 4, 5, 6, 7, 8, 6, 7, 1, 2]
+    seg_len = rng.integers(6, 14, size=frames)
+    event = np.empty(frames, dtype=np.int8)
+    starts, classes, row = [], [], 0
+    while row < frames:
+        cls = int(rng.choice(surfaces))
+        starts.append(row)
+        classes.append(cls)
+        event[row : row + seg_len[row]] = cls
+        row += int(seg_len[row])
+    if collision:
+        event[-6:] = 0
+        classes.append(0)
+    h, w, _ = image_shape
+    images = np.empty((frames, h, w, 3), dtype=np.uint8)
+    seg_of_row = np.searchsorted(starts, np.arange(frames), side="right") - 1
+    for t in range(frames):
+        nxt = classes[min(seg_of_row[t] + 1, len(classes) - 1)]
+        images[t, h // 2 :] = palette[event[t]]
+        images[t, : h // 2] = palette[0 if collision and t >= frames - 12 else nxt]
+    images = np.clip(images.astype(np.int16) + rng.integers(-12, 13, size=images.shape), 0, 255).astype(np.uint8)
+    steer = np.clip(np.cumsum(rng.normal(0, 0.3, frames)), -1, 1).astype(np.float32)
+    throttle = rng.uniform(0.2, 1.0, frames).astype(np.float32)
+    actions = np.stack([steer, throttle], axis=1)
+    actions[-1] = 0.0
+    pose = np.zeros((frames, 5), dtype=np.float32)
+    pose[0, :3] = rng.uniform(-20, 20), rng.uniform(-20, 20), rng.uniform(-np.pi, np.pi)
+    for t in range(1, frames):
+        v = 2.0 * actions[t - 1, 1]
+        x, y, yaw = pose[t - 1, :3]
+        pose[t, 0] = x + v * np.cos(yaw) * dt
+        pose[t, 1] = y + v * np.sin(yaw) * dt
+        pose[t, 2] = yaw + 0.8 * actions[t - 1, 0] * v * dt
+    coll = np.zeros(frames, dtype=np.uint8)
+    if collision:
+        coll[-1] = 1
+    bumpy = np.isin(event, BUMPY_CLASSES).astype(np.uint8)
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs.update({"episode_index": index, "episode_seed": index, "world_seed": world_seed, "world": "synthetic",
+                        "dt": dt, "goal_xy": np.zeros(2), "end_reason": "collision" if collision else "step_limit",
+                        "code_version": "test"})
+        f.create_dataset("images", data=images, chunks=(1, h, w, 3))
+        f.create_dataset("actions", data=actions)
+        f.create_dataset("timestamps", data=np.arange(frames) * dt)
+        f.create_dataset("event", data=event)
+        f.create_dataset("collision", data=coll)
+        f.create_dataset("bumpiness", data=bumpy * 3.0 + rng.uniform(0, 0.5, frames).astype(np.float32))
+        f.create_dataset("bumpy", data=bumpy)
+        f.create_dataset("pose", data=pose)
+        f.create_dataset("speed", data=2.0 * actions[:, 1])
+        f.create_dataset("gps", data=np.zeros((frames, 2)))
+        f.create_dataset("imu_accel", data=np.zeros((frames, 3), dtype=np.float32))
+        f.create_dataset("imu_gyro", data=np.zeros((frames, 3), dtype=np.float32))
+    tmp.rename(path)
+    return event
+
+
+def write_synthetic_dataset(root: str | Path, episodes: int = 8, frames: int = 60, seed: int = 0,
+                            image_shape=(72, 128, 3), ood: bool = False, worlds: int | None = None) -> Path:
+    """Write `episodes` shards plus manifest.json into `root`; `ood` uses a shuffled palette."""
+    root = Path(root)
+    (root / "shards").mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    palette = PALETTE[::-1].copy() if ood else PALETTE
+    counts = np.zeros(len(EVENT_CLASSES), dtype=np.int64)
+    world_seeds = {}
+    for i in range(episodes):
+        world_seed = seed * 100 + (i % worlds if worlds else i)
+        world_seeds[str(i)] = world_seed
+        event = write_episode(root / "shards" / f"episode_{i:06d}.h5", i, frames, rng, image_shape,
+                              collision=i % 3 == 2, world_seed=world_seed, palette=palette)
+        counts += np.bincount(event, minlength=len(EVENT_CLASSES))
+    manifest = {
+        "samples": episodes * frames, "episodes": episodes,
+        "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
+        "frames_per_second": 5.0, "image_shape": list(image_shape), "dt": 0.2, "seed": seed,
+        "world": "ood" if ood else "default", "world_seeds": world_seeds, "config": {}, "code_version": "test",
+        "complete": True,
+    }
+    (root / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    return root
+
+
+@functools.cache
+def shared_dataset(kind: str = "default") -> Path:
+    """A synthetic dataset written once per test session (kind: default, ood)."""
+    root = Path(tempfile.mkdtemp(prefix=f"planner_{kind}_"))
+    if kind == "ood":
+        return write_synthetic_dataset(root, episodes=4, frames=50, seed=99, ood=True)
+    return write_synthetic_dataset(root, episodes=12, frames=60, seed=1)

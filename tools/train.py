@@ -1,0 +1,67 @@
+"""`python -m tools.train data_dir=DIR model=transformer horizon=20 ensemble.size=5 epochs=E`.
+
+Trains (or resumes) an ensemble of predictive models; see docs/models.md.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from planner.checkpoint import CheckpointError
+from planner.losses import LossWeights
+from planner.model_config import ModelConfig
+from planner.shards import DataError
+from planner.training import SplitSpec, TrainSettings, train
+
+
+def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
+    """Map the Hydra config onto TrainSettings."""
+    c = OmegaConf.to_container(cfg, resolve=True)
+    return TrainSettings(
+        data_dir=c["data_dir"],
+        model=ModelConfig.from_dict({**c["model"], "horizon": c["horizon"]}),
+        ensemble_size=c["ensemble"]["size"],
+        bootstrap=c["ensemble"]["bootstrap"],
+        seed=c["seed"],
+        epochs=c["epochs"],
+        batch_size=c["batch_size"],
+        samples_per_epoch=c["samples_per_epoch"],
+        lr=c["optim"]["lr"],
+        weight_decay=c["optim"]["weight_decay"],
+        grad_clip=c["optim"]["grad_clip"],
+        strides=tuple(c["strides"]),
+        split=SplitSpec(**c["split"]),
+        flip=c["augment"]["flip"],
+        jitter=c["augment"]["jitter"],
+        class_weighting=c["class_weighting"],
+        loss=LossWeights(**c["loss"]),
+        num_workers=c["num_workers"],
+        threads=c["threads"],
+        progress=c["progress"],
+    )
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="train")
+def main(cfg: DictConfig) -> None:
+    """Train, then print where the checkpoint and logs went."""
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        result = train(settings_from_cfg(cfg), out_dir)
+    except (DataError, CheckpointError, ValueError) as exc:
+        print(f"tools.train: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    if result.resumed_from_epoch:
+        print(f"resumed from epoch {result.resumed_from_epoch}")
+    last = result.history[-1] if result.history else {}
+    print(f"trained {len(result.history)} epochs; last: " + ", ".join(f"{k}={v:.4g}" for k, v in last.items() if k != "epoch"))
+    print(f"checkpoint written to {result.checkpoint} (best by validation loss: {result.best_checkpoint})")
+    print(f"TensorBoard logs in {result.tensorboard_dir}")
+
+
+if __name__ == "__main__":
+    main()
