@@ -93,19 +93,28 @@ class Racecar:
             self.client.setJointMotorControl2(self.body, wheel, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
             self.client.changeDynamics(self.body, wheel, lateralFriction=self.cfg.wheel_friction)
         self.steer_angle = 0.0
+        self._sent_steer = None
         self._surface_of_wheel = [-1] * len(WHEELS)
         self._velocities.clear()
+        self.after_physics_step()
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        """Base position after the last physics step (cached: read once per step)."""
+        return self._pos
 
     def apply(self, command: Command, surface_id: int) -> None:
         """Set steering, motor torque and the surface's resistance for the next physics step."""
         target = command.steer * self.cfg.max_steer_rad
         max_delta = self.cfg.steer_rate_rad_s * self.physics_dt
-        self.steer_angle += float(np.clip(target - self.steer_angle, -max_delta, max_delta))
-        self.client.setJointMotorControlArray(self.body, STEERING_HINGES, p.POSITION_CONTROL,
-                                              targetPositions=[self.steer_angle] * 2, forces=[20.0] * 2)
-        (vx, vy, _), _ = self.client.getBaseVelocity(self.body)
-        pos, orn = self.client.getBasePositionAndOrientation(self.body)
-        yaw = self.client.getEulerFromQuaternion(orn)[2]
+        self.steer_angle += min(max_delta, max(-max_delta, target - self.steer_angle))
+        if self.steer_angle != self._sent_steer:
+            self.client.setJointMotorControlArray(self.body, STEERING_HINGES, p.POSITION_CONTROL,
+                                                  targetPositions=[self.steer_angle] * 2, forces=[20.0] * 2)
+            self._sent_steer = self.steer_angle
+        vx, vy, _ = self._velocities[-1]
+        qx, qy, qz, qw = self._orn
+        yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         forward = vx * math.cos(yaw) + vy * math.sin(yaw)
         force = self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * command.throttle
         torque = force * WHEEL_RADIUS / len(WHEELS)
@@ -116,7 +125,7 @@ class Racecar:
         if speed > 1e-3:  # rolling resistance and drag, opposite to motion
             magnitude = self.mass * (surface.rolling * math.tanh(speed / 0.3) + surface.drag_quadratic * speed**2)
             self.client.applyExternalForce(self.body, -1, [-magnitude * vx / speed, -magnitude * vy / speed, 0.0],
-                                           pos, p.WORLD_FRAME)
+                                           self._pos, p.WORLD_FRAME)
 
     def update_grip(self, surface_under: Callable[[float, float], int]) -> None:
         """Scale each wheel's sideways friction by the grip of the surface under it."""
@@ -130,15 +139,17 @@ class Racecar:
                 self._surface_of_wheel[i] = sid
 
     def after_physics_step(self) -> None:
-        """Record the velocity; acceleration is differenced over a window (a low-pass, as an IMU's)."""
-        self._velocities.append(np.array(self.client.getBaseVelocity(self.body)[0]))
+        """Read pose and velocity once; acceleration is differenced over a window (a low-pass, as an IMU's)."""
+        self._pos, self._orn = self.client.getBasePositionAndOrientation(self.body)
+        self._velocities.append(self.client.getBaseVelocity(self.body)[0])
 
     @property
     def accel_world(self) -> np.ndarray:
         """World-frame acceleration over the last ACCEL_WINDOW physics steps (m/s^2)."""
         if len(self._velocities) < 2:
             return np.zeros(3)
-        return (self._velocities[-1] - self._velocities[0]) / ((len(self._velocities) - 1) * self.physics_dt)
+        first, last = np.array(self._velocities[0]), np.array(self._velocities[-1])
+        return (last - first) / ((len(self._velocities) - 1) * self.physics_dt)
 
     def state(self) -> CarState:
         """Pose, velocities and IMU-like readings right now."""

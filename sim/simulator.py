@@ -127,8 +127,8 @@ class OffroadSim:
         for _ in range(n_steps):
             if update_grip:
                 self.car.update_grip(self.world.surface_at)
-            pos = self.client.getBasePositionAndOrientation(self.car.body)[0]
-            self.car.apply(command, self.world.surface_at(pos[0], pos[1]))
+            x, y, _ = self.car.position
+            self.car.apply(command, self.world.surface_at(x, y))
             self.client.stepSimulation()
             self.car.after_physics_step()
             self.time += self.physics_dt

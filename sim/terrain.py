@@ -30,14 +30,12 @@ class Terrain:
     surface_cell: float
     surfaces: np.ndarray  # (m, m) int8 event-class ids of the surface
 
-    def _index(self, x: float, y: float, cell: float, n: int) -> tuple[int, int]:
-        col = int(np.clip((x + self.size / 2) / cell, 0, n - 1))
-        row = int(np.clip((y + self.size / 2) / cell, 0, n - 1))
-        return row, col
-
     def surface_at(self, x: float, y: float) -> int:
-        """Surface class id under a point."""
-        return int(self.surfaces[self._index(x, y, self.surface_cell, self.surfaces.shape[0])])
+        """Surface class id under a point (called every physics step: plain Python arithmetic)."""
+        n = self.surfaces.shape[0] - 1
+        col = min(n, max(0, int((x + self.size / 2) / self.surface_cell + 0.5)))
+        row = min(n, max(0, int((y + self.size / 2) / self.surface_cell + 0.5)))
+        return int(self.surfaces[row, col])
 
     def height_at(self, x: float, y: float) -> float:
         """Bilinear height of the smooth terrain under a point (m)."""
