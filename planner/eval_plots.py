@@ -1,0 +1,95 @@
+"""Figures and a Markdown table for evaluation results (one line per model, like the paper's)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from offroad_types import EVENT_CLASSES  # noqa: E402
+
+CURVES = (
+    ("macro_f1", "macro F1"), ("accuracy", "accuracy"), ("macro_precision", "macro precision"),
+    ("macro_recall", "macro recall"), ("collision_auroc", "collision AUROC"), ("bumpy_auroc", "bumpiness AUROC"),
+    ("displacement_error_m", "displacement error (m)"), ("bearing_error_deg", "bearing error (deg)"),
+)
+UNCERTAINTY_TITLES = {
+    "event_mi": "event MI", "collision_mi": "collision MI", "bumpy_mi": "bumpiness MI",
+    "kl_paide": "KL-PaiDE (displacement)", "bhattacharyya_paide": "Bhattacharyya-PaiDE (displacement)",
+}
+
+
+def plot_metrics(results: dict[str, dict], path: Path) -> Path:
+    """Metric vs prediction step, one line per model."""
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7), constrained_layout=True)
+    for ax, (key, title) in zip(axes.flat, CURVES):
+        for label, res in results.items():
+            values = res["per_step"][key]
+            ax.plot(np.arange(len(values)), values, marker=".", label=label)
+        ax.set_title(title)
+        ax.set_xlabel("prediction step")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_uncertainty(results: dict[str, dict], path: Path) -> Path:
+    """Mean uncertainty vs prediction step with its 95% CI band, one line per model."""
+    fig, axes = plt.subplots(1, len(UNCERTAINTY_TITLES), figsize=(4 * len(UNCERTAINTY_TITLES), 3.6), constrained_layout=True)
+    for ax, (key, title) in zip(axes, UNCERTAINTY_TITLES.items()):
+        for label, res in results.items():
+            u = res["uncertainty"][key]
+            steps = np.arange(len(u["mean"]))
+            (line,) = ax.plot(steps, u["mean"], label=label)
+            ax.fill_between(steps, u["low"], u["high"], color=line.get_color(), alpha=0.2)
+        ax.set_title(title)
+        ax.set_xlabel("prediction step")
+        ax.set_ylabel("nats")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_confusions(label: str, result: dict, path: Path) -> Path:
+    """Row-normalised confusion matrices at the evaluated steps for one model."""
+    steps = list(result["confusion"])
+    fig, axes = plt.subplots(1, len(steps), figsize=(5.2 * len(steps), 4.8), constrained_layout=True, squeeze=False)
+    for ax, step in zip(axes[0], steps):
+        cm = np.asarray(result["confusion"][step], dtype=float)
+        norm = cm / np.maximum(cm.sum(1, keepdims=True), 1)
+        ax.imshow(norm, vmin=0, vmax=1, cmap="Blues")
+        for (i, j), v in np.ndenumerate(cm):
+            if v:
+                ax.text(j, i, int(v), ha="center", va="center", fontsize=6, color="black" if norm[i, j] < 0.6 else "white")
+        ax.set_xticks(range(len(EVENT_CLASSES)), EVENT_CLASSES, rotation=60, fontsize=7)
+        ax.set_yticks(range(len(EVENT_CLASSES)), EVENT_CLASSES, fontsize=7)
+        ax.set_title(f"{label}: step {step}")
+        ax.set_xlabel("predicted")
+        ax.set_ylabel("true")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def markdown_table(results: dict[str, dict]) -> str:
+    """One row per model: step-0 and last-step headline metrics, OOD AUROC when present."""
+    head = ["model", "samples", "F1 step 0", "F1 last", "acc step 0", "coll. AUROC 0", "bump. AUROC 0",
+            "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label, res in results.items():
+        s = res["per_step"]
+        ood = res.get("ood", {})
+        cells = [label, str(res["samples"]), f"{s['macro_f1'][0]:.3f}", f"{s['macro_f1'][-1]:.3f}", f"{s['accuracy'][0]:.3f}",
+                 f"{s['collision_auroc'][0]:.3f}", f"{s['bumpy_auroc'][0]:.3f}", f"{s['displacement_error_m'][-1]:.3f}",
+                 f"{res['uncertainty']['event_mi']['mean'][-1]:.4f}",
+                 f"{ood['event_mi']['auroc']:.3f}" if ood else "-", f"{ood['kl_paide']['auroc']:.3f}" if ood else "-"]
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"

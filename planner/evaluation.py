@@ -1,0 +1,154 @@
+"""Per-step evaluation of an ensemble checkpoint on a dataset split, and the OOD check.
+
+For every prediction step (0-based: step 0 is the first future step) it reports event
+accuracy and macro precision/recall/F1 over the 9 classes, collision and bumpiness
+AUROC, displacement error (m) and bearing error (deg), confusion matrices at chosen
+steps, and the mean epistemic uncertainty with a 95% episode-bootstrap CI.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from offroad_types import EVENT_CLASSES
+from planner.checkpoint import load_checkpoint
+from planner.data import WindowDataset, WindowSpec
+from planner.ensemble import Ensemble
+from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci
+from planner.shards import DataError, load_dataset
+from planner.training import episodes_of
+
+UNCERTAINTY_MEASURES = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
+MIN_BEARING_DISTANCE_M = 0.1  # below this the true bearing is noise and is left out
+
+
+@dataclass
+class Predictions:
+    """Everything evaluation needs from one pass of the ensemble over a split (N samples, H steps)."""
+
+    event_true: np.ndarray  # (N, H)
+    event_probs: np.ndarray  # (N, H, C) ensemble mean
+    collision_true: np.ndarray
+    collision_prob: np.ndarray
+    bumpy_true: np.ndarray
+    bumpy_prob: np.ndarray
+    disp_true: np.ndarray  # (N, H, 2)
+    disp_pred: np.ndarray
+    uncertainty: dict[str, np.ndarray]  # measure -> (N, H)
+    episode: np.ndarray  # (N,) episode index
+
+
+def select_episodes(info, saved: dict, split: str) -> list:
+    """Episodes of `split`; train/val/test need the data the checkpoint was trained on."""
+    if split == "all":
+        return list(info.episodes)
+    if split not in ("train", "val", "test"):
+        raise ValueError(f"split must be train, val, test or all, got {split!r}")
+    if saved.get("data") != info.fingerprint():
+        raise DataError(
+            f"{info.root} is not the data this checkpoint was trained on, so its {split} split is unknown; "
+            "pass split=all to evaluate on every episode of it"
+        )
+    episodes = episodes_of(info, saved["split"][split])
+    if not episodes:
+        raise DataError(f"the {split} split of {info.root} is empty")
+    return episodes
+
+
+@torch.inference_mode()
+def predict_split(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int, batch_size: int = 64,
+                  num_workers: int = 0) -> Predictions:
+    """Run the ensemble over every window of `episodes` (no augmentation, fixed strides per seed)."""
+    spec = WindowSpec(horizon=ensemble.cfg.horizon, strides=strides, image_size=ensemble.cfg.image_size, seed=seed)
+    dataset = WindowDataset(episodes, spec)
+    parts: dict[str, list] = {}
+    for batch in DataLoader(dataset, batch_size=batch_size, num_workers=num_workers):
+        pred = ensemble.predict_batch(batch["image"], batch["actions"])
+        mean = pred.mean()
+        values = {
+            "event_true": batch["event"], "event_probs": mean["event_probs"],
+            "collision_true": batch["collision"], "collision_prob": mean["collision"],
+            "bumpy_true": batch["bumpy"], "bumpy_prob": mean["bumpy"],
+            "disp_true": batch["displacement"], "disp_pred": mean["displacement"],
+            "episode": torch.tensor([episodes[int(p)].index for p in batch["episode"]]),
+        }
+        values.update({f"u:{k}": v for k, v in pred.uncertainty().items()})
+        for k, v in values.items():
+            parts.setdefault(k, []).append(v.numpy())
+    arrays = {k: np.concatenate(v) for k, v in parts.items()}
+    unc = {k[2:]: arrays.pop(k) for k in list(arrays) if k.startswith("u:")}
+    return Predictions(uncertainty=unc, **arrays)
+
+
+def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -> dict:
+    """Per-step metric curves, confusion matrices and uncertainty curves with 95% CIs."""
+    horizon = p.event_true.shape[1]
+    pred_class = p.event_probs.argmax(-1)
+    curves: dict[str, list[float]] = {}
+    for t in range(horizon):
+        report = classification_report(p.event_true[:, t], pred_class[:, t], len(EVENT_CLASSES))
+        for k, v in report.items():
+            curves.setdefault(k, []).append(v)
+        curves.setdefault("collision_auroc", []).append(auroc(p.collision_prob[:, t], p.collision_true[:, t]))
+        curves.setdefault("bumpy_auroc", []).append(auroc(p.bumpy_prob[:, t], p.bumpy_true[:, t]))
+        err = np.linalg.norm(p.disp_pred[:, t] - p.disp_true[:, t], axis=-1)
+        curves.setdefault("displacement_error_m", []).append(float(err.mean()))
+        far = np.linalg.norm(p.disp_true[:, t], axis=-1) >= MIN_BEARING_DISTANCE_M
+        true_b = np.arctan2(p.disp_true[far, t, 1], p.disp_true[far, t, 0])
+        pred_b = np.arctan2(p.disp_pred[far, t, 1], p.disp_pred[far, t, 0])
+        diff = np.abs((pred_b - true_b + np.pi) % (2 * np.pi) - np.pi)
+        curves.setdefault("bearing_error_deg", []).append(float(np.degrees(diff).mean()) if far.any() else float("nan"))
+    confusion = {
+        str(t): confusion_matrix(p.event_true[:, t], pred_class[:, t], len(EVENT_CLASSES)).tolist()
+        for t in confusion_steps
+        if t < horizon
+    }
+    uncertainty = {}
+    for name, values in p.uncertainty.items():
+        cis = [grouped_bootstrap_ci(values[:, t], p.episode) for t in range(horizon)]
+        uncertainty[name] = {key: [c[i] for c in cis] for i, key in enumerate(("mean", "low", "high"))}
+    return {"per_step": curves, "confusion": confusion, "uncertainty": uncertainty}
+
+
+def ood_separation(in_dist: Predictions, ood: Predictions) -> dict:
+    """Mean uncertainty (over steps) on both sets and the AUROC of telling OOD samples apart by it."""
+    out = {}
+    for name in UNCERTAINTY_MEASURES:
+        a = in_dist.uncertainty[name].mean(1)
+        b = ood.uncertainty[name].mean(1)
+        labels = np.r_[np.zeros(a.size), np.ones(b.size)]
+        out[name] = {"in_mean": float(a.mean()), "ood_mean": float(b.mean()), "auroc": auroc(np.r_[a, b], labels)}
+    return out
+
+
+def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str = "test", ood_dir: str | Path | None = None,
+                        batch_size: int = 64, num_workers: int = 0) -> dict:
+    """Metrics of one checkpoint on `split` of `data_dir` (and the OOD check when `ood_dir` is given)."""
+    ensemble, saved = load_checkpoint(checkpoint)
+    info = load_dataset(data_dir)
+    strides = tuple(saved.get("strides", (1, 2, 3)))
+    seed = int(saved.get("seed", 0))
+    episodes = select_episodes(info, saved, split)
+    preds = predict_split(ensemble, episodes, strides, seed, batch_size, num_workers)
+    result = {
+        "checkpoint": str(checkpoint),
+        "model": ensemble.cfg.to_dict(),
+        "ensemble_size": ensemble.size,
+        "trained_epochs": saved.get("epoch"),
+        "data_dir": str(data_dir),
+        "split": split,
+        "samples": int(preds.event_true.shape[0]),
+        "episodes": sorted({int(e) for e in preds.episode}),
+        **step_metrics(preds),
+    }
+    if ood_dir is not None:
+        ood_info = load_dataset(ood_dir)
+        ood_preds = predict_split(ensemble, list(ood_info.episodes), strides, seed, batch_size, num_workers)
+        result["ood"] = {"data_dir": str(ood_dir), "samples": int(ood_preds.event_true.shape[0]),
+                         **ood_separation(preds, ood_preds)}
+    return result
