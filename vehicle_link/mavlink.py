@@ -1,8 +1,9 @@
 """`vehicle=mavlink`: drive an ArduPilot Rover (real car, SITL, or anything speaking MAVLink like it) as a GCS.
 
 Threads: a receiver folding telemetry into state, a 1 Hz GCS heartbeat, and an RC override
-streamer (default 20 Hz, so RC_OVERRIDE_TIME never lapses) that also runs the watchdog.
-`command()` additionally sends at once, so latency is one socket write.
+streamer that also runs the watchdog and keeps overrides flowing at >= 2/3 stream_hz (default
+20 Hz) whatever the planner's rate, so RC_OVERRIDE_TIME never lapses. `command()` sends at once,
+so its latency is one socket write.
 """
 
 from __future__ import annotations
@@ -79,8 +80,8 @@ class MavlinkVehicle(Vehicle):
         image_width: int = 160,
         image_height: int = 120,
     ) -> None:
-        if stream_hz < 10.0:
-            raise ValueError(f"stream_hz={stream_hz}: RC overrides must be streamed at >= 10 Hz")
+        if stream_hz < 15.0:
+            raise ValueError(f"stream_hz={stream_hz}: must be >= 15 so RC overrides never fall below 10 Hz")
         self.url, self.baud = str(url), int(baud)
         self.gcs_sysid, self.gcs_compid = int(gcs_sysid), int(gcs_compid)
         self.target_sysid = None if vehicle_sysid is None else int(vehicle_sysid)
@@ -117,6 +118,7 @@ class MavlinkVehicle(Vehicle):
         self._target: Command = NEUTRAL
         self.last_sent: Command | None = None
         self.last_sent_pwm: tuple[int, int] | None = None
+        self._last_override_t = -float("inf")
         self._last_state = wd.WAITING
         self._hold_engaged = False
         self._armed_by_us = False
@@ -141,7 +143,7 @@ class MavlinkVehicle(Vehicle):
             self._request_telemetry()
             if self.drive_mode is not None:
                 self.set_mode(self.drive_mode)
-            self._streamer = PeriodicThread("rc-override", 1.0 / self.stream_hz, self._stream_tick, self._thread_error)
+            self._streamer = PeriodicThread("rc-override", 0.5 / self.stream_hz, self._stream_tick, self._thread_error)
             self._streamer.start()
             if self.require_fix:
                 self._wait_fix()
@@ -257,7 +259,9 @@ class MavlinkVehicle(Vehicle):
             previous, self._last_state = self._last_state, state.state
         if state.state != previous:
             self._on_state_change(previous, state)
-        if not self._stopped:
+        # ticks at 2x stream_hz, sends only when nothing went out for a full period: between
+        # 2/3 and 1x stream_hz on its own, and no extra radio load while command() keeps up
+        if not self._stopped and now - self._last_override_t >= 1.0 / self.stream_hz:
             self._send_override(cmd)
 
     def _on_state_change(self, previous: str, state: wd.WatchdogState) -> None:
@@ -385,6 +389,7 @@ class MavlinkVehicle(Vehicle):
         fields = override_fields({self.steer_map.channel: steer_pwm, self.throttle_map.channel: throttle_pwm})
         self._send("rc_channels_override_send", self._tsys(), self.target_compid, *fields)
         self.last_sent, self.last_sent_pwm = cmd, (steer_pwm, throttle_pwm)
+        self._last_override_t = time.monotonic()
         self.counters["overrides_sent"] += 1
 
     def _send_set_mode(self, number: int) -> None:

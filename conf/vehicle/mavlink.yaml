@@ -22,7 +22,7 @@ arm_timeout_s: 20.0
 arm_retry_s: 1.0
 steer_channel: {channel: 1, min: 1100, trim: 1500, max: 1900, reversed: false}     # match RC1_MIN/TRIM/MAX
 throttle_channel: {channel: 3, min: 1100, trim: 1500, max: 1900, reversed: false}  # throttle 0 -> trim
-stream_hz: 20.0               # RC_CHANNELS_OVERRIDE rate (>= 10 Hz; Rover RC_OVERRIDE_TIME default 3 s)
+stream_hz: 20.0               # RC_CHANNELS_OVERRIDE keep-alive (>= 15; never below 10 Hz; RC_OVERRIDE_TIME default 3 s)
 planner_deadline_s: 0.5       # no planner command for this long -> neutral
 resume_healthy_s: 2.0         # after link loss: healthy this long before resume is allowed
 failsafe_hold: false          # also switch to HOLD on any watchdog trip and on stop
