@@ -70,6 +70,7 @@ def run_episode(sim: OffroadSim, seed: int, index: int, episodes_per_world: int,
         recorder.add(step)
     attrs = {"episode_index": index, "episode_seed": episode_seed, "world_seed": world_seed,
              "world": str(sim.world_cfg.name), "dt": sim.control_dt, "goal_xy": np.array(sim.goal),
+             "goal_latlon": np.array(sim.gps.origin.to_latlon(*sim.goal)),
              "end_reason": step.end_reason, "code_version": code_version()}
     arrays = recorder.write(shard_path(root, index), attrs)
     counts = np.bincount(arrays["event"], minlength=len(EVENT_CLASSES))

@@ -25,6 +25,7 @@ class ExplorationPolicy:
         self.throttle_target = self.throttle
         self.target = None
         self.noise_scale = float(rng.uniform(0.2, 0.7))
+        self.slow_steps = 0
         # each episode favours one kind of target, so rare events get whole episodes
         self.favourite = TARGET_KINDS[int(rng.integers(len(TARGET_KINDS)))]
 
@@ -55,7 +56,12 @@ class ExplorationPolicy:
         bearing = wrap_angle(math.atan2(self.target[1] - obs.y, self.target[0] - obs.x) - obs.yaw)
         self.noise += -0.5 * self.noise * self.dt / 0.5 + self.noise_scale * math.sqrt(self.dt) * self.rng.normal()
         steer = float(np.clip(1.5 * bearing + self.noise, -1.0, 1.0))
-        if self.rng.random() < 0.1:
+        self.slow_steps = self.slow_steps + 1 if obs.speed < 0.15 else 0
+        if self.slow_steps >= 6:  # stuck (mud, water, a mound's flank) or idling: push on elsewhere
+            self.throttle_target, self.throttle = 1.0, 1.0
+            self.target = self._pick_target(obs.x, obs.y)
+            self.slow_steps = 0
+        elif self.rng.random() < 0.1:
             self.throttle_target = float(self.rng.uniform(0.0, 1.0) ** 0.7)
         self.throttle += 0.3 * (self.throttle_target - self.throttle)
         return Command.clamped(steer, self.throttle)

@@ -17,7 +17,7 @@ surfaces:                    # physics per surface: rolling resistance (m/s^2 + 
   grass:      {rolling: 1.2, drag_quadratic: 0.05, lateral_grip: 0.8, roughness_m: 0.008}
   mud:        {rolling: 3.0, drag_quadratic: 0.2, lateral_grip: 0.45, roughness_m: 0.03}
   wet_leaves: {rolling: 1.0, drag_quadratic: 0.05, lateral_grip: 0.18, roughness_m: 0.006}
-  waterhole:  {rolling: 3.0, drag_quadratic: 1.2, lateral_grip: 0.6,  roughness_m: 0.01, depth_m: 0.22}
+  waterhole:  {rolling: 2.0, drag_quadratic: 1.2, lateral_grip: 0.6,  roughness_m: 0.01, depth_m: 0.22}
 patches:                     # count and radius range of each patch surface
   mud:        {count: 9, radius_m: [1.8, 4.0]}
   wet_leaves: {count: 9, radius_m: [1.8, 4.0]}
