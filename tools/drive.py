@@ -19,6 +19,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from offroad_types import Command, Observation
+from vehicle_link import watchdog as wd
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +68,7 @@ class DriveLoop:
                 status = self.vehicle.status()
                 if status.done:
                     return f"episode_{status.end_reason}"
-                if status.watchdog == "awaiting_resume":
+                if status.watchdog in (wd.LINK_LOST, wd.AWAITING_RESUME):
                     if not self.cfg.resume_after_link_loss:
                         return f"link_lost ({status.reason})"
                     if status.can_resume:

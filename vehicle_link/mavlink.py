@@ -215,6 +215,8 @@ class MavlinkVehicle(Vehicle):
     # ----------------------------------------------------------------- driving
     def command(self, steer: float, throttle: float) -> bool:
         """Clamp/refuse, remember as the target, send at once; False when refused or held at neutral."""
+        if self._conn is None:
+            raise LinkError("command() before start(): the MAVLink vehicle is not connected")
         cmd = self.gate.check(steer, throttle)
         now = time.monotonic()
         with self._lock:
