@@ -70,3 +70,17 @@ def test_drive_on_the_sim_vehicle(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["end_reason"] == "episode_step_limit" and summary["ticks"] == 10
     assert "mode=SIM" in out
+
+
+@pytest.mark.timeout(90)
+def test_link_loss_ends_the_run_at_neutral(tmp_path):
+    port = free_port()
+    with RoverPeer(f"udpout:127.0.0.1:{port}") as peer:
+        proc = drive(tmp_path, *mavlink_overrides(port, peer), "goal=[40.0,0.0]", "duration_s=60")
+        assert wait_until(lambda: peer.armed and (peer.rc_input(3) or 0) > 1500, 30.0) is not None
+        peer.muted = True
+        assert wait_until(lambda: peer.rc_input(3) in (1500, None), 2.0) is not None
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 0, out
+        assert not peer.armed and peer.rc_input(3) is None
+    assert json.loads((tmp_path / "summary.json").read_text())["end_reason"].startswith("link_lost")
