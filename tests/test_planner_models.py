@@ -1,0 +1,87 @@
+"""Members and the vmapped ensemble: shapes, causality, bounded variance, equivalence with a loop."""
+
+import numpy as np
+import pytest
+import torch
+
+from planner.ensemble import Ensemble
+from planner.images import to_model_input
+from planner.model_config import ModelConfig
+
+torch.set_num_threads(2)
+SMALL = dict(image_size=(24, 40), conv_channels=(8, 16, 16))
+
+
+@pytest.mark.parametrize("kind", ["transformer", "lstm"])
+@pytest.mark.parametrize("horizon", [10, 20, 40])
+def test_output_shapes(kind, horizon):
+    ens = Ensemble(ModelConfig(kind=kind, horizon=horizon, **SMALL), size=3)
+    out = ens(torch.rand(4, 3, 24, 40), torch.rand(4, horizon, 2))
+    assert out["event_logits"].shape == (3, 4, horizon, 9)
+    assert out["collision_logit"].shape == out["bumpy_logit"].shape == (3, 4, horizon)
+    assert out["disp_mean"].shape == out["disp_logvar"].shape == (3, 4, horizon, 2)
+
+
+@pytest.mark.parametrize("kind,causal", [("transformer", True), ("lstm", True), ("transformer", False)])
+def test_step_t_sees_only_actions_up_to_t_when_causal(kind, causal):
+    ens = Ensemble(ModelConfig(kind=kind, horizon=10, causal=causal, **SMALL), size=2).eval()
+    image = torch.rand(1, 3, 24, 40)
+    actions = torch.rand(1, 10, 2)
+    changed = actions.clone()
+    changed[:, 6] = torch.tensor([-1.0, 0.0])
+    with torch.no_grad():
+        a, b = ens(image, actions)["event_logits"], ens(image, changed)["event_logits"]
+    earlier_same = torch.allclose(a[:, :, :6], b[:, :, :6], atol=1e-6)
+    assert earlier_same == causal
+    assert not torch.allclose(a[:, :, 6:], b[:, :, 6:])
+
+
+def test_log_variance_stays_inside_its_bounds():
+    cfg = ModelConfig(horizon=5, **SMALL)
+    ens = Ensemble(cfg, size=2)
+    with torch.no_grad():
+        for p in ens.weights:
+            p.mul_(50.0)
+        out = ens(torch.rand(3, 3, 24, 40) * 100, torch.rand(3, 5, 2) * 100)
+    assert torch.isfinite(out["disp_logvar"]).all()
+    assert out["disp_logvar"].min() >= cfg.logvar_min and out["disp_logvar"].max() <= cfg.logvar_max
+
+
+def test_vmapped_predict_equals_a_loop_over_members_and_candidates():
+    ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=4, seed=3).eval()
+    image = np.random.default_rng(0).integers(0, 256, (72, 128, 3), dtype=np.uint8)
+    actions = torch.rand(6, 8, 2)
+    pred = ens.predict(image, actions)
+    x = (to_model_input(image, (24, 40))[None] - ens.image_mean) / ens.image_std
+    with torch.no_grad():
+        for m, member in enumerate(ens.unstack()):
+            for c in range(6):
+                out = member(x, actions[c : c + 1])
+                assert torch.allclose(pred.event_probs[m, c], out["event_logits"][0].softmax(-1), atol=1e-5)
+                assert torch.allclose(pred.disp_mean[m, c], out["disp_mean"][0] * ens.disp_scale, atol=1e-5)
+
+
+def test_members_are_independent_and_image_is_encoded_once_per_member():
+    ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=5).eval()
+    seen = []
+    hook = ens.base.encoder.register_forward_hook(lambda mod, args, out: seen.append(tuple(args[0].shape)))
+    pred = ens.predict(np.zeros((72, 128, 3), np.uint8), torch.rand(64, 8, 2))
+    hook.remove()
+    assert seen == [(1, 3, 24, 40)]  # one vmapped call on one image for all members and candidates
+    probs = pred.event_probs[:, 0]
+    assert all(not torch.allclose(probs[0], probs[m]) for m in range(1, 5))
+    assert (pred.uncertainty()["event_mi"] > 0).all()
+
+
+def test_same_seed_same_weights_other_seed_other_weights():
+    a = Ensemble(ModelConfig(horizon=5, **SMALL), size=2, seed=1).stacked_state()
+    b = Ensemble(ModelConfig(horizon=5, **SMALL), size=2, seed=1).stacked_state()
+    c = Ensemble(ModelConfig(horizon=5, **SMALL), size=2, seed=2).stacked_state()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_predict_rejects_wrong_action_shape():
+    ens = Ensemble(ModelConfig(horizon=5, **SMALL), size=2)
+    with pytest.raises(ValueError, match="actions must be"):
+        ens.predict(np.zeros((72, 128, 3), np.uint8), torch.rand(4, 6, 2))

@@ -1,0 +1,135 @@
+"""Benchmark suite `models`: ensemble inference as the planner calls it, and training throughput.
+
+Rows (all measured in one process on this machine): vmapped ensemble inference (5
+members, one image, 64 candidates, H=20) and the plain loop over members and candidates
+with the same weights, their ratio, the checkpoint size, and training samples/s of the
+5-member ensemble at H=20 (model compute on a fixed batch; with `data_dir`, also end to
+end through the DataLoader).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from planner.checkpoint import save_checkpoint
+from planner.ensemble import Ensemble
+from planner.images import to_model_input
+from planner.losses import LossWeights
+from planner.model_config import ModelConfig
+from planner.training import TrainSettings, train, train_step
+
+DEFAULTS = {
+    "kinds": ["transformer", "lstm"],
+    "members": 5,
+    "candidates": 64,
+    "horizon": 20,
+    "image_shape": [72, 128, 3],
+    "repeats": 50,
+    "loop_repeats": 3,
+    "train_batch": 32,
+    "train_steps": 10,
+    "threads": 2,
+    "data_dir": None,
+    "e2e_samples": 512,
+}
+
+
+def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times) * 1e3
+
+
+def _loop_predict(members: list, ensemble: Ensemble, image: np.ndarray, actions: torch.Tensor) -> list:
+    """The naive way: every member on every candidate separately, image prepared each time."""
+    out = []
+    with torch.inference_mode():
+        for member in members:
+            for c in range(actions.shape[0]):
+                x = (to_model_input(image, ensemble.cfg.image_size)[None] - ensemble.image_mean) / ensemble.image_std
+                out.append(member(x, actions[c : c + 1]))
+    return out
+
+
+def inference_rows(kind: str, cfg: dict) -> list[dict]:
+    """vmapped vs looped inference for one model kind, plus checkpoint size."""
+    model = ModelConfig(kind=kind, horizon=cfg["horizon"])
+    ensemble = Ensemble(model, cfg["members"], seed=0).eval()
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, size=tuple(cfg["image_shape"]), dtype=np.uint8)
+    actions = torch.from_numpy(rng.uniform([-1, 0], [1, 1], size=(cfg["candidates"], cfg["horizon"], 2)).astype(np.float32))
+    members = ensemble.unstack()
+    vmapped = _median_ms(lambda: ensemble.predict(image, actions), cfg["repeats"])
+    looped = _median_ms(lambda: _loop_predict(members, ensemble, image, actions), cfg["loop_repeats"], warmup=1)
+    with tempfile.TemporaryDirectory() as tmp:
+        size_mb = save_checkpoint(Path(tmp) / "e.pt", ensemble, {}).stat().st_size / 1e6
+    shape = f"{cfg['members']} members, 1 image, {cfg['candidates']} candidates, H={cfg['horizon']}"
+    return [
+        {"name": f"{kind}/ensemble_inference_vmap", "value": vmapped, "unit": "ms (median)", "setup": shape},
+        {"name": f"{kind}/ensemble_inference_loop", "value": looped, "unit": "ms (median)", "setup": shape},
+        {"name": f"{kind}/inference_speedup", "value": looped / vmapped, "unit": "x", "setup": "loop / vmap"},
+        {"name": f"{kind}/checkpoint_size", "value": size_mb, "unit": "MB", "setup": f"{cfg['members']} members"},
+    ]
+
+
+def train_compute_row(kind: str, cfg: dict) -> dict:
+    """Training samples/s of the ensemble on a fixed synthetic batch (model compute only)."""
+    model = ModelConfig(kind=kind, horizon=cfg["horizon"])
+    ensemble = Ensemble(model, cfg["members"], seed=0).train()
+    optimizer = torch.optim.AdamW(ensemble.parameters(), lr=1e-3)
+    b, h = cfg["train_batch"], cfg["horizon"]
+    g = torch.Generator().manual_seed(0)
+    batch = {
+        "image": torch.rand(b, 3, *model.image_size, generator=g),
+        "actions": torch.rand(b, h, 2, generator=g),
+        "event": torch.randint(0, model.num_classes, (b, h), generator=g),
+        "collision": torch.randint(0, 2, (b, h), generator=g).float(),
+        "bumpy": torch.randint(0, 2, (b, h), generator=g).float(),
+        "displacement": torch.randn(b, h, 2, generator=g),
+    }
+    loss_args = {"event_weight": torch.ones(model.num_classes), "collision_pos_weight": 1.0, "bumpy_pos_weight": 1.0,
+                 "weights": LossWeights()}
+    weights = torch.ones(cfg["members"], b)
+    ms = _median_ms(lambda: train_step(ensemble, optimizer, batch, weights, loss_args, 10.0), cfg["train_steps"], warmup=2)
+    return {"name": f"{kind}/train_throughput_compute", "value": b / (ms / 1e3), "unit": "samples/s",
+            "setup": f"{cfg['members']} members, H={h}, batch {b}, forward+backward+AdamW"}
+
+
+def train_e2e_row(kind: str, cfg: dict) -> dict:
+    """Training samples/s end to end (HDF5 reads, workers, augmentation, steps) on `data_dir`."""
+    model = ModelConfig(kind=kind, horizon=cfg["horizon"])
+    settings = TrainSettings(data_dir=cfg["data_dir"], model=model, ensemble_size=cfg["members"], epochs=1,
+                             batch_size=cfg["train_batch"], samples_per_epoch=cfg["e2e_samples"],
+                             threads=cfg["threads"], progress=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        train(settings, tmp)
+        seconds = time.perf_counter() - start
+    return {"name": f"{kind}/train_throughput_end_to_end", "value": cfg["e2e_samples"] / seconds, "unit": "samples/s",
+            "setup": f"{cfg['e2e_samples']} samples of {cfg['data_dir']} incl. setup and validation"}
+
+
+def run(cfg: DictConfig | dict | None = None) -> list[dict]:
+    """Run the suite; every key of DEFAULTS can be overridden by `cfg` (an empty cfg is fine)."""
+    given = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg or {})
+    settings = {**DEFAULTS, **given}
+    torch.set_num_threads(settings["threads"])
+    rows: list[dict] = []
+    for kind in settings["kinds"]:
+        rows += inference_rows(kind, settings)
+        rows.append(train_compute_row(kind, settings))
+        if settings["data_dir"]:
+            rows.append(train_e2e_row(kind, settings))
+    return rows
