@@ -9,6 +9,7 @@ own time by the difference of the timestamps it receives.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -54,7 +55,7 @@ class Lockstep:
             self._base_time, self._frames_at_rate, self.rate = self.timestamp, 0, frame_rate
         self._frames_at_rate += 1
         self.timestamp = self._base_time + self._frames_at_rate / frame_rate
-        target = round(self.timestamp / self.physics_dt)
+        target = math.floor(self.timestamp / self.physics_dt + 0.5)
         n_steps, self._steps = target - self._steps, target
         self.last_count = frame_count
         return Advance(kind, n_steps, self.timestamp, missed, rate_changed)
