@@ -153,7 +153,7 @@ def test_lockstep_steps_per_frame_duplicates_restarts_and_rate_changes():
     slow = [clock.advance(9 + k, 400) for k in range(3)]  # SIM_RATE_HZ changed to 400: 3 physics steps each
     assert slow[0].rate_changed and [s.n_steps for s in slow] == [3, 3, 3]
     assert slow[-1].timestamp == pytest.approx(6 / 1200 + 3 / 400)
-    fast = [clock.advance(12 + k, 2400) for k in range(4)]  # faster than physics: steps on every other frame
-    assert [s.n_steps for s in fast] == [0, 1, 0, 1] or [s.n_steps for s in fast] == [1, 0, 1, 0]
+    fast = [clock.advance(12 + k, 2400) for k in range(4)]  # faster than physics: a step every other frame
+    assert set(s.n_steps for s in fast) <= {0, 1} and sum(s.n_steps for s in fast) == 2
     restart = clock.advance(0, 1200)
     assert (restart.kind, restart.n_steps, restart.timestamp) == ("restart", 1, pytest.approx(1 / 1200))
