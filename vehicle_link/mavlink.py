@@ -116,8 +116,6 @@ class MavlinkVehicle(Vehicle):
         self._send_lock = threading.Lock()
         self._heartbeat_seen = threading.Event()
         self._target: Command = NEUTRAL
-        self.last_sent: Command | None = None
-        self.last_sent_pwm: tuple[int, int] | None = None
         self._last_override_t = -float("inf")
         self._last_state = wd.WAITING
         self._hold_engaged = False
@@ -390,7 +388,6 @@ class MavlinkVehicle(Vehicle):
         throttle_pwm = self.throttle_map.to_pwm(cmd.throttle)  # throttle 0 -> trim (stopped), never reverse
         fields = override_fields({self.steer_map.channel: steer_pwm, self.throttle_map.channel: throttle_pwm})
         self._send("rc_channels_override_send", self._tsys(), self.target_compid, *fields)
-        self.last_sent, self.last_sent_pwm = cmd, (steer_pwm, throttle_pwm)
         self._last_override_t = time.monotonic()
         self.counters["overrides_sent"] += 1
 
