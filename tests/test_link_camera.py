@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import cv2
@@ -56,3 +57,31 @@ def test_missing_camera_gives_black_frames_of_infinite_age():
     assert frame is None and age == float("inf") and camera.failures >= 1
     obs = MavlinkVehicle(url="udpin:127.0.0.1:1", image_width=8, image_height=6).observe()
     assert obs.image.shape == (6, 8, 3) and obs.image_age == float("inf")
+
+
+@pytest.mark.timeout(40)
+def test_mjpeg_stream_from_the_sitl_bridge_server():
+    from sim.mjpeg_server import MjpegServer
+
+    server = MjpegServer(host="127.0.0.1", port=0)
+    stop = threading.Event()
+
+    def publish() -> None:
+        rgb = np.zeros((72, 128, 3), np.uint8)
+        rgb[..., 1] = 220  # green
+        while not stop.is_set():
+            server.publish(rgb)
+            time.sleep(0.05)
+
+    publisher = threading.Thread(target=publish, daemon=True)
+    publisher.start()
+    camera = CameraReader(server.url, width=128, height=72, reopen_s=0.5).start()
+    try:
+        assert wait_until(lambda: camera.latest()[0] is not None, 20.0) is not None
+        frame, age = camera.latest()
+        assert frame.shape == (72, 128, 3) and frame[..., 1].mean() > 180 and age < 1.0
+    finally:
+        camera.close()
+        stop.set()
+        publisher.join()
+        server.close()
