@@ -48,7 +48,6 @@ class World:
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0xC0102]))
         self.light_direction = _light_direction(rng, cfg.appearance.light_elevation_deg)
         self.bodies = WorldBodies(self._build_terrain(rng, seed))
-        self.water_level: dict[int, float] = {}
         self._build_water()
         for ramp in layout.ramps:
             self.bodies.ramps.add(self._build_ramp(ramp))
@@ -120,7 +119,6 @@ class World:
             colour = pick_colour(self.palette, "waterhole", np.random.default_rng(int(patch.x * 1000) & 0xFFFF))
             visual = self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[*colour, 1.0],
                                                    **meshes.flat_shaded(*meshes.prism(14, patch.radius * 0.95, 0.005)))
-            self.water_level[len(self.water_level)] = level
             self._body(-1, visual, [patch.x, patch.y, level])
 
     def _build_ramp(self, ramp: Ramp) -> int:
@@ -153,11 +151,11 @@ class World:
             self._body(-1, self._mesh(crown, leaves), [ob.x, ob.y, crown_z], float(rng.uniform(0, math.pi)))
             return body
         if ob.shape == "rock":
-            radius, squash = ob.size[0], ob.size[1] / ob.size[0] if shape.rock_shape == "boulder" else 0.35
+            radius = ob.size[0]
+            squash = min(1.0, max(0.6, ob.size[1] / radius)) if shape.rock_shape == "boulder" else 0.35  # slab: flat
             collision = self.client.createCollisionShape(p.GEOM_SPHERE, radius=radius)
-            visual = self._mesh(meshes.blob(radius, rng, bumpiness=0.2, squash=1.0), pick_colour(self.palette, "rock", rng))
-            body = self._body(collision, visual, [ob.x, ob.y, z + radius * (squash - 0.8)], ob.yaw)
-            return body
+            visual = self._mesh(meshes.blob(radius, rng, bumpiness=0.2, squash=squash), pick_colour(self.palette, "rock", rng))
+            return self._body(collision, visual, [ob.x, ob.y, z + radius * (squash - 0.8)], ob.yaw)
         if ob.shape == "log":
             length, radius = ob.size[0], ob.size[1]
             collision = self.client.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=length,

@@ -100,3 +100,20 @@ def test_at_rest_the_imu_reads_gravity_up(empty_world_cfg):
     step = sim.step(Command(0.0, 0.0))
     sim.close()
     assert np.allclose(step.observation.accel, [0.0, 0.0, 9.81], atol=0.5)
+
+
+def test_humans_walk_between_steps(empty_world_cfg):
+    from sim.layout import HumanPath
+
+    layout = surface_world(None)
+    layout.humans = [HumanPath((5.0, 10.0), (15.0, 10.0), 1.0, 0.0, 1.7, 3)]
+    sim = OffroadSim(empty_world_cfg, "default")
+    sim.add_world(3, layout)
+    sim.reset(3, 0, start=(0.0, 0.0, 0.0))
+    body = sim.world.bodies.humans[0][0]
+    before = sim.client.getBasePositionAndOrientation(body)[0]
+    for _ in range(5):
+        sim.step(Command(0.0, 0.0))
+    after = sim.client.getBasePositionAndOrientation(body)[0]
+    sim.close()
+    assert 0.6 < math.dist(before[:2], after[:2]) < 1.4  # 1 m/s for about 1 s

@@ -25,9 +25,9 @@ patches:                     # count and radius range of each patch surface
 obstacles:
   tree:           {count: 45, trunk_radius_m: [0.12, 0.3], height_m: [3.0, 7.0]}
   other_obstacle: {count: 40, kinds: [rock, log, fence, crate]}
-  human:          {count: 6, speed_mps: [0.5, 1.5], path_length_m: [6.0, 16.0]}
+  human:          {count: 10, speed_mps: [0.5, 1.5], path_length_m: [6.0, 16.0]}
 jumps:
-  count: 7
+  count: 10
   length_m: [1.6, 2.4]
   width_m: [1.4, 2.0]
   height_m: [0.18, 0.3]
