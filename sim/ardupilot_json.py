@@ -17,7 +17,7 @@ import signal
 import socket
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from offroad_types import Command
 from sim.mjpeg_server import MjpegServer
@@ -43,7 +43,6 @@ class BridgeStats:
     restarts: int = 0
     dropped: int = 0  # datagrams that were not servo packets
     camera_frames: int = 0
-    started: float = field(default_factory=time.perf_counter)
 
 
 class JsonBridge:
