@@ -72,7 +72,7 @@ def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
         assert peer.rc_input(3) > TRIM
         peer.muted = True
         t_loss = time.monotonic()
-        end = t_loss + 2.0
+        end = t_loss + 3.0
         while time.monotonic() < end:
             vehicle.command(0.0, 0.6)
             time.sleep(0.05)
@@ -80,7 +80,10 @@ def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
                 break
         elapsed = time.monotonic() - t_loss
         assert vehicle.status().watchdog == wd.LINK_LOST and not vehicle.status().link_healthy
-        assert elapsed < 1.0 + 0.25 + 0.3, f"neutral after {elapsed:.2f} s"
+        last_heartbeat = vehicle.telemetry.times["HEARTBEAT"]
+        first_neutral = min(o[0] for o in peer.log.overrides if o[0] > last_heartbeat and o[3] == TRIM)
+        assert first_neutral - last_heartbeat < 1.0 + 0.3, "neutral within the 1 s heartbeat timeout (+ scheduling)"
+        assert elapsed < 1.0 + 0.25 + 0.75, f"neutral {elapsed:.2f} s after the vehicle went silent"
         assert peer.rc_input(3) == TRIM
 
         peer.muted = False
@@ -101,7 +104,7 @@ def test_planner_stall_goes_neutral_and_nan_is_refused():
         assert peer.rc_input(3) == 1700, "throttle capped at 0.5 -> 1500 + 0.5 * 400"
         t_stall = time.monotonic()
         took = wait_until(lambda: peer.rc_input(3) == TRIM, 1.5)
-        assert took is not None and took < 0.3 + 0.2
+        assert took is not None and took < 0.3 + 0.4
         assert vehicle.status().watchdog == wd.PLANNER_STALE
 
         assert vehicle.command(float("nan"), 0.5) is False

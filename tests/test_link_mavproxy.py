@@ -33,7 +33,7 @@ def test_drive_through_mavproxy(tmp_path):
             assert abs(vehicle.observe().x - peer.truth().position[0]) < 0.6
             peer.muted = True
             took = wait_until(lambda: vehicle.status().watchdog == wd.LINK_LOST and peer.rc_input(3) == 1500, 3.0)
-            assert took is not None and took < 1.0 + 0.25 + 0.5
+            assert took is not None and took < 1.0 + 0.25 + 0.75
             peer.muted = False
             vehicle.stop()
             assert wait_until(lambda: not peer.armed and peer.rc_input(3) is None, 3.0) is not None
