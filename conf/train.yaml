@@ -32,6 +32,7 @@ loss:
   collision: 1.0
   bumpy: 0.5
   displacement: 0.5
+  nll_beta: 0.5           # beta-NLL: keeps the variance term from dominating the shared trunk
 num_workers: 2
 threads: 2
 progress: true

@@ -1,8 +1,8 @@
 """Training loss of the ensemble and the class-imbalance weights it uses.
 
 Per member and sample: weighted cross-entropy over the 9 event classes, weighted binary
-cross-entropy for collision and bumpiness, and the Gaussian negative log-likelihood of
-the normalised displacement, each averaged over the H steps. A member's loss averages
+cross-entropy for collision and bumpiness, and the beta-weighted Gaussian negative
+log-likelihood of the normalised displacement, each averaged over the H steps. A member's loss averages
 its samples weighted by their bootstrap multiplicity, so members see different data.
 """
 
@@ -23,6 +23,7 @@ class LossWeights:
     collision: float = 1.0
     bumpy: float = 0.5
     displacement: float = 0.5
+    nll_beta: float = 0.5  # beta-NLL (Seitzer et al. 2022); 0 = plain Gaussian NLL
 
 
 def class_weights(counts: np.ndarray, scheme: str, max_weight: float = 10.0) -> np.ndarray:
@@ -79,6 +80,9 @@ def per_sample_loss(
     y = batch["displacement"] / disp_scale
     logvar = raw["disp_logvar"]
     nll = 0.5 * (logvar + (y - raw["disp_mean"]) ** 2 * torch.exp(-logvar))
+    if weights.nll_beta > 0:
+        # scale by var^beta (no gradient) so a shrinking variance cannot take over the shared trunk
+        nll = nll * torch.exp(weights.nll_beta * logvar.detach())
     displacement = nll.sum(-1).mean(-1)
     total = (
         weights.event * event + weights.collision * collision + weights.bumpy * bumpy + weights.displacement * displacement

@@ -59,7 +59,7 @@ class TrainSettings:
     samples_per_epoch: int | None = None
     lr: float = 1e-3
     weight_decay: float = 1e-4
-    grad_clip: float = 1.0
+    grad_clip: float = 10.0
     strides: tuple[int, ...] = (1, 2, 3)
     split: SplitSpec = field(default_factory=SplitSpec)
     flip: bool = True

@@ -31,7 +31,7 @@ def write_episode(path: Path, index: int, frames: int, rng: np.random.Generator,
                   world_seed: int, palette: np.ndarray, dt: float = 0.2) -> np.ndarray:
     """Write one shard (via .tmp + rename as the contract says); returns its event labels."""
     surfaces = [3, 4, 5, 6, 7, 8, 6, 7, 1, 2]
-    seg_len = rng.integers(6, 14, size=frames)
+    seg_len = rng.integers(10, 20, size=frames)
     event = np.empty(frames, dtype=np.int8)
     starts, classes, row = [], [], 0
     while row < frames:
@@ -121,3 +121,20 @@ def shared_dataset(kind: str = "default") -> Path:
     if kind == "ood":
         return write_synthetic_dataset(root, episodes=4, frames=50, seed=99, ood=True)
     return write_synthetic_dataset(root, episodes=12, frames=60, seed=1)
+
+
+SMALL_MODEL = {"image_size": (24, 40), "conv_channels": (8, 16, 16)}
+
+
+@functools.cache
+def trained_checkpoint(kind: str = "transformer", horizon: int = 4) -> Path:
+    """A small ensemble trained once per session on `shared_dataset()`; returns its checkpoint."""
+    from planner.model_config import ModelConfig
+    from planner.training import TrainSettings, train
+
+    out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_"))
+    settings = TrainSettings(
+        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, **SMALL_MODEL), ensemble_size=3,
+        epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,
+    )
+    return train(settings, out).checkpoint
