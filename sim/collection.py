@@ -186,8 +186,15 @@ def collect(cfg: DictConfig) -> dict:
             pool.join()
         for stale in shards.glob("*.tmp"):
             stale.unlink()
-    fps = written / max(time.perf_counter() - started, 1e-9) if written else 0.0
-    return write_manifest(root, cfg, summaries, fps)
+        # a worker may have finished a shard the loop had not yet seen: the manifest lists it too
+        for path in shards.glob("*.h5"):
+            summary = read_summary(path)
+            if summary.index < cfg.episodes and summary.index not in summaries:
+                summaries[summary.index] = summary
+                written += summary.samples
+        fps = written / max(time.perf_counter() - started, 1e-9) if written else 0.0
+        manifest = write_manifest(root, cfg, summaries, fps)
+    return manifest
 
 
 def class_table(manifest: dict) -> str:

@@ -88,3 +88,20 @@ def test_bad_input_is_refused_before_any_work(tmp_path):
     assert refused.returncode == 2 and "different config" in refused.stderr
     collect(out, "episodes=1", "seed=2", "workers=1", "overwrite=true")
     assert json.loads((out / "manifest.json").read_text())["seed"] == 2
+
+
+def test_sigterm_stops_workers_and_leaves_a_manifest_matching_the_shards(tmp_path):
+    out = tmp_path / "term"
+    cmd = [sys.executable, "-m", "tools.collect", f"out_dir={out}", f"hydra.run.dir={out}_hydra",
+           "episodes=30", "workers=2", "seed=2", *FAST]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list((out / "shards").glob("*.h5"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "rerun the same command to resume" in err
+    manifest = json.loads((out / "manifest.json").read_text())
+    shards = sorted((out / "shards").glob("*.h5"))
+    assert manifest["episodes"] == len(shards) < 30 and not manifest["complete"]
+    assert not list((out / "shards").glob("*.tmp"))

@@ -6,7 +6,9 @@ Collects synthetic driving data from the procedural sim into HDF5 shards + manif
 
 from __future__ import annotations
 
+import signal
 import sys
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
@@ -16,8 +18,14 @@ from sim.dataset_writer import SHARD_DIR
 from sim.preview import write_preview
 
 
+def _interrupt(signum, frame) -> None:
+    """Treat SIGTERM like Ctrl-C so workers are stopped and temp shards removed."""
+    raise KeyboardInterrupt
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="collect")
 def main(cfg: DictConfig) -> None:
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         manifest = collect(cfg)
     except CollectionError as err:
@@ -31,8 +39,6 @@ def main(cfg: DictConfig) -> None:
     print(f"{manifest['samples']} samples in {manifest['episodes']} episodes, "
           f"{manifest['frames_per_second']:.1f} labelled frames/s; dataset at {cfg.out_dir}")
     if cfg.preview:
-        from pathlib import Path
-
         root = Path(cfg.out_dir)
         out = write_preview(sorted((root / SHARD_DIR).glob("*.h5")), root / "preview.png", cfg.preview_frames, cfg.seed)
         print(f"preview written to {out}")
