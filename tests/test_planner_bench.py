@@ -1,0 +1,28 @@
+"""The `models` bench suite runs with small settings and reports the rows the issue asks for."""
+
+import math
+
+import torch
+from omegaconf import OmegaConf
+
+from tools.bench_suites import models
+from planner_fixtures import shared_dataset
+
+torch.set_num_threads(1)
+
+
+def test_models_suite_rows():
+    cfg = OmegaConf.create({"kinds": ["transformer", "lstm"], "members": 2, "candidates": 4, "horizon": 5,
+                            "repeats": 2, "loop_repeats": 1, "train_batch": 4, "train_steps": 1, "threads": 1,
+                            "data_dir": str(shared_dataset()), "e2e_samples": 8})
+    rows = models.run(cfg)
+    names = [r["name"] for r in rows]
+    for kind in ("transformer", "lstm"):
+        for suffix in ("ensemble_inference_vmap", "ensemble_inference_loop", "inference_speedup", "checkpoint_size",
+                       "train_throughput_compute", "train_throughput_end_to_end"):
+            assert f"{kind}/{suffix}" in names
+    assert all({"name", "value", "unit"} <= set(r) and math.isfinite(r["value"]) and r["value"] > 0 for r in rows)
+    speed = {r["name"]: r["value"] for r in rows}
+    assert speed["transformer/inference_speedup"] == speed["transformer/ensemble_inference_loop"] / speed[
+        "transformer/ensemble_inference_vmap"]
+
