@@ -24,6 +24,8 @@ from offroad_types import EVENT_CLASSES, Command
 WHEELS = (2, 3, 5, 7)
 STEERING_HINGES = (4, 6)
 WHEEL_RADIUS = 0.05
+WHEELBASE, TRACK = 0.325, 0.2  # m, from the URDF's joint origins
+WHEEL_OFFSETS = {"rl": (0.0, 0.1), "rr": (0.0, -0.1), "fl": (WHEELBASE, 0.1), "fr": (WHEELBASE, -0.1)}
 # wheel contacts jitter at the physics rate; differencing velocity over ~50 ms filters that out
 ACCEL_WINDOW = 12
 # the stock URDF gives the chassis no collision shape; this box makes the body hit obstacles
@@ -84,10 +86,19 @@ class Racecar:
         self._surface_of_wheel = [-1] * len(WHEELS)
         self._velocities: deque[np.ndarray] = deque(maxlen=ACCEL_WINDOW + 1)
 
-    def spawn(self, x: float, y: float, z: float, yaw: float) -> None:
-        """Load the car at a pose, wheels touching the ground at height z."""
-        orn = self.client.getQuaternionFromEuler([0, 0, yaw])
-        self.body = self.client.loadURDF(str(racecar_urdf()), [x, y, z + 0.005], orn)
+    def spawn(self, x: float, y: float, yaw: float, ground_top: Callable[[float, float], float]) -> None:
+        """Load the car at (x, y, yaw), tilted to the ground under its wheels and just above it."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        wheel_xy = {name: (x + c * dx - s * dy, y + s * dx + c * dy) for name, (dx, dy) in WHEEL_OFFSETS.items()}
+        h = {name: ground_top(*xy) for name, xy in wheel_xy.items()}
+        pitch = math.atan2((h["fl"] + h["fr"] - h["rl"] - h["rr"]) / 2, WHEELBASE)  # nose up positive
+        roll = math.atan2((h["fr"] + h["rr"] - h["fl"] - h["rl"]) / 2, TRACK)  # right side up positive
+        orn = self.client.getQuaternionFromEuler([roll, -pitch, yaw])
+        rear = (h["rl"] + h["rr"]) / 2
+        tilted = {"rl": rear, "rr": rear, "fl": rear + WHEELBASE * math.sin(pitch), "fr": rear + WHEELBASE * math.sin(pitch)}
+        lift = max(0.0, max(h[name] - tilted[name] for name in h))  # no wheel may start inside the ground
+        z = rear + lift + 0.015
+        self.body = self.client.loadURDF(str(racecar_urdf()), [x, y, z], orn)
         self.mass = sum(self.client.getDynamicsInfo(self.body, link)[0] for link in range(-1, self.client.getNumJoints(self.body)))
         for wheel in WHEELS:
             self.client.setJointMotorControl2(self.body, wheel, p.VELOCITY_CONTROL, targetVelocity=0, force=0)

@@ -90,7 +90,7 @@ class OffroadSim:
             start = (sx + self.rng.uniform(-1.5, 1.5), sy + self.rng.uniform(-1.5, 1.5), syaw + self.rng.uniform(-0.6, 0.6))
         gx, gy = layout.goal
         self.goal = (gx + float(self.rng.uniform(-2, 2)), gy + float(self.rng.uniform(-2, 2)))
-        self.car.spawn(start[0], start[1], terrain.height_at(start[0], start[1]), start[2])
+        self.car.spawn(start[0], start[1], start[2], terrain.ground_top)
         self.camera = Camera(c, self.cfg.sensors.camera)
         self.gps = Gps(self.cfg.sensors.gps)
         self.time = 0.0

@@ -37,17 +37,24 @@ class Terrain:
         row = min(n, max(0, int((y + self.size / 2) / self.surface_cell + 0.5)))
         return int(self.surfaces[row, col])
 
+    def _cell(self, x: float, y: float) -> tuple[int, int, float, float]:
+        n = self.smooth_heights.shape[0]
+        fx = min(max((x + self.size / 2) / self.cell, 0.0), n - 1.001)
+        fy = min(max((y + self.size / 2) / self.cell, 0.0), n - 1.001)
+        return int(fy), int(fx), fx - int(fx), fy - int(fy)
+
     def height_at(self, x: float, y: float) -> float:
         """Bilinear height of the smooth terrain under a point (m)."""
-        n = self.smooth_heights.shape[0]
-        fx = np.clip((x + self.size / 2) / self.cell, 0, n - 1.001)
-        fy = np.clip((y + self.size / 2) / self.cell, 0, n - 1.001)
-        c, r = int(fx), int(fy)
-        tx, ty = fx - c, fy - r
+        r, c, tx, ty = self._cell(x, y)
         h = self.smooth_heights
         top = h[r, c] * (1 - tx) + h[r, c + 1] * tx
         bottom = h[r + 1, c] * (1 - tx) + h[r + 1, c + 1] * tx
         return float(top * (1 - ty) + bottom * ty)
+
+    def ground_top(self, x: float, y: float) -> float:
+        """Highest collision-heightfield vertex (roughness included) of the cell under a point (m)."""
+        r, c, _, _ = self._cell(x, y)
+        return float(self.heights[r:r + 2, c:c + 2].max())
 
 
 def grid_coords(size: float, cell: float) -> tuple[np.ndarray, np.ndarray]:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from offroad_types import Command
+from sim.config import load_group_config
 from sim.layout import Layout, Patch, Road
 from sim.simulator import OffroadSim
 
@@ -117,3 +118,15 @@ def test_humans_walk_between_steps(empty_world_cfg):
     after = sim.client.getBasePositionAndOrientation(body)[0]
     sim.close()
     assert 0.6 < math.dist(before[:2], after[:2]) < 1.4  # 1 m/s for about 1 s
+
+
+def test_car_starts_upright_on_slopes_at_any_physics_rate():
+    for hz in (240, 1200):
+        sim = OffroadSim("default", load_group_config("sim", "default", {"physics_hz": hz}))
+        for world_seed in range(4):
+            for episode_seed in range(3):
+                sim.reset(world_seed, episode_seed)
+                rot = np.array(sim.client.getMatrixFromQuaternion(sim.car_state().quaternion)).reshape(3, 3)
+                assert rot[2, 2] > 0.9, (hz, world_seed, episode_seed)
+        sim.close()
+
