@@ -5,8 +5,8 @@ max_episode_steps: 300
 car:
   # motor force per mass (Cm1 - Cm2 V) D, the structure of the paper's vehicle model;
   # tuned so that full throttle on flat road settles near 3 m/s
-  cm1: 9.0
-  cm2: 2.6
+  cm1: 12.0
+  cm2: 3.6
   max_steer_rad: 0.55
   steer_rate_rad_s: 4.0
   wheel_friction: 1.0
