@@ -66,10 +66,6 @@ class WindowDataset(Dataset):
         state["_files"] = OrderedDict()
         return state
 
-    def episode_positions(self) -> np.ndarray:
-        """Position (into `episodes`) of the episode of every window."""
-        return self.index[:, 0]
-
     def _rng(self, item: int, epoch: int) -> np.random.Generator:
         return np.random.default_rng([self.spec.seed, epoch, int(item)])
 

@@ -16,9 +16,6 @@ import torch.nn.functional as F
 
 from planner.model_config import ModelConfig
 
-HEAD_NAMES = ("event_logits", "collision_logit", "bumpy_logit", "disp_mean", "disp_logvar")
-
-
 class ImageEncoder(nn.Module):
     """Small strided conv net (BADGR-like) -> one embedding per image, spatial layout kept."""
 
@@ -67,14 +64,18 @@ class SelfAttention(nn.Module):
 
 
 class TransformerBlock(nn.Module):
-    """Pre-norm transformer encoder block."""
+    """Pre-norm transformer encoder block.
+
+    The norms have no affine parameters: each feeds a linear layer that absorbs them, and
+    without per-member norm weights vmap runs layer_norm as one fused kernel.
+    """
 
     def __init__(self, cfg: ModelConfig) -> None:
         """Attention and a GELU feed-forward, each with a residual connection."""
         super().__init__()
-        self.norm1 = nn.LayerNorm(cfg.embed_dim)
+        self.norm1 = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
         self.attn = SelfAttention(cfg.embed_dim, cfg.num_heads)
-        self.norm2 = nn.LayerNorm(cfg.embed_dim)
+        self.norm2 = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
         self.ff = nn.Sequential(nn.Linear(cfg.embed_dim, cfg.ff_dim), nn.GELU(), nn.Linear(cfg.ff_dim, cfg.embed_dim))
         self.drop = nn.Dropout(cfg.dropout)
 
@@ -92,7 +93,7 @@ class TransformerCore(nn.Module):
         super().__init__()
         self.position = nn.Parameter(torch.randn(cfg.horizon + 1, cfg.embed_dim) * 0.02)
         self.blocks = nn.ModuleList(TransformerBlock(cfg) for _ in range(cfg.num_layers))
-        self.norm = nn.LayerNorm(cfg.embed_dim)
+        self.norm = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
         length = cfg.horizon + 1
         allowed = torch.ones(length, length, dtype=torch.bool)
         if cfg.causal:
