@@ -1,14 +1,17 @@
 """Benchmark suite `models`: ensemble inference as the planner calls it, and training throughput.
 
-Rows (all measured in one process on this machine): vmapped ensemble inference (5
+Rows (all measured in one process on this machine, `rounds` rounds each, the value being
+the lowest round median): vmapped ensemble inference (5
 members, one image, 64 candidates, H=20) and the plain loop over members and candidates
 with the same weights, their ratio, the checkpoint size, and training samples/s of the
 5-member ensemble at H=20 (model compute on a fixed batch; with `data_dir`, also end to
-end through the DataLoader).
+end through the DataLoader). The 1-minute load average is quoted with the inference rows:
+the CPU is shared, and a busy neighbour slows every row.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -31,8 +34,9 @@ DEFAULTS = {
     "candidates": 64,
     "horizon": 20,
     "image_shape": [72, 128, 3],
-    "repeats": 50,
-    "loop_repeats": 3,
+    "repeats": 30,
+    "loop_repeats": 2,
+    "rounds": 3,
     "train_batch": 32,
     "train_steps": 10,
     "threads": 2,
@@ -41,15 +45,24 @@ DEFAULTS = {
 }
 
 
-def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+def _median_ms(fn, repeats: int, warmup: int = 3, rounds: int = 1) -> tuple[float, float]:
+    """(lowest per-round median, median over all calls) in ms.
+
+    On a CPU shared with other jobs a round can be slowed many times over by a neighbour;
+    the lowest round median is what the code costs, the overall median what it got.
+    """
     for _ in range(warmup):
         fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e3
+    medians, times = [], []
+    for _ in range(rounds):
+        chunk = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            chunk.append(time.perf_counter() - start)
+        medians.append(statistics.median(chunk))
+        times += chunk
+    return min(medians) * 1e3, statistics.median(times) * 1e3
 
 
 def _loop_predict(members: list, ensemble: Ensemble, image: np.ndarray, actions: torch.Tensor) -> list:
@@ -71,14 +84,19 @@ def inference_rows(kind: str, cfg: dict) -> list[dict]:
     image = rng.integers(0, 256, size=tuple(cfg["image_shape"]), dtype=np.uint8)
     actions = torch.from_numpy(rng.uniform([-1, 0], [1, 1], size=(cfg["candidates"], cfg["horizon"], 2)).astype(np.float32))
     members = ensemble.unstack()
-    vmapped = _median_ms(lambda: ensemble.predict(image, actions), cfg["repeats"])
-    looped = _median_ms(lambda: _loop_predict(members, ensemble, image, actions), cfg["loop_repeats"], warmup=1)
+    vmapped, vmapped_all = _median_ms(lambda: ensemble.predict(image, actions), cfg["repeats"], rounds=cfg["rounds"])
+    looped, looped_all = _median_ms(
+        lambda: _loop_predict(members, ensemble, image, actions), cfg["loop_repeats"], warmup=1, rounds=cfg["rounds"]
+    )
     with tempfile.TemporaryDirectory() as tmp:
         size_mb = save_checkpoint(Path(tmp) / "e.pt", ensemble, {}).stat().st_size / 1e6
-    shape = f"{cfg['members']} members, 1 image, {cfg['candidates']} candidates, H={cfg['horizon']}"
+    load = os.getloadavg()[0]
+    shape = f"{cfg['members']} members, 1 image, {cfg['candidates']} candidates, H={cfg['horizon']}, load {load:.1f}"
     return [
-        {"name": f"{kind}/ensemble_inference_vmap", "value": vmapped, "unit": "ms (median)", "setup": shape},
-        {"name": f"{kind}/ensemble_inference_loop", "value": looped, "unit": "ms (median)", "setup": shape},
+        {"name": f"{kind}/ensemble_inference_vmap", "value": vmapped, "unit": "ms (median)", "all_rounds_median": vmapped_all,
+         "setup": shape},
+        {"name": f"{kind}/ensemble_inference_loop", "value": looped, "unit": "ms (median)", "all_rounds_median": looped_all,
+         "setup": shape},
         {"name": f"{kind}/inference_speedup", "value": looped / vmapped, "unit": "x", "setup": "loop / vmap"},
         {"name": f"{kind}/checkpoint_size", "value": size_mb, "unit": "MB", "setup": f"{cfg['members']} members"},
     ]
@@ -102,7 +120,8 @@ def train_compute_row(kind: str, cfg: dict) -> dict:
     loss_args = {"event_weight": torch.ones(model.num_classes), "collision_pos_weight": 1.0, "bumpy_pos_weight": 1.0,
                  "weights": LossWeights()}
     weights = torch.ones(cfg["members"], b)
-    ms = _median_ms(lambda: train_step(ensemble, optimizer, batch, weights, loss_args, 10.0), cfg["train_steps"], warmup=2)
+    ms, _ = _median_ms(lambda: train_step(ensemble, optimizer, batch, weights, loss_args, 10.0), cfg["train_steps"],
+                       warmup=2, rounds=cfg["rounds"])
     return {"name": f"{kind}/train_throughput_compute", "value": b / (ms / 1e3), "unit": "samples/s",
             "setup": f"{cfg['members']} members, H={h}, batch {b}, forward+backward+AdamW"}
 
