@@ -171,7 +171,8 @@ def collect(cfg: DictConfig) -> dict:
             results = map(_work, jobs)
         else:
             pool = mp.get_context("spawn").Pool(cfg.workers, _init_worker, (world_cfg, sim_cfg))
-            results = pool.imap_unordered(_work, jobs)
+            # a world's episodes go to one worker together, so each worker builds each world once
+            results = pool.imap_unordered(_work, jobs, chunksize=int(cfg.episodes_per_world))
         for summary in results:
             summaries[summary.index] = summary
             written += summary.samples

@@ -7,6 +7,8 @@ Gymnasium env and the MAVLink test peer use these loaders, which honour the same
 
 from __future__ import annotations
 
+import tempfile
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -41,3 +43,13 @@ def as_config(value: Mapping[str, Any] | DictConfig | str, group: str) -> DictCo
     if isinstance(value, DictConfig):
         return value
     return OmegaConf.create(dict(value))
+
+
+_scratch: list[tempfile.TemporaryDirectory] = []
+
+
+@lru_cache(maxsize=1)
+def scratch_dir() -> Path:
+    """A per-process temporary folder for generated assets (textures, URDF), removed at exit."""
+    _scratch.append(tempfile.TemporaryDirectory(prefix="offroad_"))
+    return Path(_scratch[0].name)

@@ -8,8 +8,8 @@ from __future__ import annotations
 import math
 import re
 from collections import deque
-import tempfile
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Callable
 from pathlib import Path
 from types import SimpleNamespace
@@ -20,6 +20,7 @@ import pybullet_data
 from omegaconf import DictConfig, OmegaConf
 
 from offroad_types import EVENT_CLASSES, Command
+from sim.config import scratch_dir
 
 WHEELS = (2, 3, 5, 7)
 STEERING_HINGES = (4, 6)
@@ -35,26 +36,23 @@ _CHASSIS_COLLISION = (
 )
 
 
+@lru_cache(maxsize=1)
 def racecar_urdf() -> Path:
-    """The stock racecar URDF with absolute mesh paths and a chassis collision box (cached)."""
+    """The stock racecar URDF with absolute mesh paths, a chassis collision box and light visuals."""
     source = Path(pybullet_data.getDataPath()) / "racecar" / "racecar.urdf"
-    target = Path(tempfile.gettempdir()) / "offroad_racecar" / "racecar_collision.urdf"
-    if not target.exists():
-        text = source.read_text()
-        text = re.sub(r'filename="meshes/', f'filename="{source.parent}/meshes/', text)
-        text = text.replace('<material name="blue"/>\n    </visual>\n  </link>',
-                            f'<material name="blue"/>\n    </visual>\n    {_CHASSIS_COLLISION}\n  </link>', 1)
-        # the lidar and steering-hinge meshes are thousands of triangles the cameras never need
-        for link in ("laser", "left_steering_hinge", "right_steering_hinge"):
-            text = re.sub(rf'(<link name="{link}">.*?)<visual>.*?</visual>', r"\1", text, count=1, flags=re.S)
-        # spheres roll smoothly where bullet's cylinder contacts jitter at every step
-        text = text.replace('<cylinder length="0.045" radius="0.05"/>', '<sphere radius="0.05"/>')
-        if _CHASSIS_COLLISION not in text:
-            raise RuntimeError(f"unexpected racecar URDF layout in {source}")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_suffix(f".{np.random.randint(1 << 30)}.tmp")
-        tmp.write_text(text)
-        tmp.replace(target)
+    text = source.read_text()
+    text = re.sub(r'filename="meshes/', f'filename="{source.parent}/meshes/', text)
+    text = text.replace('<material name="blue"/>\n    </visual>\n  </link>',
+                        f'<material name="blue"/>\n    </visual>\n    {_CHASSIS_COLLISION}\n  </link>', 1)
+    # the lidar and steering-hinge meshes are thousands of triangles the cameras never need
+    for link in ("laser", "left_steering_hinge", "right_steering_hinge"):
+        text = re.sub(rf'(<link name="{link}">.*?)<visual>.*?</visual>', r"\1", text, count=1, flags=re.S)
+    # spheres roll smoothly where bullet's cylinder contacts jitter at every step
+    text = text.replace('<cylinder length="0.045" radius="0.05"/>', '<sphere radius="0.05"/>')
+    if _CHASSIS_COLLISION not in text:
+        raise RuntimeError(f"unexpected racecar URDF layout in {source}")
+    target = scratch_dir() / "racecar_collision.urdf"
+    target.write_text(text)
     return target
 
 

@@ -13,11 +13,10 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-import pybullet as p
 from omegaconf import DictConfig
-from pybullet_utils.bullet_client import BulletClient
 
 from offroad_types import Command, Observation, NEUTRAL
+from sim.client import PhysicsClient
 from sim.config import as_config
 from sim.labels import StepLabels, bumpiness, event_label, nearest_obstacle
 from sim.layout import Layout, generate_layout
@@ -53,10 +52,11 @@ class OffroadSim:
         if self.substeps < 1 or abs(self.substeps * self.physics_dt - self.cfg.control_dt) > 1e-9:
             raise ValueError(f"control_dt {self.cfg.control_dt} must be a multiple of 1/physics_hz")
         self.control_dt = self.substeps * self.physics_dt
-        self.client = BulletClient(connection_mode=p.DIRECT)
+        self.client = PhysicsClient()
         self._cache: OrderedDict[int, tuple[Layout, Terrain]] = OrderedDict()
         self._cache_size = world_cache
         self.world: World | None = None
+        self._built_seed: int | None = None
         self.car = Racecar(self.client, self.cfg.car, self.world_cfg.surfaces, self.physics_dt)
 
     # ---- episode ---------------------------------------------------------------------------
@@ -73,6 +73,8 @@ class OffroadSim:
     def add_world(self, world_seed: int, layout: Layout) -> None:
         """Register a hand-built layout under a world seed (terrain generated from it), e.g. for tests."""
         self._cache[world_seed] = (layout, build_terrain(layout, self.world_cfg, world_seed))
+        if self._built_seed == world_seed:
+            self._built_seed = None  # the client holds the old layout: rebuild at the next reset
 
     def reset(self, world_seed: int, episode_seed: int,
               start: tuple[float, float, float] | None = None) -> SimStep:
@@ -80,11 +82,19 @@ class OffroadSim:
         layout, terrain = self.world_for(world_seed)
         self.rng = np.random.default_rng(np.random.SeedSequence([world_seed, episode_seed, 0xE715]))
         c = self.client
-        c.resetSimulation()
-        c.setGravity(0, 0, -9.81)
-        c.setTimeStep(self.physics_dt)
-        c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSolverIterations=10, deterministicOverlappingPairs=1)
-        self.world = World(c, layout, terrain, self.world_cfg, world_seed)
+        if self.world is not None and self._built_seed == world_seed:
+            # same world as the last episode: keep its static bodies, replace only the car
+            # (bit-identical to a fresh build, tested; building costs ~0.3 s)
+            c.removeBody(self.car.body)
+        else:
+            c.resetSimulation()
+            c.setGravity(0, 0, -9.81)
+            c.setTimeStep(self.physics_dt)
+            c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSolverIterations=10,
+                                        deterministicOverlappingPairs=1)
+            self.world = World(c, layout, terrain, self.world_cfg, world_seed)
+            self._built_seed = world_seed
+        self.world.update_humans(0.0)
         if start is None:
             sx, sy, syaw = layout.start
             start = (sx + self.rng.uniform(-1.5, 1.5), sy + self.rng.uniform(-1.5, 1.5), syaw + self.rng.uniform(-0.6, 0.6))

@@ -68,10 +68,14 @@ def surface_map(layout: Layout, cell: float) -> np.ndarray:
     """Rasterize grass, patches and roads into a grid of surface class ids."""
     X, Y = grid_coords(layout.size, cell)
     surfaces = np.full(X.shape, GRASS, dtype=np.int8)
-    for patch in layout.patches:
-        dx, dy = X - patch.x, Y - patch.y
+    n = X.shape[0]
+    for patch in layout.patches:  # only the patch's bounding box: patches are small
+        reach = patch.radius * 1.5
+        c0, c1 = (max(0, int((v + layout.size / 2) / cell)) for v in (patch.x - reach, patch.y - reach))
+        c2, c3 = (min(n, int((v + layout.size / 2) / cell) + 2) for v in (patch.x + reach, patch.y + reach))
+        dx, dy = X[c1:c3, c0:c2] - patch.x, Y[c1:c3, c0:c2] - patch.y
         inside = np.hypot(dx, dy) < patch.radius_at(np.arctan2(dy, dx))
-        surfaces[inside] = EVENT_INDEX[patch.surface]
+        surfaces[c1:c3, c0:c2][inside] = EVENT_INDEX[patch.surface]
     road = np.zeros(X.shape, dtype=np.uint8)
     for r in layout.roads:
         pixels = np.round((r.points + layout.size / 2) / cell).astype(np.int32)  # (col, row)

@@ -6,8 +6,8 @@ mesh is what the camera sees (TinyRenderer's cost grows with triangles, physics'
 
 from __future__ import annotations
 
+import hashlib
 import math
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,10 +18,11 @@ from omegaconf import DictConfig
 
 from sim import meshes
 from sim.appearance import ground_texture, pick_colour
+from sim.config import scratch_dir
 from sim.layout import HumanPath, Layout, Obstacle, Ramp
 from sim.terrain import Terrain
 
-_TEXTURE_DIR = Path(tempfile.gettempdir()) / "offroad_textures"
+_texture_files: dict[str, Path] = {}
 
 
 @dataclass
@@ -100,14 +101,13 @@ class World:
 
     def _texture(self, rng: np.random.Generator, seed: int) -> int:
         upsample = max(1, int(round(self.cfg.texture_px_per_m * self.terrain.surface_cell)))
-        image = ground_texture(self.terrain.surfaces, self.palette, rng, upsample)
-        _TEXTURE_DIR.mkdir(parents=True, exist_ok=True)
-        path = _TEXTURE_DIR / f"{self.cfg.name}_{seed}_{upsample}.png"
-        if not path.exists():
-            tmp = path.with_suffix(f".{np.random.randint(1 << 30)}.png")
-            cv2.imwrite(str(tmp), cv2.cvtColor(np.flipud(image), cv2.COLOR_RGB2BGR))
-            tmp.replace(path)
-        return self.client.loadTexture(str(path))
+        key = hashlib.sha1(self.terrain.surfaces.tobytes() + f"{self.palette}|{seed}|{upsample}".encode()).hexdigest()
+        if key not in _texture_files:  # generating costs ~70 ms: once per world and process
+            image = ground_texture(self.terrain.surfaces, self.palette, rng, upsample)
+            path = scratch_dir() / f"texture_{key[:16]}.png"
+            cv2.imwrite(str(path), cv2.cvtColor(np.flipud(image), cv2.COLOR_RGB2BGR))
+            _texture_files[key] = path
+        return self.client.loadTexture(str(_texture_files[key]))
 
     def _build_water(self) -> None:
         for patch in self.layout.patches:

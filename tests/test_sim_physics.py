@@ -71,16 +71,22 @@ def test_same_seed_same_bytes_and_other_seed_other_world(fast_sim_cfg):
 
 
 def test_reset_does_not_depend_on_what_ran_before(fast_sim_cfg):
+    """A reset in the world already built (kept bodies) or after another world equals a fresh build."""
+
+    def rollout(sim: OffroadSim, world_seed: int, episode_seed: int) -> bytes:
+        steps = [sim.reset(world_seed, episode_seed)] + [sim.step(Command(0.4, 0.9)) for _ in range(8)]
+        return b"".join(s.observation.image.tobytes() + s.pose.tobytes() for s in steps)
+
     fresh = OffroadSim("default", fast_sim_cfg)
-    first = fresh.reset(21, 1).observation.image
+    expected = rollout(fresh, 21, 1)
     fresh.close()
     used = OffroadSim("default", fast_sim_cfg)
-    used.reset(99, 4)
-    for _ in range(5):
-        used.step(Command(-0.5, 1.0))
-    again = used.reset(21, 1).observation.image
+    rollout(used, 21, 4)  # same world, other episode: the reset keeps the world's bodies
+    same_world = rollout(used, 21, 1)
+    rollout(used, 99, 4)  # another world: the reset rebuilds
+    other_world = rollout(used, 21, 1)
     used.close()
-    assert first.tobytes() == again.tobytes()
+    assert same_world == expected and other_world == expected
 
 
 def test_goal_is_30_to_60_m_from_the_start_and_gps_matches_position():
