@@ -125,22 +125,19 @@ class Ensemble(nn.Module):
         dec = {n[len("decoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("decoder.")}
         return enc, dec
 
-    def _run(self, images: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, images: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Raw outputs (M, B, H, ...) of every member for images (B or 1, 3, h, w) in [0, 1] and actions (B, H, 2).
+
+        A single image is encoded once per member and shared by all B action sequences.
+        Displacement outputs are in normalised units (metres divided by `disp_scale`).
+        """
         enc, dec = self._split()
         x = (images - self.image_mean) / self.image_std
         encode = lambda p, img: functional_call(self.base.encoder, p, (img,))
         decode = lambda p, s, a: functional_call(self.base.decoder, p, (s, a))
         state = vmap(encode, in_dims=(0, None), randomness="different")(enc, x)
-        if state.shape[1] != actions.shape[-3]:
-            state = state.expand(-1, actions.shape[-3], -1)
-        return vmap(decode, in_dims=(0, 0, 0 if actions.ndim == 4 else None), randomness="different")(dec, state, actions)
-
-    def forward(self, images: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Raw outputs (M, B, H, ...) for images (B, 3, h, w) in [0, 1] and actions (B, H, 2) or (M, B, H, 2).
-
-        Displacement outputs are in normalised units (divide metres by `disp_scale`).
-        """
-        return self._run(images, actions)
+        state = state.expand(-1, actions.shape[0], -1)
+        return vmap(decode, in_dims=(0, 0, None), randomness="different")(dec, state, actions)
 
     def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:
         """Turn raw outputs into probabilities and metres."""
@@ -155,7 +152,7 @@ class Ensemble(nn.Module):
     @torch.inference_mode()
     def predict_batch(self, images: torch.Tensor, actions: torch.Tensor) -> Prediction:
         """Evaluation: B images (B, 3, h, w) in [0, 1], each with its own actions (B, H, 2)."""
-        return self.to_prediction(self._run(images, actions))
+        return self.to_prediction(self(images, actions))
 
     @torch.inference_mode()
     def predict(self, image: np.ndarray | torch.Tensor, actions: torch.Tensor) -> Prediction:
@@ -170,7 +167,7 @@ class Ensemble(nn.Module):
         actions = torch.as_tensor(actions, dtype=torch.float32)
         if actions.ndim != 3 or actions.shape[1:] != (self.cfg.horizon, self.cfg.action_dim):
             raise ValueError(f"actions must be (N, {self.cfg.horizon}, {self.cfg.action_dim}), got {tuple(actions.shape)}")
-        return self.to_prediction(self._run(images, actions))
+        return self.to_prediction(self(images, actions))
 
     def unstack(self) -> list[Member]:
         """Independent copies of the members as plain modules (for loops, tests and export)."""

@@ -102,10 +102,11 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
 
     ckpt_path, state_path = out_dir / CHECKPOINT_NAME, out_dir / STATE_NAME
     provenance = _provenance(settings, info, split)
+    stats = window_statistics(train_ds)
     if ckpt_path.exists():
         ensemble, history, opt_state = _resume(ckpt_path, state_path, settings, provenance)
     else:
-        ensemble = Ensemble(cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, window_statistics(train_ds)))
+        ensemble = Ensemble(cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, stats))
         history, opt_state = [], None
     optimizer = torch.optim.AdamW(ensemble.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     if opt_state is not None:
@@ -113,7 +114,6 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     start_epoch = len(history)
 
     counts = torch.from_numpy(bootstrap_counts(len(train_eps), settings.ensemble_size, settings.seed, settings.bootstrap))
-    stats = window_statistics(train_ds)
     loss_args = {
         "event_weight": torch.from_numpy(class_weights(stats["event_counts"], settings.class_weighting)),
         "collision_pos_weight": positive_weight(stats["collision_rate"]),
@@ -174,7 +174,10 @@ def _resume(ckpt_path: Path, state_path: Path, settings: TrainSettings, provenan
         raise CheckpointError(f"{ckpt_path} exists but {state_path} (optimizer state) is missing; cannot resume")
     state = torch.load(state_path, map_location="cpu", weights_only=True)
     if state.get("epoch") != saved.get("epoch"):
-        raise CheckpointError(f"{state_path} is from epoch {state.get('epoch')}, {ckpt_path} from {saved.get('epoch')}")
+        raise CheckpointError(
+            f"{state_path} is from epoch {state.get('epoch')}, {ckpt_path} from {saved.get('epoch')} (interrupted while "
+            "saving); delete the run dir to start again"
+        )
     return ensemble, list(saved.get("history", [])), state["optimizer"]
 
 
