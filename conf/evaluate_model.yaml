@@ -5,8 +5,8 @@ data_dir: ???
 split: test           # test | val | train (need the training data) | all
 ood_dir: null         # a collection from world=ood: mean uncertainty on both + separation AUROC
 batch_size: 64
-num_workers: 2
-threads: 2
+num_workers: 1
+threads: null         # torch threads; null = cores left after the workers
 
 hydra:
   run:

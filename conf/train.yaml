@@ -33,8 +33,8 @@ loss:
   bumpy: 0.5
   displacement: 0.5
   nll_beta: 0.5           # beta-NLL: keeps the variance term from dominating the shared trunk
-num_workers: 2
-threads: 2
+num_workers: 1            # DataLoader worker processes (each opens the HDF5 files itself)
+threads: null             # torch threads; null = cores left after the workers (1 on 2 cores)
 progress: true
 run_name: ${model.kind}_h${horizon}_m${ensemble.size}_s${seed}
 

@@ -66,8 +66,8 @@ class TrainSettings:
     jitter: float = 0.2
     class_weighting: str = "sqrt_inverse"
     loss: LossWeights = field(default_factory=LossWeights)
-    num_workers: int = 2
-    threads: int = 2
+    num_workers: int = 1
+    threads: int | None = None  # None: one per core not taken by a DataLoader worker
     progress: bool = True
 
 
@@ -86,7 +86,7 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     """Train (or resume) the ensemble described by `settings`, writing into `out_dir`."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(settings.threads)
+    torch.set_num_threads(compute_threads(settings.threads, settings.num_workers))
     cfg = settings.model
     info = load_dataset(settings.data_dir)
     split = split_episodes(
@@ -143,6 +143,15 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     finally:
         writer.close()
     return TrainResult(ckpt_path, best_path, out_dir / "tb", history, start_epoch)
+
+
+def compute_threads(threads: int | None, num_workers: int) -> int:
+    """torch intra-op threads: as given, or the cores left after the DataLoader workers.
+
+    More threads than free cores makes every op wait for a descheduled thread: on a busy
+    2-core machine 2 threads trained 5x slower than 1.
+    """
+    return threads or max(1, (os.cpu_count() or 1) - num_workers)
 
 
 def _provenance(settings: TrainSettings, info: DatasetInfo, split: dict) -> dict:

@@ -18,6 +18,7 @@ from planner.checkpoint import CheckpointError
 from planner.eval_plots import markdown_table, plot_confusions, plot_metrics, plot_uncertainty
 from planner.evaluation import evaluate_checkpoint
 from planner.shards import DataError
+from planner.training import compute_threads
 
 
 def model_labels(paths: list[str], results: list[dict]) -> list[str]:
@@ -30,7 +31,7 @@ def model_labels(paths: list[str], results: list[dict]) -> list[str]:
 def main(cfg: DictConfig) -> None:
     """Evaluate every given checkpoint on the same data and write results."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(compute_threads(cfg.threads, cfg.num_workers))
     paths = [str(p) for p in cfg.checkpoints] + ([str(cfg.checkpoint)] if cfg.checkpoint else [])
     if not paths:
         print("tools.evaluate_model: error: give checkpoint=FILE or checkpoints=[FILE,...]", file=sys.stderr)
