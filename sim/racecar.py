@@ -47,8 +47,11 @@ def racecar_urdf() -> Path:
     # the lidar and steering-hinge meshes are thousands of triangles the cameras never need
     for link in ("laser", "left_steering_hinge", "right_steering_hinge"):
         text = re.sub(rf'(<link name="{link}">.*?)<visual>.*?</visual>', r"\1", text, count=1, flags=re.S)
-    # spheres roll smoothly where bullet's cylinder contacts jitter at every step
+    # wheels collide as spheres: one contact point on heightfield triangles, no edge catching
     text = text.replace('<cylinder length="0.045" radius="0.05"/>', '<sphere radius="0.05"/>')
+    # the wheel meshes are ~2000 triangles each: draw plain cylinders where the collision shape was
+    text = re.sub(r'<origin rpy="0 0 0" xyz="0 0 0"/>\s*<geometry>\s*<mesh filename="[^"]*_wheel\.obj"/>',
+                  '<origin rpy="0 0 0" xyz="0 0 -0.0225"/><geometry><cylinder length="0.045" radius="0.05"/>', text)
     if _CHASSIS_COLLISION not in text:
         raise RuntimeError(f"unexpected racecar URDF layout in {source}")
     target = scratch_dir() / "racecar_collision.urdf"
