@@ -42,7 +42,21 @@ DEFAULTS = {
     "threads": 2,
     "data_dir": None,
     "e2e_samples": 512,
+    "model": {},  # ModelConfig overrides, e.g. {num_layers: 1}
 }
+
+
+CONF_MODEL = Path(__file__).resolve().parents[2] / "conf" / "model"
+
+
+def model_config(kind: str, cfg: dict) -> ModelConfig:
+    """The model of conf/model/<kind>.yaml (what tools.train builds) with the suite's overrides."""
+    base = OmegaConf.to_container(OmegaConf.load(CONF_MODEL / f"{kind}.yaml"))
+    return ModelConfig.from_dict({**base, **cfg["model"], "horizon": cfg["horizon"]})
+
+
+def _describe(model: ModelConfig) -> str:
+    return f"width {model.embed_dim}, {model.num_layers} layer(s)"
 
 
 def _median_ms(fn, repeats: int, warmup: int = 3, rounds: int = 1) -> tuple[float, float]:
@@ -78,7 +92,7 @@ def _loop_predict(members: list, ensemble: Ensemble, image: np.ndarray, actions:
 
 def inference_rows(kind: str, cfg: dict) -> list[dict]:
     """vmapped vs looped inference for one model kind, plus checkpoint size."""
-    model = ModelConfig(kind=kind, horizon=cfg["horizon"])
+    model = model_config(kind, cfg)
     ensemble = Ensemble(model, cfg["members"], seed=0).eval()
     rng = np.random.default_rng(0)
     image = rng.integers(0, 256, size=tuple(cfg["image_shape"]), dtype=np.uint8)
@@ -91,7 +105,8 @@ def inference_rows(kind: str, cfg: dict) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         size_mb = save_checkpoint(Path(tmp) / "e.pt", ensemble, {}).stat().st_size / 1e6
     load = os.getloadavg()[0]
-    shape = f"{cfg['members']} members, 1 image, {cfg['candidates']} candidates, H={cfg['horizon']}, load {load:.1f}"
+    shape = (f"{cfg['members']} members, 1 image, {cfg['candidates']} candidates, H={cfg['horizon']}, "
+             f"{_describe(model)}, load {load:.1f}")
     return [
         {"name": f"{kind}/ensemble_inference_vmap", "value": vmapped, "unit": "ms (median)", "all_rounds_median": vmapped_all,
          "setup": shape},
@@ -104,7 +119,7 @@ def inference_rows(kind: str, cfg: dict) -> list[dict]:
 
 def train_compute_row(kind: str, cfg: dict) -> dict:
     """Training samples/s of the ensemble on a fixed synthetic batch (model compute only)."""
-    model = ModelConfig(kind=kind, horizon=cfg["horizon"])
+    model = model_config(kind, cfg)
     ensemble = Ensemble(model, cfg["members"], seed=0).train()
     optimizer = torch.optim.AdamW(ensemble.parameters(), lr=1e-3)
     b, h = cfg["train_batch"], cfg["horizon"]
@@ -123,12 +138,12 @@ def train_compute_row(kind: str, cfg: dict) -> dict:
     ms, _ = _median_ms(lambda: train_step(ensemble, optimizer, batch, weights, loss_args, 10.0), cfg["train_steps"],
                        warmup=2, rounds=cfg["rounds"])
     return {"name": f"{kind}/train_throughput_compute", "value": b / (ms / 1e3), "unit": "samples/s",
-            "setup": f"{cfg['members']} members, H={h}, batch {b}, forward+backward+AdamW"}
+            "setup": f"{cfg['members']} members, H={h}, {_describe(model)}, batch {b}, forward+backward+AdamW"}
 
 
 def train_e2e_row(kind: str, cfg: dict) -> dict:
     """Training samples/s end to end (HDF5 reads, workers, augmentation, steps) on `data_dir`."""
-    model = ModelConfig(kind=kind, horizon=cfg["horizon"])
+    model = model_config(kind, cfg)
     settings = TrainSettings(data_dir=cfg["data_dir"], model=model, ensemble_size=cfg["members"], epochs=1,
                              batch_size=cfg["train_batch"], samples_per_epoch=cfg["e2e_samples"],
                              threads=cfg["threads"], progress=False)
