@@ -118,8 +118,7 @@ def _ready_line(proc: subprocess.Popen, timeout_s: float) -> re.Match:
 
 
 def run(cfg: DictConfig) -> list[dict]:
-    # at 1200 Hz the car settles on its side at many starts of worlds 0 and 1; world 2 starts upright
-    world, seed, episode_seed = cfg.get("world", "default"), int(cfg.get("seed", 2)), int(cfg.get("episode_seed", 0))
+    world, seed, episode_seed = cfg.get("world", "default"), int(cfg.get("seed", 0)), int(cfg.get("episode_seed", 0))
     frames, camera_hz = int(cfg.get("frames", 6000)), float(cfg.get("camera_hz", 10.0))
     floor = physics_floor_hz(world, seed, episode_seed, frames)
     bare, _ = bridge_rate(world, seed, episode_seed, frames, None)
