@@ -14,7 +14,7 @@ torch.set_num_threads(1)
 def test_models_suite_rows():
     cfg = OmegaConf.create({"kinds": ["transformer", "lstm"], "members": 2, "candidates": 4, "horizon": 5,
                             "repeats": 2, "loop_repeats": 1, "rounds": 2, "train_batch": 4, "train_steps": 1, "threads": 1,
-                            "data_dir": str(shared_dataset()), "e2e_samples": 8})
+                            "data_dir": str(shared_dataset()), "e2e_samples": 16})
     rows = models.run(cfg)
     names = [r["name"] for r in rows]
     for kind in ("transformer", "lstm"):

@@ -20,13 +20,16 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from torch.utils.data import DataLoader, RandomSampler
 
 from planner.checkpoint import save_checkpoint
 from planner.ensemble import Ensemble
 from planner.images import to_model_input
 from planner.losses import LossWeights
 from planner.model_config import ModelConfig
-from planner.training import TrainSettings, train, train_step
+from planner.data import WindowDataset, WindowSpec
+from planner.shards import load_dataset
+from planner.training import compute_threads, train_step
 
 DEFAULTS = {
     "kinds": ["transformer", "lstm"],
@@ -41,7 +44,8 @@ DEFAULTS = {
     "train_steps": 10,
     "threads": 2,
     "data_dir": None,
-    "e2e_samples": 512,
+    "e2e_samples": 1024,
+    "e2e_workers": 1,
     "model": {},  # ModelConfig overrides, e.g. {num_layers: 1}
 }
 
@@ -142,17 +146,35 @@ def train_compute_row(kind: str, cfg: dict) -> dict:
 
 
 def train_e2e_row(kind: str, cfg: dict) -> dict:
-    """Training samples/s end to end (HDF5 reads, workers, augmentation, steps) on `data_dir`."""
+    """Training samples/s with data loading: HDF5 reads, resize, augmentation in a DataLoader worker, steps.
+
+    Setup (indexing, normalisation statistics) is outside the timer; the first batch is a warm-up.
+    """
     model = model_config(kind, cfg)
-    settings = TrainSettings(data_dir=cfg["data_dir"], model=model, ensemble_size=cfg["members"], epochs=1,
-                             batch_size=cfg["train_batch"], samples_per_epoch=cfg["e2e_samples"],
-                             threads=cfg["threads"], progress=False)
-    with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        train(settings, tmp)
-        seconds = time.perf_counter() - start
-    return {"name": f"{kind}/train_throughput_end_to_end", "value": cfg["e2e_samples"] / seconds, "unit": "samples/s",
-            "setup": f"{cfg['e2e_samples']} samples of {cfg['data_dir']} incl. setup and validation"}
+    info = load_dataset(cfg["data_dir"])
+    dataset = WindowDataset(list(info.episodes), WindowSpec(model.horizon, image_size=model.image_size, flip=True,
+                                                             jitter=0.2))
+    sampler = RandomSampler(dataset, num_samples=cfg["e2e_samples"], generator=torch.Generator().manual_seed(0))
+    loader = DataLoader(dataset, batch_size=cfg["train_batch"], sampler=sampler, num_workers=cfg["e2e_workers"])
+    ensemble = Ensemble(model, cfg["members"], seed=0).train()
+    optimizer = torch.optim.AdamW(ensemble.parameters(), lr=1e-3)
+    loss_args = {"event_weight": torch.ones(model.num_classes), "collision_pos_weight": 1.0, "bumpy_pos_weight": 1.0,
+                 "weights": LossWeights()}
+    torch.set_num_threads(compute_threads(None, cfg["e2e_workers"]))
+    samples, start = 0, None
+    for batch in loader:
+        train_step(ensemble, optimizer, batch, torch.ones(cfg["members"], len(batch["event"])), loss_args, 10.0)
+        if start is None:
+            start = time.perf_counter()
+        else:
+            samples += len(batch["event"])
+    seconds = time.perf_counter() - start
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg["threads"])
+    return {"name": f"{kind}/train_throughput_end_to_end", "value": samples / seconds, "unit": "samples/s",
+            "setup": f"{cfg['members']} members, H={model.horizon}, {_describe(model)}, {cfg['e2e_workers']} worker(s), "
+                     f"{threads} thread(s), "
+                     f"{samples} samples of {cfg['data_dir']}"}
 
 
 def run(cfg: DictConfig | dict | None = None) -> list[dict]:
