@@ -9,8 +9,10 @@ Episodes with `collision` end on a tree with collision = 1 in the last row.
 
 from __future__ import annotations
 
+import atexit
 import functools
 import json
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -118,6 +120,7 @@ def write_synthetic_dataset(root: str | Path, episodes: int = 8, frames: int = 6
 def shared_dataset(kind: str = "default") -> Path:
     """A synthetic dataset written once per test session (kind: default, ood)."""
     root = Path(tempfile.mkdtemp(prefix=f"planner_{kind}_"))
+    atexit.register(shutil.rmtree, root, ignore_errors=True)
     if kind == "ood":
         return write_synthetic_dataset(root, episodes=4, frames=50, seed=99, ood=True)
     return write_synthetic_dataset(root, episodes=12, frames=60, seed=1)
@@ -133,6 +136,7 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4) -> Path:
     from planner.training import TrainSettings, train
 
     out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_"))
+    atexit.register(shutil.rmtree, out, ignore_errors=True)
     settings = TrainSettings(
         data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, **SMALL_MODEL), ensemble_size=3,
         epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,

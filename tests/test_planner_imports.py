@@ -1,0 +1,18 @@
+"""DESIGN.md dependency rule: the planner package imports neither sim nor vehicle_link."""
+
+import ast
+from pathlib import Path
+
+PLANNER = Path(__file__).resolve().parents[1] / "planner"
+
+
+def test_planner_never_imports_sim_or_vehicle_link():
+    for path in PLANNER.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            for name in names:
+                assert name.split(".")[0] not in ("sim", "vehicle_link"), f"{path.name} imports {name}"
