@@ -4,6 +4,7 @@ checkpoints: []       # ... or several (one line per model in every figure)
 data_dir: ???
 split: test           # test | val | train (need the training data) | all
 ood_dir: null         # a collection from world=ood: mean uncertainty on both + separation AUROC
+seed: 0              # draws each window's stride (1, 2, 3): the same samples for every model
 batch_size: 64
 num_workers: 1
 threads: null         # torch threads; null = cores left after the workers

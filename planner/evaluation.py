@@ -127,12 +127,14 @@ def ood_separation(in_dist: Predictions, ood: Predictions) -> dict:
 
 
 def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str = "test", ood_dir: str | Path | None = None,
-                        batch_size: int = 64, num_workers: int = 0) -> dict:
-    """Metrics of one checkpoint on `split` of `data_dir` (and the OOD check when `ood_dir` is given)."""
+                        batch_size: int = 64, num_workers: int = 0, seed: int = 0) -> dict:
+    """Metrics of one checkpoint on `split` of `data_dir` (and the OOD check when `ood_dir` is given).
+
+    `seed` draws each window's stride; the same seed gives every model the same samples.
+    """
     ensemble, saved = load_checkpoint(checkpoint)
     info = load_dataset(data_dir)
     strides = tuple(saved.get("strides", (1, 2, 3)))
-    seed = int(saved.get("seed", 0))
     episodes = select_episodes(info, saved, split)
     preds = predict_split(ensemble, episodes, strides, seed, batch_size, num_workers)
     result = {

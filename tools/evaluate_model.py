@@ -37,7 +37,10 @@ def main(cfg: DictConfig) -> None:
         print("tools.evaluate_model: error: give checkpoint=FILE or checkpoints=[FILE,...]", file=sys.stderr)
         sys.exit(2)
     try:
-        runs = [evaluate_checkpoint(p, cfg.data_dir, cfg.split, cfg.ood_dir, cfg.batch_size, cfg.num_workers) for p in paths]
+        runs = [
+            evaluate_checkpoint(p, cfg.data_dir, cfg.split, cfg.ood_dir, cfg.batch_size, cfg.num_workers, cfg.seed)
+            for p in paths
+        ]
     except (DataError, CheckpointError, ValueError) as exc:
         print(f"tools.evaluate_model: error: {exc}", file=sys.stderr)
         sys.exit(2)
