@@ -1,9 +1,9 @@
-"""A real ensemble of independently initialised members, evaluated together with vmap.
+"""A real ensemble of independently initialised members, evaluated together in one call.
 
-Member weights are stacked along a leading axis (torch.func.stack_module_state) and the
-member network is run with torch.func.functional_call under torch.func.vmap, so all
-members process a batch in one call. For planning, the image is encoded once per member
-and the embedding is broadcast over the candidate action sequences.
+Member weights are stacked along a leading axis (torch.func.stack_module_state). The
+image encoder runs all members as grouped convolutions; the action decoder is run with
+torch.func.functional_call under torch.func.vmap. For planning, the image is encoded once
+per member and the embedding is broadcast over the candidate action sequences.
 """
 
 from __future__ import annotations
@@ -133,10 +133,8 @@ class Ensemble(nn.Module):
         """
         enc, dec = self._split()
         x = (images - self.image_mean) / self.image_std
-        encode = lambda p, img: functional_call(self.base.encoder, p, (img,))
         decode = lambda p, s, a: functional_call(self.base.decoder, p, (s, a))
-        state = vmap(encode, in_dims=(0, None), randomness="different")(enc, x)
-        state = state.expand(-1, actions.shape[0], -1)
+        state = self.base.encoder.stacked_forward(enc, x).expand(-1, actions.shape[0], -1)
         return vmap(decode, in_dims=(0, 0, None), randomness="different")(dec, state, actions)
 
     def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:

@@ -64,10 +64,17 @@ def test_vmapped_predict_equals_a_loop_over_members_and_candidates():
 def test_members_are_independent_and_image_is_encoded_once_per_member():
     ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=5).eval()
     seen = []
-    hook = ens.base.encoder.register_forward_hook(lambda mod, args, out: seen.append(tuple(args[0].shape)))
+    encode = ens.base.encoder.stacked_forward
+
+    def recording(params, image):
+        out = encode(params, image)
+        seen.append((tuple(image.shape), tuple(out.shape)))
+        return out
+
+    ens.base.encoder.stacked_forward = recording
     pred = ens.predict(np.zeros((72, 128, 3), np.uint8), torch.rand(64, 8, 2))
-    hook.remove()
-    assert seen == [(1, 3, 24, 40)]  # one vmapped call on one image for all members and candidates
+    # one encoder call on one image for all 5 members, shared by the 64 candidates
+    assert seen == [((1, 3, 24, 40), (5, 1, 32))]
     probs = pred.event_probs[:, 0]
     assert all(not torch.allclose(probs[0], probs[m]) for m in range(1, 5))
     assert (pred.uncertainty()["event_mi"] > 0).all()
