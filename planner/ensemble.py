@@ -1,9 +1,10 @@
 """A real ensemble of independently initialised members, evaluated together in one call.
 
-Member weights are stacked along a leading axis (torch.func.stack_module_state). The
-image encoder runs all members as grouped convolutions; the action decoder is run with
-torch.func.functional_call under torch.func.vmap. For planning, the image is encoded once
-per member and the embedding is broadcast over the candidate action sequences.
+Member weights are stacked along a leading axis (torch.func.stack_module_state) and run
+as grouped weights: the image encoder as grouped convolutions, the action decoder through
+torch.func.functional_call with every linear layer one batched matmul over members
+(`planner.models.Linear`). For planning, the image is encoded once per member and the
+embedding is broadcast over the candidate action sequences.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn as nn
-from torch.func import functional_call, stack_module_state, vmap
+from torch.func import functional_call, stack_module_state
 
 from planner.images import to_model_input
 from planner.model_config import ModelConfig
@@ -133,9 +134,8 @@ class Ensemble(nn.Module):
         """
         enc, dec = self._split()
         x = (images - self.image_mean) / self.image_std
-        decode = lambda p, s, a: functional_call(self.base.decoder, p, (s, a))
         state = self.base.encoder.stacked_forward(enc, x).expand(-1, actions.shape[0], -1)
-        return vmap(decode, in_dims=(0, 0, None), randomness="different")(dec, state, actions)
+        return functional_call(self.base.decoder, dec, (state, actions.expand(self.size, *actions.shape)))
 
     def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:
         """Turn raw outputs into probabilities and metres."""

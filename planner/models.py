@@ -1,7 +1,10 @@
 """One ensemble member: image encoder, per-step action embedding, sequence core, output heads.
 
-Written with plain linear/conv layers and explicit attention so that `torch.func.vmap`
-over stacked member weights runs every operation batched (no per-member fallback loops).
+The same modules run one member (plain weights, inputs (B, ...)) or all members at once:
+called through torch.func.functional_call with weights stacked to (M, ...) and inputs
+carrying a leading member axis (M, B, ...), every `Linear` becomes one batched matmul
+over members and every other op broadcasts over the extra axis. The encoder's convs have
+their own grouped-convolution path (`ImageEncoder.stacked_forward`).
 Outputs per future step: 9 event logits, collision logit, bumpiness logit, and a
 Gaussian over the normalised planar displacement (mean, bounded log-variance).
 """
@@ -15,6 +18,21 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from planner.model_config import ModelConfig
+
+class Linear(nn.Linear):
+    """nn.Linear that also accepts member-stacked weights: weight (M, out, in), input (M, ..., in)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Plain F.linear for one member; one baddbmm over members for stacked weights."""
+        if self.weight.dim() == 2:
+            return F.linear(x, self.weight, self.bias)
+        flat = x.reshape(self.weight.shape[0], -1, x.shape[-1])
+        if self.bias is None:
+            out = torch.bmm(flat, self.weight.transpose(1, 2))
+        else:
+            out = torch.baddbmm(self.bias.unsqueeze(1), flat, self.weight.transpose(1, 2))
+        return out.view(*x.shape[:-1], out.shape[-1])
+
 
 class ImageEncoder(nn.Module):
     """Small strided conv net (BADGR-like) -> one embedding per image, spatial layout kept."""
@@ -36,7 +54,7 @@ class ImageEncoder(nn.Module):
         h, w = cfg.image_size
         for _ in cfg.conv_channels:
             h, w = (h + 1) // 2, (w + 1) // 2
-        self.proj = nn.Linear(channels * h * w, cfg.embed_dim)
+        self.proj = Linear(channels * h * w, cfg.embed_dim)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 3, h, w) normalised image -> (B, embed_dim)."""
@@ -46,7 +64,8 @@ class ImageEncoder(nn.Module):
         """All members at once from weights stacked to (M, ...): (B, 3, h, w) -> (M, B, embed_dim).
 
         The image is shared, so the first conv is one conv with M x C output channels and the
-        others are grouped convs (groups = M); twice as fast as vmap, which copies the input.
+        others are grouped convs (groups = M); twice as fast as torch.func.vmap, which copies
+        the input per member.
         """
         x = image
         members = params["proj.weight"].shape[0]
@@ -67,24 +86,25 @@ class SelfAttention(nn.Module):
         """Fused q/k/v projection and output projection."""
         super().__init__()
         self.heads = heads
-        self.qkv = nn.Linear(dim, 3 * dim)
-        self.out = nn.Linear(dim, dim)
+        self.qkv = Linear(dim, 3 * dim)
+        self.out = Linear(dim, dim)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """(B, L, D) -> (B, L, D); `mask` is (L, L)."""
-        b, length, dim = x.shape
+        """(..., L, D) -> (..., L, D); `mask` is (L, L)."""
+        *lead, length, dim = x.shape
+        b = math.prod(lead)
         dh = dim // self.heads
         q, k, v = self.qkv(x).view(b, length, 3, self.heads, dh).permute(2, 0, 3, 1, 4).reshape(3, b * self.heads, length, dh)
         scores = torch.baddbmm(mask, q, k.transpose(-1, -2), alpha=1.0 / math.sqrt(dh))
         out = torch.bmm(scores.softmax(-1), v).view(b, self.heads, length, dh)
-        return self.out(out.transpose(1, 2).reshape(b, length, dim))
+        return self.out(out.transpose(1, 2).reshape(*lead, length, dim))
 
 
 class TransformerBlock(nn.Module):
     """Pre-norm transformer encoder block.
 
     The norms have no affine parameters: each feeds a linear layer that absorbs them, and
-    without per-member norm weights vmap runs layer_norm as one fused kernel.
+    without per-member norm weights layer_norm stays one fused kernel for all members.
     """
 
     def __init__(self, cfg: ModelConfig) -> None:
@@ -93,11 +113,11 @@ class TransformerBlock(nn.Module):
         self.norm1 = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
         self.attn = SelfAttention(cfg.embed_dim, cfg.num_heads)
         self.norm2 = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
-        self.ff = nn.Sequential(nn.Linear(cfg.embed_dim, cfg.ff_dim), nn.GELU(), nn.Linear(cfg.ff_dim, cfg.embed_dim))
+        self.ff = nn.Sequential(Linear(cfg.embed_dim, cfg.ff_dim), nn.GELU(), Linear(cfg.ff_dim, cfg.embed_dim))
         self.drop = nn.Dropout(cfg.dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """(B, L, D) -> (B, L, D)."""
+        """(..., L, D) -> (..., L, D)."""
         x = x + self.drop(self.attn(self.norm1(x), mask))
         return x + self.drop(self.ff(self.norm2(x)))
 
@@ -119,38 +139,38 @@ class TransformerCore(nn.Module):
         self.register_buffer("mask", mask, persistent=False)
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """state (B, D), embedded actions (B, H, D) -> per-step features (B, H, D)."""
-        x = torch.cat([state.unsqueeze(1), actions], dim=1) + self.position
+        """state (..., D), embedded actions (..., H, D) -> per-step features (..., H, D)."""
+        x = torch.cat([state.unsqueeze(-2), actions], dim=-2) + self.position.unsqueeze(-3)
         for block in self.blocks:
             x = block(x, self.mask)
-        return self.norm(x[:, 1:])
+        return self.norm(x[..., 1:, :])
 
 
 class LSTMCore(nn.Module):
     """BADGR's core: the image embedding sets the LSTM state, the actions are its inputs."""
 
     def __init__(self, cfg: ModelConfig) -> None:
-        """One LSTM layer per `num_layers`, written out so it vmaps over members."""
+        """One LSTM layer per `num_layers`, written out so it runs over stacked members."""
         super().__init__()
         dim = cfg.embed_dim
-        self.init_state = nn.Linear(dim, 2 * dim * cfg.num_layers)
-        self.inputs = nn.ModuleList(nn.Linear(dim, 4 * dim) for _ in range(cfg.num_layers))
-        self.recurrent = nn.ModuleList(nn.Linear(dim, 4 * dim, bias=False) for _ in range(cfg.num_layers))
+        self.init_state = Linear(dim, 2 * dim * cfg.num_layers)
+        self.inputs = nn.ModuleList(Linear(dim, 4 * dim) for _ in range(cfg.num_layers))
+        self.recurrent = nn.ModuleList(Linear(dim, 4 * dim, bias=False) for _ in range(cfg.num_layers))
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """state (B, D), embedded actions (B, H, D) -> per-step hidden states (B, H, D)."""
+        """state (..., D), embedded actions (..., H, D) -> per-step hidden states (..., H, D)."""
         init = torch.tanh(self.init_state(state)).chunk(2 * len(self.inputs), dim=-1)
         x = actions
         for layer, (inp, rec) in enumerate(zip(self.inputs, self.recurrent)):
             h, c = init[2 * layer], init[2 * layer + 1]
-            gates_in = inp(x)  # (B, H, 4D), the input part for all steps at once
+            gates_in = inp(x)  # (..., H, 4D), the input part for all steps at once
             outputs = []
-            for t in range(x.shape[1]):
-                i, f, g, o = (gates_in[:, t] + rec(h)).chunk(4, dim=-1)
+            for t in range(x.shape[-2]):
+                i, f, g, o = (gates_in[..., t, :] + rec(h)).chunk(4, dim=-1)
                 c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
                 h = torch.sigmoid(o) * torch.tanh(c)
                 outputs.append(h)
-            x = torch.stack(outputs, dim=1)
+            x = torch.stack(outputs, dim=-2)
         return x
 
 
@@ -161,12 +181,12 @@ class ActionDecoder(nn.Module):
         """Heads output 9 + 1 + 1 + 2 + 2 numbers per step."""
         super().__init__()
         self.cfg = cfg
-        self.action_embed = nn.Linear(cfg.action_dim, cfg.embed_dim)
+        self.action_embed = Linear(cfg.action_dim, cfg.embed_dim)
         self.core = TransformerCore(cfg) if cfg.kind == "transformer" else LSTMCore(cfg)
-        self.head = nn.Linear(cfg.embed_dim, cfg.num_classes + 6)
+        self.head = Linear(cfg.embed_dim, cfg.num_classes + 6)
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
-        """state (B, D), actions (B, H, 2) -> dict of per-step outputs, each (B, H, ...)."""
+        """state (..., D), actions (..., H, 2) -> dict of per-step outputs, each (..., H, ...)."""
         out = self.head(self.core(state, self.action_embed(actions)))
         c = self.cfg.num_classes
         span = self.cfg.logvar_max - self.cfg.logvar_min

@@ -18,11 +18,11 @@ def test_models_suite_rows():
     rows = models.run(cfg)
     names = [r["name"] for r in rows]
     for kind in ("transformer", "lstm"):
-        for suffix in ("ensemble_inference_vmap", "ensemble_inference_loop", "inference_speedup", "checkpoint_size",
+        for suffix in ("ensemble_inference_batched", "ensemble_inference_loop", "inference_speedup", "checkpoint_size",
                        "train_throughput_compute", "train_throughput_end_to_end"):
             assert f"{kind}/{suffix}" in names
     assert all({"name", "value", "unit"} <= set(r) and math.isfinite(r["value"]) and r["value"] > 0 for r in rows)
     speed = {r["name"]: r["value"] for r in rows}
     assert speed["transformer/inference_speedup"] == speed["transformer/ensemble_inference_loop"] / speed[
-        "transformer/ensemble_inference_vmap"]
+        "transformer/ensemble_inference_batched"]
 

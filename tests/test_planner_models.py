@@ -1,4 +1,4 @@
-"""Members and the vmapped ensemble: shapes, causality, bounded variance, equivalence with a loop."""
+"""Members and the batched ensemble: shapes, causality, bounded variance, equivalence with a loop."""
 
 import numpy as np
 import pytest
@@ -47,7 +47,7 @@ def test_log_variance_stays_inside_its_bounds():
     assert out["disp_logvar"].min() >= cfg.logvar_min and out["disp_logvar"].max() <= cfg.logvar_max
 
 
-def test_vmapped_predict_equals_a_loop_over_members_and_candidates():
+def test_batched_predict_equals_a_loop_over_members_and_candidates():
     ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=4, seed=3).eval()
     image = np.random.default_rng(0).integers(0, 256, (72, 128, 3), dtype=np.uint8)
     actions = torch.rand(6, 8, 2)

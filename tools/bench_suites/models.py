@@ -1,7 +1,7 @@
 """Benchmark suite `models`: ensemble inference as the planner calls it, and training throughput.
 
 Rows (all measured in one process on this machine, `rounds` rounds each, the value being
-the lowest round median): vmapped ensemble inference (5
+the lowest round median): batched ensemble inference (5
 members, one image, 64 candidates, H=20) and the plain loop over members and candidates
 with the same weights, their ratio, the checkpoint size, and training samples/s of the
 5-member ensemble at H=20 (model compute on a fixed batch; with `data_dir`, also end to
@@ -95,14 +95,14 @@ def _loop_predict(members: list, ensemble: Ensemble, image: np.ndarray, actions:
 
 
 def inference_rows(kind: str, cfg: dict) -> list[dict]:
-    """vmapped vs looped inference for one model kind, plus checkpoint size."""
+    """Batched (all members and candidates in one call) vs looped inference, plus checkpoint size."""
     model = model_config(kind, cfg)
     ensemble = Ensemble(model, cfg["members"], seed=0).eval()
     rng = np.random.default_rng(0)
     image = rng.integers(0, 256, size=tuple(cfg["image_shape"]), dtype=np.uint8)
     actions = torch.from_numpy(rng.uniform([-1, 0], [1, 1], size=(cfg["candidates"], cfg["horizon"], 2)).astype(np.float32))
     members = ensemble.unstack()
-    vmapped, vmapped_all = _median_ms(lambda: ensemble.predict(image, actions), cfg["repeats"], rounds=cfg["rounds"])
+    batched, batched_all = _median_ms(lambda: ensemble.predict(image, actions), cfg["repeats"], rounds=cfg["rounds"])
     looped, looped_all = _median_ms(
         lambda: _loop_predict(members, ensemble, image, actions), cfg["loop_repeats"], warmup=1, rounds=cfg["rounds"]
     )
@@ -112,11 +112,11 @@ def inference_rows(kind: str, cfg: dict) -> list[dict]:
     shape = (f"{cfg['members']} members, 1 image, {cfg['candidates']} candidates, H={cfg['horizon']}, "
              f"{_describe(model)}, load {load:.1f}")
     return [
-        {"name": f"{kind}/ensemble_inference_vmap", "value": vmapped, "unit": "ms (median)", "all_rounds_median": vmapped_all,
+        {"name": f"{kind}/ensemble_inference_batched", "value": batched, "unit": "ms (median)", "all_rounds_median": batched_all,
          "setup": shape},
         {"name": f"{kind}/ensemble_inference_loop", "value": looped, "unit": "ms (median)", "all_rounds_median": looped_all,
          "setup": shape},
-        {"name": f"{kind}/inference_speedup", "value": looped / vmapped, "unit": "x", "setup": "loop / vmap"},
+        {"name": f"{kind}/inference_speedup", "value": looped / batched, "unit": "x", "setup": "loop / batched"},
         {"name": f"{kind}/checkpoint_size", "value": size_mb, "unit": "MB", "setup": f"{cfg['members']} members"},
     ]
 
