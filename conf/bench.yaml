@@ -10,4 +10,7 @@ link:
   duration_s: 5
   command_hz: 20
 sitl: {}
-models: {}
+models:
+  data_dir: null      # a tools.collect output adds the end-to-end training-throughput row
+  rounds: 3
+  threads: 2
