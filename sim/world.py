@@ -89,8 +89,10 @@ class World:
         collision = self.client.createCollisionShape(
             p.GEOM_HEIGHTFIELD, meshScale=[t.cell, t.cell, 1.0], heightfieldData=t.heights.ravel().tolist(),
             numHeightfieldRows=n, numHeightfieldColumns=n)
-        body = self.client.createMultiBody(0, collision, basePosition=[0, 0, (lo + hi) / 2])
-        self.client.changeVisualShape(body, -1, rgbaColor=[0, 0, 0, 0])  # invisible: the mesh below is drawn
+        # a tiny invisible visual: without one PyBullet converts the whole heightfield into a
+        # render mesh (~0.15 s per world); the coarser textured mesh below is what is drawn
+        hidden = self.client.createVisualShape(p.GEOM_BOX, halfExtents=[0.01] * 3, rgbaColor=[0, 0, 0, 0])
+        body = self.client.createMultiBody(0, collision, hidden, basePosition=[0, 0, (lo + hi) / 2])
         self.client.changeDynamics(body, -1, lateralFriction=1.0)
         step = max(1, int(round(self.cfg.visual_resolution_m / t.cell)))
         visual = self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[1, 1, 1, 1],
