@@ -163,6 +163,13 @@ class Racecar:
         first, last = np.array(self._velocities[0]), np.array(self._velocities[-1])
         return (last - first) / ((len(self._velocities) - 1) * self.physics_dt)
 
+    @property
+    def vertical_accel(self) -> float:
+        """World-vertical component of accel_world, without building arrays (per physics step)."""
+        if len(self._velocities) < 2:
+            return 0.0
+        return (self._velocities[-1][2] - self._velocities[0][2]) / ((len(self._velocities) - 1) * self.physics_dt)
+
     def state(self) -> CarState:
         """Pose, velocities and IMU-like readings right now."""
         pos, orn = self.client.getBasePositionAndOrientation(self.body)

@@ -105,7 +105,6 @@ class OffroadSim:
         self.gps = Gps(self.cfg.sensors.gps)
         self.time = 0.0
         self.steps = 0
-        self._obstacle_ids = list(self.world.bodies.obstacle_event)
         for _ in range(int(0.3 / self.physics_dt)):  # let the suspension settle before t = 0
             self.step_physics(NEUTRAL)
         self.time = 0.0
@@ -122,7 +121,7 @@ class OffroadSim:
         touched_ramp, collided, airborne = False, False, 0
         for k in range(self.substeps):
             self.step_physics(command, update_grip=(k % 8 == 0))
-            vertical[k] = self.car.accel_world[2]
+            vertical[k] = self.car.vertical_accel
             touching = {pt[2] for pt in self.client.getContactPoints(bodyA=self.car.body)}
             touched_ramp |= bool(touching & ramps)
             collided |= any(b in obstacles for b in touching)
@@ -155,24 +154,17 @@ class OffroadSim:
     def _labels(self, vertical: np.ndarray, touched_ramp: bool, airborne: float, collided: bool) -> StepLabels:
         near = self.cfg.labels.near_distance_m
         pos = self.client.getBasePositionAndOrientation(self.car.body)[0]
-        candidates = self._obstacles_within(pos[0], pos[1], near + 2.5)
+        candidates = self.world.obstacles_near(pos[0], pos[1], near + 2.5)
         nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, candidates, near)
         surface = self.world.surface_at(pos[0], pos[1])
         event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         if collided and nearest is None:  # touching an obstacle always names it
-            nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, self._obstacle_ids, 0.05)
+            nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event,
+                                       list(self.world.bodies.obstacle_event), 0.05)
             event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         bump = bumpiness(vertical)
         return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold,
                           nearest[1] if nearest else math.inf)
-
-    def _obstacles_within(self, x: float, y: float, radius: float) -> list[int]:
-        out = []
-        for body in self._obstacle_ids:
-            (ox, oy, _), _ = self.client.getBasePositionAndOrientation(body)
-            if (ox - x) ** 2 + (oy - y) ** 2 < (radius + 2.0) ** 2:  # 2 m covers the longest half-extent
-                out.append(body)
-        return out
 
     def _step_result(self, command: Command, labels: StepLabels) -> SimStep:
         state = self.car.state()

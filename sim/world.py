@@ -58,6 +58,10 @@ class World:
             body, head = self._build_human(path)
             self.bodies.obstacle_event[body] = "human"
             self.bodies.humans.append((body, head, path))
+        # obstacle positions for the per-step "what is near the car" query; humans' rows move
+        self._obstacle_ids = np.array(list(self.bodies.obstacle_event), dtype=np.int64)
+        self._obstacle_xy = np.array([[o.x, o.y] for o in layout.obstacles] + [[0.0, 0.0]] * len(layout.humans),
+                                     dtype=np.float64).reshape(-1, 2)
         self.update_humans(0.0)
 
     # ---- queries -------------------------------------------------------------------------
@@ -65,10 +69,17 @@ class World:
         """Surface class id under a point."""
         return self.terrain.surface_at(x, y)
 
+    def obstacles_near(self, x: float, y: float, radius: float) -> list[int]:
+        """Ids of obstacles whose centre is within radius (+2 m, their longest half-extent) of a point."""
+        d2 = np.sum((self._obstacle_xy - (x, y)) ** 2, axis=1)
+        return self._obstacle_ids[d2 < (radius + 2.0) ** 2].tolist()
+
     def update_humans(self, t: float) -> None:
         """Place every walking person where their path puts them at time t."""
-        for body, head, path in self.bodies.humans:
+        first_human = len(self.layout.obstacles)
+        for i, (body, head, path) in enumerate(self.bodies.humans):
             x, y, heading = path.position(t)
+            self._obstacle_xy[first_human + i] = (x, y)
             z = self.terrain.height_at(x, y)
             orn = self.client.getQuaternionFromEuler([0, 0, heading])
             self.client.resetBasePositionAndOrientation(body, [x, y, z], orn)
