@@ -5,7 +5,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 import torch
 
 from planner.evaluation import evaluate_checkpoint
@@ -15,7 +14,6 @@ from planner_fixtures import SMALL_MODEL
 
 ROOT = Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)
-pytestmark = pytest.mark.skipif(not (ROOT / "tools" / "collect.py").exists(), reason="tools.collect not present")
 
 
 def test_tiny_real_collection_trains_and_evaluates(tmp_path):
