@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: docs/results/model_comparison_h20
+    dir: docs/results/model_comparison
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -110,16 +110,16 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=docs/results/model_comparison_h20
+    - hydra.run.dir=docs/results/model_comparison
     - hydra.mode=RUN
     task:
     - data_dir=data/synth20k
     - ood_dir=data/ood_test
-    - checkpoints=[outputs/train/transformer_h20_m5_s0/ensemble.pt,outputs/train/lstm_h20_m5_s0/ensemble.pt]
+    - checkpoints=[outputs/train/transformer_h10_m5_s0/ensemble.pt,outputs/train/lstm_h10_m5_s0/ensemble.pt,outputs/train/transformer_h20_m5_s0/ensemble.pt,outputs/train/lstm_h20_m5_s0/ensemble.pt,outputs/train/transformer_h40_m5_s0/ensemble.pt,outputs/train/lstm_h40_m5_s0/ensemble.pt]
   job:
     name: evaluate_model
     chdir: null
-    override_dirname: checkpoints=[outputs/train/transformer_h20_m5_s0/ensemble.pt,outputs/train/lstm_h20_m5_s0/ensemble.pt],data_dir=data/synth20k,ood_dir=data/ood_test
+    override_dirname: checkpoints=[outputs/train/transformer_h10_m5_s0/ensemble.pt,outputs/train/lstm_h10_m5_s0/ensemble.pt,outputs/train/transformer_h20_m5_s0/ensemble.pt,outputs/train/lstm_h20_m5_s0/ensemble.pt,outputs/train/transformer_h40_m5_s0/ensemble.pt,outputs/train/lstm_h40_m5_s0/ensemble.pt],data_dir=data/synth20k,ood_dir=data/ood_test
     id: ???
     num: ???
     config_name: evaluate_model
@@ -144,7 +144,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/docs/results/model_comparison_h20
+    output_dir: /work/main/docs/results/model_comparison
     choices:
       hydra/env: default
       hydra/callbacks: null

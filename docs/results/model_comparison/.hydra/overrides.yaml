@@ -1,0 +1,3 @@
+- data_dir=data/synth20k
+- ood_dir=data/ood_test
+- checkpoints=[outputs/train/transformer_h10_m5_s0/ensemble.pt,outputs/train/lstm_h10_m5_s0/ensemble.pt,outputs/train/transformer_h20_m5_s0/ensemble.pt,outputs/train/lstm_h20_m5_s0/ensemble.pt,outputs/train/transformer_h40_m5_s0/ensemble.pt,outputs/train/lstm_h40_m5_s0/ensemble.pt]

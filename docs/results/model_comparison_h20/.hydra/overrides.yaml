@@ -1,3 +1,0 @@
-- data_dir=data/synth20k
-- ood_dir=data/ood_test
-- checkpoints=[outputs/train/transformer_h20_m5_s0/ensemble.pt,outputs/train/lstm_h20_m5_s0/ensemble.pt]
