@@ -24,8 +24,6 @@ EVENT_CLASSES: tuple[str, ...] = (
     "wet_leaves",
 )
 EVENT_INDEX: dict[str, int] = {name: i for i, name in enumerate(EVENT_CLASSES)}
-OBSTACLE_CLASSES: tuple[str, ...] = ("tree", "other_obstacle", "human")
-SURFACE_CLASSES: tuple[str, ...] = ("waterhole", "mud", "grass", "road", "wet_leaves")
 
 EARTH_RADIUS_M = 6_378_137.0  # WGS-84 equatorial radius
 

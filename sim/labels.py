@@ -28,7 +28,6 @@ class StepLabels:
     collision: bool
     bumpiness: float
     bumpy: bool
-    nearest_obstacle_m: float  # distance to the nearest obstacle within reach, inf if none
 
 
 def event_label(nearest: tuple[str, float] | None, near_distance: float, touched_ramp: bool,

@@ -180,8 +180,3 @@ class Racecar:
         lin = np.array(lin)
         return CarState(np.array(pos), np.array(orn), lin, rot.T @ np.array(ang), specific_force,
                         yaw, -pitch, roll, float(lin @ rot[:, 0]))
-
-    def wheel_contacts(self, ground: set[int]) -> int:
-        """Number of wheels touching a ground body (terrain or ramp)."""
-        touching = {c[3] for c in self.client.getContactPoints(bodyA=self.body) if c[2] in ground}
-        return sum(1 for w in WHEELS if w in touching)

@@ -25,9 +25,6 @@ from sim.sensors import Camera, Gps, imu_reading
 from sim.terrain import Terrain, build_terrain
 from sim.world import World
 
-END_REASONS = ("collision", "flip", "goal", "out_of_map", "step_limit")
-
-
 @dataclass
 class SimStep:
     """What one control step produced: the observation, its labels and whether the episode ended."""
@@ -163,8 +160,7 @@ class OffroadSim:
                                        list(self.world.bodies.obstacle_event), 0.05)
             event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         bump = bumpiness(vertical)
-        return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold,
-                          nearest[1] if nearest else math.inf)
+        return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold)
 
     def _step_result(self, command: Command, labels: StepLabels) -> SimStep:
         state = self.car.state()
