@@ -153,13 +153,16 @@ class LSTMCore(nn.Module):
         """One LSTM layer per `num_layers`, written out so it runs over stacked members."""
         super().__init__()
         dim = cfg.embed_dim
+        # the image embedding is not normalised (its scale carries colour); without this norm
+        # its magnitude (~10) saturates the tanh below and the image never reaches the LSTM
+        self.norm = nn.LayerNorm(dim, elementwise_affine=False)
         self.init_state = Linear(dim, 2 * dim * cfg.num_layers)
         self.inputs = nn.ModuleList(Linear(dim, 4 * dim) for _ in range(cfg.num_layers))
         self.recurrent = nn.ModuleList(Linear(dim, 4 * dim, bias=False) for _ in range(cfg.num_layers))
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """state (..., D), embedded actions (..., H, D) -> per-step hidden states (..., H, D)."""
-        init = torch.tanh(self.init_state(state)).chunk(2 * len(self.inputs), dim=-1)
+        init = torch.tanh(self.init_state(self.norm(state))).chunk(2 * len(self.inputs), dim=-1)
         x = actions
         for layer, (inp, rec) in enumerate(zip(self.inputs, self.recurrent)):
             h, c = init[2 * layer], init[2 * layer + 1]

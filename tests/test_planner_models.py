@@ -92,3 +92,19 @@ def test_predict_rejects_wrong_action_shape():
     ens = Ensemble(ModelConfig(horizon=5, **SMALL), size=2)
     with pytest.raises(ValueError, match="actions must be"):
         ens.predict(np.zeros((72, 128, 3), np.uint8), torch.rand(4, 6, 2))
+
+
+
+
+def test_lstm_initial_state_depends_on_the_embedding_direction_not_its_magnitude():
+    """Image embeddings are unnormalised (about 10 in magnitude on trained sim models); an
+    un-normalised tanh initial state saturated on them and the LSTM stopped seeing the image."""
+    from planner.models import ActionDecoder
+
+    torch.manual_seed(0)
+    decoder = ActionDecoder(ModelConfig(kind="lstm", horizon=5))
+    state = torch.randn(16, decoder.cfg.embed_dim)
+    actions = torch.full((16, 5, 2), 0.5)
+    small, large = decoder(state, actions)["event_logits"], decoder(40.0 * state, actions)["event_logits"]
+    assert torch.allclose(small, large, atol=1e-4)
+    assert small[:, 0].std(dim=0).mean() > 0.01  # and different images still give different outputs
