@@ -10,6 +10,8 @@ import socket
 import statistics
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -129,13 +131,23 @@ def _vehicle(port: int) -> MavlinkVehicle:
                           planner_deadline_s=5.0, throttle_cap=1.0, connect_timeout_s=5.0)
 
 
-def _latency_rows(samples: int) -> list[dict]:
+@contextmanager
+def _linked() -> Iterator[tuple[FakeVehicle, MavlinkVehicle]]:
+    """A started fake vehicle and a link connected to it; both closed on exit."""
     port = _free_port()
     fake = FakeVehicle(port)
     fake.start()
     vehicle = _vehicle(port)
     try:
         vehicle.start()
+        yield fake, vehicle
+    finally:
+        vehicle.close()
+        fake.close()
+
+
+def _latency_rows(samples: int) -> list[dict]:
+    with _linked() as (fake, vehicle):
         latencies = []
         for i in range(samples):
             steer = -0.9 + 1.8 * (i % 97) / 96.0
@@ -146,9 +158,6 @@ def _latency_rows(samples: int) -> list[dict]:
             if arrived is not None:
                 latencies.append((arrived - t0) * 1e3)
             time.sleep(0.01)
-    finally:
-        vehicle.close()
-        fake.close()
     ms = sorted(latencies)
     return [
         {"name": "command_latency_p50", "value": statistics.median(ms), "unit": "ms", "samples": len(ms)},
@@ -158,12 +167,7 @@ def _latency_rows(samples: int) -> list[dict]:
 
 
 def _throughput_rows(rate_hz: float, duration_s: float, command_hz: float) -> list[dict]:
-    port = _free_port()
-    fake = FakeVehicle(port)
-    fake.start()
-    vehicle = _vehicle(port)
-    try:
-        vehicle.start()
+    with _linked() as (fake, vehicle):
         fake.start_reader()
         base_rx, base_tx, base_packets = vehicle.counters["received"], fake.telemetry_sent, fake.packets_sent
         base_overrides = fake.overrides_received
@@ -183,9 +187,6 @@ def _throughput_rows(rate_hz: float, duration_s: float, command_hz: float) -> li
         sent = fake.telemetry_sent - base_tx
         received = vehicle.counters["received"] - base_rx - (fake.packets_sent - base_packets - sent)
         overrides = fake.overrides_received - base_overrides
-    finally:
-        vehicle.close()
-        fake.close()
     slope = float(np.polyfit(times, lags, 1)[0]) if len(times) > 2 else 0.0
     tag = f"{rate_hz:g}Hz"
     return [
