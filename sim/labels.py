@@ -1,8 +1,10 @@
 """Per-step labels: event class, collision, bumpiness.
 
 The event rule, in priority order (documented in the README):
-  1. an obstacle class (tree, other_obstacle, human) when the car is within `near_distance_m`
-     of that obstacle or touches it; the nearest such obstacle wins;
+  1. an obstacle class (tree, other_obstacle, human) when the car touches that obstacle, or
+     is within `near_distance_m` of it with the obstacle's closest point ahead of the car
+     (bearing from the car's centre within `near_bearing_deg` of its heading: something
+     the forward camera saw coming, not one beside or behind the car); nearest wins;
   2. else `jump` when the car touched a ramp during the step, or had no wheel on the ground
      for at least `airborne_fraction` of the step's physics steps;
   3. else the surface under the car's centre (road, grass, mud, wet_leaves, waterhole).
@@ -13,6 +15,7 @@ above `bumpy_threshold`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,12 +48,25 @@ def bumpiness(vertical_accel: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(vertical_accel)))) if len(vertical_accel) else 0.0
 
 
-def nearest_obstacle(client, car: int, obstacle_event: dict[int, str], candidates: list[int],
-                     reach: float) -> tuple[str, float] | None:
-    """Closest obstacle (class, distance) among candidates within `reach` m of any car part."""
+def is_ahead(point: tuple[float, float, float], pose: tuple[float, float, float], max_bearing: float) -> bool:
+    """True when `point` lies within `max_bearing` rad of the heading of `pose` = (x, y, yaw)."""
+    bearing = math.atan2(point[1] - pose[1], point[0] - pose[0]) - pose[2]
+    return abs(math.atan2(math.sin(bearing), math.cos(bearing))) <= max_bearing
+
+
+def nearest_obstacle(client, car: int, obstacle_event: dict[int, str], candidates: list[int], reach: float,
+                     ahead_of: tuple[float, float, float] | None = None,
+                     max_bearing: float = math.pi) -> tuple[str, float] | None:
+    """Closest obstacle (class, distance) among candidates within `reach` m of any car part.
+
+    With `ahead_of` = the car's (x, y, yaw), only closest points within `max_bearing` rad of
+    its heading count.
+    """
     best: tuple[str, float] | None = None
     for body in candidates:
         points = client.getClosestPoints(car, body, reach)
+        if ahead_of is not None:
+            points = [pt for pt in points if is_ahead(pt[6], ahead_of, max_bearing)]
         if points:
             d = max(0.0, min(pt[8] for pt in points))
             if best is None or d < best[1]:

@@ -150,9 +150,11 @@ class OffroadSim:
     # ---- labels and observation ------------------------------------------------------------
     def _labels(self, vertical: np.ndarray, touched_ramp: bool, airborne: float, collided: bool) -> StepLabels:
         near = self.cfg.labels.near_distance_m
-        pos = self.client.getBasePositionAndOrientation(self.car.body)[0]
+        pos, orn = self.client.getBasePositionAndOrientation(self.car.body)
+        pose = (pos[0], pos[1], self.client.getEulerFromQuaternion(orn)[2])
         candidates = self.world.obstacles_near(pos[0], pos[1], near + 2.5)
-        nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, candidates, near)
+        nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, candidates, near,
+                                   ahead_of=pose, max_bearing=math.radians(self.cfg.labels.near_bearing_deg))
         surface = self.world.surface_at(pos[0], pos[1])
         event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         if collided and nearest is None:  # touching an obstacle always names it

@@ -63,9 +63,16 @@ def test_obstacle_beyond_near_distance_does_not_count(empty_world_cfg):
     assert label_at(empty_world_cfg, scene(obstacles=[near]), 10.0, 10.0) == "other_obstacle"
 
 
-def test_walking_human_nearby_gets_human(empty_world_cfg):
-    person = HumanPath((10.0, 11.0), (10.0, 11.01), 0.5, 0.0, 1.7, 1)  # stands ~0.6 m to the left
+def test_human_ahead_gets_human(empty_world_cfg):
+    person = HumanPath((10.9, 10.5), (10.9, 10.51), 0.5, 0.0, 1.7, 1)  # ~0.4 m ahead-left of the nose
     assert label_at(empty_world_cfg, scene(humans=[person]), 10.0, 10.0) == "human"
+
+
+@pytest.mark.parametrize("where", [(10.0, 11.0), (9.2, 10.0)], ids=["beside", "behind"])
+def test_obstacle_beside_or_behind_the_car_does_not_count(empty_world_cfg, where):
+    # within near_distance of the body, but the camera could not have seen it coming
+    person = HumanPath(where, (where[0], where[1] + 0.01), 0.5, 0.0, 1.7, 1)
+    assert label_at(empty_world_cfg, scene(humans=[person]), 10.0, 10.0) == "grass"
 
 
 def test_car_on_a_ramp_gets_jump(empty_world_cfg):
