@@ -75,7 +75,7 @@ class ImageEncoder(nn.Module):
             x = F.conv2d(x, weight.flatten(0, 1), bias.flatten(), stride=layer.stride, padding=layer.padding,
                          groups=1 if n == 0 else members)
             x = F.relu(x)
-        x = x.view(x.shape[0], members, -1).transpose(0, 1)  # member m's channels are contiguous
+        x = x.reshape(x.shape[0], members, -1).transpose(0, 1)  # member m's channels are contiguous
         return F.relu(torch.baddbmm(params["proj.bias"].unsqueeze(1), x, params["proj.weight"].transpose(1, 2)))
 
 
