@@ -29,7 +29,12 @@ def plot_metrics(results: dict[str, dict], path: Path) -> Path:
     for ax, (key, title) in zip(axes.flat, CURVES):
         for label, res in results.items():
             values = res["per_step"][key]
-            ax.plot(np.arange(len(values)), values, marker=".", label=label)
+            (line,) = ax.plot(np.arange(len(values)), values, marker=".", label=label)
+            reference = res["per_step"].get("persistence_macro_f1") if key == "macro_f1" else None
+            if reference is not None:
+                ax.plot(np.arange(len(reference)), reference, ls="--", color=line.get_color(), alpha=0.6)
+        if key == "macro_f1":
+            title += " (dashed: label persistence)"
         ax.set_title(title)
         ax.set_xlabel("prediction step")
         ax.grid(alpha=0.3)
@@ -81,13 +86,16 @@ def plot_confusions(label: str, result: dict, path: Path) -> Path:
 
 def markdown_table(results: dict[str, dict]) -> str:
     """One row per model: step-0 and last-step headline metrics, OOD AUROC when present."""
-    head = ["model", "samples", "F1 step 0", "F1 last", "acc step 0", "coll. AUROC 0", "bump. AUROC 0",
+    head = ["model", "samples", "F1 step 0", "F1 step 0 stride 1/2/3", "persistence F1 step 0", "F1 last", "acc step 0", "coll. AUROC 0", "bump. AUROC 0",
             "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, res in results.items():
         s = res["per_step"]
         ood = res.get("ood", {})
-        cells = [label, str(res["samples"]), f"{s['macro_f1'][0]:.3f}", f"{s['macro_f1'][-1]:.3f}", f"{s['accuracy'][0]:.3f}",
+        by_stride = "/".join(f"{s[k][0]:.2f}" for k in sorted(s) if k.startswith("macro_f1_stride")) or "-"
+        persistence = f"{s['persistence_macro_f1'][0]:.3f}" if "persistence_macro_f1" in s else "-"
+        cells = [label, str(res["samples"]), f"{s['macro_f1'][0]:.3f}", by_stride, persistence, f"{s['macro_f1'][-1]:.3f}",
+                 f"{s['accuracy'][0]:.3f}",
                  f"{s['collision_auroc'][0]:.3f}", f"{s['bumpy_auroc'][0]:.3f}", f"{s['displacement_error_m'][-1]:.3f}",
                  f"{res['uncertainty']['event_mi']['mean'][-1]:.4f}",
                  f"{ood['event_mi']['auroc']:.3f}" if ood else "-", f"{ood['kl_paide']['auroc']:.3f}" if ood else "-"]

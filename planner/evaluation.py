@@ -3,7 +3,11 @@
 For every prediction step (0-based: step 0 is the first future step) it reports event
 accuracy and macro precision/recall/F1 over the 9 classes, collision and bumpiness
 AUROC, displacement error (m) and bearing error (deg), confusion matrices at chosen
-steps, and the mean epistemic uncertainty with a 95% episode-bootstrap CI.
+steps, and the mean epistemic uncertainty with a 95% episode-bootstrap CI. It also reports
+macro F1 per stride (1, 2, 3 frames per step: the car's speed) and, as a reference, the
+macro F1 of label persistence: predicting at every step the label the car has at the
+window's start, which no camera sees (it is under the car) but which bounds what the
+label's own dynamics allow without looking ahead.
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ class Predictions:
     disp_pred: np.ndarray
     uncertainty: dict[str, np.ndarray]  # measure -> (N, H)
     episode: np.ndarray  # (N,) episode index
+    stride: np.ndarray  # (N,) frames per step of each window
+    event_now: np.ndarray  # (N,) label at the window's start row
 
 
 def select_episodes(info, saved: dict, split: str) -> list:
@@ -76,6 +82,7 @@ def predict_split(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], 
             "bumpy_true": batch["bumpy"], "bumpy_prob": mean["bumpy"],
             "disp_true": batch["displacement"], "disp_pred": mean["displacement"],
             "episode": torch.tensor([episodes[int(p)].index for p in batch["episode"]]),
+            "stride": batch["stride"], "event_now": batch["event_now"],
         }
         values.update({f"u:{k}": v for k, v in pred.uncertainty().items()})
         for k, v in values.items():
@@ -103,6 +110,12 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         pred_b = np.arctan2(p.disp_pred[far, t, 1], p.disp_pred[far, t, 0])
         diff = np.abs((pred_b - true_b + np.pi) % (2 * np.pi) - np.pi)
         curves.setdefault("bearing_error_deg", []).append(float(np.degrees(diff).mean()) if far.any() else float("nan"))
+        for k in np.unique(p.stride):
+            rows = p.stride == k
+            report = classification_report(p.event_true[rows, t], pred_class[rows, t], len(EVENT_CLASSES))
+            curves.setdefault(f"macro_f1_stride{k}", []).append(report["macro_f1"])
+        persistence = classification_report(p.event_true[:, t], p.event_now, len(EVENT_CLASSES))
+        curves.setdefault("persistence_macro_f1", []).append(persistence["macro_f1"])
     confusion = {
         str(t): confusion_matrix(p.event_true[:, t], pred_class[:, t], len(EVENT_CLASSES)).tolist()
         for t in confusion_steps

@@ -49,6 +49,7 @@ def make_window(episode: Episode, start: int, stride: int, horizon: int, max_str
     displacement = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
     return {
         "actions": actions.astype(np.float32),
+        "event_now": np.asarray(episode.event[start], dtype=np.int64),  # label-persistence reference only
         "event": episode.event[target].astype(np.int64),
         "collision": episode.collision[rows].max(axis=1).astype(np.float32),
         "bumpy": episode.bumpy[rows].max(axis=1).astype(np.float32),

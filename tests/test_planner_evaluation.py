@@ -28,7 +28,7 @@ def fake_predictions(n=40, horizon=8, spread=0.0, seed=0) -> Predictions:
     coll = rng.integers(0, 2, (n, horizon)).astype(float)
     disp = rng.normal(size=(n, horizon, 2))
     return Predictions(true, probs, coll, coll * 0.8 + 0.1, coll, 1 - coll, disp, disp + 0.1, unc,
-                       np.arange(n) // 5)
+                       np.arange(n) // 5, stride=1 + np.arange(n) % 3, event_now=true[:, 0])
 
 
 def test_step_metrics_on_known_predictions():
@@ -36,6 +36,11 @@ def test_step_metrics_on_known_predictions():
     assert m["per_step"]["accuracy"] == [1.0] * 8 and m["per_step"]["macro_f1"] == [1.0] * 8
     assert m["per_step"]["collision_auroc"] == [1.0] * 8 and m["per_step"]["bumpy_auroc"] == [0.0] * 8
     assert np.allclose(m["per_step"]["displacement_error_m"], np.hypot(0.1, 0.1))
+    for k in (1, 2, 3):
+        assert m["per_step"][f"macro_f1_stride{k}"] == [1.0] * 8
+    # the start label equals the step-0 label here, and is unrelated to the later ones
+    assert m["per_step"]["persistence_macro_f1"][0] == 1.0
+    assert max(m["per_step"]["persistence_macro_f1"][1:]) < 0.5
     assert set(m["confusion"]) == {"0", "3", "6"}
     assert np.trace(np.asarray(m["confusion"]["3"])) == 40
     for u in m["uncertainty"].values():

@@ -61,6 +61,17 @@ def test_batched_predict_equals_a_loop_over_members_and_candidates():
                 assert torch.allclose(pred.disp_mean[m, c], out["disp_mean"][0] * ens.disp_scale, atol=1e-5)
 
 
+def test_a_batch_of_camera_frames_gives_each_frame_its_own_prediction():
+    # uint8 frames come out of the resize channels-last: the encoder must not assume contiguity
+    ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=3, seed=1).eval()
+    frames = np.random.default_rng(1).integers(0, 256, (5, 72, 128, 3), dtype=np.uint8)
+    actions = torch.rand(5, 8, 2)
+    batched = ens.predict_batch(to_model_input(frames, (24, 40)), actions)
+    for i in range(5):
+        single = ens.predict(frames[i], actions[i : i + 1])
+        assert torch.allclose(batched.event_probs[:, i], single.event_probs[:, 0], atol=1e-5)
+
+
 def test_members_are_independent_and_image_is_encoded_once_per_member():
     ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=5).eval()
     seen = []
