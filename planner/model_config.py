@@ -16,6 +16,7 @@ class ModelConfig:
     image_size: tuple[int, int] = (48, 80)
     conv_channels: tuple[int, ...] = (16, 32, 48, 64)
     embed_dim: int = 32
+    state_tokens: int = 1  # the image enters the transformer as this many tokens of embed_dim
     num_layers: int = 2
     num_heads: int = 2
     ff_dim: int = 64
@@ -34,6 +35,8 @@ class ModelConfig:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
         if self.kind == "transformer" and self.embed_dim % self.num_heads:
             raise ValueError(f"embed_dim {self.embed_dim} is not divisible by num_heads {self.num_heads}")
+        if self.state_tokens < 1:
+            raise ValueError(f"state_tokens must be >= 1, got {self.state_tokens}")
         if not self.logvar_min < self.logvar_max:
             raise ValueError("logvar_min must be below logvar_max")
 

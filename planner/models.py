@@ -54,14 +54,14 @@ class ImageEncoder(nn.Module):
         h, w = cfg.image_size
         for _ in cfg.conv_channels:
             h, w = (h + 1) // 2, (w + 1) // 2
-        self.proj = Linear(channels * h * w, cfg.embed_dim)
+        self.proj = Linear(channels * h * w, cfg.embed_dim * cfg.state_tokens)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
-        """(B, 3, h, w) normalised image -> (B, embed_dim)."""
+        """(B, 3, h, w) normalised image -> (B, state_tokens * embed_dim)."""
         return F.relu(self.proj(self.conv(image).flatten(1)))
 
     def stacked_forward(self, params: dict[str, torch.Tensor], image: torch.Tensor) -> torch.Tensor:
-        """All members at once from weights stacked to (M, ...): (B, 3, h, w) -> (M, B, embed_dim).
+        """All members at once from weights stacked to (M, ...): (B, 3, h, w) -> (M, B, state_tokens * embed_dim).
 
         The image is shared, so the first conv is one conv with M x C output channels and the
         others are grouped convs (groups = M); twice as fast as torch.func.vmap, which copies
@@ -123,27 +123,36 @@ class TransformerBlock(nn.Module):
 
 
 class TransformerCore(nn.Module):
-    """State token from the image, then H action tokens with learned positions; causal by default."""
+    """K state tokens from the image, then H action tokens with learned positions; causal by default.
+
+    More than one state token widens the image's path into the sequence (K x embed_dim)
+    while every token stays embed_dim wide: K = 4 costs 3 tokens more per candidate, a
+    wider embed_dim costs every token quadratically.
+    """
 
     def __init__(self, cfg: ModelConfig) -> None:
-        """Blocks plus a final LayerNorm; the mask lets token j see the image and actions 1..j."""
+        """Blocks plus a final LayerNorm; the mask lets action token j see the image and actions 1..j."""
         super().__init__()
-        self.position = nn.Parameter(torch.randn(cfg.horizon + 1, cfg.embed_dim) * 0.02)
+        k = self.state_tokens = cfg.state_tokens
+        self.position = nn.Parameter(torch.randn(cfg.horizon + k, cfg.embed_dim) * 0.02)
         self.blocks = nn.ModuleList(TransformerBlock(cfg) for _ in range(cfg.num_layers))
         self.norm = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
-        length = cfg.horizon + 1
+        length = cfg.horizon + k
         allowed = torch.ones(length, length, dtype=torch.bool)
         if cfg.causal:
             allowed = allowed.tril()
+            allowed[:, :k] = True  # every token sees the whole image
+            allowed[:k, k:] = False  # the image tokens never see an action
         mask = torch.zeros(length, length).masked_fill(~allowed, float("-inf"))
         self.register_buffer("mask", mask, persistent=False)
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """state (..., D), embedded actions (..., H, D) -> per-step features (..., H, D)."""
-        x = torch.cat([state.unsqueeze(-2), actions], dim=-2) + self.position.unsqueeze(-3)
+        """state (..., K*D), embedded actions (..., H, D) -> per-step features (..., H, D)."""
+        tokens = state.unflatten(-1, (self.state_tokens, actions.shape[-1]))
+        x = torch.cat([tokens, actions], dim=-2) + self.position.unsqueeze(-3)
         for block in self.blocks:
             x = block(x, self.mask)
-        return self.norm(x[..., 1:, :])
+        return self.norm(x[..., self.state_tokens :, :])
 
 
 class LSTMCore(nn.Module):
@@ -155,13 +164,13 @@ class LSTMCore(nn.Module):
         dim = cfg.embed_dim
         # the image embedding is not normalised (its scale carries colour); without this norm
         # its magnitude (~10) saturates the tanh below and the image never reaches the LSTM
-        self.norm = nn.LayerNorm(dim, elementwise_affine=False)
-        self.init_state = Linear(dim, 2 * dim * cfg.num_layers)
+        self.norm = nn.LayerNorm(dim * cfg.state_tokens, elementwise_affine=False)
+        self.init_state = Linear(dim * cfg.state_tokens, 2 * dim * cfg.num_layers)
         self.inputs = nn.ModuleList(Linear(dim, 4 * dim) for _ in range(cfg.num_layers))
         self.recurrent = nn.ModuleList(Linear(dim, 4 * dim, bias=False) for _ in range(cfg.num_layers))
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """state (..., D), embedded actions (..., H, D) -> per-step hidden states (..., H, D)."""
+        """state (..., K*D), embedded actions (..., H, D) -> per-step hidden states (..., H, D)."""
         init = torch.tanh(self.init_state(self.norm(state))).chunk(2 * len(self.inputs), dim=-1)
         x = actions
         for layer, (inp, rec) in enumerate(zip(self.inputs, self.recurrent)):

@@ -119,3 +119,18 @@ def test_lstm_initial_state_depends_on_the_embedding_direction_not_its_magnitude
     small, large = decoder(state, actions)["event_logits"], decoder(40.0 * state, actions)["event_logits"]
     assert torch.allclose(small, large, atol=1e-4)
     assert small[:, 0].std(dim=0).mean() > 0.01  # and different images still give different outputs
+
+
+def test_state_tokens_widen_the_image_path_and_keep_the_causal_mask():
+    cfg = ModelConfig(horizon=6, state_tokens=4, **SMALL)
+    ens = Ensemble(cfg, size=2, seed=0).eval()
+    image, actions = torch.rand(1, 3, 24, 40), torch.rand(1, 6, 2)
+    later = actions.clone()
+    later[:, 3:] += 1.0
+    with torch.no_grad():
+        a, b = ens(image, actions), ens(image, later)
+        other_image = ens(torch.rand(1, 3, 24, 40), actions)
+    assert torch.equal(a["event_logits"][:, :, :3], b["event_logits"][:, :, :3])
+    assert not torch.allclose(a["event_logits"][:, :, 3:], b["event_logits"][:, :, 3:])
+    assert not torch.allclose(a["event_logits"][:, :, 0], other_image["event_logits"][:, :, 0])
+    assert ens.base.encoder.proj.out_features == 4 * cfg.embed_dim

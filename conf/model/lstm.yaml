@@ -3,6 +3,7 @@ kind: lstm
 image_size: [48, 80]
 conv_channels: [16, 32, 48, 64]
 embed_dim: 32
+state_tokens: 4       # image embedding of 4 x embed_dim (the same encoder as the transformer) sets the state
 num_layers: 1
 num_heads: 2          # unused by the LSTM, kept so both configs have the same keys
 ff_dim: 64            # unused by the LSTM
