@@ -1,0 +1,16 @@
+# BADGR-style random shooting with the learned ensemble (planner/sampling.py).
+_target_: planner.sampling.SamplingPlanner
+checkpoint: ${checkpoint}
+goal: ${goal}
+goal_latlon: ${goal_latlon}
+candidates: 64                # steering sequences scored per tick, in one ensemble call
+throttle: 0.5
+steer_noise: 0.25             # per-step std of the random walks around the last plan
+goal_weight: 1.0              # predicted final distance to the goal / current distance
+collision_weight: 4.0         # mean predicted collision probability over the horizon
+uncertainty_weight: 2.0       # mean collision + event mutual information (nats)
+goal_tolerance_m: 1.0
+slow_radius_m: 3.0
+image_slow_after_s: 0.5
+image_stop_after_s: 1.5
+seed: 0

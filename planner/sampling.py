@@ -1,0 +1,116 @@
+"""`planner=sampling`: BADGR-style random shooting with the learned ensemble.
+
+Every tick it scores candidate steering sequences (constant arcs plus noisy copies of the
+last plan) with one batched ensemble call and drives the first step of the cheapest:
+cost = goal weight x predicted final distance to the goal (relative to the current one)
+     + collision weight x mean predicted collision probability over the horizon
+     + uncertainty weight x mean epistemic uncertainty (collision and event MI).
+Throttle is fixed. The hybrid CMA-ES / NMPC planner replaces the search; this planner is
+the closed-loop check that a shipped checkpoint steers the car at all.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from offroad_types import NEUTRAL, Command, Observation
+from planner.base import Planner, goal_in_local, image_age_scale
+from planner.checkpoint import load_checkpoint
+
+ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
+
+
+class SamplingPlanner(Planner):
+    """Random-shooting steering over the ensemble's predictions; fixed throttle."""
+
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        goal: list[float] | tuple[float, float] | None = None,
+        goal_latlon: list[float] | tuple[float, float] | None = None,
+        candidates: int = 64,
+        throttle: float = 0.5,
+        steer_noise: float = 0.25,
+        goal_weight: float = 1.0,
+        collision_weight: float = 4.0,
+        uncertainty_weight: float = 2.0,
+        goal_tolerance_m: float = 1.0,
+        slow_radius_m: float = 3.0,
+        image_slow_after_s: float = 0.5,
+        image_stop_after_s: float = 1.5,
+        seed: int = 0,
+    ) -> None:
+        """Load the ensemble; `candidates` >= ARCS + 1 sequences are scored per tick."""
+        if goal is not None and goal_latlon is not None:
+            raise ValueError("give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both")
+        if candidates < ARCS + 1:
+            raise ValueError(f"candidates must be at least {ARCS + 1}, got {candidates}")
+        if not 0.0 <= throttle <= 1.0:
+            raise ValueError(f"throttle must be in [0, 1], got {throttle}")
+        if not Path(checkpoint).is_file():
+            raise FileNotFoundError(f"checkpoint {checkpoint} not found (train one with python -m tools.train)")
+        self.ensemble, info = load_checkpoint(checkpoint)
+        self.ensemble.eval()
+        self.horizon = self.ensemble.cfg.horizon
+        # the model's throttle feature is throttle x stride / max stride; driving at 0.2 s steps is stride 1
+        self.throttle_feature = throttle / max(info.get("strides", [1]))
+        self.goal = None if goal is None else (float(goal[0]), float(goal[1]))
+        self.goal_latlon = None if goal_latlon is None else (float(goal_latlon[0]), float(goal_latlon[1]))
+        self.candidates, self.throttle, self.steer_noise = int(candidates), float(throttle), float(steer_noise)
+        self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
+        self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
+        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
+        self.seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan and reseed candidate sampling."""
+        self.rng = np.random.default_rng(self.seed)
+        self.previous = np.zeros(self.horizon)
+
+    def candidate_steering(self) -> np.ndarray:
+        """(N, H) steering: constant arcs, the last plan shifted by a step, and noisy copies of it."""
+        arcs = np.repeat(np.linspace(-1.0, 1.0, ARCS)[:, None], self.horizon, axis=1)
+        shifted = np.r_[self.previous[1:], self.previous[-1:]]
+        walks = np.cumsum(self.rng.normal(0.0, self.steer_noise, (self.candidates - ARCS - 1, self.horizon)), axis=1)
+        return np.clip(np.vstack([arcs, shifted[None], shifted + walks]), -1.0, 1.0)
+
+    def plan(self, observation: Observation) -> tuple[Command, dict]:
+        """Score the candidates on the current image and drive the first step of the best one."""
+        goal = goal_in_local(observation, self.goal, self.goal_latlon)
+        if goal is None:
+            return NEUTRAL, {"status": "no_goal"}
+        if observation.image is None:
+            return NEUTRAL, {"status": "no_image"}
+        distance = math.hypot(goal[0] - observation.x, goal[1] - observation.y)
+        if distance <= self.goal_tolerance_m:
+            return NEUTRAL, {"status": "at_goal", "distance_to_goal": distance, "goal_x": goal[0], "goal_y": goal[1]}
+        steering = self.candidate_steering()
+        actions = np.stack([steering, np.full_like(steering, self.throttle_feature)], axis=-1)
+        with torch.inference_mode():
+            pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float())
+            mean, unc = pred.mean(), pred.uncertainty()
+        final = mean["displacement"][:, -1].numpy()  # (N, 2) in the car's frame at planning time
+        c, s = math.cos(observation.yaw), math.sin(observation.yaw)
+        end_x = observation.x + c * final[:, 0] - s * final[:, 1]
+        end_y = observation.y + s * final[:, 0] + c * final[:, 1]
+        goal_cost = np.hypot(goal[0] - end_x, goal[1] - end_y) / max(distance, 1.0)
+        collision = mean["collision"].mean(-1).numpy()
+        uncertainty = (unc["collision_mi"] + unc["event_mi"]).mean(-1).numpy()
+        w_goal, w_collision, w_uncertainty = self.weights
+        cost = w_goal * goal_cost + w_collision * collision + w_uncertainty * uncertainty
+        best = int(np.argmin(cost))
+        self.previous = steering[best]
+        scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
+        throttle = self.throttle * scale * (min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0)
+        diagnostics = {
+            "status": "driving" if scale == 1.0 else ("camera_stale" if scale > 0 else "camera_lost"),
+            "goal_x": goal[0], "goal_y": goal[1], "distance_to_goal": distance,
+            "cost": float(cost[best]), "p_collision": float(collision[best]), "uncertainty": float(uncertainty[best]),
+            "candidates": int(len(cost)),
+        }
+        return Command(float(steering[best, 0]), throttle), diagnostics

@@ -1,0 +1,62 @@
+"""planner=sampling: valid, deterministic commands from a real trained ensemble; refusals; goal handling."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from offroad_types import NEUTRAL, Observation
+from planner.sampling import ARCS, SamplingPlanner
+from planner_fixtures import trained_checkpoint
+
+torch.set_num_threads(1)
+
+
+def observation(seed: int = 0, x: float = 0.0, yaw: float = 0.0, image_age: float = 0.0, image=True) -> Observation:
+    rng = np.random.default_rng(seed)
+    frame = rng.integers(0, 256, (72, 128, 3), dtype=np.uint8) if image else None
+    return Observation(frame, 0.0, x, 0.0, yaw, 1.0, np.zeros(3), np.zeros(3), image_age=image_age)
+
+
+def test_commands_are_in_range_and_the_same_for_the_same_seed():
+    runs = []
+    for _ in range(2):
+        planner = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3)
+        runs.append([planner.plan(observation(i)) for i in range(4)])
+    for (cmd_a, diag_a), (cmd_b, diag_b) in zip(*runs):
+        assert cmd_a == cmd_b and diag_a == diag_b
+        assert -1.0 <= cmd_a.steer <= 1.0 and cmd_a.throttle == pytest.approx(0.4)
+        assert diag_a["status"] == "driving" and diag_a["candidates"] == 64
+        assert 0.0 <= diag_a["p_collision"] <= 1.0 and math.isfinite(diag_a["cost"])
+
+
+def test_candidates_hold_every_arc_and_the_last_plan_shifted():
+    planner = SamplingPlanner(trained_checkpoint(), goal=(20.0, 0.0), candidates=16)
+    planner.previous = np.linspace(-0.5, 0.5, planner.horizon)
+    steering = planner.candidate_steering()
+    assert steering.shape == (16, planner.horizon) and np.abs(steering).max() <= 1.0
+    assert np.allclose(steering[:ARCS, 0], np.linspace(-1, 1, ARCS))
+    assert np.allclose(steering[ARCS], np.r_[planner.previous[1:], planner.previous[-1]])
+
+
+def test_stops_at_the_goal_without_an_image_and_on_a_lost_camera():
+    planner = SamplingPlanner(trained_checkpoint(), goal=(0.5, 0.0))
+    cmd, diag = planner.plan(observation())
+    assert cmd == NEUTRAL and diag["status"] == "at_goal"
+    planner = SamplingPlanner(trained_checkpoint(), goal=(20.0, 0.0))
+    assert planner.plan(observation(image=False)) == (NEUTRAL, {"status": "no_image"})
+    cmd, diag = planner.plan(observation(image_age=5.0))
+    assert cmd.throttle == 0.0 and diag["status"] == "camera_lost"
+    assert SamplingPlanner(trained_checkpoint()).plan(observation())[1]["status"] == "no_goal"
+
+
+def test_refuses_bad_settings(tmp_path):
+    with pytest.raises(FileNotFoundError, match="tools.train"):
+        SamplingPlanner(tmp_path / "missing.pt", goal=(1.0, 0.0))
+    with pytest.raises(ValueError, match="candidates"):
+        SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), candidates=4)
+    with pytest.raises(ValueError, match="throttle"):
+        SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), throttle=1.5)
+    with pytest.raises(ValueError, match="either"):
+        SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), goal_latlon=(47.0, 8.0))
