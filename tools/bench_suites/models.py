@@ -60,7 +60,7 @@ def model_config(kind: str, cfg: dict) -> ModelConfig:
 
 
 def _describe(model: ModelConfig) -> str:
-    return f"width {model.embed_dim}, {model.num_layers} layer(s)"
+    return f"width {model.embed_dim}, {model.state_tokens} image token(s), {model.num_layers} layer(s)"
 
 
 def _median_ms(fn, repeats: int, warmup: int = 3, rounds: int = 1) -> tuple[float, float]:
