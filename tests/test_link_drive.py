@@ -17,8 +17,8 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def drive(out_dir: Path, *overrides: str) -> subprocess.Popen:
-    """Start tools.drive as a user would, writing into out_dir."""
-    return subprocess.Popen([sys.executable, "-m", "tools.drive", f"hydra.run.dir={out_dir}", *overrides],
+    """Start tools.drive with the pursuit planner as a user would, writing into out_dir."""
+    return subprocess.Popen([sys.executable, "-m", "tools.drive", f"hydra.run.dir={out_dir}", "planner=pursuit", *overrides],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
