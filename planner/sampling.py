@@ -43,8 +43,13 @@ class SamplingPlanner(Planner):
         image_slow_after_s: float = 0.5,
         image_stop_after_s: float = 1.5,
         seed: int = 0,
+        threads: int | None = 1,
     ) -> None:
-        """Load the ensemble; `candidates` >= ARCS + 1 sequences are scored per tick."""
+        """Load the ensemble; `candidates` >= ARCS + 1 sequences are scored per tick.
+
+        `threads` sets torch's intra-op threads for this process (None leaves them): one
+        thread is fastest for these small calls next to the sim or a MAVLink link.
+        """
         if goal is not None and goal_latlon is not None:
             raise ValueError("give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both")
         if candidates < ARCS + 1:
@@ -53,6 +58,8 @@ class SamplingPlanner(Planner):
             raise ValueError(f"throttle must be in [0, 1], got {throttle}")
         if not Path(checkpoint).is_file():
             raise FileNotFoundError(f"checkpoint {checkpoint} not found (train one with python -m tools.train)")
+        if threads is not None:
+            torch.set_num_threads(int(threads))
         self.ensemble, info = load_checkpoint(checkpoint)
         self.ensemble.eval()
         self.horizon = self.ensemble.cfg.horizon

@@ -14,3 +14,4 @@ slow_radius_m: 3.0
 image_slow_after_s: 0.5
 image_stop_after_s: 1.5
 seed: 0
+threads: 1                    # torch threads of the drive process (null: torch's default)
