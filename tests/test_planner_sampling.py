@@ -1,6 +1,10 @@
 """planner=sampling: valid, deterministic commands from a real trained ensemble; refusals; goal handling."""
 
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -60,3 +64,20 @@ def test_refuses_bad_settings(tmp_path):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), throttle=1.5)
     with pytest.raises(ValueError, match="either"):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), goal_latlon=(47.0, 8.0))
+
+
+@pytest.mark.timeout(240)
+def test_drive_defaults_run_the_shipped_model_in_closed_loop(tmp_path):
+    """`python -m tools.drive` with no planner arguments: the sampling planner on the shipped checkpoint."""
+    repo = Path(__file__).resolve().parents[1]
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.drive", f"hydra.run.dir={tmp_path}", "pace=false", "duration_s=120",
+         "vehicle.sim_overrides={max_episode_steps: 150}"],
+        cwd=repo, capture_output=True, text=True, timeout=220,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    ticks = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
+    planned = [t["diagnostics"] for t in ticks if t["diagnostics"].get("status") == "driving"]
+    assert len(planned) >= 20 and all(0.0 <= d["p_collision"] <= 1.0 for d in planned)
+    start, end = ticks[0]["diagnostics"]["distance_to_goal"], ticks[-1]["diagnostics"]["distance_to_goal"]
+    assert end < start - 5.0, f"the car did not head for the goal: {start:.1f} m -> {end:.1f} m"
