@@ -1,3 +1,3 @@
-- data_dir=data/synth20k
-- ood_dir=data/ood_test
-- checkpoints=[outputs/train/transformer_h10_m5_s0/ensemble.pt,outputs/train/lstm_h10_m5_s0/ensemble.pt,outputs/train/transformer_h20_m5_s0/ensemble.pt,outputs/train/lstm_h20_m5_s0/ensemble.pt,outputs/train/transformer_h40_m5_s0/ensemble.pt,outputs/train/lstm_h40_m5_s0/ensemble.pt]
+- data_dir=data/v2/synth20k
+- ood_dir=data/v2/ood_test
+- checkpoints=[outputs/v2/transformer_h10/ensemble.pt,outputs/v2/lstm_h10/ensemble.pt,outputs/v2/transformer_h20/ensemble.pt,outputs/v2/lstm_h20/ensemble.pt,outputs/v2/transformer_h40/ensemble.pt,outputs/v2/lstm_h40/ensemble.pt]
