@@ -1,0 +1,11 @@
+checkpoint: null
+checkpoints:
+- outputs/v2/transformer_h10/ensemble.pt
+- outputs/v2/transformer_h10_wide/ensemble.pt
+data_dir: data/v2/synth20k
+split: test
+ood_dir: data/v2/ood_test
+seed: 0
+batch_size: 64
+num_workers: 1
+threads: null
