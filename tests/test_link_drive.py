@@ -48,12 +48,13 @@ def test_pursuit_drives_to_a_local_goal_over_mavlink(tmp_path):
 
 
 @pytest.mark.timeout(90)
-def test_ctrl_c_stops_the_car_and_releases_it(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
+def test_ctrl_c_stops_the_car_and_releases_it(tmp_path, signum):
     port = free_port()
     with RoverPeer(f"udpout:127.0.0.1:{port}") as peer:
         proc = drive(tmp_path, *mavlink_overrides(port, peer), "goal=[40.0,0.0]", "duration_s=60")
         assert wait_until(lambda: peer.armed and (peer.rc_input(3) or 0) > 1500, 30.0) is not None
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         out, _ = proc.communicate(timeout=20)
         assert proc.returncode == 0, out
         assert "vehicle stopped safely" in out

@@ -2,7 +2,10 @@
 
 Every tick: observe, plan, command, and log observation, command and planner diagnostics as
 JSON lines in Hydra's output dir (the MAVLink vehicle writes its .tlog beside it). Ctrl-C,
-errors, the time limit and the goal all end in vehicle.stop() and close().
+SIGTERM, errors, the time limit and the goal all end in vehicle.stop() and close(). Once the
+loop runs, the first Ctrl-C or SIGTERM only sets a flag that the loop checks every tick,
+so the signal never lands in the middle of a MAVLink exchange; a second one (or one during
+start-up) interrupts at once.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import signal
 import time
 from pathlib import Path
 
@@ -52,6 +56,8 @@ class DriveLoop:
     def __init__(self, vehicle, planner, cfg: DictConfig, out_dir: Path) -> None:
         self.vehicle, self.planner, self.cfg, self.out_dir = vehicle, planner, cfg, out_dir
         self.ticks = 0
+        self.running = False
+        self.stop_requested = False
         self.last_diag: dict = {}
         self.started = time.monotonic()
 
@@ -61,7 +67,10 @@ class DriveLoop:
         next_print = 0.0
         with open(self.out_dir / "drive.jsonl", "w") as log_file:
             self.started = next_tick = time.monotonic()
+            self.running = True
             while True:
+                if self.stop_requested:
+                    return "interrupted"
                 elapsed = time.monotonic() - self.started
                 if elapsed >= float(self.cfg.duration_s):
                     return "duration"
@@ -113,6 +122,15 @@ def main(cfg: DictConfig) -> None:
     planner = instantiate(cfg.planner)
     vehicle = instantiate(cfg.vehicle)
     loop = DriveLoop(vehicle, planner, cfg, out_dir)
+
+    def request_stop(_signum, _frame) -> None:
+        if loop.running and not loop.stop_requested:
+            loop.stop_requested = True  # the loop ends at its next tick
+        else:
+            raise KeyboardInterrupt  # still starting up, or asked twice: stop now
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
     reason, error = "not_started", None
     try:
         vehicle.start()
