@@ -32,6 +32,24 @@ def image_age_scale(image_age: float, slow_after_s: float, stop_after_s: float) 
     return (stop_after_s - image_age) / (stop_after_s - slow_after_s)
 
 
+def camera_status(scale: float) -> str:
+    """Planner status for an `image_age_scale` factor: driving, camera_stale or camera_lost."""
+    if scale >= 1.0:
+        return "driving"
+    return "camera_stale" if scale > 0.0 else "camera_lost"
+
+
+def goal_arguments(goal, goal_latlon) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+    """A planner's goal as (x, y) metres or (lat, lon) degrees, floats; refuses both at once."""
+    if goal is not None and goal_latlon is not None:
+        raise ValueError("give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both")
+    return _pair(goal), _pair(goal_latlon)
+
+
+def _pair(value) -> tuple[float, float] | None:
+    return None if value is None else (float(value[0]), float(value[1]))
+
+
 def goal_in_local(observation: Observation, goal_xy: tuple[float, float] | None, goal_latlon: tuple[float, float] | None) -> tuple[float, float] | None:
     """Goal in the observation's local ENU frame: explicit x/y, else lat/lon via the observation's own fix, else the vehicle's goal."""
     if goal_xy is not None:

@@ -86,8 +86,8 @@ def plot_confusions(label: str, result: dict, path: Path) -> Path:
 
 def markdown_table(results: dict[str, dict]) -> str:
     """One row per model: step-0 and last-step headline metrics, OOD AUROC when present."""
-    head = ["model", "samples", "F1 step 0", "F1 step 0 stride 1/2/3", "persistence F1 step 0", "F1 last", "acc step 0", "coll. AUROC 0", "bump. AUROC 0",
-            "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
+    head = ["model", "samples", "F1 step 0", "F1 step 0 stride 1/2/3", "persistence F1 step 0", "F1 last", "acc step 0",
+            "coll. AUROC 0", "bump. AUROC 0", "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, res in results.items():
         s = res["per_step"]

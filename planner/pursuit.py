@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from offroad_types import NEUTRAL, Command, Observation, wrap_angle
-from planner.base import Planner, goal_in_local, image_age_scale
+from planner.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 
 
 class PursuitPlanner(Planner):
@@ -29,10 +29,7 @@ class PursuitPlanner(Planner):
         image_slow_after_s: float = 0.5,
         image_stop_after_s: float = 1.5,
     ) -> None:
-        if goal is not None and goal_latlon is not None:
-            raise ValueError("give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both")
-        self.goal = None if goal is None else (float(goal[0]), float(goal[1]))
-        self.goal_latlon = None if goal_latlon is None else (float(goal_latlon[0]), float(goal_latlon[1]))
+        self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         self.throttle = float(throttle)
         self.wheelbase_m, self.max_steer_rad = float(wheelbase_m), float(max_steer_rad)
         self.lookahead_m = float(lookahead_m)
@@ -53,11 +50,9 @@ class PursuitPlanner(Planner):
         steer = max(-1.0, min(1.0, delta / self.max_steer_rad))
         throttle = self.throttle * min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else self.throttle
         camera_scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s) if self.require_camera else 1.0
-        status = "driving"
+        status = camera_status(camera_scale)
         if distance <= self.goal_tolerance_m:
             steer, throttle, status = 0.0, 0.0, "at_goal"
-        elif camera_scale < 1.0:
-            status = "camera_stale" if camera_scale > 0.0 else "camera_lost"
         throttle *= camera_scale
         diagnostics = {
             "status": status,

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from offroad_types import NEUTRAL, Command, Observation
-from planner.base import Planner, goal_in_local, image_age_scale
+from planner.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 from planner.checkpoint import load_checkpoint
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
@@ -50,8 +50,7 @@ class SamplingPlanner(Planner):
         `threads` sets torch's intra-op threads for this process (None leaves them): one
         thread is fastest for these small calls next to the sim or a MAVLink link.
         """
-        if goal is not None and goal_latlon is not None:
-            raise ValueError("give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both")
+        self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         if candidates < ARCS + 1:
             raise ValueError(f"candidates must be at least {ARCS + 1}, got {candidates}")
         if not 0.0 <= throttle <= 1.0:
@@ -65,8 +64,6 @@ class SamplingPlanner(Planner):
         self.horizon = self.ensemble.cfg.horizon
         # the model's throttle feature is throttle x stride / max stride; driving at 0.2 s steps is stride 1
         self.throttle_feature = throttle / max(info.get("strides", [1]))
-        self.goal = None if goal is None else (float(goal[0]), float(goal[1]))
-        self.goal_latlon = None if goal_latlon is None else (float(goal_latlon[0]), float(goal_latlon[1]))
         self.candidates, self.throttle, self.steer_noise = int(candidates), float(throttle), float(steer_noise)
         self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
         self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
@@ -98,9 +95,8 @@ class SamplingPlanner(Planner):
             return NEUTRAL, {"status": "at_goal", "distance_to_goal": distance, "goal_x": goal[0], "goal_y": goal[1]}
         steering = self.candidate_steering()
         actions = np.stack([steering, np.full_like(steering, self.throttle_feature)], axis=-1)
-        with torch.inference_mode():
-            pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float())
-            mean, unc = pred.mean(), pred.uncertainty()
+        pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float())  # inference mode
+        mean, unc = pred.mean(), pred.uncertainty()
         final = mean["displacement"][:, -1].numpy()  # (N, 2) in the car's frame at planning time
         c, s = math.cos(observation.yaw), math.sin(observation.yaw)
         end_x = observation.x + c * final[:, 0] - s * final[:, 1]
@@ -115,7 +111,7 @@ class SamplingPlanner(Planner):
         scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
         throttle = self.throttle * scale * (min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0)
         diagnostics = {
-            "status": "driving" if scale == 1.0 else ("camera_stale" if scale > 0 else "camera_lost"),
+            "status": camera_status(scale),
             "goal_x": goal[0], "goal_y": goal[1], "distance_to_goal": distance,
             "cost": float(cost[best]), "p_collision": float(collision[best]), "uncertainty": float(uncertainty[best]),
             "candidates": int(len(cost)),
