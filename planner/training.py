@@ -7,6 +7,7 @@ so a resumed run ends with the same weights as an uninterrupted one.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import shutil
@@ -29,6 +30,8 @@ from planner.model_config import ModelConfig
 from planner.shards import DataError, DatasetInfo, Episode, load_dataset
 from planner.splits import bootstrap_counts, split_episodes
 from planner.windows import make_window
+
+log = logging.getLogger(__name__)
 
 CHECKPOINT_NAME = "ensemble.pt"
 BEST_NAME = "ensemble_best.pt"
@@ -134,6 +137,8 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
                 if key != "epoch":
                     writer.add_scalar(key, value, epoch + 1)
             writer.flush()
+            log.info("epoch %d/%d: %s", epoch + 1, settings.epochs,
+                     ", ".join(f"{k}={v:.4g}" for k, v in record.items() if k != "epoch"))
             torch.save({"epoch": epoch + 1, "optimizer": optimizer.state_dict()}, state_path.with_suffix(".tmp"))
             os.replace(state_path.with_suffix(".tmp"), state_path)
             save_checkpoint(ckpt_path, ensemble, {**provenance, "epoch": epoch + 1, "history": history})

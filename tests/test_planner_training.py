@@ -106,6 +106,8 @@ def test_cli_trains_resumes_and_refuses(tmp_path):
     second = run_tool(*args, "epochs=2", cwd=tmp_path)
     assert second.returncode == 0, second.stderr
     assert "resumed from epoch 1" in second.stdout
+    log = (tmp_path / "run" / "train.log").read_text()
+    assert "epoch 1/1: train/total=" in log and "epoch 2/2: train/total=" in log and "val/total=" in log
     assert load_checkpoint(tmp_path / "run" / "ensemble.pt")[1]["epoch"] == 2
     clash = run_tool(*args, "epochs=3", "model.embed_dim=16", cwd=tmp_path)
     assert clash.returncode == 2 and "another config" in clash.stderr
