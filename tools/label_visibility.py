@@ -1,0 +1,65 @@
+"""`python -m tools.label_visibility data_dir=DIR`: can the camera see the obstacle behind a step-0 label?
+
+For every window start and stride, when the step-0 label is an obstacle class, the nearest
+obstacle of that class (at the target row) is located in the camera view of the start row,
+with the camera and world config the data was collected with. Prints a table per class and
+writes visibility.json into Hydra's output dir.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from planner.shards import DataError, DatasetInfo, load_dataset
+from sim.layout import generate_layout
+from sim.visibility import OBSTACLE_CLASSES, CameraFootprint, step0_obstacle_places
+
+PLACES = ("in_view", "under_view", "outside_fov")
+
+
+def dataset_visibility(info: DatasetInfo, strides: list[int]) -> dict[str, Counter]:
+    """Counts of sim.visibility.step0_obstacle_places summed over a dataset, with its own world and camera config."""
+    config = OmegaConf.create(info.manifest["config"])
+    footprint = CameraFootprint.from_config(config.sim.sensors.camera)
+    total = {name: Counter() for name in OBSTACLE_CLASSES}
+    for episode in info.episodes:
+        layout = generate_layout(config.world, episode.world_seed)
+        places = step0_obstacle_places(layout, episode.event, episode.pose, float(info.manifest["dt"]), strides, footprint)
+        for name, c in places.items():
+            total[name].update(c)
+    return total
+
+
+def table(counts: dict[str, Counter]) -> str:
+    """Markdown table of the shares per class."""
+    lines = ["| class | windows | " + " | ".join(PLACES) + " |", "|---|---:|" + "---:|" * len(PLACES)]
+    for name, c in counts.items():
+        n = sum(c.values())
+        lines.append(f"| {name} | {n} | " + " | ".join(f"{c[p] / max(n, 1):.2f}" for p in PLACES) + " |")
+    return "\n".join(lines)
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="label_visibility")
+def main(cfg: DictConfig) -> None:
+    try:
+        info = load_dataset(cfg.data_dir)
+    except DataError as exc:
+        print(f"tools.label_visibility: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    counts = dataset_visibility(info, list(cfg.strides))
+    out = Path(HydraConfig.get().runtime.output_dir) / "visibility.json"
+    out.write_text(json.dumps({"data_dir": str(cfg.data_dir), "strides": list(cfg.strides),
+                               "counts": {k: dict(v) for k, v in counts.items()}}, indent=2))
+    print(table(counts))
+    print(f"written to {out}")
+
+
+if __name__ == "__main__":
+    main()
