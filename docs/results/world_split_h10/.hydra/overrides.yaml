@@ -1,0 +1,4 @@
+- data_dir=data/v2/heldout120
+- split=all
+- ood_dir=data/v2/ood_test
+- checkpoints=[outputs/v3/transformer_h10_4x/ensemble.pt,outputs/v3/lstm_h10_4x/ensemble.pt]
