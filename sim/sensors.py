@@ -16,14 +16,18 @@ from offroad_types import GeoOrigin
 from sim.racecar import CarState
 
 
+def vertical_half_fov(cfg: DictConfig) -> float:
+    """Half the vertical field of view (rad) of a camera config, from its horizontal FOV and aspect."""
+    return math.atan(math.tan(math.radians(cfg.fov_h_deg) / 2) / (cfg.width / cfg.height))
+
+
 class Camera:
     """A forward camera on a small mast, tilted down, wide field of view, rendered by TinyRenderer."""
 
     def __init__(self, client, cfg: DictConfig):
         self.client, self.cfg = client, cfg
-        aspect = cfg.width / cfg.height
-        fov_v = 2 * math.degrees(math.atan(math.tan(math.radians(cfg.fov_h_deg) / 2) / aspect))
-        self.projection = client.computeProjectionMatrixFOV(fov_v, aspect, 0.05, cfg.far_m)
+        fov_v = 2 * math.degrees(vertical_half_fov(cfg))
+        self.projection = client.computeProjectionMatrixFOV(fov_v, cfg.width / cfg.height, 0.05, cfg.far_m)
 
     def render(self, state: CarState, light_direction, rng: np.random.Generator) -> np.ndarray:
         """RGB uint8 (H, W, 3) image from the car's current pose."""

@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 from offroad_types import EVENT_CLASSES
 from sim.layout import Layout
+from sim.sensors import vertical_half_fov
 
 OBSTACLE_CLASSES = ("tree", "other_obstacle", "human")
 
@@ -31,8 +32,7 @@ class CameraFootprint:
     def from_config(cls, cam: DictConfig) -> "CameraFootprint":
         """From `sim.sensors.camera` (width, height, fov_h_deg, height_m, forward_m, tilt_down_deg)."""
         half_h = math.radians(cam.fov_h_deg) / 2
-        half_v = math.atan(math.tan(half_h) * cam.height / cam.width)
-        bottom_ray = math.radians(cam.tilt_down_deg) + half_v
+        bottom_ray = math.radians(cam.tilt_down_deg) + vertical_half_fov(cam)
         ground = cam.forward_m + (cam.height_m / math.tan(bottom_ray) if bottom_ray < math.pi / 2 else 0.0)
         return cls(half_h, float(cam.forward_m), ground)
 
@@ -70,9 +70,9 @@ def step0_obstacle_places(layout: Layout, event: np.ndarray, pose: np.ndarray, d
     for start in range(len(event)):
         for stride in strides:
             target = start + stride
-            if target >= len(event) or EVENT_CLASSES[int(event[target])] not in counts:
+            name = EVENT_CLASSES[int(event[target])] if target < len(event) else None
+            if name not in counts:
                 continue
-            name = EVENT_CLASSES[int(event[target])]
             index = nearest_point(obstacle_points(layout, name, target * dt), *map(float, pose[target, :2]))
             point = obstacle_points(layout, name, start * dt)[index]
             counts[name][footprint.where(point, tuple(float(v) for v in pose[start, :3]))] += 1

@@ -18,7 +18,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from planner.shards import DataError, DatasetInfo, load_dataset
-from sim.layout import generate_layout
+from sim.layout import Layout, generate_layout
 from sim.visibility import OBSTACLE_CLASSES, CameraFootprint, step0_obstacle_places
 
 PLACES = ("in_view", "under_view", "outside_fov")
@@ -29,8 +29,11 @@ def dataset_visibility(info: DatasetInfo, strides: list[int]) -> dict[str, Count
     config = OmegaConf.create(info.manifest["config"])
     footprint = CameraFootprint.from_config(config.sim.sensors.camera)
     total = {name: Counter() for name in OBSTACLE_CLASSES}
+    layouts: dict[int, Layout] = {}  # episodes share worlds (episodes_per_world)
     for episode in info.episodes:
-        layout = generate_layout(config.world, episode.world_seed)
+        if episode.world_seed not in layouts:
+            layouts[episode.world_seed] = generate_layout(config.world, episode.world_seed)
+        layout = layouts[episode.world_seed]
         places = step0_obstacle_places(layout, episode.event, episode.pose, float(info.manifest["dt"]), strides, footprint)
         for name, c in places.items():
             total[name].update(c)
