@@ -12,6 +12,6 @@ goal_latlon: null           # [lat, lon] degrees, converted with the vehicle's o
 duration_s: 60.0            # hard time limit of the run
 rate_hz: 5.0                # control loop rate (the sim's control period is 0.2 s)
 pace: true                  # hold the loop to rate_hz; pace=false runs the lockstep sim flat out
-print_every_s: 1.0
+print_every_s: 1.0          # status line period; 0 = none
 stop_at_goal: true          # end the run when the planner reports status at_goal
 resume_after_link_loss: false  # true: after a link loss, ask to resume once the link is healthy again

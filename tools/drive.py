@@ -64,7 +64,7 @@ class DriveLoop:
     def run(self) -> str:
         """Drive until the time limit, the goal, the end of the episode or a link loss; returns the end reason."""
         period = 1.0 / float(self.cfg.rate_hz)
-        next_print = 0.0
+        next_print = 0.0 if float(self.cfg.print_every_s) > 0 else math.inf  # 0 = no per-tick lines
         with open(self.out_dir / "drive.jsonl", "w") as log_file:
             self.started = next_tick = time.monotonic()
             self.running = True
@@ -116,11 +116,12 @@ class DriveLoop:
                 f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}")
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="drive")
-def main(cfg: DictConfig) -> None:
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
-    planner = instantiate(cfg.planner)
-    vehicle = instantiate(cfg.vehicle)
+def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bool = True) -> dict:
+    """Start the vehicle, run the loop, always stop and close it; write and return summary.json's content.
+
+    An error inside the loop is re-raised after the vehicle is safe and the summary written.
+    `interactive` installs the Ctrl-C / SIGTERM handlers described above and announces the start.
+    """
     loop = DriveLoop(vehicle, planner, cfg, out_dir)
 
     def request_stop(_signum, _frame) -> None:
@@ -129,12 +130,15 @@ def main(cfg: DictConfig) -> None:
         else:
             raise KeyboardInterrupt  # still starting up, or asked twice: stop now
 
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
+    if interactive:
+        signal.signal(signal.SIGINT, request_stop)
+        signal.signal(signal.SIGTERM, request_stop)
     reason, error = "not_started", None
     try:
         vehicle.start()
-        print(f"vehicle ready: {vehicle.status().mode}, armed={vehicle.status().armed}; driving for up to {cfg.duration_s} s", flush=True)
+        if interactive:
+            print(f"vehicle ready: {vehicle.status().mode}, armed={vehicle.status().armed}; "
+                  f"driving for up to {cfg.duration_s} s", flush=True)
         reason = loop.run()
     except KeyboardInterrupt:
         reason = "interrupted"
@@ -153,9 +157,22 @@ def main(cfg: DictConfig) -> None:
         "final_status": _json_value(final.as_dict()),
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"run ended: {reason}; vehicle stopped safely. results written to {out_dir}", flush=True)
     if error is not None:
         raise error
+    return summary
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="drive")
+def main(cfg: DictConfig) -> None:
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    planner = instantiate(cfg.planner)
+    vehicle = instantiate(cfg.vehicle)
+    try:
+        reason = drive_once(vehicle, planner, cfg, out_dir)["end_reason"]
+    except Exception:
+        print(f"run ended: error; vehicle stopped safely. results written to {out_dir}", flush=True)
+        raise
+    print(f"run ended: {reason}; vehicle stopped safely. results written to {out_dir}", flush=True)
 
 
 if __name__ == "__main__":

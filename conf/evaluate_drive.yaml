@@ -1,0 +1,24 @@
+# python -m tools.evaluate_drive worlds=10 first_world=0 [planner=pursuit] [checkpoint=FILE]
+# Closed-loop evaluation on the sim: one tools.drive run per world seed, scored and plotted.
+# Rerunning the same command into the same run dir skips the worlds already driven.
+defaults:
+  - vehicle: sim
+  - planner: sampling
+  - _self_
+
+checkpoint: models/transformer_h20.pt  # model of learned planners (pursuit ignores it)
+goal: null                  # null: each world's own goal
+goal_latlon: null
+first_world: 0              # world seeds first_world .. first_world + worlds - 1
+worlds: 10
+duration_s: 600.0           # wall-clock guard per run; the sim episode ends itself (max_episode_steps)
+rate_hz: 5.0
+pace: false                 # lockstep sim: run flat out, the result is the same
+print_every_s: 0            # no per-tick lines; the progress bar shows the worlds
+stop_at_goal: true
+resume_after_link_loss: false
+progress: true
+
+hydra:
+  run:
+    dir: outputs/evaluate_drive/${now:%Y-%m-%d_%H-%M-%S}

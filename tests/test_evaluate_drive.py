@@ -1,0 +1,122 @@
+"""`python -m tools.evaluate_drive`: one scored drive per world with the shipped model, resume, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rover_peer import wait_until
+from tools.drive_report import aggregate, outcome, score_run
+
+REPO = Path(__file__).resolve().parent.parent
+SHORT = "vehicle.sim_overrides={max_episode_steps: 12}"  # 12 ticks = 2.4 s of sim time per world
+
+
+def evaluate(out_dir: Path, *overrides: str) -> subprocess.Popen:
+    """Start tools.evaluate_drive with its defaults (sampling planner, shipped checkpoint) into out_dir."""
+    return subprocess.Popen([sys.executable, "-m", "tools.evaluate_drive", f"hydra.run.dir={out_dir}", "progress=false",
+                             *overrides], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 240) -> str:
+    out, _ = proc.communicate(timeout=timeout)
+    return out
+
+
+@pytest.mark.timeout(300)
+def test_scores_every_world_and_resumes_without_driving_again(tmp_path):
+    proc = evaluate(tmp_path, "worlds=2", "first_world=3", SHORT)
+    out = finish(proc)
+    assert proc.returncode == 0, out
+    result = json.loads((tmp_path / "closed_loop.json").read_text())
+    assert set(result["worlds"]) == {"3", "4"} and result["totals"]["runs"] == 2
+    for seed, score in result["worlds"].items():
+        summary = json.loads((tmp_path / f"world_{seed}" / "summary.json").read_text())
+        assert score["end_reason"] == summary["end_reason"] and score["ticks"] == summary["ticks"]
+        assert score["ticks"] <= 12 and score["sim_time_s"] == pytest.approx(0.2 * score["ticks"])
+        if score["outcome"] != "collision":
+            assert score["ticks"] == 12 and score["outcome"] == "episode_step_limit"
+        assert score["path_length_m"] > 0.5  # the car drove
+        start, end = score["start_distance_m"], score["final_distance_m"]
+        assert score["progress"] == pytest.approx((start - end) / start, abs=1e-3)
+        assert abs(start - end) <= score["path_length_m"] + 1e-3
+    assert (tmp_path / "trajectories.png").stat().st_size > 10_000
+    assert "| 3 |" in (tmp_path / "closed_loop.md").read_text()
+    first_log = (tmp_path / "world_3" / "drive.jsonl").read_bytes()
+
+    proc = evaluate(tmp_path, "worlds=3", "first_world=3", SHORT)
+    out = finish(proc)
+    assert proc.returncode == 0, out
+    again = json.loads((tmp_path / "closed_loop.json").read_text())
+    assert again["totals"]["runs"] == 3 and again["worlds"]["3"] == result["worlds"]["3"]
+    assert (tmp_path / "world_3" / "drive.jsonl").read_bytes() == first_log
+
+
+@pytest.mark.timeout(300)
+def test_ctrl_c_keeps_finished_worlds_and_a_rerun_completes(tmp_path):
+    proc = evaluate(tmp_path, "worlds=4", SHORT)
+    assert wait_until(lambda: (tmp_path / "world_0" / "summary.json").is_file(), 200) is not None
+    proc.send_signal(signal.SIGINT)
+    out = finish(proc)
+    assert proc.returncode == 130, out
+    assert "rerun with hydra.run.dir" in out and not (tmp_path / "closed_loop.json").exists()
+    kept = (tmp_path / "world_0" / "drive.jsonl").read_bytes()
+
+    proc = evaluate(tmp_path, "worlds=4", SHORT)
+    out = finish(proc)
+    assert proc.returncode == 0, out
+    assert json.loads((tmp_path / "closed_loop.json").read_text())["totals"]["runs"] == 4
+    assert (tmp_path / "world_0" / "drive.jsonl").read_bytes() == kept
+
+
+@pytest.mark.timeout(120)
+def test_a_collision_names_what_was_hit(tmp_path):
+    """Pursuit drives straight at world 1's goal and hits an obstacle within seconds."""
+    proc = evaluate(tmp_path, "worlds=1", "first_world=1", "planner=pursuit", "planner.throttle=0.5")
+    out = finish(proc, 100)
+    assert proc.returncode == 0, out
+    result = json.loads((tmp_path / "closed_loop.json").read_text())
+    score = result["worlds"]["1"]
+    assert score["outcome"] == "collision" and score["hit"] in ("tree", "other_obstacle", "human")
+    assert result["totals"]["hits"] == {score["hit"]: 1} and f"collision ({score['hit']})" in out
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["worlds=0"], "worlds must be at least 1"),
+    (["vehicle=mavlink"], "needs vehicle=sim"),
+])
+def test_refuses_bad_input(tmp_path, overrides, message):
+    proc = evaluate(tmp_path, *overrides)
+    out = finish(proc, 60)
+    assert proc.returncode == 2 and message in out
+
+
+def write_run(run_dir: Path, path: list[tuple[float, float]], goal: tuple[float, float], end_reason: str,
+              reason: str | None = None) -> None:
+    run_dir.mkdir()
+    lines = [{"observation": {"x": x, "y": y}, "diagnostics": {"goal_x": goal[0], "goal_y": goal[1]}} for x, y in path]
+    (run_dir / "drive.jsonl").write_text("\n".join(json.dumps(line) for line in lines) + "\n")
+    (run_dir / "summary.json").write_text(json.dumps({"end_reason": end_reason, "ticks": len(path),
+                                                      "final_status": {"reason": reason}}))
+
+
+def test_score_of_a_known_path(tmp_path):
+    write_run(tmp_path / "a", [(0.0, 0.0), (3.0, 0.0), (3.0, 4.0)], (10.0, 0.0), "episode_collision", "hit human")
+    write_run(tmp_path / "b", [(0.0, 0.0), (9.5, 0.0)], (10.0, 0.0), "goal")
+    a, b = score_run(tmp_path / "a", 0.2), score_run(tmp_path / "b", 0.2)
+    assert a["outcome"] == "collision" and a["hit"] == "human" and b["hit"] is None
+    assert a["path_length_m"] == pytest.approx(7.0)
+    assert a["start_distance_m"] == 10.0 and a["final_distance_m"] == pytest.approx(math.hypot(7, 4), abs=1e-3)
+    assert a["progress"] == pytest.approx(1 - math.hypot(7, 4) / 10, abs=1e-4) and a["sim_time_s"] == pytest.approx(0.6)
+    assert b["outcome"] == "goal" and b["progress"] == pytest.approx(0.95)
+    assert outcome("episode_step_limit") == "episode_step_limit"
+    totals = aggregate({0: a, 1: b})
+    assert totals == {"runs": 2, "goals": 1, "collisions": 1, "hits": {"human": 1},
+                      "mean_progress": pytest.approx((a["progress"] + 0.95) / 2, abs=1e-4),
+                      "mean_path_length_m": pytest.approx(8.25)}

@@ -1,0 +1,132 @@
+"""Score closed-loop runs of tools.drive from their drive.jsonl logs; table and top-down figure of several runs.
+
+One run's score: how it ended (goal, collision and what was hit, or another reason), the distance to the
+goal at the start and at the end, the share of that start distance covered, the path
+length and the simulated time (ticks x control period).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sim.layout import Layout  # noqa: E402
+
+GOAL_REASONS = ("goal", "episode_goal")
+COLLISION_REASONS = ("episode_collision",)
+
+
+def outcome(end_reason: str) -> str:
+    """'goal', 'collision' or the end reason itself (step limit, flip, duration, ...)."""
+    if end_reason in GOAL_REASONS:
+        return "goal"
+    if end_reason in COLLISION_REASONS:
+        return "collision"
+    return end_reason
+
+
+def read_path(drive_log: Path) -> tuple[np.ndarray, tuple[float, float] | None]:
+    """Car positions (N, 2) of every tick and the goal (x, y) the planner reported, from a drive.jsonl."""
+    xy, goal = [], None
+    for line in drive_log.read_text().splitlines():
+        record = json.loads(line)
+        obs, diag = record["observation"], record["diagnostics"]
+        xy.append((obs["x"], obs["y"]))
+        if "goal_x" in diag:
+            goal = (diag["goal_x"], diag["goal_y"])
+    return np.asarray(xy, dtype=np.float64).reshape(-1, 2), goal
+
+
+def score_run(run_dir: Path, control_dt: float) -> dict:
+    """Score of the run whose drive.jsonl and summary.json are in `run_dir` (see module doc)."""
+    summary = json.loads((run_dir / "summary.json").read_text())
+    xy, goal = read_path(run_dir / "drive.jsonl")
+    if goal is None or len(xy) == 0:
+        raise ValueError(f"{run_dir}: the run logged no goal or no tick (end reason {summary['end_reason']})")
+    start = math.dist(xy[0], goal)
+    end = math.dist(xy[-1], goal)
+    reason = (summary.get("final_status") or {}).get("reason") or ""
+    return {
+        "end_reason": summary["end_reason"],
+        "outcome": outcome(summary["end_reason"]),
+        "hit": reason.removeprefix("hit ") if reason.startswith("hit ") else None,
+        "ticks": summary["ticks"],
+        "sim_time_s": round(summary["ticks"] * control_dt, 3),
+        "start_distance_m": round(start, 3),
+        "final_distance_m": round(end, 3),
+        "progress": round((start - end) / start, 4) if start > 0 else 1.0,
+        "path_length_m": round(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()), 3),
+    }
+
+
+def aggregate(scores: dict[int, dict]) -> dict:
+    """Goal and collision counts (and what was hit), mean progress and path length over the runs."""
+    runs = list(scores.values())
+    n = len(runs)
+    hits = Counter(r["hit"] for r in runs if r["outcome"] == "collision")
+    return {
+        "runs": n,
+        "goals": sum(r["outcome"] == "goal" for r in runs),
+        "collisions": sum(r["outcome"] == "collision" for r in runs),
+        "hits": dict(sorted(hits.items(), key=lambda kv: str(kv[0]))),
+        "mean_progress": round(float(np.mean([r["progress"] for r in runs])), 4) if n else None,
+        "mean_path_length_m": round(float(np.mean([r["path_length_m"] for r in runs])), 3) if n else None,
+    }
+
+
+def markdown(scores: dict[int, dict], totals: dict) -> str:
+    """One row per world and a total row."""
+    lines = ["| world | outcome | start dist. (m) | final dist. (m) | progress | path (m) | sim time (s) |",
+             "|---:|---|---:|---:|---:|---:|---:|"]
+    for seed, r in sorted(scores.items()):
+        what = f"{r['outcome']} ({r['hit']})" if r["hit"] else r["outcome"]
+        lines.append(f"| {seed} | {what} | {r['start_distance_m']:.1f} | {r['final_distance_m']:.1f} | "
+                     f"{r['progress']:.0%} | {r['path_length_m']:.1f} | {r['sim_time_s']:.1f} |")
+    lines.append(f"| all {totals['runs']} | {totals['goals']} goals, {totals['collisions']} collisions | | | "
+                 f"{totals['mean_progress']:.0%} | {totals['mean_path_length_m']:.1f} | |")
+    return "\n".join(lines)
+
+
+def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layout]], out: Path) -> Path:
+    """Top-down view per world: roads, obstacles, humans' paths, the car's path, start, goal and where it ended."""
+    n = len(runs)
+    cols = min(n, 5)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    for ax, (seed, (xy, goal, score, layout)) in zip(axes.flat, sorted(runs.items())):
+        for road in layout.roads:
+            ax.plot(road.points[:, 0], road.points[:, 1], color="0.8", lw=4, solid_capstyle="round", zorder=0)
+        for kind, colour in (("tree", "forestgreen"), ("other_obstacle", "saddlebrown")):
+            pts = np.array([(o.x, o.y) for o in layout.obstacles if o.event == kind]).reshape(-1, 2)
+            ax.scatter(pts[:, 0], pts[:, 1], s=6, color=colour, zorder=1)
+        for human in layout.humans:
+            ax.plot([human.start[0], human.end[0]], [human.start[1], human.end[1]], color="orchid", lw=1, zorder=1)
+        ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.5, zorder=2)
+        ax.plot(*xy[0], "o", color="tab:blue", zorder=3)
+        ax.plot(*goal, "*", color="gold", markersize=12, markeredgecolor="k", zorder=3)
+        end_marker = {"goal": ("o", "tab:green"), "collision": ("X", "tab:red")}.get(score["outcome"], ("s", "tab:orange"))
+        ax.plot(*xy[-1], end_marker[0], color=end_marker[1], markersize=8, zorder=4)
+        margin = 6.0
+        lo = np.minimum(xy.min(0), goal) - margin
+        hi = np.maximum(xy.max(0), goal) + margin
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        what = f"hit {score['hit']}" if score["hit"] else score["outcome"]
+        ax.set_title(f"world {seed}: {what}, {score['progress']:.0%}", fontsize=9)
+        ax.tick_params(labelsize=7)
+    fig.suptitle("closed loop: path (blue), goal (star), end (green goal / red X collision / orange other)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,92 @@
+"""`python -m tools.evaluate_drive worlds=N first_world=S [planner=...] [checkpoint=FILE]`: closed-loop sim evaluation.
+
+Drives the sim car once per world seed with the configured planner (tools.drive's loop, in
+lockstep, flat out), each run in its own `world_<seed>/` folder, then writes
+closed_loop.json (a score per world and the totals), closed_loop.md and trajectories.png
+into Hydra's output dir. Worlds already driven there are kept, so an interrupted
+evaluation resumes when rerun with the same hydra.run.dir.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+from tqdm import tqdm
+
+from sim.config import load_group_config
+from sim.layout import generate_layout
+from tools.drive import drive_once
+from tools.drive_report import aggregate, markdown, plot_runs, read_path, score_run
+
+FINISHED = "summary.json"
+
+
+def _interrupt(signum, frame) -> None:
+    """SIGTERM ends the evaluation like Ctrl-C: the run in progress is dropped, finished ones stay."""
+    raise KeyboardInterrupt
+
+
+def drive_world(cfg: DictConfig, seed: int, run_dir: Path) -> str:
+    """One tools.drive run on world `seed` into run_dir; returns its end reason."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    vehicle = instantiate(cfg.vehicle, world_seed=seed)
+    planner = instantiate(cfg.planner)
+    return drive_once(vehicle, planner, cfg, run_dir, interactive=False)["end_reason"]
+
+
+def is_finished(run_dir: Path) -> bool:
+    """A run counts once its summary exists and it was not cut short by an interrupt or an error."""
+    path = run_dir / FINISHED
+    return path.is_file() and json.loads(path.read_text())["end_reason"] not in ("interrupted", "error", "not_started")
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="evaluate_drive")
+def main(cfg: DictConfig) -> None:
+    if int(cfg.worlds) < 1:
+        print(f"tools.evaluate_drive: error: worlds must be at least 1, got {cfg.worlds}", file=sys.stderr)
+        sys.exit(2)
+    if cfg.vehicle._target_ != "vehicle_link.sim.SimVehicle":
+        print("tools.evaluate_drive: error: closed-loop evaluation drives world seeds and needs vehicle=sim",
+              file=sys.stderr)
+        sys.exit(2)
+    signal.signal(signal.SIGTERM, _interrupt)
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    seeds = list(range(int(cfg.first_world), int(cfg.first_world) + int(cfg.worlds)))
+    try:
+        for seed in tqdm(seeds, desc="worlds", unit="world", disable=not cfg.progress):
+            run_dir = out_dir / f"world_{seed}"
+            if not is_finished(run_dir):
+                drive_world(cfg, seed, run_dir)
+                if not is_finished(run_dir):
+                    raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: finished worlds are kept in {out_dir}; rerun with hydra.run.dir={out_dir} to resume",
+              file=sys.stderr)
+        sys.exit(130)
+    sim_cfg = load_group_config("sim", "default", cfg.vehicle.sim_overrides)
+    world_cfg = load_group_config("world", cfg.vehicle.world)
+    scores = {seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt)) for seed in seeds}
+    totals = aggregate(scores)
+    (out_dir / "closed_loop.json").write_text(json.dumps(
+        {"planner": cfg.planner._target_, "checkpoint": cfg.checkpoint, "world": cfg.vehicle.world,
+         "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}, indent=2))
+    table = markdown(scores, totals)
+    (out_dir / "closed_loop.md").write_text(table + "\n")
+    runs = {seed: (*read_path(out_dir / f"world_{seed}" / "drive.jsonl"), scores[seed], generate_layout(world_cfg, seed))
+            for seed in seeds}
+    figure = plot_runs(runs, out_dir / "trajectories.png")
+    print(table)
+    print(f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions, "
+          f"mean progress {totals['mean_progress']:.0%}")
+    print(f"results: {out_dir / 'closed_loop.json'}, {out_dir / 'closed_loop.md'}, {figure}")
+
+
+if __name__ == "__main__":
+    main()
