@@ -22,3 +22,6 @@ progress: true
 hydra:
   run:
     dir: outputs/evaluate_drive/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:                    # -m planner.collision_weight=4,8 ...: one evaluation per combination
+    dir: multirun/evaluate_drive/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}
