@@ -20,6 +20,9 @@ resume_after_link_loss: false
 progress: true
 
 hydra:
+  callbacks:
+    sweep_summary:          # after -m: sweep.json / sweep.md rank the runs of the sweep
+      _target_: tools.drive_report.SweepSummary
   run:
     dir: outputs/evaluate_drive/${now:%Y-%m-%d_%H-%M-%S}
   sweep:                    # -m planner.collision_weight=4,8 ...: one evaluation per combination

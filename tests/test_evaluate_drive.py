@@ -87,6 +87,24 @@ def test_a_collision_names_what_was_hit(tmp_path):
     assert result["totals"]["hits"] == {score["hit"]: 1} and f"collision ({score['hit']})" in out
 
 
+@pytest.mark.timeout(200)
+def test_a_sweep_ranks_its_runs(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "tools.evaluate_drive", "-m", f"hydra.sweep.dir={tmp_path}",
+                             "progress=false", "worlds=1", "first_world=1", "planner=pursuit",
+                             "planner.throttle=0.3,0.5", SHORT], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    out = finish(proc)
+    assert proc.returncode == 0, out
+    rows = json.loads((tmp_path / "sweep.json").read_text())
+    assert sorted(r["overrides"][-2] for r in rows) == ["planner.throttle=0.3", "planner.throttle=0.5"]
+    for row in rows:
+        run = json.loads((tmp_path / row["run"] / "closed_loop.json").read_text())
+        assert {k: row[k] for k in run["totals"]} == run["totals"]
+    keys = [(-r["goals"], r["collisions"], -r["mean_progress"]) for r in rows]
+    assert keys == sorted(keys)
+    assert (tmp_path / "sweep.md").read_text().count("planner.throttle=") == 2
+
+
 @pytest.mark.parametrize("overrides, message", [
     (["worlds=0"], "worlds must be at least 1"),
     (["vehicle=mavlink"], "needs vehicle=sim"),

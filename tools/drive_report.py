@@ -13,6 +13,8 @@ from collections import Counter
 from pathlib import Path
 
 import matplotlib
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -130,3 +132,31 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def sweep_rows(sweep_dir: Path) -> list[dict]:
+    """Totals of every finished evaluation under a Hydra sweep dir with its overrides, best first."""
+    rows = []
+    for result in sorted(sweep_dir.glob("*/closed_loop.json")):
+        overrides_file = result.parent / ".hydra" / "overrides.yaml"
+        overrides = OmegaConf.to_container(OmegaConf.load(overrides_file)) if overrides_file.is_file() else []
+        rows.append({"run": result.parent.name, "overrides": overrides, **json.loads(result.read_text())["totals"]})
+    return sorted(rows, key=lambda r: (-r["goals"], r["collisions"], -(r["mean_progress"] or 0.0)))
+
+
+class SweepSummary(Callback):
+    """Hydra callback: after a multirun of tools.evaluate_drive, write sweep.json and sweep.md ranking its runs."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        """Collect the sweep's closed_loop.json files into one table."""
+        sweep_dir = Path(config.hydra.sweep.dir)
+        rows = sweep_rows(sweep_dir)
+        (sweep_dir / "sweep.json").write_text(json.dumps(rows, indent=2))
+        lines = ["| overrides | goals | collisions | mean progress | hits |", "|---|---:|---:|---:|---|"]
+        for r in rows:
+            hits = ", ".join(f"{k} {v}" for k, v in r["hits"].items())
+            lines.append(f"| {' '.join(r['overrides'])} | {r['goals']}/{r['runs']} | {r['collisions']} | "
+                         f"{r['mean_progress']:.0%} | {hits} |")
+        (sweep_dir / "sweep.md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
+        print(f"sweep summary: {sweep_dir / 'sweep.md'}")
