@@ -35,6 +35,7 @@ class SimStep:
     command: Command  # applied during the step that ended here (NEUTRAL after reset)
     done: bool
     end_reason: str | None
+    hit: str | None = None  # class of the obstacle the car touched during the step (None: no collision)
 
 
 class OffroadSim:
@@ -115,18 +116,20 @@ class OffroadSim:
         ground, obstacles = self.world.bodies.ground, self.world.bodies.obstacle_event
         ramps = self.world.bodies.ramps
         vertical = np.empty(self.substeps)
-        touched_ramp, collided, airborne = False, False, 0
+        touched_ramp, airborne, hit = False, 0, None
         for k in range(self.substeps):
             self.step_physics(command, update_grip=(k % 8 == 0))
             vertical[k] = self.car.vertical_accel
             touching = {pt[2] for pt in self.client.getContactPoints(bodyA=self.car.body)}
             touched_ramp |= bool(touching & ramps)
-            collided |= any(b in obstacles for b in touching)
+            hit_bodies = sorted(b for b in touching if b in obstacles)
+            if hit is None and hit_bodies:
+                hit = obstacles[hit_bodies[0]]
             airborne += not (touching & ground)
         self.world.update_humans(self.time)
         self.steps += 1
-        labels = self._labels(vertical, touched_ramp, airborne / self.substeps, collided)
-        return self._step_result(command, labels)
+        labels = self._labels(vertical, touched_ramp, airborne / self.substeps, hit is not None)
+        return self._step_result(command, labels, hit)
 
     def step_physics(self, command: Command, n_steps: int = 1, update_grip: bool = True) -> None:
         """Advance physics by n_steps of physics_dt with a command (for lockstep bridges)."""
@@ -164,7 +167,7 @@ class OffroadSim:
         bump = bumpiness(vertical)
         return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold)
 
-    def _step_result(self, command: Command, labels: StepLabels) -> SimStep:
+    def _step_result(self, command: Command, labels: StepLabels, hit: str | None = None) -> SimStep:
         state = self.car.state()
         sensors = self.cfg.sensors
         accel, gyro = imu_reading(state, sensors.imu, self.rng)
@@ -180,7 +183,7 @@ class OffroadSim:
         )
         pose = np.array([state.position[0], state.position[1], state.yaw, state.position[2], state.pitch], np.float32)
         reason = self._end_reason(state, labels)
-        return SimStep(obs, labels, pose, command, reason is not None, reason)
+        return SimStep(obs, labels, pose, command, reason is not None, reason, hit)
 
     def _end_reason(self, state: CarState, labels: StepLabels) -> str | None:
         if labels.collision:

@@ -90,5 +90,5 @@ def test_driving_into_a_tree_is_a_collision_that_ends_the_episode(empty_world_cf
         if step.done:
             break
     sim.close()
-    assert step.labels.collision and step.end_reason == "collision"
+    assert step.labels.collision and step.end_reason == "collision" and step.hit == "tree"
     assert EVENT_CLASSES[step.labels.event] == "tree"

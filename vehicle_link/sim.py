@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from offroad_types import EVENT_CLASSES, NEUTRAL, GeoOrigin, Observation
+from offroad_types import NEUTRAL, GeoOrigin, Observation
 from vehicle_link.base import Vehicle, VehicleStatus
 from vehicle_link.config import plain
 from vehicle_link.limits import CommandGate
@@ -50,7 +50,6 @@ class SimVehicle(Vehicle):
     def status(self) -> VehicleStatus:
         """Always linked; done when the episode ended (collision, flip, goal, ...); a collision names what was hit."""
         done = self._step is not None and self._step.done
-        hit = done and self._step.labels.collision
         state = "stopped" if self._stopped else ("done" if done else "ok")
         return VehicleStatus(
             connected=self.sim is not None,
@@ -59,7 +58,7 @@ class SimVehicle(Vehicle):
             link_healthy=True,
             watchdog=state,
             drive_allowed=state == "ok",
-            reason=f"hit {EVENT_CLASSES[self._step.labels.event]}" if hit else None,
+            reason=f"hit {self._step.hit}" if done and self._step.hit else None,
             heartbeat_age=0.0,
             refused_commands=self.gate.refused,
             clamped_commands=self.gate.clamped,
