@@ -129,7 +129,7 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
         ax.tick_params(labelsize=7)
     fig.suptitle("closed loop: path (blue), goal (star), end (green goal / red X collision / orange other)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
 
