@@ -1,12 +1,12 @@
 # python -m tools.drive vehicle=sim|mavlink|sitl planner=sampling|pursuit goal=[x,y] duration_s=60
-# The defaults drive the sim car with the shipped model (planner=sampling, models/transformer_h20.pt).
+# The defaults drive the sim car with the shipped model (planner=sampling, models/transformer_h10.pt).
 # Logs (drive.jsonl, summary.json, vehicle.tlog for MAVLink) go to Hydra's output dir.
 defaults:
   - vehicle: sim
   - planner: sampling
   - _self_
 
-checkpoint: models/transformer_h20.pt  # model of learned planners (pursuit ignores it); see README
+checkpoint: models/transformer_h10.pt  # model of learned planners (pursuit ignores it); see README
 goal: null                  # [x, y] local ENU metres; null = the vehicle's goal (sim) or goal_latlon
 goal_latlon: null           # [lat, lon] degrees, converted with the vehicle's own GPS fix
 duration_s: 60.0            # hard time limit of the run

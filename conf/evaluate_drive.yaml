@@ -6,7 +6,7 @@ defaults:
   - planner: sampling
   - _self_
 
-checkpoint: models/transformer_h20.pt  # model of learned planners (pursuit ignores it)
+checkpoint: models/transformer_h10.pt  # model of learned planners (pursuit ignores it)
 goal: null                  # null: each world's own goal
 goal_latlon: null
 first_world: 0              # world seeds first_world .. first_world + worlds - 1
