@@ -57,6 +57,10 @@ def test_scores_every_world_and_resumes_without_driving_again(tmp_path):
     assert again["totals"]["runs"] == 3 and again["worlds"]["3"] == result["worlds"]["3"]
     assert (tmp_path / "world_3" / "drive.jsonl").read_bytes() == first_log
 
+    proc = evaluate(tmp_path, "worlds=3", "first_world=3", SHORT, "planner.throttle=0.3")
+    out = finish(proc, 60)
+    assert proc.returncode == 2 and "planner differ" in out and "new hydra.run.dir" in out
+
 
 @pytest.mark.timeout(300)
 def test_ctrl_c_keeps_finished_worlds_and_a_rerun_completes(tmp_path):

@@ -4,7 +4,8 @@ Drives the sim car once per world seed with the configured planner (tools.drive'
 lockstep, flat out), each run in its own `world_<seed>/` folder, then writes
 closed_loop.json (a score per world and the totals), closed_loop.md and trajectories.png
 into Hydra's output dir. Worlds already driven there are kept, so an interrupted
-evaluation resumes when rerun with the same hydra.run.dir.
+evaluation resumes when rerun with the same hydra.run.dir; a rerun with other driving
+settings (planner, vehicle, checkpoint, ...) is refused there.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from sim.config import load_group_config
@@ -26,6 +27,7 @@ from tools.drive import drive_once
 from tools.drive_report import aggregate, markdown, plot_runs, read_path, score_run
 
 FINISHED = "summary.json"
+SETTINGS = "evaluation_settings.json"  # what every world of a run dir was driven with
 
 
 def _interrupt(signum, frame) -> None:
@@ -44,7 +46,26 @@ def drive_world(cfg: DictConfig, seed: int, run_dir: Path) -> str:
 def is_finished(run_dir: Path) -> bool:
     """A run counts once its summary exists and it was not cut short by an interrupt or an error."""
     path = run_dir / FINISHED
-    return path.is_file() and json.loads(path.read_text())["end_reason"] not in ("interrupted", "error", "not_started")
+    return path.is_file() and json.loads(path.read_text())["end_reason"] not in ("interrupted", "error")
+
+
+def driving_settings(cfg: DictConfig) -> dict:
+    """The part of the config that changes how a world is driven (not which worlds or how they are reported)."""
+    keys = ("vehicle", "planner", "checkpoint", "goal", "goal_latlon", "duration_s", "rate_hz", "stop_at_goal")
+    return json.loads(json.dumps({k: OmegaConf.to_container(cfg, resolve=True)[k] for k in keys}))
+
+
+def check_settings(out_dir: Path, settings: dict) -> None:
+    """Record the settings in a new run dir; refuse to resume one whose worlds were driven with others."""
+    path = out_dir / SETTINGS
+    if not path.is_file():
+        path.write_text(json.dumps(settings, indent=2))
+        return
+    before = json.loads(path.read_text())
+    changed = sorted(k for k in settings if settings[k] != before.get(k))
+    if changed:
+        raise ValueError(f"{out_dir} holds worlds driven with other settings ({', '.join(changed)} differ); "
+                         "use a new hydra.run.dir")
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="evaluate_drive")
@@ -58,6 +79,11 @@ def main(cfg: DictConfig) -> None:
         sys.exit(2)
     signal.signal(signal.SIGTERM, _interrupt)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        check_settings(out_dir, driving_settings(cfg))
+    except ValueError as exc:
+        print(f"tools.evaluate_drive: error: {exc}", file=sys.stderr)
+        sys.exit(2)
     seeds = list(range(int(cfg.first_world), int(cfg.first_world) + int(cfg.worlds)))
     try:
         for seed in tqdm(seeds, desc="worlds", unit="world", disable=not cfg.progress):
