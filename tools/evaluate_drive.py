@@ -31,7 +31,10 @@ SETTINGS = "evaluation_settings.json"  # what every world of a run dir was drive
 
 
 def _interrupt(signum, frame) -> None:
-    """SIGTERM ends the evaluation like Ctrl-C: the run in progress is dropped, finished ones stay."""
+    """Ctrl-C and SIGTERM end the evaluation: the run in progress is dropped, finished ones stay.
+
+    Installed for SIGINT too, since a process started in the background inherits SIGINT ignored.
+    """
     raise KeyboardInterrupt
 
 
@@ -77,6 +80,7 @@ def main(cfg: DictConfig) -> None:
         print("tools.evaluate_drive: error: closed-loop evaluation drives world seeds and needs vehicle=sim",
               file=sys.stderr)
         sys.exit(2)
+    signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
