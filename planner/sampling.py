@@ -38,6 +38,7 @@ class SamplingPlanner(Planner):
         goal_weight: float = 1.0,
         collision_weight: float = 4.0,
         uncertainty_weight: float = 2.0,
+        scored_steps: int | None = None,
         goal_tolerance_m: float = 1.0,
         slow_radius_m: float = 3.0,
         image_slow_after_s: float = 0.5,
@@ -49,6 +50,9 @@ class SamplingPlanner(Planner):
 
         `threads` sets torch's intra-op threads for this process (None leaves them): one
         thread is fastest for these small calls next to the sim or a MAVLink link.
+        `scored_steps` K scores only the first K of the model's H steps (None: all): the goal
+        term uses the predicted position at step K, the risk terms average steps 1..K. The
+        models are causal, so this equals planning with a K-step model of the same weights.
         """
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         if candidates < ARCS + 1:
@@ -62,6 +66,9 @@ class SamplingPlanner(Planner):
         self.ensemble, info = load_checkpoint(checkpoint)
         self.ensemble.eval()
         self.horizon = self.ensemble.cfg.horizon
+        self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)
+        if not 1 <= self.scored_steps <= self.horizon:
+            raise ValueError(f"scored_steps must be in [1, {self.horizon}] (the model's horizon), got {scored_steps}")
         # the model's throttle feature is throttle x stride / max stride; driving at 0.2 s steps is stride 1
         self.throttle_feature = throttle / max(info.get("strides", [1]))
         self.candidates, self.throttle, self.steer_noise = int(candidates), float(throttle), float(steer_noise)
@@ -97,13 +104,14 @@ class SamplingPlanner(Planner):
         actions = np.stack([steering, np.full_like(steering, self.throttle_feature)], axis=-1)
         pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float())  # inference mode
         mean, unc = pred.mean(), pred.uncertainty()
-        final = mean["displacement"][:, -1].numpy()  # (N, 2) in the car's frame at planning time
+        k = self.scored_steps
+        final = mean["displacement"][:, k - 1].numpy()  # (N, 2) in the car's frame at planning time
         c, s = math.cos(observation.yaw), math.sin(observation.yaw)
         end_x = observation.x + c * final[:, 0] - s * final[:, 1]
         end_y = observation.y + s * final[:, 0] + c * final[:, 1]
         goal_cost = np.hypot(goal[0] - end_x, goal[1] - end_y) / max(distance, 1.0)
-        collision = mean["collision"].mean(-1).numpy()
-        uncertainty = (unc["collision_mi"] + unc["event_mi"]).mean(-1).numpy()
+        collision = mean["collision"][:, :k].mean(-1).numpy()
+        uncertainty = (unc["collision_mi"] + unc["event_mi"])[:, :k].mean(-1).numpy()
         w_goal, w_collision, w_uncertainty = self.weights
         cost = w_goal * goal_cost + w_collision * collision + w_uncertainty * uncertainty
         best = int(np.argmin(cost))

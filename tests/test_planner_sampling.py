@@ -64,6 +64,20 @@ def test_refuses_bad_settings(tmp_path):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), throttle=1.5)
     with pytest.raises(ValueError, match="either"):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), goal_latlon=(47.0, 8.0))
+    for bad in (0, SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0)).horizon + 1):
+        with pytest.raises(ValueError, match="scored_steps"):
+            SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), scored_steps=bad)
+
+
+def test_scoring_fewer_steps_uses_the_predictions_up_to_that_step():
+    full = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3)
+    same = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=full.horizon)
+    short = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=1)
+    plans = [[p.plan(observation(i)) for i in range(3)] for p in (full, same, short)]
+    assert plans[0] == plans[1]
+    assert plans[2] != plans[0]
+    for cmd, diag in plans[2]:
+        assert -1.0 <= cmd.steer <= 1.0 and 0.0 <= diag["p_collision"] <= 1.0
 
 
 @pytest.mark.timeout(240)
