@@ -4,7 +4,8 @@ Every tick it scores candidate steering sequences (constant arcs plus noisy copi
 last plan) with one batched ensemble call and drives the first step of the cheapest:
 cost = goal weight x predicted final distance to the goal (relative to the current one)
      + collision weight x mean predicted collision probability over the horizon
-     + uncertainty weight x mean epistemic uncertainty (collision and event MI).
+     + uncertainty weight x mean epistemic uncertainty (collision and event MI)
+     + sum over classes c of event_costs[c] x mean predicted probability of event c.
 Throttle is fixed. The hybrid CMA-ES / NMPC planner replaces the search; this planner is
 the closed-loop check that a shipped checkpoint steers the car at all.
 """
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from offroad_types import NEUTRAL, Command, Observation
+from offroad_types import EVENT_INDEX, NEUTRAL, Command, Observation
 from planner.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 from planner.checkpoint import load_checkpoint
 
@@ -39,6 +40,7 @@ class SamplingPlanner(Planner):
         collision_weight: float = 4.0,
         uncertainty_weight: float = 2.0,
         scored_steps: int | None = None,
+        event_costs: dict[str, float] | None = None,
         goal_tolerance_m: float = 1.0,
         slow_radius_m: float = 3.0,
         image_slow_after_s: float = 0.5,
@@ -53,8 +55,15 @@ class SamplingPlanner(Planner):
         `scored_steps` K scores only the first K of the model's H steps (None: all): the goal
         term uses the predicted position at step K, the risk terms average steps 1..K. The
         models are causal, so this equals planning with a K-step model of the same weights.
+        `event_costs` maps event class names to the weight of their mean predicted probability.
         """
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
+        unknown = sorted(set(event_costs or {}) - set(EVENT_INDEX))
+        if unknown:
+            raise ValueError(f"event_costs names unknown classes {unknown}; classes: {list(EVENT_INDEX)}")
+        self.event_costs = np.zeros(len(EVENT_INDEX), dtype=np.float32)
+        for name, weight in (event_costs or {}).items():
+            self.event_costs[EVENT_INDEX[name]] = float(weight)
         if candidates < ARCS + 1:
             raise ValueError(f"candidates must be at least {ARCS + 1}, got {candidates}")
         if not 0.0 <= throttle <= 1.0:
@@ -112,8 +121,9 @@ class SamplingPlanner(Planner):
         goal_cost = np.hypot(goal[0] - end_x, goal[1] - end_y) / max(distance, 1.0)
         collision = mean["collision"][:, :k].mean(-1).numpy()
         uncertainty = (unc["collision_mi"] + unc["event_mi"])[:, :k].mean(-1).numpy()
+        events = mean["event_probs"][:, :k].mean(1).numpy() @ self.event_costs  # (N,)
         w_goal, w_collision, w_uncertainty = self.weights
-        cost = w_goal * goal_cost + w_collision * collision + w_uncertainty * uncertainty
+        cost = w_goal * goal_cost + w_collision * collision + w_uncertainty * uncertainty + events
         best = int(np.argmin(cost))
         self.previous = steering[best]
         scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)

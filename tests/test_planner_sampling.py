@@ -64,9 +64,21 @@ def test_refuses_bad_settings(tmp_path):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), throttle=1.5)
     with pytest.raises(ValueError, match="either"):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), goal_latlon=(47.0, 8.0))
+    with pytest.raises(ValueError, match="unknown classes"):
+        SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), event_costs={"lava": 1.0})
     for bad in (0, SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0)).horizon + 1):
         with pytest.raises(ValueError, match="scored_steps"):
             SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), scored_steps=bad)
+
+
+def test_an_event_cost_adds_the_mean_predicted_probability_of_its_class():
+    plain = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3)
+    costly = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, event_costs={"road": 1.0, "grass": 0.0})
+    cmd_plain, diag_plain = plain.plan(observation(0))
+    cmd_costly, diag_costly = costly.plan(observation(0))
+    assert diag_costly["cost"] > diag_plain["cost"]  # every candidate pays P(road) > 0
+    assert SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, event_costs={}).plan(observation(0)) == (
+        cmd_plain, diag_plain)
 
 
 def test_scoring_fewer_steps_uses_the_predictions_up_to_that_step():
