@@ -122,9 +122,9 @@ class OffroadSim:
             vertical[k] = self.car.vertical_accel
             touching = {pt[2] for pt in self.client.getContactPoints(bodyA=self.car.body)}
             touched_ramp |= bool(touching & ramps)
-            hit_bodies = sorted(b for b in touching if b in obstacles)
-            if hit is None and hit_bodies:
-                hit = obstacles[hit_bodies[0]]
+            if hit is None:
+                hit_bodies = [b for b in touching if b in obstacles]
+                hit = obstacles[min(hit_bodies)] if hit_bodies else None
             airborne += not (touching & ground)
         self.world.update_humans(self.time)
         self.steps += 1

@@ -27,6 +27,7 @@ from tools.drive import drive_once
 from tools.drive_report import aggregate, markdown, plot_runs, read_path, score_run
 
 FINISHED = "summary.json"
+CUT_SHORT = ("interrupted", "error")  # end reasons of a run that has to be driven again
 SETTINGS = "evaluation_settings.json"  # what every world of a run dir was driven with
 
 
@@ -49,13 +50,14 @@ def drive_world(cfg: DictConfig, seed: int, run_dir: Path) -> str:
 def is_finished(run_dir: Path) -> bool:
     """A run counts once its summary exists and it was not cut short by an interrupt or an error."""
     path = run_dir / FINISHED
-    return path.is_file() and json.loads(path.read_text())["end_reason"] not in ("interrupted", "error")
+    return path.is_file() and json.loads(path.read_text())["end_reason"] not in CUT_SHORT
 
 
 def driving_settings(cfg: DictConfig) -> dict:
     """The part of the config that changes how a world is driven (not which worlds or how they are reported)."""
     keys = ("vehicle", "planner", "checkpoint", "goal", "goal_latlon", "duration_s", "rate_hz", "stop_at_goal")
-    return json.loads(json.dumps({k: OmegaConf.to_container(cfg, resolve=True)[k] for k in keys}))
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    return json.loads(json.dumps({k: plain[k] for k in keys}))  # as it reads back from the JSON file
 
 
 def check_settings(out_dir: Path, settings: dict) -> None:
@@ -92,10 +94,8 @@ def main(cfg: DictConfig) -> None:
     try:
         for seed in tqdm(seeds, desc="worlds", unit="world", disable=not cfg.progress):
             run_dir = out_dir / f"world_{seed}"
-            if not is_finished(run_dir):
-                drive_world(cfg, seed, run_dir)
-                if not is_finished(run_dir):
-                    raise KeyboardInterrupt
+            if not is_finished(run_dir) and drive_world(cfg, seed, run_dir) in CUT_SHORT:
+                raise KeyboardInterrupt  # an error is re-raised by drive_once; only an interrupt gets here
     except KeyboardInterrupt:
         print(f"\ninterrupted: finished worlds are kept in {out_dir}; rerun with hydra.run.dir={out_dir} to resume",
               file=sys.stderr)
