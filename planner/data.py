@@ -1,7 +1,8 @@
 """torch Dataset of prediction windows over the HDF5 shards of one split.
 
-Each item is the image at a window's start plus its H actions and per-step targets
-(`planner.windows`). The stride (1, 2 or 3 frames) and the augmentation are drawn from a
+Each item is the image at a window's start (with `frames=2` stacked with the image one
+stride earlier, or the first row's near an episode start) plus its H actions, the start
+speed and per-step targets (`planner.windows`). The stride (1, 2 or 3 frames) and the augmentation are drawn from a
 generator seeded by (seed, epoch, item), so a sample is the same whatever the number of
 DataLoader workers, and a resumed run sees the same data as an uninterrupted one.
 Each worker opens the HDF5 files itself, lazily; handles are never pickled.
@@ -31,6 +32,7 @@ class WindowSpec:
     horizon: int
     strides: tuple[int, ...] = (1, 2, 3)
     image_size: tuple[int, int] = (48, 80)
+    frames: int = 1
     flip: bool = False
     jitter: float = 0.0
     seed: int = 0
@@ -81,14 +83,15 @@ class WindowDataset(Dataset):
         return handle["images"][row]
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
-        """Image (3, h, w) in [0, 1], actions (H, 2), event/collision/bumpy (H,), displacement (H, 2)."""
+        """Image (3 x frames, h, w) in [0, 1], actions (H, 2), speed (), event/collision/bumpy (H,), displacement (H, 2)."""
         pos, start, count = (int(v) for v in self.index[item])
         episode = self.episodes[pos]
         rng = self._rng(item, self.epoch)
         stride = self.spec.strides[rng.integers(count)]
         window = make_window(episode, start, stride, self.spec.horizon, self.spec.strides[-1])
         sample = {name: torch.from_numpy(value) for name, value in window.items()}
-        sample["image"] = to_model_input(self._image(episode, start), self.spec.image_size)
+        rows = [start, max(start - stride, 0)][: self.spec.frames]
+        sample["image"] = torch.cat([to_model_input(self._image(episode, row), self.spec.image_size) for row in rows])
         sample["episode"] = torch.tensor(pos)
         sample["stride"] = torch.tensor(stride)
         if self.spec.flip and rng.random() < 0.5:

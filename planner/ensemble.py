@@ -126,15 +126,19 @@ class Ensemble(nn.Module):
         dec = {n[len("decoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("decoder.")}
         return enc, dec
 
-    def forward(self, images: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Raw outputs (M, B, H, ...) of every member for images (B or 1, 3, h, w) in [0, 1] and actions (B, H, 2).
+    def forward(self, images: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Raw outputs (M, B, H, ...) of every member for images (B or 1, 3 x frames, h, w) in [0, 1],
+        actions (B, H, 2) and, for a speed_input model, speeds (B or 1,) in m/s scaled like the throttle.
 
         A single image is encoded once per member and shared by all B action sequences.
         Displacement outputs are in normalised units (metres divided by `disp_scale`).
         """
         enc, dec = self._split()
-        x = (images - self.image_mean) / self.image_std
-        state = self.base.encoder.stacked_forward(enc, x).expand(-1, actions.shape[0], -1)
+        frames = self.cfg.frames
+        if images.shape[-3] != 3 * frames:
+            raise ValueError(f"this model takes {frames} frame(s) stacked as {3 * frames} channels, got {images.shape[-3]}")
+        x = (images - self.image_mean.repeat(frames, 1, 1)) / self.image_std.repeat(frames, 1, 1)
+        state = self.base.encoder.stacked_forward(enc, x, speed).expand(-1, actions.shape[0], -1)
         return functional_call(self.base.decoder, dec, (state, actions.expand(self.size, *actions.shape)))
 
     def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:
@@ -148,24 +152,38 @@ class Ensemble(nn.Module):
         )
 
     @torch.inference_mode()
-    def predict_batch(self, images: torch.Tensor, actions: torch.Tensor) -> Prediction:
-        """Evaluation: B images (B, 3, h, w) in [0, 1], each with its own actions (B, H, 2)."""
-        return self.to_prediction(self(images, actions))
+    def predict_batch(self, images: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None) -> Prediction:
+        """Evaluation: B inputs (B, 3 x frames, h, w) in [0, 1], each with its own actions (B, H, 2) and speed (B,)."""
+        return self.to_prediction(self(images, actions, speed))
 
     @torch.inference_mode()
-    def predict(self, image: np.ndarray | torch.Tensor, actions: torch.Tensor) -> Prediction:
+    def predict(self, image: np.ndarray | torch.Tensor, actions: torch.Tensor,
+                previous_image: np.ndarray | torch.Tensor | None = None, speed: float | None = None) -> Prediction:
         """Planning: one camera image (uint8 HxWx3) and N candidate action sequences (N, H, 2).
 
         The image is resized and encoded once per member; the embedding is shared by all
-        candidates. Actions are [steer, throttle feature] as in `planner.windows`.
+        candidates. Actions are [steer, throttle feature] as in `planner.windows`. A
+        two-frame model also needs the image of one step (0.2 s) earlier, a speed_input
+        model the speed feature (m/s, scaled like the throttle).
         """
-        if isinstance(image, np.ndarray) or image.dtype == torch.uint8:
-            image = to_model_input(image, self.cfg.image_size)
-        images = image.reshape(1, *image.shape[-3:])
+        frames = [image]
+        if self.cfg.frames == 2:
+            if previous_image is None:
+                raise ValueError("this model also takes the previous step's image (frames=2); none was given")
+            frames.append(previous_image)
+        images = torch.cat([self._model_input(f) for f in frames], dim=0).unsqueeze(0)
+        if speed is not None:
+            speed = torch.tensor([float(speed)])
         actions = torch.as_tensor(actions, dtype=torch.float32)
         if actions.ndim != 3 or actions.shape[1:] != (self.cfg.horizon, self.cfg.action_dim):
             raise ValueError(f"actions must be (N, {self.cfg.horizon}, {self.cfg.action_dim}), got {tuple(actions.shape)}")
-        return self.to_prediction(self(images, actions))
+        return self.to_prediction(self(images, actions, speed))
+
+    def _model_input(self, image: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """(3, h, w) float in [0, 1] from a uint8 camera image (or an already converted one)."""
+        if isinstance(image, np.ndarray) or image.dtype == torch.uint8:
+            image = to_model_input(image, self.cfg.image_size)
+        return image.reshape(3, *image.shape[-2:])
 
     def unstack(self) -> list[Member]:
         """Independent copies of the members as plain modules (for loops, tests and export)."""

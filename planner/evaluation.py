@@ -70,11 +70,12 @@ def select_episodes(info, saved: dict, split: str) -> list:
 def predict_split(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int, batch_size: int = 64,
                   num_workers: int = 0) -> Predictions:
     """Run the ensemble over every window of `episodes` (no augmentation, fixed strides per seed)."""
-    spec = WindowSpec(horizon=ensemble.cfg.horizon, strides=strides, image_size=ensemble.cfg.image_size, seed=seed)
+    spec = WindowSpec(horizon=ensemble.cfg.horizon, strides=strides, image_size=ensemble.cfg.image_size,
+                      frames=ensemble.cfg.frames, seed=seed)
     dataset = WindowDataset(episodes, spec)
     parts: dict[str, list] = {}
     for batch in DataLoader(dataset, batch_size=batch_size, num_workers=num_workers):
-        pred = ensemble.predict_batch(batch["image"], batch["actions"])
+        pred = ensemble.predict_batch(batch["image"], batch["actions"], batch["speed"])
         mean = pred.mean()
         values = {
             "event_true": batch["event"], "event_probs": mean["event_probs"],

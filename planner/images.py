@@ -18,16 +18,19 @@ def to_model_input(image: np.ndarray | torch.Tensor, size: tuple[int, int]) -> t
 
 
 def colour_jitter(image: torch.Tensor, strength: float, rng: np.random.Generator) -> torch.Tensor:
-    """Random brightness, contrast and saturation change of a (3, h, w) image in [0, 1]."""
+    """Random brightness, contrast and saturation change of a (3 x frames, h, w) input in [0, 1].
+
+    Stacked frames get the same change, each about its own mean, so the jitter adds no motion.
+    """
     if strength <= 0:
         return image
     brightness, contrast, saturation = 1.0 + rng.uniform(-strength, strength, size=3)
-    x = image * brightness
-    mean = x.mean()
+    x = image.reshape(-1, 3, *image.shape[-2:]) * brightness
+    mean = x.mean((1, 2, 3), keepdim=True)
     x = (x - mean) * contrast + mean
-    grey = x.mean(0, keepdim=True)
+    grey = x.mean(1, keepdim=True)
     x = (x - grey) * saturation + grey
-    return x.clamp_(0.0, 1.0)
+    return x.clamp_(0.0, 1.0).reshape(image.shape)
 
 
 def flip_sample(sample: dict) -> dict:

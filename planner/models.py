@@ -45,7 +45,7 @@ class ImageEncoder(nn.Module):
         """
         super().__init__()
         layers: list[nn.Module] = []
-        channels = 3
+        channels = 3 * cfg.frames
         for i, out in enumerate(cfg.conv_channels):
             kernel = 5 if i == 0 else 3
             layers += [nn.Conv2d(channels, out, kernel, stride=2, padding=kernel // 2), nn.ReLU()]
@@ -55,13 +55,25 @@ class ImageEncoder(nn.Module):
         for _ in cfg.conv_channels:
             h, w = (h + 1) // 2, (w + 1) // 2
         self.proj = Linear(channels * h * w, cfg.embed_dim * cfg.state_tokens)
+        self.speed_scale = cfg.speed_scale
+        self.speed = Linear(1, cfg.embed_dim * cfg.state_tokens, bias=False) if cfg.speed_input else None
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        """(B, 3, h, w) normalised image -> (B, state_tokens * embed_dim)."""
-        return F.relu(self.proj(self.conv(image).flatten(1)))
+    def forward(self, image: torch.Tensor, speed: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, 3 x frames, h, w) normalised image(s), speed (B,) m/s -> (B, state_tokens * embed_dim)."""
+        x = self.proj(self.conv(image).flatten(1))
+        if self.speed is not None:
+            x = x + self.speed(self._speed_feature(speed, x.shape[0]))
+        return F.relu(x)
 
-    def stacked_forward(self, params: dict[str, torch.Tensor], image: torch.Tensor) -> torch.Tensor:
-        """All members at once from weights stacked to (M, ...): (B, 3, h, w) -> (M, B, state_tokens * embed_dim).
+    def _speed_feature(self, speed: torch.Tensor | None, batch: int) -> torch.Tensor:
+        """(B, 1) scaled speed; a model built with speed_input refuses to run without it."""
+        if speed is None:
+            raise ValueError("this model takes the car's speed as input (speed_input=true); none was given")
+        return (torch.as_tensor(speed, dtype=torch.float32).reshape(-1, 1) / self.speed_scale).expand(batch, 1)
+
+    def stacked_forward(self, params: dict[str, torch.Tensor], image: torch.Tensor,
+                        speed: torch.Tensor | None = None) -> torch.Tensor:
+        """All members at once from weights stacked to (M, ...): (B, 3 x frames, h, w) -> (M, B, state_tokens * embed_dim).
 
         The image is shared, so the first conv is one conv with M x C output channels and the
         others are grouped convs (groups = M); twice as fast as torch.func.vmap, which copies
@@ -76,7 +88,10 @@ class ImageEncoder(nn.Module):
                          groups=1 if n == 0 else members)
             x = F.relu(x)
         x = x.reshape(x.shape[0], members, -1).transpose(0, 1)  # member m's channels are contiguous
-        return F.relu(torch.baddbmm(params["proj.bias"].unsqueeze(1), x, params["proj.weight"].transpose(1, 2)))
+        x = torch.baddbmm(params["proj.bias"].unsqueeze(1), x, params["proj.weight"].transpose(1, 2))
+        if self.speed is not None:
+            x = x + self._speed_feature(speed, x.shape[1]) * params["speed.weight"].transpose(1, 2)  # (M, B, 1) * (M, 1, D)
+        return F.relu(x)
 
 
 class SelfAttention(nn.Module):
@@ -221,6 +236,6 @@ class Member(nn.Module):
         self.encoder = ImageEncoder(cfg)
         self.decoder = ActionDecoder(cfg)
 
-    def forward(self, image: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
-        """image (B, 3, h, w) normalised, actions (B, H, 2) -> per-step outputs (B, H, ...)."""
-        return self.decoder(self.encoder(image), actions)
+    def forward(self, image: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """image (B, 3 x frames, h, w) normalised, actions (B, H, 2), speed (B,) -> per-step outputs (B, H, ...)."""
+        return self.decoder(self.encoder(image, speed), actions)

@@ -21,6 +21,7 @@ import torch
 from offroad_types import EVENT_INDEX, NEUTRAL, Command, Observation
 from planner.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 from planner.checkpoint import load_checkpoint
+from planner.frame_history import FrameHistory
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
 
@@ -78,8 +79,10 @@ class SamplingPlanner(Planner):
         self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)
         if not 1 <= self.scored_steps <= self.horizon:
             raise ValueError(f"scored_steps must be in [1, {self.horizon}] (the model's horizon), got {scored_steps}")
-        # the model's throttle feature is throttle x stride / max stride; driving at 0.2 s steps is stride 1
-        self.throttle_feature = throttle / max(info.get("strides", [1]))
+        # the model's throttle and speed features are scaled by stride / max stride; driving at 0.2 s steps is stride 1
+        self.max_stride = max(info.get("strides", [1]))
+        self.throttle_feature = throttle / self.max_stride
+        self.frames = FrameHistory() if self.ensemble.cfg.frames == 2 else None
         self.candidates, self.throttle, self.steer_noise = int(candidates), float(throttle), float(steer_noise)
         self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
         self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
@@ -88,9 +91,11 @@ class SamplingPlanner(Planner):
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous plan and reseed candidate sampling."""
+        """Forget the previous plan and the kept camera frames; reseed candidate sampling."""
         self.rng = np.random.default_rng(self.seed)
         self.previous = np.zeros(self.horizon)
+        if self.frames is not None:
+            self.frames.reset()
 
     def candidate_steering(self) -> np.ndarray:
         """(N, H) steering: constant arcs, the last plan shifted by a step, and noisy copies of it."""
@@ -111,7 +116,10 @@ class SamplingPlanner(Planner):
             return NEUTRAL, {"status": "at_goal", "distance_to_goal": distance, "goal_x": goal[0], "goal_y": goal[1]}
         steering = self.candidate_steering()
         actions = np.stack([steering, np.full_like(steering, self.throttle_feature)], axis=-1)
-        pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float())  # inference mode
+        earlier = None if self.frames is None else self.frames.previous(
+            observation.image, observation.timestamp - observation.image_age)
+        pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float(), earlier,
+                                     observation.speed / self.max_stride)  # inference mode
         mean, unc = pred.mean(), pred.uncertainty()
         k = self.scored_steps
         final = mean["displacement"][:, k - 1].numpy()  # (N, 2) in the car's frame at planning time

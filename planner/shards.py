@@ -15,7 +15,7 @@ import numpy as np
 
 from offroad_types import EVENT_CLASSES
 
-REQUIRED_DATASETS = ("images", "actions", "event", "collision", "bumpy", "pose")
+REQUIRED_DATASETS = ("images", "actions", "event", "collision", "bumpy", "pose", "speed")
 
 
 class DataError(ValueError):
@@ -34,6 +34,7 @@ class Episode:
     collision: np.ndarray  # uint8 (T,)
     bumpy: np.ndarray  # uint8 (T,)
     pose: np.ndarray  # float32 (T, 5)
+    speed: np.ndarray  # float32 (T,) forward speed, m/s
 
     @property
     def length(self) -> int:
@@ -130,5 +131,6 @@ def _read_episode(path: Path) -> tuple[Episode, tuple[int, int, int]]:
         collision=arrays["collision"].astype(np.uint8),
         bumpy=arrays["bumpy"].astype(np.uint8),
         pose=arrays["pose"].astype(np.float32),
+        speed=arrays["speed"].astype(np.float32).reshape(rows),
     )
     return episode, shape

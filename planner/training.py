@@ -99,7 +99,8 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     val_eps = episodes_of(info, split["val"])
     if not train_eps:
         raise DataError(f"{settings.data_dir}: the split leaves no training episodes")
-    base_spec = WindowSpec(horizon=cfg.horizon, strides=settings.strides, image_size=cfg.image_size, seed=settings.seed)
+    base_spec = WindowSpec(horizon=cfg.horizon, strides=settings.strides, image_size=cfg.image_size, frames=cfg.frames,
+                           seed=settings.seed)
     train_ds = WindowDataset(train_eps, WindowSpec(**{**base_spec.__dict__, "flip": settings.flip, "jitter": settings.jitter}))
     val_ds = WindowDataset(val_eps, base_spec) if val_eps else None
 
@@ -222,7 +223,7 @@ def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int =
     spec = dataset.spec
     plain = WindowDataset(dataset.episodes, WindowSpec(spec.horizon, spec.strides, spec.image_size, seed=spec.seed))
     picks = np.linspace(0, len(plain) - 1, min(max_images, len(plain))).astype(int)
-    images = torch.stack([plain[int(i)]["image"] for i in picks])
+    images = torch.stack([plain[int(i)]["image"] for i in picks])  # current frames only: stats are per colour channel
     mean = images.mean((0, 2, 3))
     std = images.std((0, 2, 3)).clamp_min(0.02)
     scale = torch.from_numpy(stats["disp_rms"].clip(min=0.05).astype(np.float32))
@@ -255,7 +256,7 @@ def train_step(
     grad_clip: float,
 ) -> dict[str, float]:
     """One optimisation step of all members on a shared batch; returns the mean loss terms."""
-    raw = ensemble(batch["image"], batch["actions"])
+    raw = ensemble(batch["image"], batch["actions"], batch["speed"])
     terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
     loss, parts = ensemble_loss(terms, sample_weights)
     optimizer.zero_grad(set_to_none=True)
@@ -295,7 +296,7 @@ def evaluate_loss(ensemble: Ensemble, dataset: WindowDataset, loss_args: dict, s
     sums: dict[str, float] = {}
     true, pred = [], []
     for batch in _loader(dataset, settings, None):
-        raw = ensemble(batch["image"], batch["actions"])
+        raw = ensemble(batch["image"], batch["actions"], batch["speed"])
         terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
         for k, v in terms.items():
             sums[k] = sums.get(k, 0.0) + float(v.mean(0).sum())

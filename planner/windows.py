@@ -7,6 +7,8 @@ t+jk, and it is a collision (bumpy) step if any covered row is. Windows never cr
 episode boundary. An episode that ends in a collision is padded as BADGR does: rows past
 the end repeat the last row (collision stays 1, the car stays put) and the action is the
 last one applied; every other episode only yields windows that fit inside it.
+The window also carries the car's speed at its start, scaled like the throttle (times
+stride / max stride): at stride k the data stands for a car k times as fast.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ def make_window(episode: Episode, start: int, stride: int, horizon: int, max_str
     """Actions (H, 2) and targets of the window at `start` with `stride` (see module doc).
 
     The throttle feature is the mean throttle times stride / max_stride, so throttle 1 at
-    the largest stride means the fastest speed the data shows.
+    the largest stride means the fastest speed the data shows; `speed` (m/s) is scaled alike.
     """
     last = episode.length - 1
     steps = np.arange(1, horizon + 1)
@@ -49,6 +51,7 @@ def make_window(episode: Episode, start: int, stride: int, horizon: int, max_str
     displacement = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
     return {
         "actions": actions.astype(np.float32),
+        "speed": np.asarray(episode.speed[start] * stride / max_stride, dtype=np.float32),
         "event_now": np.asarray(episode.event[start], dtype=np.int64),  # label-persistence reference only
         "event": episode.event[target].astype(np.int64),
         "collision": episode.collision[rows].max(axis=1).astype(np.float32),

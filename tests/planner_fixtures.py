@@ -130,15 +130,18 @@ SMALL_MODEL = {"image_size": (24, 40), "conv_channels": (8, 16, 16)}
 
 
 @functools.cache
-def trained_checkpoint(kind: str = "transformer", horizon: int = 4) -> Path:
-    """A small ensemble trained once per session on `shared_dataset()`; returns its checkpoint."""
+def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool = False) -> Path:
+    """A small ensemble trained once per session on `shared_dataset()`; returns its checkpoint.
+
+    `motion` builds the two-frame model that also takes the car's speed.
+    """
     from planner.model_config import ModelConfig
     from planner.training import TrainSettings, train
 
-    out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_"))
+    out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_{horizon}_{int(motion)}_"))
     atexit.register(shutil.rmtree, out, ignore_errors=True)
     settings = TrainSettings(
-        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, **SMALL_MODEL), ensemble_size=3,
+        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, frames=2 if motion else 1, speed_input=motion, **SMALL_MODEL), ensemble_size=3,
         epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,
     )
     return train(settings, out).checkpoint

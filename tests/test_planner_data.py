@@ -31,7 +31,8 @@ def straight_episode(rows=30, yaw=math.pi / 2, collision=False) -> Episode:
     if collision:
         coll[-1] = 1
     return Episode(path=None, index=0, world_seed=0, actions=actions, event=(t % 9).astype(np.int64),
-                   collision=coll, bumpy=(t % 4 == 0).astype(np.uint8), pose=pose)
+                   collision=coll, bumpy=(t % 4 == 0).astype(np.uint8), pose=pose,
+                   speed=(0.1 * t).astype(np.float32))
 
 
 def test_window_targets_are_rows_t_plus_jk_in_start_frame():
@@ -45,6 +46,8 @@ def test_window_targets_are_rows_t_plus_jk_in_start_frame():
     assert np.allclose(w["actions"][:, 1], 0.9 * 2 / 3)
     # bumpy if any covered row is bumpy: rows (3,4), (5,6), (7,8), (9,10)
     assert w["bumpy"].tolist() == [1, 0, 1, 0]
+    # the speed at the start row, scaled like the throttle
+    assert np.isclose(w["speed"], 0.1 * 2 * 2 / 3)
 
 
 def test_displacement_rotates_by_minus_start_yaw():
@@ -92,6 +95,24 @@ def test_dataset_items_match_windows_and_respect_episode(tmp_path):
             assert start + 6 * int(item["stride"]) < ep.length
     strides = {int(ds[i]["stride"]) for i in range(len(ds))}
     assert strides == {1, 2, 3}
+
+
+def test_two_frames_stack_the_image_one_stride_earlier_and_share_the_jitter():
+    info = load_dataset(shared_dataset())
+    plain = WindowDataset(list(info.episodes), WindowSpec(horizon=5, frames=2))
+    jittered = WindowDataset(list(info.episodes), WindowSpec(horizon=5, frames=2, jitter=0.3))
+    for i in (0, 1, 2, 30, 31):
+        item = plain[i]
+        pos, start, _ = (int(v) for v in plain.index[i])
+        stride = int(item["stride"])
+        with h5py.File(info.episodes[pos].path) as f:
+            now, earlier = (to_model_input(f["images"][row], (48, 80)) for row in (start, max(start - stride, 0)))
+        assert torch.equal(item["image"], torch.cat([now, earlier]))
+        assert np.isclose(float(item["speed"]), info.episodes[pos].speed[start] * stride / 3)
+    # window 0 starts at row 0: its earlier frame is the image itself, and jitter keeps the two equal
+    same = jittered[0]["image"]
+    assert not torch.equal(same, plain[0]["image"])
+    assert torch.equal(same[:3], same[3:])
 
 
 def test_flip_mirrors_image_steer_and_lateral_only():

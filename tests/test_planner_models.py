@@ -61,6 +61,30 @@ def test_batched_predict_equals_a_loop_over_members_and_candidates():
                 assert torch.allclose(pred.disp_mean[m, c], out["disp_mean"][0] * ens.disp_scale, atol=1e-5)
 
 
+def test_two_frame_speed_model_batched_predict_equals_a_loop_and_uses_both_inputs():
+    ens = Ensemble(ModelConfig(horizon=6, frames=2, speed_input=True, **SMALL), size=3, seed=2).eval()
+    rng = np.random.default_rng(2)
+    image, earlier = rng.integers(0, 256, (2, 72, 128, 3), dtype=np.uint8)
+    actions = torch.rand(4, 6, 2)
+    pred = ens.predict(image, actions, previous_image=earlier, speed=0.7)
+    stacked = torch.cat([to_model_input(image, (24, 40)), to_model_input(earlier, (24, 40))])[None]
+    x = (stacked - ens.image_mean.repeat(2, 1, 1)) / ens.image_std.repeat(2, 1, 1)
+    with torch.no_grad():
+        for m, member in enumerate(ens.unstack()):
+            for c in range(4):
+                out = member(x, actions[c : c + 1], torch.tensor([0.7]))
+                assert torch.allclose(pred.event_probs[m, c], out["event_logits"][0].softmax(-1), atol=1e-5)
+    # the speed and the earlier frame both change the prediction
+    assert not torch.allclose(pred.event_probs, ens.predict(image, actions, earlier, speed=2.0).event_probs)
+    assert not torch.allclose(pred.event_probs, ens.predict(image, actions, image, speed=0.7).event_probs)
+    with pytest.raises(ValueError, match="previous step's image"):
+        ens.predict(image, actions, speed=0.7)
+    with pytest.raises(ValueError, match="speed"):
+        ens.predict(image, actions, previous_image=earlier)
+    with pytest.raises(ValueError, match="6 channels"):
+        ens(torch.rand(1, 3, 24, 40), actions, torch.tensor([0.7]))
+
+
 def test_a_batch_of_camera_frames_gives_each_frame_its_own_prediction():
     # uint8 frames come out of the resize channels-last: the encoder must not assume contiguity
     ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=3, seed=1).eval()
@@ -77,8 +101,8 @@ def test_members_are_independent_and_image_is_encoded_once_per_member():
     seen = []
     encode = ens.base.encoder.stacked_forward
 
-    def recording(params, image):
-        out = encode(params, image)
+    def recording(params, image, speed=None):
+        out = encode(params, image, speed)
         seen.append((tuple(image.shape), tuple(out.shape)))
         return out
 

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from offroad_types import NEUTRAL, Observation
+from planner.frame_history import FrameHistory
 from planner.sampling import ARCS, SamplingPlanner
 from planner_fixtures import trained_checkpoint
 
@@ -107,3 +108,38 @@ def test_drive_defaults_run_the_shipped_model_in_closed_loop(tmp_path):
     assert len(planned) >= 20 and all(0.0 <= d["p_collision"] <= 1.0 for d in planned)
     start, end = ticks[0]["diagnostics"]["distance_to_goal"], ticks[-1]["diagnostics"]["distance_to_goal"]
     assert end < start - 5.0, f"the car did not head for the goal: {start:.1f} m -> {end:.1f} m"
+
+
+def test_frame_history_hands_back_the_frame_one_step_earlier():
+    history = FrameHistory(step_s=0.2, keep_s=1.0)
+    frames = {round(0.05 * i, 2): np.full((2, 2, 3), i, np.uint8) for i in range(30)}
+    assert history.previous(frames[0.0], 0.0) is frames[0.0]  # nothing older yet: the image itself
+    assert history.previous(frames[0.1], 0.1) is frames[0.0]  # the oldest kept one
+    for t in (0.15, 0.2, 0.25, 0.3):
+        partner = history.previous(frames[t], t)
+    assert partner is frames[0.1]
+    # a stale camera repeats its frame: kept once, and the answer does not move
+    assert history.previous(frames[0.3], 0.3) is frames[0.1]
+    for t in sorted(frames)[7:]:
+        history.previous(frames[t], t)
+    assert all(t >= 1.45 - 1.0 for t, _ in history.frames)
+    history.reset()
+    assert history.previous(frames[1.0], 1.0) is frames[1.0]
+    with pytest.raises(ValueError):
+        FrameHistory(step_s=1.0, keep_s=0.5)
+
+
+def test_a_two_frame_speed_model_plans_from_the_frame_a_step_earlier():
+    checkpoint = trained_checkpoint(motion=True)
+    ticks = [observation(i) for i in range(8)]
+    for i, obs in enumerate(ticks):
+        obs.timestamp = 0.05 * i
+    runs = []
+    for _ in range(2):
+        planner = SamplingPlanner(checkpoint, goal=(20.0, 5.0), seed=3)
+        runs.append([planner.plan(obs) for obs in ticks])
+        assert planner.frames.previous(ticks[-1].image, ticks[-1].timestamp) is ticks[3].image
+    assert runs[0] == runs[1]
+    assert all(-1.0 <= cmd.steer <= 1.0 and diag["status"] == "driving" for cmd, diag in runs[0])
+    planner.reset()
+    assert not planner.frames.frames

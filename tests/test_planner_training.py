@@ -31,8 +31,9 @@ def run_tool(*args, cwd):
     return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
 
 
-def test_trained_ensemble_learns_events_collisions_and_motion():
-    result = evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "test")
+@pytest.mark.parametrize("motion", [False, True], ids=["one_frame", "two_frames_and_speed"])
+def test_trained_ensemble_learns_events_collisions_and_motion(motion):
+    result = evaluate_checkpoint(trained_checkpoint(motion=motion), shared_dataset(), "test")
     steps = result["per_step"]
     counts = np.asarray(result["confusion"]["0"]).sum(1)
     majority = counts.max() / counts.sum()

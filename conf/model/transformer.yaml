@@ -8,6 +8,9 @@ num_layers: 2
 num_heads: 2
 ff_dim: 64
 dropout: 0.0
+frames: 1            # 2 = also the image one step (stride) earlier, stacked: the model sees motion
+speed_input: false   # true = the car's speed at the start (scaled like the throttle) joins the image state
+speed_scale: 3.0     # m/s that map to speed feature 1
 causal: true          # false = the ablation where step t also sees later actions
 logvar_min: -6.0      # bounds of the displacement log-variance (normalised units)
 logvar_max: 3.0

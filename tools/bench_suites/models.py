@@ -131,6 +131,7 @@ def train_compute_row(kind: str, cfg: dict) -> dict:
     batch = {
         "image": torch.rand(b, 3, *model.image_size, generator=g),
         "actions": torch.rand(b, h, 2, generator=g),
+        "speed": torch.rand(b, generator=g),
         "event": torch.randint(0, model.num_classes, (b, h), generator=g),
         "collision": torch.randint(0, 2, (b, h), generator=g).float(),
         "bumpy": torch.randint(0, 2, (b, h), generator=g).float(),
