@@ -26,3 +26,13 @@ def test_models_suite_rows():
     assert speed["transformer/inference_speedup"] == speed["transformer/ensemble_inference_loop"] / speed[
         "transformer/ensemble_inference_batched"]
 
+
+
+def test_models_suite_runs_a_two_frame_speed_model():
+    cfg = OmegaConf.create({"kinds": ["transformer"], "members": 2, "candidates": 4, "horizon": 5, "repeats": 2,
+                            "loop_repeats": 1, "rounds": 1, "train_batch": 4, "train_steps": 1, "threads": 1,
+                            "data_dir": str(shared_dataset()), "e2e_samples": 16,
+                            "model": {"frames": 2, "speed_input": True}})
+    rows = {r["name"]: r for r in models.run(cfg)}
+    assert "2 frame(s) + speed" in rows["transformer/ensemble_inference_batched"]["setup"]
+    assert rows["transformer/train_throughput_end_to_end"]["value"] > 0

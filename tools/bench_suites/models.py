@@ -60,7 +60,8 @@ def model_config(kind: str, cfg: dict) -> ModelConfig:
 
 
 def _describe(model: ModelConfig) -> str:
-    return f"width {model.embed_dim}, {model.state_tokens} image token(s), {model.num_layers} layer(s)"
+    inputs = f"{model.frames} frame(s)" + (" + speed" if model.speed_input else "")
+    return f"width {model.embed_dim}, {model.state_tokens} image token(s), {model.num_layers} layer(s), {inputs}"
 
 
 def _median_ms(fn, repeats: int, warmup: int = 3, rounds: int = 1) -> tuple[float, float]:
@@ -83,14 +84,16 @@ def _median_ms(fn, repeats: int, warmup: int = 3, rounds: int = 1) -> tuple[floa
     return min(medians) * 1e3, statistics.median(times) * 1e3
 
 
-def _loop_predict(members: list, ensemble: Ensemble, image: np.ndarray, actions: torch.Tensor) -> list:
-    """The naive way: every member on every candidate separately, image prepared each time."""
+def _loop_predict(members: list, ensemble: Ensemble, frames: list[np.ndarray], actions: torch.Tensor, speed: float) -> list:
+    """The naive way: every member on every candidate separately, image(s) prepared each time."""
     out = []
+    size, n = ensemble.cfg.image_size, len(frames)
     with torch.inference_mode():
         for member in members:
             for c in range(actions.shape[0]):
-                x = (to_model_input(image, ensemble.cfg.image_size)[None] - ensemble.image_mean) / ensemble.image_std
-                out.append(member(x, actions[c : c + 1]))
+                stacked = torch.cat([to_model_input(frame, size) for frame in frames])[None]
+                x = (stacked - ensemble.image_mean.repeat(n, 1, 1)) / ensemble.image_std.repeat(n, 1, 1)
+                out.append(member(x, actions[c : c + 1], torch.tensor([speed])))
     return out
 
 
@@ -99,12 +102,14 @@ def inference_rows(kind: str, cfg: dict) -> list[dict]:
     model = model_config(kind, cfg)
     ensemble = Ensemble(model, cfg["members"], seed=0).eval()
     rng = np.random.default_rng(0)
-    image = rng.integers(0, 256, size=tuple(cfg["image_shape"]), dtype=np.uint8)
+    frames = list(rng.integers(0, 256, size=(model.frames, *cfg["image_shape"]), dtype=np.uint8))
+    earlier = frames[1] if model.frames == 2 else None
     actions = torch.from_numpy(rng.uniform([-1, 0], [1, 1], size=(cfg["candidates"], cfg["horizon"], 2)).astype(np.float32))
     members = ensemble.unstack()
-    batched, batched_all = _median_ms(lambda: ensemble.predict(image, actions), cfg["repeats"], rounds=cfg["rounds"])
+    batched, batched_all = _median_ms(lambda: ensemble.predict(frames[0], actions, earlier, speed=0.5), cfg["repeats"],
+                                      rounds=cfg["rounds"])
     looped, looped_all = _median_ms(
-        lambda: _loop_predict(members, ensemble, image, actions), cfg["loop_repeats"], warmup=1, rounds=cfg["rounds"]
+        lambda: _loop_predict(members, ensemble, frames, actions, 0.5), cfg["loop_repeats"], warmup=1, rounds=cfg["rounds"]
     )
     with tempfile.TemporaryDirectory() as tmp:
         size_mb = save_checkpoint(Path(tmp) / "e.pt", ensemble, {}).stat().st_size / 1e6
@@ -129,7 +134,7 @@ def train_compute_row(kind: str, cfg: dict) -> dict:
     b, h = cfg["train_batch"], cfg["horizon"]
     g = torch.Generator().manual_seed(0)
     batch = {
-        "image": torch.rand(b, 3, *model.image_size, generator=g),
+        "image": torch.rand(b, 3 * model.frames, *model.image_size, generator=g),
         "actions": torch.rand(b, h, 2, generator=g),
         "speed": torch.rand(b, generator=g),
         "event": torch.randint(0, model.num_classes, (b, h), generator=g),
@@ -153,7 +158,7 @@ def train_e2e_row(kind: str, cfg: dict) -> dict:
     """
     model = model_config(kind, cfg)
     info = load_dataset(cfg["data_dir"])
-    dataset = WindowDataset(list(info.episodes), WindowSpec(model.horizon, image_size=model.image_size, flip=True,
+    dataset = WindowDataset(list(info.episodes), WindowSpec(model.horizon, image_size=model.image_size, frames=model.frames, flip=True,
                                                              jitter=0.2))
     sampler = RandomSampler(dataset, num_samples=cfg["e2e_samples"], generator=torch.Generator().manual_seed(0))
     loader = DataLoader(dataset, batch_size=cfg["train_batch"], sampler=sampler, num_workers=cfg["e2e_workers"])
