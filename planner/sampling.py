@@ -6,7 +6,9 @@ cost = goal weight x predicted final distance to the goal (relative to the curre
      + collision weight x mean predicted collision probability over the horizon
      + uncertainty weight x mean epistemic uncertainty (collision and event MI)
      + sum over classes c of event_costs[c] x mean predicted probability of event c.
-Throttle is fixed. The hybrid CMA-ES / NMPC planner replaces the search; this planner is
+Throttle is fixed, unless `extra_throttles` lists other levels at which every steering
+candidate is scored too (so the planner can slow down for what it cannot steer around).
+The hybrid CMA-ES / NMPC planner replaces the search; this planner is
 the closed-loop check that a shipped checkpoint steers the car at all.
 """
 
@@ -27,7 +29,7 @@ ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
 
 
 class SamplingPlanner(Planner):
-    """Random-shooting steering over the ensemble's predictions; fixed throttle."""
+    """Random-shooting steering over the ensemble's predictions; a fixed throttle or a few levels."""
 
     def __init__(
         self,
@@ -36,6 +38,7 @@ class SamplingPlanner(Planner):
         goal_latlon: list[float] | tuple[float, float] | None = None,
         candidates: int = 64,
         throttle: float = 0.5,
+        extra_throttles: list[float] | tuple[float, ...] = (),
         steer_noise: float = 0.25,
         goal_weight: float = 1.0,
         collision_weight: float = 4.0,
@@ -57,6 +60,8 @@ class SamplingPlanner(Planner):
         term uses the predicted position at step K, the risk terms average steps 1..K. The
         models are causal, so this equals planning with a K-step model of the same weights.
         `event_costs` maps event class names to the weight of their mean predicted probability.
+        `extra_throttles` are more throttle levels, each scored with every steering candidate
+        (the ensemble call grows by that factor); the cheapest candidate's throttle is driven.
         """
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         unknown = sorted(set(event_costs or {}) - set(EVENT_INDEX))
@@ -67,8 +72,9 @@ class SamplingPlanner(Planner):
             self.event_costs[EVENT_INDEX[name]] = float(weight)
         if candidates < ARCS + 1:
             raise ValueError(f"candidates must be at least {ARCS + 1}, got {candidates}")
-        if not 0.0 <= throttle <= 1.0:
-            raise ValueError(f"throttle must be in [0, 1], got {throttle}")
+        levels = [float(throttle), *(float(t) for t in extra_throttles)]
+        if not all(0.0 <= t <= 1.0 for t in levels):
+            raise ValueError(f"throttle and extra_throttles must be in [0, 1], got {levels}")
         if not Path(checkpoint).is_file():
             raise FileNotFoundError(f"checkpoint {checkpoint} not found (train one with python -m tools.train)")
         if threads is not None:
@@ -81,9 +87,9 @@ class SamplingPlanner(Planner):
             raise ValueError(f"scored_steps must be in [1, {self.horizon}] (the model's horizon), got {scored_steps}")
         # the model's throttle and speed features are scaled by stride / max stride; driving at 0.2 s steps is stride 1
         self.max_stride = max(info.get("strides", [1]))
-        self.throttle_feature = throttle / self.max_stride
+        self.throttles = np.asarray(levels)
         self.frames = FrameHistory() if self.ensemble.cfg.frames == 2 else None
-        self.candidates, self.throttle, self.steer_noise = int(candidates), float(throttle), float(steer_noise)
+        self.candidates, self.steer_noise = int(candidates), float(steer_noise)
         self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
         self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
         self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
@@ -114,8 +120,9 @@ class SamplingPlanner(Planner):
         distance = math.hypot(goal[0] - observation.x, goal[1] - observation.y)
         if distance <= self.goal_tolerance_m:
             return NEUTRAL, {"status": "at_goal", "distance_to_goal": distance, "goal_x": goal[0], "goal_y": goal[1]}
-        steering = self.candidate_steering()
-        actions = np.stack([steering, np.full_like(steering, self.throttle_feature)], axis=-1)
+        steering = np.tile(self.candidate_steering(), (len(self.throttles), 1))
+        throttles = np.repeat(self.throttles, self.candidates)  # candidate i drives throttles[i // candidates]
+        actions = np.stack([steering, np.broadcast_to(throttles[:, None] / self.max_stride, steering.shape)], axis=-1)
         earlier = None if self.frames is None else self.frames.previous(
             observation.image, observation.timestamp - observation.image_age)
         pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float(), earlier,
@@ -135,7 +142,7 @@ class SamplingPlanner(Planner):
         best = int(np.argmin(cost))
         self.previous = steering[best]
         scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
-        throttle = self.throttle * scale * (min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0)
+        throttle = float(throttles[best]) * scale * (min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0)
         diagnostics = {
             "status": camera_status(scale),
             "goal_x": goal[0], "goal_y": goal[1], "distance_to_goal": distance,

@@ -143,3 +143,21 @@ def test_a_two_frame_speed_model_plans_from_the_frame_a_step_earlier():
     assert all(-1.0 <= cmd.steer <= 1.0 and diag["status"] == "driving" for cmd, diag in runs[0])
     planner.reset()
     assert not planner.frames.frames
+
+
+def test_extra_throttle_levels_score_every_steering_candidate_at_each_level():
+    plain = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3)
+    same_level = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3, extra_throttles=[0.4])
+    levels = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3, extra_throttles=[0.2, 0.0])
+    plain_previous = plain.previous
+    for i in range(3):
+        (cmd, diag), (dup, dup_diag) = plain.plan(observation(i)), same_level.plan(observation(i))
+        # a repeated level ties with the first copy of every candidate, so the choice is unchanged
+        assert dup == cmd and dup_diag["cost"] == diag["cost"] and dup_diag["candidates"] == 128
+        levels.previous = plain_previous  # the same last plan, so the same steering candidates
+        chosen, chosen_diag = levels.plan(observation(i))
+        assert chosen_diag["candidates"] == 192 and chosen.throttle in (pytest.approx(0.4), pytest.approx(0.2), 0.0)
+        assert chosen_diag["cost"] <= diag["cost"] + 1e-6  # the first level's candidates are among those scored
+        plain_previous = plain.previous
+    with pytest.raises(ValueError, match="extra_throttles"):
+        SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), extra_throttles=[1.5])

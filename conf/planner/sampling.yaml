@@ -5,6 +5,7 @@ goal: ${goal}
 goal_latlon: ${goal_latlon}
 candidates: 64                # steering sequences scored per tick, in one ensemble call
 throttle: 0.5
+extra_throttles: []           # more throttle levels, each scored with every steering candidate, e.g. [0.25, 0.0]
 steer_noise: 0.25             # per-step std of the random walks around the last plan
 goal_weight: 1.0              # predicted final distance to the goal / current distance
 collision_weight: 4.0         # mean predicted collision probability over the horizon
