@@ -3,7 +3,7 @@
 Every tick it scores candidate steering sequences (constant arcs plus noisy copies of the
 last plan) with one batched ensemble call and drives the first step of the cheapest:
 cost = goal weight x predicted final distance to the goal (relative to the current one)
-     + collision weight x mean predicted collision probability over the horizon
+     + collision weight x mean (or max) predicted collision probability over the horizon
      + uncertainty weight x mean epistemic uncertainty (collision and event MI)
      + sum over classes c of event_costs[c] x mean predicted probability of event c.
 Throttle is fixed, unless `extra_throttles` lists other levels at which every steering
@@ -39,6 +39,7 @@ class SamplingPlanner(Planner):
         candidates: int = 64,
         throttle: float = 0.5,
         extra_throttles: list[float] | tuple[float, ...] = (),
+        collision_over_steps: str = "mean",
         steer_noise: float = 0.25,
         goal_weight: float = 1.0,
         collision_weight: float = 4.0,
@@ -62,6 +63,8 @@ class SamplingPlanner(Planner):
         `event_costs` maps event class names to the weight of their mean predicted probability.
         `extra_throttles` are more throttle levels, each scored with every steering candidate
         (the ensemble call grows by that factor); the cheapest candidate's throttle is driven.
+        `collision_over_steps` ("mean" or "max") turns the per-step collision probabilities into
+        the collision term: "max" lets one risky step count fully instead of a tenth.
         """
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         unknown = sorted(set(event_costs or {}) - set(EVENT_INDEX))
@@ -70,6 +73,9 @@ class SamplingPlanner(Planner):
         self.event_costs = np.zeros(len(EVENT_INDEX), dtype=np.float32)
         for name, weight in (event_costs or {}).items():
             self.event_costs[EVENT_INDEX[name]] = float(weight)
+        if collision_over_steps not in ("mean", "max"):
+            raise ValueError(f"collision_over_steps must be 'mean' or 'max', got {collision_over_steps!r}")
+        self.collision_over_steps = collision_over_steps
         if candidates < ARCS + 1:
             raise ValueError(f"candidates must be at least {ARCS + 1}, got {candidates}")
         levels = [float(throttle), *(float(t) for t in extra_throttles)]
@@ -134,7 +140,8 @@ class SamplingPlanner(Planner):
         end_x = observation.x + c * final[:, 0] - s * final[:, 1]
         end_y = observation.y + s * final[:, 0] + c * final[:, 1]
         goal_cost = np.hypot(goal[0] - end_x, goal[1] - end_y) / max(distance, 1.0)
-        collision = mean["collision"][:, :k].mean(-1).numpy()
+        per_step = mean["collision"][:, :k]
+        collision = (per_step.amax(-1) if self.collision_over_steps == "max" else per_step.mean(-1)).numpy()
         uncertainty = (unc["collision_mi"] + unc["event_mi"])[:, :k].mean(-1).numpy()
         events = mean["event_probs"][:, :k].mean(1).numpy() @ self.event_costs  # (N,)
         w_goal, w_collision, w_uncertainty = self.weights

@@ -161,3 +161,16 @@ def test_extra_throttle_levels_score_every_steering_candidate_at_each_level():
         plain_previous = plain.previous
     with pytest.raises(ValueError, match="extra_throttles"):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), extra_throttles=[1.5])
+
+
+def test_collision_over_steps_max_counts_the_riskiest_step():
+    # over one scored step the mean and the max are the same number, so the plans agree
+    one_mean = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=1)
+    one_max = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=1, collision_over_steps="max")
+    assert [one_mean.plan(observation(i)) for i in range(3)] == [one_max.plan(observation(i)) for i in range(3)]
+    # over the horizon the max is at least the mean, for the candidate each planner chose
+    mean = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3)
+    peak = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, collision_over_steps="max")
+    assert peak.plan(observation(0))[1]["cost"] >= mean.plan(observation(0))[1]["cost"] - 1e-6
+    with pytest.raises(ValueError, match="collision_over_steps"):
+        SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), collision_over_steps="median")

@@ -9,6 +9,7 @@ extra_throttles: []           # more throttle levels, each scored with every ste
 steer_noise: 0.25             # per-step std of the random walks around the last plan
 goal_weight: 1.0              # predicted final distance to the goal / current distance
 collision_weight: 4.0         # mean predicted collision probability over the horizon
+collision_over_steps: mean    # or max: the most likely collision step sets the collision term
 uncertainty_weight: 2.0       # mean collision + event mutual information (nats)
 event_costs: {}               # class name -> weight of its mean predicted probability, on the command line +planner.event_costs.human=4
 scored_steps: null            # score only the first K predicted steps (null: all of the model's horizon)
