@@ -74,9 +74,11 @@ def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
         t_loss = time.monotonic()
         end = t_loss + 3.0
         while time.monotonic() < end:
+            sent = time.monotonic()
             vehicle.command(0.0, 0.6)
             time.sleep(0.05)
-            if neutral_since(peer, time.monotonic() - 0.04) and vehicle.status().watchdog == wd.LINK_LOST:
+            # what came out since this command: the planner keeps asking for throttle, the link sends neutral
+            if neutral_since(peer, sent) and vehicle.status().watchdog == wd.LINK_LOST:
                 break
         elapsed = time.monotonic() - t_loss
         assert vehicle.status().watchdog == wd.LINK_LOST and not vehicle.status().link_healthy
