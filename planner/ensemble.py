@@ -134,12 +134,15 @@ class Ensemble(nn.Module):
         Displacement outputs are in normalised units (metres divided by `disp_scale`).
         """
         enc, dec = self._split()
+        state = self.base.encoder.stacked_forward(enc, self.normalize(images), speed).expand(-1, actions.shape[0], -1)
+        return functional_call(self.base.decoder, dec, (state, actions.expand(self.size, *actions.shape)))
+
+    def normalize(self, images: torch.Tensor) -> torch.Tensor:
+        """(..., 3 x frames, h, w) in [0, 1] -> what the encoder takes: every frame by the stored channel stats."""
         frames = self.cfg.frames
         if images.shape[-3] != 3 * frames:
             raise ValueError(f"this model takes {frames} frame(s) stacked as {3 * frames} channels, got {images.shape[-3]}")
-        x = (images - self.image_mean.repeat(frames, 1, 1)) / self.image_std.repeat(frames, 1, 1)
-        state = self.base.encoder.stacked_forward(enc, x, speed).expand(-1, actions.shape[0], -1)
-        return functional_call(self.base.decoder, dec, (state, actions.expand(self.size, *actions.shape)))
+        return (images - self.image_mean.repeat(frames, 1, 1)) / self.image_std.repeat(frames, 1, 1)
 
     def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:
         """Turn raw outputs into probabilities and metres."""

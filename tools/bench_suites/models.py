@@ -87,12 +87,11 @@ def _median_ms(fn, repeats: int, warmup: int = 3, rounds: int = 1) -> tuple[floa
 def _loop_predict(members: list, ensemble: Ensemble, frames: list[np.ndarray], actions: torch.Tensor, speed: float) -> list:
     """The naive way: every member on every candidate separately, image(s) prepared each time."""
     out = []
-    size, n = ensemble.cfg.image_size, len(frames)
+    size = ensemble.cfg.image_size
     with torch.inference_mode():
         for member in members:
             for c in range(actions.shape[0]):
-                stacked = torch.cat([to_model_input(frame, size) for frame in frames])[None]
-                x = (stacked - ensemble.image_mean.repeat(n, 1, 1)) / ensemble.image_std.repeat(n, 1, 1)
+                x = ensemble.normalize(torch.cat([to_model_input(frame, size) for frame in frames])[None])
                 out.append(member(x, actions[c : c + 1], torch.tensor([speed])))
     return out
 
@@ -158,8 +157,8 @@ def train_e2e_row(kind: str, cfg: dict) -> dict:
     """
     model = model_config(kind, cfg)
     info = load_dataset(cfg["data_dir"])
-    dataset = WindowDataset(list(info.episodes), WindowSpec(model.horizon, image_size=model.image_size, frames=model.frames, flip=True,
-                                                             jitter=0.2))
+    spec = WindowSpec(model.horizon, image_size=model.image_size, frames=model.frames, flip=True, jitter=0.2)
+    dataset = WindowDataset(list(info.episodes), spec)
     sampler = RandomSampler(dataset, num_samples=cfg["e2e_samples"], generator=torch.Generator().manual_seed(0))
     loader = DataLoader(dataset, batch_size=cfg["train_batch"], sampler=sampler, num_workers=cfg["e2e_workers"])
     ensemble = Ensemble(model, cfg["members"], seed=0).train()
