@@ -1,7 +1,7 @@
 """torch Dataset of prediction windows over the HDF5 shards of one split.
 
-Each item is the image at a window's start (with `frames=2` stacked with the image one
-stride earlier, or the first row's near an episode start) plus its H actions, the start
+Each item is the image at a window's start (with `frames=2` stacked with the image
+`frame_gap` strides earlier, or the first row's near an episode start) plus its H actions, the start
 speed and per-step targets (`planner.windows`). The stride (1, 2 or 3 frames) and the augmentation are drawn from a
 generator seeded by (seed, epoch, item), so a sample is the same whatever the number of
 DataLoader workers, and a resumed run sees the same data as an uninterrupted one.
@@ -33,6 +33,7 @@ class WindowSpec:
     strides: tuple[int, ...] = (1, 2, 3)
     image_size: tuple[int, int] = (48, 80)
     frames: int = 1
+    frame_gap: int = 1  # steps between the stacked frames (rows = gap x stride)
     flip: bool = False
     jitter: float = 0.0
     seed: int = 0
@@ -90,7 +91,7 @@ class WindowDataset(Dataset):
         stride = self.spec.strides[rng.integers(count)]
         window = make_window(episode, start, stride, self.spec.horizon, self.spec.strides[-1])
         sample = {name: torch.from_numpy(value) for name, value in window.items()}
-        rows = [start, max(start - stride, 0)][: self.spec.frames]
+        rows = [start, max(start - self.spec.frame_gap * stride, 0)][: self.spec.frames]
         sample["image"] = torch.cat([to_model_input(self._image(episode, row), self.spec.image_size) for row in rows])
         sample["episode"] = torch.tensor(pos)
         sample["stride"] = torch.tensor(stride)

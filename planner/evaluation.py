@@ -71,7 +71,7 @@ def predict_split(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], 
                   num_workers: int = 0) -> Predictions:
     """Run the ensemble over every window of `episodes` (no augmentation, fixed strides per seed)."""
     spec = WindowSpec(horizon=ensemble.cfg.horizon, strides=strides, image_size=ensemble.cfg.image_size,
-                      frames=ensemble.cfg.frames, seed=seed)
+                      frames=ensemble.cfg.frames, frame_gap=ensemble.cfg.frame_gap_steps, seed=seed)
     dataset = WindowDataset(episodes, spec)
     parts: dict[str, list] = {}
     for batch in DataLoader(dataset, batch_size=batch_size, num_workers=num_workers):

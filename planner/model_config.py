@@ -17,7 +17,8 @@ class ModelConfig:
     conv_channels: tuple[int, ...] = (16, 32, 48, 64)
     embed_dim: int = 32
     state_tokens: int = 1  # the image enters the transformer as this many tokens of embed_dim
-    frames: int = 1  # 2 = the encoder also sees the frame one step (stride) earlier: motion
+    frames: int = 1  # 2 = the encoder also sees an earlier frame: motion, and the ground now under the car
+    frame_gap_steps: int = 1  # how many steps (strides) earlier that frame is
     speed_input: bool = False  # the car's speed at the start (scaled like the throttle) joins the state
     speed_scale: float = 3.0  # m/s that map to speed feature 1
     num_layers: int = 2
@@ -40,6 +41,8 @@ class ModelConfig:
             raise ValueError(f"embed_dim {self.embed_dim} is not divisible by num_heads {self.num_heads}")
         if self.frames not in (1, 2):
             raise ValueError(f"frames must be 1 (current image) or 2 (plus the previous step's), got {self.frames}")
+        if self.frame_gap_steps < 1:
+            raise ValueError(f"frame_gap_steps must be >= 1, got {self.frame_gap_steps}")
         if self.speed_scale <= 0:
             raise ValueError(f"speed_scale must be positive, got {self.speed_scale}")
         if self.state_tokens < 1:

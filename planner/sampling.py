@@ -26,6 +26,7 @@ from planner.checkpoint import load_checkpoint
 from planner.frame_history import FrameHistory
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
+FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
 
 
 class SamplingPlanner(Planner):
@@ -94,7 +95,8 @@ class SamplingPlanner(Planner):
         # the model's throttle and speed features are scaled by stride / max stride; driving at 0.2 s steps is stride 1
         self.max_stride = max(info.get("strides", [1]))
         self.throttles = np.asarray(levels)
-        self.frames = FrameHistory() if self.ensemble.cfg.frames == 2 else None
+        gap_s = FRAME_STEP_S * self.ensemble.cfg.frame_gap_steps  # the planner drives stride-1 steps
+        self.frames = FrameHistory(gap_s, keep_s=gap_s + 0.8) if self.ensemble.cfg.frames == 2 else None
         self.candidates, self.steer_noise = int(candidates), float(steer_noise)
         self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
         self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)

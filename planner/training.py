@@ -100,7 +100,7 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     if not train_eps:
         raise DataError(f"{settings.data_dir}: the split leaves no training episodes")
     base_spec = WindowSpec(horizon=cfg.horizon, strides=settings.strides, image_size=cfg.image_size, frames=cfg.frames,
-                           seed=settings.seed)
+                           frame_gap=cfg.frame_gap_steps, seed=settings.seed)
     train_ds = WindowDataset(train_eps, WindowSpec(**{**base_spec.__dict__, "flip": settings.flip, "jitter": settings.jitter}))
     val_ds = WindowDataset(val_eps, base_spec) if val_eps else None
 

@@ -133,7 +133,7 @@ SMALL_MODEL = {"image_size": (24, 40), "conv_channels": (8, 16, 16)}
 def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool = False) -> Path:
     """A small ensemble trained once per session on `shared_dataset()`; returns its checkpoint.
 
-    `motion` builds the two-frame model that also takes the car's speed.
+    `motion` builds the two-frame model (the earlier frame two steps back) that also takes the car's speed.
     """
     from planner.model_config import ModelConfig
     from planner.training import TrainSettings, train
@@ -141,7 +141,8 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool
     out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_{horizon}_{int(motion)}_"))
     atexit.register(shutil.rmtree, out, ignore_errors=True)
     settings = TrainSettings(
-        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, frames=2 if motion else 1, speed_input=motion, **SMALL_MODEL), ensemble_size=3,
+        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, frames=2 if motion else 1,
+                                                         frame_gap_steps=2 if motion else 1, speed_input=motion, **SMALL_MODEL), ensemble_size=3,
         epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,
     )
     return train(settings, out).checkpoint

@@ -97,16 +97,17 @@ def test_dataset_items_match_windows_and_respect_episode(tmp_path):
     assert strides == {1, 2, 3}
 
 
-def test_two_frames_stack_the_image_one_stride_earlier_and_share_the_jitter():
+@pytest.mark.parametrize("gap", [1, 3])
+def test_two_frames_stack_the_image_gap_strides_earlier_and_share_the_jitter(gap):
     info = load_dataset(shared_dataset())
-    plain = WindowDataset(list(info.episodes), WindowSpec(horizon=5, frames=2))
-    jittered = WindowDataset(list(info.episodes), WindowSpec(horizon=5, frames=2, jitter=0.3))
-    for i in (0, 1, 2, 30, 31):
+    plain = WindowDataset(list(info.episodes), WindowSpec(horizon=5, frames=2, frame_gap=gap))
+    jittered = WindowDataset(list(info.episodes), WindowSpec(horizon=5, frames=2, frame_gap=gap, jitter=0.3))
+    for i in (0, 1, 2, 5, 30, 31):
         item = plain[i]
         pos, start, _ = (int(v) for v in plain.index[i])
         stride = int(item["stride"])
         with h5py.File(info.episodes[pos].path) as f:
-            now, earlier = (to_model_input(f["images"][row], (48, 80)) for row in (start, max(start - stride, 0)))
+            now, earlier = (to_model_input(f["images"][row], (48, 80)) for row in (start, max(start - gap * stride, 0)))
         assert torch.equal(item["image"], torch.cat([now, earlier]))
         assert np.isclose(float(item["speed"]), info.episodes[pos].speed[start] * stride / 3)
     # window 0 starts at row 0: its earlier frame is the image itself, and jitter keeps the two equal

@@ -83,6 +83,8 @@ def test_two_frame_speed_model_batched_predict_equals_a_loop_and_uses_both_input
         ens.predict(image, actions, previous_image=earlier)
     with pytest.raises(ValueError, match="6 channels"):
         ens(torch.rand(1, 3, 24, 40), actions, torch.tensor([0.7]))
+    with pytest.raises(ValueError, match="frame_gap_steps"):
+        ModelConfig(frames=2, frame_gap_steps=0)
 
 
 def test_a_batch_of_camera_frames_gives_each_frame_its_own_prediction():

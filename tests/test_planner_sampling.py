@@ -129,16 +129,16 @@ def test_frame_history_hands_back_the_frame_one_step_earlier():
         FrameHistory(step_s=1.0, keep_s=0.5)
 
 
-def test_a_two_frame_speed_model_plans_from_the_frame_a_step_earlier():
-    checkpoint = trained_checkpoint(motion=True)
-    ticks = [observation(i) for i in range(8)]
+def test_a_two_frame_speed_model_plans_from_the_frame_its_gap_earlier():
+    checkpoint = trained_checkpoint(motion=True)  # frame_gap_steps=2: the frame 0.4 s old
+    ticks = [observation(i) for i in range(12)]
     for i, obs in enumerate(ticks):
         obs.timestamp = 0.05 * i
     runs = []
     for _ in range(2):
         planner = SamplingPlanner(checkpoint, goal=(20.0, 5.0), seed=3)
         runs.append([planner.plan(obs) for obs in ticks])
-        assert planner.frames.previous(ticks[-1].image, ticks[-1].timestamp) is ticks[3].image
+        assert planner.frames.previous(ticks[-1].image, ticks[-1].timestamp) is ticks[3].image  # 0.55 - 0.4 s
     assert runs[0] == runs[1]
     assert all(-1.0 <= cmd.steer <= 1.0 and diag["status"] == "driving" for cmd, diag in runs[0])
     planner.reset()

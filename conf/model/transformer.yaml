@@ -8,7 +8,8 @@ num_layers: 2
 num_heads: 2
 ff_dim: 64
 dropout: 0.0
-frames: 1            # 2 = also the image one step (stride) earlier, stacked: the model sees motion
+frames: 1            # 2 = also an earlier image, stacked: motion, and the ground now under the car
+frame_gap_steps: 1   # that image is this many steps (strides) earlier
 speed_input: false   # true = the car's speed at the start (scaled like the throttle) joins the image state
 speed_scale: 3.0     # m/s that map to speed feature 1
 causal: true          # false = the ablation where step t also sees later actions
