@@ -86,7 +86,7 @@ def plot_confusions(label: str, result: dict, path: Path) -> Path:
 
 def markdown_table(results: dict[str, dict]) -> str:
     """One row per model: step-0 and last-step headline metrics, OOD AUROC when present."""
-    head = ["model", "samples", "F1 step 0", "F1 step 0 stride 1/2/3", "persistence F1 step 0", "F1 last", "acc step 0",
+    head = ["model", "samples", "F1 step 0", "F1 step 0 stride 1/2/3", "persistence F1 step 0 (by stride)", "F1 last", "acc step 0",
             "coll. AUROC 0", "bump. AUROC 0", "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, res in results.items():
@@ -94,10 +94,24 @@ def markdown_table(results: dict[str, dict]) -> str:
         ood = res.get("ood", {})
         by_stride = "/".join(f"{s[k][0]:.2f}" for k in sorted(s) if k.startswith("macro_f1_stride")) or "-"
         persistence = f"{s['persistence_macro_f1'][0]:.3f}" if "persistence_macro_f1" in s else "-"
+        persistence_by_stride = "/".join(f"{s[k][0]:.2f}" for k in sorted(s) if k.startswith("persistence_macro_f1_stride"))
+        if persistence_by_stride:
+            persistence += f" ({persistence_by_stride})"
         cells = [label, str(res["samples"]), f"{s['macro_f1'][0]:.3f}", by_stride, persistence, f"{s['macro_f1'][-1]:.3f}",
                  f"{s['accuracy'][0]:.3f}",
                  f"{s['collision_auroc'][0]:.3f}", f"{s['bumpy_auroc'][0]:.3f}", f"{s['displacement_error_m'][-1]:.3f}",
                  f"{res['uncertainty']['event_mi']['mean'][-1]:.4f}",
                  f"{ood['event_mi']['auroc']:.3f}" if ood else "-", f"{ood['kl_paide']['auroc']:.3f}" if ood else "-"]
         rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n" + per_class_table(results)
+
+
+def per_class_table(results: dict[str, dict], step: str = "0") -> str:
+    """Per-class F1 at one prediction step, one row per model (empty when no model has it)."""
+    scored = {label: res["per_class_f1"][step] for label, res in results.items() if step in res.get("per_class_f1", {})}
+    if not scored:
+        return ""
+    classes = list(next(iter(scored.values())))
+    rows = [f"\nF1 per class at step {step}:\n", "| model | " + " | ".join(classes) + " |", "|" + "---|" * (len(classes) + 1)]
+    rows += ["| " + label + " | " + " | ".join(f"{f1[c]:.2f}" for c in classes) + " |" for label, f1 in scored.items()]
     return "\n".join(rows) + "\n"

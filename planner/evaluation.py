@@ -3,9 +3,9 @@
 For every prediction step (0-based: step 0 is the first future step) it reports event
 accuracy and macro precision/recall/F1 over the 9 classes, collision and bumpiness
 AUROC, displacement error (m) and bearing error (deg), confusion matrices at chosen
-steps, and the mean epistemic uncertainty with a 95% episode-bootstrap CI. It also reports
-macro F1 per stride (1, 2, 3 frames per step: the car's speed) and, as a reference, the
-macro F1 of label persistence: predicting at every step the label the car has at the
+steps with the per-class F1 there, and the mean epistemic uncertainty with a 95% episode-bootstrap CI. It also reports
+macro F1 per stride (1, 2, 3 frames per step: the car's speed) and, as a reference (also per
+stride), the macro F1 of label persistence: predicting at every step the label the car has at the
 window's start, which no camera sees (it is under the car) but which bounds what the
 label's own dynamics allow without looking ahead.
 """
@@ -23,7 +23,7 @@ from offroad_types import EVENT_CLASSES
 from planner.checkpoint import load_checkpoint
 from planner.data import WindowDataset, WindowSpec
 from planner.ensemble import Ensemble
-from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci
+from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci, per_class_f1
 from planner.shards import DataError, load_dataset
 from planner.training import episodes_of
 
@@ -115,6 +115,8 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
             rows = p.stride == k
             report = classification_report(p.event_true[rows, t], pred_class[rows, t], len(EVENT_CLASSES))
             curves.setdefault(f"macro_f1_stride{k}", []).append(report["macro_f1"])
+            persistence = classification_report(p.event_true[rows, t], p.event_now[rows], len(EVENT_CLASSES))
+            curves.setdefault(f"persistence_macro_f1_stride{k}", []).append(persistence["macro_f1"])
         persistence = classification_report(p.event_true[:, t], p.event_now, len(EVENT_CLASSES))
         curves.setdefault("persistence_macro_f1", []).append(persistence["macro_f1"])
     confusion = {
@@ -122,11 +124,12 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         for t in confusion_steps
         if t < horizon
     }
+    class_f1 = {t: dict(zip(EVENT_CLASSES, per_class_f1(np.asarray(cm)).round(4).tolist())) for t, cm in confusion.items()}
     uncertainty = {}
     for name, values in p.uncertainty.items():
         cis = [grouped_bootstrap_ci(values[:, t], p.episode) for t in range(horizon)]
         uncertainty[name] = {key: [c[i] for c in cis] for i, key in enumerate(("mean", "low", "high"))}
-    return {"per_step": curves, "confusion": confusion, "uncertainty": uncertainty}
+    return {"per_step": curves, "confusion": confusion, "per_class_f1": class_f1, "uncertainty": uncertainty}
 
 
 def ood_separation(in_dist: Predictions, ood: Predictions) -> dict:

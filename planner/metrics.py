@@ -36,6 +36,13 @@ def confusion_matrix(true: np.ndarray, pred: np.ndarray, num_classes: int) -> np
     return np.bincount(idx.ravel(), minlength=num_classes * num_classes).reshape(num_classes, num_classes)
 
 
+def per_class_f1(cm: np.ndarray) -> np.ndarray:
+    """F1 of each class from a confusion matrix (rows true); 0 where a class is neither present nor predicted."""
+    cm = np.asarray(cm, dtype=np.float64)
+    support = cm.sum(0) + cm.sum(1)
+    return np.divide(2 * np.diag(cm), support, out=np.zeros(len(cm)), where=support > 0)
+
+
 def classification_report(true: np.ndarray, pred: np.ndarray, num_classes: int) -> dict:
     """Accuracy and macro precision/recall/F1 over the classes present in `true` or `pred`.
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from offroad_types import EVENT_CLASSES
 from planner.evaluation import Predictions, evaluate_checkpoint, ood_separation, step_metrics
 from planner.shards import DataError
 from planner_fixtures import shared_dataset, trained_checkpoint, write_synthetic_dataset
@@ -40,9 +41,12 @@ def test_step_metrics_on_known_predictions():
         assert m["per_step"][f"macro_f1_stride{k}"] == [1.0] * 8
     # the start label equals the step-0 label here, and is unrelated to the later ones
     assert m["per_step"]["persistence_macro_f1"][0] == 1.0
+    assert [m["per_step"][f"persistence_macro_f1_stride{k}"][0] for k in (1, 2, 3)] == [1.0] * 3
     assert max(m["per_step"]["persistence_macro_f1"][1:]) < 0.5
     assert set(m["confusion"]) == {"0", "3", "6"}
     assert np.trace(np.asarray(m["confusion"]["3"])) == 40
+    present = set(np.unique(fake_predictions().event_true[:, 0]))
+    assert all((f == 1.0) == (EVENT_CLASSES.index(c) in present) for c, f in m["per_class_f1"]["0"].items())
     for u in m["uncertainty"].values():
         assert all(lo <= mu <= hi for lo, mu, hi in zip(u["low"], u["mean"], u["high"]))
 
@@ -85,4 +89,7 @@ def test_cli_writes_metrics_figures_and_ood_for_several_models(tmp_path):
         assert all(b <= k for b, k in zip(bd, kl))
     for name in ("metrics_vs_step.png", "uncertainty_vs_step.png", "confusion_0.png", "confusion_1.png", "metrics.md"):
         assert (out / name).stat().st_size > 1000 or name == "metrics.md"
-    assert "transformer H4" in (out / "metrics.md").read_text()
+    table = (out / "metrics.md").read_text()
+    assert "transformer H4" in table and "F1 per class at step 0" in table
+    tree_f1 = metrics["lstm H4"]["per_class_f1"]["0"]["tree"]
+    assert [line for line in table.splitlines() if line.startswith("| lstm H4 | ")][-1].split(" | ")[1] == f"{tree_f1:.2f}"

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci
+from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci, per_class_f1
 
 
 def pairwise_auroc(scores, labels):
@@ -43,6 +43,8 @@ def test_classification_report_by_hand():
     assert r["macro_precision"] == pytest.approx(np.mean(precision))
     assert r["macro_recall"] == pytest.approx(np.mean(recall))
     assert r["macro_f1"] == pytest.approx(np.mean(f1))
+    by_class = per_class_f1(confusion_matrix(true, pred, 9))
+    assert by_class[:3] == pytest.approx(f1) and not by_class[3:].any()
 
 
 def test_confusion_matrix_rows_are_truth():
