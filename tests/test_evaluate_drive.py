@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import signal
@@ -12,7 +13,9 @@ from pathlib import Path
 import pytest
 
 from rover_peer import wait_until
-from tools.drive_report import aggregate, outcome, score_run
+from sim.config import load_group_config
+from sim.layout import generate_layout
+from tools.drive_report import aggregate, hit_approach, outcome, score_run
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = "vehicle.sim_overrides={max_episode_steps: 12}"  # 12 ticks = 2.4 s of sim time per world
@@ -139,6 +142,36 @@ def test_score_of_a_known_path(tmp_path):
     assert b["outcome"] == "goal" and b["progress"] == pytest.approx(0.95)
     assert outcome("episode_step_limit") == "episode_step_limit"
     totals = aggregate({0: a, 1: b})
-    assert totals == {"runs": 2, "goals": 1, "collisions": 1, "hits": {"human": 1},
+    assert totals == {"runs": 2, "goals": 1, "collisions": 1, "hits": {"human": 1}, "hits_in_camera_view_before": 0,
                       "mean_progress": pytest.approx((a["progress"] + 0.95) / 2, abs=1e-4),
                       "mean_path_length_m": pytest.approx(8.25)}
+
+
+def write_ticks(run_dir: Path, poses: list[tuple[float, float, float, float]]) -> None:
+    """A drive.jsonl of (sim time, x, y, yaw) ticks."""
+    run_dir.mkdir()
+    lines = [{"observation": {"timestamp": t, "x": x, "y": y, "yaw": yaw}} for t, x, y, yaw in poses]
+    (run_dir / "drive.jsonl").write_text("\n".join(json.dumps(line) for line in lines) + "\n")
+
+
+def test_hit_approach_finds_the_hit_obstacle_a_second_before(tmp_path):
+    layout = generate_layout(load_group_config("world", "default"), 0)
+    camera = load_group_config("sim", "default").sensors.camera
+    tree = next(o for o in layout.obstacles if o.event == "tree")
+    # driving east straight at the tree: 3 m short of it a second (5 ticks) before the hit, dead ahead
+    write_ticks(tmp_path / "ahead", [(0.2 * i, tree.x - 3.0 + 0.5 * i, tree.y, 0.0) for i in range(6)])
+    a = hit_approach(tmp_path / "ahead", layout, "tree", 1.0, 0.2, camera)
+    assert a == {"seconds_before": 1.0, "distance_m": 3.0, "bearing_deg": 0.0, "in_camera_view": True}
+    # the same path heading north: the tree is off to the right, outside the 100-degree view
+    write_ticks(tmp_path / "beside", [(0.2 * i, tree.x - 3.0 + 0.5 * i, tree.y, math.pi / 2) for i in range(6)])
+    b = hit_approach(tmp_path / "beside", layout, "tree", 1.0, 0.2, camera)
+    assert b["bearing_deg"] < -80 and not b["in_camera_view"]
+    # a human is looked up where its path puts it at each tick's time
+    human = layout.humans[0]
+    hx, hy, _ = human.position(10.0)
+    write_ticks(tmp_path / "human", [(9.0, hx - 4.0, hy, 0.0)] + [(9.0 + 0.2 * i, hx - 0.3, hy, 0.0) for i in range(1, 6)])
+    c = hit_approach(tmp_path / "human", layout, "human", 1.0, 0.2, camera)
+    then = human.position(9.0)
+    assert c["distance_m"] == pytest.approx(math.hypot(then[0] - (hx - 4.0), then[1] - hy), abs=1e-3)
+    assert hit_approach(tmp_path / "human", dataclasses.replace(layout, humans=[]), "human", 1.0, 0.2,
+                        camera) is None

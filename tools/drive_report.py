@@ -2,7 +2,8 @@
 
 One run's score: how it ended (goal, collision and what was hit, or another reason), the distance to the
 goal at the start and at the end, the share of that start distance covered, the path
-length and the simulated time (ticks x control period).
+length and the simulated time (ticks x control period). For a collision, where the hit
+obstacle was a second before (`hit_approach`): could the camera have seen it coming?
 """
 
 from __future__ import annotations
@@ -69,6 +70,38 @@ def score_run(run_dir: Path, control_dt: float) -> dict:
     }
 
 
+def hit_approach(run_dir: Path, layout: Layout, hit: str, seconds_before: float, control_dt: float,
+                 camera: DictConfig) -> dict | None:
+    """Range and bearing of the obstacle a run hit, `seconds_before` its last tick, seen from the camera.
+
+    The hit obstacle is the one of class `hit` nearest the car at the last tick (a human where
+    its path puts it at that tick's sim time). Range is from the car's centre to the obstacle's
+    centre; the bearing is from the camera (`camera.forward_m` ahead of the centre) off the
+    heading, and `in_camera_view` compares it with half of `camera.fov_h_deg`. None when the
+    layout has no obstacle of that class.
+    """
+    ticks = [json.loads(line)["observation"] for line in (run_dir / "drive.jsonl").read_text().splitlines()]
+    last, then = ticks[-1], ticks[max(0, len(ticks) - 1 - round(seconds_before / control_dt))]
+
+    def positions(t: float) -> np.ndarray:
+        if hit == "human":
+            return np.array([h.position(t)[:2] for h in layout.humans]).reshape(-1, 2)
+        return np.array([(o.x, o.y) for o in layout.obstacles if o.event == hit]).reshape(-1, 2)
+
+    now = positions(last["timestamp"])
+    if not len(now):
+        return None
+    index = int(np.argmin(np.hypot(now[:, 0] - last["x"], now[:, 1] - last["y"])))
+    ox, oy = positions(then["timestamp"])[index]
+    cam_x = then["x"] + camera.forward_m * math.cos(then["yaw"])
+    cam_y = then["y"] + camera.forward_m * math.sin(then["yaw"])
+    bearing = math.degrees(math.atan2(oy - cam_y, ox - cam_x) - then["yaw"])
+    bearing = (bearing + 180.0) % 360.0 - 180.0
+    return {"seconds_before": round(last["timestamp"] - then["timestamp"], 3),
+            "distance_m": round(math.hypot(ox - then["x"], oy - then["y"]), 3), "bearing_deg": round(bearing, 1),
+            "in_camera_view": abs(bearing) <= camera.fov_h_deg / 2}
+
+
 def aggregate(scores: dict[int, dict]) -> dict:
     """Goal and collision counts (and what was hit), mean progress and path length over the runs."""
     runs = list(scores.values())
@@ -79,6 +112,7 @@ def aggregate(scores: dict[int, dict]) -> dict:
         "goals": sum(r["outcome"] == "goal" for r in runs),
         "collisions": sum(r["outcome"] == "collision" for r in runs),
         "hits": dict(sorted(hits.items(), key=lambda kv: str(kv[0]))),
+        "hits_in_camera_view_before": sum(bool((r.get("hit_approach") or {}).get("in_camera_view")) for r in runs),
         "mean_progress": round(float(np.mean([r["progress"] for r in runs])), 4) if n else None,
         "mean_path_length_m": round(float(np.mean([r["path_length_m"] for r in runs])), 3) if n else None,
     }
@@ -90,9 +124,13 @@ def markdown(scores: dict[int, dict], totals: dict) -> str:
              "|---:|---|---:|---:|---:|---:|---:|"]
     for seed, r in sorted(scores.items()):
         what = f"{r['outcome']} ({r['hit']})" if r["hit"] else r["outcome"]
+        if r.get("hit_approach"):
+            a = r["hit_approach"]
+            what += f", {a['seconds_before']:g} s before at {a['distance_m']:.1f} m, {a['bearing_deg']:+.0f} deg"
         lines.append(f"| {seed} | {what} | {r['start_distance_m']:.1f} | {r['final_distance_m']:.1f} | "
                      f"{r['progress']:.0%} | {r['path_length_m']:.1f} | {r['sim_time_s']:.1f} |")
-    lines.append(f"| all {totals['runs']} | {totals['goals']} goals, {totals['collisions']} collisions | | | "
+    lines.append(f"| all {totals['runs']} | {totals['goals']} goals, {totals['collisions']} collisions "
+                 f"({totals['hits_in_camera_view_before']} in view before) | | | "
                  f"{totals['mean_progress']:.0%} | {totals['mean_path_length_m']:.1f} | |")
     return "\n".join(lines)
 

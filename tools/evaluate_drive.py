@@ -24,11 +24,12 @@ from tqdm import tqdm
 from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.drive import drive_once
-from tools.drive_report import aggregate, markdown, plot_runs, read_path, score_run
+from tools.drive_report import aggregate, hit_approach, markdown, plot_runs, read_path, score_run
 
 FINISHED = "summary.json"
 CUT_SHORT = ("interrupted", "error")  # end reasons of a run that has to be driven again
 SETTINGS = "evaluation_settings.json"  # what every world of a run dir was driven with
+HIT_LOOKBACK_S = 1.0  # where a hit obstacle was this long before the collision
 
 
 def _interrupt(signum, frame) -> None:
@@ -102,18 +103,23 @@ def main(cfg: DictConfig) -> None:
         sys.exit(130)
     sim_cfg = load_group_config("sim", "default", cfg.vehicle.sim_overrides)
     world_cfg = load_group_config("world", cfg.vehicle.world)
+    layouts = {seed: generate_layout(world_cfg, seed) for seed in seeds}
     scores = {seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt)) for seed in seeds}
+    for seed, score in scores.items():
+        if score["hit"]:
+            score["hit_approach"] = hit_approach(out_dir / f"world_{seed}", layouts[seed], score["hit"], HIT_LOOKBACK_S,
+                                                 float(sim_cfg.control_dt), sim_cfg.sensors.camera)
     totals = aggregate(scores)
     (out_dir / "closed_loop.json").write_text(json.dumps(
         {"planner": cfg.planner._target_, "checkpoint": cfg.checkpoint, "world": cfg.vehicle.world,
          "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}, indent=2))
     table = markdown(scores, totals)
     (out_dir / "closed_loop.md").write_text(table + "\n")
-    runs = {seed: (*read_path(out_dir / f"world_{seed}" / "drive.jsonl"), scores[seed], generate_layout(world_cfg, seed))
-            for seed in seeds}
+    runs = {seed: (*read_path(out_dir / f"world_{seed}" / "drive.jsonl"), scores[seed], layouts[seed]) for seed in seeds}
     figure = plot_runs(runs, out_dir / "trajectories.png")
     print(table)
-    print(f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions, "
+    print(f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions "
+          f"({totals['hits_in_camera_view_before']} of them in the camera's view {HIT_LOOKBACK_S:g} s before), "
           f"mean progress {totals['mean_progress']:.0%}")
     print(f"results: {out_dir / 'closed_loop.json'}, {out_dir / 'closed_loop.md'}, {figure}")
 
