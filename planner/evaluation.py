@@ -2,11 +2,11 @@
 
 For every prediction step (0-based: step 0 is the first future step) it reports event
 accuracy and macro precision/recall/F1 over the 9 classes, collision and bumpiness
-AUROC, displacement error (m) and bearing error (deg), confusion matrices at chosen
-steps with the per-class F1 there, and the mean epistemic uncertainty with a 95% episode-bootstrap CI. It also reports
-macro F1 per stride (1, 2, 3 frames per step: the car's speed) and, as a reference (also per
-stride), the macro F1 of label persistence: predicting at every step the label the car has at the
-window's start, which no camera sees (it is under the car) but which bounds what the
+AUROC, displacement error (m) and bearing error (deg), confusion matrices and per-class F1
+at chosen steps, and the mean epistemic uncertainty with a 95% episode-bootstrap CI. It
+also reports macro F1 per stride (1, 2, 3 frames per step: the car's speed) and, as a
+reference (also per stride), the macro F1 of label persistence: predicting at every step
+the label the car has at the window's start, which no camera sees (it is under the car) but which bounds what the
 label's own dynamics allow without looking ahead.
 """
 

@@ -1,7 +1,7 @@
 """The recent camera frames, so a two-frame model gets the image of `frame_gap_steps` steps earlier.
 
-Training pairs each image with the one gap x stride rows (gap x 0.2 s at 1x) before it; the planner runs at
-its own tick rate and camera frames arrive when they arrive, so it keeps the recent frames
+Training pairs each image with the one gap x stride rows (gap x 0.2 s at 1x) before it; the
+planner runs at its own tick rate and camera frames arrive when they arrive, so it keeps the recent frames
 with their capture times and hands back the one captured closest to gap x 0.2 s before the newest.
 """
 

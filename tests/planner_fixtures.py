@@ -140,9 +140,9 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool
 
     out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_{horizon}_{int(motion)}_"))
     atexit.register(shutil.rmtree, out, ignore_errors=True)
+    motion_inputs = {"frames": 2, "frame_gap_steps": 2, "speed_input": True} if motion else {}
     settings = TrainSettings(
-        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, frames=2 if motion else 1,
-                                                         frame_gap_steps=2 if motion else 1, speed_input=motion, **SMALL_MODEL), ensemble_size=3,
-        epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,
+        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, **motion_inputs, **SMALL_MODEL),
+        ensemble_size=3, epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,
     )
     return train(settings, out).checkpoint

@@ -157,7 +157,8 @@ def train_e2e_row(kind: str, cfg: dict) -> dict:
     """
     model = model_config(kind, cfg)
     info = load_dataset(cfg["data_dir"])
-    spec = WindowSpec(model.horizon, image_size=model.image_size, frames=model.frames, frame_gap=model.frame_gap_steps, flip=True, jitter=0.2)
+    spec = WindowSpec(model.horizon, image_size=model.image_size, frames=model.frames, frame_gap=model.frame_gap_steps,
+                      flip=True, jitter=0.2)
     dataset = WindowDataset(list(info.episodes), spec)
     sampler = RandomSampler(dataset, num_samples=cfg["e2e_samples"], generator=torch.Generator().manual_seed(0))
     loader = DataLoader(dataset, batch_size=cfg["train_batch"], sampler=sampler, num_workers=cfg["e2e_workers"])
