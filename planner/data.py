@@ -2,8 +2,8 @@
 
 Each item is the image at a window's start (with `frames=2` stacked with the image
 `frame_gap` strides earlier, or the first row's near an episode start) plus its H actions,
-the start speed and per-step targets (`planner.windows`). The stride (1, 2 or 3 frames) and the augmentation are drawn from a
-generator seeded by (seed, epoch, item), so a sample is the same whatever the number of
+the start speed and per-step targets (`planner.windows`). The stride (1, 2 or 3 frames) and
+the augmentation are drawn from a generator seeded by (seed, epoch, item), so a sample is the same whatever the number of
 DataLoader workers, and a resumed run sees the same data as an uninterrupted one.
 Each worker opens the HDF5 files itself, lazily; handles are never pickled.
 """

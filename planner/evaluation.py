@@ -6,8 +6,8 @@ AUROC, displacement error (m) and bearing error (deg), confusion matrices and pe
 at chosen steps, and the mean epistemic uncertainty with a 95% episode-bootstrap CI. It
 also reports macro F1 per stride (1, 2, 3 frames per step: the car's speed) and, as a
 reference (also per stride), the macro F1 of label persistence: predicting at every step
-the label the car has at the window's start, which no camera sees (it is under the car) but which bounds what the
-label's own dynamics allow without looking ahead.
+the label the car has at the window's start, which no camera sees (it is under the car) but
+which bounds what the label's own dynamics allow without looking ahead.
 """
 
 from __future__ import annotations

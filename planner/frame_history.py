@@ -1,8 +1,9 @@
 """The recent camera frames, so a two-frame model gets the image of `frame_gap_steps` steps earlier.
 
 Training pairs each image with the one gap x stride rows (gap x 0.2 s at 1x) before it; the
-planner runs at its own tick rate and camera frames arrive when they arrive, so it keeps the recent frames
-with their capture times and hands back the one captured closest to gap x 0.2 s before the newest.
+planner runs at its own tick rate and camera frames arrive when they arrive, so it keeps the
+recent frames with their capture times and hands back the one captured closest to gap x 0.2 s
+before the newest.
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ import numpy as np
 class FrameHistory:
     """Recent (capture time, image) pairs; `previous` adds a frame and returns its partner."""
 
-    def __init__(self, step_s: float = 0.2, keep_s: float = 1.0) -> None:
-        """`step_s` is the model's base step (0.2 s); frames older than `keep_s` are dropped."""
+    def __init__(self, step_s: float, keep_s: float) -> None:
+        """`step_s` is how old the partner frame should be; frames older than `keep_s` are dropped."""
         if not 0 < step_s < keep_s:
             raise ValueError(f"need 0 < step_s < keep_s, got step_s={step_s}, keep_s={keep_s}")
         self.step_s, self.keep_s = float(step_s), float(keep_s)

@@ -56,8 +56,7 @@ def classification_report(true: np.ndarray, pred: np.ndarray, num_classes: int) 
     used = (support + predicted) > 0
     precision = np.divide(tp, predicted, out=np.zeros_like(tp), where=predicted > 0)
     recall = np.divide(tp, support, out=np.zeros_like(tp), where=support > 0)
-    denom = precision + recall
-    f1 = np.divide(2 * precision * recall, denom, out=np.zeros_like(tp), where=denom > 0)
+    f1 = per_class_f1(cm)
     total = cm.sum()
     return {
         "accuracy": float(tp.sum() / total) if total else float("nan"),

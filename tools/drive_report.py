@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from offroad_types import wrap_angle  # noqa: E402
 from sim.layout import Layout  # noqa: E402
 
 GOAL_REASONS = ("goal", "episode_goal")
@@ -95,8 +96,7 @@ def hit_approach(run_dir: Path, layout: Layout, hit: str, seconds_before: float,
     ox, oy = positions(then["timestamp"])[index]
     cam_x = then["x"] + camera.forward_m * math.cos(then["yaw"])
     cam_y = then["y"] + camera.forward_m * math.sin(then["yaw"])
-    bearing = math.degrees(math.atan2(oy - cam_y, ox - cam_x) - then["yaw"])
-    bearing = (bearing + 180.0) % 360.0 - 180.0
+    bearing = math.degrees(wrap_angle(math.atan2(oy - cam_y, ox - cam_x) - then["yaw"]))
     return {"seconds_before": round(last["timestamp"] - then["timestamp"], 3),
             "distance_m": round(math.hypot(ox - then["x"], oy - then["y"]), 3), "bearing_deg": round(bearing, 1),
             "in_camera_view": abs(bearing) <= camera.fov_h_deg / 2}
