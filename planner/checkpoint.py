@@ -6,7 +6,9 @@ loading validates every part and raises CheckpointError with a readable message.
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import torch
@@ -17,6 +19,8 @@ from planner.model_config import ModelConfig
 
 FORMAT = "offroad-ensemble"
 VERSION = 1
+# the camera settings that change what the image shows; a model only fits images taken the same way
+CAMERA_GEOMETRY = ("width", "height", "fov_h_deg", "height_m", "forward_m", "tilt_down_deg")
 
 
 class CheckpointError(ValueError):
@@ -101,3 +105,24 @@ def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None) 
         raise CheckpointError(f"{path}: weight shapes differ from the model config, e.g. {bad[0]}: {got[bad[0]]} vs {expected[bad[0]]}")
     ensemble.load_stacked_state(payload["weights"])
     return ensemble.eval(), payload["info"]
+
+
+def camera_differences(trained: Mapping | None, camera: Mapping | None) -> dict[str, tuple]:
+    """Geometry settings where `camera` differs from the camera a checkpoint was trained with: {key: (trained, given)}.
+
+    Empty when they match, or when either is unknown (a checkpoint trained before the record was kept).
+    """
+    if not trained or not camera:
+        return {}
+    return {key: (trained.get(key), camera.get(key)) for key in CAMERA_GEOMETRY
+            if trained.get(key) is None or camera.get(key) is None
+            or not math.isclose(float(trained[key]), float(camera[key]), abs_tol=1e-9)}
+
+
+def check_camera(trained: Mapping | None, camera: Mapping | None, source: str) -> None:
+    """Refuse images from `source` whose camera is not the `trained` one (a checkpoint's info["camera"])."""
+    diff = camera_differences(trained, camera)
+    if diff:
+        hint = " ".join(f"sensors.camera.{k}={v[0]}" for k, v in diff.items())
+        raise CheckpointError(f"the checkpoint was trained on images of another camera than {source} "
+                              f"(trained vs given: {diff}); use the same camera ({hint})")

@@ -20,7 +20,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from offroad_types import EVENT_CLASSES
-from planner.checkpoint import load_checkpoint
+from planner.checkpoint import check_camera, load_checkpoint
 from planner.data import WindowDataset, WindowSpec
 from planner.ensemble import Ensemble
 from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci, per_class_f1
@@ -151,6 +151,7 @@ def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str
     """
     ensemble, saved = load_checkpoint(checkpoint)
     info = load_dataset(data_dir)
+    check_camera(saved.get("camera"), info.camera(), f"the data of {data_dir}")
     strides = tuple(saved.get("strides", (1, 2, 3)))
     episodes = select_episodes(info, saved, split)
     preds = predict_split(ensemble, episodes, strides, seed, batch_size, num_workers)
@@ -167,6 +168,7 @@ def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str
     }
     if ood_dir is not None:
         ood_info = load_dataset(ood_dir)
+        check_camera(saved.get("camera"), ood_info.camera(), f"the data of {ood_dir}")
         ood_preds = predict_split(ensemble, list(ood_info.episodes), strides, seed, batch_size, num_workers)
         result["ood"] = {"data_dir": str(ood_dir), "samples": int(ood_preds.event_true.shape[0]),
                          **ood_separation(preds, ood_preds)}

@@ -88,6 +88,7 @@ class SamplingPlanner(Planner):
             torch.set_num_threads(int(threads))
         self.ensemble, info = load_checkpoint(checkpoint)
         self.ensemble.eval()
+        self.trained_camera = info.get("camera")  # the camera settings of its training data, None if not recorded
         self.horizon = self.ensemble.cfg.horizon
         self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)
         if not 1 <= self.scored_steps <= self.horizon:

@@ -65,6 +65,11 @@ class DatasetInfo:
             "world": self.manifest.get("world"),
         }
 
+    def camera(self) -> dict | None:
+        """The sim camera settings the data was collected with (manifest config), None if not recorded."""
+        camera = self.manifest.get("config", {}).get("sim", {}).get("sensors", {}).get("camera")
+        return dict(camera) if camera else None
+
 
 def load_dataset(root: str | Path) -> DatasetInfo:
     """Validate `root` against docs/dataset.md and load every episode's labels; DataError if not."""

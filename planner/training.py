@@ -165,6 +165,7 @@ def _provenance(settings: TrainSettings, info: DatasetInfo, split: dict) -> dict
     return {
         "data_dir": str(Path(settings.data_dir).resolve()),
         "data": info.fingerprint(),
+        "camera": info.camera(),
         "split_spec": dict(settings.split.__dict__),
         "split": split,
         "strides": list(settings.strides),

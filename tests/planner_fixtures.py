@@ -20,6 +20,7 @@ import h5py
 import numpy as np
 
 from offroad_types import EVENT_CLASSES
+from sim.config import load_group_config
 
 PALETTE = np.array(
     [[20, 90, 20], [120, 120, 120], [230, 180, 150], [40, 60, 200], [110, 70, 30],
@@ -91,8 +92,12 @@ def write_episode(path: Path, index: int, frames: int, rng: np.random.Generator,
 
 
 def write_synthetic_dataset(root: str | Path, episodes: int = 8, frames: int = 60, seed: int = 0,
-                            image_shape=(72, 128, 3), ood: bool = False, worlds: int | None = None) -> Path:
-    """Write `episodes` shards plus manifest.json into `root`; `ood` uses a shuffled palette."""
+                            image_shape=(72, 128, 3), ood: bool = False, worlds: int | None = None,
+                            camera: dict | None = None) -> Path:
+    """Write `episodes` shards plus manifest.json into `root`; `ood` uses a shuffled palette.
+
+    The manifest records `camera` as the collection camera (default: the sim's, conf/sim/default.yaml).
+    """
     root = Path(root)
     (root / "shards").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -109,7 +114,8 @@ def write_synthetic_dataset(root: str | Path, episodes: int = 8, frames: int = 6
         "samples": episodes * frames, "episodes": episodes,
         "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
         "frames_per_second": 5.0, "image_shape": list(image_shape), "dt": 0.2, "seed": seed,
-        "world": "ood" if ood else "default", "world_seeds": world_seeds, "config": {}, "code_version": "test",
+        "world": "ood" if ood else "default", "world_seeds": world_seeds, "code_version": "test",
+        "config": {"sim": {"sensors": {"camera": camera or dict(load_group_config("sim", "default").sensors.camera)}}},
         "complete": True,
     }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=2))

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from offroad_types import EVENT_CLASSES
-from planner.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from planner.checkpoint import CheckpointError, camera_differences, check_camera, load_checkpoint, save_checkpoint
 from planner.ensemble import Ensemble, Normalization
 from planner.model_config import ModelConfig
 
@@ -68,3 +68,14 @@ def test_default_five_member_checkpoint_is_a_few_mb(tmp_path, kind):
     ens = Ensemble(ModelConfig(kind=kind, horizon=20), size=5)
     size = save_checkpoint(tmp_path / "e.pt", ens, {}).stat().st_size
     assert size < 4e6
+
+
+def test_camera_record_is_compared_by_geometry():
+    trained = {"width": 128, "height": 72, "fov_h_deg": 100.0, "height_m": 0.3, "forward_m": 0.3,
+               "tilt_down_deg": 12.0, "far_m": 35.0, "noise_std": 2.0}
+    assert camera_differences(trained, dict(trained, noise_std=5.0, far_m=20.0)) == {}  # not geometry
+    assert camera_differences(None, trained) == {} and camera_differences(trained, None) == {}  # unknown: unchecked
+    assert camera_differences(trained, dict(trained, fov_h_deg=120)) == {"fov_h_deg": (100.0, 120)}
+    assert camera_differences(trained, {k: v for k, v in trained.items() if k != "height_m"}) == {"height_m": (0.3, None)}
+    with pytest.raises(CheckpointError, match=r"another camera than the robot.*sensors.camera.tilt_down_deg=12.0"):
+        check_camera(trained, dict(trained, tilt_down_deg=20.0), "the robot")

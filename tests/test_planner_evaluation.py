@@ -11,9 +11,11 @@ import pytest
 import torch
 
 from offroad_types import EVENT_CLASSES
+from planner.checkpoint import CheckpointError, load_checkpoint
 from planner.evaluation import Predictions, evaluate_checkpoint, ood_separation, step_metrics
 from planner.shards import DataError
 from planner_fixtures import shared_dataset, trained_checkpoint, write_synthetic_dataset
+from sim.config import load_group_config
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,6 +66,15 @@ def test_split_needs_the_training_data(tmp_path):
         evaluate_checkpoint(trained_checkpoint(), other, "test")
     result = evaluate_checkpoint(trained_checkpoint(), other, "all")
     assert result["episodes"] == [0, 1, 2]
+
+
+def test_refuses_data_of_another_camera(tmp_path):
+    _, info = load_checkpoint(trained_checkpoint())
+    assert info["camera"] == dict(load_group_config("sim", "default").sensors.camera)
+    wide = dict(info["camera"], fov_h_deg=info["camera"]["fov_h_deg"] + 20)
+    other = write_synthetic_dataset(tmp_path, episodes=2, frames=30, seed=8, camera=wide)
+    with pytest.raises(CheckpointError, match="another camera.*fov_h_deg"):
+        evaluate_checkpoint(trained_checkpoint(), other, "all")
 
 
 def test_cli_writes_metrics_figures_and_ood_for_several_models(tmp_path):

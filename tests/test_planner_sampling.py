@@ -174,3 +174,23 @@ def test_collision_over_steps_max_counts_the_riskiest_step():
     assert peak.plan(observation(0))[1]["cost"] >= mean.plan(observation(0))[1]["cost"] - 1e-6
     with pytest.raises(ValueError, match="collision_over_steps"):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), collision_over_steps="median")
+
+
+@pytest.mark.timeout(120)
+def test_drive_refuses_a_sim_camera_the_model_was_not_trained_with(tmp_path):
+    """The checkpoint records its data's camera; tools.drive on the sim compares it with the sim's."""
+    checkpoint = trained_checkpoint()
+    assert SamplingPlanner(checkpoint).trained_camera["fov_h_deg"] > 0
+    repo = Path(__file__).resolve().parents[1]
+
+    def drive(*overrides: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "tools.drive", f"hydra.run.dir={tmp_path}", "pace=false",
+                               f"checkpoint={checkpoint}", "goal=[20,0]", *overrides],
+                              cwd=repo, capture_output=True, text=True, timeout=100)
+
+    tilted = drive("vehicle.sim_overrides={sensors: {camera: {tilt_down_deg: 31.0}}}")
+    assert tilted.returncode != 0 and "another camera" in tilted.stderr and "tilt_down_deg" in tilted.stderr
+    assert not (tmp_path / "drive.jsonl").exists()  # refused before the car moved
+    same = drive("vehicle.sim_overrides={max_episode_steps: 3}")
+    assert same.returncode == 0, same.stdout + same.stderr
+    assert json.loads((tmp_path / "summary.json").read_text())["ticks"] == 3

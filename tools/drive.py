@@ -23,6 +23,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from offroad_types import Command, Observation
+from planner.checkpoint import check_camera
+from sim.config import load_group_config
 from vehicle_link import watchdog as wd
 
 log = logging.getLogger(__name__)
@@ -116,6 +118,17 @@ class DriveLoop:
                 f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}")
 
 
+def check_model_camera(cfg: DictConfig, planner) -> None:
+    """Refuse to drive the in-process sim with a model trained on another camera than the sim renders.
+
+    Real and SITL cameras are not checked: their mount is physical or set where the bridge runs.
+    """
+    if "sim_overrides" not in cfg.vehicle:
+        return
+    camera = load_group_config("sim", "default", cfg.vehicle.sim_overrides).sensors.camera
+    check_camera(getattr(planner, "trained_camera", None), camera, "the sim vehicle")
+
+
 def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bool = True) -> dict:
     """Start the vehicle, run the loop, always stop and close it; write and return summary.json's content.
 
@@ -166,6 +179,7 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
 def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     planner = instantiate(cfg.planner)
+    check_model_camera(cfg, planner)
     vehicle = instantiate(cfg.vehicle)
     try:
         reason = drive_once(vehicle, planner, cfg, out_dir)["end_reason"]

@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from sim.config import load_group_config
 from sim.layout import generate_layout
-from tools.drive import drive_once
+from tools.drive import check_model_camera, drive_once
 from tools.drive_report import aggregate, hit_approach, markdown, plot_runs, read_path, score_run
 
 FINISHED = "summary.json"
@@ -43,8 +43,9 @@ def _interrupt(signum, frame) -> None:
 def drive_world(cfg: DictConfig, seed: int, run_dir: Path) -> str:
     """One tools.drive run on world `seed` into run_dir; returns its end reason."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    vehicle = instantiate(cfg.vehicle, world_seed=seed)
     planner = instantiate(cfg.planner)
+    check_model_camera(cfg, planner)
+    vehicle = instantiate(cfg.vehicle, world_seed=seed)
     return drive_once(vehicle, planner, cfg, run_dir, interactive=False)["end_reason"]
 
 
