@@ -3,6 +3,7 @@ checkpoint: null      # one checkpoint file ...
 checkpoints: []       # ... or several (one line per model in every figure)
 data_dir: ???
 split: test           # test | val | train (need the training data) | all
+episode_every: 1      # score every k-th episode of the split (e.g. 15 with split=train: a quick look at the fit)
 ood_dir: null         # a collection from world=ood: mean uncertainty on both + separation AUROC
 seed: 0              # draws each window's stride (1, 2, 3): the same samples for every model
 batch_size: 64

@@ -144,16 +144,19 @@ def ood_separation(in_dist: Predictions, ood: Predictions) -> dict:
 
 
 def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str = "test", ood_dir: str | Path | None = None,
-                        batch_size: int = 64, num_workers: int = 0, seed: int = 0) -> dict:
+                        batch_size: int = 64, num_workers: int = 0, seed: int = 0, episode_every: int = 1) -> dict:
     """Metrics of one checkpoint on `split` of `data_dir` (and the OOD check when `ood_dir` is given).
 
     `seed` draws each window's stride; the same seed gives every model the same samples.
+    `episode_every=k` scores every k-th episode of the split (a subset of a large train split).
     """
+    if int(episode_every) < 1:
+        raise ValueError(f"episode_every must be a positive integer, got {episode_every}")
     ensemble, saved = load_checkpoint(checkpoint)
     info = load_dataset(data_dir)
     check_camera(saved.get("camera"), info.camera(), f"the data of {data_dir}")
     strides = tuple(saved.get("strides", (1, 2, 3)))
-    episodes = select_episodes(info, saved, split)
+    episodes = select_episodes(info, saved, split)[::int(episode_every)]
     preds = predict_split(ensemble, episodes, strides, seed, batch_size, num_workers)
     result = {
         "checkpoint": str(checkpoint),

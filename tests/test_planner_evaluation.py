@@ -68,6 +68,15 @@ def test_split_needs_the_training_data(tmp_path):
     assert result["episodes"] == [0, 1, 2]
 
 
+def test_every_kth_episode_of_the_training_split():
+    _, info = load_checkpoint(trained_checkpoint())
+    train = info["split"]["train"]
+    result = evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "train", episode_every=2)
+    assert result["episodes"] == sorted(train)[::2] and len(result["episodes"]) < len(train)
+    with pytest.raises(ValueError, match="episode_every"):
+        evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "train", episode_every=0)
+
+
 def test_refuses_data_of_another_camera(tmp_path):
     _, info = load_checkpoint(trained_checkpoint())
     assert info["camera"] == dict(load_group_config("sim", "default").sensors.camera)

@@ -38,7 +38,8 @@ def main(cfg: DictConfig) -> None:
         sys.exit(2)
     try:
         runs = [
-            evaluate_checkpoint(p, cfg.data_dir, cfg.split, cfg.ood_dir, cfg.batch_size, cfg.num_workers, cfg.seed)
+            evaluate_checkpoint(p, cfg.data_dir, cfg.split, cfg.ood_dir, cfg.batch_size, cfg.num_workers, cfg.seed,
+                                episode_every=cfg.episode_every)
             for p in paths
         ]
     except (DataError, CheckpointError, ValueError) as exc:
