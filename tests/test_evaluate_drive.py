@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from planner_fixtures import trained_checkpoint
 from rover_peer import wait_until
 from sim.config import load_group_config
 from sim.layout import generate_layout
@@ -120,6 +121,13 @@ def test_refuses_bad_input(tmp_path, overrides, message):
     proc = evaluate(tmp_path, *overrides)
     out = finish(proc, 60)
     assert proc.returncode == 2 and message in out
+
+
+def test_refuses_a_model_of_another_camera(tmp_path):
+    proc = evaluate(tmp_path, f"checkpoint={trained_checkpoint()}", "vehicle.sim_overrides={sensors: {camera: {fov_h_deg: 90.0}}}")
+    out = finish(proc, 120)
+    assert proc.returncode == 2 and "another camera" in out and "fov_h_deg" in out
+    assert not list(tmp_path.glob("world_*"))  # refused before any world was driven
 
 
 def write_run(run_dir: Path, path: list[tuple[float, float]], goal: tuple[float, float], end_reason: str,

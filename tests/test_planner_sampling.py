@@ -189,7 +189,7 @@ def test_drive_refuses_a_sim_camera_the_model_was_not_trained_with(tmp_path):
                               cwd=repo, capture_output=True, text=True, timeout=100)
 
     tilted = drive("vehicle.sim_overrides={sensors: {camera: {tilt_down_deg: 31.0}}}")
-    assert tilted.returncode != 0 and "another camera" in tilted.stderr and "tilt_down_deg" in tilted.stderr
+    assert tilted.returncode == 2 and "another camera" in tilted.stderr and "tilt_down_deg=" in tilted.stderr
     assert not (tmp_path / "drive.jsonl").exists()  # refused before the car moved
     same = drive("vehicle.sim_overrides={max_episode_steps: 3}")
     assert same.returncode == 0, same.stdout + same.stderr

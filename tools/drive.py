@@ -14,6 +14,7 @@ import json
 import logging
 import math
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from offroad_types import Command, Observation
-from planner.checkpoint import check_camera
+from planner.checkpoint import CheckpointError, check_camera
 from sim.config import load_group_config
 from vehicle_link import watchdog as wd
 
@@ -179,7 +180,11 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
 def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     planner = instantiate(cfg.planner)
-    check_model_camera(cfg, planner)
+    try:
+        check_model_camera(cfg, planner)
+    except CheckpointError as exc:
+        print(f"tools.drive: error: {exc}", file=sys.stderr)
+        sys.exit(2)
     vehicle = instantiate(cfg.vehicle)
     try:
         reason = drive_once(vehicle, planner, cfg, out_dir)["end_reason"]

@@ -43,9 +43,8 @@ def _interrupt(signum, frame) -> None:
 def drive_world(cfg: DictConfig, seed: int, run_dir: Path) -> str:
     """One tools.drive run on world `seed` into run_dir; returns its end reason."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    planner = instantiate(cfg.planner)
-    check_model_camera(cfg, planner)
     vehicle = instantiate(cfg.vehicle, world_seed=seed)
+    planner = instantiate(cfg.planner)
     return drive_once(vehicle, planner, cfg, run_dir, interactive=False)["end_reason"]
 
 
@@ -89,7 +88,8 @@ def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         check_settings(out_dir, driving_settings(cfg))
-    except ValueError as exc:
+        check_model_camera(cfg, instantiate(cfg.planner))
+    except ValueError as exc:  # CheckpointError is one
         print(f"tools.evaluate_drive: error: {exc}", file=sys.stderr)
         sys.exit(2)
     seeds = list(range(int(cfg.first_world), int(cfg.first_world) + int(cfg.worlds)))
