@@ -15,6 +15,8 @@ from offroad_types import Command, GeoOrigin, Observation
 class Planner(ABC):
     """plan(observation) -> (command, diagnostics); diagnostics are JSON-ready scalars for the run log."""
 
+    trained_camera: dict | None = None  # camera settings its learned model's images came from; None: no such model
+
     @abstractmethod
     def plan(self, observation: Observation) -> tuple[Command, dict]:
         """Next command for this observation and what the planner wants logged about it."""

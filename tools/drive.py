@@ -24,6 +24,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from offroad_types import Command, Observation
+from planner.base import Planner
 from planner.checkpoint import CheckpointError, check_camera
 from sim.config import load_group_config
 from vehicle_link import watchdog as wd
@@ -119,7 +120,7 @@ class DriveLoop:
                 f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}")
 
 
-def check_model_camera(cfg: DictConfig, planner) -> None:
+def check_model_camera(cfg: DictConfig, planner: Planner) -> None:
     """Refuse to drive the in-process sim with a model trained on another camera than the sim renders.
 
     Real and SITL cameras are not checked: their mount is physical or set where the bridge runs.
@@ -127,7 +128,7 @@ def check_model_camera(cfg: DictConfig, planner) -> None:
     if "sim_overrides" not in cfg.vehicle:
         return
     camera = load_group_config("sim", "default", cfg.vehicle.sim_overrides).sensors.camera
-    check_camera(getattr(planner, "trained_camera", None), camera, "the sim vehicle")
+    check_camera(planner.trained_camera, camera, "the sim vehicle")
 
 
 def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bool = True) -> dict:
