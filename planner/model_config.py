@@ -15,6 +15,7 @@ class ModelConfig:
     horizon: int = 20
     image_size: tuple[int, int] = (48, 80)
     conv_channels: tuple[int, ...] = (16, 32, 48, 64)
+    conv_depth: int = 0  # 3x3 stride-1 convs after each strided one: a deeper image path, few weights
     embed_dim: int = 32
     state_tokens: int = 1  # the image enters the transformer as this many tokens of embed_dim
     frames: int = 1  # 2 = the encoder also sees an earlier frame: motion, and the ground now under the car
@@ -45,6 +46,8 @@ class ModelConfig:
             raise ValueError(f"frame_gap_steps must be >= 1, got {self.frame_gap_steps}")
         if self.speed_scale <= 0:
             raise ValueError(f"speed_scale must be positive, got {self.speed_scale}")
+        if self.conv_depth < 0:
+            raise ValueError(f"conv_depth must be >= 0, got {self.conv_depth}")
         if self.state_tokens < 1:
             raise ValueError(f"state_tokens must be >= 1, got {self.state_tokens}")
         if not self.logvar_min < self.logvar_max:

@@ -38,10 +38,12 @@ class ImageEncoder(nn.Module):
     """Small strided conv net (BADGR-like) -> one embedding per image, spatial layout kept."""
 
     def __init__(self, cfg: ModelConfig) -> None:
-        """Conv(5x5, s2) then 3x3 stride-2 convs with ReLU; flatten; linear to embed_dim.
+        """Conv(5x5, s2) then 3x3 stride-2 convs, each followed by `conv_depth` 3x3 stride-1
+        convs, all with ReLU; flatten; linear to embed_dim.
 
-        No per-image normalisation layer: it would erase the absolute colour and brightness
-        that tell water from mud.
+        The stride-1 convs deepen the image path at a few weights each (the flat projection
+        holds most of them). No per-image normalisation layer: it would erase the absolute
+        colour and brightness that tell water from mud.
         """
         super().__init__()
         layers: list[nn.Module] = []
@@ -49,6 +51,7 @@ class ImageEncoder(nn.Module):
         for i, out in enumerate(cfg.conv_channels):
             kernel = 5 if i == 0 else 3
             layers += [nn.Conv2d(channels, out, kernel, stride=2, padding=kernel // 2), nn.ReLU()]
+            layers += [module for _ in range(cfg.conv_depth) for module in (nn.Conv2d(out, out, 3, padding=1), nn.ReLU())]
             channels = out
         self.conv = nn.Sequential(*layers)
         h, w = cfg.image_size

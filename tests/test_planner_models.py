@@ -160,3 +160,26 @@ def test_state_tokens_widen_the_image_path_and_keep_the_causal_mask():
     assert not torch.allclose(a["event_logits"][:, :, 3:], b["event_logits"][:, :, 3:])
     assert not torch.allclose(a["event_logits"][:, :, 0], other_image["event_logits"][:, :, 0])
     assert ens.base.encoder.proj.out_features == 4 * cfg.embed_dim
+
+
+def test_conv_depth_deepens_the_encoder_and_batched_predict_still_equals_a_loop():
+    shallow = Ensemble(ModelConfig(horizon=6, **SMALL), size=3, seed=5)
+    deep = Ensemble(ModelConfig(horizon=6, conv_depth=2, **SMALL), size=3, seed=5).eval()
+    convs = [m for m in deep.base.encoder.conv if isinstance(m, torch.nn.Conv2d)]
+    assert len(convs) == 3 * len(SMALL["conv_channels"])
+    assert [c.stride[0] for c in convs] == [2, 1, 1] * len(SMALL["conv_channels"])
+    assert deep.base.encoder.proj.in_features == shallow.base.encoder.proj.in_features  # same feature map size
+    image = np.random.default_rng(1).integers(0, 256, (72, 128, 3), dtype=np.uint8)
+    actions = torch.rand(4, 6, 2)
+    pred = deep.predict(image, actions)
+    x = (to_model_input(image, (24, 40))[None] - deep.image_mean) / deep.image_std
+    with torch.no_grad():
+        for m, member in enumerate(deep.unstack()):
+            out = member(x.expand(4, -1, -1, -1), actions)
+            assert torch.allclose(pred.event_probs[m], out["event_logits"].softmax(-1), atol=1e-5)
+            assert torch.allclose(pred.collision[m], out["collision_logit"].sigmoid(), atol=1e-5)
+
+
+def test_negative_conv_depth_is_refused():
+    with pytest.raises(ValueError, match="conv_depth"):
+        ModelConfig(conv_depth=-1)
