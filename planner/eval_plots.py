@@ -86,7 +86,7 @@ def plot_confusions(label: str, result: dict, path: Path) -> Path:
 
 def markdown_table(results: dict[str, dict]) -> str:
     """One row per model: step-0 and last-step headline metrics, OOD AUROC when present."""
-    head = ["model", "samples", "F1 step 0", "F1 step 0 stride 1/2/3", "persistence F1 step 0 (by stride)", "F1 last", "acc step 0",
+    head = ["model", "samples", "F1 step 0 (95% CI)", "vs first model (95% CI)", "F1 step 0 stride 1/2/3", "persistence F1 step 0 (by stride)", "F1 last", "acc step 0",
             "coll. AUROC 0", "bump. AUROC 0", "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, res in results.items():
@@ -97,13 +97,24 @@ def markdown_table(results: dict[str, dict]) -> str:
         persistence_by_stride = "/".join(f"{s[k][0]:.2f}" for k in sorted(s) if k.startswith("persistence_macro_f1_stride"))
         if persistence_by_stride:
             persistence += f" ({persistence_by_stride})"
-        cells = [label, str(res["samples"]), f"{s['macro_f1'][0]:.3f}", by_stride, persistence, f"{s['macro_f1'][-1]:.3f}",
+        cells = [label, str(res["samples"]), _with_interval(s["macro_f1"][0], res.get("f1_step0_ci")),
+                 _signed_with_interval(res.get("f1_step0_vs_first")), by_stride, persistence, f"{s['macro_f1'][-1]:.3f}",
                  f"{s['accuracy'][0]:.3f}",
                  f"{s['collision_auroc'][0]:.3f}", f"{s['bumpy_auroc'][0]:.3f}", f"{s['displacement_error_m'][-1]:.3f}",
                  f"{res['uncertainty']['event_mi']['mean'][-1]:.4f}",
                  f"{ood['event_mi']['auroc']:.3f}" if ood else "-", f"{ood['kl_paide']['auroc']:.3f}" if ood else "-"]
         rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n" + per_class_table(results)
+
+
+def _with_interval(value: float, interval: dict | None) -> str:
+    return f"{value:.3f}" + (f" ({interval['low']:.3f}-{interval['high']:.3f})" if interval else "")
+
+
+def _signed_with_interval(comparison: dict | None) -> str:
+    if not comparison:
+        return "-"
+    return f"{comparison['difference']:+.3f} ({comparison['low']:+.3f} to {comparison['high']:+.3f})"
 
 
 def per_class_table(results: dict[str, dict], step: str = "0") -> str:

@@ -7,7 +7,9 @@ at chosen steps, and the mean epistemic uncertainty with a 95% episode-bootstrap
 also reports macro F1 per stride (1, 2, 3 frames per step: the car's speed) and, as a
 reference (also per stride), the macro F1 of label persistence: predicting at every step
 the label the car has at the window's start, which no camera sees (it is under the car) but
-which bounds what the label's own dynamics allow without looking ahead.
+which bounds what the label's own dynamics allow without looking ahead. Step-0 macro F1
+carries a 95% CI that resamples whole worlds (episodes of one world are alike), and two
+models scored on the same windows are compared by a paired CI of their difference.
 """
 
 from __future__ import annotations
@@ -23,7 +25,10 @@ from offroad_types import EVENT_CLASSES
 from planner.checkpoint import check_camera, load_checkpoint
 from planner.data import WindowDataset, WindowSpec
 from planner.ensemble import Ensemble
-from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci, per_class_f1
+from planner.metrics import (
+    auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
+    paired_f1_difference, per_class_f1,
+)
 from planner.shards import DataError, load_dataset
 from planner.training import episodes_of
 
@@ -47,6 +52,7 @@ class Predictions:
     episode: np.ndarray  # (N,) episode index
     stride: np.ndarray  # (N,) frames per step of each window
     event_now: np.ndarray  # (N,) label at the window's start row
+    world: np.ndarray  # (N,) world seed of each window's episode: the unit the F1 intervals resample
 
 
 def select_episodes(info, saved: dict, split: str) -> list:
@@ -84,6 +90,7 @@ def predict_split(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], 
             "disp_true": batch["displacement"], "disp_pred": mean["displacement"],
             "episode": torch.tensor([episodes[int(p)].index for p in batch["episode"]]),
             "stride": batch["stride"], "event_now": batch["event_now"],
+            "world": torch.tensor([episodes[int(p)].world_seed for p in batch["episode"]]),
         }
         values.update({f"u:{k}": v for k, v in pred.uncertainty().items()})
         for k, v in values.items():
@@ -125,11 +132,28 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         if t < horizon
     }
     class_f1 = {t: dict(zip(EVENT_CLASSES, per_class_f1(np.asarray(cm)).round(4).tolist())) for t, cm in confusion.items()}
+    worlds, by_world = group_confusions(p.event_true[:, 0], pred_class[:, 0], p.world, len(EVENT_CLASSES))
+    f1, low, high = bootstrap_macro_f1(by_world)
     uncertainty = {}
     for name, values in p.uncertainty.items():
         cis = [grouped_bootstrap_ci(values[:, t], p.episode) for t in range(horizon)]
         uncertainty[name] = {key: [c[i] for c in cis] for i, key in enumerate(("mean", "low", "high"))}
-    return {"per_step": curves, "confusion": confusion, "per_class_f1": class_f1, "uncertainty": uncertainty}
+    return {"per_step": curves, "confusion": confusion, "per_class_f1": class_f1, "uncertainty": uncertainty,
+            "f1_step0_ci": {"f1": f1, "low": low, "high": high},
+            "step0_confusion_by_world": {"worlds": worlds.tolist(), "counts": by_world.reshape(len(worlds), -1).tolist()}}
+
+
+def compare_step0_f1(reference: dict, other: dict) -> dict | None:
+    """Step-0 macro F1 of `other` minus `reference` (two `evaluate_checkpoint` results) with a paired
+    95% CI that resamples worlds; None when they were not scored on the same windows.
+    """
+    a, b = reference.get("step0_confusion_by_world"), other.get("step0_confusion_by_world")
+    same_windows = reference["samples"] == other["samples"] and reference["episodes"] == other["episodes"]
+    if a is None or b is None or a["worlds"] != b["worlds"] or not same_windows:
+        return None
+    shape = (len(a["worlds"]), len(EVENT_CLASSES), len(EVENT_CLASSES))
+    diff, low, high = paired_f1_difference(np.reshape(a["counts"], shape), np.reshape(b["counts"], shape))
+    return {"difference": diff, "low": low, "high": high}
 
 
 def ood_separation(in_dist: Predictions, ood: Predictions) -> dict:

@@ -78,9 +78,60 @@ def grouped_bootstrap_ci(
     _, inverse = np.unique(np.asarray(groups).ravel(), return_inverse=True)
     sums = np.bincount(inverse, weights=values)
     counts = np.bincount(inverse).astype(np.float64)
+    pick = _group_resample_counts(sums.size, reps, seed)
+    low, high = _interval(pick @ sums / (pick @ counts), level)
+    return float(values.mean()), low, high
+
+
+def group_confusions(true: np.ndarray, pred: np.ndarray, groups: np.ndarray, num_classes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted group ids (G,) and one confusion matrix per group (G, C, C): what a grouped bootstrap resamples."""
+    ids, inverse = np.unique(np.asarray(groups).ravel(), return_inverse=True)
+    cell = np.asarray(true, dtype=np.int64).ravel() * num_classes + np.asarray(pred, dtype=np.int64).ravel()
+    counts = np.bincount(inverse * num_classes**2 + cell, minlength=ids.size * num_classes**2)
+    return ids, counts.reshape(ids.size, num_classes, num_classes)
+
+
+def macro_f1_of_confusions(cm: np.ndarray) -> np.ndarray:
+    """Macro F1 of each confusion matrix in a (..., C, C) stack, by `classification_report`'s rule."""
+    cm = np.asarray(cm, dtype=np.float64)
+    tp = np.diagonal(cm, axis1=-2, axis2=-1)
+    support = cm.sum(-1) + cm.sum(-2)
+    used = support > 0
+    f1 = np.divide(2 * tp, support, out=np.zeros_like(tp), where=used)
+    return f1.sum(-1) / np.maximum(used.sum(-1), 1)
+
+
+def bootstrap_macro_f1(confusions: np.ndarray, reps: int = 1000, level: float = 0.95,
+                       seed: int = 0) -> tuple[float, float, float]:
+    """Macro F1 of per-group confusions (G, C, C) with a percentile CI that resamples whole groups.
+
+    Returns (F1 on all groups, low, high).
+    """
+    pick = _group_resample_counts(confusions.shape[0], reps, seed)
+    low, high = _interval(macro_f1_of_confusions(np.tensordot(pick, confusions, axes=1)), level)
+    return float(macro_f1_of_confusions(confusions.sum(0))), low, high
+
+
+def paired_f1_difference(a: np.ndarray, b: np.ndarray, reps: int = 1000, level: float = 0.95,
+                         seed: int = 0) -> tuple[float, float, float]:
+    """Macro F1 of b minus that of a on the same groups, with a paired grouped-bootstrap CI."""
+    if a.shape != b.shape:
+        raise ValueError(f"the two models were scored on different groups ({a.shape[0]} vs {b.shape[0]})")
+    pick = _group_resample_counts(a.shape[0], reps, seed)
+    boot = macro_f1_of_confusions(np.tensordot(pick, b, axes=1)) - macro_f1_of_confusions(np.tensordot(pick, a, axes=1))
+    low, high = _interval(boot, level)
+    return float(macro_f1_of_confusions(b.sum(0)) - macro_f1_of_confusions(a.sum(0))), low, high
+
+
+def _group_resample_counts(groups: int, reps: int, seed: int) -> np.ndarray:
+    """(reps, groups) how often each group is drawn in each bootstrap resample."""
     rng = np.random.default_rng(seed)
-    pick = rng.integers(0, sums.size, size=(reps, sums.size))
-    boot = sums[pick].sum(1) / counts[pick].sum(1)
+    pick = rng.integers(0, groups, size=(reps, groups))
+    return np.stack([np.bincount(row, minlength=groups) for row in pick]).astype(np.float64)
+
+
+def _interval(boot: np.ndarray, level: float) -> tuple[float, float]:
+    """Percentile interval of bootstrap values."""
     tail = (1.0 - level) / 2.0
     low, high = np.quantile(boot, [tail, 1.0 - tail])
-    return float(values.mean()), float(low), float(high)
+    return float(low), float(high)

@@ -12,7 +12,7 @@ import torch
 
 from offroad_types import EVENT_CLASSES
 from planner.checkpoint import CheckpointError, load_checkpoint
-from planner.evaluation import Predictions, evaluate_checkpoint, ood_separation, step_metrics
+from planner.evaluation import Predictions, compare_step0_f1, evaluate_checkpoint, ood_separation, step_metrics
 from planner.shards import DataError
 from planner_fixtures import shared_dataset, trained_checkpoint, write_synthetic_dataset
 from sim.config import load_group_config
@@ -31,7 +31,7 @@ def fake_predictions(n=40, horizon=8, spread=0.0, seed=0) -> Predictions:
     coll = rng.integers(0, 2, (n, horizon)).astype(float)
     disp = rng.normal(size=(n, horizon, 2))
     return Predictions(true, probs, coll, coll * 0.8 + 0.1, coll, 1 - coll, disp, disp + 0.1, unc,
-                       np.arange(n) // 5, stride=1 + np.arange(n) % 3, event_now=true[:, 0])
+                       np.arange(n) // 5, stride=1 + np.arange(n) % 3, event_now=true[:, 0], world=np.arange(n) // 10)
 
 
 def test_step_metrics_on_known_predictions():
@@ -77,6 +77,15 @@ def test_every_kth_episode_of_the_training_split():
         evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "train", episode_every=0)
 
 
+def test_models_are_compared_only_on_the_same_windows():
+    every = evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "all")
+    again = evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "all")
+    assert compare_step0_f1(every, again) == {"difference": 0.0, "low": 0.0, "high": 0.0}
+    assert len(every["step0_confusion_by_world"]["worlds"]) == len(set(every["step0_confusion_by_world"]["worlds"])) > 1
+    half = evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "all", episode_every=2)
+    assert compare_step0_f1(every, half) is None
+
+
 def test_refuses_data_of_another_camera(tmp_path):
     _, info = load_checkpoint(trained_checkpoint())
     assert info["camera"] == dict(load_group_config("sim", "default").sensors.camera)
@@ -109,7 +118,16 @@ def test_cli_writes_metrics_figures_and_ood_for_several_models(tmp_path):
         assert all(b <= k for b, k in zip(bd, kl))
     for name in ("metrics_vs_step.png", "uncertainty_vs_step.png", "confusion_0.png", "confusion_1.png", "metrics.md"):
         assert (out / name).stat().st_size > 1000 or name == "metrics.md"
+    first, second = metrics["transformer H4"], metrics["lstm H4"]
+    assert "f1_step0_vs_first" not in first
+    for res in (first, second):
+        ci = res["f1_step0_ci"]
+        assert ci["f1"] == pytest.approx(res["per_step"]["macro_f1"][0]) and ci["low"] <= ci["f1"] <= ci["high"]
+    paired = second["f1_step0_vs_first"]
+    assert paired["difference"] == pytest.approx(second["per_step"]["macro_f1"][0] - first["per_step"]["macro_f1"][0])
+    assert paired["low"] <= paired["difference"] <= paired["high"]
     table = (out / "metrics.md").read_text()
     assert "transformer H4" in table and "F1 per class at step 0" in table
+    assert f"{paired['difference']:+.3f} ({paired['low']:+.3f} to {paired['high']:+.3f})" in table
     tree_f1 = metrics["lstm H4"]["per_class_f1"]["0"]["tree"]
     assert [line for line in table.splitlines() if line.startswith("| lstm H4 | ")][-1].split(" | ")[1] == f"{tree_f1:.2f}"

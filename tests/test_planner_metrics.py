@@ -6,7 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from planner.metrics import auroc, classification_report, confusion_matrix, grouped_bootstrap_ci, per_class_f1
+from planner.metrics import (
+    auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
+    macro_f1_of_confusions, paired_f1_difference, per_class_f1,
+)
 
 
 def pairwise_auroc(scores, labels):
@@ -61,3 +64,51 @@ def test_grouped_bootstrap_ci_brackets_mean_and_narrows():
     assert lo1 <= m1 <= hi1 and lo2 <= m2 <= hi2
     assert hi2 - lo2 < hi1 - lo1
     assert lo2 < 1.0 < hi2
+
+
+def _noisy_predictions(true: np.ndarray, error_rate: float, rng: np.random.Generator) -> np.ndarray:
+    wrong = rng.random(true.size) < error_rate
+    return np.where(wrong, rng.integers(0, 9, true.size), true)
+
+
+def test_group_confusions_add_up_and_give_classification_reports_macro_f1():
+    rng = np.random.default_rng(0)
+    true = rng.integers(0, 7, 500)  # classes 7 and 8 never true ...
+    pred = np.where(rng.random(500) < 0.7, true, rng.integers(0, 8, 500))  # ... and 8 never predicted
+    groups = rng.integers(0, 20, 500) * 3
+    ids, per_group = group_confusions(true, pred, groups, 9)
+    assert list(ids) == sorted(set(groups)) and per_group.shape == (len(ids), 9, 9)
+    assert np.array_equal(per_group.sum(0), confusion_matrix(true, pred, 9))
+    assert np.array_equal(per_group[1], confusion_matrix(true[groups == ids[1]], pred[groups == ids[1]], 9))
+    assert macro_f1_of_confusions(per_group.sum(0)) == pytest.approx(classification_report(true, pred, 9)["macro_f1"])
+
+
+def test_bootstrap_macro_f1_brackets_the_value_and_narrows_with_more_groups():
+    rng = np.random.default_rng(1)
+    widths = []
+    for groups in (10, 200):
+        true = rng.integers(0, 9, groups * 50)
+        _, per_group = group_confusions(true, _noisy_predictions(true, 0.3, rng), np.arange(true.size) // 50, 9)
+        f1, low, high = bootstrap_macro_f1(per_group)
+        assert low < f1 < high
+        widths.append(high - low)
+    assert widths[1] < widths[0] / 3
+
+
+def test_paired_difference_is_zero_for_one_model_and_sees_a_small_consistent_gain():
+    rng = np.random.default_rng(2)
+    true = rng.integers(0, 9, 40 * 60)
+    groups = np.arange(true.size) // 60
+    worse = _noisy_predictions(true, 0.35, rng)
+    better = np.where(rng.random(true.size) < 0.06, true, worse)  # fixes ~4% of the samples, breaks none
+    _, a = group_confusions(true, worse, groups, 9)
+    _, b = group_confusions(true, better, groups, 9)
+    assert paired_f1_difference(a, a) == (0.0, 0.0, 0.0)
+    diff, low, high = paired_f1_difference(a, b)
+    assert 0 < low < diff < high
+    f1_a, low_a, high_a = bootstrap_macro_f1(a)
+    f1_b, low_b, high_b = bootstrap_macro_f1(b)
+    assert diff == pytest.approx(f1_b - f1_a)
+    assert low_b < high_a  # each model's own interval overlaps the other's: only the paired one sees the gain
+    with pytest.raises(ValueError, match="different groups"):
+        paired_f1_difference(a, b[:-1])

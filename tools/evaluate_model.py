@@ -16,7 +16,7 @@ from omegaconf import DictConfig
 
 from planner.checkpoint import CheckpointError
 from planner.eval_plots import markdown_table, plot_confusions, plot_metrics, plot_uncertainty
-from planner.evaluation import evaluate_checkpoint
+from planner.evaluation import compare_step0_f1, evaluate_checkpoint
 from planner.shards import DataError
 from planner.training import compute_threads
 
@@ -45,6 +45,8 @@ def main(cfg: DictConfig) -> None:
     except (DataError, CheckpointError, ValueError) as exc:
         print(f"tools.evaluate_model: error: {exc}", file=sys.stderr)
         sys.exit(2)
+    for run in runs[1:]:
+        run["f1_step0_vs_first"] = compare_step0_f1(runs[0], run)
     results = dict(zip(model_labels(paths, runs), runs))
     (out_dir / "metrics.json").write_text(json.dumps({"models": results}, indent=2))
     table = markdown_table(results)
