@@ -38,12 +38,13 @@ class ImageEncoder(nn.Module):
     """Small strided conv net (BADGR-like) -> one embedding per image, spatial layout kept."""
 
     def __init__(self, cfg: ModelConfig) -> None:
-        """Conv(5x5, s2) then 3x3 stride-2 convs, each followed by `conv_depth` 3x3 stride-1
-        convs, all with ReLU; flatten; linear to embed_dim.
+        """Conv(5x5, s2) then 3x3 stride-2 convs, each followed by `conv_depth` residual 3x3
+        stride-1 convs (x + relu(conv(x))), all with ReLU; flatten; linear to embed_dim.
 
         The stride-1 convs deepen the image path at a few weights each (the flat projection
-        holds most of them). No per-image normalisation layer: it would erase the absolute
-        colour and brightness that tell water from mud.
+        holds most of them); the skip keeps the deeper net as easy to train as the shallow
+        one (without it, depth 1 trained visibly slower). No per-image normalisation layer:
+        it would erase the absolute colour and brightness that tell water from mud.
         """
         super().__init__()
         layers: list[nn.Module] = []
@@ -63,7 +64,12 @@ class ImageEncoder(nn.Module):
 
     def forward(self, image: torch.Tensor, speed: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 3 x frames, h, w) normalised image(s), speed (B,) m/s -> (B, state_tokens * embed_dim)."""
-        x = self.proj(self.conv(image).flatten(1))
+        x = image
+        for layer in self.conv:
+            if isinstance(layer, nn.Conv2d):
+                y = F.relu(layer(x))
+                x = x + y if layer.stride == (1, 1) else y  # the stride-1 (conv_depth) convs are residual
+        x = self.proj(x.flatten(1))
         if self.speed is not None:
             x = x + self.speed(self._speed_feature(speed, x.shape[0]))
         return F.relu(x)
@@ -87,9 +93,9 @@ class ImageEncoder(nn.Module):
         convs = [(index, layer) for index, layer in enumerate(self.conv) if isinstance(layer, nn.Conv2d)]
         for n, (index, layer) in enumerate(convs):
             weight, bias = params[f"conv.{index}.weight"], params[f"conv.{index}.bias"]
-            x = F.conv2d(x, weight.flatten(0, 1), bias.flatten(), stride=layer.stride, padding=layer.padding,
-                         groups=1 if n == 0 else members)
-            x = F.relu(x)
+            y = F.relu(F.conv2d(x, weight.flatten(0, 1), bias.flatten(), stride=layer.stride, padding=layer.padding,
+                                groups=1 if n == 0 else members))
+            x = x + y if layer.stride == (1, 1) else y
         x = x.reshape(x.shape[0], members, -1).transpose(0, 1)  # member m's channels are contiguous
         x = torch.baddbmm(params["proj.bias"].unsqueeze(1), x, params["proj.weight"].transpose(1, 2))
         if self.speed is not None:

@@ -180,6 +180,22 @@ def test_conv_depth_deepens_the_encoder_and_batched_predict_still_equals_a_loop(
             assert torch.allclose(pred.collision[m], out["collision_logit"].sigmoid(), atol=1e-5)
 
 
+def test_conv_depth_blocks_are_residual_so_zeroed_ones_leave_the_shallow_encoder():
+    shallow = Ensemble(ModelConfig(horizon=6, **SMALL), size=2, seed=5).eval()
+    deep = Ensemble(ModelConfig(horizon=6, conv_depth=1, **SMALL), size=2, seed=5).eval()
+    strided = [m for m in shallow.base.encoder.conv if isinstance(m, torch.nn.Conv2d)]
+    with torch.no_grad():
+        for conv in deep.base.encoder.conv:
+            if isinstance(conv, torch.nn.Conv2d):
+                conv.weight.zero_(), conv.bias.zero_()
+                if conv.stride == (2, 2):
+                    source = strided.pop(0)
+                    conv.weight.copy_(source.weight), conv.bias.copy_(source.bias)
+        deep.base.encoder.proj.load_state_dict(shallow.base.encoder.proj.state_dict())
+        image = torch.rand(3, 3, 24, 40)
+        assert torch.allclose(deep.base.encoder(image), shallow.base.encoder(image), atol=1e-6)
+
+
 def test_negative_conv_depth_is_refused():
     with pytest.raises(ValueError, match="conv_depth"):
         ModelConfig(conv_depth=-1)
