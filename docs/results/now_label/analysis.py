@@ -6,7 +6,10 @@ target row, seen from the older image with the actions actually driven) and the 
 window's start. It then scores, as step-0 macro F1:
   - temporal ensembling: mixing the two predictions of the same row;
   - an oracle that adds w * onehot(label now) to the log-probabilities, w fitted per stride
-    on these same windows (so an optimistic bound for any input that tells the model "now").
+    on these same windows (so an optimistic bound for any input that tells the model "now");
+  - the obstacle classes as one (obstacle or not): F1, and recall split by whether the car
+    is already near an obstacle at the window's start (an obstacle event that continues)
+    or not (one that begins).
 
     PYTHONPATH=. python docs/results/now_label/analysis.py models/transformer_h10.pt data/v2/heldout120
 """
@@ -79,6 +82,14 @@ def report(d: dict[str, np.ndarray]) -> None:
     print(f"{len(true)} windows\n| prediction of the step-0 label | macro F1 | stride 1 / 2 / 3 |\n|---|---|---|")
     for name, pred in rows:
         print(f"| {name} | {macro_f1(true, pred):.3f} | {by_stride(pred)} |")
+    obstacle, predicted, near_now = true < 3, log_now.argmax(1) < 3, d["now"] < 3  # classes 0-2: tree, other, human
+    binary_f1 = 2 * (obstacle & predicted).sum() / (obstacle.sum() + predicted.sum())
+    print(f"\nobstacle or not, step 0: F1 {binary_f1:.3f}; recall of obstacle labels by stride 1 / 2 / 3:")
+    for name, now_mask in (("already near an obstacle at the start", near_now), ("not near one at the start", ~near_now)):
+        recall = [predicted[obstacle & now_mask & (stride == k)].mean() for k in (1, 2, 3)]
+        share = [(obstacle & now_mask & (stride == k)).sum() / (obstacle & (stride == k)).sum() for k in (1, 2, 3)]
+        print(f"- {name}: recall {' / '.join(f'{r:.2f}' for r in recall)} "
+              f"(share of the obstacle labels {' / '.join(f'{x:.2f}' for x in share)})")
 
 
 if __name__ == "__main__":
