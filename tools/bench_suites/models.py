@@ -61,7 +61,8 @@ def model_config(kind: str, cfg: dict) -> ModelConfig:
 
 def _describe(model: ModelConfig) -> str:
     inputs = f"{model.frames} frame(s)" + (" + speed" if model.speed_input else "")
-    return f"width {model.embed_dim}, {model.state_tokens} image token(s), {model.num_layers} layer(s), {inputs}"
+    depth = f", conv depth {model.conv_depth}" if model.conv_depth else ""
+    return f"width {model.embed_dim}, {model.state_tokens} image token(s), {model.num_layers} layer(s), {inputs}{depth}"
 
 
 def _median_ms(fn, repeats: int, warmup: int = 3, rounds: int = 1) -> tuple[float, float]:
