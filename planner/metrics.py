@@ -37,10 +37,12 @@ def confusion_matrix(true: np.ndarray, pred: np.ndarray, num_classes: int) -> np
 
 
 def per_class_f1(cm: np.ndarray) -> np.ndarray:
-    """F1 of each class from a confusion matrix (rows true); 0 where a class is neither present nor predicted."""
+    """F1 of each class from a confusion matrix (rows true), or from a (..., C, C) stack of them;
+    0 where a class is neither present nor predicted."""
     cm = np.asarray(cm, dtype=np.float64)
-    support = cm.sum(0) + cm.sum(1)
-    return np.divide(2 * np.diag(cm), support, out=np.zeros(len(cm)), where=support > 0)
+    support = cm.sum(-1) + cm.sum(-2)
+    tp = np.diagonal(cm, axis1=-2, axis2=-1)
+    return np.divide(2 * tp, support, out=np.zeros_like(tp), where=support > 0)
 
 
 def classification_report(true: np.ndarray, pred: np.ndarray, num_classes: int) -> dict:
@@ -94,11 +96,8 @@ def group_confusions(true: np.ndarray, pred: np.ndarray, groups: np.ndarray, num
 def macro_f1_of_confusions(cm: np.ndarray) -> np.ndarray:
     """Macro F1 of each confusion matrix in a (..., C, C) stack, by `classification_report`'s rule."""
     cm = np.asarray(cm, dtype=np.float64)
-    tp = np.diagonal(cm, axis1=-2, axis2=-1)
-    support = cm.sum(-1) + cm.sum(-2)
-    used = support > 0
-    f1 = np.divide(2 * tp, support, out=np.zeros_like(tp), where=used)
-    return f1.sum(-1) / np.maximum(used.sum(-1), 1)
+    used = (cm.sum(-1) + cm.sum(-2)) > 0
+    return per_class_f1(cm).sum(-1) / np.maximum(used.sum(-1), 1)
 
 
 def bootstrap_macro_f1(confusions: np.ndarray, reps: int = 1000, level: float = 0.95,

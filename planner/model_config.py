@@ -15,7 +15,7 @@ class ModelConfig:
     horizon: int = 20
     image_size: tuple[int, int] = (48, 80)
     conv_channels: tuple[int, ...] = (16, 32, 48, 64)
-    conv_depth: int = 0  # 3x3 stride-1 convs after each strided one: a deeper image path, few weights
+    conv_depth: int = 0  # residual 3x3 stride-1 convs after each strided one: a deeper image path, few weights
     embed_dim: int = 32
     state_tokens: int = 1  # the image enters the transformer as this many tokens of embed_dim
     frames: int = 1  # 2 = the encoder also sees an earlier frame: motion, and the ground now under the car

@@ -47,8 +47,9 @@ def test_log_variance_stays_inside_its_bounds():
     assert out["disp_logvar"].min() >= cfg.logvar_min and out["disp_logvar"].max() <= cfg.logvar_max
 
 
-def test_batched_predict_equals_a_loop_over_members_and_candidates():
-    ens = Ensemble(ModelConfig(horizon=8, **SMALL), size=4, seed=3).eval()
+@pytest.mark.parametrize("conv_depth", [0, 2])
+def test_batched_predict_equals_a_loop_over_members_and_candidates(conv_depth):
+    ens = Ensemble(ModelConfig(horizon=8, conv_depth=conv_depth, **SMALL), size=4, seed=3).eval()
     image = np.random.default_rng(0).integers(0, 256, (72, 128, 3), dtype=np.uint8)
     actions = torch.rand(6, 8, 2)
     pred = ens.predict(image, actions)
@@ -59,6 +60,7 @@ def test_batched_predict_equals_a_loop_over_members_and_candidates():
                 out = member(x, actions[c : c + 1])
                 assert torch.allclose(pred.event_probs[m, c], out["event_logits"][0].softmax(-1), atol=1e-5)
                 assert torch.allclose(pred.disp_mean[m, c], out["disp_mean"][0] * ens.disp_scale, atol=1e-5)
+                assert torch.allclose(pred.collision[m, c], out["collision_logit"][0].sigmoid(), atol=1e-5)
 
 
 def test_two_frame_speed_model_batched_predict_equals_a_loop_and_uses_both_inputs():
@@ -162,22 +164,13 @@ def test_state_tokens_widen_the_image_path_and_keep_the_causal_mask():
     assert ens.base.encoder.proj.out_features == 4 * cfg.embed_dim
 
 
-def test_conv_depth_deepens_the_encoder_and_batched_predict_still_equals_a_loop():
+def test_conv_depth_deepens_the_encoder_and_keeps_the_feature_map():
     shallow = Ensemble(ModelConfig(horizon=6, **SMALL), size=3, seed=5)
-    deep = Ensemble(ModelConfig(horizon=6, conv_depth=2, **SMALL), size=3, seed=5).eval()
+    deep = Ensemble(ModelConfig(horizon=6, conv_depth=2, **SMALL), size=3, seed=5)
     convs = [m for m in deep.base.encoder.conv if isinstance(m, torch.nn.Conv2d)]
     assert len(convs) == 3 * len(SMALL["conv_channels"])
     assert [c.stride[0] for c in convs] == [2, 1, 1] * len(SMALL["conv_channels"])
     assert deep.base.encoder.proj.in_features == shallow.base.encoder.proj.in_features  # same feature map size
-    image = np.random.default_rng(1).integers(0, 256, (72, 128, 3), dtype=np.uint8)
-    actions = torch.rand(4, 6, 2)
-    pred = deep.predict(image, actions)
-    x = (to_model_input(image, (24, 40))[None] - deep.image_mean) / deep.image_std
-    with torch.no_grad():
-        for m, member in enumerate(deep.unstack()):
-            out = member(x.expand(4, -1, -1, -1), actions)
-            assert torch.allclose(pred.event_probs[m], out["event_logits"].softmax(-1), atol=1e-5)
-            assert torch.allclose(pred.collision[m], out["collision_logit"].sigmoid(), atol=1e-5)
 
 
 def test_conv_depth_blocks_are_residual_so_zeroed_ones_leave_the_shallow_encoder():

@@ -2,7 +2,7 @@
 kind: lstm
 image_size: [48, 80]
 conv_channels: [16, 32, 48, 64]
-conv_depth: 0         # 3x3 stride-1 convs after each strided conv (deeper image path, few weights)
+conv_depth: 0         # residual 3x3 stride-1 convs after each strided conv (deeper image path, few weights)
 embed_dim: 32
 state_tokens: 4       # image embedding of 4 x embed_dim (the same encoder as the transformer) sets the state
 num_layers: 1

@@ -2,7 +2,7 @@
 kind: transformer
 image_size: [48, 80]
 conv_channels: [16, 32, 48, 64]
-conv_depth: 0         # 3x3 stride-1 convs after each strided conv (deeper image path, few weights)
+conv_depth: 0         # residual 3x3 stride-1 convs after each strided conv (deeper image path, few weights)
 embed_dim: 32
 state_tokens: 4       # the image enters as 4 tokens of embed_dim: a 128-d image path, 3 more tokens per candidate
 num_layers: 2
