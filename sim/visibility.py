@@ -63,7 +63,7 @@ def step0_obstacle_places(layout: Layout, event: np.ndarray, pose: np.ndarray, d
                           footprint: CameraFootprint) -> dict[str, Counter]:
     """One episode: per obstacle class, where its obstacle was at the window start for every step-0 label of it.
 
-    Step 0 of a window starting at row `start` with stride k is row start + k (planner.windows);
+    Step 0 of a window starting at row `start` with stride k is row start + k (planner.learning.windows);
     its obstacle is the nearest of the labelled class at that row.
     """
     counts = {name: Counter() for name in OBSTACLE_CLASSES}

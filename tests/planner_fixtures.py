@@ -141,8 +141,8 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool
 
     `motion` builds the two-frame model (the earlier frame two steps back) that also takes the car's speed.
     """
-    from planner.model_config import ModelConfig
-    from planner.training import TrainSettings, train
+    from planner.models.config import ModelConfig
+    from planner.learning.training import TrainSettings, train
 
     out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_{horizon}_{int(motion)}_"))
     atexit.register(shutil.rmtree, out, ignore_errors=True)

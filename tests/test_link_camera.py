@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from planner.pursuit import PursuitPlanner
+from planner.planners.pursuit import PursuitPlanner
 from rover_peer import wait_until
 from vehicle_link.camera import CameraReader
 from vehicle_link.mavlink import MavlinkVehicle

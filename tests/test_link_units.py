@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from offroad_types import GeoOrigin, Observation
-from planner.base import image_age_scale
-from planner.pursuit import PursuitPlanner
+from planner.planners.base import image_age_scale
+from planner.planners.pursuit import PursuitPlanner
 from vehicle_link import watchdog as wd
 from vehicle_link.limits import CommandGate
 from vehicle_link.pwm import ChannelMap, override_fields, release_fields

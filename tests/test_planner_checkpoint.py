@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from offroad_types import EVENT_CLASSES
-from planner.checkpoint import CheckpointError, camera_differences, check_camera, load_checkpoint, save_checkpoint
-from planner.ensemble import Ensemble, Normalization
-from planner.model_config import ModelConfig
+from planner.models.checkpoint import CheckpointError, camera_differences, check_camera, load_checkpoint, save_checkpoint
+from planner.models.ensemble import Ensemble, Normalization
+from planner.models.config import ModelConfig
 
 torch.set_num_threads(2)
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import torch
 
-from planner.evaluation import evaluate_checkpoint
-from planner.model_config import ModelConfig
-from planner.training import TrainSettings, train
+from planner.learning.evaluation import evaluate_checkpoint
+from planner.models.config import ModelConfig
+from planner.learning.training import TrainSettings, train
 from planner_fixtures import SMALL_MODEL
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,11 +9,11 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from planner.data import WindowDataset, WindowSpec
-from planner.images import to_model_input
-from planner.shards import DataError, Episode, load_dataset
-from planner.splits import bootstrap_counts, split_episodes
-from planner.windows import make_window, valid_strides
+from planner.learning.data import WindowDataset, WindowSpec
+from planner.models.images import to_model_input
+from planner.learning.shards import DataError, Episode, load_dataset
+from planner.learning.splits import bootstrap_counts, split_episodes
+from planner.learning.windows import make_window, valid_strides
 from planner_fixtures import shared_dataset, write_synthetic_dataset
 
 torch.set_num_threads(2)

@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from offroad_types import EVENT_CLASSES
-from planner.checkpoint import CheckpointError, load_checkpoint
-from planner.evaluation import Predictions, compare_step0_f1, evaluate_checkpoint, ood_separation, step_metrics
-from planner.shards import DataError
+from planner.models.checkpoint import CheckpointError, load_checkpoint
+from planner.learning.evaluation import Predictions, compare_step0_f1, evaluate_checkpoint, ood_separation, step_metrics
+from planner.learning.shards import DataError
 from planner_fixtures import shared_dataset, trained_checkpoint, write_synthetic_dataset
 from sim.config import load_group_config
 

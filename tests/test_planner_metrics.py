@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.metrics import (
+from planner.learning.metrics import (
     auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
     macro_f1_of_confusions, paired_f1_difference, per_class_f1,
 )

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from planner.ensemble import Ensemble
-from planner.images import to_model_input
-from planner.model_config import ModelConfig
+from planner.models.ensemble import Ensemble
+from planner.models.images import to_model_input
+from planner.models.config import ModelConfig
 
 torch.set_num_threads(2)
 SMALL = dict(image_size=(24, 40), conv_channels=(8, 16, 16))
@@ -138,7 +138,7 @@ def test_predict_rejects_wrong_action_shape():
 def test_lstm_initial_state_depends_on_the_embedding_direction_not_its_magnitude():
     """Image embeddings are unnormalised (about 10 in magnitude on trained sim models); an
     un-normalised tanh initial state saturated on them and the LSTM stopped seeing the image."""
-    from planner.models import ActionDecoder
+    from planner.models.members import ActionDecoder
 
     torch.manual_seed(0)
     decoder = ActionDecoder(ModelConfig(kind="lstm", horizon=5))

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from offroad_types import NEUTRAL, Observation
-from planner.frame_history import FrameHistory
-from planner.sampling import ARCS, SamplingPlanner
+from planner.planners.frame_history import FrameHistory
+from planner.planners.sampling import ARCS, SamplingPlanner
 from planner_fixtures import trained_checkpoint
 
 torch.set_num_threads(1)

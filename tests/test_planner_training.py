@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from planner.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
-from planner.evaluation import evaluate_checkpoint
-from planner.model_config import ModelConfig
-from planner.shards import DataError
-from planner.training import TrainSettings, train
+from planner.models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
+from planner.learning.evaluation import evaluate_checkpoint
+from planner.models.config import ModelConfig
+from planner.learning.shards import DataError
+from planner.learning.training import TrainSettings, train
 from planner_fixtures import SMALL_MODEL, shared_dataset, trained_checkpoint, write_synthetic_dataset
 
 torch.set_num_threads(1)

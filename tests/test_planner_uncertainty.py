@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch.distributions import Independent, Normal, kl_divergence
 
-from planner.uncertainty import (
+from planner.models.uncertainty import (
     bernoulli_mi, bhattacharyya_diag_gaussian, bhattacharyya_paide, categorical_mi, kl_diag_gaussian, kl_paide,
 )
 

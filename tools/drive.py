@@ -24,8 +24,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from offroad_types import Command, Observation
-from planner.base import Planner
-from planner.checkpoint import CheckpointError, check_camera
+from planner.planners.base import Planner
+from planner.models.checkpoint import CheckpointError, check_camera
 from sim.config import load_group_config
 from vehicle_link import watchdog as wd
 

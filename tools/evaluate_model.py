@@ -14,11 +14,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from planner.checkpoint import CheckpointError
-from planner.eval_plots import markdown_table, plot_confusions, plot_metrics, plot_uncertainty
-from planner.evaluation import compare_step0_f1, evaluate_checkpoint
-from planner.shards import DataError
-from planner.training import compute_threads
+from planner.models.checkpoint import CheckpointError
+from planner.learning.plots import markdown_table, plot_confusions, plot_metrics, plot_uncertainty
+from planner.learning.evaluation import compare_step0_f1, evaluate_checkpoint
+from planner.learning.shards import DataError
+from planner.learning.training import compute_threads
 
 
 def model_labels(paths: list[str], results: list[dict]) -> list[str]:

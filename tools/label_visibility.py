@@ -17,7 +17,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from planner.shards import DataError, DatasetInfo, load_dataset
+from planner.learning.shards import DataError, DatasetInfo, load_dataset
 from sim.layout import Layout, generate_layout
 from sim.visibility import OBSTACLE_CLASSES, CameraFootprint, step0_obstacle_places
 

@@ -12,11 +12,11 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from planner.checkpoint import CheckpointError
-from planner.losses import LossWeights
-from planner.model_config import ModelConfig
-from planner.shards import DataError
-from planner.training import SplitSpec, TrainSettings, train
+from planner.models.checkpoint import CheckpointError
+from planner.learning.losses import LossWeights
+from planner.models.config import ModelConfig
+from planner.learning.shards import DataError
+from planner.learning.training import SplitSpec, TrainSettings, train
 
 
 def settings_from_cfg(cfg: DictConfig) -> TrainSettings:

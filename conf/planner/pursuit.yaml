@@ -1,5 +1,5 @@
 # Bring-up planner: pure pursuit straight to the goal at a fixed throttle.
-_target_: planner.pursuit.PursuitPlanner
+_target_: planner.planners.pursuit.PursuitPlanner
 goal: ${goal}
 goal_latlon: ${goal_latlon}
 throttle: 0.3

@@ -1,5 +1,5 @@
 # BADGR-style random shooting with the learned ensemble (planner/sampling.py).
-_target_: planner.sampling.SamplingPlanner
+_target_: planner.planners.sampling.SamplingPlanner
 checkpoint: ${checkpoint}
 goal: ${goal}
 goal_latlon: ${goal_latlon}

@@ -22,14 +22,14 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, RandomSampler
 
-from planner.checkpoint import save_checkpoint
-from planner.ensemble import Ensemble
-from planner.images import to_model_input
-from planner.losses import LossWeights
-from planner.model_config import ModelConfig
-from planner.data import WindowDataset, WindowSpec
-from planner.shards import load_dataset
-from planner.training import compute_threads, train_step
+from planner.models.checkpoint import save_checkpoint
+from planner.models.ensemble import Ensemble
+from planner.models.images import to_model_input
+from planner.learning.losses import LossWeights
+from planner.models.config import ModelConfig
+from planner.learning.data import WindowDataset, WindowSpec
+from planner.learning.shards import load_dataset
+from planner.learning.training import compute_threads, train_step
 
 DEFAULTS = {
     "kinds": ["transformer", "lstm"],

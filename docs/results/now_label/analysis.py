@@ -19,12 +19,12 @@ import sys
 import numpy as np
 import torch
 
-from planner.checkpoint import load_checkpoint
-from planner.data import WindowDataset, WindowSpec
-from planner.images import to_model_input
-from planner.metrics import classification_report
-from planner.shards import load_dataset
-from planner.windows import make_window
+from planner.models.checkpoint import load_checkpoint
+from planner.learning.data import WindowDataset, WindowSpec
+from planner.models.images import to_model_input
+from planner.learning.metrics import classification_report
+from planner.learning.shards import load_dataset
+from planner.learning.windows import make_window
 
 
 @torch.inference_mode()

@@ -22,15 +22,15 @@ import torch
 from torch.utils.data import DataLoader
 
 from offroad_types import EVENT_CLASSES
-from planner.checkpoint import check_camera, load_checkpoint
-from planner.data import WindowDataset, WindowSpec
-from planner.ensemble import Ensemble
-from planner.metrics import (
+from planner.models.checkpoint import check_camera, load_checkpoint
+from planner.learning.data import WindowDataset, WindowSpec
+from planner.models.ensemble import Ensemble
+from planner.learning.metrics import (
     auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
     paired_f1_difference, per_class_f1,
 )
-from planner.shards import DataError, load_dataset
-from planner.training import episodes_of
+from planner.learning.shards import DataError, load_dataset
+from planner.learning.training import episodes_of
 
 UNCERTAINTY_MEASURES = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
 MIN_BEARING_DISTANCE_M = 0.1  # below this the true bearing is noise and is left out

@@ -21,9 +21,9 @@ import numpy as np
 import torch
 
 from offroad_types import EVENT_INDEX, NEUTRAL, Command, Observation
-from planner.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
-from planner.checkpoint import load_checkpoint
-from planner.frame_history import FrameHistory
+from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
+from planner.models.checkpoint import load_checkpoint
+from planner.planners.frame_history import FrameHistory
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
 FRAME_STEP_S = 0.2  # one model step at stride 1: one data row

@@ -2,7 +2,7 @@
 
 Each item is the image at a window's start (with `frames=2` stacked with the image
 `frame_gap` strides earlier, or the first row's near an episode start) plus its H actions,
-the start speed and per-step targets (`planner.windows`). The stride (1, 2 or 3 frames) and
+the start speed and per-step targets (`planner.learning.windows`). The stride (1, 2 or 3 frames) and
 the augmentation are drawn from a generator seeded by (seed, epoch, item), so a sample is the same whatever the number of
 DataLoader workers, and a resumed run sees the same data as an uninterrupted one.
 Each worker opens the HDF5 files itself, lazily; handles are never pickled.
@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from planner.images import colour_jitter, flip_sample, to_model_input
-from planner.shards import DataError, Episode
-from planner.windows import make_window, valid_strides
+from planner.models.images import colour_jitter, flip_sample, to_model_input
+from planner.learning.shards import DataError, Episode
+from planner.learning.windows import make_window, valid_strides
 
 _MAX_OPEN_FILES = 32
 

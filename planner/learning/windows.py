@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.shards import Episode
+from planner.learning.shards import Episode
 
 
 def valid_strides(episode: Episode, horizon: int, strides: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:

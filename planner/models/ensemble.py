@@ -3,7 +3,7 @@
 Member weights are stacked along a leading axis (torch.func.stack_module_state) and run
 as grouped weights: the image encoder as grouped convolutions, the action decoder through
 torch.func.functional_call with every linear layer one batched matmul over members
-(`planner.models.Linear`). For planning, the image is encoded once per member and the
+(`planner.models.members.Linear`). For planning, the image is encoded once per member and the
 embedding is broadcast over the candidate action sequences.
 """
 
@@ -17,10 +17,10 @@ import torch
 import torch.nn as nn
 from torch.func import functional_call, stack_module_state
 
-from planner.images import to_model_input
-from planner.model_config import ModelConfig
-from planner.models import Member
-from planner.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
+from planner.models.images import to_model_input
+from planner.models.config import ModelConfig
+from planner.models.members import Member
+from planner.models.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,7 @@ class Ensemble(nn.Module):
         return {n: p.detach() for n, p in zip(self.names, self.weights)}
 
     def load_stacked_state(self, state: dict[str, torch.Tensor]) -> None:
-        """Copy stacked weights in (names and shapes must match; see planner.checkpoint)."""
+        """Copy stacked weights in (names and shapes must match; see planner.models.checkpoint)."""
         with torch.no_grad():
             for n, p in zip(self.names, self.weights):
                 p.copy_(state[n])
@@ -165,7 +165,7 @@ class Ensemble(nn.Module):
         """Planning: one camera image (uint8 HxWx3) and N candidate action sequences (N, H, 2).
 
         The image is resized and encoded once per member; the embedding is shared by all
-        candidates. Actions are [steer, throttle feature] as in `planner.windows`. A
+        candidates. Actions are [steer, throttle feature] as in `planner.learning.windows`. A
         two-frame model also needs the image of one step (0.2 s) earlier, a speed_input
         model the speed feature (m/s, scaled like the throttle).
         """

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.shards import DataError, Episode
+from planner.learning.shards import DataError, Episode
 
 SPLITS = ("train", "val", "test")
 

@@ -1,7 +1,7 @@
 """Read and validate a dataset directory (docs/dataset.md): manifest, shards, per-episode labels.
 
 Only the small per-row arrays are loaded here; images stay on disk and are read by
-`planner.data` one frame at a time.
+`planner.learning.data` one frame at a time.
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ from pathlib import Path
 import torch
 
 from offroad_types import EVENT_CLASSES
-from planner.ensemble import Ensemble, Normalization
-from planner.model_config import ModelConfig
+from planner.models.ensemble import Ensemble, Normalization
+from planner.models.config import ModelConfig
 
 FORMAT = "offroad-ensemble"
 VERSION = 1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from offroad_types import NEUTRAL, Command, Observation, wrap_angle
-from planner.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
+from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 
 
 class PursuitPlanner(Planner):

@@ -17,7 +17,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from planner.model_config import ModelConfig
+from planner.models.config import ModelConfig
 
 class Linear(nn.Linear):
     """nn.Linear that also accepts member-stacked weights: weight (M, out, in), input (M, ..., in)."""

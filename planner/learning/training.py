@@ -21,15 +21,15 @@ from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from offroad_types import EVENT_CLASSES
-from planner.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from planner.data import WindowDataset, WindowSpec
-from planner.ensemble import Ensemble, Normalization
-from planner.losses import LossWeights, class_weights, ensemble_loss, per_sample_loss, positive_weight
-from planner.metrics import classification_report
-from planner.model_config import ModelConfig
-from planner.shards import DataError, DatasetInfo, Episode, load_dataset
-from planner.splits import bootstrap_counts, split_episodes
-from planner.windows import make_window
+from planner.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from planner.learning.data import WindowDataset, WindowSpec
+from planner.models.ensemble import Ensemble, Normalization
+from planner.learning.losses import LossWeights, class_weights, ensemble_loss, per_sample_loss, positive_weight
+from planner.learning.metrics import classification_report
+from planner.models.config import ModelConfig
+from planner.learning.shards import DataError, DatasetInfo, Episode, load_dataset
+from planner.learning.splits import bootstrap_counts, split_episodes
+from planner.learning.windows import make_window
 
 log = logging.getLogger(__name__)
 
