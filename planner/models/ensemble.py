@@ -1,10 +1,12 @@
 """A real ensemble of independently initialised members, evaluated together in one call.
 
 Member weights are stacked along a leading axis (torch.func.stack_module_state) and run
-as grouped weights: the image encoder as grouped convolutions, the action decoder through
-torch.func.functional_call with every linear layer one batched matmul over members
-(`planner.models.members.Linear`). For planning, the image is encoded once per member and the
-embedding is broadcast over the candidate action sequences.
+as grouped weights: the image encoder as grouped convolutions, the action decoder as a
+member module whose parameters are the stacked weights themselves, every linear layer one
+batched matmul over members (`planner.models.members.Linear`). For planning, `encode` runs
+everything that depends only on the image once per member (the embedding and, for a causal
+transformer, the image tokens' keys and values in every layer) and `predict_encoded` runs
+only the action part for the candidate sequences.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn as nn
-from torch.func import functional_call, stack_module_state
+from torch.func import stack_module_state
 
 from planner.models.images import to_model_input
 from planner.models.config import ModelConfig
@@ -69,6 +71,23 @@ class Prediction:
         }
 
 
+@dataclass(frozen=True)
+class EncodedImage:
+    """One camera input encoded by every member: all of the model that does not depend on the actions."""
+
+    embedding: torch.Tensor  # (M, 1, state_tokens * embed_dim)
+    prepared: tuple[torch.Tensor, ...]  # the decoder's image-only part (ActionDecoder.prepare)
+
+
+def with_parameters(module: nn.Module, parameters: dict[str, nn.Parameter]) -> nn.Module:
+    """A copy of `module` whose named parameters are the given objects (shared, not copied)."""
+    out = copy.deepcopy(module)
+    for name, parameter in parameters.items():
+        owner, _, leaf = name.rpartition(".")
+        setattr(out.get_submodule(owner), leaf, parameter)
+    return out
+
+
 class Ensemble(nn.Module):
     """M members of one ModelConfig with stacked weights; `forward` trains, `predict` plans."""
 
@@ -88,6 +107,8 @@ class Ensemble(nn.Module):
         self.names = list(params)
         self.weights = nn.ParameterList(nn.Parameter(params[n]) for n in self.names)
         self._base = [copy.deepcopy(members[0])]  # structure and buffers only; hidden from parameters()
+        # the same structure running on the stacked weights themselves (shared, so training updates it)
+        self._stacked = [with_parameters(members[0], dict(zip(self.names, self.weights)))]
         norm = normalization or Normalization()
         stats = norm.to_dict(cfg.horizon)
         self.register_buffer("image_mean", torch.tensor(stats["image_mean"]).view(3, 1, 1))
@@ -96,13 +117,19 @@ class Ensemble(nn.Module):
 
     @property
     def base(self) -> Member:
-        """The member module whose structure functional_call runs with stacked weights."""
+        """A plain member module: the structure (and buffers) every member shares."""
         return self._base[0]
 
+    @property
+    def stacked(self) -> Member:
+        """The member module whose parameters are the stacked weights (M, ...): runs all members at once."""
+        return self._stacked[0]
+
     def train(self, mode: bool = True) -> "Ensemble":
-        """Switch train/eval mode, including the hidden base module (dropout)."""
+        """Switch train/eval mode, including the hidden member modules (dropout)."""
         super().train(mode)
         self.base.train(mode)
+        self.stacked.train(mode)
         return self
 
     def normalization(self) -> Normalization:
@@ -121,11 +148,6 @@ class Ensemble(nn.Module):
             for n, p in zip(self.names, self.weights):
                 p.copy_(state[n])
 
-    def _split(self) -> tuple[dict, dict]:
-        enc = {n[len("encoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("encoder.")}
-        dec = {n[len("decoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("decoder.")}
-        return enc, dec
-
     def forward(self, images: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Raw outputs (M, B, H, ...) of every member for images (B or 1, 3 x frames, h, w) in [0, 1],
         actions (B, H, 2) and, for a speed_input model, speeds (B or 1,) in m/s scaled like the throttle.
@@ -133,9 +155,13 @@ class Ensemble(nn.Module):
         A single image is encoded once per member and shared by all B action sequences.
         Displacement outputs are in normalised units (metres divided by `disp_scale`).
         """
-        enc, dec = self._split()
-        state = self.base.encoder.stacked_forward(enc, self.normalize(images), speed).expand(-1, actions.shape[0], -1)
-        return functional_call(self.base.decoder, dec, (state, actions.expand(self.size, *actions.shape)))
+        state = self._embed(images, speed).expand(-1, actions.shape[0], -1)
+        return self.stacked.decoder(state, actions.expand(self.size, *actions.shape))
+
+    def _embed(self, images: torch.Tensor, speed: torch.Tensor | None) -> torch.Tensor:
+        """(B, 3 x frames, h, w) in [0, 1] -> every member's image state (M, B, state_tokens * embed_dim)."""
+        params = {n[len("encoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("encoder.")}
+        return self.base.encoder.stacked_forward(params, self.normalize(images), speed)
 
     def normalize(self, images: torch.Tensor) -> torch.Tensor:
         """(..., 3 x frames, h, w) in [0, 1] -> what the encoder takes: every frame by the stored channel stats."""
@@ -164,10 +190,17 @@ class Ensemble(nn.Module):
                 previous_image: np.ndarray | torch.Tensor | None = None, speed: float | None = None) -> Prediction:
         """Planning: one camera image (uint8 HxWx3) and N candidate action sequences (N, H, 2).
 
-        The image is resized and encoded once per member; the embedding is shared by all
-        candidates. Actions are [steer, throttle feature] as in `planner.learning.windows`. A
-        two-frame model also needs the image of one step (0.2 s) earlier, a speed_input
-        model the speed feature (m/s, scaled like the throttle).
+        The same as `predict_encoded(encode(image, previous_image, speed), actions)`.
+        """
+        return self.predict_encoded(self.encode(image, previous_image, speed), actions)
+
+    @torch.inference_mode()
+    def encode(self, image: np.ndarray | torch.Tensor, previous_image: np.ndarray | torch.Tensor | None = None,
+               speed: float | None = None) -> EncodedImage:
+        """Run the image-only part of every member once, for any number of `predict_encoded` calls.
+
+        The image is resized as in training. A two-frame model also needs the image of one
+        step (0.2 s) earlier, a speed_input model the speed feature (m/s, scaled like the throttle).
         """
         frames = [image]
         if self.cfg.frames == 2:
@@ -175,12 +208,19 @@ class Ensemble(nn.Module):
                 raise ValueError("this model also takes the previous step's image (frames=2); none was given")
             frames.append(previous_image)
         images = torch.cat([self._model_input(f) for f in frames], dim=0).unsqueeze(0)
-        if speed is not None:
-            speed = torch.tensor([float(speed)])
+        embedding = self._embed(images, None if speed is None else torch.tensor([float(speed)]))
+        return EncodedImage(embedding, tuple(self.stacked.decoder.prepare(embedding)))
+
+    @torch.inference_mode()
+    def predict_encoded(self, encoded: EncodedImage, actions: torch.Tensor) -> Prediction:
+        """Predictions for N candidate action sequences (N, H, 2) on an `encode`d image.
+
+        Actions are [steer, throttle feature] as in `planner.learning.windows`.
+        """
         actions = torch.as_tensor(actions, dtype=torch.float32)
         if actions.ndim != 3 or actions.shape[1:] != (self.cfg.horizon, self.cfg.action_dim):
             raise ValueError(f"actions must be (N, {self.cfg.horizon}, {self.cfg.action_dim}), got {tuple(actions.shape)}")
-        return self.to_prediction(self(images, actions, speed))
+        return self.to_prediction(self.stacked.decoder.decode(encoded.prepared, actions.expand(self.size, *actions.shape)))
 
     def _model_input(self, image: np.ndarray | torch.Tensor) -> torch.Tensor:
         """(3, h, w) float in [0, 1] from a uint8 camera image (or an already converted one)."""

@@ -123,6 +123,26 @@ class SelfAttention(nn.Module):
         out = torch.bmm(scores.softmax(-1), v).view(b, self.heads, length, dh)
         return self.out(out.transpose(1, 2).reshape(*lead, length, dim))
 
+    def keys_values(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Keys and values of tokens (..., L, D), each (..., heads, L, D / heads): what later tokens attend to."""
+        *lead, length, dim = x.shape
+        _, k, v = self.qkv(x).view(*lead, length, 3, self.heads, dim // self.heads).unbind(-3)
+        return k.transpose(-2, -3), v.transpose(-2, -3)
+
+    def attend_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
+        """Tokens (..., L, D) attending to cached earlier keys/values (lead broadcastable, P tokens) and to themselves.
+
+        `mask` is (L, P + L): the rows of the full mask that belong to these tokens.
+        """
+        *lead, length, dim = x.shape
+        dh = dim // self.heads
+        q, k, v = (t.transpose(-2, -3) for t in self.qkv(x).view(*lead, length, 3, self.heads, dh).unbind(-3))
+        past_k, past_v = (t.expand(*lead, *t.shape[-3:]) for t in past)
+        k, v = torch.cat([past_k, k], dim=-2), torch.cat([past_v, v], dim=-2)
+        scores = torch.matmul(q, k.transpose(-1, -2)) / math.sqrt(dh) + mask
+        out = torch.matmul(scores.softmax(-1), v)
+        return self.out(out.transpose(-2, -3).reshape(*lead, length, dim))
+
 
 class TransformerBlock(nn.Module):
     """Pre-norm transformer encoder block.
@@ -145,6 +165,11 @@ class TransformerBlock(nn.Module):
         x = x + self.drop(self.attn(self.norm1(x), mask))
         return x + self.drop(self.ff(self.norm2(x)))
 
+    def forward_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
+        """`forward` for the later tokens only, the earlier ones given by their cached keys and values."""
+        x = x + self.drop(self.attn.attend_cached(self.norm1(x), past, mask))
+        return x + self.drop(self.ff(self.norm2(x)))
+
 
 class TransformerCore(nn.Module):
     """K state tokens from the image, then H action tokens with learned positions; causal by default.
@@ -158,6 +183,7 @@ class TransformerCore(nn.Module):
         """Blocks plus a final LayerNorm; the mask lets action token j see the image and actions 1..j."""
         super().__init__()
         k = self.state_tokens = cfg.state_tokens
+        self.causal = cfg.causal
         self.position = nn.Parameter(torch.randn(cfg.horizon + k, cfg.embed_dim) * 0.02)
         self.blocks = nn.ModuleList(TransformerBlock(cfg) for _ in range(cfg.num_layers))
         self.norm = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
@@ -178,6 +204,35 @@ class TransformerCore(nn.Module):
             x = block(x, self.mask)
         return self.norm(x[..., self.state_tokens :, :])
 
+    def prepare(self, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """What `decode` needs of the image state (..., K*D).
+
+        Causal: the image tokens never attend to actions, so their keys and values in every
+        layer are the same for all candidates; they are computed here once (k, v per layer).
+        Not causal: the state itself, for the full sequence in `decode`.
+        """
+        if not self.causal:
+            return (state,)
+        k = self.state_tokens
+        x = state.unflatten(-1, (k, state.shape[-1] // k)) + self.position[..., :k, :].unsqueeze(-3)
+        past: list[torch.Tensor] = []
+        for index, block in enumerate(self.blocks):
+            past += block.attn.keys_values(block.norm1(x))
+            if index + 1 < len(self.blocks):
+                x = block(x, self.mask[:k, :k])
+        return tuple(past)
+
+    def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
+        """`forward` from `prepare`'s output: embedded actions (..., H, D) -> per-step features (..., H, D)."""
+        if not self.causal:
+            (state,) = prepared
+            return self(state.expand(*actions.shape[:-2], -1), actions)
+        k = self.state_tokens
+        x = actions + self.position[..., k:, :].unsqueeze(-3)
+        for index, block in enumerate(self.blocks):
+            x = block.forward_cached(x, prepared[2 * index : 2 * index + 2], self.mask[k:, :])
+        return self.norm(x)
+
 
 class LSTMCore(nn.Module):
     """BADGR's core: the image embedding sets the LSTM state, the actions are its inputs."""
@@ -195,7 +250,15 @@ class LSTMCore(nn.Module):
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """state (..., K*D), embedded actions (..., H, D) -> per-step hidden states (..., H, D)."""
-        init = torch.tanh(self.init_state(self.norm(state))).chunk(2 * len(self.inputs), dim=-1)
+        return self.decode(self.prepare(state), actions)
+
+    def prepare(self, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The initial (h, c) of every layer from the image state (..., K*D); shared by all candidates."""
+        return torch.tanh(self.init_state(self.norm(state))).chunk(2 * len(self.inputs), dim=-1)
+
+    def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
+        """Run the layers from `prepare`'s initial states (lead broadcastable) over embedded actions (..., H, D)."""
+        init = prepared
         x = actions
         for layer, (inp, rec) in enumerate(zip(self.inputs, self.recurrent)):
             h, c = init[2 * layer], init[2 * layer + 1]
@@ -223,7 +286,18 @@ class ActionDecoder(nn.Module):
 
     def forward(self, state: torch.Tensor, actions: torch.Tensor) -> dict[str, torch.Tensor]:
         """state (..., D), actions (..., H, 2) -> dict of per-step outputs, each (..., H, ...)."""
-        out = self.head(self.core(state, self.action_embed(actions)))
+        return self.outputs(self.head(self.core(state, self.action_embed(actions))))
+
+    def prepare(self, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The part of the decoder that depends only on the image state (see the core's `prepare`)."""
+        return self.core.prepare(state)
+
+    def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> dict[str, torch.Tensor]:
+        """`forward` from `prepare`'s output; its leading axes broadcast against actions' (..., H, 2)."""
+        return self.outputs(self.head(self.core.decode(prepared, self.action_embed(actions))))
+
+    def outputs(self, out: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Split the head's (..., H, C + 6) numbers into named outputs, bounding the log-variance."""
         c = self.cfg.num_classes
         span = self.cfg.logvar_max - self.cfg.logvar_min
         return {
