@@ -18,6 +18,9 @@ print_every_s: 0            # no per-tick lines; the progress bar shows the worl
 stop_at_goal: true
 resume_after_link_loss: false
 progress: true
+score:                      # the return every run is scored by (tools/drive_metrics.py), the same for every planner
+  position_weight: 1.0      # BADGR's a_pos: angle between the car's motion and the goal direction / pi
+  bumpiness_weight: 0.5     # BADGR's a_bum: per bumpy step
 
 hydra:
   callbacks:

@@ -179,7 +179,8 @@ class OffroadSim:
             yaw=float(state.yaw + self.rng.normal(0, sensors.heading_noise_std_rad)),
             speed=float(state.forward_speed + self.rng.normal(0, sensors.wheel_speed_noise_std)),
             accel=accel, gyro=gyro, pitch=float(state.pitch), lat=lat, lon=lon, goal_xy=self.goal,
-            extras={"goal_latlon": self.gps.origin.to_latlon(*self.goal)},
+            extras={"goal_latlon": self.gps.origin.to_latlon(*self.goal), "gps_xy": self.gps.origin.to_local(lat, lon),
+                    "bumpy": bool(labels.bumpy)},
         )
         pose = np.array([state.position[0], state.position[1], state.yaw, state.position[2], state.pitch], np.float32)
         reason = self._end_reason(state, labels)

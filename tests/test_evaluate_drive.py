@@ -16,7 +16,8 @@ from planner_fixtures import trained_checkpoint
 from rover_peer import wait_until
 from sim.config import load_group_config
 from sim.layout import generate_layout
-from tools.drive_report import aggregate, hit_approach, outcome, score_run
+from tools.drive_metrics import mean_uncertainty, proportion_interval, speed_stats, timing_stats
+from tools.drive_report import ReturnWeights, aggregate, hit_approach, outcome, score_run
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = "vehicle.sim_overrides={max_episode_steps: 12}"  # 12 ticks = 2.4 s of sim time per world
@@ -142,17 +143,37 @@ def write_run(run_dir: Path, path: list[tuple[float, float]], goal: tuple[float,
 def test_score_of_a_known_path(tmp_path):
     write_run(tmp_path / "a", [(0.0, 0.0), (3.0, 0.0), (3.0, 4.0)], (10.0, 0.0), "episode_collision", "hit human")
     write_run(tmp_path / "b", [(0.0, 0.0), (9.5, 0.0)], (10.0, 0.0), "goal")
-    a, b = score_run(tmp_path / "a", 0.2), score_run(tmp_path / "b", 0.2)
+    weights = ReturnWeights(episode_steps=10, position_weight=1.0, bumpiness_weight=0.5)
+    a, b = score_run(tmp_path / "a", 0.2, weights), score_run(tmp_path / "b", 0.2, weights)
     assert a["outcome"] == "collision" and a["hit"] == "human" and b["hit"] is None
     assert a["path_length_m"] == pytest.approx(7.0)
     assert a["start_distance_m"] == 10.0 and a["final_distance_m"] == pytest.approx(math.hypot(7, 4), abs=1e-3)
     assert a["progress"] == pytest.approx(1 - math.hypot(7, 4) / 10, abs=1e-4) and a["sim_time_s"] == pytest.approx(0.6)
     assert b["outcome"] == "goal" and b["progress"] == pytest.approx(0.95)
     assert outcome("episode_step_limit") == "episode_step_limit"
+    # return: the first tick heads at the goal (0), the second turns 90 degrees off it (-0.5);
+    # the collision then costs 1 + 1 + 0.5 for each of the 8 ticks left of the 10-tick episode
+    assert a["return"] == pytest.approx(-0.5 - 8 * 2.5) and b["return"] == pytest.approx(0.0)
     totals = aggregate({0: a, 1: b})
     assert totals == {"runs": 2, "goals": 1, "collisions": 1, "hits": {"human": 1}, "hits_in_camera_view_before": 0,
                       "mean_progress": pytest.approx((a["progress"] + 0.95) / 2, abs=1e-4),
-                      "mean_path_length_m": pytest.approx(8.25)}
+                      "mean_path_length_m": pytest.approx(8.25),
+                      "goal_rate_ci95": pytest.approx([0.0945, 0.9055], abs=1e-4),
+                      "collision_rate_ci95": pytest.approx([0.0945, 0.9055], abs=1e-4),
+                      "mean_return": pytest.approx(-10.25), "mean_speed_m_s": 0.0, "std_speed_m_s": 0.0,
+                      "mean_uncertainty": None}
+
+
+def test_speed_uncertainty_and_planning_time_of_a_run():
+    records = [{"observation": {"x": 0.0, "y": 0.0, "speed": s},
+                "diagnostics": {"uncertainty": u, "plan_time_s": p, "time_nmpc_s": p / 2}}
+               for s, u, p in [(1.0, 0.1, 0.010), (2.0, 0.3, 0.020), (3.0, None, 0.030)]]
+    assert speed_stats(records) == {"mean_speed_m_s": 2.0, "std_speed_m_s": pytest.approx(0.8165, abs=1e-4)}
+    assert mean_uncertainty(records) == pytest.approx(0.2)
+    timing = timing_stats(records)
+    assert timing["plan_time"]["median_ms"] == pytest.approx(20.0) and timing["time_nmpc"]["median_ms"] == pytest.approx(10.0)
+    assert timing["plan_time"]["p95_ms"] == pytest.approx(29.0)
+    assert proportion_interval(0, 0) is None and proportion_interval(10, 10)[1] == 1.0
 
 
 def write_ticks(run_dir: Path, poses: list[tuple[float, float, float, float]]) -> None:

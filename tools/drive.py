@@ -87,7 +87,9 @@ class DriveLoop:
                     if status.can_resume:
                         self.vehicle.resume()
                 obs = self.vehicle.observe()
+                planning = time.perf_counter()
                 cmd, diag = self.planner.plan(obs)
+                diag = {**diag, "plan_time_s": time.perf_counter() - planning}
                 accepted = self.vehicle.command(cmd.steer, cmd.throttle)
                 self.ticks += 1
                 self.last_diag = diag

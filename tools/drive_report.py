@@ -2,7 +2,8 @@
 
 One run's score: how it ended (goal, collision and what was hit, or another reason), the distance to the
 goal at the start and at the end, the share of that start distance covered, the path
-length and the simulated time (ticks x control period). For a collision, where the hit
+length, the simulated time (ticks x control period), and how it drove (tools.drive_metrics:
+return, speed, uncertainty, planning time per stage). For a collision, where the hit
 obstacle was a second before (`hit_approach`): could the camera have seen it coming?
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -19,10 +21,12 @@ from omegaconf import DictConfig, OmegaConf
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 import numpy as np  # noqa: E402
 
 from offroad_types import wrap_angle  # noqa: E402
 from sim.layout import Layout  # noqa: E402
+from tools.drive_metrics import mean_uncertainty, proportion_interval, run_return, speed_stats, timing_stats  # noqa: E402
 
 GOAL_REASONS = ("goal", "episode_goal")
 COLLISION_REASONS = ("episode_collision",)
@@ -49,18 +53,34 @@ def read_path(drive_log: Path) -> tuple[np.ndarray, tuple[float, float] | None]:
     return np.asarray(xy, dtype=np.float64).reshape(-1, 2), goal
 
 
-def score_run(run_dir: Path, control_dt: float) -> dict:
+def read_speeds(drive_log: Path) -> np.ndarray:
+    """Measured speed (m/s) of every tick of a drive.jsonl."""
+    return np.array([json.loads(line)["observation"].get("speed", 0.0) for line in drive_log.read_text().splitlines()])
+
+
+@dataclass(frozen=True)
+class ReturnWeights:
+    """How `tools.drive_metrics.run_return` scores a run: the episode's length and the reward's weights."""
+
+    episode_steps: int
+    position_weight: float = 1.0
+    bumpiness_weight: float = 0.5
+
+
+def score_run(run_dir: Path, control_dt: float, weights: ReturnWeights) -> dict:
     """Score of the run whose drive.jsonl and summary.json are in `run_dir` (see module doc)."""
     summary = json.loads((run_dir / "summary.json").read_text())
+    records = [json.loads(line) for line in (run_dir / "drive.jsonl").read_text().splitlines()]
     xy, goal = read_path(run_dir / "drive.jsonl")
     if goal is None or len(xy) == 0:
         raise ValueError(f"{run_dir}: the run logged no goal or no tick (end reason {summary['end_reason']})")
     start = math.dist(xy[0], goal)
     end = math.dist(xy[-1], goal)
     reason = (summary.get("final_status") or {}).get("reason") or ""
+    result = outcome(summary["end_reason"])
     return {
         "end_reason": summary["end_reason"],
-        "outcome": outcome(summary["end_reason"]),
+        "outcome": result,
         "hit": reason.removeprefix("hit ") if reason.startswith("hit ") else None,
         "ticks": summary["ticks"],
         "sim_time_s": round(summary["ticks"] * control_dt, 3),
@@ -68,6 +88,11 @@ def score_run(run_dir: Path, control_dt: float) -> dict:
         "final_distance_m": round(end, 3),
         "progress": round((start - end) / start, 4) if start > 0 else 1.0,
         "path_length_m": round(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()), 3),
+        "return": round(run_return(records, result, weights.episode_steps, weights.position_weight,
+                                   weights.bumpiness_weight), 3),
+        **speed_stats(records),
+        "mean_uncertainty": mean_uncertainty(records),
+        "planning_ms": timing_stats(records),
     }
 
 
@@ -115,35 +140,56 @@ def aggregate(scores: dict[int, dict]) -> dict:
         "hits_in_camera_view_before": sum(bool((r.get("hit_approach") or {}).get("in_camera_view")) for r in runs),
         "mean_progress": round(float(np.mean([r["progress"] for r in runs])), 4) if n else None,
         "mean_path_length_m": round(float(np.mean([r["path_length_m"] for r in runs])), 3) if n else None,
+        "goal_rate_ci95": proportion_interval(sum(r["outcome"] == "goal" for r in runs), n),
+        "collision_rate_ci95": proportion_interval(sum(r["outcome"] == "collision" for r in runs), n),
+        "mean_return": _mean(runs, "return"),
+        "mean_speed_m_s": _mean(runs, "mean_speed_m_s"),  # mean over runs of each run's mean and std of speed
+        "std_speed_m_s": _mean(runs, "std_speed_m_s"),
+        "mean_uncertainty": _mean(runs, "mean_uncertainty"),
     }
+
+
+def _mean(runs: list[dict], key: str) -> float | None:
+    values = [r[key] for r in runs if isinstance(r.get(key), (int, float))]
+    return round(float(np.mean(values)), 4) if values else None
 
 
 def markdown(scores: dict[int, dict], totals: dict) -> str:
     """One row per world and a total row."""
-    lines = ["| world | outcome | start dist. (m) | final dist. (m) | progress | path (m) | sim time (s) |",
-             "|---:|---|---:|---:|---:|---:|---:|"]
+    lines = ["| world | outcome | start dist. (m) | final dist. (m) | progress | path (m) | sim time (s) | return | "
+             "speed mean / std (m/s) | plan median / p95 (ms) |",
+             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for seed, r in sorted(scores.items()):
         what = f"{r['outcome']} ({r['hit']})" if r["hit"] else r["outcome"]
         if r.get("hit_approach"):
             a = r["hit_approach"]
             what += f", {a['seconds_before']:g} s before at {a['distance_m']:.1f} m, {a['bearing_deg']:+.0f} deg"
+        plan = r["planning_ms"].get("plan_time", {})
         lines.append(f"| {seed} | {what} | {r['start_distance_m']:.1f} | {r['final_distance_m']:.1f} | "
-                     f"{r['progress']:.0%} | {r['path_length_m']:.1f} | {r['sim_time_s']:.1f} |")
+                     f"{r['progress']:.0%} | {r['path_length_m']:.1f} | {r['sim_time_s']:.1f} | {r['return']:.1f} | "
+                     f"{r['mean_speed_m_s']:.2f} / {r['std_speed_m_s']:.2f} | "
+                     f"{plan.get('median_ms', float('nan')):.1f} / {plan.get('p95_ms', float('nan')):.1f} |")
+    plan = totals.get("planning_ms", {}).get("plan_time", {})
     lines.append(f"| all {totals['runs']} | {totals['goals']} goals, {totals['collisions']} collisions "
                  f"({totals['hits_in_camera_view_before']} in view before) | | | "
-                 f"{totals['mean_progress']:.0%} | {totals['mean_path_length_m']:.1f} | |")
+                 f"{totals['mean_progress']:.0%} | {totals['mean_path_length_m']:.1f} | | {totals['mean_return']:.1f} | "
+                 f"{totals['mean_speed_m_s']:.2f} / {totals['std_speed_m_s']:.2f} | "
+                 f"{plan.get('median_ms', float('nan')):.1f} / {plan.get('p95_ms', float('nan')):.1f} |")
     return "\n".join(lines)
 
 
-def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layout]], out: Path) -> Path:
-    """Top-down view per world: roads, obstacles, humans' paths, the car's path, start, goal and where it ended."""
+def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layout, np.ndarray]], out: Path,
+              top_speed: float = 3.0) -> Path:
+    """Top-down view per world: roads, obstacles, humans' paths, the car's path coloured by speed
+    (0 to `top_speed` m/s), start, goal and where it ended."""
     n = len(runs)
     cols = min(n, 5)
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows), squeeze=False)
     for ax in axes.flat[n:]:
         ax.axis("off")
-    for ax, (seed, (xy, goal, score, layout)) in zip(axes.flat, sorted(runs.items())):
+    speed_colours = plt.Normalize(0.0, top_speed)
+    for ax, (seed, (xy, goal, score, layout, speeds)) in zip(axes.flat, sorted(runs.items())):
         for road in layout.roads:
             ax.plot(road.points[:, 0], road.points[:, 1], color="0.8", lw=4, solid_capstyle="round", zorder=0)
         for kind, colour in (("tree", "forestgreen"), ("other_obstacle", "saddlebrown")):
@@ -151,7 +197,9 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
             ax.scatter(pts[:, 0], pts[:, 1], s=6, color=colour, zorder=1)
         for human in layout.humans:
             ax.plot([human.start[0], human.end[0]], [human.start[1], human.end[1]], color="orchid", lw=1, zorder=1)
-        ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.5, zorder=2)
+        segments = LineCollection(np.stack([xy[:-1], xy[1:]], axis=1), cmap="viridis", norm=speed_colours, lw=1.8, zorder=2)
+        segments.set_array(speeds[:-1])
+        ax.add_collection(segments)
         ax.plot(*xy[0], "o", color="tab:blue", zorder=3)
         ax.plot(*goal, "*", color="gold", markersize=12, markeredgecolor="k", zorder=3)
         end_marker = {"goal": ("o", "tab:green"), "collision": ("X", "tab:red")}.get(score["outcome"], ("s", "tab:orange"))
@@ -165,8 +213,10 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
         what = f"hit {score['hit']}" if score["hit"] else score["outcome"]
         ax.set_title(f"world {seed}: {what}, {score['progress']:.0%}", fontsize=9)
         ax.tick_params(labelsize=7)
-    fig.suptitle("closed loop: path (blue), goal (star), end (green goal / red X collision / orange other)", fontsize=9)
+    fig.suptitle("closed loop: path coloured by speed, goal (star), end (green goal / red X collision / orange other)",
+                 fontsize=9)
     fig.tight_layout()
+    fig.colorbar(plt.cm.ScalarMappable(norm=speed_colours, cmap="viridis"), ax=axes, shrink=0.6, label="speed (m/s)")
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out

@@ -24,7 +24,9 @@ from tqdm import tqdm
 from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.drive import check_model_camera, drive_once
-from tools.drive_report import aggregate, hit_approach, markdown, plot_runs, read_path, score_run
+from tools.drive_metrics import timing_stats
+from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, plot_runs, read_path, read_speeds,
+                                score_run)
 
 FINISHED = "summary.json"
 CUT_SHORT = ("interrupted", "error")  # end reasons of a run that has to be driven again
@@ -105,23 +107,30 @@ def main(cfg: DictConfig) -> None:
     sim_cfg = load_group_config("sim", "default", cfg.vehicle.sim_overrides)
     world_cfg = load_group_config("world", cfg.vehicle.world)
     layouts = {seed: generate_layout(world_cfg, seed) for seed in seeds}
-    scores = {seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt)) for seed in seeds}
+    weights = ReturnWeights(int(sim_cfg.max_episode_steps), float(cfg.score.position_weight),
+                            float(cfg.score.bumpiness_weight))
+    scores = {seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt), weights) for seed in seeds}
     for seed, score in scores.items():
         if score["hit"]:
             score["hit_approach"] = hit_approach(out_dir / f"world_{seed}", layouts[seed], score["hit"], HIT_LOOKBACK_S,
                                                  float(sim_cfg.control_dt), sim_cfg.sensors.camera)
     totals = aggregate(scores)
+    totals["planning_ms"] = timing_stats([json.loads(line) for seed in seeds
+                                          for line in (out_dir / f"world_{seed}" / "drive.jsonl").read_text().splitlines()])
     (out_dir / "closed_loop.json").write_text(json.dumps(
         {"planner": cfg.planner._target_, "checkpoint": cfg.checkpoint, "world": cfg.vehicle.world,
          "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}, indent=2))
     table = markdown(scores, totals)
     (out_dir / "closed_loop.md").write_text(table + "\n")
-    runs = {seed: (*read_path(out_dir / f"world_{seed}" / "drive.jsonl"), scores[seed], layouts[seed]) for seed in seeds}
+    runs = {seed: (*read_path(out_dir / f"world_{seed}" / "drive.jsonl"), scores[seed], layouts[seed],
+                   read_speeds(out_dir / f"world_{seed}" / "drive.jsonl")) for seed in seeds}
     figure = plot_runs(runs, out_dir / "trajectories.png")
     print(table)
+    plan = totals["planning_ms"].get("plan_time", {})
     print(f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions "
           f"({totals['hits_in_camera_view_before']} of them in the camera's view {HIT_LOOKBACK_S:g} s before), "
-          f"mean progress {totals['mean_progress']:.0%}")
+          f"mean progress {totals['mean_progress']:.0%}, mean return {totals['mean_return']:.1f}, "
+          f"speed {totals['mean_speed_m_s']:.2f} m/s, planning {plan.get('median_ms', float('nan')):.1f} ms median")
     print(f"results: {out_dir / 'closed_loop.json'}, {out_dir / 'closed_loop.md'}, {figure}")
 
 

@@ -20,16 +20,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from offroad_types import EVENT_INDEX, NEUTRAL, Command, Observation
-from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
-from planner.models.checkpoint import load_checkpoint
-from planner.planners.frame_history import FrameHistory
+from offroad_types import EVENT_INDEX, Command, Observation
+from planner.planners.base import camera_status, image_age_scale
+from planner.planners.learned import EnsemblePlanner, Situation
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
-FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
 
 
-class SamplingPlanner(Planner):
+class SamplingPlanner(EnsemblePlanner):
     """Random-shooting steering over the ensemble's predictions; a fixed throttle or a few levels."""
 
     def __init__(
@@ -56,8 +54,7 @@ class SamplingPlanner(Planner):
     ) -> None:
         """Load the ensemble; `candidates` >= ARCS + 1 sequences are scored per tick.
 
-        `threads` sets torch's intra-op threads for this process (None leaves them): one
-        thread is fastest for these small calls next to the sim or a MAVLink link.
+        `threads` sets torch's intra-op threads for this process (None leaves them).
         `scored_steps` K scores only the first K of the model's H steps (None: all): the goal
         term uses the predicted position at step K, the risk terms average steps 1..K. The
         models are causal, so this equals planning with a K-step model of the same weights.
@@ -67,7 +64,6 @@ class SamplingPlanner(Planner):
         `collision_over_steps` ("mean" or "max") turns the per-step collision probabilities into
         the collision term: "max" lets one risky step count fully instead of a tenth.
         """
-        self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         unknown = sorted(set(event_costs or {}) - set(EVENT_INDEX))
         if unknown:
             raise ValueError(f"event_costs names unknown classes {unknown}; classes: {list(EVENT_INDEX)}")
@@ -82,35 +78,23 @@ class SamplingPlanner(Planner):
         levels = [float(throttle), *(float(t) for t in extra_throttles)]
         if not all(0.0 <= t <= 1.0 for t in levels):
             raise ValueError(f"throttle and extra_throttles must be in [0, 1], got {levels}")
-        if not Path(checkpoint).is_file():
-            raise FileNotFoundError(f"checkpoint {checkpoint} not found (train one with python -m tools.train)")
-        if threads is not None:
-            torch.set_num_threads(int(threads))
-        self.ensemble, info = load_checkpoint(checkpoint)
-        self.ensemble.eval()
-        self.trained_camera = info.get("camera")  # the camera settings of its training data, None if not recorded
-        self.horizon = self.ensemble.cfg.horizon
+        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, threads)
         self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)
         if not 1 <= self.scored_steps <= self.horizon:
             raise ValueError(f"scored_steps must be in [1, {self.horizon}] (the model's horizon), got {scored_steps}")
-        # the model's throttle and speed features are scaled by stride / max stride; driving at 0.2 s steps is stride 1
-        self.max_stride = max(info.get("strides", [1]))
         self.throttles = np.asarray(levels)
-        gap_s = FRAME_STEP_S * self.ensemble.cfg.frame_gap_steps  # the planner drives stride-1 steps
-        self.frames = FrameHistory(gap_s, keep_s=gap_s + 0.8) if self.ensemble.cfg.frames == 2 else None
         self.candidates, self.steer_noise = int(candidates), float(steer_noise)
         self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
-        self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
+        self.slow_radius_m = float(slow_radius_m)
         self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
         self.seed = seed
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan and the kept camera frames; reseed candidate sampling."""
+        super().reset()
         self.rng = np.random.default_rng(self.seed)
         self.previous = np.zeros(self.horizon)
-        if self.frames is not None:
-            self.frames.reset()
 
     def candidate_steering(self) -> np.ndarray:
         """(N, H) steering: constant arcs, the last plan shifted by a step, and noisy copies of it."""
@@ -121,20 +105,14 @@ class SamplingPlanner(Planner):
 
     def plan(self, observation: Observation) -> tuple[Command, dict]:
         """Score the candidates on the current image and drive the first step of the best one."""
-        goal = goal_in_local(observation, self.goal, self.goal_latlon)
-        if goal is None:
-            return NEUTRAL, {"status": "no_goal"}
-        if observation.image is None:
-            return NEUTRAL, {"status": "no_image"}
-        distance = math.hypot(goal[0] - observation.x, goal[1] - observation.y)
-        if distance <= self.goal_tolerance_m:
-            return NEUTRAL, {"status": "at_goal", "distance_to_goal": distance, "goal_x": goal[0], "goal_y": goal[1]}
+        here = self.situation(observation)
+        if not isinstance(here, Situation):
+            return here
+        goal, distance = here.goal, here.distance
         steering = np.tile(self.candidate_steering(), (len(self.throttles), 1))
         throttles = np.repeat(self.throttles, self.candidates)  # candidate i drives throttles[i // candidates]
         actions = np.stack([steering, np.broadcast_to(throttles[:, None] / self.max_stride, steering.shape)], axis=-1)
-        earlier = None if self.frames is None else self.frames.previous(
-            observation.image, observation.timestamp - observation.image_age)
-        pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float(), earlier,
+        pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float(), self.earlier_image(observation),
                                      observation.speed / self.max_stride)  # inference mode
         mean, unc = pred.mean(), pred.uncertainty()
         k = self.scored_steps
@@ -154,8 +132,7 @@ class SamplingPlanner(Planner):
         scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
         throttle = float(throttles[best]) * scale * (min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0)
         diagnostics = {
-            "status": camera_status(scale),
-            "goal_x": goal[0], "goal_y": goal[1], "distance_to_goal": distance,
+            "status": camera_status(scale), **here.diagnostics(),
             "cost": float(cost[best]), "p_collision": float(collision[best]), "uncertainty": float(uncertainty[best]),
             "candidates": int(len(cost)),
         }

@@ -1,0 +1,80 @@
+"""What every planner over the learned ensemble shares: the checkpoint, the camera frames, the goal checks.
+
+`EnsemblePlanner` loads and validates the checkpoint, keeps the earlier frame a two-frame model
+needs, and answers the ticks on which there is nothing to plan (no goal, no image, at the goal)
+before a subclass searches; the sampling and hybrid planners differ only in that search.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from offroad_types import NEUTRAL, Command, Observation
+from planner.models.checkpoint import load_checkpoint
+from planner.planners.base import Planner, goal_arguments, goal_in_local
+from planner.planners.frame_history import FrameHistory
+
+FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
+
+
+@dataclass(frozen=True)
+class Situation:
+    """The goal of this tick in the local frame and how far it is."""
+
+    goal: tuple[float, float]
+    distance: float
+
+    def diagnostics(self) -> dict:
+        """The goal fields every learned planner logs."""
+        return {"goal_x": self.goal[0], "goal_y": self.goal[1], "distance_to_goal": self.distance}
+
+
+class EnsemblePlanner(Planner):
+    """Base of planners that score action sequences with a checkpoint's ensemble."""
+
+    def __init__(self, checkpoint: str | Path, goal, goal_latlon, goal_tolerance_m: float, threads: int | None) -> None:
+        """Load the ensemble (eval mode); `threads` sets torch's intra-op threads (None leaves them).
+
+        One thread is fastest for these small calls next to the sim or a MAVLink link.
+        """
+        self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
+        if not Path(checkpoint).is_file():
+            raise FileNotFoundError(f"checkpoint {checkpoint} not found (train one with python -m tools.train)")
+        if threads is not None:
+            torch.set_num_threads(int(threads))
+        self.ensemble, info = load_checkpoint(checkpoint)
+        self.ensemble.eval()
+        self.trained_camera = info.get("camera")  # the camera settings of its training data, None if not recorded
+        self.horizon = self.ensemble.cfg.horizon
+        # the model's throttle and speed features are scaled by stride / max stride; driving at 0.2 s steps is stride 1
+        self.max_stride = max(info.get("strides", [1]))
+        gap_s = FRAME_STEP_S * self.ensemble.cfg.frame_gap_steps  # the planner drives stride-1 steps
+        self.frames = FrameHistory(gap_s, keep_s=gap_s + 0.8) if self.ensemble.cfg.frames == 2 else None
+        self.goal_tolerance_m = float(goal_tolerance_m)
+
+    def reset(self) -> None:
+        """Forget the kept camera frames."""
+        if self.frames is not None:
+            self.frames.reset()
+
+    def situation(self, observation: Observation) -> Situation | tuple[Command, dict]:
+        """The goal and its distance, or the neutral command and why there is nothing to plan."""
+        goal = goal_in_local(observation, self.goal, self.goal_latlon)
+        if goal is None:
+            return NEUTRAL, {"status": "no_goal"}
+        if observation.image is None:
+            return NEUTRAL, {"status": "no_image"}
+        here = Situation(goal, math.hypot(goal[0] - observation.x, goal[1] - observation.y))
+        if here.distance <= self.goal_tolerance_m:
+            return NEUTRAL, {"status": "at_goal", **here.diagnostics()}
+        return here
+
+    def earlier_image(self, observation: Observation):
+        """The partner frame of a two-frame model (None for a one-frame model)."""
+        if self.frames is None:
+            return None
+        return self.frames.previous(observation.image, observation.timestamp - observation.image_age)
