@@ -1,0 +1,268 @@
+"""Steering optimizers behind one interface: CMA-ES (the default), CEM, MPPI and random shooting.
+
+Each minimises a batched cost over steering sequences in [-1, 1]: `cost_fn` maps a whole
+population (P, H) to costs (P,) in one call (one ensemble call), so an optimizer calls it once
+per iteration. The first population always holds constant arcs over [-1, 1] and the warm start
+x0, so a warm start is never lost and a sharp turn is always considered. The result is the
+cheapest sequence evaluated in the call. A wall-clock budget stops the search before an
+iteration that would overrun it, estimated from the previous iteration's duration.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+
+import cma
+import numpy as np
+
+CostFn = Callable[[np.ndarray], np.ndarray]
+Search = Generator[np.ndarray, np.ndarray, None]  # yields populations (P, H), is sent their costs (P,)
+
+
+@dataclass
+class OptimizerResult:
+    """One `optimize` call: the cheapest sequence found, the search's effort, and its last population for logs."""
+
+    best: np.ndarray  # (H,) cheapest evaluated steering sequence
+    best_cost: float
+    iterations: int  # populations evaluated
+    evaluations: int  # sequences evaluated over all iterations
+    elapsed_s: float  # wall clock of the whole call, setup included
+    stopped_by: str  # "iterations" (all ran) or "budget" (the next one would have overrun)
+    best_cost_per_iteration: list[float]  # cheapest cost within each iteration's population
+    population: np.ndarray  # (P, H) the last population
+    costs: np.ndarray  # (P,) its costs
+
+
+def anchor_sequences(x0: np.ndarray, arcs: int) -> np.ndarray:
+    """(arcs + 1, H): `arcs` constant steering sequences evenly over [-1, 1], then x0 (the sampling planner's order)."""
+    constant = np.repeat(np.linspace(-1.0, 1.0, arcs)[:, None], len(x0), axis=1)
+    return np.vstack([constant, x0[None]])
+
+
+def _warm_start(x0: np.ndarray) -> np.ndarray:
+    """x0 as a float64 (H,) sequence; a malformed warm start is a caller's bug, refused by name."""
+    x0 = np.array(x0, dtype=np.float64)
+    if x0.ndim != 1 or x0.size == 0:
+        raise ValueError(f"x0 must be a steering sequence of shape (H,), got shape {x0.shape}")
+    if not np.all(np.isfinite(x0)) or np.abs(x0).max() > 1.0:
+        raise ValueError(f"x0 must be finite and within [-1, 1], got {x0}")
+    return x0
+
+
+def _evaluate(cost_fn: CostFn, population: np.ndarray) -> np.ndarray:
+    """Costs (P,) of a population from one cost_fn call; a wrong shape or a non-finite cost is refused."""
+    costs = np.asarray(cost_fn(population), dtype=np.float64)
+    if costs.shape != (len(population),):
+        raise ValueError(f"cost_fn must return costs of shape ({len(population)},), got shape {costs.shape}")
+    if not np.all(np.isfinite(costs)):
+        raise ValueError(f"cost_fn returned non-finite costs at rows {np.flatnonzero(~np.isfinite(costs)).tolist()}")
+    return costs
+
+
+class TrajectoryOptimizer(ABC):
+    """Minimise cost_fn over steering sequences in [-1, 1], one batched cost_fn call per iteration.
+
+    Subclasses implement `_search(x0)`: a generator that yields a population, is sent its costs,
+    and yields the next one. The base class runs it, keeps the cheapest sequence and applies the budget.
+    """
+
+    def __init__(self, population: int, iterations: int, arcs: int, seed: int) -> None:
+        """`arcs` odd and >= 3 (so -1, 0 and +1 are among them); `population` leaves room for sampled rows."""
+        if not (isinstance(arcs, int) and arcs >= 3 and arcs % 2 == 1):
+            raise ValueError(f"arcs must be an odd integer >= 3 (so -1, 0 and +1 are among them), got {arcs!r}")
+        if not (isinstance(population, int) and population >= arcs + 2):
+            raise ValueError(f"population must be an integer >= arcs + 2 = {arcs + 2}, got {population!r}")
+        if not (isinstance(iterations, int) and iterations >= 1):
+            raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+        self.population, self.iterations, self.arcs, self.seed = population, iterations, arcs, int(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        """Reseed the generator: the next calls repeat the calls made after construction."""
+        self.rng = np.random.default_rng(self.seed)
+
+    def optimize(self, cost_fn: CostFn, x0: np.ndarray, budget_s: float | None = None) -> OptimizerResult:
+        """Search from the warm start x0 (H,); with `budget_s`, start no iteration predicted to end past it.
+
+        The first iteration always runs (budget 0 gives exactly one); the prediction for the next
+        iteration is the duration of the last one (the first one's includes the setup).
+        """
+        if budget_s is not None and not budget_s >= 0:
+            raise ValueError(f"budget_s must be None or >= 0, got {budget_s}")
+        start = time.perf_counter()
+        search = self._search(_warm_start(x0))
+        population = next(search)
+        mark = start
+        best, best_cost, per_iteration, evaluations = None, math.inf, [], 0
+        stopped_by = "iterations"
+        while True:
+            costs = _evaluate(cost_fn, population)
+            evaluations += len(costs)
+            i = int(np.argmin(costs))
+            per_iteration.append(float(costs[i]))
+            if costs[i] < best_cost:
+                best, best_cost = population[i].copy(), float(costs[i])
+            now = time.perf_counter()
+            last, mark = now - mark, now
+            if len(per_iteration) == self.iterations:
+                break
+            if budget_s is not None and (now - start) + last > budget_s:
+                stopped_by = "budget"
+                break
+            population = search.send(costs)
+        search.close()
+        return OptimizerResult(best, best_cost, len(per_iteration), evaluations, time.perf_counter() - start,
+                               stopped_by, per_iteration, population, costs)
+
+    @abstractmethod
+    def _search(self, x0: np.ndarray) -> Search:
+        """Yield populations (P, H) within [-1, 1], the first holding `anchor_sequences(x0, arcs)`; receive costs."""
+
+
+class CMAES(TrajectoryOptimizer):
+    """CMA-ES (the `cma` package, ask/tell) with bounds [-1, 1], mean started at x0.
+
+    The anchors are injected into the first generation (`inject(force=True)`), so cma's own
+    update sees them. Sampling draws from this optimizer's Generator (cma's `randn` option), so
+    a seed fixes the search and numpy's global random state is never touched.
+    """
+
+    def __init__(self, population: int = 32, iterations: int = 3, sigma0: float = 0.4, arcs: int = 5,
+                 seed: int = 0) -> None:
+        """`sigma0`: initial step size in steering units (the bounds span 2)."""
+        if not sigma0 > 0:
+            raise ValueError(f"sigma0 must be positive, got {sigma0}")
+        self.sigma0 = float(sigma0)
+        self._options: dict[int, dict] = {}
+        super().__init__(population, iterations, arcs, seed)
+
+    def _randn(self, *shape: int) -> np.ndarray:
+        """cma's standard normal sampler, drawn from this optimizer's Generator."""
+        return self.rng.standard_normal(shape)
+
+    def _cma_options(self, horizon: int) -> dict:
+        """cma's options for a horizon, evaluated once (cma would re-evaluate its string defaults per construction)."""
+        if horizon not in self._options:
+            options = cma.CMAOptions({
+                "bounds": [-1.0, 1.0], "popsize": self.population,
+                "seed": math.nan, "randn": self._randn,  # nan: cma must not seed numpy's global generator
+                "verbose": -9, "verb_log": 0, "verb_disp": 0,  # no output, no outcmaes/ files
+            }).complement()
+            options.evalall({"N": horizon})
+            self._options[horizon] = dict(options)
+        return dict(self._options[horizon])
+
+    def _search(self, x0: np.ndarray) -> Search:
+        """cma ask/tell from mean x0; the first generation starts with the injected anchors."""
+        es = cma.CMAEvolutionStrategy(x0, self.sigma0, self._cma_options(len(x0)))
+        es.inject([es.boundary_handler.inverse(a) for a in anchor_sequences(x0, self.arcs)], force=True)
+        while True:
+            asked = es.ask()
+            costs = yield np.array(asked)
+            es.tell(asked, costs.tolist())
+
+
+class CEM(TrajectoryOptimizer):
+    """Cross-entropy method (mbrl-lib style): a diagonal Gaussian refit to the elites with smoothing.
+
+    Samples are clipped to [-1, 1]. Every population after the first holds the current mean as row 0,
+    so the distribution's centre is itself a candidate.
+    """
+
+    def __init__(self, population: int = 32, iterations: int = 3, elite_fraction: float = 0.125,
+                 alpha: float = 0.1, initial_std: float = 0.5, min_std: float = 0.05, arcs: int = 5,
+                 seed: int = 0) -> None:
+        """`alpha` is the weight kept on the old mean and std at each refit; `min_std` floors the std."""
+        if not 0.0 < elite_fraction <= 1.0:
+            raise ValueError(f"elite_fraction must be in (0, 1], got {elite_fraction}")
+        if not 0.0 <= alpha < 1.0:
+            raise ValueError(f"alpha must be in [0, 1), got {alpha}")
+        if not (initial_std > 0 and min_std >= 0):
+            raise ValueError(f"initial_std must be positive and min_std non-negative, got {initial_std}, {min_std}")
+        self.elites = max(1, round(elite_fraction * population))
+        self.alpha, self.initial_std, self.min_std = float(alpha), float(initial_std), float(min_std)
+        super().__init__(population, iterations, arcs, seed)
+
+    def _search(self, x0: np.ndarray) -> Search:
+        """Sample around the mean, refit mean and std to the cheapest `elites` rows."""
+        mean, std = x0.copy(), np.full_like(x0, self.initial_std)
+        population = np.clip(mean + std * self.rng.standard_normal((self.population, len(x0))), -1.0, 1.0)
+        anchors = anchor_sequences(x0, self.arcs)
+        population[: len(anchors)] = anchors
+        while True:
+            costs = yield population
+            elites = population[np.argsort(costs, kind="stable")[: self.elites]]
+            mean = self.alpha * mean + (1.0 - self.alpha) * elites.mean(0)
+            std = np.maximum(self.alpha * std + (1.0 - self.alpha) * elites.std(0), self.min_std)
+            population = np.clip(mean + std * self.rng.standard_normal((self.population, len(x0))), -1.0, 1.0)
+            population[0] = mean
+
+
+class MPPI(TrajectoryOptimizer):
+    """MPPI (Williams et al.; BADGR's time-smoothed noise): the mean moves to the exp(-cost / temperature) average.
+
+    The noise is low-pass filtered over the horizon, n_t = beta e_t + (1 - beta) n_{t-1}, so
+    samples are smooth steering curves; samples are clipped to [-1, 1]. Every population after
+    the first holds the current mean as row 0 (the returned best is always an evaluated sequence).
+    BADGR weights by exp(50 x reward) on per-step mean costs: temperature 0.02 x H on summed costs.
+    """
+
+    def __init__(self, population: int = 32, iterations: int = 3, temperature: float = 0.2,
+                 noise_std: float = 0.5, smoothing: float = 0.6, arcs: int = 5, seed: int = 0) -> None:
+        """`temperature` lambda in cost units; `noise_std` per-step std before smoothing; `smoothing` beta in (0, 1]."""
+        if not temperature > 0:
+            raise ValueError(f"temperature must be positive, got {temperature}")
+        if not noise_std > 0:
+            raise ValueError(f"noise_std must be positive, got {noise_std}")
+        if not 0.0 < smoothing <= 1.0:
+            raise ValueError(f"smoothing must be in (0, 1] (1: unfiltered noise), got {smoothing}")
+        self.temperature, self.noise_std, self.smoothing = float(temperature), float(noise_std), float(smoothing)
+        super().__init__(population, iterations, arcs, seed)
+
+    def _noise(self, horizon: int) -> np.ndarray:
+        """(P, H) Gaussian noise filtered along the horizon (BADGR's beta)."""
+        e = self.rng.normal(0.0, self.noise_std, (self.population, horizon))
+        noise = np.empty_like(e)
+        noise[:, 0] = self.smoothing * e[:, 0]
+        for t in range(1, horizon):
+            noise[:, t] = self.smoothing * e[:, t] + (1.0 - self.smoothing) * noise[:, t - 1]
+        return noise
+
+    def _search(self, x0: np.ndarray) -> Search:
+        """Perturb the mean, then move it to the cost-weighted average of the population."""
+        mean = x0.copy()
+        population = np.clip(mean + self._noise(len(x0)), -1.0, 1.0)
+        anchors = anchor_sequences(x0, self.arcs)
+        population[: len(anchors)] = anchors
+        while True:
+            costs = yield population
+            weights = np.exp(-(costs - costs.min()) / self.temperature)
+            mean = weights @ population / weights.sum()
+            population = np.clip(mean + self._noise(len(x0)), -1.0, 1.0)
+            population[0] = mean
+
+
+class RandomShooting(TrajectoryOptimizer):
+    """One population, the sampling planner's candidates: constant arcs, x0, and random walks around x0.
+
+    Row order and random draws are those of `SamplingPlanner.candidate_steering` (x0 being its
+    shifted last plan): walks are x0 plus the cumulative sum of N(0, steer_noise) steps, clipped.
+    """
+
+    def __init__(self, population: int = 64, steer_noise: float = 0.25, arcs: int = 9, seed: int = 0) -> None:
+        """`steer_noise`: per-step std of the random walks."""
+        if not steer_noise > 0:
+            raise ValueError(f"steer_noise must be positive, got {steer_noise}")
+        self.steer_noise = float(steer_noise)
+        super().__init__(population, 1, arcs, seed)
+
+    def _search(self, x0: np.ndarray) -> Search:
+        """Yield the single population."""
+        anchors = anchor_sequences(x0, self.arcs)
+        steps = self.rng.normal(0.0, self.steer_noise, (self.population - len(anchors), len(x0)))
+        yield np.clip(np.vstack([anchors, x0 + np.cumsum(steps, axis=1)]), -1.0, 1.0)
