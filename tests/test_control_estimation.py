@@ -81,9 +81,10 @@ def test_warm_up_gap_restart_and_reset():
     np.testing.assert_array_equal(again.theta, VehicleParams().vector())
 
 
-def test_solver_trouble_returns_the_previous_estimate_propagated():
+@pytest.mark.parametrize("solver", ["gauss_newton", "ipopt"])
+def test_solver_trouble_returns_the_previous_estimate_propagated_silently(solver, capfd):
     _, measurements = simulated(12, seed=3)
-    mhe = MovingHorizonEstimator(VehicleParams())
+    mhe = MovingHorizonEstimator(VehicleParams(), solver=solver)
     previous = [mhe.update(m) for m in measurements][-1]
     m = measurements[-1]
     absurd = Measurement(m.t + 0.2, 1e160, m.y, m.yaw, m.speed, m.pitch, 0.2, 0.5)  # squares overflow to inf
@@ -92,6 +93,7 @@ def test_solver_trouble_returns_the_previous_estimate_propagated():
     expected = rk4_step(previous.state, absurd.command(), previous.theta, 0.2, VehicleParams())
     np.testing.assert_allclose(failed.state, expected, atol=1e-9)
     np.testing.assert_array_equal(failed.theta, previous.theta)
+    assert capfd.readouterr() == ("", "")  # neither the solves nor the failure print anything
 
 
 def test_iteration_limit_is_reported():
@@ -206,6 +208,7 @@ def test_non_finite_measurement_is_refused(field):
     ({"window": 1}, "window must be an integer of at least 2"),
     ({"process_std": (0.1, 0.1, 0.1, 0.1)}, "process_std must be 5 positive"),
     ({"bounds": {"Cm1": (20.0, 30.0)}}, "bounds.Cm1 must be finite"),
+    ({"bounds": {"Cr0": 1.0}}, r"bounds.Cr0 must be two numbers"),
     ({"param_prior_std": {"Cr2": 0.1}}, r"param_prior_std: \['Cr2'\] are not estimated"),
     ({"solver": "snopt"}, "solver must be one of"),
 ])

@@ -118,7 +118,14 @@ def _positive_vector(values: Sequence[float], name: str) -> np.ndarray:
 
 
 class MovingHorizonEstimator:
-    """update(measurement) -> Estimate over a sliding window; reset() forgets everything."""
+    """update(measurement) -> Estimate over a sliding window of `window` measurements; reset() forgets everything.
+
+    Measurements are expected every `dt` seconds with increasing t (ValueError otherwise); one
+    that arrives more than GAP_STEPS * dt after the previous restarts the window from itself
+    (the parameter estimates are kept). The first measurement of a window is the prior of its
+    first state (weighted by measurement_std); the following ones fill it, status "warming_up"
+    until `window` of them are in. `process_std` and `param_prior_std` are per step.
+    """
 
     def __init__(self, params: VehicleParams, window: int = 10, dt: float = 0.2,
                  estimated: Sequence[str] = ("Cm1", "Cr0"),
@@ -171,7 +178,10 @@ class MovingHorizonEstimator:
             raise ValueError(f"bounds: {extra} are not estimated parameters {list(self.estimated)}")
         rows = []
         for name in self.estimated:
-            low, high = (float(v) for v in given.get(name, PARAM_BOUNDS[name]))
+            try:
+                low, high = (float(v) for v in given.get(name, PARAM_BOUNDS[name]))
+            except (TypeError, ValueError):
+                raise ValueError(f"bounds.{name} must be two numbers [low, high], got {given[name]!r}") from None
             initial = getattr(self.params, name)
             if not (math.isfinite(low) and math.isfinite(high) and low <= initial <= high and low < high):
                 raise ValueError(f"bounds.{name} must be finite [low, high] around its initial value {initial}, got [{low}, {high}]")
@@ -203,9 +213,10 @@ class MovingHorizonEstimator:
         nlp = {"x": z, "p": data, "f": 0.5 * casadi.dot(r, r)}
         if self.solver_name == "ipopt":
             return casadi.nlpsol("mhe", "ipopt", nlp, {
-                "print_time": False, "error_on_fail": False,
-                "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iterations,
-                          "warm_start_init_point": "yes", "mu_init": 1e-3}})
+                "print_time": False, "error_on_fail": False, "show_eval_warnings": False, "calc_lam_p": False,
+                "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iterations, "tol": 1e-6,
+                          "warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-9,
+                          "warm_start_mult_bound_push": 1e-9}})
         # Gauss-Newton: the Hessian of 0.5 |r|^2 without the residuals' curvature, J'J (always PSD)
         jac = casadi.jacobian(r, z)
         lam_f = casadi.SX.sym("lam_f")
@@ -213,7 +224,8 @@ class MovingHorizonEstimator:
                                [lam_f * casadi.mtimes(jac.T, jac)], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         return casadi.nlpsol("mhe", "sqpmethod", nlp, {
             "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
-            "error_on_fail": False, "max_iter": self.max_iterations, "hess_lag": hess, "qpsol": "qrqp",
+            "error_on_fail": False, "show_eval_warnings": False, "calc_lam_p": False,
+            "max_iter": self.max_iterations, "hess_lag": hess, "qpsol": "qrqp",
             "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}})
 
     def reset(self) -> None:
