@@ -60,7 +60,7 @@ def test_causal_transformer_caches_every_layers_image_keys_and_values_once():
     ens = Ensemble(cfg, size=2, seed=1).eval()
     encoded = ens.encode(camera(0))
     heads, dh = cfg.num_heads, cfg.embed_dim // cfg.num_heads
-    assert [tuple(t.shape) for t in encoded.prepared] == [(2, 1, heads, 4, dh)] * (2 * cfg.num_layers)
+    assert [tuple(t.shape) for t in encoded.prepared] == [(2, heads, 4, dh)] * (2 * cfg.num_layers)
     # one encoding serves batches of any size, and is not changed by them
     before = [t.clone() for t in encoded.prepared]
     gen = torch.Generator().manual_seed(1)
@@ -79,16 +79,16 @@ def test_a_non_causal_transformer_falls_back_to_the_full_sequence():
 
 
 @pytest.mark.parametrize("kind", ["transformer", "lstm"])
-def test_one_member_decodes_a_batch_of_images_the_same_way(kind):
-    # the split works on plain weights too: B images, each with its own actions
+def test_one_member_with_plain_weights_decodes_the_same_way(kind):
     torch.manual_seed(0)
     member = Member(ModelConfig(kind=kind, horizon=5, state_tokens=4, **SMALL)).eval()
-    state = member.encoder(torch.rand(4, 3, 24, 40))
-    actions = torch.rand(4, 5, 2)
+    state = member.encoder(torch.rand(1, 3, 24, 40))
+    actions = torch.rand(6, 5, 2)
     with torch.no_grad():
-        full, split = member.decoder(state, actions), member.decoder.decode(member.decoder.prepare(state), actions)
+        full = member.decoder(state.expand(6, -1), actions)
+        split = member.decoder.decode(member.decoder.prepare(state[None]), actions[None])  # a group of one member
     for name in full:
-        torch.testing.assert_close(split[name], full[name], rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(split[name][0], full[name], rtol=1e-5, atol=1e-5)
 
 
 def test_the_stacked_members_train_and_load_the_ensembles_own_weights():

@@ -21,7 +21,7 @@ from torch.func import stack_module_state
 
 from planner.models.images import to_model_input
 from planner.models.config import ModelConfig
-from planner.models.members import Member
+from planner.models.members import Member, softmax
 from planner.models.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
 
 
@@ -173,7 +173,7 @@ class Ensemble(nn.Module):
     def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:
         """Turn raw outputs into probabilities and metres."""
         return Prediction(
-            event_probs=raw["event_logits"].softmax(-1),
+            event_probs=softmax(raw["event_logits"], -1),
             collision=torch.sigmoid(raw["collision_logit"]),
             bumpy=torch.sigmoid(raw["bumpy_logit"]),
             disp_mean=raw["disp_mean"] * self.disp_scale,
@@ -209,7 +209,7 @@ class Ensemble(nn.Module):
             frames.append(previous_image)
         images = torch.cat([self._model_input(f) for f in frames], dim=0).unsqueeze(0)
         embedding = self._embed(images, None if speed is None else torch.tensor([float(speed)]))
-        return EncodedImage(embedding, tuple(self.stacked.decoder.prepare(embedding)))
+        return EncodedImage(embedding, self.stacked.decoder.prepare(embedding))
 
     @torch.inference_mode()
     def predict_encoded(self, encoded: EncodedImage, actions: torch.Tensor) -> Prediction:

@@ -19,6 +19,19 @@ import torch.nn.functional as F
 
 from planner.models.config import ModelConfig
 
+def layer_norm(x: torch.Tensor, eps: float) -> torch.Tensor:
+    """LayerNorm over the last axis without affine parameters (as the blocks' norms), written
+    out: on CPU about twice as fast as the fused kernel for rows of a few dozen features."""
+    centred = x - x.mean(-1, keepdim=True)
+    return centred * (centred.square().mean(-1, keepdim=True) + eps).rsqrt()
+
+
+def softmax(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """Softmax along `dim`, computed with that axis moved outermost: on CPU the kernel is many
+    times slower along a short innermost axis (such as 9 event classes) than along an outer one."""
+    return x.movedim(dim, 0).softmax(0).movedim(0, dim)
+
+
 class Linear(nn.Linear):
     """nn.Linear that also accepts member-stacked weights: weight (M, out, in), input (M, ..., in)."""
 
@@ -124,24 +137,35 @@ class SelfAttention(nn.Module):
         return self.out(out.transpose(1, 2).reshape(*lead, length, dim))
 
     def keys_values(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Keys and values of tokens (..., L, D), each (..., heads, L, D / heads): what later tokens attend to."""
-        *lead, length, dim = x.shape
-        _, k, v = self.qkv(x).view(*lead, length, 3, self.heads, dim // self.heads).unbind(-3)
-        return k.transpose(-2, -3), v.transpose(-2, -3)
+        """Keys and values of the tokens (G, P, D), each (G, heads, P, D / heads): what later tokens attend to."""
+        groups, length, dim = x.shape
+        _, k, v = self.qkv(x).view(groups, length, 3, self.heads, dim // self.heads).unbind(2)
+        return k.transpose(1, 2).contiguous(), v.transpose(1, 2).contiguous()
 
     def attend_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
-        """Tokens (..., L, D) attending to cached earlier keys/values (lead broadcastable, P tokens) and to themselves.
+        """N sequences of L tokens (G, N, L, D) attending to P cached tokens shared by all N and to themselves.
 
-        `mask` is (L, P + L): the rows of the full mask that belong to these tokens.
+        `past` is `keys_values` of the shared tokens; `mask` (L, P + L) the rows of the full
+        mask that belong to these tokens. The scores are laid out key-major (G, P + L, N, L),
+        so the softmax runs along an outer axis: on CPU that is many times faster than along
+        a short innermost one.
         """
-        *lead, length, dim = x.shape
+        groups, n, length, dim = x.shape
         dh = dim // self.heads
-        q, k, v = (t.transpose(-2, -3) for t in self.qkv(x).view(*lead, length, 3, self.heads, dh).unbind(-3))
-        past_k, past_v = (t.expand(*lead, *t.shape[-3:]) for t in past)
-        k, v = torch.cat([past_k, k], dim=-2), torch.cat([past_v, v], dim=-2)
-        scores = torch.matmul(q, k.transpose(-1, -2)) / math.sqrt(dh) + mask
-        out = torch.matmul(scores.softmax(-1), v)
-        return self.out(out.transpose(-2, -3).reshape(*lead, length, dim))
+        shared = past[0].shape[-2]
+        qkv = self.qkv(x).view(groups, n, length, 3, self.heads, dh)
+        mask_t = mask.T.unsqueeze(1)  # (P + L, 1, L): [key, -, query]
+        heads = []
+        for h in range(self.heads):
+            q, k, v = (qkv[:, :, :, i, h] for i in range(3))  # (G, N, L, dh) views
+            to_past = torch.bmm(past[0][:, h], q.reshape(groups, n * length, dh).transpose(1, 2))  # (G, P, N*L)
+            to_own = torch.bmm(k.reshape(groups * n, length, dh), q.reshape(groups * n, length, dh).transpose(1, 2))
+            scores = torch.cat([to_past.view(groups, shared, n, length), to_own.view(groups, n, length, length).transpose(1, 2)], 1)
+            weights = scores.mul_(1.0 / math.sqrt(dh)).add_(mask_t).softmax(1)  # (G, P + L, N, L)
+            out = torch.bmm(weights[:, :shared].reshape(groups, shared, n * length).transpose(1, 2), past[1][:, h])
+            own = weights[:, shared:].transpose(1, 2).reshape(groups * n, length, length)  # [sequence, key, query]
+            heads.append(out.view(groups * n, length, dh).baddbmm_(own.transpose(1, 2), v.reshape(groups * n, length, dh)))
+        return self.out(torch.cat(heads, -1).view(groups, n, length, dim))
 
 
 class TransformerBlock(nn.Module):
@@ -166,9 +190,9 @@ class TransformerBlock(nn.Module):
         return x + self.drop(self.ff(self.norm2(x)))
 
     def forward_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
-        """`forward` for the later tokens only, the earlier ones given by their cached keys and values."""
-        x = x + self.drop(self.attn.attend_cached(self.norm1(x), past, mask))
-        return x + self.drop(self.ff(self.norm2(x)))
+        """`forward` for the later tokens (G, N, L, D) only, the shared earlier ones given by their keys and values."""
+        x = x + self.drop(self.attn.attend_cached(layer_norm(x, self.norm1.eps), past, mask))
+        return x + self.drop(self.ff(layer_norm(x, self.norm2.eps)))
 
 
 class TransformerCore(nn.Module):
@@ -205,16 +229,16 @@ class TransformerCore(nn.Module):
         return self.norm(x[..., self.state_tokens :, :])
 
     def prepare(self, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """What `decode` needs of the image state (..., K*D).
+        """What `decode` needs of one image's state (G, 1, K*D), G = members (or 1 for one member).
 
         Causal: the image tokens never attend to actions, so their keys and values in every
-        layer are the same for all candidates; they are computed here once (k, v per layer).
-        Not causal: the state itself, for the full sequence in `decode`.
+        layer are the same for all candidates; they are computed here once (k, v per layer,
+        each (G, heads, K, D / heads)). Not causal: the state itself, for the full sequence.
         """
         if not self.causal:
             return (state,)
         k = self.state_tokens
-        x = state.unflatten(-1, (k, state.shape[-1] // k)) + self.position[..., :k, :].unsqueeze(-3)
+        x = state[:, 0].unflatten(-1, (k, state.shape[-1] // k)) + self.position[..., :k, :]
         past: list[torch.Tensor] = []
         for index, block in enumerate(self.blocks):
             past += block.attn.keys_values(block.norm1(x))
@@ -223,15 +247,15 @@ class TransformerCore(nn.Module):
         return tuple(past)
 
     def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
-        """`forward` from `prepare`'s output: embedded actions (..., H, D) -> per-step features (..., H, D)."""
+        """`forward` from `prepare`'s output for N candidates: embedded actions (G, N, H, D) -> features (G, N, H, D)."""
         if not self.causal:
             (state,) = prepared
-            return self(state.expand(*actions.shape[:-2], -1), actions)
+            return self(state.expand(-1, actions.shape[1], -1), actions)
         k = self.state_tokens
         x = actions + self.position[..., k:, :].unsqueeze(-3)
         for index, block in enumerate(self.blocks):
             x = block.forward_cached(x, prepared[2 * index : 2 * index + 2], self.mask[k:, :])
-        return self.norm(x)
+        return layer_norm(x, self.norm.eps)
 
 
 class LSTMCore(nn.Module):
@@ -253,15 +277,14 @@ class LSTMCore(nn.Module):
         return self.decode(self.prepare(state), actions)
 
     def prepare(self, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """The initial (h, c) of every layer from the image state (..., K*D); shared by all candidates."""
+        """The initial (h, c) of every layer from the image state (..., K*D), computed once for all candidates."""
         return torch.tanh(self.init_state(self.norm(state))).chunk(2 * len(self.inputs), dim=-1)
 
     def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
-        """Run the layers from `prepare`'s initial states (lead broadcastable) over embedded actions (..., H, D)."""
-        init = prepared
+        """Run the layers from `prepare`'s initial states (broadcast over candidates) on embedded actions (..., H, D)."""
         x = actions
         for layer, (inp, rec) in enumerate(zip(self.inputs, self.recurrent)):
-            h, c = init[2 * layer], init[2 * layer + 1]
+            h, c = prepared[2 * layer], prepared[2 * layer + 1]
             gates_in = inp(x)  # (..., H, 4D), the input part for all steps at once
             outputs = []
             for t in range(x.shape[-2]):
@@ -289,11 +312,11 @@ class ActionDecoder(nn.Module):
         return self.outputs(self.head(self.core(state, self.action_embed(actions))))
 
     def prepare(self, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """The part of the decoder that depends only on the image state (see the core's `prepare`)."""
-        return self.core.prepare(state)
+        """The part of the decoder that depends only on one image's state (G, 1, K*D) (see the core's `prepare`)."""
+        return tuple(self.core.prepare(state))
 
     def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> dict[str, torch.Tensor]:
-        """`forward` from `prepare`'s output; its leading axes broadcast against actions' (..., H, 2)."""
+        """`forward` for N candidates (G, N, H, 2) on the image `prepare` was given; outputs (G, N, H, ...)."""
         return self.outputs(self.head(self.core.decode(prepared, self.action_embed(actions))))
 
     def outputs(self, out: torch.Tensor) -> dict[str, torch.Tensor]:
