@@ -7,6 +7,7 @@ defaults:
   - _self_
 
 checkpoint: models/transformer_h10.pt  # model of learned planners (pursuit ignores it); see README
+deadline_s: 0.15          # planning deadline of one tick; over it the hybrid planner sends the safe command
 goal: null                  # [x, y] local ENU metres; null = the vehicle's goal (sim) or goal_latlon
 goal_latlon: null           # [lat, lon] degrees, converted with the vehicle's own GPS fix
 duration_s: 60.0            # hard time limit of the run

@@ -7,6 +7,7 @@ defaults:
   - _self_
 
 checkpoint: models/transformer_h10.pt  # model of learned planners (pursuit ignores it)
+deadline_s: null          # no planning deadline: lockstep results must not depend on the machine
 goal: null                  # null: each world's own goal
 goal_latlon: null
 first_world: 0              # world seeds first_world .. first_world + worlds - 1

@@ -7,7 +7,9 @@ PLANNER = Path(__file__).resolve().parents[1] / "planner"
 
 
 def test_planner_never_imports_sim_or_vehicle_link():
-    for path in PLANNER.glob("*.py"):
+    paths = sorted(PLANNER.rglob("*.py"))
+    assert len(paths) > 20  # the subpackages are walked too
+    for path in paths:
         for node in ast.walk(ast.parse(path.read_text())):
             names = []
             if isinstance(node, ast.Import):
@@ -15,4 +17,4 @@ def test_planner_never_imports_sim_or_vehicle_link():
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
             for name in names:
-                assert name.split(".")[0] not in ("sim", "vehicle_link"), f"{path.name} imports {name}"
+                assert name.split(".")[0] not in ("sim", "vehicle_link"), f"{path.relative_to(PLANNER)} imports {name}"

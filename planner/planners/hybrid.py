@@ -1,0 +1,218 @@
+"""`planner=hybrid`: the paper's hybrid planner, one control tick at a time.
+
+    Observation -> MHE (state [X, Y, psi, V, phi] and drifting parameters)
+                -> steering optimizer (CMA-ES by default) maximising the BADGR reward over the
+                   ensemble's mean predictions, one batched call per generation
+                -> throttle NMPC trading speed against the ensemble's uncertainty along that steering
+                -> Command (first step of both plans) and diagnostics
+
+The image is encoded once per tick and reused by every ensemble call of the tick. Any failure
+of a stage, non-finite estimate or an overrun of the tick's deadline gives the safe command
+(zero throttle, the last steering) and a logged reason, never an exception into the loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from offroad_types import EVENT_INDEX, Command, Observation
+from planner.control.dynamics import VehicleParams, load_dynamics
+from planner.control.estimation import Measurement, MovingHorizonEstimator
+from planner.control.nmpc import ThrottleNMPC
+from planner.control.optimizers import TrajectoryOptimizer
+from planner.control.reward import BadgrReward
+from planner.planners.base import camera_status, image_age_scale
+from planner.planners.learned import FRAME_STEP_S, EnsemblePlanner, Situation
+
+log = logging.getLogger(__name__)
+
+OBSTACLES = [EVENT_INDEX[name] for name in ("tree", "other_obstacle", "human")]
+UNCERTAINTY_TERMS = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
+SIGMA_FLOOR = 1e-4  # nats: the NMPC divides by sigma^2
+
+
+class HybridPlanner(EnsemblePlanner):
+    """MHE -> steering optimizer over the ensemble -> uncertainty-aware throttle NMPC."""
+
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        optimizer: Callable[..., TrajectoryOptimizer],
+        nmpc: Callable[..., ThrottleNMPC],
+        estimator: Callable[..., MovingHorizonEstimator],
+        reward: BadgrReward,
+        dynamics: str | Path | None = None,
+        goal: list[float] | tuple[float, float] | None = None,
+        goal_latlon: list[float] | tuple[float, float] | None = None,
+        stride: int = 1,
+        horizon: int | None = None,
+        uncertainty: list[str] | tuple[str, ...] = ("event_mi", "collision_mi"),
+        steering_throttle: float = 0.5,
+        deadline_s: float | None = 0.15,
+        nmpc_reserve_s: float = 0.02,
+        goal_tolerance_m: float = 1.0,
+        slow_radius_m: float = 3.0,
+        image_slow_after_s: float = 0.5,
+        image_stop_after_s: float = 1.5,
+        seed: int = 0,
+        threads: int | None = 1,
+    ) -> None:
+        """Build the stages from factories (Hydra `_partial_`) completed here with what they share.
+
+        `seed` seeds the optimizer and the NMPC.
+        `dynamics` is a `tools.identify` file (None: the paper's initial parameters). `stride`
+        k plans steps of k x 0.2 s (the model's 2x/3x speed); `horizon` must equal the
+        checkpoint's (None: take it). `uncertainty` names the Prediction.uncertainty() terms
+        summed into the NMPC's sigma. `steering_throttle` is the throttle the steering
+        candidates are scored at before any NMPC plan exists (then the last plan, shifted).
+        `deadline_s` bounds the tick (None: no bound, as lockstep evaluations use so that their
+        results do not depend on the machine); the optimizer gets it less `nmpc_reserve_s`.
+        """
+        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, threads)
+        if horizon is not None and int(horizon) != self.horizon:
+            raise ValueError(f"planner.horizon is {horizon} but the checkpoint {checkpoint} predicts {self.horizon} steps")
+        if int(stride) not in range(1, self.max_stride + 1):
+            raise ValueError(f"planner.stride must be in 1..{self.max_stride} (the checkpoint's strides), got {stride}")
+        unknown = sorted(set(uncertainty) - set(UNCERTAINTY_TERMS))
+        if unknown or not uncertainty:
+            raise ValueError(f"planner.uncertainty must name some of {list(UNCERTAINTY_TERMS)}, got {list(uncertainty)}")
+        if not 0.0 <= float(steering_throttle) <= 1.0:
+            raise ValueError(f"planner.steering_throttle must be in [0, 1], got {steering_throttle}")
+        if deadline_s is not None and not 0.0 < float(nmpc_reserve_s) < float(deadline_s):
+            raise ValueError(f"planner needs 0 < nmpc_reserve_s < deadline_s, got {nmpc_reserve_s} and {deadline_s}")
+        self.params = load_dynamics(dynamics)[0] if dynamics is not None else VehicleParams()
+        self.stride, self.dt = int(stride), FRAME_STEP_S * int(stride)
+        self.optimizer, self.reward = optimizer(seed=int(seed)), reward
+        if not isinstance(self.optimizer, TrajectoryOptimizer):
+            raise ValueError(f"planner.optimizer must make a TrajectoryOptimizer, got {type(self.optimizer).__name__}")
+        self.nmpc = nmpc(constants=self.params, horizon=self.horizon, dt=self.dt, seed=int(seed))
+        self.estimator = estimator(params=self.params, dt=FRAME_STEP_S)
+        self.uncertainty = tuple(uncertainty)
+        self.steering_throttle = float(steering_throttle)
+        self.deadline_s = None if deadline_s is None else float(deadline_s)
+        self.nmpc_reserve_s = float(nmpc_reserve_s)
+        self.slow_radius_m = float(slow_radius_m)
+        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget plans, estimates and the last command (a new run)."""
+        super().reset()
+        self.optimizer.reset()
+        self.estimator.reset()
+        self.nmpc.reset()
+        self.steering = np.zeros(self.horizon)
+        self.throttle = np.full(self.horizon, self.steering_throttle)
+        self.last_command = Command(0.0, 0.0)
+
+    def plan(self, observation: Observation) -> tuple[Command, dict]:
+        """One hybrid tick; every failure ends in the safe command with the reason logged."""
+        started = time.perf_counter()
+        here = self.situation(observation)
+        if not isinstance(here, Situation):
+            self.last_command = here[0]
+            return here
+        try:
+            command, diagnostics = self._tick(observation, here, started)
+        except Exception as exc:  # the control loop must never see a planner exception
+            log.warning("hybrid planner: safe command after %s: %s", type(exc).__name__, exc)
+            command, diagnostics = self._safe(f"{type(exc).__name__}: {exc}", here, started)
+        self.last_command = command
+        return command, diagnostics
+
+    def _safe(self, reason: str, here: Situation, started: float, **extra) -> tuple[Command, dict]:
+        """Zero throttle and the last steering (a sudden straight wheel is a manoeuvre too)."""
+        return Command(self.last_command.steer, 0.0), {
+            "status": "safe_stop", "reason": reason, **here.diagnostics(), **extra,
+            "time_total_s": time.perf_counter() - started}
+
+    def _tick(self, observation: Observation, here: Situation, started: float) -> tuple[Command, dict]:
+        times: dict[str, float] = {}
+        clock = time.perf_counter()
+        estimate = self.estimator.update(self._measurement(observation))
+        times["time_estimator_s"] = time.perf_counter() - clock
+        state, theta = np.asarray(estimate.state, dtype=float), np.asarray(estimate.theta, dtype=float)
+        if not (np.isfinite(state).all() and np.isfinite(theta).all()):
+            return self._safe("non-finite estimate", here, started, estimator_status=estimate.status, **times)
+
+        clock = time.perf_counter()
+        encoded = self.ensemble.encode(observation.image, self.earlier_image(observation),
+                                       observation.speed * self.stride / self.max_stride)
+        times["time_encode_s"] = time.perf_counter() - clock
+        goal_local = self._goal_in_car_frame(here.goal, state)
+        throttle_plan = np.r_[self.throttle[1:], self.throttle[-1:]]
+
+        def steering_cost(population: np.ndarray) -> np.ndarray:
+            throttles = np.broadcast_to(throttle_plan, population.shape)
+            return -self.reward(self._predict(encoded, population, throttles).mean(), goal_local)
+
+        clock = time.perf_counter()
+        budget = None if self.deadline_s is None else max(self.deadline_s - self.nmpc_reserve_s - (clock - started), 0.0)
+        result = self.optimizer.optimize(steering_cost, np.r_[self.steering[1:], self.steering[-1:]], budget_s=budget)
+        times["time_steering_s"] = time.perf_counter() - clock
+        steering = np.clip(np.asarray(result.best, dtype=float), -1.0, 1.0)
+
+        def query(throttles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            prediction = self._predict(encoded, np.broadcast_to(steering, throttles.shape), throttles)
+            return self._sigma(prediction), self._risk(prediction.mean())
+
+        clock = time.perf_counter()
+        speed_plan = self.nmpc.solve(state, theta, steering, query, warm_start=throttle_plan)
+        times["time_nmpc_s"] = time.perf_counter() - clock
+        times["time_total_s"] = time.perf_counter() - started
+        diagnostics = {
+            **here.diagnostics(), **times,
+            "estimator_status": estimate.status, "state": state, "theta": theta,
+            "steering_iterations": result.iterations, "steering_evaluations": result.evaluations,
+            "steering_stopped_by": result.stopped_by, "reward": -float(result.best_cost),
+            "steering_plan": steering, "nmpc_status": speed_plan.status, "throttle_plan": speed_plan.throttle,
+            "speed_plan": speed_plan.speed, "sigma_plan": speed_plan.sigma, "risk_plan": speed_plan.risk,
+            "uncertainty": float(np.mean(speed_plan.sigma)),
+        }
+        if speed_plan.status != "ok":
+            return self._safe(f"nmpc {speed_plan.status}", here, started, **diagnostics)
+        if self.deadline_s is not None and times["time_total_s"] > self.deadline_s:
+            return self._safe(f"deadline {self.deadline_s:.3f} s overrun", here, started, **diagnostics)
+        self.steering, self.throttle = steering, np.asarray(speed_plan.throttle, dtype=float)
+        scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
+        near = min(1.0, here.distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0
+        throttle = float(self.throttle[0]) * scale * near
+        return Command(float(steering[0]), throttle), {"status": camera_status(scale), **diagnostics}
+
+    def _predict(self, encoded, steering: np.ndarray, throttles: np.ndarray):
+        """Ensemble prediction of (P, H) steering and throttle sequences at this planner's stride."""
+        features = throttles * self.stride / self.max_stride
+        actions = torch.from_numpy(np.stack([steering, features], axis=-1).astype(np.float32))
+        return self.ensemble.predict_encoded(encoded, actions)
+
+    def _sigma(self, prediction) -> np.ndarray:
+        """(P, H) epistemic uncertainty: the configured MI terms summed, floored away from 0."""
+        terms = prediction.uncertainty()
+        return np.maximum(sum(terms[name].numpy() for name in self.uncertainty), SIGMA_FLOOR)
+
+    @staticmethod
+    def _risk(mean: dict) -> np.ndarray:
+        """(P, H) probability of meeting an obstacle: the larger of collision and obstacle events."""
+        obstacle = mean["event_probs"][..., OBSTACLES].sum(-1)
+        return np.maximum(mean["collision"].numpy(), obstacle.numpy())
+
+    @staticmethod
+    def _goal_in_car_frame(goal: tuple[float, float], state: np.ndarray) -> np.ndarray:
+        """The goal in the car's frame (x forward, y left) from the estimated pose."""
+        dx, dy = goal[0] - state[0], goal[1] - state[1]
+        c, s = math.cos(state[2]), math.sin(state[2])
+        return np.array([c * dx + s * dy, -s * dx + c * dy])
+
+    def _measurement(self, observation: Observation) -> Measurement:
+        """MHE input: the GPS fix in the local frame where the vehicle gives one, else its x, y."""
+        x, y = observation.extras.get("gps_xy") or (observation.x, observation.y)
+        return Measurement(t=observation.timestamp, x=float(x), y=float(y), yaw=observation.yaw,
+                           speed=observation.speed, pitch=observation.pitch,
+                           steer=self.last_command.steer, throttle=self.last_command.throttle)

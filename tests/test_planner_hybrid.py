@@ -1,0 +1,128 @@
+"""The hybrid planner built from its configs: it drives a hand-built scene, and every failure is the safe command."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+
+from offroad_types import Command
+from sim.layout import HumanPath, Layout, Obstacle, Road
+from sim.simulator import OffroadSim
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+SHIPPED = Path(__file__).resolve().parents[1] / "models" / "transformer_h10.pt"
+
+
+def planner_config(planner: str = "hybrid", *overrides: str):
+    """The planner node of tools.drive's config, composed as the tool composes it."""
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        return compose("drive", [f"planner={planner}", f"checkpoint={SHIPPED}", *overrides]).planner
+
+
+def hybrid(*overrides: str):
+    return instantiate(planner_config("hybrid", "planner.dynamics=null", *overrides))
+
+
+def crossing_scene() -> Layout:
+    """A straight trail to a goal 26 m east, a rock on it, and a person walking across it further on."""
+    trail = Road(np.array([[-3.0, 0.0], [30.0, 0.0]]), 2.5)
+    layout = Layout(80.0, (0.0, 0.0, 0.0), (26.0, 0.0), [trail], [])
+    layout.obstacles = [Obstacle("other_obstacle", "rock", 9.0, 0.2, 0.0, (0.45, 0.45, 0.0), 3)]
+    layout.humans = [HumanPath((17.0, -5.0), (17.0, 5.0), 0.8, 0.25, 1.75, 4)]
+    return layout
+
+
+def drive(sim: OffroadSim, planner, steps: int) -> tuple[str | None, str | None, list[dict]]:
+    """Planner in the loop on the sim until the episode ends; (end reason, what was hit, diagnostics)."""
+    step = sim.reset(11, 0, start=(0.0, 0.0, 0.0))
+    log = []
+    for _ in range(steps):
+        command, diagnostics = planner.plan(step.observation)
+        log.append(diagnostics)
+        if diagnostics["status"] == "at_goal":
+            return "goal", None, log
+        step = sim.step(command)
+        if step.done:
+            return step.end_reason, step.hit, log
+    return None, None, log
+
+
+def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):
+    sim = OffroadSim(empty_world_cfg, "default")
+    try:
+        sim.add_world(11, crossing_scene())
+        reason, hit, log = drive(sim, hybrid(), 250)
+    finally:
+        sim.close()
+    assert (reason, hit) in (("goal", None),), f"ended {reason}, hit {hit}"
+    driving = [d for d in log if d["status"] == "driving"]
+    assert len(driving) > 0.9 * (len(log) - 1)  # no safe stops on the way
+    assert {"time_estimator_s", "time_steering_s", "time_nmpc_s", "speed_plan", "theta"} <= set(driving[0])
+
+
+def _observation(sim: OffroadSim):
+    sim.add_world(11, crossing_scene())
+    return sim.reset(11, 0, start=(0.0, 0.0, 0.0)).observation
+
+
+def test_a_failing_ensemble_call_gives_the_safe_command(empty_world_cfg):
+    planner = hybrid()
+    sim = OffroadSim(empty_world_cfg, "default")
+    try:
+        observation = _observation(sim)
+        first, _ = planner.plan(observation)
+
+        def broken(*_args, **_kwargs):
+            raise RuntimeError("ensemble on fire")
+
+        planner.ensemble.predict_encoded = broken
+        command, diagnostics = planner.plan(observation)
+    finally:
+        sim.close()
+    assert command == Command(first.steer, 0.0)
+    assert diagnostics["status"] == "safe_stop" and "ensemble on fire" in diagnostics["reason"]
+
+
+def test_an_overrun_of_the_deadline_gives_the_safe_command(empty_world_cfg):
+    planner = hybrid("planner.deadline_s=0.1", "planner.nmpc_reserve_s=0.02")
+    sim = OffroadSim(empty_world_cfg, "default")
+    try:
+        observation = _observation(sim)
+        planner.plan(observation)
+        real = planner.ensemble.predict_encoded
+
+        def slow(*args, **kwargs):
+            time.sleep(0.06)
+            return real(*args, **kwargs)
+
+        planner.ensemble.predict_encoded = slow
+        command, diagnostics = planner.plan(observation)
+    finally:
+        sim.close()
+    assert command.throttle == 0.0 and diagnostics["status"] == "safe_stop"
+    assert "deadline" in diagnostics["reason"]
+
+
+@pytest.mark.parametrize("override, message", [
+    ("planner.horizon=20", "predicts 10 steps"),
+    ("planner.stride=4", "planner.stride must be in 1..3"),
+    ("planner.uncertainty=[entropy]", "planner.uncertainty must name"),
+    ("planner.dynamics=/nonexistent/dynamics.yaml", "not found"),
+    ("planner.optimizer._target_=planner.control.optimizers.NoSuchOptimizer", "NoSuchOptimizer"),
+])
+def test_bad_planner_configs_are_refused_before_driving(override, message):
+    with pytest.raises(Exception) as info:
+        hybrid(override)
+    assert message in str(info.value)
+
+
+def test_badgr_and_no_uncertainty_swap_boxes_by_config():
+    badgr = planner_config("badgr")
+    assert badgr.optimizer._target_.endswith("MPPI") and badgr.nmpc._target_.endswith("FixedThrottle")
+    assert badgr.estimator._target_.endswith("MeasuredState")
+    assert planner_config("hybrid_no_uncertainty").nmpc.beta_sigma == 0.0
