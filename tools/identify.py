@@ -1,0 +1,181 @@
+"""`python -m tools.identify data_dir=DIR [episodes=N] [seed=S]`: fit the vehicle model to collected episodes.
+
+Writes dynamics.yaml (read by planner.control.dynamics.load_dynamics), fit.json, fit.md and fit.png
+into Hydra's output dir: the open-loop errors of the paper's and the fitted parameters on held-out episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import hydra
+import matplotlib
+import numpy as np
+import yaml
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from planner.control.dynamics import PARAMETERS
+from planner.control.identification import (GROUPS, MODELS, Identification, IdentifySettings, ResidualScales,
+                                            SURFACES, identify, predict)
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+HEADLINE = ("segments", "diverged", "speed_rel", "speed_rms_mps", "position_m")
+
+
+def settings_from_cfg(cfg: DictConfig) -> IdentifySettings:
+    """Map the Hydra config onto IdentifySettings (which checks every value)."""
+    c = OmegaConf.to_container(cfg, resolve=True)
+    scale = c["residual_scale"] if isinstance(c["residual_scale"], dict) else {}
+    unknown = sorted(set(scale) - set(ResidualScales.__dataclass_fields__))
+    if unknown or not isinstance(c["residual_scale"], dict):
+        raise ValueError(f"residual_scale: must map speed_mps, position_m, yaw_rad to numbers, got {c['residual_scale']!r}")
+    listed = {k: tuple(c[k]) if isinstance(c[k], list) else c[k] for k in ("surfaces", "per_surface", "horizons_s")}
+    return IdentifySettings(data_dir=c["data_dir"], episodes=c["episodes"], seed=c["seed"],
+                            check_fraction=c["check_fraction"], segment_steps=c["segment_steps"], **listed,
+                            scales=ResidualScales(**scale), loss=c["loss"], max_nfev=c["max_nfev"])
+
+
+def headline(metrics: dict) -> dict:
+    """The metrics without the per-step curves, rounded (for dynamics.yaml)."""
+    return {model: {h: {g: {k: round(m[k], 4) if isinstance(m[k], float) else m[k] for k in HEADLINE}
+                        for g, m in groups.items()} for h, groups in horizons.items()}
+            for model, horizons in metrics.items()}
+
+
+def dynamics_document(result: Identification, settings: IdentifySettings, runtime_s: float) -> dict:
+    """The dynamics.yaml content: params, per-surface overrides, and how the fit was made and scores."""
+    fit = result.fit
+    return {
+        "params": {k: round(v, 4) for k, v in fit.params.to_dict().items()},
+        "surfaces": {name: {k: round(v, 4) for k, v in values.items()} for name, values in fit.overrides().items()},
+        "fit": {
+            "data_dir": settings.data_dir, "dataset": result.dataset, "episodes": settings.episodes,
+            "seed": settings.seed, "check_fraction": settings.check_fraction,
+            "fit_episodes": len(result.fit_episodes), "check_episodes": len(result.check_episodes),
+            "fit_segments": result.fit_segments, "segment_steps": settings.segment_steps, "dt": result.dt,
+            "surfaces": list(settings.surfaces), "per_surface": list(settings.per_surface), "loss": settings.loss,
+            "residual_scale": vars(settings.scales), "max_nfev": settings.max_nfev,
+            "solver": {"cost": round(fit.cost, 2), "evaluations": fit.evaluations, "message": fit.message},
+            "runtime_s": round(runtime_s, 1),
+            "metrics_note": "open loop from measured starts on held-out episodes; speed_rel = mean|dV| / mean V "
+                            "over the horizon's steps, position_m at its end; groups by the start row's surface",
+            "metrics": headline(result.metrics),
+        },
+    }
+
+
+def markdown(result: Identification, doc: dict) -> str:
+    """Parameter table and one error table per horizon (initial / fitted_global / fitted)."""
+    surfaces = doc["surfaces"]
+    lines = ["# Vehicle model fit", "",
+             f"{len(result.fit_episodes)} episodes fitted ({result.fit_segments} segments of "
+             f"{doc['fit']['segment_steps']} steps), {len(result.check_episodes)} held out; data {doc['fit']['data_dir']}.",
+             "", "| parameter | initial | fitted | " + " | ".join(surfaces) + " |",
+             "|---" * (3 + len(surfaces)) + "|"]
+    for k in PARAMETERS:
+        lines.append(f"| {k} | {getattr(result.initial, k):g} | {doc['params'][k]:g} | "
+                     + " | ".join(f"{surfaces[s][k]:g}" if k in surfaces[s] else "" for s in surfaces) + " |")
+    for horizon in next(iter(result.metrics.values())):
+        lines += ["", f"## {horizon} open loop (held-out; initial / fitted_global / fitted)", "",
+                  "| surface | segments | speed error % | speed RMS m/s | position error m |", "|---|---|---|---|---|"]
+        for group in ("overall", *GROUPS):
+            rows = [result.metrics[m][horizon].get(group) for m in MODELS]
+            if rows[0] is None:
+                continue
+            lines.append(f"| {group} | {rows[0]['segments']} | " + " | ".join(
+                " / ".join(f"{r[key] * scale:.{digits}f}" for r in rows)
+                for key, scale, digits in (("speed_rel", 100, 1), ("speed_rms_mps", 1, 3), ("position_m", 1, 2))) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(result: Identification, count: int, seed: int, path: Path) -> Path:
+    """Sim vs model speed on a few held-out segments, and speed error by horizon step per surface."""
+    horizon = list(result.check)[-1]
+    segments = result.check[horizon]
+    fig = plt.figure(figsize=(4 * max(count, 2), 7.5), constrained_layout=True)
+    grid = fig.add_gridspec(2, max(count, 2))
+    if len(segments) and count:
+        picked = _examples(segments.surface[:, 0], count, seed)
+        shown = segments.take(picked)
+        t = np.arange(shown.steps + 1) * result.dt
+        initial = predict(shown, result.initial, {}, result.dt)
+        fitted = predict(shown, result.fit.params, result.fit.surfaces, result.dt)
+        for i in range(len(picked)):
+            ax = fig.add_subplot(grid[0, i])
+            ax.plot(t, shown.states[i, :, 3], "k.-", label="sim")
+            ax.plot(t, initial[i, :, 3], "--", label="initial")
+            ax.plot(t, fitted[i, :, 3], "-", label="fitted")
+            ax.step(t[:-1], shown.controls[i, :, 1], where="post", color="0.6", lw=0.8, label="throttle")
+            surface = shown.surface[i, 0]
+            ax.set_title(f"episode {shown.episode[i]}, starts on {SURFACES[surface] if surface >= 0 else 'near obstacle'}",
+                         fontsize=9)
+            ax.set_xlabel("s")
+            ax.set_ylabel("speed m/s")
+            ax.grid(alpha=0.3)
+        fig.axes[0].legend(fontsize=8)
+    for j, (model, style) in enumerate((("initial", "--"), ("fitted", "-"))):
+        ax = fig.add_subplot(grid[1, j])
+        for group, m in result.metrics[model][horizon].items():
+            curve = np.array(m["speed_rel_by_step"]) * 100
+            ax.plot(np.arange(1, curve.size + 1) * result.dt, curve, style, marker=".", label=f"{group} ({m['segments']})")
+        ax.axhline(10, color="r", lw=0.8)
+        ax.set_title(f"{model}: speed error by horizon (held out)")
+        ax.set_xlabel("horizon s")
+        ax.set_ylabel("mean |V_model - V_sim| / mean V_sim, %")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _examples(start_surface: np.ndarray, count: int, seed: int) -> np.ndarray:
+    """`count` segment indices, seeded, spread over the start surfaces present (road first)."""
+    rng = np.random.default_rng(seed)
+    pools = [np.flatnonzero(start_surface == s) for s in (*range(len(SURFACES)), -1)]
+    pools = [rng.permutation(p) for p in pools if p.size]
+    picks = [pool[k] for k in range(max(len(p) for p in pools)) for pool in pools if k < len(pool)]
+    return np.array(picks[:count])
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="identify")
+def main(cfg: DictConfig) -> None:
+    """Fit, score on held-out episodes, write the dynamics file and the report."""
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    started = time.perf_counter()
+    try:
+        settings = settings_from_cfg(cfg)
+        if not isinstance(cfg.plot_segments, int) or cfg.plot_segments < 0:
+            raise ValueError(f"plot_segments: must be a non-negative integer, got {cfg.plot_segments!r}")
+        with tqdm(desc="fit", unit="iter", disable=not cfg.progress) as bar:
+            def on_iteration(cost: float) -> None:
+                bar.update(1)
+                bar.set_postfix(cost=f"{cost:.4g}")
+
+            result = identify(settings, on_iteration=on_iteration)
+    except ValueError as exc:
+        print(f"tools.identify: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    runtime = time.perf_counter() - started
+    doc = dynamics_document(result, settings, runtime)
+    (out_dir / "dynamics.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    report = {"dynamics": {k: doc[k] for k in ("params", "surfaces")}, "fit": {**doc["fit"], "metrics": result.metrics},
+              "fit_episodes": list(result.fit_episodes), "check_episodes": list(result.check_episodes)}
+    (out_dir / "fit.json").write_text(json.dumps(report, indent=2))
+    table = markdown(result, doc)
+    (out_dir / "fit.md").write_text(table)
+    figure = plot(result, cfg.plot_segments, settings.seed, out_dir / "fit.png")
+    print(table)
+    print(f"fitted in {runtime:.0f} s; dynamics written to {out_dir / 'dynamics.yaml'}; "
+          f"report in {out_dir / 'fit.json'}, {out_dir / 'fit.md'}, {figure}")
+
+
+if __name__ == "__main__":
+    main()
