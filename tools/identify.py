@@ -32,10 +32,9 @@ HEADLINE = ("segments", "diverged", "speed_rel", "speed_rms_mps", "position_m")
 def settings_from_cfg(cfg: DictConfig) -> IdentifySettings:
     """Map the Hydra config onto IdentifySettings (which checks every value)."""
     c = OmegaConf.to_container(cfg, resolve=True)
-    scale = c["residual_scale"] if isinstance(c["residual_scale"], dict) else {}
-    unknown = sorted(set(scale) - set(ResidualScales.__dataclass_fields__))
-    if unknown or not isinstance(c["residual_scale"], dict):
-        raise ValueError(f"residual_scale: must map speed_mps, position_m, yaw_rad to numbers, got {c['residual_scale']!r}")
+    scale = c["residual_scale"]
+    if not isinstance(scale, dict) or set(scale) - set(ResidualScales.__dataclass_fields__):
+        raise ValueError(f"residual_scale: must map speed_mps, position_m, yaw_rad to numbers, got {scale!r}")
     listed = {k: tuple(c[k]) if isinstance(c[k], list) else c[k] for k in ("surfaces", "per_surface", "horizons_s")}
     return IdentifySettings(data_dir=c["data_dir"], episodes=c["episodes"], seed=c["seed"],
                             check_fraction=c["check_fraction"], segment_steps=c["segment_steps"], **listed,
@@ -96,41 +95,54 @@ def markdown(result: Identification, doc: dict) -> str:
 
 
 def plot(result: Identification, count: int, seed: int, path: Path) -> Path:
-    """Sim vs model speed on a few held-out segments, and speed error by horizon step per surface."""
+    """Sim vs model speed on a few held-out segments; speed error by horizon step and by surface."""
     horizon = list(result.check)[-1]
     segments = result.check[horizon]
-    fig = plt.figure(figsize=(4 * max(count, 2), 7.5), constrained_layout=True)
-    grid = fig.add_gridspec(2, max(count, 2))
+    columns = max(count, 3)
+    fig = plt.figure(figsize=(4 * columns, 7.5), constrained_layout=True)
+    grid = fig.add_gridspec(2, columns)
     if len(segments) and count:
-        picked = _examples(segments.surface[:, 0], count, seed)
-        shown = segments.take(picked)
+        shown = segments.take(_examples(segments.surface[:, 0], count, seed))
         t = np.arange(shown.steps + 1) * result.dt
         initial = predict(shown, result.initial, {}, result.dt)
         fitted = predict(shown, result.fit.params, result.fit.surfaces, result.dt)
-        for i in range(len(picked)):
+        for i in range(len(shown)):
             ax = fig.add_subplot(grid[0, i])
             ax.plot(t, shown.states[i, :, 3], "k.-", label="sim")
-            ax.plot(t, initial[i, :, 3], "--", label="initial")
-            ax.plot(t, fitted[i, :, 3], "-", label="fitted")
-            ax.step(t[:-1], shown.controls[i, :, 1], where="post", color="0.6", lw=0.8, label="throttle")
+            ax.plot(t, initial[i, :, 3], "--", label="initial model")
+            ax.plot(t, fitted[i, :, 3], "-", label="fitted model")
+            ax.step(t[:-1], shown.controls[i, :, 1], where="post", color="0.6", lw=0.8, label="throttle (0-1)")
             surface = shown.surface[i, 0]
-            ax.set_title(f"episode {shown.episode[i]}, starts on {SURFACES[surface] if surface >= 0 else 'near obstacle'}",
-                         fontsize=9)
+            ax.set_title(f"held-out episode {shown.episode[i]}, starts on "
+                         f"{SURFACES[surface] if surface >= 0 else 'near obstacle'}", fontsize=9)
             ax.set_xlabel("s")
             ax.set_ylabel("speed m/s")
             ax.grid(alpha=0.3)
         fig.axes[0].legend(fontsize=8)
-    for j, (model, style) in enumerate((("initial", "--"), ("fitted", "-"))):
+    for j, model in enumerate(("initial", "fitted")):
         ax = fig.add_subplot(grid[1, j])
         for group, m in result.metrics[model][horizon].items():
             curve = np.array(m["speed_rel_by_step"]) * 100
-            ax.plot(np.arange(1, curve.size + 1) * result.dt, curve, style, marker=".", label=f"{group} ({m['segments']})")
+            ax.plot(np.arange(1, curve.size + 1) * result.dt, curve, marker=".", label=f"{group} ({m['segments']})")
         ax.axhline(10, color="r", lw=0.8)
-        ax.set_title(f"{model}: speed error by horizon (held out)")
+        ax.set_title(f"{model} parameters: speed error by horizon")
         ax.set_xlabel("horizon s")
         ax.set_ylabel("mean |V_model - V_sim| / mean V_sim, %")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
+    first = list(result.check)[0]
+    ax = fig.add_subplot(grid[1, 2])
+    groups = list(result.metrics["initial"][first])
+    for k, model in enumerate(MODELS):
+        values = [result.metrics[model][first][g]["speed_rel"] * 100 for g in groups]
+        ax.bar(np.arange(len(groups)) + (k - 1) * 0.27, values, 0.27, label=model)
+    ax.axhline(10, color="r", lw=0.8)
+    ax.set_xticks(range(len(groups)), groups, rotation=30, fontsize=8)
+    ax.set_yscale("log")
+    ax.set_title(f"speed error over {first} by start surface (held out)")
+    ax.set_ylabel("%")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -3,8 +3,10 @@
 The fit is multiple shooting: every short segment of an episode (e.g. 5 rows = 1 s) starts from
 its measured state and is integrated under the logged commands, with the measured pitch held as
 the slope over each step; residuals are the speed, position and yaw differences at every step.
-Resistance terms may be overridden per surface (the row's surface label at the start of a step).
-Rows after a collision, jump/airborne rows and stretches where the car is stuck never enter a segment.
+Chosen parameters (by default the resistance and motor terms and C2) get their own value per
+surface, picked by the row's surface label at the start of each step; obstacle-labelled rows (the
+surface is hidden under the label) use the global set. Rows after a collision, jump/airborne rows,
+rolling backwards and stretches where the car is stuck never enter a segment.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ class Track:
     controls: np.ndarray  # float64 (T, 2): steer, throttle applied from row t to t + 1
     surface: np.ndarray  # int (T,): index into SURFACES, -1 where the global parameters apply
     usable: np.ndarray  # bool (T,): row may be part of a segment
-    episode: int = -1
+    episode: int
 
 
 @dataclass(frozen=True)
@@ -115,13 +117,14 @@ class IdentifySettings:
                 raise ValueError(f"{key}: must be a positive integer, got {getattr(self, key)!r}")
         check_choice("surfaces", self.surfaces, SURFACES)
         check_choice("per_surface", self.per_surface, PARAMETERS)
-        if not self.horizons_s or not all(isinstance(h, (int, float)) and h > 0 for h in self.horizons_s):
-            raise ValueError(f"horizons_s: must be a non-empty list of positive seconds, got {list(self.horizons_s)!r}")
+        if not isinstance(self.horizons_s, (tuple, list)) or not self.horizons_s or not all(isinstance(h, (int, float)) and h > 0 for h in self.horizons_s):
+            raise ValueError(f"horizons_s: must be a non-empty list of positive seconds, got {self.horizons_s!r}")
         if self.loss not in LOSSES:
             raise ValueError(f"loss: must be one of {list(LOSSES)}, got {self.loss!r}")
 
 
 def _positive_int(value) -> bool:
+    """An int (not a bool) above zero."""
     return isinstance(value, int) and not isinstance(value, bool) and value > 0
 
 
