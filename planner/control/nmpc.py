@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import casadi
@@ -114,7 +114,7 @@ class _SurrogateNLP:
 
     def __init__(self, constants: VehicleParams, horizon: int, dt: float, beta_sigma: float, beta_v: float,
                  v_max: float, risk_limit: float | None, constraint_penalty: float, plugin: str,
-                 max_iter: int, tol: float, solver_options: dict) -> None:
+                 max_iter: int, tol: float, solver_options: Mapping) -> None:
         """Build the casadi rollout of the planned speeds and the NLP solver."""
         h = horizon
         step = casadi_step(dt, constants)
@@ -144,7 +144,7 @@ class _SurrogateNLP:
             objective += constraint_penalty * casadi.sum1(slack) / h
         nlp = {"x": casadi.vertcat(*variables), "p": casadi.vertcat(*params),
                "f": objective, "g": casadi.vertcat(*constraints)}
-        options = {**_solver_options(plugin, max_iter, tol), **solver_options}
+        options = {**_solver_options(plugin, max_iter, tol), **_plain(solver_options)}
         self.solver = casadi.nlpsol("throttle_nmpc", plugin, nlp, options)
         self.horizon, self.risk_limit = horizon, risk_limit
 
@@ -183,6 +183,20 @@ def _quadratic(coefficients, u):
     return coefficients[:, 0] + coefficients[:, 1] * u + coefficients[:, 2] * u * u
 
 
+def _plain(options: Mapping) -> dict:
+    """Config options as plain dicts for casadi, a nested `ipopt:` mapping as flat `ipopt.<key>` names.
+
+    The flat names are the ones the defaults use; casadi would let them win over a nested mapping.
+    """
+    plain = {}
+    for key, value in options.items():
+        if key == "ipopt" and isinstance(value, Mapping):
+            plain.update({f"ipopt.{name}": item for name, item in _plain(value).items()})
+        else:
+            plain[key] = _plain(value) if isinstance(value, Mapping) else value
+    return plain
+
+
 def _solver_options(plugin: str, max_iter: int, tol: float) -> dict:
     """Quiet options for ipopt or sqpmethod.
 
@@ -209,7 +223,7 @@ class ThrottleNMPC:
                  solver: str = "ipopt", risk_limit: float | None = None, constraint_penalty: float = 1000.0,
                  ridge: float = 1e-3, max_iter: int = 100, tol: float = 1e-6, population: int = 24,
                  generations: int = 10, cma_sigma0: float = 0.1, seed: int = 0,
-                 solver_options: dict | None = None) -> None:
+                 solver_options: Mapping | None = None) -> None:
         """Check the configuration (ValueError naming the key) and, for ipopt/sqpmethod, build the NLP.
 
         `constraint_penalty` weighs the mean slack of the risk limit (logit units) and, for
@@ -244,7 +258,7 @@ class ThrottleNMPC:
         self.seed = seed
         self._nlp = None if solver == "cmaes" else _SurrogateNLP(
             constants, horizon, self.dt, self.beta_sigma, self.beta_v, self.v_max, risk_limit,
-            self.constraint_penalty, solver, int(max_iter), float(tol), dict(solver_options or {}))
+            self.constraint_penalty, solver, int(max_iter), float(tol), solver_options or {})
         self._candidate_speeds = None if self._nlp is None else self._nlp.speeds.map(len(levels) + 2)
         self.reset()
 

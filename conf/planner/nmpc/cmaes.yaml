@@ -1,0 +1,13 @@
+# Throttle NMPC by CMA-ES on the exact ensemble answers (planner/control/nmpc.py): one query at
+# the throttle levels, then one per generation. The planner passes constants, horizon, dt and seed.
+_target_: planner.control.nmpc.ThrottleNMPC
+solver: cmaes
+beta_sigma: 10.0              # weight of mean (sigma_ref / sigma)^2, sigma_ref the tick's least queried sigma
+beta_v: 1.0                   # weight of mean (V / v_max)^2
+v_max: 3.0                    # m/s speed limit, a penalty here (never below what zero throttle can reach)
+throttle_levels: [0.0, 0.25, 0.5, 0.75, 1.0]   # constant sequences of the first query (>= 3 in [0, 1])
+risk_limit: null              # per-step obstacle/collision probability cap (soft), e.g. 0.3; null: off
+constraint_penalty: 1000.0    # weight of the mean excess over the speed limit (/ v_max) and the risk limit (logit)
+population: 24                # sequences per generation: one ensemble call each
+generations: 10
+cma_sigma0: 0.1               # initial step size, throttle units

@@ -1,0 +1,15 @@
+# Throttle NMPC on a per-step sigma(V), risk(V) surrogate fitted to one ensemble query at the
+# throttle levels, solved by casadi (planner/control/nmpc.py). The planner passes constants,
+# horizon, dt and seed.
+_target_: planner.control.nmpc.ThrottleNMPC
+beta_sigma: 10.0              # weight of mean (sigma_ref / sigma)^2, sigma_ref the tick's least queried sigma
+beta_v: 1.0                   # weight of mean (V / v_max)^2
+v_max: 3.0                    # m/s speed limit (never below what zero throttle can reach)
+throttle_levels: [0.0, 0.25, 0.5, 0.75, 1.0]   # constant sequences queried for the fit (>= 3 in [0, 1])
+solver: ipopt                 # or sqpmethod (qrqp): about 2x faster, rarely stops at a worse local optimum
+risk_limit: null              # per-step obstacle/collision probability cap (soft), e.g. 0.3; null: off
+constraint_penalty: 1000.0    # weight of the mean slack of the risk limit (logit units)
+ridge: 0.001                  # on slope and curvature of the surrogate fits
+max_iter: 100                 # a solve that does not converge gives solver_failed and zero throttle
+tol: 1.0e-6
+solver_options: {}            # extra casadi nlpsol options, e.g. {ipopt.hessian_approximation: limited-memory}
