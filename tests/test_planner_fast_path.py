@@ -11,6 +11,7 @@ from planner.models.config import ModelConfig
 from planner.models.ensemble import Ensemble, Prediction
 from planner.models.images import to_model_input
 from planner.models.members import Member
+from tools.bench_suites import models as bench_models
 
 torch.set_num_threads(2)
 SMALL = dict(image_size=(24, 40), conv_channels=(8, 16, 16))
@@ -106,3 +107,21 @@ def test_predict_encoded_rejects_actions_of_another_horizon():
     ens = Ensemble(ModelConfig(horizon=5, **SMALL), size=2).eval()
     with pytest.raises(ValueError, match="actions must be"):
         ens.predict_encoded(ens.encode(camera(0)), torch.rand(4, 6, 2))
+
+
+def test_the_bench_suite_reports_the_fast_path_rows():
+    rows = bench_models.run({"kinds": [], "members": 2, "repeats": 1, "rounds": 1, "threads": 2,
+                             "fast_path": {"horizons": [10, 6], "candidates": [4, 8], "threads": [1], "matmul_size": 64}})
+    by_name = {r["name"]: r for r in rows}
+    for h in (10, 6):
+        prefix = f"fast_path/H{h}/threads1"
+        for n in (4, 8):
+            plain, cached = by_name[f"{prefix}/plain_predict/N{n}"], by_name[f"{prefix}/encode_and_predict_encoded/N{n}"]
+            assert by_name[f"{prefix}/cache_speedup/N{n}"]["value"] == plain["value"] / cached["value"]
+        flops = [by_name[f"{prefix}/predict_encoded_flop_rate/N{n}"]["mflop_per_call"] for n in (4, 8)]
+        assert flops[1] == pytest.approx(2 * flops[0], rel=1e-6)  # the decoder's work is linear in the candidates
+        assert f"{prefix}/encode" in by_name and f"{prefix}/attention_sdpa_vs_key_major/N8" in by_name
+    assert "H10 checkpoint" in by_name["fast_path/H10/threads1/encode"]["setup"]
+    assert not any("compile" in name for name in by_name)
+    assert all(np.isfinite(r["value"]) and r["value"] > 0 for r in rows)
+    assert torch.get_num_threads() == 2

@@ -137,33 +137,35 @@ class SelfAttention(nn.Module):
         return self.out(out.transpose(1, 2).reshape(*lead, length, dim))
 
     def keys_values(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Keys and values of the tokens (G, P, D), each (G, heads, P, D / heads): what later tokens attend to."""
+        """Keys (scaled by 1/sqrt(D / heads), as scores use them) and values of the tokens (G, P, D),
+        each (G, heads, P, D / heads): what later tokens attend to."""
         groups, length, dim = x.shape
-        _, k, v = self.qkv(x).view(groups, length, 3, self.heads, dim // self.heads).unbind(2)
-        return k.transpose(1, 2).contiguous(), v.transpose(1, 2).contiguous()
+        dh = dim // self.heads
+        _, k, v = self.qkv(x).view(groups, length, 3, self.heads, dh).unbind(2)
+        return k.transpose(1, 2) / math.sqrt(dh), v.transpose(1, 2).contiguous()
 
     def attend_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
-        """N sequences of L tokens (G, N, L, D) attending to P cached tokens shared by all N and to themselves.
+        """N sequences of L tokens (G, N, L, D) attending to P cached tokens that all of them see, and to themselves.
 
-        `past` is `keys_values` of the shared tokens; `mask` (L, P + L) the rows of the full
-        mask that belong to these tokens. The scores are laid out key-major (G, P + L, N, L),
-        so the softmax runs along an outer axis: on CPU that is many times faster than along
-        a short innermost one.
+        `past` is `keys_values` of the shared tokens, `mask` (L, L) the additive mask among
+        the L tokens. The scores are laid out key-major (G, P + L, N, L), so the softmax runs
+        along an outer axis: on CPU that is many times faster than along a short innermost one.
         """
         groups, n, length, dim = x.shape
         dh = dim // self.heads
         shared = past[0].shape[-2]
         qkv = self.qkv(x).view(groups, n, length, 3, self.heads, dh)
-        mask_t = mask.T.unsqueeze(1)  # (P + L, 1, L): [key, -, query]
+        mask_t = mask.T  # [key, query]
         heads = []
         for h in range(self.heads):
             q, k, v = (qkv[:, :, :, i, h] for i in range(3))  # (G, N, L, dh) views
             to_past = torch.bmm(past[0][:, h], q.reshape(groups, n * length, dh).transpose(1, 2))  # (G, P, N*L)
-            to_own = torch.bmm(k.reshape(groups * n, length, dh), q.reshape(groups * n, length, dh).transpose(1, 2))
+            to_own = torch.baddbmm(mask_t, k.reshape(groups * n, length, dh), q.reshape(groups * n, length, dh).transpose(1, 2),
+                                   alpha=1.0 / math.sqrt(dh))  # (G*N, L keys, L queries)
             scores = torch.cat([to_past.view(groups, shared, n, length), to_own.view(groups, n, length, length).transpose(1, 2)], 1)
-            weights = scores.mul_(1.0 / math.sqrt(dh)).add_(mask_t).softmax(1)  # (G, P + L, N, L)
+            weights = scores.softmax(1)  # (G, P + L, N, L)
             out = torch.bmm(weights[:, :shared].reshape(groups, shared, n * length).transpose(1, 2), past[1][:, h])
-            own = weights[:, shared:].transpose(1, 2).reshape(groups * n, length, length)  # [sequence, key, query]
+            own = weights[:, shared:].transpose(1, 2).reshape(groups * n, length, length)
             heads.append(out.view(groups * n, length, dh).baddbmm_(own.transpose(1, 2), v.reshape(groups * n, length, dh)))
         return self.out(torch.cat(heads, -1).view(groups, n, length, dim))
 
@@ -190,7 +192,7 @@ class TransformerBlock(nn.Module):
         return x + self.drop(self.ff(self.norm2(x)))
 
     def forward_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
-        """`forward` for the later tokens (G, N, L, D) only, the shared earlier ones given by their keys and values."""
+        """`forward` for the later tokens (G, N, L, D) only, the shared earlier ones (seen by all) given by their keys and values."""
         x = x + self.drop(self.attn.attend_cached(layer_norm(x, self.norm1.eps), past, mask))
         return x + self.drop(self.ff(layer_norm(x, self.norm2.eps)))
 
@@ -254,7 +256,7 @@ class TransformerCore(nn.Module):
         k = self.state_tokens
         x = actions + self.position[..., k:, :].unsqueeze(-3)
         for index, block in enumerate(self.blocks):
-            x = block.forward_cached(x, prepared[2 * index : 2 * index + 2], self.mask[k:, :])
+            x = block.forward_cached(x, prepared[2 * index : 2 * index + 2], self.mask[k:, k:])
         return layer_norm(x, self.norm.eps)
 
 
