@@ -64,6 +64,28 @@ def test_a_large_beta_sigma_plans_slower_and_zero_drives_at_the_limit(solver):
     assert slow.uncertainty_term > fast.uncertainty_term and fast.queried == slow.queried == 5
 
 
+def slightly_growing(v, t):
+    """Low uncertainty with a small rise with speed, as in distribution (a standing car looks safest)."""
+    return 0.02 * (1.0 + 0.1 * v)
+
+
+@pytest.mark.parametrize("solver", [*NLP_SOLVERS, "cmaes"])
+def test_a_fixed_reference_ignores_small_low_uncertainty_but_slows_for_a_large_one(solver):
+    x0, steering = start(), np.zeros(H)
+    per_tick = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, solver=solver).solve(
+        x0, THETA, steering, query_for(x0, steering, slightly_growing))
+    fixed = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, sigma_ref=0.1, solver=solver)
+    confident = fixed.solve(x0, THETA, steering, query_for(x0, steering, slightly_growing))
+    fixed.reset()
+    unsure = fixed.solve(x0, THETA, steering, query_for(x0, steering, growing))
+    assert per_tick.status == confident.status == unsure.status == "ok"
+    assert per_tick.speed[1:].mean() < 0.5  # the per-tick reference stops for a 10% rise of a small sigma
+    assert confident.speed[1:].mean() > 2.0  # the saturating term lets the speed win there
+    assert unsure.speed[1:].mean() < confident.speed[1:].mean() - 1.0  # and slows where sigma >> sigma_ref
+    with pytest.raises(ValueError, match="sigma_ref"):
+        ThrottleNMPC(CONSTANTS, H, sigma_ref=0.0)
+
+
 @pytest.mark.parametrize("solver", NLP_SOLVERS)
 def test_flat_sigma_gives_full_speed(solver):
     x0, steering = start(0.0), np.linspace(-0.3, 0.3, H)

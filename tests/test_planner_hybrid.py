@@ -56,26 +56,30 @@ def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):
     sim = OffroadSim(empty_world_cfg, "default")
     try:
         sim.add_world(11, crossing_scene())
-        reason, hit, log = drive(sim, hybrid(), 250)
+        reason, hit, log = drive(sim, hybrid("deadline_s=null"), 250)  # lockstep: the machine's speed must not matter
     finally:
         sim.close()
     assert (reason, hit) in (("goal", None),), f"ended {reason}, hit {hit}"
-    driving = [d for d in log if d["status"] == "driving"]
-    assert len(driving) > 0.9 * (len(log) - 1)  # no safe stops on the way
+    statuses = {d["status"] for d in log[:-1]}
+    assert statuses == {"driving"}, statuses  # no safe stop on the way
+    driving = log[:-1]
     assert {"time_estimator_s", "time_steering_s", "time_nmpc_s", "speed_plan", "theta"} <= set(driving[0])
 
 
-def _observation(sim: OffroadSim):
+def _observations(sim: OffroadSim, count: int) -> list:
+    """The first `count` observations of the crossing scene at neutral (the MHE needs increasing times)."""
     sim.add_world(11, crossing_scene())
-    return sim.reset(11, 0, start=(0.0, 0.0, 0.0)).observation
+    steps = [sim.reset(11, 0, start=(0.0, 0.0, 0.0))]
+    steps += [sim.step(Command(0.0, 0.0)) for _ in range(count - 1)]
+    return [step.observation for step in steps]
 
 
 def test_a_failing_ensemble_call_gives_the_safe_command(empty_world_cfg):
     planner = hybrid()
     sim = OffroadSim(empty_world_cfg, "default")
     try:
-        observation = _observation(sim)
-        first, _ = planner.plan(observation)
+        first_observation, observation = _observations(sim, 2)
+        first, _ = planner.plan(first_observation)
 
         def broken(*_args, **_kwargs):
             raise RuntimeError("ensemble on fire")
@@ -92,8 +96,8 @@ def test_an_overrun_of_the_deadline_gives_the_safe_command(empty_world_cfg):
     planner = hybrid("planner.deadline_s=0.1", "planner.nmpc_reserve_s=0.02")
     sim = OffroadSim(empty_world_cfg, "default")
     try:
-        observation = _observation(sim)
-        planner.plan(observation)
+        first_observation, observation = _observations(sim, 2)
+        planner.plan(first_observation)
         real = planner.ensemble.predict_encoded
 
         def slow(*args, **kwargs):

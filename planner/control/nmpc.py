@@ -15,6 +15,14 @@ one scale per tick (not per step) keeps the paper's relative weighting of the st
 mean over steps keeps J and the penalty weight independent of the horizon. beta_sigma = 0 leaves
 the speed term alone: the plan drives as fast as the limit and the motor allow.
 
+With a fixed `sigma_ref` (nats) the uncertainty term saturates instead:
+beta_sigma * mean_t sigma_ref^2 / (sigma_ref^2 + sigma_t^2). Above sigma_ref it is the paper's
+beta_sigma sigma_ref^2 / sigma_t^2; well below it (the ensemble agrees) it is flat at beta_sigma,
+so small differences in a low uncertainty no longer outweigh the speed. The per-tick reference
+makes any rise of sigma with speed count, however small sigma is; near zero throttle the model's
+uncertainty is lowest (a standing car looks safe), so with the paper's beta_sigma = 10 that
+reference keeps the car standing.
+
 The speed limit is max(v_max, speed at zero throttle) per step, so a car already above v_max
 is asked to slow as fast as it can, never for the impossible. The optional chance constraint
 `risk_limit` caps the predicted per-step obstacle/collision probability: logit risk_t(V_t) <=
@@ -114,7 +122,7 @@ class _SurrogateNLP:
 
     def __init__(self, constants: VehicleParams, horizon: int, dt: float, beta_sigma: float, beta_v: float,
                  v_max: float, risk_limit: float | None, constraint_penalty: float, plugin: str,
-                 max_iter: int, tol: float, solver_options: Mapping) -> None:
+                 max_iter: int, tol: float, solver_options: Mapping, saturating: bool) -> None:
         """Build the casadi rollout of the planned speeds and the NLP solver."""
         h = horizon
         step = casadi_step(dt, constants)
@@ -133,7 +141,9 @@ class _SurrogateNLP:
         dynamics = [speed[t] - speed_step(previous[t], t) for t in range(h)]
         u = speed / v_max
         log_sigma = casadi.SX.sym("log_sigma", h, 3)
-        uncertainty = beta_sigma * casadi.sum1(casadi.exp(-2.0 * _quadratic(log_sigma, u))) / h
+        z = _quadratic(log_sigma, u)  # log(sigma / sigma_ref)
+        confidence = 1.0 / (1.0 + casadi.exp(2.0 * z)) if saturating else casadi.exp(-2.0 * z)
+        uncertainty = beta_sigma * casadi.sum1(confidence) / h
         objective = -(uncertainty + beta_v * casadi.sum1(u * u) / h)
         variables, params, constraints = [duty, speed], [x0, theta, steer, casadi.vec(log_sigma)], dynamics
         if risk_limit is not None:
@@ -223,7 +233,7 @@ class ThrottleNMPC:
                  solver: str = "ipopt", risk_limit: float | None = None, constraint_penalty: float = 1000.0,
                  ridge: float = 1e-3, max_iter: int = 100, tol: float = 1e-6, population: int = 24,
                  generations: int = 10, cma_sigma0: float = 0.1, seed: int = 0,
-                 solver_options: Mapping | None = None) -> None:
+                 solver_options: Mapping | None = None, sigma_ref: float | None = None) -> None:
         """Check the configuration (ValueError naming the key) and, for ipopt/sqpmethod, build the NLP.
 
         `constraint_penalty` weighs the mean slack of the risk limit (logit units) and, for
@@ -231,7 +241,8 @@ class ThrottleNMPC:
         surrogate fits, `max_iter` and `tol` the NLP solver (`solver_options` adds or overrides
         casadi nlpsol options, e.g. {"ipopt.hessian_approximation": "limited-memory"});
         `population`, `generations`, `cma_sigma0` (initial step size in throttle units) and `seed`
-        drive CMA-ES.
+        drive CMA-ES. `sigma_ref` (nats) picks the saturating uncertainty term of the module doc;
+        None keeps the per-tick reference.
         """
         levels = tuple(float(level) for level in throttle_levels)
         _require(_integer(horizon, 1), "horizon", f"must be an integer >= 1, got {horizon!r}")
@@ -241,6 +252,8 @@ class ThrottleNMPC:
         for key, value in (("beta_sigma", beta_sigma), ("beta_v", beta_v)):
             _require(math.isfinite(value) and value >= 0, key, f"must be >= 0, got {value!r}")
         _require(beta_sigma + beta_v > 0, "beta_sigma", "and beta_v are both 0: nothing to optimise")
+        _require(sigma_ref is None or (math.isfinite(sigma_ref) and sigma_ref > 0), "sigma_ref",
+                 f"must be null or a positive number of nats, got {sigma_ref!r}")
         _require(len(set(levels)) == len(levels) >= 3 and all(0.0 <= level <= 1.0 for level in levels),
                  "throttle_levels", f"must be at least 3 distinct values in [0, 1], got {list(levels)}")
         _require(solver in SOLVERS, "solver", f"must be one of {list(SOLVERS)}, got {solver!r}")
@@ -253,12 +266,13 @@ class ThrottleNMPC:
         self.beta_sigma, self.beta_v, self.v_max = float(beta_sigma), float(beta_v), float(v_max)
         self.levels = np.array(levels)
         self.solver, self.risk_limit = solver, risk_limit
+        self.sigma_ref = None if sigma_ref is None else float(sigma_ref)
         self.constraint_penalty, self.ridge = float(constraint_penalty), float(ridge)
         self.population, self.generations, self.cma_sigma0 = int(population), int(generations), float(cma_sigma0)
         self.seed = seed
         self._nlp = None if solver == "cmaes" else _SurrogateNLP(
             constants, horizon, self.dt, self.beta_sigma, self.beta_v, self.v_max, risk_limit,
-            self.constraint_penalty, solver, int(max_iter), float(tol), solver_options or {})
+            self.constraint_penalty, solver, int(max_iter), float(tol), solver_options or {}, sigma_ref is not None)
         self._candidate_speeds = None if self._nlp is None else self._nlp.speeds.map(len(levels) + 2)
         self.reset()
 
@@ -309,7 +323,7 @@ class ThrottleNMPC:
             return self._failed(zero_speed, 0)
         sigma, risk = answers
         surrogate = SpeedSurrogate.fit(speeds[1:len(levels) + 1, 1:], sigma, risk, self.v_max, self.ridge)
-        sigma_ref = float(sigma.min())
+        sigma_ref = self._sigma_ref(sigma)
         end = len(rows) - (guess is None)
         rows, speeds = rows[1:end], speeds[1:end]
         terms = self._terms(speeds[:, 1:], surrogate.sigma(speeds[:, 1:]), surrogate.logit_risk(speeds[:, 1:]),
@@ -337,7 +351,7 @@ class ThrottleNMPC:
         answers = timed(candidates)
         if answers is None:
             return self._failed(zero_speed, 0)
-        sigma_ref = float(answers[0].min())
+        sigma_ref = self._sigma_ref(answers[0])
         best, strategy = None, None
         for generation in range(self.generations + 1):
             if generation > 0:
@@ -365,10 +379,16 @@ class ThrottleNMPC:
     def _terms(self, speed: np.ndarray, sigma: np.ndarray, logit_risk: np.ndarray, sigma_ref: float,
                speed_bound: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(uncertainty, speed, penalty) terms (P,) of J for speeds V_1..V_H, sigma and logit risk (P, H)."""
-        uncertainty = self.beta_sigma * np.mean((sigma_ref / sigma) ** 2, axis=-1)
+        ratio = (sigma / sigma_ref) ** 2
+        confidence = 1.0 / (1.0 + ratio) if self.sigma_ref is not None else 1.0 / ratio
+        uncertainty = self.beta_sigma * np.mean(confidence, axis=-1)
         speed_term = self.beta_v * np.mean((speed / self.v_max) ** 2, axis=-1)
         excess = np.maximum(speed - speed_bound, 0.0) / self.v_max + self._excess_risk(logit_risk)
         return uncertainty, speed_term, self.constraint_penalty * np.mean(excess, axis=-1)
+
+    def _sigma_ref(self, sigma: np.ndarray) -> float:
+        """The configured reference, or the least uncertain answer at the levels of this tick."""
+        return float(sigma.min()) if self.sigma_ref is None else self.sigma_ref
 
     def _excess_risk(self, logit_risk: np.ndarray) -> np.ndarray:
         """How far (logit units) the risk is above the limit; zero without a limit."""

@@ -2,7 +2,8 @@
 # the throttle levels, then one per generation. The planner passes constants, horizon, dt and seed.
 _target_: planner.control.nmpc.ThrottleNMPC
 solver: cmaes
-beta_sigma: 10.0              # weight of mean (sigma_ref / sigma)^2, sigma_ref the tick's least queried sigma
+beta_sigma: 10.0              # weight of the uncertainty term (module doc of planner/control/nmpc.py)
+sigma_ref: 0.1                # nats: the term saturates below this uncertainty (null: the tick's least queried sigma)
 beta_v: 1.0                   # weight of mean (V / v_max)^2
 v_max: 3.0                    # m/s speed limit, a penalty here (never below what zero throttle can reach)
 throttle_levels: [0.0, 0.25, 0.5, 0.75, 1.0]   # constant sequences of the first query (>= 3 in [0, 1])
