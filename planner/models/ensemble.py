@@ -21,8 +21,14 @@ from torch.func import stack_module_state
 
 from planner.models.images import to_model_input
 from planner.models.config import ModelConfig
-from planner.models.members import Member, softmax
+from planner.models.members import Member
 from planner.models.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
+
+
+def softmax(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """Softmax along `dim`, computed with that axis moved outermost: on CPU the kernel is many
+    times slower along a short innermost axis (such as the 9 event classes) than along an outer one."""
+    return x.movedim(dim, 0).softmax(0).movedim(0, dim)
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,12 @@
 """One ensemble member: image encoder, per-step action embedding, sequence core, output heads.
 
 The same modules run one member (plain weights, inputs (B, ...)) or all members at once:
-called through torch.func.functional_call with weights stacked to (M, ...) and inputs
-carrying a leading member axis (M, B, ...), every `Linear` becomes one batched matmul
-over members and every other op broadcasts over the extra axis. The encoder's convs have
-their own grouped-convolution path (`ImageEncoder.stacked_forward`).
+with weights stacked to (M, ...) and inputs carrying a leading member axis (M, B, ...),
+every `Linear` becomes one batched matmul over members and every other op broadcasts
+over the extra axis. The encoder's convs have their own grouped-convolution path
+(`ImageEncoder.stacked_forward`). For planning on one image, `ActionDecoder.prepare` runs
+the part of the decoder that depends only on the image once and `ActionDecoder.decode`
+the rest for N candidate action sequences.
 Outputs per future step: 9 event logits, collision logit, bumpiness logit, and a
 Gaussian over the normalised planar displacement (mean, bounded log-variance).
 """
@@ -19,17 +21,12 @@ import torch.nn.functional as F
 
 from planner.models.config import ModelConfig
 
+
 def layer_norm(x: torch.Tensor, eps: float) -> torch.Tensor:
     """LayerNorm over the last axis without affine parameters (as the blocks' norms), written
     out: on CPU about twice as fast as the fused kernel for rows of a few dozen features."""
     centred = x - x.mean(-1, keepdim=True)
     return centred * (centred.square().mean(-1, keepdim=True) + eps).rsqrt()
-
-
-def softmax(x: torch.Tensor, dim: int) -> torch.Tensor:
-    """Softmax along `dim`, computed with that axis moved outermost: on CPU the kernel is many
-    times slower along a short innermost axis (such as 9 event classes) than along an outer one."""
-    return x.movedim(dim, 0).softmax(0).movedim(0, dim)
 
 
 class Linear(nn.Linear):
@@ -315,7 +312,7 @@ class ActionDecoder(nn.Module):
 
     def prepare(self, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """The part of the decoder that depends only on one image's state (G, 1, K*D) (see the core's `prepare`)."""
-        return tuple(self.core.prepare(state))
+        return self.core.prepare(state)
 
     def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> dict[str, torch.Tensor]:
         """`forward` for N candidates (G, N, H, 2) on the image `prepare` was given; outputs (G, N, H, ...)."""
