@@ -13,7 +13,7 @@ residual_scale:           # a residual of this size weighs 1 in the cost
   position_m: 0.1
   yaw_rad: 0.05
 loss: soft_l1             # linear | soft_l1 | huber | cauchy (scipy least_squares)
-max_nfev: 100             # solver evaluations per stage (global, then per surface)
+max_nfev: 100             # solver evaluations per stage (one set; joint with per-surface values; surface-blind global)
 plot_segments: 4          # held-out speed traces drawn in fit.png
 progress: true
 

@@ -57,6 +57,19 @@ def test_fit_recovers_known_parameters_and_mud_overrides():
     assert errors[0] < 0.5 * errors[1]
 
 
+def test_with_every_surface_listed_the_global_set_is_the_surface_blind_fit():
+    rng = np.random.default_rng(1)
+    segments = cut_segments([synthetic_track(rng, 120, on_mud=i % 2 == 1, episode=i) for i in range(12)], 5)
+    fit = fit_parameters(segments, VehicleParams(), DT, surfaces=SURFACES, per_surface=("Cr0", "Cr2"), max_nfev=60)
+    blind = fit_parameters(segments, VehicleParams(), DT, max_nfev=60)
+    assert fit.too_little_data == ("grass", "wet_leaves", "waterhole")  # the data has only road and mud
+    assert fit.overrides() == {"road": pytest.approx({k: getattr(TRUE, k) for k in MUD}, rel=0.04),
+                               "mud": pytest.approx(MUD, rel=0.04)}
+    error = lambda p: open_loop_errors(segments, predict(segments, p, {}, DT))["overall"]["speed_rel"]
+    assert error(fit.params) < 1.1 * error(blind.params)
+    assert TRUE.Cr0 + 0.1 < fit.params.Cr0 < MUD["Cr0"] - 0.1  # rolling resistance between road's and mud's
+
+
 def episode(event: list[str], speed: list[float], throttle: float = 0.8, collision_at: int | None = None) -> Episode:
     rows = len(event)
     collision = np.zeros(rows, np.uint8)

@@ -59,7 +59,8 @@ def dynamics_document(result: Identification, settings: IdentifySettings, runtim
             "seed": settings.seed, "check_fraction": settings.check_fraction,
             "fit_episodes": len(result.fit_episodes), "check_episodes": len(result.check_episodes),
             "fit_segments": result.fit_segments, "segment_steps": settings.segment_steps, "dt": result.dt,
-            "surfaces": list(settings.surfaces), "per_surface": list(settings.per_surface), "loss": settings.loss,
+            "surfaces": list(settings.surfaces), "per_surface": list(settings.per_surface),
+            "too_little_data": list(fit.too_little_data), "loss": settings.loss,
             "residual_scale": vars(settings.scales), "max_nfev": settings.max_nfev,
             "solver": {"cost": round(fit.cost, 2), "evaluations": fit.evaluations, "message": fit.message},
             "runtime_s": round(runtime_s, 1),
@@ -76,6 +77,8 @@ def markdown(result: Identification, doc: dict) -> str:
     lines = ["# Vehicle model fit", "",
              f"{len(result.fit_episodes)} episodes fitted ({result.fit_segments} segments of "
              f"{doc['fit']['segment_steps']} steps), {len(result.check_episodes)} held out; data {doc['fit']['data_dir']}.",
+             *([f"Too little data for their own values (global set used): {', '.join(result.fit.too_little_data)}."]
+               if result.fit.too_little_data else []),
              "", "| parameter | initial | fitted | " + " | ".join(surfaces) + " |",
              "|---" * (3 + len(surfaces)) + "|"]
     for k in PARAMETERS:

@@ -35,6 +35,7 @@ STALL_THROTTLE = 0.3
 STALL_ROWS = 5  # ... and for this many rows (1 s) it is stuck (wedged in a bowl or on an obstacle)
 REVERSE_SPEED_MPS = -0.1  # rolling backwards faster than this: outside the model (its drag -Cr2 V^2 grows backwards)
 DIVERGED = 1e6  # residual given to a model rollout that ran away (not finite)
+MIN_SURFACE_STEPS = 100  # segment steps a surface needs in the fit data to get its own values
 
 
 @dataclass(frozen=True)
@@ -135,8 +136,9 @@ class Fit:
     params: VehicleParams
     surfaces: dict[str, VehicleParams]
     per_surface: tuple[str, ...]
+    too_little_data: tuple[str, ...]  # listed surfaces left to the global set: under MIN_SURFACE_STEPS in the data
     cost: float  # final solver cost, 0.5 * sum of robust-loss residuals
-    evaluations: int  # residual evaluations over both stages
+    evaluations: int  # residual evaluations over all stages
     message: str
 
     def overrides(self) -> dict[str, dict[str, float]]:
@@ -230,11 +232,15 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
                    per_surface: Sequence[str] = ("Cr0", "Cr2"), scales: ResidualScales = ResidualScales(),
                    loss: str = "soft_l1", max_nfev: int = 200,
                    on_iteration: Callable[[float], None] | None = None) -> Fit:
-    """Least-squares fit in two stages: one parameter set for every segment (the starting point),
-    then jointly the global set and, for each of `surfaces`, its own `per_surface` values.
+    """Least-squares fit of the global set and, for each of `surfaces`, its own `per_surface` values.
 
-    Rows on other surfaces and obstacle-labelled rows use the global set, so its `per_surface`
-    values are fitted on those rows. `on_iteration` gets the cost after each solver iteration.
+    A listed surface with under MIN_SURFACE_STEPS segment steps gets no values of its own (its
+    values would be guesses). Stages: (1) one set for every segment (the starting point); (2) jointly the global set and the
+    per-surface values, the global set serving rows of unlisted surfaces and obstacle-labelled rows;
+    (3) when every surface with data has its own values, the global `per_surface` values (held
+    at stage 1 through stage 2) are refit on all segments with the global set on every row, so it
+    is the surface-blind model that rows of unknown surface get.
+    `on_iteration` gets the cost after each solver iteration.
     """
     surfaces, per_surface = tuple(surfaces), tuple(per_surface)
     check_choice("surfaces", surfaces, SURFACES)
@@ -244,6 +250,11 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
     if len(segments) == 0:
         raise ValueError("no usable segments to fit (every row is after a collision, a jump or a stall, "
                          "or the episodes are too short)")
+    steps = {name: int((segments.surface == i).sum()) for i, name in enumerate(SURFACES)}
+    sparse = tuple(name for name in surfaces if steps[name] < MIN_SURFACE_STEPS)
+    surfaces = tuple(name for name in surfaces if name not in sparse)
+    # when no surface with data is left to the global set, it serves only rows of unknown surface: stage 3
+    blind_global = all(name in surfaces for name in SURFACES if steps[name] >= MIN_SURFACE_STEPS)
     if not (surfaces and per_surface):
         surfaces, per_surface = (), ()
     columns = [PARAMETERS.index(k) for k in per_surface]
@@ -261,17 +272,32 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
 
     callback = (lambda intermediate_result: on_iteration(float(intermediate_result.cost))) if on_iteration else None
     lower = np.array([1e-3 if k in _POSITIVE else 0.0 for k in PARAMETERS])
-    solve = lambda f, x0, low: least_squares(f, x0, bounds=(low, np.inf), loss=loss, x_scale="jac",
-                                             max_nfev=max_nfev, callback=callback)
-    results = [solve(lambda x: fun(np.concatenate([x, np.tile(x[columns], len(rows))])), initial.vector(), lower)]
-    x = np.concatenate([results[0].x, np.tile(results[0].x[columns], len(rows))])
+    lower = np.concatenate([lower, np.tile(lower[columns], len(rows))])
+    everywhere = lambda x: np.concatenate([x[:size], np.tile(x[columns], len(rows))])  # the global set on every row
+    results = []
+
+    def solve(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """x with its `free` entries fitted (the rest held)."""
+        def with_free(y: np.ndarray) -> np.ndarray:
+            z = x.copy()
+            z[free] = y
+            return z
+
+        results.append(least_squares(lambda y: f(with_free(y)), x[free], bounds=(lower[free], np.inf), loss=loss,
+                                     x_scale="jac", max_nfev=max_nfev, callback=callback))
+        return with_free(results[-1].x)
+
+    blind_fun = lambda x: fun(everywhere(x))
+    glob, blind_columns = np.arange(size), np.array(columns, int)
+    x = everywhere(solve(blind_fun, everywhere(initial.vector()), glob))
     if rows:
-        results.append(solve(fun, x, np.concatenate([lower, np.tile(lower[columns], len(rows))])))
-        x = results[-1].x
+        x = solve(fun, x, np.setdiff1d(np.arange(x.size), blind_columns if blind_global else []))
+        if blind_global:
+            x = solve(blind_fun, x, blind_columns)
     table = table_of(x)
     return Fit(params=initial.with_vector(table[-1]),
                surfaces={name: initial.with_vector(table[row]) for name, row in zip(surfaces, rows)},
-               per_surface=per_surface, cost=float(results[-1].cost), evaluations=sum(int(r.nfev) for r in results),
+               per_surface=per_surface, too_little_data=sparse, cost=float(results[-1].cost), evaluations=sum(int(r.nfev) for r in results),
                message=" / ".join(str(r.message) for r in results))
 
 
