@@ -77,7 +77,8 @@ def episode(event: list[str], speed: list[float], throttle: float = 0.8, collisi
         collision[collision_at] = 1
     pose = np.zeros((rows, 5), np.float32)
     pose[:, 0] = np.arange(rows)  # x = row number: shows which rows a segment starts on
-    return Episode(path=Path("x.h5"), index=3, world_seed=0, actions=np.tile([0.0, throttle], (rows, 1)).astype(np.float32),
+    actions = np.tile([0.0, throttle], (rows, 1)).astype(np.float32)
+    return Episode(path=Path("x.h5"), index=3, world_seed=0, actions=actions,
                    event=np.array([EVENT_CLASSES.index(e) for e in event]), collision=collision,
                    bumpy=np.zeros(rows, np.uint8), pose=pose, speed=np.array(speed, np.float32))
 

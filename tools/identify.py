@@ -76,7 +76,8 @@ def markdown(result: Identification, doc: dict) -> str:
     surfaces = doc["surfaces"]
     lines = ["# Vehicle model fit", "",
              f"{len(result.fit_episodes)} episodes fitted ({result.fit_segments} segments of "
-             f"{doc['fit']['segment_steps']} steps), {len(result.check_episodes)} held out; data {doc['fit']['data_dir']}.",
+             f"{doc['fit']['segment_steps']} steps), {len(result.check_episodes)} held out; "
+             f"data {doc['fit']['data_dir']}.",
              *([f"Too little data for their own values (global set used): {', '.join(result.fit.too_little_data)}."]
                if result.fit.too_little_data else []),
              "", "| parameter | initial | fitted | " + " | ".join(surfaces) + " |",
@@ -91,9 +92,9 @@ def markdown(result: Identification, doc: dict) -> str:
             rows = [result.metrics[m][horizon].get(group) for m in MODELS]
             if rows[0] is None:
                 continue
-            lines.append(f"| {group} | {rows[0]['segments']} | " + " | ".join(
-                " / ".join(f"{r[key] * scale:.{digits}f}" for r in rows)
-                for key, scale, digits in (("speed_rel", 100, 1), ("speed_rms_mps", 1, 3), ("position_m", 1, 2))) + " |")
+            cells = [" / ".join(f"{r[key] * scale:.{digits}f}" for r in rows)
+                     for key, scale, digits in (("speed_rel", 100, 1), ("speed_rms_mps", 1, 3), ("position_m", 1, 2))]
+            lines.append(f"| {group} | {rows[0]['segments']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

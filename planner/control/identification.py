@@ -118,7 +118,9 @@ class IdentifySettings:
                 raise ValueError(f"{key}: must be a positive integer, got {getattr(self, key)!r}")
         check_choice("surfaces", self.surfaces, SURFACES)
         check_choice("per_surface", self.per_surface, PARAMETERS)
-        if not isinstance(self.horizons_s, (tuple, list)) or not self.horizons_s or not all(isinstance(h, (int, float)) and h > 0 for h in self.horizons_s):
+        horizons = self.horizons_s
+        if not isinstance(horizons, (tuple, list)) or not horizons or not all(
+                isinstance(h, (int, float)) and h > 0 for h in horizons):
             raise ValueError(f"horizons_s: must be a non-empty list of positive seconds, got {self.horizons_s!r}")
         if self.loss not in LOSSES:
             raise ValueError(f"loss: must be one of {list(LOSSES)}, got {self.loss!r}")
@@ -156,7 +158,8 @@ def track_from_episode(episode: Episode) -> Track:
     """
     pose = episode.pose.astype(np.float64)
     states = np.stack([pose[:, 0], pose[:, 1], np.unwrap(pose[:, 2]), episode.speed.astype(np.float64), pose[:, 4]], 1)
-    usable = (episode.event != _JUMP) & (states[:, 3] >= REVERSE_SPEED_MPS) & ~_stalled(states[:, 3], episode.actions[:, 1])
+    usable = ((episode.event != _JUMP) & (states[:, 3] >= REVERSE_SPEED_MPS)
+              & ~_stalled(states[:, 3], episode.actions[:, 1]))
     hits = np.flatnonzero(episode.collision)
     if hits.size:
         usable[hits[0]:] = False
@@ -173,8 +176,8 @@ def _stalled(speed: np.ndarray, throttle: np.ndarray) -> np.ndarray:
     return np.convolve(starts.astype(int), np.ones(STALL_ROWS, int), "full")[: slow.size] > 0
 
 
-def cut_segments(tracks: Sequence[Track], steps: int, stride: int = 1) -> Segments:
-    """Every segment of `steps` steps whose rows are all usable, starting every `stride` rows."""
+def cut_segments(tracks: Sequence[Track], steps: int) -> Segments:
+    """Every segment of `steps` steps (steps + 1 rows) whose rows are all usable, one per start row."""
     if not isinstance(steps, int) or steps < 1:
         raise ValueError(f"segment steps must be a positive integer, got {steps!r}")
     parts = []
@@ -183,18 +186,19 @@ def cut_segments(tracks: Sequence[Track], steps: int, stride: int = 1) -> Segmen
         if rows <= steps:
             continue
         run = np.convolve(track.usable.astype(int), np.ones(steps + 1, dtype=int), "valid")  # usable rows per window
-        starts = np.flatnonzero(run == steps + 1)[::stride]
+        starts = np.flatnonzero(run == steps + 1)
         if starts.size:
             window = starts[:, None] + np.arange(steps + 1)
             parts.append((track.states[window], track.controls[window[:, :-1]], track.surface[window[:, :-1]],
                           np.full(starts.size, track.episode)))
     if not parts:
-        return Segments(np.zeros((0, steps + 1, 5)), np.zeros((0, steps, 2)), np.zeros((0, steps), int), np.zeros(0, int))
+        return Segments(np.zeros((0, steps + 1, 5)), np.zeros((0, steps, 2)), np.zeros((0, steps), int),
+                        np.zeros(0, int))
     return Segments(*(np.concatenate(p) for p in zip(*parts)))
 
 
 def parameter_table(params: VehicleParams, surfaces: dict[str, VehicleParams]) -> np.ndarray:
-    """Parameter vectors (len(SURFACES) + 1, 6) indexed by surface index; the last row (index -1) is the global set."""
+    """Parameter vectors (len(SURFACES) + 1, 6) by surface index; the last row (index -1) is the global set."""
     table = np.tile(params.vector(), (len(SURFACES) + 1, 1))
     for name, p in surfaces.items():
         table[SURFACES.index(name)] = p.vector()
@@ -222,7 +226,8 @@ def _integrate(segments: Segments, theta: np.ndarray, constants: VehicleParams, 
 def residuals(segments: Segments, prediction: np.ndarray, scales: ResidualScales) -> np.ndarray:
     """Scaled speed, position (x, y) and yaw differences at steps 1..steps, flat; DIVERGED where not finite."""
     diff = prediction[:, 1:] - segments.states[:, 1:]
-    yaw = (diff[..., 2] + math.pi) % (2 * math.pi) - math.pi
+    with np.errstate(invalid="ignore"):
+        yaw = (diff[..., 2] + math.pi) % (2 * math.pi) - math.pi
     r = np.concatenate([(diff[..., 3] / scales.speed_mps).ravel(), (diff[..., 0] / scales.position_m).ravel(),
                         (diff[..., 1] / scales.position_m).ravel(), (yaw / scales.yaw_rad).ravel()])
     return np.nan_to_num(r, nan=DIVERGED, posinf=DIVERGED, neginf=-DIVERGED)
@@ -234,9 +239,10 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
                    on_iteration: Callable[[float], None] | None = None) -> Fit:
     """Least-squares fit of the global set and, for each of `surfaces`, its own `per_surface` values.
 
-    A listed surface with under MIN_SURFACE_STEPS segment steps gets no values of its own (its
-    values would be guesses). Stages: (1) one set for every segment (the starting point); (2) jointly the global set and the
-    per-surface values, the global set serving rows of unlisted surfaces and obstacle-labelled rows;
+    A listed surface with under MIN_SURFACE_STEPS segment steps gets no values of its own (they
+    would be guesses). Stages: (1) one set for every segment (the starting point); (2) jointly the
+    global set and the per-surface values, the global set serving rows of unlisted surfaces and
+    obstacle-labelled rows;
     (3) when every surface with data has its own values, the global `per_surface` values (held
     at stage 1 through stage 2) are refit on all segments with the global set on every row, so it
     is the surface-blind model that rows of unknown surface get.
@@ -297,8 +303,8 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
     table = table_of(x)
     return Fit(params=initial.with_vector(table[-1]),
                surfaces={name: initial.with_vector(table[row]) for name, row in zip(surfaces, rows)},
-               per_surface=per_surface, too_little_data=sparse, cost=float(results[-1].cost), evaluations=sum(int(r.nfev) for r in results),
-               message=" / ".join(str(r.message) for r in results))
+               per_surface=per_surface, too_little_data=sparse, cost=float(results[-1].cost),
+               evaluations=sum(int(r.nfev) for r in results), message=" / ".join(str(r.message) for r in results))
 
 
 def check_choice(key: str, values: Sequence[str], known: Sequence[str]) -> None:
@@ -384,7 +390,8 @@ def identify(settings: IdentifySettings, initial: VehicleParams = VehicleParams(
     fit_segments = cut_segments([tracks[i] for i in split["train"]], settings.segment_steps)
     fit = fit_parameters(fit_segments, initial, dt, settings.surfaces, settings.per_surface, settings.scales,
                          settings.loss, settings.max_nfev, on_iteration)
-    dataset = {"episodes": len(data.episodes), **{k: data.manifest.get(k) for k in ("seed", "world", "fingerprint", "complete")}}
+    dataset = {"episodes": len(data.episodes),
+               **{k: data.manifest.get(k) for k in ("seed", "world", "fingerprint", "complete")}}
     models = {"initial": (initial, {}), "fitted_global": (fit.params, {}), "fitted": (fit.params, fit.surfaces)}
     check = {label: cut_segments([tracks[i] for i in split["test"]], n) for label, n in steps.items()}
     metrics = {name: {label: open_loop_errors(seg, predict(seg, *models[name], dt)) if len(seg) else {}
