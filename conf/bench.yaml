@@ -1,4 +1,4 @@
-# python -m tools.bench suites=[sim,link,sitl,models] -- each suite reads its own sub-config below
+# python -m tools.bench suites=[sim,link,sitl,models,planning] -- each suite reads its own sub-config below
 suites: [sim]
 sim:
   control_steps: 200
@@ -14,3 +14,10 @@ models:
   data_dir: null      # a tools.collect output adds the end-to-end training-throughput row
   rounds: 3
   threads: 2
+planning:             # one hybrid tick and its stages on real sim observations (tools/bench_suites/planning.py)
+  world_seed: 0
+  ticks: 60           # observations of a pursuit drive; the first warmup_ticks (MHE window filling) are not timed
+  warmup_ticks: 12
+  horizons: [10, 20]  # H20: the shipped weights, position table extended (steps 11-20 reuse step 10's)
+  populations: [32, 64]
+  threads: 1

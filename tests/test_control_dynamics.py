@@ -104,3 +104,11 @@ def test_bad_dynamics_files_name_the_key(tmp_path, params, message):
 def test_missing_dynamics_file_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="not found"):
         load_dynamics(tmp_path / "nope.yaml")
+
+
+def test_a_car_rolling_back_down_a_slope_settles_instead_of_running_away():
+    """Drag opposes the motion in reverse too: rolling back on 10 degrees reaches a terminal speed."""
+    states = rollout(np.array([0.0, 0.0, 0.0, 0.0, math.radians(10.0)]), np.zeros((200, 2)), PARAMS.vector(), 0.2, PARAMS)
+    speeds = states[:, 3]
+    assert np.isfinite(speeds).all() and speeds[-1] < -1.0
+    assert abs(speeds[-1] - speeds[-20]) < 1e-3  # settled where drag and rolling resistance balance the slope

@@ -6,11 +6,13 @@ angle is `delta = steer * max_steer_rad`:
 
     dX   = V cos(psi + C1 delta)          dY = V sin(psi + C1 delta)
     dpsi = V delta C2
-    dV   = (Cm1 - Cm2 V) D - Cr2 V^2 - Cr0 tanh(V / V_STOP) - (V delta)^2 C2 C1^2 - g sin(phi)
+    dV   = (Cm1 - Cm2 V) D - Cr2 V|V| - Cr0 tanh(V / V_STOP) - V|V| delta^2 C2 C1^2 - g sin(phi)
     dphi = 0
 
-The rolling resistance Cr0 is smoothed through tanh so that a standing car is not pushed
-backwards (the paper's constant Cr0 would). `derivative` is the single definition: it takes
+The resistances oppose the motion in both directions: the rolling resistance Cr0 is smoothed
+through tanh so that a standing car is not pushed backwards (the paper's constant Cr0 would),
+and the quadratic terms take V|V| for the paper's V^2, so a car rolling back down a slope is
+braked by them instead of accelerated without bound. `derivative` is the single definition: it takes
 any array namespace (numpy, torch, casadi), so the NMPC and MHE (casadi expressions) and the
 optimizers' batched rollouts (numpy/torch) integrate the same equations; `rk4_step` integrates
 one planned step of 0.2, 0.4 or 0.6 s.
@@ -103,12 +105,12 @@ def load_dynamics(path: str | Path) -> tuple[VehicleParams, dict[str, VehiclePar
 def _namespace(x):
     """Array operations for numpy arrays, torch tensors or casadi symbols."""
     if isinstance(x, torch.Tensor):
-        return SimpleNamespace(cos=torch.cos, sin=torch.sin, tanh=torch.tanh,
+        return SimpleNamespace(cos=torch.cos, sin=torch.sin, tanh=torch.tanh, abs=torch.abs,
                                split=lambda a: a.unbind(-1), stack=lambda parts: torch.stack(parts, -1))
     if isinstance(x, (casadi.SX, casadi.MX, casadi.DM)):
-        return SimpleNamespace(cos=casadi.cos, sin=casadi.sin, tanh=casadi.tanh,
+        return SimpleNamespace(cos=casadi.cos, sin=casadi.sin, tanh=casadi.tanh, abs=casadi.fabs,
                                split=lambda a: [a[i] for i in range(a.shape[0])], stack=lambda parts: casadi.vertcat(*parts))
-    return SimpleNamespace(cos=np.cos, sin=np.sin, tanh=np.tanh,
+    return SimpleNamespace(cos=np.cos, sin=np.sin, tanh=np.tanh, abs=np.abs,
                            split=lambda a: [a[..., i] for i in range(a.shape[-1])], stack=lambda parts: np.stack(parts, -1))
 
 
@@ -123,8 +125,9 @@ def derivative(state, control, theta, constants: VehicleParams):
     c1, c2, cm1, cm2, cr2, cr0 = ops.split(theta)
     delta = steer * constants.max_steer_rad
     heading = psi + c1 * delta
-    dv = ((cm1 - cm2 * v) * duty - cr2 * v * v - cr0 * ops.tanh(v / V_STOP)
-          - (v * delta) ** 2 * c2 * c1**2 - constants.g * ops.sin(phi))
+    v_abs_v = v * ops.abs(v)
+    dv = ((cm1 - cm2 * v) * duty - cr2 * v_abs_v - cr0 * ops.tanh(v / V_STOP)
+          - v_abs_v * delta**2 * c2 * c1**2 - constants.g * ops.sin(phi))
     return ops.stack([v * ops.cos(heading), v * ops.sin(heading), v * delta * c2, dv, 0.0 * phi])
 
 

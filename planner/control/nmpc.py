@@ -215,9 +215,11 @@ def _solver_options(plugin: str, max_iter: int, tol: float) -> dict:
     qrqp on the Hessian with its negative eigenvalues clipped (J is not concave).
     """
     if plugin == "ipopt":
-        return {"print_time": False, "error_on_fail": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+        return {"print_time": False, "error_on_fail": False, "calc_lam_p": False, "show_eval_warnings": False,
+                "ipopt.print_level": 0, "ipopt.sb": "yes",
                 "ipopt.max_iter": max_iter, "ipopt.tol": tol, "ipopt.mu_init": 1e-2}
-    return {"print_time": False, "error_on_fail": False, "print_header": False, "print_iteration": False,
+    return {"print_time": False, "error_on_fail": False, "calc_lam_p": False, "show_eval_warnings": False,
+            "print_header": False, "print_iteration": False,
             "print_status": False, "max_iter": max_iter, "tol_pr": tol, "tol_du": tol,
             "convexify_strategy": "eigen-clip", "qpsol": "qrqp",
             "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
