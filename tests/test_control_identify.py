@@ -26,9 +26,9 @@ MUD = {"Cr0": 2.0, "Cr2": 0.9}
 def synthetic_track(rng: np.random.Generator, rows: int, on_mud: bool, episode: int) -> Track:
     """Rows driven by the model itself (TRUE, MUD overrides on mud rows) under smooth random commands, plus noise."""
     steer = np.clip(np.cumsum(rng.normal(0, 0.35, rows)), -1, 1)
-    throttle = np.clip(0.5 + np.cumsum(rng.normal(0, 0.15, rows)), 0.2, 1)  # keeps the car rolling forwards
+    throttle = np.clip(0.5 + np.cumsum(rng.normal(0, 0.15, rows)), 0, 1)
     controls = np.stack([steer, throttle], 1)
-    pitch = 0.05 * np.sin(np.arange(rows) * 0.07 + rng.uniform(0, 6))
+    pitch = 0.08 * np.sin(np.arange(rows) * 0.07 + rng.uniform(0, 6))
     surface = np.where(on_mud & (np.arange(rows) % 40 >= 20), SURFACES.index("mud"), SURFACES.index("road"))
     mud = VehicleParams(**{**TRUE.to_dict(), **MUD})
     states = np.zeros((rows, 5))

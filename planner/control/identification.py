@@ -5,8 +5,8 @@ its measured state and is integrated under the logged commands, with the measure
 the slope over each step; residuals are the speed, position and yaw differences at every step.
 Chosen parameters (by default the resistance and motor terms and C2) get their own value per
 surface, picked by the row's surface label at the start of each step; obstacle-labelled rows (the
-surface is hidden under the label) use the global set. Rows after a collision, jump/airborne rows,
-rolling backwards and stretches where the car is stuck never enter a segment.
+surface is hidden under the label) use the global set. Rows after a collision, jump/airborne rows
+and stretches where the car is stuck never enter a segment.
 """
 
 from __future__ import annotations
@@ -33,8 +33,7 @@ _POSITIVE = ("C2", "Cm1")  # VehicleParams refuses zero for these
 STALL_SPEED_MPS = 0.1  # below this speed under throttle the car is not moving ...
 STALL_THROTTLE = 0.3
 STALL_ROWS = 5  # ... and for this many rows (1 s) it is stuck (wedged in a bowl or on an obstacle)
-REVERSE_SPEED_MPS = -0.1  # rolling backwards faster than this: outside the model (its drag -Cr2 V^2 grows backwards)
-DIVERGED = 1e6  # residual given to a model rollout that ran away (not finite)
+DIVERGED = 1e6  # residual bound: a model rollout that ran away gets this, not inf or NaN
 MIN_SURFACE_STEPS = 100  # segment steps a surface needs in the fit data to get its own values
 
 
@@ -152,14 +151,13 @@ def track_from_episode(episode: Episode) -> Track:
     """States, commands and usable rows of one logged episode.
 
     Unusable: the first collision row and every row after it, jump-labelled rows (mound contact
-    or airborne during the step ending there), rows rolling backwards (speed < REVERSE_SPEED_MPS),
-    and stalls: STALL_ROWS or more rows in a row below STALL_SPEED_MPS at throttle >= STALL_THROTTLE
-    (a contact the model has no force for). Obstacle-labelled rows use the global set.
+    or airborne during the step ending there), and stalls: STALL_ROWS or more rows in a row below
+    STALL_SPEED_MPS at throttle >= STALL_THROTTLE (a contact the model has no force for).
+    Obstacle-labelled rows use the global set.
     """
     pose = episode.pose.astype(np.float64)
     states = np.stack([pose[:, 0], pose[:, 1], np.unwrap(pose[:, 2]), episode.speed.astype(np.float64), pose[:, 4]], 1)
-    usable = ((episode.event != _JUMP) & (states[:, 3] >= REVERSE_SPEED_MPS)
-              & ~_stalled(states[:, 3], episode.actions[:, 1]))
+    usable = (episode.event != _JUMP) & ~_stalled(states[:, 3], episode.actions[:, 1])
     hits = np.flatnonzero(episode.collision)
     if hits.size:
         usable[hits[0]:] = False
@@ -224,13 +222,13 @@ def _integrate(segments: Segments, theta: np.ndarray, constants: VehicleParams, 
 
 
 def residuals(segments: Segments, prediction: np.ndarray, scales: ResidualScales) -> np.ndarray:
-    """Scaled speed, position (x, y) and yaw differences at steps 1..steps, flat; DIVERGED where not finite."""
+    """Scaled speed, position (x, y) and yaw differences at steps 1..steps, flat; a runaway gives +-DIVERGED."""
     diff = prediction[:, 1:] - segments.states[:, 1:]
     with np.errstate(invalid="ignore"):
         yaw = (diff[..., 2] + math.pi) % (2 * math.pi) - math.pi
     r = np.concatenate([(diff[..., 3] / scales.speed_mps).ravel(), (diff[..., 0] / scales.position_m).ravel(),
                         (diff[..., 1] / scales.position_m).ravel(), (yaw / scales.yaw_rad).ravel()])
-    return np.nan_to_num(r, nan=DIVERGED, posinf=DIVERGED, neginf=-DIVERGED)
+    return np.clip(np.nan_to_num(r, nan=DIVERGED), -DIVERGED, DIVERGED)
 
 
 def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfaces: Sequence[str] = (),
