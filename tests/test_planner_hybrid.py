@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -130,3 +132,17 @@ def test_badgr_and_no_uncertainty_swap_boxes_by_config():
     assert badgr.optimizer._target_.endswith("MPPI") and badgr.nmpc._target_.endswith("FixedThrottle")
     assert badgr.estimator._target_.endswith("MeasuredState")
     assert planner_config("hybrid_no_uncertainty").nmpc.beta_sigma == 0.0
+
+
+@pytest.mark.parametrize("override, message", [
+    ("planner.horizon=20", "tools.drive: error: planner: planner.horizon is 20 but the checkpoint"),
+    ("planner.optimizer._target_=planner.control.optimizers.Nope", "tools.drive: error: planner: Error locating target"),
+    ("planner.nmpc.beta_sigma=-1", "tools.drive: error: planner: beta_sigma"),
+])
+def test_tools_drive_refuses_a_bad_hybrid_config_in_one_line(tmp_path, override, message):
+    proc = subprocess.run([sys.executable, "-m", "tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}"],
+                          capture_output=True, text=True, timeout=120, cwd=CONF.parent)
+    assert proc.returncode == 2, proc.stderr[-1500:]
+    errors = [line for line in proc.stderr.splitlines() if line.strip() and not line.startswith("pybullet build time")]
+    assert len(errors) == 1 and message in errors[0], errors  # one line, no traceback
+    assert not (tmp_path / "drive.jsonl").exists()  # refused before the car moved

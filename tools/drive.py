@@ -20,12 +20,13 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from offroad_types import Command, Observation
 from planner.planners.base import Planner
-from planner.models.checkpoint import CheckpointError, check_camera
+from planner.models.checkpoint import check_camera
 from sim.config import load_group_config
 from vehicle_link import watchdog as wd
 
@@ -122,6 +123,23 @@ class DriveLoop:
                 f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}")
 
 
+def build_planner(cfg: DictConfig) -> Planner:
+    """The configured planner; a bad setting (ValueError, missing file) is re-raised as ValueError with its own message.
+
+    Hydra wraps constructor errors in an InstantiationException whose text is a traceback-like
+    block; the user needs the one line the planner wrote.
+    """
+    try:
+        return instantiate(cfg.planner)
+    except InstantiationException as exc:
+        cause = exc.__cause__
+        if isinstance(cause, (ValueError, FileNotFoundError)):
+            raise ValueError(f"planner: {cause}") from None
+        if isinstance(cause, (ImportError, AttributeError)) or cause is None:  # a _target_ that does not exist
+            raise ValueError(f"planner: {str(exc).splitlines()[0].split(', set env var')[0]}") from None
+        raise
+
+
 def check_model_camera(cfg: DictConfig, planner: Planner) -> None:
     """Refuse to drive the in-process sim with a model trained on another camera than the sim renders.
 
@@ -182,10 +200,10 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
 @hydra.main(version_base=None, config_path="../conf", config_name="drive")
 def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    planner = instantiate(cfg.planner)
     try:
+        planner = build_planner(cfg)
         check_model_camera(cfg, planner)
-    except CheckpointError as exc:
+    except ValueError as exc:  # CheckpointError is one
         print(f"tools.drive: error: {exc}", file=sys.stderr)
         sys.exit(2)
     vehicle = instantiate(cfg.vehicle)

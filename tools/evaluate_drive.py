@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from sim.config import load_group_config
 from sim.layout import generate_layout
-from tools.drive import check_model_camera, drive_once
+from tools.drive import build_planner, check_model_camera, drive_once
 from tools.drive_metrics import timing_stats
 from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, plot_runs, read_path, read_speeds,
                                 score_run)
@@ -46,7 +46,7 @@ def drive_world(cfg: DictConfig, seed: int, run_dir: Path) -> str:
     """One tools.drive run on world `seed` into run_dir; returns its end reason."""
     run_dir.mkdir(parents=True, exist_ok=True)
     vehicle = instantiate(cfg.vehicle, world_seed=seed)
-    planner = instantiate(cfg.planner)
+    planner = build_planner(cfg)
     return drive_once(vehicle, planner, cfg, run_dir, interactive=False)["end_reason"]
 
 
@@ -90,7 +90,7 @@ def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         check_settings(out_dir, driving_settings(cfg))
-        check_model_camera(cfg, instantiate(cfg.planner))
+        check_model_camera(cfg, build_planner(cfg))
     except ValueError as exc:  # CheckpointError is one
         print(f"tools.evaluate_drive: error: {exc}", file=sys.stderr)
         sys.exit(2)

@@ -5,7 +5,7 @@ solver: cmaes
 beta_sigma: 10.0              # weight of the uncertainty term (module doc of planner/control/nmpc.py)
 sigma_ref: 0.1                # nats: the term saturates below this uncertainty (null: the tick's least queried sigma)
 beta_v: 1.0                   # weight of mean (V / v_max)^2
-v_max: 3.0                    # m/s speed limit, a penalty here (never below what zero throttle can reach)
+v_max: 2.0                    # m/s speed limit (never below what zero throttle can reach); at 3 m/s the model sees obstacles too late
 throttle_levels: [0.0, 0.25, 0.5, 0.75, 1.0]   # constant sequences of the first query (>= 3 in [0, 1])
 risk_limit: null              # per-step obstacle/collision probability cap (soft), e.g. 0.3; null: off
 constraint_penalty: 1000.0    # weight of the mean excess over the speed limit (/ v_max) and the risk limit (logit)
