@@ -22,6 +22,11 @@ import torch.nn.functional as F
 from planner.models.config import ModelConfig
 
 
+# ATen's CPU softmax along the last axis falls back to a scalar loop for rows shorter than its
+# vector width (16 floats with AVX-512), several times slower per row
+SOFTMAX_MIN_ROW = 16
+
+
 def layer_norm(x: torch.Tensor, eps: float) -> torch.Tensor:
     """LayerNorm over the last axis without affine parameters (as the blocks' norms), written
     out: on CPU about twice as fast as the fused kernel for rows of a few dozen features."""
@@ -145,25 +150,23 @@ class SelfAttention(nn.Module):
         """N sequences of L tokens (G, N, L, D) attending to P cached tokens that all of them see, and to themselves.
 
         `past` is `keys_values` of the shared tokens, `mask` (L, L) the additive mask among
-        the L tokens. The scores are laid out key-major (G, P + L, N, L), so the softmax runs
-        along an outer axis: on CPU that is many times faster than along a short innermost one.
+        the L tokens. Each query's scores are one row [P shared | L own], padded with -inf
+        (weight 0) to at least SOFTMAX_MIN_ROW keys for the fast softmax.
         """
         groups, n, length, dim = x.shape
         dh = dim // self.heads
         shared = past[0].shape[-2]
         qkv = self.qkv(x).view(groups, n, length, 3, self.heads, dh)
-        mask_t = mask.T  # [key, query]
+        pad = max(SOFTMAX_MIN_ROW - shared - length, 0)
         heads = []
         for h in range(self.heads):
-            q, k, v = (qkv[:, :, :, i, h] for i in range(3))  # (G, N, L, dh) views
-            to_past = torch.bmm(past[0][:, h], q.reshape(groups, n * length, dh).transpose(1, 2))  # (G, P, N*L)
-            to_own = torch.baddbmm(mask_t, k.reshape(groups * n, length, dh), q.reshape(groups * n, length, dh).transpose(1, 2),
-                                   alpha=1.0 / math.sqrt(dh))  # (G*N, L keys, L queries)
-            scores = torch.cat([to_past.view(groups, shared, n, length), to_own.view(groups, n, length, length).transpose(1, 2)], 1)
-            weights = scores.softmax(1)  # (G, P + L, N, L)
-            out = torch.bmm(weights[:, :shared].reshape(groups, shared, n * length).transpose(1, 2), past[1][:, h])
-            own = weights[:, shared:].transpose(1, 2).reshape(groups * n, length, length)
-            heads.append(out.view(groups * n, length, dh).baddbmm_(own.transpose(1, 2), v.reshape(groups * n, length, dh)))
+            q, k, v = (qkv[:, :, :, i, h].reshape(groups * n, length, dh) for i in range(3))  # views
+            to_past = torch.bmm(q.view(groups, n * length, dh), past[0][:, h].transpose(1, 2))  # (G, N*L, P)
+            to_own = torch.baddbmm(mask, q, k.transpose(1, 2), alpha=1.0 / math.sqrt(dh))  # (G*N, L, L)
+            rows = [to_past.view(groups * n, length, shared), to_own, torch.full((1, 1, 1), -math.inf).expand(groups * n, length, pad)]
+            weights = torch.cat(rows, -1).softmax(-1)
+            out = torch.bmm(weights[..., :shared].reshape(groups, n * length, shared), past[1][:, h])
+            heads.append(out.view(groups * n, length, dh).baddbmm_(weights[..., shared : shared + length], v))
         return self.out(torch.cat(heads, -1).view(groups, n, length, dim))
 
 
