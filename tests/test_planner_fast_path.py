@@ -120,7 +120,7 @@ def test_the_bench_suite_reports_the_fast_path_rows():
             assert by_name[f"{prefix}/cache_speedup/N{n}"]["value"] == plain["value"] / cached["value"]
         flops = [by_name[f"{prefix}/predict_encoded_flop_rate/N{n}"]["mflop_per_call"] for n in (4, 8)]
         assert flops[1] == pytest.approx(2 * flops[0], rel=1e-6)  # the decoder's work is linear in the candidates
-        assert f"{prefix}/encode" in by_name and f"{prefix}/attention_sdpa_vs_key_major/N8" in by_name
+        assert f"{prefix}/encode" in by_name and f"{prefix}/attention_sdpa_vs_cached/N8" in by_name
     assert "H10 checkpoint" in by_name["fast_path/H10/threads1/encode"]["setup"]
     assert not any("compile" in name for name in by_name)
     assert all(np.isfinite(r["value"]) and r["value"] > 0 for r in rows)

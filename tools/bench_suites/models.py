@@ -12,7 +12,7 @@ the CPU is shared, and a busy neighbour slows every row.
 checkpoint and on models of its config at other horizons, per thread count and candidate
 count: the plain full-sequence path (what `predict` ran before the fast path) against
 `encode` + `predict_encoded`, `encode` alone, the decoder's matmul FLOP rate against a
-large square matmul, scaled_dot_product_attention against the key-major cached attention,
+large square matmul, scaled_dot_product_attention against the cached attention,
 and (with `compile: true`, about 20 s of compiling per model) torch.compile of the decoder.
 """
 
@@ -240,7 +240,7 @@ def _flop_rate_rows(ens: Ensemble, encoded, actions: dict, ms: dict, fp: dict, p
 
 
 def _sdpa_row(ens: Ensemble, encoded, actions: dict, repeats: int, rounds: int, prefix: str, setup: str) -> dict:
-    """First-layer cached attention at the middle candidate count: key-major (kept) vs scaled_dot_product_attention."""
+    """First-layer cached attention at the middle candidate count: `attend_cached` (kept) vs scaled_dot_product_attention."""
     n = sorted(actions)[len(actions) // 2]
     core, k = ens.stacked.decoder.core, ens.cfg.state_tokens
     block = core.blocks[0]
@@ -249,10 +249,10 @@ def _sdpa_row(ens: Ensemble, encoded, actions: dict, repeats: int, rounds: int, 
     past, mask = encoded.prepared[:2], core.mask[k:, k:]
     with torch.inference_mode():
         diff = (_sdpa_attention(block.attn, x, past, mask) - block.attn.attend_cached(x, past, mask)).abs().max().item()
-        ms = _lowest_medians_ms({"key_major": lambda: block.attn.attend_cached(x, past, mask),
+        ms = _lowest_medians_ms({"cached": lambda: block.attn.attend_cached(x, past, mask),
                                  "sdpa": lambda: _sdpa_attention(block.attn, x, past, mask)}, repeats, rounds)
-    return {"name": f"{prefix}/attention_sdpa_vs_key_major/N{n}", "value": ms["sdpa"] / ms["key_major"], "unit": "x (time ratio)",
-            "setup": f"layer 1 attention: SDPA {ms['sdpa']:.3f} ms, key-major {ms['key_major']:.3f} ms, max diff {diff:.1e}; {setup}"}
+    return {"name": f"{prefix}/attention_sdpa_vs_cached/N{n}", "value": ms["sdpa"] / ms["cached"], "unit": "x (time ratio)",
+            "setup": f"layer 1 attention: SDPA {ms['sdpa']:.3f} ms, attend_cached {ms['cached']:.3f} ms, max diff {diff:.1e}; {setup}"}
 
 
 def _compile_rows(ens: Ensemble, encoded, actions: dict, repeats: int, rounds: int, prefix: str, setup: str) -> list[dict]:
