@@ -48,14 +48,15 @@ def headline(metrics: dict) -> dict:
             for model, horizons in metrics.items()}
 
 
-def dynamics_document(result: Identification, settings: IdentifySettings, runtime_s: float) -> dict:
+def dynamics_document(result: Identification, settings: IdentifySettings, overrides: list[str],
+                      runtime_s: float) -> dict:
     """The dynamics.yaml content: params, per-surface overrides, and how the fit was made and scores."""
     fit = result.fit
     return {
         "params": {k: round(v, 4) for k, v in fit.params.to_dict().items()},
         "surfaces": {name: {k: round(v, 4) for k, v in values.items()} for name, values in fit.overrides().items()},
         "fit": {
-            "data_dir": settings.data_dir, "dataset": result.dataset, "episodes": settings.episodes,
+            "command": " ".join(["python -m tools.identify", *overrides]), "data_dir": settings.data_dir, "dataset": result.dataset, "episodes": settings.episodes,
             "seed": settings.seed, "check_fraction": settings.check_fraction,
             "fit_episodes": len(result.fit_episodes), "check_episodes": len(result.check_episodes),
             "fit_segments": result.fit_segments, "segment_steps": settings.segment_steps, "dt": result.dt,
@@ -180,7 +181,7 @@ def main(cfg: DictConfig) -> None:
         print(f"tools.identify: error: {exc}", file=sys.stderr)
         sys.exit(2)
     runtime = time.perf_counter() - started
-    doc = dynamics_document(result, settings, runtime)
+    doc = dynamics_document(result, settings, list(HydraConfig.get().overrides.task), runtime)
     (out_dir / "dynamics.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
     report = {"dynamics": {k: doc[k] for k in ("params", "surfaces")}, "fit": {**doc["fit"], "metrics": result.metrics},
               "fit_episodes": list(result.fit_episodes), "check_episodes": list(result.check_episodes)}
