@@ -163,8 +163,8 @@ class SelfAttention(nn.Module):
             q, k, v = (qkv[:, :, :, i, h].reshape(groups * n, length, dh) for i in range(3))  # views
             to_past = torch.bmm(q.view(groups, n * length, dh), past[0][:, h].transpose(1, 2))  # (G, N*L, P)
             to_own = torch.baddbmm(mask, q, k.transpose(1, 2), alpha=1.0 / math.sqrt(dh))  # (G*N, L, L)
-            rows = [to_past.view(groups * n, length, shared), to_own, to_own.new_full((1, 1, 1), -math.inf).expand(groups * n, length, pad)]
-            weights = torch.cat(rows, -1).softmax(-1)
+            padding = to_own.new_full((1, 1, 1), -math.inf).expand(groups * n, length, pad)
+            weights = torch.cat([to_past.view(groups * n, length, shared), to_own, padding], -1).softmax(-1)
             out = torch.bmm(weights[..., :shared].reshape(groups, n * length, shared), past[1][:, h])
             heads.append(out.view(groups * n, length, dh).baddbmm_(weights[..., shared : shared + length], v))
         return self.out(torch.cat(heads, -1).view(groups, n, length, dim))
