@@ -27,25 +27,32 @@ def planner_config(planner: str = "hybrid", *overrides: str):
 
 
 def hybrid(*overrides: str):
-    return instantiate(planner_config("hybrid", "planner.dynamics=null", *overrides))
+    return instantiate(planner_config("hybrid", *overrides))
 
 
 def crossing_scene() -> Layout:
-    """A straight trail to a goal 26 m east, a rock on it, and a person walking across it further on."""
-    trail = Road(np.array([[-3.0, 0.0], [30.0, 0.0]]), 2.5)
-    layout = Layout(80.0, (0.0, 0.0, 0.0), (26.0, 0.0), [trail], [])
+    """Open grass to a goal 26 m east, a rock on the straight line to it, and a person walking across
+    that line further on. (The generated worlds keep obstacles off the roads, so a rock on a trail
+    would be a scene the model never saw.)"""
+    far_trail = Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)
+    layout = Layout(80.0, (0.0, 0.0, 0.0), (26.0, 0.0), [far_trail], [])
     layout.obstacles = [Obstacle("other_obstacle", "rock", 9.0, 0.2, 0.0, (0.45, 0.45, 0.0), 3)]
-    layout.humans = [HumanPath((17.0, -5.0), (17.0, 5.0), 0.8, 0.25, 1.75, 4)]
+    layout.humans = [HumanPath((17.0, -5.0), (17.0, 5.0), 0.8, 0.77, 1.75, 4)]
     return layout
 
 
 def drive(sim: OffroadSim, planner, steps: int) -> tuple[str | None, str | None, list[dict]]:
-    """Planner in the loop on the sim until the episode ends; (end reason, what was hit, diagnostics)."""
+    """Planner in the loop on the sim until the episode ends; (end reason, what was hit, diagnostics).
+
+    Each tick's diagnostics also get `human_m`: the distance from the car to the walking person.
+    """
     step = sim.reset(11, 0, start=(0.0, 0.0, 0.0))
+    human = sim.world.layout.humans[0]
     log = []
     for _ in range(steps):
         command, diagnostics = planner.plan(step.observation)
-        log.append(diagnostics)
+        hx, hy, _ = human.position(step.observation.timestamp)
+        log.append({**diagnostics, "human_m": float(np.hypot(hx - step.observation.x, hy - step.observation.y))})
         if diagnostics["status"] == "at_goal":
             return "goal", None, log
         step = sim.step(command)
@@ -62,6 +69,7 @@ def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):
     finally:
         sim.close()
     assert (reason, hit) in (("goal", None),), f"ended {reason}, hit {hit}"
+    assert min(d["human_m"] for d in log) < 1.5  # the person crossed the car's way as it passed
     statuses = {d["status"] for d in log[:-1]}
     assert statuses == {"driving"}, statuses  # no safe stop on the way
     driving = log[:-1]
@@ -137,7 +145,7 @@ def test_badgr_and_no_uncertainty_swap_boxes_by_config():
 @pytest.mark.parametrize("override, message", [
     ("planner.horizon=20", "tools.drive: error: planner: planner.horizon is 20 but the checkpoint"),
     ("planner.optimizer._target_=planner.control.optimizers.Nope", "tools.drive: error: planner: Error locating target"),
-    ("planner.nmpc.beta_sigma=-1", "tools.drive: error: planner: beta_sigma"),
+    ("planner.nmpc.beta_sigma=-1", "tools.drive: error: planner: nmpc beta_sigma must be >= 0"),
 ])
 def test_tools_drive_refuses_a_bad_hybrid_config_in_one_line(tmp_path, override, message):
     proc = subprocess.run([sys.executable, "-m", "tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}"],
