@@ -1,6 +1,10 @@
-"""The `models` bench suite runs with small settings and reports the rows the issue asks for."""
+"""The `models` and `planning` bench suites run with small settings and report the rows they promise."""
 
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
@@ -36,3 +40,21 @@ def test_models_suite_runs_a_two_frame_speed_model():
     rows = {r["name"]: r for r in models.run(cfg)}
     assert "2 frame(s) + speed" in rows["transformer/ensemble_inference_batched"]["setup"]
     assert rows["transformer/train_throughput_end_to_end"]["value"] > 0
+
+
+def test_planning_suite_times_every_stage_of_a_hybrid_tick(tmp_path):
+    """tools.bench suites=[planning] on a short drive: stage rows per horizon, ensemble share, FLOP rates."""
+    proc = subprocess.run([sys.executable, "-m", "tools.bench", "suites=[planning]", "planning.ticks=16",
+                           "planning.warmup_ticks=12", "planning.horizons=[10,20]", "planning.populations=[32]",
+                           f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=300,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = {r["name"]: r for r in json.loads((tmp_path / "bench.json").read_text())["suites"]["planning"]}
+    for horizon in (10, 20):
+        label = f"H{horizon}, CMA-ES population 32 x 3"
+        for stage in ("estimator", "encode", "steering", "nmpc", "total"):
+            row = rows[f"{label}: {stage}"]
+            assert row["ticks"] == 4 and 0 < row["median_ms"] <= row["p95_ms"]
+        assert 0 < rows[f"{label}: share of the tick in ensemble calls"]["value"] < 1
+        assert rows[f"{label}: ensemble calls' FLOP rate"]["value"] > 0
+    assert rows["large matmul (1024 x 1024 fp32), same process"]["value"] > 0
