@@ -215,8 +215,9 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
         ax.tick_params(labelsize=7)
     fig.suptitle("closed loop: path coloured by speed, goal (star), end (green goal / red X collision / orange other)",
                  fontsize=9)
-    fig.tight_layout()
-    fig.colorbar(plt.cm.ScalarMappable(norm=speed_colours, cmap="viridis"), ax=axes, shrink=0.6, label="speed (m/s)")
+    fig.tight_layout(rect=(0.0, 0.0, 0.92, 1.0 - 0.3 / fig.get_figheight()))
+    colour_bar = fig.add_axes((0.94, 0.25, 0.012, 0.5))
+    fig.colorbar(plt.cm.ScalarMappable(norm=speed_colours, cmap="viridis"), cax=colour_bar, label="speed (m/s)")
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
