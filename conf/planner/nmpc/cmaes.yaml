@@ -2,7 +2,7 @@
 # the throttle levels, then one per generation. The planner passes constants, horizon, dt and seed.
 _target_: planner.control.nmpc.ThrottleNMPC
 solver: cmaes
-beta_sigma: 10.0              # weight of the uncertainty term (module doc of planner/control/nmpc.py)
+beta_sigma: 1.0               # weight of the uncertainty term (module doc of planner/control/nmpc.py; the paper: 10, which keeps the car slow here: docs/results)
 sigma_ref: 0.1                # nats: the term saturates below this uncertainty (null: the tick's least queried sigma)
 beta_v: 1.0                   # weight of mean (V / v_max)^2
 v_max: 2.0                    # m/s speed limit (never below what zero throttle can reach); at 3 m/s the model sees obstacles too late
