@@ -28,7 +28,7 @@ def main(pairs: list[str]) -> None:
           "| mean uncertainty (nats) | planning median / p95 (ms) |")
     print("|---|---|---|---|---:|---|---:|---|")
     for pair in pairs:
-        name, run_dir = pair.split("=", 1)
+        name, run_dir = pair.rsplit("=", 1)
         print(row(name, Path(run_dir)))
 
 
