@@ -204,3 +204,14 @@ def test_hit_approach_finds_the_hit_obstacle_a_second_before(tmp_path):
     assert c["distance_m"] == pytest.approx(math.hypot(then[0] - (hx - 4.0), then[1] - hy), abs=1e-3)
     assert hit_approach(tmp_path / "human", dataclasses.replace(layout, humans=[]), "human", 1.0, 0.2,
                         camera) is None
+
+
+def test_a_cut_summary_counts_as_not_driven(tmp_path):
+    """A summary.json cut by an interrupt (or none) means the world is driven again on resume."""
+    from tools.evaluate_drive import is_finished
+
+    assert not is_finished(tmp_path)
+    (tmp_path / "summary.json").write_text('{"end_reason": "go')
+    assert not is_finished(tmp_path)
+    (tmp_path / "summary.json").write_text(json.dumps({"end_reason": "episode_goal"}))
+    assert is_finished(tmp_path)

@@ -191,7 +191,9 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
         "final_diagnostics": _json_value(loop.last_diag),
         "final_status": _json_value(final.as_dict()),
     }
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    partial = out_dir / "summary.json.tmp"  # renamed when complete: an interrupt never leaves half a summary
+    partial.write_text(json.dumps(summary, indent=2))
+    partial.replace(out_dir / "summary.json")
     if error is not None:
         raise error
     return summary

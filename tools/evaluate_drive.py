@@ -53,7 +53,10 @@ def drive_world(cfg: DictConfig, seed: int, run_dir: Path) -> str:
 def is_finished(run_dir: Path) -> bool:
     """A run counts once its summary exists and it was not cut short by an interrupt or an error."""
     path = run_dir / FINISHED
-    return path.is_file() and json.loads(path.read_text())["end_reason"] not in CUT_SHORT
+    try:
+        return json.loads(path.read_text())["end_reason"] not in CUT_SHORT
+    except (FileNotFoundError, json.JSONDecodeError, KeyError):  # none yet, or one left by an older, cut run
+        return False
 
 
 def driving_settings(cfg: DictConfig) -> dict:
