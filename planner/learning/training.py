@@ -11,6 +11,7 @@ import logging
 import math
 import os
 import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -112,7 +113,7 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     else:
         ensemble = Ensemble(cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, stats))
         history, opt_state = [], None
-    optimizer = torch.optim.AdamW(ensemble.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    optimizer = make_optimizer(ensemble, settings.lr, settings.weight_decay)
     if opt_state is not None:
         optimizer.load_state_dict(opt_state)
     start_epoch = len(history)
@@ -229,6 +230,22 @@ def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int =
     std = images.std((0, 2, 3)).clamp_min(0.02)
     scale = torch.from_numpy(stats["disp_rms"].clip(min=0.05).astype(np.float32))
     return Normalization(tuple(mean.tolist()), tuple(std.tolist()), scale)
+
+
+_TORCH_CACHE: list[tempfile.TemporaryDirectory] = []  # torch's inductor cache of this process, removed at exit
+
+
+def make_optimizer(ensemble: Ensemble, lr: float, weight_decay: float = 0.0) -> torch.optim.AdamW:
+    """AdamW over the ensemble's weights.
+
+    Building a torch optimizer makes torch create its inductor cache folder (by default
+    /tmp/torchinductor_<user>, left behind); an unset TORCHINDUCTOR_CACHE_DIR is first pointed
+    at a folder of this process that is removed when it exits.
+    """
+    if "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
+        _TORCH_CACHE.append(tempfile.TemporaryDirectory(prefix="torch_cache_"))
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = _TORCH_CACHE[-1].name
+    return torch.optim.AdamW(ensemble.parameters(), lr=lr, weight_decay=weight_decay)
 
 
 def _set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:

@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, RandomSampler
-from torch.utils.flop_counter import FlopCounterMode
+from tools.bench_suites.flops import count_flops
 
 from planner.models.checkpoint import load_checkpoint, save_checkpoint
 from planner.models.ensemble import Ensemble
@@ -41,7 +41,7 @@ from planner.learning.losses import LossWeights
 from planner.models.config import ModelConfig
 from planner.learning.data import WindowDataset, WindowSpec
 from planner.learning.shards import load_dataset
-from planner.learning.training import compute_threads, train_step
+from planner.learning.training import compute_threads, make_optimizer, train_step
 
 DEFAULTS = {
     "kinds": ["transformer", "lstm"],
@@ -229,9 +229,7 @@ def _flop_rate_rows(ens: Ensemble, encoded, actions: dict, ms: dict, fp: dict, p
     peak = 2 * size**3 / (square / 1e3)
     rows = [{"name": f"{prefix}/matmul_{size}", "value": peak / 1e9, "unit": "GFLOP/s", "setup": f"{size}x{size} fp32 torch.mm, {setup}"}]
     for n, a in actions.items():
-        with FlopCounterMode(display=False) as counter:
-            ens.predict_encoded(encoded, a)
-        flops = counter.get_total_flops()
+        flops = count_flops(lambda: ens.predict_encoded(encoded, a))
         rate = flops / (ms[f"predict_encoded/N{n}"] / 1e3)
         rows.append({"name": f"{prefix}/predict_encoded_flop_rate/N{n}", "value": rate / 1e9, "unit": "GFLOP/s",
                      "mflop_per_call": flops / 1e6,
@@ -283,7 +281,7 @@ def train_compute_row(kind: str, cfg: dict) -> dict:
     """Training samples/s of the ensemble on a fixed synthetic batch (model compute only)."""
     model = model_config(kind, cfg)
     ensemble = Ensemble(model, cfg["members"], seed=0).train()
-    optimizer = torch.optim.AdamW(ensemble.parameters(), lr=1e-3)
+    optimizer = make_optimizer(ensemble, lr=1e-3)
     b, h = cfg["train_batch"], cfg["horizon"]
     g = torch.Generator().manual_seed(0)
     batch = {
@@ -317,7 +315,7 @@ def train_e2e_row(kind: str, cfg: dict) -> dict:
     sampler = RandomSampler(dataset, num_samples=cfg["e2e_samples"], generator=torch.Generator().manual_seed(0))
     loader = DataLoader(dataset, batch_size=cfg["train_batch"], sampler=sampler, num_workers=cfg["e2e_workers"])
     ensemble = Ensemble(model, cfg["members"], seed=0).train()
-    optimizer = torch.optim.AdamW(ensemble.parameters(), lr=1e-3)
+    optimizer = make_optimizer(ensemble, lr=1e-3)
     loss_args = {"event_weight": torch.ones(model.num_classes), "collision_pos_weight": 1.0, "bumpy_pos_weight": 1.0,
                  "weights": LossWeights()}
     torch.set_num_threads(compute_threads(None, cfg["e2e_workers"]))

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.flop_counter import FlopCounterMode
 from hydra import compose
 from hydra.utils import instantiate
 from omegaconf import DictConfig
@@ -26,6 +25,7 @@ from omegaconf import DictConfig
 from planner.models.checkpoint import load_checkpoint, save_checkpoint
 from planner.models.ensemble import Ensemble
 from planner.planners.pursuit import PursuitPlanner
+from tools.bench_suites.flops import count_flops
 from vehicle_link.sim import SimVehicle
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -94,9 +94,7 @@ def flops_per_sequence(planner, observation, sequences: int = 64) -> float:
     """Matmul FLOPs of the planner's ensemble per scored action sequence (the decoder is linear in them)."""
     encoded = planner.ensemble.encode(observation.image)
     actions = torch.zeros(sequences, planner.horizon, 2)
-    with FlopCounterMode(display=False) as counter:
-        planner.ensemble.predict_encoded(encoded, actions)
-    return counter.get_total_flops() / sequences
+    return count_flops(lambda: planner.ensemble.predict_encoded(encoded, actions)) / sequences
 
 
 class _CountingEnsemble:
