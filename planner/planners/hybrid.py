@@ -28,7 +28,6 @@ from planner.control.estimation import Measurement, MovingHorizonEstimator
 from planner.control.nmpc import ThrottleNMPC
 from planner.control.optimizers import TrajectoryOptimizer
 from planner.control.reward import BadgrReward
-from planner.planners.base import camera_status, image_age_scale
 from planner.planners.learned import FRAME_STEP_S, EnsemblePlanner, Situation
 
 log = logging.getLogger(__name__)
@@ -75,7 +74,8 @@ class HybridPlanner(EnsemblePlanner):
         `deadline_s` bounds the tick (None: no bound, as lockstep evaluations use so that their
         results do not depend on the machine); the optimizer gets it less `nmpc_reserve_s`.
         """
-        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, threads)
+        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, slow_radius_m, image_slow_after_s,
+                         image_stop_after_s, threads)
         if horizon is not None and int(horizon) != self.horizon:
             raise ValueError(f"planner.horizon is {horizon} but the checkpoint {checkpoint} predicts {self.horizon} steps")
         if int(stride) not in range(1, self.max_stride + 1):
@@ -98,8 +98,6 @@ class HybridPlanner(EnsemblePlanner):
         self.steering_throttle = float(steering_throttle)
         self.deadline_s = None if deadline_s is None else float(deadline_s)
         self.nmpc_reserve_s = float(nmpc_reserve_s)
-        self.slow_radius_m = float(slow_radius_m)
-        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
         self.reset()
 
     def reset(self) -> None:
@@ -181,10 +179,8 @@ class HybridPlanner(EnsemblePlanner):
         if self.deadline_s is not None and times["time_total_s"] > self.deadline_s:
             return self._safe(f"deadline {self.deadline_s:.3f} s overrun", here, started, **diagnostics)
         self.steering, self.throttle = steering, np.asarray(speed_plan.throttle, dtype=float)
-        scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
-        near = min(1.0, here.distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0
-        throttle = float(self.throttle[0]) * scale * near
-        return Command(float(steering[0]), throttle), {"status": camera_status(scale), **diagnostics}
+        throttle, status = self.shaped_throttle(self.throttle[0], observation, here)
+        return Command(float(steering[0]), throttle), {"status": status, **diagnostics}
 
     def _predict(self, encoded, steering: np.ndarray, throttles: np.ndarray):
         """Ensemble prediction of (P, H) steering and throttle sequences at this planner's stride."""

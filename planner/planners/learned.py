@@ -15,7 +15,7 @@ import torch
 
 from offroad_types import NEUTRAL, Command, Observation
 from planner.models.checkpoint import load_checkpoint
-from planner.planners.base import Planner, goal_arguments, goal_in_local
+from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 from planner.planners.frame_history import FrameHistory
 
 FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
@@ -36,10 +36,13 @@ class Situation:
 class EnsemblePlanner(Planner):
     """Base of planners that score action sequences with a checkpoint's ensemble."""
 
-    def __init__(self, checkpoint: str | Path, goal, goal_latlon, goal_tolerance_m: float, threads: int | None) -> None:
+    def __init__(self, checkpoint: str | Path, goal, goal_latlon, goal_tolerance_m: float, slow_radius_m: float,
+                 image_slow_after_s: float, image_stop_after_s: float, threads: int | None) -> None:
         """Load the ensemble (eval mode); `threads` sets torch's intra-op threads (None leaves them).
 
-        One thread is fastest for these small calls next to the sim or a MAVLink link.
+        One thread is fastest for these small calls next to the sim or a MAVLink link. The
+        throttle tapers inside `slow_radius_m` of the goal and with the camera frame's age
+        (full up to `image_slow_after_s`, zero from `image_stop_after_s`).
         """
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         if not Path(checkpoint).is_file():
@@ -54,7 +57,8 @@ class EnsemblePlanner(Planner):
         self.max_stride = max(info.get("strides", [1]))
         gap_s = FRAME_STEP_S * self.ensemble.cfg.frame_gap_steps  # the planner drives stride-1 steps
         self.frames = FrameHistory(gap_s, keep_s=gap_s + 0.8) if self.ensemble.cfg.frames == 2 else None
-        self.goal_tolerance_m = float(goal_tolerance_m)
+        self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
+        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
 
     def reset(self) -> None:
         """Forget the kept camera frames."""
@@ -78,3 +82,9 @@ class EnsemblePlanner(Planner):
         if self.frames is None:
             return None
         return self.frames.previous(observation.image, observation.timestamp - observation.image_age)
+
+    def shaped_throttle(self, throttle: float, observation: Observation, here: Situation) -> tuple[float, str]:
+        """The planned throttle tapered near the goal and for a stale camera frame, and the status that says which."""
+        scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
+        near = min(1.0, here.distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0
+        return float(throttle) * scale * near, camera_status(scale)

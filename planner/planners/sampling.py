@@ -21,7 +21,6 @@ import numpy as np
 import torch
 
 from offroad_types import EVENT_INDEX, Command, Observation
-from planner.planners.base import camera_status, image_age_scale
 from planner.planners.learned import EnsemblePlanner, Situation
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
@@ -78,15 +77,14 @@ class SamplingPlanner(EnsemblePlanner):
         levels = [float(throttle), *(float(t) for t in extra_throttles)]
         if not all(0.0 <= t <= 1.0 for t in levels):
             raise ValueError(f"throttle and extra_throttles must be in [0, 1], got {levels}")
-        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, threads)
+        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, slow_radius_m, image_slow_after_s,
+                         image_stop_after_s, threads)
         self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)
         if not 1 <= self.scored_steps <= self.horizon:
             raise ValueError(f"scored_steps must be in [1, {self.horizon}] (the model's horizon), got {scored_steps}")
         self.throttles = np.asarray(levels)
         self.candidates, self.steer_noise = int(candidates), float(steer_noise)
         self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
-        self.slow_radius_m = float(slow_radius_m)
-        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
         self.seed = seed
         self.reset()
 
@@ -129,10 +127,9 @@ class SamplingPlanner(EnsemblePlanner):
         cost = w_goal * goal_cost + w_collision * collision + w_uncertainty * uncertainty + events
         best = int(np.argmin(cost))
         self.previous = steering[best]
-        scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
-        throttle = float(throttles[best]) * scale * (min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0)
+        throttle, status = self.shaped_throttle(throttles[best], observation, here)
         diagnostics = {
-            "status": camera_status(scale), **here.diagnostics(),
+            "status": status, **here.diagnostics(),
             "cost": float(cost[best]), "p_collision": float(collision[best]), "uncertainty": float(uncertainty[best]),
             "candidates": int(len(cost)),
         }
