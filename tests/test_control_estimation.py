@@ -116,7 +116,7 @@ def test_estimates_below_gps_error_on_a_pybullet_drive():
         errors, gps_errors = [], []
         for k in range(81):
             obs = vehicle.observe()
-            measurement = Measurement.from_observation(obs, steer, throttle, vehicle.origin)
+            measurement = Measurement.from_observation(obs, steer, throttle)  # the sim's noisy GPS fix
             estimate = mhe.update(measurement)
             assert estimate.status in ("ok", "warming_up")
             errors.append(np.hypot(estimate.state[0] - obs.x, estimate.state[1] - obs.y))  # obs.x, y: true pose

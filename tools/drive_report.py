@@ -41,11 +41,15 @@ def outcome(end_reason: str) -> str:
     return end_reason
 
 
-def read_path(drive_log: Path) -> tuple[np.ndarray, tuple[float, float] | None]:
-    """Car positions (N, 2) of every tick and the goal (x, y) the planner reported, from a drive.jsonl."""
+def read_records(drive_log: Path) -> list[dict]:
+    """Every tick's record of a drive.jsonl."""
+    return [json.loads(line) for line in drive_log.read_text().splitlines()]
+
+
+def path_of(records: list[dict]) -> tuple[np.ndarray, tuple[float, float] | None]:
+    """Car positions (N, 2) of every tick and the goal (x, y) the planner reported."""
     xy, goal = [], None
-    for line in drive_log.read_text().splitlines():
-        record = json.loads(line)
+    for record in records:
         obs, diag = record["observation"], record["diagnostics"]
         xy.append((obs["x"], obs["y"]))
         if "goal_x" in diag:
@@ -53,9 +57,9 @@ def read_path(drive_log: Path) -> tuple[np.ndarray, tuple[float, float] | None]:
     return np.asarray(xy, dtype=np.float64).reshape(-1, 2), goal
 
 
-def read_speeds(drive_log: Path) -> np.ndarray:
-    """Measured speed (m/s) of every tick of a drive.jsonl."""
-    return np.array([json.loads(line)["observation"].get("speed", 0.0) for line in drive_log.read_text().splitlines()])
+def speeds_of(records: list[dict]) -> np.ndarray:
+    """Measured speed (m/s) of every tick."""
+    return np.array([record["observation"].get("speed", 0.0) for record in records])
 
 
 @dataclass(frozen=True)
@@ -70,8 +74,8 @@ class ReturnWeights:
 def score_run(run_dir: Path, control_dt: float, weights: ReturnWeights) -> dict:
     """Score of the run whose drive.jsonl and summary.json are in `run_dir` (see module doc)."""
     summary = json.loads((run_dir / "summary.json").read_text())
-    records = [json.loads(line) for line in (run_dir / "drive.jsonl").read_text().splitlines()]
-    xy, goal = read_path(run_dir / "drive.jsonl")
+    records = read_records(run_dir / "drive.jsonl")
+    xy, goal = path_of(records)
     if goal is None or len(xy) == 0:
         raise ValueError(f"{run_dir}: the run logged no goal or no tick (end reason {summary['end_reason']})")
     start = math.dist(xy[0], goal)

@@ -25,8 +25,8 @@ from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.drive import build_planner, check_model_camera, drive_once
 from tools.drive_metrics import timing_stats
-from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, plot_runs, read_path, read_speeds,
-                                score_run)
+from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, path_of, plot_runs, read_records,
+                                score_run, speeds_of)
 
 FINISHED = "summary.json"
 CUT_SHORT = ("interrupted", "error")  # end reasons of a run that has to be driven again
@@ -118,15 +118,14 @@ def main(cfg: DictConfig) -> None:
             score["hit_approach"] = hit_approach(out_dir / f"world_{seed}", layouts[seed], score["hit"], HIT_LOOKBACK_S,
                                                  float(sim_cfg.control_dt), sim_cfg.sensors.camera)
     totals = aggregate(scores)
-    totals["planning_ms"] = timing_stats([json.loads(line) for seed in seeds
-                                          for line in (out_dir / f"world_{seed}" / "drive.jsonl").read_text().splitlines()])
+    records = {seed: read_records(out_dir / f"world_{seed}" / "drive.jsonl") for seed in seeds}
+    totals["planning_ms"] = timing_stats([record for seed in seeds for record in records[seed]])
     (out_dir / "closed_loop.json").write_text(json.dumps(
         {"planner": cfg.planner._target_, "checkpoint": cfg.checkpoint, "world": cfg.vehicle.world,
          "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}, indent=2))
     table = markdown(scores, totals)
     (out_dir / "closed_loop.md").write_text(table + "\n")
-    runs = {seed: (*read_path(out_dir / f"world_{seed}" / "drive.jsonl"), scores[seed], layouts[seed],
-                   read_speeds(out_dir / f"world_{seed}" / "drive.jsonl")) for seed in seeds}
+    runs = {seed: (*path_of(records[seed]), scores[seed], layouts[seed], speeds_of(records[seed])) for seed in seeds}
     figure = plot_runs(runs, out_dir / "trajectories.png")
     print(table)
     plan = totals["planning_ms"].get("plan_time", {})

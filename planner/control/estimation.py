@@ -28,7 +28,7 @@ from typing import Mapping, Sequence
 import casadi
 import numpy as np
 
-from offroad_types import GeoOrigin, Observation, wrap_angle
+from offroad_types import Observation, wrap_angle
 from planner.control.dynamics import PARAMETERS, STATE, VehicleParams, casadi_step
 
 MEASUREMENT_STD = (0.3, 0.3, 0.02, 0.05, 0.03)  # x, y (GPS m), yaw (rad), speed (m/s), pitch (rad)
@@ -71,14 +71,14 @@ class Measurement:
             raise ValueError(f"measurement throttle must be in [0, 1], got {self.throttle}")
 
     @classmethod
-    def from_observation(cls, observation: Observation, steer: float, throttle: float,
-                         origin: GeoOrigin | None = None) -> "Measurement":
-        """From an Observation and the command applied before it; position from lat/lon via `origin` when given."""
-        x, y = observation.x, observation.y
-        if origin is not None:
-            if observation.lat is None or observation.lon is None:
-                raise ValueError("observation has no lat/lon fix to place with the given origin")
-            x, y = origin.to_local(observation.lat, observation.lon)
+    def from_observation(cls, observation: Observation, steer: float, throttle: float) -> "Measurement":
+        """From an Observation and the command applied before it.
+
+        The position is the GPS fix in the local frame where the vehicle gives one
+        (`extras["gps_xy"]`: the sim, whose x, y are the true pose), else its x, y (a real
+        vehicle's come from GPS already).
+        """
+        x, y = observation.extras.get("gps_xy") or (observation.x, observation.y)
         return cls(float(observation.timestamp), float(x), float(y), float(observation.yaw),
                    float(observation.speed), float(observation.pitch), float(steer), float(throttle))
 

@@ -250,7 +250,7 @@ class MPPI(TrajectoryOptimizer):
 class RandomShooting(TrajectoryOptimizer):
     """One population, the sampling planner's candidates: constant arcs, x0, and random walks around x0.
 
-    Row order and random draws are those of `SamplingPlanner.candidate_steering` (x0 being its
+    `shooting_population`, which the sampling planner draws its candidates from too (x0 being its
     shifted last plan): walks are x0 plus the cumulative sum of N(0, steer_noise) steps, clipped.
     """
 
@@ -263,6 +263,12 @@ class RandomShooting(TrajectoryOptimizer):
 
     def _search(self, x0: np.ndarray) -> Search:
         """Yield the single population."""
-        anchors = anchor_sequences(x0, self.arcs)
-        steps = self.rng.normal(0.0, self.steer_noise, (self.population - len(anchors), len(x0)))
-        yield np.clip(np.vstack([anchors, x0 + np.cumsum(steps, axis=1)]), -1.0, 1.0)
+        yield shooting_population(x0, self.arcs, self.population, self.steer_noise, self.rng)
+
+
+def shooting_population(x0: np.ndarray, arcs: int, population: int, steer_noise: float,
+                        rng: np.random.Generator) -> np.ndarray:
+    """(population, H): `anchor_sequences(x0, arcs)`, then random walks x0 + cumsum(N(0, steer_noise)), clipped."""
+    anchors = anchor_sequences(x0, arcs)
+    steps = rng.normal(0.0, steer_noise, (population - len(anchors), len(x0)))
+    return np.clip(np.vstack([anchors, x0 + np.cumsum(steps, axis=1)]), -1.0, 1.0)

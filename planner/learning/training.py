@@ -235,16 +235,20 @@ def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int =
 _TORCH_CACHE: list[tempfile.TemporaryDirectory] = []  # torch's inductor cache of this process, removed at exit
 
 
-def make_optimizer(ensemble: Ensemble, lr: float, weight_decay: float = 0.0) -> torch.optim.AdamW:
-    """AdamW over the ensemble's weights.
+def use_private_inductor_cache() -> None:
+    """Point an unset TORCHINDUCTOR_CACHE_DIR at a folder of this process, removed when it exits.
 
-    Building a torch optimizer makes torch create its inductor cache folder (by default
-    /tmp/torchinductor_<user>, left behind); an unset TORCHINDUCTOR_CACHE_DIR is first pointed
-    at a folder of this process that is removed when it exits.
+    Building a torch optimizer or entering FlopCounterMode makes torch create its inductor cache
+    folder, by default /tmp/torchinductor_<user>, which nothing removes.
     """
     if "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
         _TORCH_CACHE.append(tempfile.TemporaryDirectory(prefix="torch_cache_"))
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = _TORCH_CACHE[-1].name
+
+
+def make_optimizer(ensemble: Ensemble, lr: float, weight_decay: float = 0.0) -> torch.optim.AdamW:
+    """AdamW over the ensemble's weights, with torch's inductor cache kept out of /tmp."""
+    use_private_inductor_cache()
     return torch.optim.AdamW(ensemble.parameters(), lr=lr, weight_decay=weight_decay)
 
 

@@ -134,7 +134,8 @@ class HybridPlanner(EnsemblePlanner):
     def _tick(self, observation: Observation, here: Situation, started: float) -> tuple[Command, dict]:
         times: dict[str, float] = {}
         clock = time.perf_counter()
-        estimate = self.estimator.update(self._measurement(observation))
+        command = self.last_command
+        estimate = self.estimator.update(Measurement.from_observation(observation, command.steer, command.throttle))
         times["time_estimator_s"] = time.perf_counter() - clock
         state, theta = np.asarray(estimate.state, dtype=float), np.asarray(estimate.theta, dtype=float)
         if not (np.isfinite(state).all() and np.isfinite(theta).all()):
@@ -205,10 +206,3 @@ class HybridPlanner(EnsemblePlanner):
         dx, dy = goal[0] - state[0], goal[1] - state[1]
         c, s = math.cos(state[2]), math.sin(state[2])
         return np.array([c * dx + s * dy, -s * dx + c * dy])
-
-    def _measurement(self, observation: Observation) -> Measurement:
-        """MHE input: the GPS fix in the local frame where the vehicle gives one, else its x, y."""
-        x, y = observation.extras.get("gps_xy") or (observation.x, observation.y)
-        return Measurement(t=observation.timestamp, x=float(x), y=float(y), yaw=observation.yaw,
-                           speed=observation.speed, pitch=observation.pitch,
-                           steer=self.last_command.steer, throttle=self.last_command.throttle)

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from offroad_types import EVENT_INDEX, Command, Observation
+from planner.control.optimizers import shooting_population
 from planner.planners.learned import EnsemblePlanner, Situation
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
@@ -96,10 +97,8 @@ class SamplingPlanner(EnsemblePlanner):
 
     def candidate_steering(self) -> np.ndarray:
         """(N, H) steering: constant arcs, the last plan shifted by a step, and noisy copies of it."""
-        arcs = np.repeat(np.linspace(-1.0, 1.0, ARCS)[:, None], self.horizon, axis=1)
         shifted = np.r_[self.previous[1:], self.previous[-1:]]
-        walks = np.cumsum(self.rng.normal(0.0, self.steer_noise, (self.candidates - ARCS - 1, self.horizon)), axis=1)
-        return np.clip(np.vstack([arcs, shifted[None], shifted + walks]), -1.0, 1.0)
+        return shooting_population(shifted, ARCS, self.candidates, self.steer_noise, self.rng)
 
     def plan(self, observation: Observation) -> tuple[Command, dict]:
         """Score the candidates on the current image and drive the first step of the best one."""
