@@ -1,6 +1,9 @@
 """bullet3's racecar driven by the project's command: steering servo plus a motor whose force
 falls with speed, `F = m (Cm1 - Cm2 V) D` (the structure of the paper's vehicle model), and
 surface effects (rolling resistance, water drag, lateral grip) applied from the surface map.
+At neutral the motor brakes as an RC car's ESC does (drag brake): the wheels are held by a
+velocity motor of bounded torque, so the car holds still on a slope and slows when coasting;
+a brake request (the MAVLink path's throttle below trim) raises that torque.
 """
 
 from __future__ import annotations
@@ -106,6 +109,7 @@ class Racecar:
             self.client.changeDynamics(self.body, wheel, lateralFriction=self.cfg.wheel_friction)
         self.steer_angle = 0.0
         self._sent_steer = None
+        self._braking = False
         self._surface_of_wheel = [-1] * len(WHEELS)
         self._velocities.clear()
         self.after_physics_step()
@@ -115,8 +119,11 @@ class Racecar:
         """Base position after the last physics step (cached: read once per step)."""
         return self._pos
 
-    def apply(self, command: Command, surface_id: int) -> None:
-        """Set steering, motor torque and the surface's resistance for the next physics step."""
+    def apply(self, command: Command, surface_id: int, brake: float = 0.0) -> None:
+        """Set steering, motor torque (or the brake) and the surface's resistance for the next physics step.
+
+        `brake` in [0, 1] is a brake request on top of the drag brake (used only at zero throttle).
+        """
         target = command.steer * self.cfg.max_steer_rad
         max_delta = self.cfg.steer_rate_rad_s * self.physics_dt
         self.steer_angle += min(max_delta, max(-max_delta, target - self.steer_angle))
@@ -128,16 +135,30 @@ class Racecar:
         qx, qy, qz, qw = self._orn
         yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         forward = vx * math.cos(yaw) + vy * math.sin(yaw)
-        force = self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * command.throttle
-        torque = force * WHEEL_RADIUS / len(WHEELS)
-        # positive joint torque drives the car forward (checked in tests)
-        self.client.setJointMotorControlArray(self.body, WHEELS, p.TORQUE_CONTROL, forces=[torque] * len(WHEELS))
+        if command.throttle <= self.cfg.neutral_throttle:
+            self._hold_wheels(self.cfg.drag_brake_decel + min(1.0, max(0.0, brake)) * self.cfg.brake_decel)
+        else:
+            if self._braking:  # release the holding motor, or it would fight the drive torque
+                self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
+                                                      targetVelocities=[0.0] * len(WHEELS), forces=[0.0] * len(WHEELS))
+                self._braking = False
+            force = self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * command.throttle
+            torque = force * WHEEL_RADIUS / len(WHEELS)
+            # positive joint torque drives the car forward (checked in tests)
+            self.client.setJointMotorControlArray(self.body, WHEELS, p.TORQUE_CONTROL, forces=[torque] * len(WHEELS))
         surface = self.surface_params[surface_id]
         speed = math.hypot(vx, vy)
         if speed > 1e-3:  # rolling resistance and drag, opposite to motion
             magnitude = self.mass * (surface.rolling * math.tanh(speed / 0.3) + surface.drag_quadratic * speed**2)
             self.client.applyExternalForce(self.body, -1, [-magnitude * vx / speed, -magnitude * vy / speed, 0.0],
                                            self._pos, p.WORLD_FRAME)
+
+    def _hold_wheels(self, decel: float) -> None:
+        """Brake: every wheel is driven toward zero spin with at most the torque that gives `decel` m/s^2."""
+        torque = self.mass * decel * WHEEL_RADIUS / len(WHEELS)
+        self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
+                                              targetVelocities=[0.0] * len(WHEELS), forces=[torque] * len(WHEELS))
+        self._braking = True
 
     def update_grip(self, surface_under: Callable[[float, float], int]) -> None:
         """Scale each wheel's sideways friction by the grip of the surface under it."""

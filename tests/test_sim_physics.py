@@ -136,3 +136,55 @@ def test_car_starts_upright_on_slopes_at_any_physics_rate():
                 assert rot[2, 2] > 0.9, (hz, world_seed, episode_seed)
         sim.close()
 
+
+
+def _on_slope(empty_world_cfg, slope_deg: float, sim_cfg=None) -> OffroadSim:
+    """Flat road with gravity tilted by slope_deg about y: the same forces as a slope, nose uphill (+x)."""
+    sim = OffroadSim(empty_world_cfg, sim_cfg or "default")
+    sim.add_world(3, surface_world(None))
+    sim.reset(3, 0, start=(0.0, 0.0, 0.0))
+    g, a = 9.81, math.radians(slope_deg)
+    sim.client.setGravity(-g * math.sin(a), 0.0, -g * math.cos(a))
+    return sim
+
+
+def test_at_neutral_the_drag_brake_holds_the_car_on_a_12_degree_slope(empty_world_cfg):
+    sim = _on_slope(empty_world_cfg, 12.0)
+    sim.step(Command(0.0, 0.0))  # settle on the wheels
+    start = sim.car_state().position.copy()
+    for _ in range(150):  # 30 s
+        sim.step(Command(0.0, 0.0))
+    moved = float(np.linalg.norm(sim.car_state().position[:2] - start[:2]))
+    sim.close()
+    assert moved <= 0.2
+
+
+def test_without_the_drag_brake_the_car_rolls_back_down(empty_world_cfg):
+    sim = _on_slope(empty_world_cfg, 12.0, load_group_config("sim", "default", {"car": {"drag_brake_decel": 0.0}}))
+    start = sim.car_state().position.copy()
+    for _ in range(25):  # 5 s
+        sim.step(Command(0.0, 0.0))
+    rolled = float(sim.car_state().position[0] - start[0])
+    sim.close()
+    assert rolled < -1.0
+
+
+def test_the_car_drives_off_after_braking_and_brakes_harder_on_request(empty_world_cfg):
+    def stopping_distance(brake: float) -> float:
+        sim = OffroadSim(empty_world_cfg, "default")
+        sim.add_world(3, surface_world(None))
+        sim.reset(3, 0, start=(0.0, 0.0, 0.0))
+        for _ in range(5):
+            sim.step(Command(0.0, 0.0))  # braked at rest first: the drive must release the wheels
+        for _ in range(15):
+            sim.step(Command(0.0, 1.0))
+        assert sim.car_state().forward_speed > 2.0
+        x0 = sim.car_state().position[0]
+        sim.step_physics(Command(0.0, 0.0), n_steps=480, brake=brake)  # 2 s
+        stopped = sim.car_state().forward_speed
+        distance = float(sim.car_state().position[0] - x0)
+        sim.close()
+        assert abs(stopped) < 0.05
+        return distance
+
+    assert stopping_distance(1.0) < 0.8 * stopping_distance(0.0)

@@ -1,5 +1,6 @@
 # Racecar, sensors, labels and rates (sim/racecar.py, sim/sensors.py, sim/labels.py).
 physics_hz: 240
+solver_iterations: 30         # Bullet's contact solver; at 10 a braked car creeps down a 12-degree slope at 1 cm/s
 control_dt: 0.2              # s; data and control at 5 Hz
 max_episode_steps: 300
 car:
@@ -7,6 +8,11 @@ car:
   # tuned so that full throttle on flat road settles near 3 m/s
   cm1: 12.0
   cm2: 3.6
+  # ESC at neutral: throttle at or below neutral_throttle holds the wheels with a torque worth
+  # drag_brake_decel (m/s^2; 15-degree slopes need 2.5); a brake request adds up to brake_decel
+  neutral_throttle: 0.0
+  drag_brake_decel: 4.0
+  brake_decel: 5.0
   max_steer_rad: 0.55
   steer_rate_rad_s: 4.0
   wheel_friction: 1.0
