@@ -24,6 +24,7 @@ EVENT_CLASSES: tuple[str, ...] = (
     "wet_leaves",
 )
 EVENT_INDEX: dict[str, int] = {name: i for i, name in enumerate(EVENT_CLASSES)}
+OBSTACLE_CLASSES: tuple[str, ...] = EVENT_CLASSES[:3]  # the classes a car can collide with
 
 EARTH_RADIUS_M = 6_378_137.0  # WGS-84 equatorial radius
 

@@ -9,6 +9,14 @@ workers: 2
 seed: 0
 episodes_per_world: 4        # consecutive episodes share a world (new start pose and goal)
 overwrite: false
+exploration:
+  target_weights:            # how often each kind of target is drawn (1 for kinds not named):
+    human: 2.0               # obstacle, human, ramp, mud, wet_leaves, waterhole, road, goal
 preview: false
 preview_frames: 48
 progress: true
+
+hydra:
+  callbacks:
+    output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
+      _target_: tools.cli.OutputDirCheck

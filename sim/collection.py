@@ -21,9 +21,10 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from offroad_types import EVENT_CLASSES
+from offroad_types import EVENT_CLASSES, EVENT_INDEX, OBSTACLE_CLASSES
 from sim.dataset_writer import SHARD_DIR, EpisodeRecorder, code_version, shard_path
-from sim.exploration import ExplorationPolicy
+from sim.exploration import ExplorationPolicy, target_probabilities
+from sim.labels import near_distances
 from sim.simulator import OffroadSim
 
 MANIFEST = "manifest.json"
@@ -42,6 +43,18 @@ class EpisodeSummary:
     class_counts: tuple[int, ...]
     world_seed: int
     end_reason: str
+    encounters: tuple[tuple[int, int], ...] = ()  # per obstacle class: (approaches, crashes)
+
+
+def encounters(event: np.ndarray, collision: np.ndarray) -> tuple[tuple[int, int], ...]:
+    """Per obstacle class, how often an episode came near one (runs of rows with that event) and hit one."""
+    counts = []
+    for name in OBSTACLE_CLASSES:
+        on = event == EVENT_INDEX[name]
+        approaches = int(on[0]) + int(np.sum(on[1:] & ~on[:-1])) if len(on) else 0
+        crashes = int(np.sum(collision.astype(bool) & on))
+        counts.append((approaches, crashes))
+    return tuple(counts)
 
 
 def episode_seeds(seed: int, index: int, episodes_per_world: int) -> tuple[int, int]:
@@ -54,15 +67,18 @@ def episode_seeds(seed: int, index: int, episodes_per_world: int) -> tuple[int, 
 def config_fingerprint(cfg: DictConfig) -> str:
     """Hash of everything that changes the data of an episode (not its count or workers)."""
     keyed = {"world": OmegaConf.to_container(cfg.world, resolve=True), "sim": OmegaConf.to_container(cfg.sim, resolve=True),
-             "seed": cfg.seed, "episodes_per_world": cfg.episodes_per_world}
+             "seed": cfg.seed, "episodes_per_world": cfg.episodes_per_world,
+             "exploration": OmegaConf.to_container(cfg.exploration, resolve=True)}
     return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def run_episode(sim: OffroadSim, seed: int, index: int, episodes_per_world: int, root: Path) -> EpisodeSummary:
+def run_episode(sim: OffroadSim, seed: int, index: int, episodes_per_world: int, root: Path,
+                target_weights: dict | None = None) -> EpisodeSummary:
     """Drive one exploration episode and write its shard."""
     world_seed, episode_seed = episode_seeds(seed, index, episodes_per_world)
     step = sim.reset(world_seed, episode_seed)
-    policy = ExplorationPolicy(sim.world.layout, np.random.default_rng(episode_seed), sim.control_dt)
+    policy = ExplorationPolicy(sim.world.layout, np.random.default_rng(episode_seed), sim.control_dt,
+                               target_weights, clock=lambda: sim.time)
     recorder = EpisodeRecorder()
     recorder.add(step)
     while not step.done:
@@ -74,15 +90,17 @@ def run_episode(sim: OffroadSim, seed: int, index: int, episodes_per_world: int,
              "end_reason": step.end_reason, "code_version": code_version()}
     arrays = recorder.write(shard_path(root, index), attrs)
     counts = np.bincount(arrays["event"], minlength=len(EVENT_CLASSES))
-    return EpisodeSummary(index, len(arrays["event"]), tuple(int(c) for c in counts), world_seed, step.end_reason)
+    return EpisodeSummary(index, len(arrays["event"]), tuple(int(c) for c in counts), world_seed, step.end_reason,
+                          encounters(arrays["event"], arrays["collision"]))
 
 
 def read_summary(path: Path) -> EpisodeSummary:
     """Summary of an existing shard (for resume and manifest rebuilds)."""
     with h5py.File(path, "r") as f:
-        counts = np.bincount(f["event"][:], minlength=len(EVENT_CLASSES))
-        return EpisodeSummary(int(f.attrs["episode_index"]), int(len(f["event"])), tuple(int(c) for c in counts),
-                              int(f.attrs["world_seed"]), str(f.attrs["end_reason"]))
+        event, collision = f["event"][:], f["collision"][:]
+        counts = np.bincount(event, minlength=len(EVENT_CLASSES))
+        return EpisodeSummary(int(f.attrs["episode_index"]), int(len(event)), tuple(int(c) for c in counts),
+                              int(f.attrs["world_seed"]), str(f.attrs["end_reason"]), encounters(event, collision))
 
 
 # ---- worker processes -------------------------------------------------------------------
@@ -94,9 +112,9 @@ def _init_worker(world_cfg: dict, sim_cfg: dict) -> None:
     _worker_sim = OffroadSim(OmegaConf.create(world_cfg), OmegaConf.create(sim_cfg))
 
 
-def _work(args: tuple[int, int, int, str]) -> EpisodeSummary:
-    seed, index, per_world, root = args
-    return run_episode(_worker_sim, seed, index, per_world, Path(root))
+def _work(args: tuple[int, int, int, str, dict]) -> EpisodeSummary:
+    seed, index, per_world, root, target_weights = args
+    return run_episode(_worker_sim, seed, index, per_world, Path(root), target_weights)
 
 
 # ---- orchestration ----------------------------------------------------------------------
@@ -107,6 +125,11 @@ def validate(cfg: DictConfig) -> Path:
             raise CollectionError(f"{key} must be a positive integer, got {cfg[key]!r}")
     if cfg.out_dir is None or str(cfg.out_dir).strip() == "":
         raise CollectionError("out_dir is required, e.g. out_dir=data/run1")
+    try:
+        near_distances(cfg.sim.labels.near_distance_m)
+        target_probabilities(OmegaConf.to_container(cfg.exploration.target_weights))
+    except ValueError as err:
+        raise CollectionError(str(err)) from None
     root = Path(cfg.out_dir)
     manifest = root / MANIFEST
     if manifest.exists() and not cfg.overwrite:
@@ -130,6 +153,9 @@ def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSumm
         "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
         "end_reasons": {r: sum(1 for s in summaries.values() if s.end_reason == r) for r in
                         sorted({s.end_reason for s in summaries.values()})},
+        "encounters": {name: {"approaches": int(sum(s.encounters[i][0] for s in summaries.values() if s.encounters)),
+                              "crashes": int(sum(s.encounters[i][1] for s in summaries.values() if s.encounters))}
+                       for i, name in enumerate(OBSTACLE_CLASSES)},
         "frames_per_second": round(fps, 2),
         "image_shape": [cfg.sim.sensors.camera.height, cfg.sim.sensors.camera.width, 3],
         "dt": cfg.sim.control_dt,
@@ -160,7 +186,8 @@ def collect(cfg: DictConfig) -> dict:
     todo = [i for i in range(cfg.episodes) if i not in summaries]
     write_manifest(root, cfg, summaries, 0.0)
     started, written = time.perf_counter(), 0
-    jobs = [(int(cfg.seed), i, int(cfg.episodes_per_world), str(root)) for i in todo]
+    weights = OmegaConf.to_container(cfg.exploration.target_weights)
+    jobs = [(int(cfg.seed), i, int(cfg.episodes_per_world), str(root), weights) for i in todo]
     world_cfg = OmegaConf.to_container(cfg.world, resolve=True)
     sim_cfg = OmegaConf.to_container(cfg.sim, resolve=True)
     bar = tqdm(total=cfg.episodes, initial=len(summaries), unit="ep", desc="collect", disable=not cfg.progress)

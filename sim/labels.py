@@ -2,7 +2,8 @@
 
 The event rule, in priority order (documented in the README):
   1. an obstacle class (tree, other_obstacle, human) when the car touches that obstacle, or
-     is within `near_distance_m` of it with the obstacle's closest point ahead of the car
+     is within that class's `near_distance_m` of it (one number, or one per class: a person
+     gets a wider berth than a rock) with the obstacle's closest point ahead of the car
      (bearing from the car's centre within `near_bearing_deg` of its heading: something
      the forward camera saw coming, not one beside or behind the car); nearest wins;
   2. else `jump` when the car touched a ramp during the step, or had no wheel on the ground
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offroad_types import EVENT_INDEX
+from offroad_types import EVENT_INDEX, OBSTACLE_CLASSES
 
 
 @dataclass(frozen=True)
@@ -33,10 +34,29 @@ class StepLabels:
     bumpy: bool
 
 
-def event_label(nearest: tuple[str, float] | None, near_distance: float, touched_ramp: bool,
+def near_distances(setting: float | dict) -> dict[str, float]:
+    """Per obstacle class near distance (m) from `labels.near_distance_m`: a number or a per-class map."""
+    if isinstance(setting, (int, float)) and not isinstance(setting, bool):
+        distances = {name: float(setting) for name in OBSTACLE_CLASSES}
+    elif hasattr(setting, "keys"):
+        unknown = sorted(set(setting) - set(OBSTACLE_CLASSES))
+        missing = [name for name in OBSTACLE_CLASSES if name not in setting]
+        if unknown or missing:
+            raise ValueError(f"labels.near_distance_m: per-class map needs exactly {list(OBSTACLE_CLASSES)}"
+                             f" (unknown {unknown}, missing {missing})")
+        distances = {name: float(setting[name]) for name in OBSTACLE_CLASSES}
+    else:
+        raise ValueError(f"labels.near_distance_m must be a number or a per-class map, got {setting!r}")
+    bad = {name: d for name, d in distances.items() if not (math.isfinite(d) and d >= 0)}
+    if bad:
+        raise ValueError(f"labels.near_distance_m must be finite and >= 0, got {bad}")
+    return distances
+
+
+def event_label(nearest: tuple[str, float] | None, touched_ramp: bool,
                 airborne_share: float, airborne_fraction: float, surface: int) -> int:
-    """Apply the event rule above; `nearest` is (obstacle class, distance m) or None."""
-    if nearest is not None and nearest[1] <= near_distance:
+    """Apply the event rule above; `nearest` is (obstacle class, distance m) of an obstacle within its near distance, or None."""
+    if nearest is not None:
         return EVENT_INDEX[nearest[0]]
     if touched_ramp or airborne_share >= airborne_fraction:
         return EVENT_INDEX["jump"]
@@ -54,17 +74,18 @@ def is_ahead(point: tuple[float, float, float], pose: tuple[float, float, float]
     return abs(math.atan2(math.sin(bearing), math.cos(bearing))) <= max_bearing
 
 
-def nearest_obstacle(client, car: int, obstacle_event: dict[int, str], candidates: list[int], reach: float,
-                     ahead_of: tuple[float, float, float] | None = None,
+def nearest_obstacle(client, car: int, obstacle_event: dict[int, str], candidates: list[int],
+                     reach: float | dict[str, float], ahead_of: tuple[float, float, float] | None = None,
                      max_bearing: float = math.pi) -> tuple[str, float] | None:
     """Closest obstacle (class, distance) among candidates within `reach` m of any car part.
 
-    With `ahead_of` = the car's (x, y, yaw), only closest points within `max_bearing` rad of
-    its heading count.
+    `reach` is one distance or one per obstacle class. With `ahead_of` = the car's (x, y, yaw),
+    only closest points within `max_bearing` rad of its heading count.
     """
     best: tuple[str, float] | None = None
     for body in candidates:
-        points = client.getClosestPoints(car, body, reach)
+        limit = reach[obstacle_event[body]] if isinstance(reach, dict) else reach
+        points = client.getClosestPoints(car, body, limit)
         if ahead_of is not None:
             points = [pt for pt in points if is_ahead(pt[6], ahead_of, max_bearing)]
         if points:

@@ -132,7 +132,8 @@ def generate_layout(cfg: DictConfig, seed: int) -> Layout:
     trees = [placer.tree(cfg.obstacles.tree) for _ in range(cfg.obstacles.tree.count)]
     others = [placer.other(cfg.obstacles.other_obstacle) for _ in range(cfg.obstacles.other_obstacle.count)]
     layout.obstacles = [o for o in trees + others if o is not None]
-    layout.humans = [placer.human(cfg.obstacles.human) for _ in range(cfg.obstacles.human.count)]
+    humans = [placer.human(cfg.obstacles.human) for _ in range(cfg.obstacles.human.count)]
+    layout.humans = [h for h in humans if h is not None]
     return layout
 
 
@@ -259,13 +260,26 @@ class _Placer:
         return Obstacle("other_obstacle", kind, float(p[0]), float(p[1]), float(self.rng.uniform(0, math.pi)),
                         tuple(float(s) for s in size), int(self.rng.integers(2**31)))
 
-    def human(self, spec) -> HumanPath:
-        length = float(self.rng.uniform(*spec.path_length_m))
-        centre = self._point()
-        if np.linalg.norm(centre - self.start) < self.cfg.start_clear_radius_m + length / 2:
-            centre = self.start + (self.goal - self.start) * self.rng.uniform(0.4, 0.9)
-        heading = self.rng.uniform(-math.pi, math.pi)
-        d = 0.5 * length * np.array([math.cos(heading), math.sin(heading)])
-        a, b = np.clip(centre - d, -self.half + 1, self.half - 1), np.clip(centre + d, -self.half + 1, self.half - 1)
-        return HumanPath((float(a[0]), float(a[1])), (float(b[0]), float(b[1])), float(self.rng.uniform(*spec.speed_mps)),
-                         float(self.rng.uniform(0, 2)), float(self.rng.uniform(1.55, 1.9)), int(self.rng.integers(2**31)))
+    def human(self, spec) -> HumanPath | None:
+        """A walking line clear of every placed solid and of the start area (None if no draw fits)."""
+        for _ in range(40):
+            length = float(self.rng.uniform(*spec.path_length_m))
+            centre = self._point()
+            heading = self.rng.uniform(-math.pi, math.pi)
+            d = 0.5 * length * np.array([math.cos(heading), math.sin(heading)])
+            a = np.clip(centre - d, -self.half + 1, self.half - 1)
+            b = np.clip(centre + d, -self.half + 1, self.half - 1)
+            if self._walkable(np.stack([a, b]), spec):
+                return HumanPath((float(a[0]), float(a[1])), (float(b[0]), float(b[1])),
+                                 float(self.rng.uniform(*spec.speed_mps)), float(self.rng.uniform(0, 2)),
+                                 float(self.rng.uniform(1.55, 1.9)), int(self.rng.integers(2**31)))
+        return None
+
+    def _walkable(self, line: np.ndarray, spec) -> bool:
+        """A person on this segment never walks through a tree, rock or mound, nor near the car's start."""
+        if distance_to_polyline(line, self.start)[0] < self.cfg.start_clear_radius_m + spec.start_clearance_m:
+            return False
+        if not self.taken:
+            return True
+        solids = np.array(self.taken)
+        return bool(np.all(distance_to_polyline(line, solids[:, :2]) > solids[:, 2] + spec.clearance_m))

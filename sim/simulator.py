@@ -18,7 +18,7 @@ from omegaconf import DictConfig
 from offroad_types import Command, Observation, NEUTRAL
 from sim.client import PhysicsClient
 from sim.config import as_config
-from sim.labels import StepLabels, bumpiness, event_label, nearest_obstacle
+from sim.labels import StepLabels, bumpiness, event_label, near_distances, nearest_obstacle
 from sim.layout import Layout, generate_layout
 from sim.racecar import CarState, Racecar
 from sim.sensors import Camera, Gps, imu_reading
@@ -50,6 +50,7 @@ class OffroadSim:
         if self.substeps < 1 or abs(self.substeps * self.physics_dt - self.cfg.control_dt) > 1e-9:
             raise ValueError(f"control_dt {self.cfg.control_dt} must be a multiple of 1/physics_hz")
         self.control_dt = self.substeps * self.physics_dt
+        self._near_distances = near_distances(self.cfg.labels.near_distance_m)
         self.client = PhysicsClient()
         self._cache: OrderedDict[int, tuple[Layout, Terrain]] = OrderedDict()
         self._cache_size = world_cache
@@ -155,18 +156,18 @@ class OffroadSim:
 
     # ---- labels and observation ------------------------------------------------------------
     def _labels(self, vertical: np.ndarray, touched_ramp: bool, airborne: float, collided: bool) -> StepLabels:
-        near = self.cfg.labels.near_distance_m
+        near = self._near_distances
         pos, orn = self.client.getBasePositionAndOrientation(self.car.body)
         pose = (pos[0], pos[1], self.client.getEulerFromQuaternion(orn)[2])
-        candidates = self.world.obstacles_near(pos[0], pos[1], near + 2.5)
+        candidates = self.world.obstacles_near(pos[0], pos[1], max(near.values()) + 2.5)
         nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, candidates, near,
                                    ahead_of=pose, max_bearing=math.radians(self.cfg.labels.near_bearing_deg))
         surface = self.world.surface_at(pos[0], pos[1])
-        event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
+        event = event_label(nearest, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         if collided and nearest is None:  # touching an obstacle always names it
             nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event,
                                        list(self.world.bodies.obstacle_event), 0.05)
-            event = event_label(nearest, near, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
+            event = event_label(nearest, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         bump = bumpiness(vertical)
         return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold)
 

@@ -13,11 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from omegaconf import DictConfig
 
-from offroad_types import EVENT_CLASSES
+from offroad_types import EVENT_CLASSES, OBSTACLE_CLASSES
 from sim.layout import Layout
 from sim.sensors import vertical_half_fov
 
-OBSTACLE_CLASSES = ("tree", "other_obstacle", "human")
 
 
 @dataclass(frozen=True)

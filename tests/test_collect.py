@@ -78,7 +78,9 @@ def test_killed_collection_keeps_complete_shards_and_resumes_to_the_same_data(tm
 def test_bad_input_is_refused_before_any_work(tmp_path):
     for args, message in [(["episodes=0"], "episodes must be a positive integer"),
                           (["workers=-2"], "workers must be a positive integer"),
-                          (["world=nowhere"], "nowhere")]:
+                          (["world=nowhere"], "nowhere"),
+                          (["+exploration.target_weights.people=2"], "unknown target kinds ['people']"),
+                          (["sim.labels.near_distance_m=-1"], "labels.near_distance_m must be finite and >= 0")]:
         result = collect(tmp_path / "bad", *args, check=False)
         assert result.returncode != 0 and message in result.stderr, result.stderr[-800:]
         assert not (tmp_path / "bad" / "shards").exists()
@@ -105,3 +107,36 @@ def test_sigterm_stops_workers_and_leaves_a_manifest_matching_the_shards(tmp_pat
     shards = sorted((out / "shards").glob("*.h5"))
     assert manifest["episodes"] == len(shards) < 30 and not manifest["complete"]
     assert not list((out / "shards").glob("*.tmp"))
+
+
+def test_manifest_counts_approaches_and_crashes_per_obstacle_class():
+    from offroad_types import EVENT_INDEX
+    from sim.collection import encounters
+
+    h, t, g = EVENT_INDEX["human"], EVENT_INDEX["tree"], EVENT_INDEX["grass"]
+    event = np.array([h, h, g, h, g, t, t])
+    collision = np.array([0, 0, 0, 0, 0, 0, 1])
+    assert encounters(event, collision) == ((1, 1), (0, 0), (2, 0))  # tree, other_obstacle, human
+
+
+def test_exploration_chases_a_walking_human_where_they_will_be(empty_world_cfg):
+    from sim.exploration import TARGET_KINDS, ExplorationPolicy
+    from sim.layout import HumanPath, Layout, Road
+    from sim.simulator import OffroadSim
+
+    layout = Layout(80.0, (0.0, 0.0, 0.0), (35.0, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], [])
+    layout.humans = [HumanPath((12.0, -6.0), (12.0, 30.0), 1.2, 0.0, 1.7, 1)]  # walks +y, its midpoint far off
+    sim = OffroadSim(empty_world_cfg, "default")
+    sim.add_world(5, layout)
+    step = sim.reset(5, 0, start=(0.0, 0.0, 0.0))
+    only_humans = {kind: 0.0 for kind in TARGET_KINDS if kind != "human"}
+    policy = ExplorationPolicy(layout, np.random.default_rng(0), sim.control_dt, only_humans, clock=lambda: sim.time)
+    closest = np.inf
+    for _ in range(40):
+        step = sim.step(policy.act(step.observation))
+        hx, hy, _ = layout.humans[0].position(sim.time)
+        closest = min(closest, float(np.hypot(step.observation.x - hx, step.observation.y - hy)))
+        if step.done:
+            break
+    sim.close()
+    assert closest < 2.0

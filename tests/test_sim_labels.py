@@ -63,6 +63,27 @@ def test_obstacle_beyond_near_distance_does_not_count(empty_world_cfg):
     assert label_at(empty_world_cfg, scene(obstacles=[near]), 10.0, 10.0) == "other_obstacle"
 
 
+def test_a_human_gets_a_wider_berth_than_a_rock(empty_world_cfg):
+    # the nose is at x = 10.44: 1.6 m ahead of it is inside the human's 2 m and outside the rock's 1 m
+    person = HumanPath((12.2, 9.9), (12.2, 9.91), 0.5, 0.0, 1.7, 1)
+    rock = Obstacle("other_obstacle", "rock", 12.4, 10.0, 0.0, (0.4, 0.4, 0.0), 1)
+    assert label_at(empty_world_cfg, scene(humans=[person]), 10.0, 10.0) == "human"
+    assert label_at(empty_world_cfg, scene(obstacles=[rock]), 10.0, 10.0) == "grass"
+
+
+def test_near_distance_is_one_number_or_a_map_of_every_obstacle_class():
+    from sim.labels import near_distances
+
+    assert near_distances(1.5) == {"tree": 1.5, "other_obstacle": 1.5, "human": 1.5}
+    assert near_distances({"tree": 1.0, "other_obstacle": 0.5, "human": 2.0})["human"] == 2.0
+    with pytest.raises(ValueError, match="missing \\['human'\\]"):
+        near_distances({"tree": 1.0, "other_obstacle": 1.0})
+    with pytest.raises(ValueError, match="unknown \\['grass'\\]"):
+        near_distances({"tree": 1.0, "other_obstacle": 1.0, "human": 2.0, "grass": 1.0})
+    with pytest.raises(ValueError, match=">= 0"):
+        near_distances(-1.0)
+
+
 def test_human_ahead_gets_human(empty_world_cfg):
     person = HumanPath((10.9, 10.5), (10.9, 10.51), 0.5, 0.0, 1.7, 1)  # ~0.4 m ahead-left of the nose
     assert label_at(empty_world_cfg, scene(humans=[person]), 10.0, 10.0) == "human"

@@ -188,3 +188,20 @@ def test_the_car_drives_off_after_braking_and_brakes_harder_on_request(empty_wor
         return distance
 
     assert stopping_distance(1.0) < 0.8 * stopping_distance(0.0)
+
+
+def test_humans_never_walk_through_obstacles_or_near_the_start():
+    sim = OffroadSim("default", "default")
+    for world_seed in range(3):
+        sim.reset(world_seed, 0)
+        world, start = sim.world, sim.world.layout.start
+        humans = {body for body, _, _ in world.bodies.humans}
+        solids = [b for b in world.bodies.obstacle_event if b not in humans] + sorted(world.bodies.ramps)
+        for t in np.arange(0.0, 40.0, 0.5):
+            world.update_humans(float(t))
+            for body, _, path in world.bodies.humans:
+                x, y, _ = path.position(float(t))
+                assert math.hypot(x - start[0], y - start[1]) > 5.0, (world_seed, t)
+                touching = [s for s in solids if sim.client.getClosestPoints(body, s, 0.05)]
+                assert not touching, (world_seed, t, [world.bodies.obstacle_event.get(s, "ramp") for s in touching])
+    sim.close()

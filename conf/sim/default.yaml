@@ -36,7 +36,10 @@ sensors:
   heading_noise_std_rad: 0.01
   wheel_speed_noise_std: 0.02
 labels:
-  near_distance_m: 1.0       # obstacle class when this close to the car's footprint ...
+  near_distance_m:           # obstacle class when this close to the car's footprint (or one number) ...
+    tree: 1.0
+    other_obstacle: 1.0
+    human: 2.0               # a person gets a wider berth: their event is predicted earlier
   near_bearing_deg: 60.0     # ... and ahead of it: closest point within this bearing of the heading
   bumpy_threshold: 7.0       # m/s^2 RMS vertical acceleration over a step (flat-road floor is about 4)
   airborne_fraction: 0.5     # share of physics steps without ground contact that means "jump"

@@ -25,7 +25,9 @@ patches:                     # count and radius range of each patch surface
 obstacles:
   tree:           {count: 45, trunk_radius_m: [0.12, 0.3], height_m: [3.0, 7.0]}
   other_obstacle: {count: 40, kinds: [rock, log, fence, crate]}
-  human:          {count: 10, speed_mps: [0.5, 1.5], path_length_m: [6.0, 16.0]}
+  human:          {count: 10, speed_mps: [0.5, 1.5], path_length_m: [6.0, 16.0],
+                   clearance_m: 0.5,          # walking line to the surface of any tree, rock or mound
+                   start_clearance_m: 4.0}    # walking line beyond start_clear_radius_m from the start
 jumps:
   count: 10
   length_m: [1.6, 2.4]

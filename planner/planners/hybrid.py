@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from offroad_types import EVENT_INDEX, Command, Observation
+from offroad_types import EVENT_INDEX, OBSTACLE_CLASSES, Command, Observation
 from planner.control.dynamics import VehicleParams, load_dynamics
 from planner.control.estimation import Measurement, MovingHorizonEstimator
 from planner.control.nmpc import ThrottleNMPC
@@ -32,7 +32,7 @@ from planner.planners.learned import FRAME_STEP_S, EnsemblePlanner, Situation
 
 log = logging.getLogger(__name__)
 
-OBSTACLES = [EVENT_INDEX[name] for name in ("tree", "other_obstacle", "human")]
+OBSTACLES = [EVENT_INDEX[name] for name in OBSTACLE_CLASSES]
 UNCERTAINTY_TERMS = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
 SIGMA_FLOOR = 1e-4  # nats: the NMPC divides by sigma^2
 
