@@ -21,3 +21,8 @@ planning:             # one hybrid tick and its stages on real sim observations 
   horizons: [10, 20]  # H20: the shipped weights, position table extended (steps 11-20 reuse step 10's)
   populations: [32, 64]
   threads: 1
+
+hydra:
+  callbacks:
+    output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
+      _target_: tools.cli.OutputDirCheck

@@ -12,7 +12,7 @@ goal: null                  # null: each world's own goal
 goal_latlon: null
 first_world: 0              # world seeds first_world .. first_world + worlds - 1
 worlds: 10
-duration_s: 600.0           # wall-clock guard per run; the sim episode ends itself (max_episode_steps)
+duration_s: 600.0           # simulated-time limit per run; the sim episode ends itself first (max_episode_steps)
 rate_hz: 5.0
 pace: false                 # lockstep sim: run flat out, the result is the same
 print_every_s: 0            # no per-tick lines; the progress bar shows the worlds
@@ -25,6 +25,8 @@ score:                      # the return every run is scored by (tools/drive_met
 
 hydra:
   callbacks:
+    output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
+      _target_: tools.cli.OutputDirCheck
     sweep_summary:          # after -m: sweep.json / sweep.md rank the runs of the sweep
       _target_: tools.drive_report.SweepSummary
   run:

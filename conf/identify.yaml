@@ -18,5 +18,8 @@ plot_segments: 4          # held-out speed traces drawn in fit.png
 progress: true
 
 hydra:
+  callbacks:
+    output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
+      _target_: tools.cli.OutputDirCheck
   run:
     dir: outputs/identify/${now:%Y-%m-%d_%H-%M-%S}

@@ -4,5 +4,8 @@ data_dir: ???
 strides: [1, 2, 3]      # the training strides; step 0 is `stride` frames after the start
 
 hydra:
+  callbacks:
+    output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
+      _target_: tools.cli.OutputDirCheck
   run:
     dir: outputs/label_visibility/${now:%Y-%m-%d_%H-%M-%S}

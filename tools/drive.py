@@ -2,7 +2,9 @@
 
 Every tick: observe, plan, command, and log observation, command and planner diagnostics as
 JSON lines in Hydra's output dir (the MAVLink vehicle writes its .tlog beside it). Ctrl-C,
-SIGTERM, errors, the time limit and the goal all end in vehicle.stop() and close(). Once the
+SIGTERM, errors, the time limit and the goal all end in vehicle.stop() and close(). On the sim
+vehicle the time limit and the printed `t` are simulated time (lockstep: pace=false runs faster
+than real time); on a real or SITL vehicle they are wall-clock time. Once the
 loop runs, the first Ctrl-C or SIGTERM only sets a flag that the loop checks every tick,
 so the signal never lands in the middle of a MAVLink exchange; a second one (or one during
 start-up) interrupts at once.
@@ -13,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import signal
 import sys
 import time
@@ -28,7 +31,11 @@ from offroad_types import Command, Observation
 from planner.planners.base import Planner
 from planner.models.checkpoint import check_camera
 from sim.config import load_group_config
+from tools.cli import DEBUG_ENV, fail, user_errors
+from tools.goal_check import check_goal
 from vehicle_link import watchdog as wd
+from vehicle_link.errors import ArmingError, LinkError
+from vehicle_link.sim import SimVehicle
 
 log = logging.getLogger(__name__)
 
@@ -55,16 +62,33 @@ def observation_record(obs: Observation) -> dict:
     })
 
 
+VEHICLE_ERRORS = (LinkError, ArmingError, ValueError, FileNotFoundError)  # a bad URL, key, world, ...: one line
+GOAL_REASONS = ("goal", "episode_goal")
+
+
+def clock_of(vehicle) -> str:
+    """'sim' for the in-process sim (lockstep, its own clock), 'wall' for anything that runs in real time."""
+    return "sim" if isinstance(vehicle, SimVehicle) else "wall"
+
+
 class DriveLoop:
     """The control loop: fixed rate, safe on every way out, logging as it goes."""
 
     def __init__(self, vehicle, planner, cfg: DictConfig, out_dir: Path) -> None:
         self.vehicle, self.planner, self.cfg, self.out_dir = vehicle, planner, cfg, out_dir
+        self.clock = clock_of(vehicle)
         self.ticks = 0
         self.running = False
         self.stop_requested = False
         self.last_diag: dict = {}
         self.started = time.monotonic()
+        self.sim_start = 0.0
+
+    def elapsed(self) -> float:
+        """Time since the loop started on its clock: simulated seconds on the sim, wall-clock seconds otherwise."""
+        if self.clock == "sim":
+            return self.vehicle.observe().timestamp - self.sim_start
+        return time.monotonic() - self.started
 
     def run(self) -> str:
         """Drive until the time limit, the goal, the end of the episode or a link loss; returns the end reason."""
@@ -72,11 +96,13 @@ class DriveLoop:
         next_print = 0.0 if float(self.cfg.print_every_s) > 0 else math.inf  # 0 = no per-tick lines
         with open(self.out_dir / "drive.jsonl", "w") as log_file:
             self.started = next_tick = time.monotonic()
+            if self.clock == "sim":
+                self.sim_start = self.vehicle.observe().timestamp
             self.running = True
             while True:
                 if self.stop_requested:
                     return "interrupted"
-                elapsed = time.monotonic() - self.started
+                elapsed = self.elapsed()
                 if elapsed >= float(self.cfg.duration_s):
                     return "duration"
                 status = self.vehicle.status()
@@ -96,7 +122,7 @@ class DriveLoop:
                 self.last_diag = diag
                 log_file.write(json.dumps(self._record(elapsed, obs, cmd, accepted, diag, status)) + "\n")
                 if elapsed >= next_print:
-                    print(self._line(elapsed, status, cmd, diag), flush=True)
+                    print(self._line(elapsed, self.clock, status, cmd, diag), flush=True)
                     next_print = elapsed + float(self.cfg.print_every_s)
                 if self.cfg.stop_at_goal and diag.get("status") == "at_goal":
                     return "goal"
@@ -115,11 +141,11 @@ class DriveLoop:
         }
 
     @staticmethod
-    def _line(elapsed: float, status, cmd: Command, diag: dict) -> str:
+    def _line(elapsed: float, clock: str, status, cmd: Command, diag: dict) -> str:
         link = "ok" if status.link_healthy else "LOST"
         dist = diag.get("distance_to_goal")
         dist_text = f"{dist:6.1f} m" if isinstance(dist, (int, float)) else "   n/a"
-        return (f"t={elapsed:6.1f}s link={link:4s} mode={status.mode:7s} armed={'yes' if status.armed else 'no ':3s} "
+        return (f"{clock}_t={elapsed:6.1f}s link={link:4s} mode={status.mode:7s} armed={'yes' if status.armed else 'no ':3s} "
                 f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}")
 
 
@@ -168,29 +194,25 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
     if interactive:
         signal.signal(signal.SIGINT, request_stop)
         signal.signal(signal.SIGTERM, request_stop)
-    reason, error = "not_started", None
+    reason, error, run_time = "not_started", None, 0.0
     try:
         vehicle.start()
         if interactive:
+            clock = "simulated" if loop.clock == "sim" else "wall-clock"
             print(f"vehicle ready: {vehicle.status().mode}, armed={vehicle.status().armed}; "
-                  f"driving for up to {cfg.duration_s} s", flush=True)
+                  f"driving for up to {cfg.duration_s} s of {clock} time", flush=True)
         reason = loop.run()
     except KeyboardInterrupt:
         reason = "interrupted"
     except Exception as exc:  # logged and re-raised after the vehicle is safe
         reason, error = "error", exc
     finally:
+        if loop.running:
+            run_time = loop.elapsed()
         vehicle.stop()
         final = vehicle.status()
         vehicle.close()
-    summary = {
-        "end_reason": reason,
-        "error": None if error is None else f"{type(error).__name__}: {error}",
-        "ticks": loop.ticks,
-        "elapsed_s": round(time.monotonic() - loop.started, 3),
-        "final_diagnostics": _json_value(loop.last_diag),
-        "final_status": _json_value(final.as_dict()),
-    }
+    summary = run_summary(loop, reason, error, run_time, final)
     partial = out_dir / "summary.json.tmp"  # renamed when complete: an interrupt never leaves half a summary
     partial.write_text(json.dumps(summary, indent=2))
     partial.replace(out_dir / "summary.json")
@@ -199,22 +221,66 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
     return summary
 
 
+def run_summary(loop: DriveLoop, reason: str, error: Exception | None, run_time: float, final) -> dict:
+    """summary.json: how the run ended in plain fields (reached_goal, collision and what was hit), the clocks, the last state."""
+    reached = reason in GOAL_REASONS
+    collision = bool(final.done and final.end_reason == "collision")
+    hit = (final.reason or "").removeprefix("hit ") if collision and (final.reason or "").startswith("hit ") else None
+    diagnostics = {**loop.last_diag, "status": "at_goal"} if reached else loop.last_diag
+    return {
+        "end_reason": reason,
+        "reached_goal": reached,
+        "collision": collision,
+        "hit": hit,
+        "error": None if error is None else f"{type(error).__name__}: {error}",
+        "ticks": loop.ticks,
+        "clock": loop.clock,
+        "run_time_s": round(run_time, 3),
+        "elapsed_s": round(time.monotonic() - loop.started, 3),
+        "final_diagnostics": _json_value(diagnostics),
+        "final_status": _json_value(final.as_dict()),
+    }
+
+
+def check_inputs(cfg: DictConfig) -> Planner:
+    """Everything checkable before the car moves (goal, world, planner, model camera); ValueError naming the key."""
+    check_goal(cfg)
+    if "world" in cfg.vehicle:
+        try:
+            load_group_config("world", cfg.vehicle.world)
+        except ValueError as exc:
+            raise ValueError(f"vehicle.world: {exc}") from None
+    planner = build_planner(cfg)
+    check_model_camera(cfg, planner)
+    return planner
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="drive")
 def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    with user_errors("tools.drive", ValueError):  # CheckpointError is one
+        planner = check_inputs(cfg)
+    with user_errors("tools.drive", InstantiationException):
+        vehicle = instantiate(cfg.vehicle)
     try:
-        planner = build_planner(cfg)
-        check_model_camera(cfg, planner)
-    except ValueError as exc:  # CheckpointError is one
-        print(f"tools.drive: error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    vehicle = instantiate(cfg.vehicle)
-    try:
-        reason = drive_once(vehicle, planner, cfg, out_dir)["end_reason"]
+        summary = drive_once(vehicle, planner, cfg, out_dir)
+    except VEHICLE_ERRORS as exc:
+        if os.environ.get(DEBUG_ENV) == "1":
+            raise
+        if json.loads((out_dir / "summary.json").read_text())["ticks"] == 0:
+            print(f"run ended before driving; results written to {out_dir}", flush=True)
+        else:
+            print(f"run ended: error; vehicle stopped safely. results written to {out_dir}", flush=True)
+        fail("tools.drive", str(exc))
     except Exception:
         print(f"run ended: error; vehicle stopped safely. results written to {out_dir}", flush=True)
         raise
-    print(f"run ended: {reason}; vehicle stopped safely. results written to {out_dir}", flush=True)
+    outcome = "goal reached" if summary["reached_goal"] else summary["end_reason"]
+    if summary["collision"]:
+        outcome += f" (collision{' with ' + summary['hit'] if summary['hit'] else ''})"
+    clock = "simulated" if summary["clock"] == "sim" else "wall-clock"
+    print(f"run ended: {outcome} after {summary['run_time_s']:.1f} s of {clock} time; vehicle stopped safely. "
+          f"results written to {out_dir}", flush=True)
 
 
 if __name__ == "__main__":

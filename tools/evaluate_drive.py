@@ -23,7 +23,8 @@ from tqdm import tqdm
 
 from sim.config import load_group_config
 from sim.layout import generate_layout
-from tools.drive import build_planner, check_model_camera, drive_once
+from tools.cli import user_errors
+from tools.drive import build_planner, check_inputs, drive_once
 from tools.drive_metrics import timing_stats
 from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, path_of, plot_runs, read_records,
                                 score_run, speeds_of)
@@ -91,12 +92,9 @@ def main(cfg: DictConfig) -> None:
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    try:
+    with user_errors("tools.evaluate_drive", ValueError):  # CheckpointError is one
+        check_inputs(cfg)
         check_settings(out_dir, driving_settings(cfg))
-        check_model_camera(cfg, build_planner(cfg))
-    except ValueError as exc:  # CheckpointError is one
-        print(f"tools.evaluate_drive: error: {exc}", file=sys.stderr)
-        sys.exit(2)
     seeds = list(range(int(cfg.first_world), int(cfg.first_world) + int(cfg.worlds)))
     try:
         for seed in tqdm(seeds, desc="worlds", unit="world", disable=not cfg.progress):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -51,10 +52,15 @@ def read_checkpoint(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
+    if path.stat().st_size == 0:
+        raise CheckpointError(f"checkpoint {path} cannot be read safely: it is empty (0 bytes); was it copied or written completely?")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt or foreign files
-        raise CheckpointError(f"checkpoint {path} cannot be read safely: {exc}") from exc
+        if not zipfile.is_zipfile(path):
+            raise CheckpointError(f"checkpoint {path} cannot be read safely: it is not a file torch.save wrote "
+                                  "(no zip archive inside); give a tools.train ensemble.pt") from exc
+        raise CheckpointError(f"checkpoint {path} cannot be read safely: {type(exc).__name__}: {exc}") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an {FORMAT} checkpoint")
     if payload.get("version") != VERSION:
