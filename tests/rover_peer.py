@@ -5,9 +5,11 @@ MAV_AUTOPILOT_ARDUPILOTMEGA with the Rover mode number in custom_mode and the ar
 COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE and MAV_CMD_SET_MESSAGE_INTERVAL;
 arming refused (FAILED + "PreArm: ..." STATUSTEXT) until its checks pass; RC_CHANNELS_OVERRIDE accepted
 only from SYSID_MYGCS and ignored after RC_OVERRIDE_TIME; telemetry only at requested intervals;
-MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS. MANUAL mode maps RC1/RC3 PWM
-to the project's PyBullet racecar (steering positive right in ArduPilot, so the project's steer
-is its negative).
+MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS; parameters answered to
+PARAM_REQUEST_READ (SITL's Rover with rover.parm by default, tests/rover_rc.py). MANUAL mode reads
+RC1/RC3 through RCn_MIN/TRIM/MAX/DZ as ArduPilot does and drives servo 1/3, which move the project's
+PyBullet racecar in-process (SimCar) or through the SITL JSON bridge (JsonCar), as SITL's JSON
+backend does. Over TCP (`tcpin:`) it boots only once a client connects, as SITL does on 5760.
 """
 
 from __future__ import annotations
@@ -21,9 +23,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from offroad_types import NEUTRAL, Command, GeoOrigin
+from offroad_types import GeoOrigin
+from rover_cars import CarTruth, SimCar
+from rover_rc import ROVER_SITL_PARAMS, THROTTLE_HIGH, ManualMode, control_in
 from vehicle_link.connection import mavutil
-from vehicle_link.pwm import UINT16_MAX, ChannelMap
+from vehicle_link.pwm import UINT16_MAX
 from vehicle_link.rover import ROVER_MODE_NAMES, ROVER_MODES
 from vehicle_link.signing import allow_unsigned
 
@@ -37,43 +41,6 @@ def free_port(kind: int = socket.SOCK_DGRAM) -> int:
     with socket.socket(socket.AF_INET, kind) as sock:
         sock.bind(("127.0.0.1", 0))
         return sock.getsockname()[1]
-
-
-@dataclass
-class CarTruth:
-    """True car state in ENU / body FLU, as both backends report it."""
-
-    position: np.ndarray
-    velocity: np.ndarray
-    gyro: np.ndarray
-    accel: np.ndarray
-    yaw: float
-    pitch: float = 0.0
-    roll: float = 0.0
-
-
-class SimCar:
-    """The project's PyBullet racecar (sim.make_sim), stepped in physics_dt increments."""
-
-    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, start: tuple[float, float, float] | None = (0.0, 0.0, 0.0)) -> None:
-        from sim import make_sim
-
-        self.sim = make_sim(world=world)
-        self.sim.reset(world_seed=world_seed, episode_seed=episode_seed, start=start)
-        self.physics_dt = self.sim.physics_dt
-
-    def step(self, command: Command, n_steps: int) -> None:
-        """Advance n physics steps under a command."""
-        self.sim.step_physics(command, n_steps)
-
-    def truth(self) -> CarTruth:
-        """Current true state."""
-        s = self.sim.car_state()
-        return CarTruth(s.position.copy(), s.velocity.copy(), s.gyro.copy(), s.accel.copy(), float(s.yaw), float(s.pitch), float(s.roll))
-
-    def close(self) -> None:
-        """Release the PyBullet client."""
-        self.sim.close()
 
 
 @dataclass
@@ -98,21 +65,25 @@ class RoverPeer:
         sysid_my_gcs: int = 255,
         rc_override_time_s: float = 3.0,
         prearm_s: float = 0.5,
+        prearm_text: str = "PreArm: AHRS: waiting for home",
         never_arm: bool = False,
         signing_key: bytes | None = None,
         home: GeoOrigin = GeoOrigin(),
-        tick_steps: int = 4,
+        params: dict[str, float] | None = None,
+        answer_params: bool = True,
     ) -> None:
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1, dialect="ardupilotmega")
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
         self.car = car if car is not None else SimCar()
-        self.sysid, self.sysid_my_gcs = sysid, sysid_my_gcs
-        self.rc_override_time_s = rc_override_time_s
-        self.prearm_s, self.never_arm = prearm_s, never_arm
+        self.sysid = sysid
+        self.params = {**ROVER_SITL_PARAMS, "SYSID_MYGCS": sysid_my_gcs, "RC_OVERRIDE_TIME": rc_override_time_s, **(params or {})}
+        self.answer_params = answer_params
+        self.manual = ManualMode(self.params)
+        self.servo = (1500, 1500)  # servo 1, servo 3 PWM last output
+        self.prearm_s, self.prearm_text, self.never_arm = prearm_s, prearm_text, never_arm
         self.home = home
-        self.tick_s = tick_steps * self.car.physics_dt
-        self.tick_steps = tick_steps
+        self.tick_s = self.car.tick_s
         self.mode = ROVER_MODES["MANUAL"]
         self.armed = False
         self.muted = False
@@ -120,8 +91,7 @@ class RoverPeer:
         self.intervals: dict[int, float] = dict(DEFAULT_INTERVALS)  # message id -> interval s
         self._due: dict[int, float] = {}
         self._override: dict[int, tuple[int, float]] = {}  # channel -> (pwm, time)
-        self._steer_map, self._throttle_map = ChannelMap(1), ChannelMap(3)
-        self._boot = time.monotonic()
+        self._boot: float | None = None  # set when the vehicle boots (at once, or when a TCP client connects)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="rover-peer", daemon=True)
@@ -153,33 +123,38 @@ class RoverPeer:
     def rc_input(self, channel: int, now: float | None = None) -> int | None:
         """Override PWM in force on a channel, None when released or timed out (RC_Channel::has_override)."""
         now = time.monotonic() if now is None else now
+        timeout = float(self.params["RC_OVERRIDE_TIME"])
         with self._lock:
             value, t = self._override.get(channel, (0, -math.inf))
-        if value == 0 or self.rc_override_time_s == 0:
+        if value == 0 or timeout == 0:
             return None
-        if self.rc_override_time_s > 0 and now - t >= self.rc_override_time_s:
+        if timeout > 0 and now - t >= timeout:
             return None
         return value
 
-    def motor_command(self) -> Command:
-        """What the car is driven with now: MANUAL and armed only; no RC input means neutral."""
-        if not self.armed or self.mode != ROVER_MODES["MANUAL"]:
-            return NEUTRAL
-        steer_pwm, throttle_pwm = self.rc_input(1), self.rc_input(3)
-        steer = 0.0 if steer_pwm is None else -self._steer_map.to_value(steer_pwm)
-        throttle = 0.0 if throttle_pwm is None else max(0.0, self._throttle_map.to_value(throttle_pwm))
-        return Command(steer, throttle)
+    def servo_outputs(self) -> tuple[int, int]:
+        """Servo 1 / servo 3 PWM for the RC inputs now: MANUAL and armed drive, anything else holds throttle at trim."""
+        driving = self.armed and self.mode == ROVER_MODES["MANUAL"]
+        steer_pwm = self.rc_input(int(self.params["RCMAP_ROLL"])) if driving else None
+        return self.manual.outputs(steer_pwm, self.rc_input(int(self.params["RCMAP_THROTTLE"])), driving, self.tick_s)
+
+    def booted(self) -> bool:
+        """True once the vehicle runs: at once on UDP, after a client connected on TCP (SITL's SERIAL0 waits)."""
+        if self._boot is None and getattr(self.conn, "port", True) is not None:
+            self._boot = time.monotonic()
+        return self._boot is not None
 
     # ---------------------------------------------------------------- loop
     def _run(self) -> None:
         next_tick = time.monotonic()
         while not self._stop.is_set():
             self._receive()
-            command = self.motor_command()
-            with self._lock:
-                self.car.step(command, self.tick_steps)
-            if not self.muted:
-                self._send_due(time.monotonic())
+            if self.booted():
+                self.servo = self.servo_outputs()
+                with self._lock:
+                    self.car.drive(*self.servo)
+                if not self.muted:
+                    self._send_due(time.monotonic())
             next_tick += self.tick_s
             delay = next_tick - time.monotonic()
             if delay < -0.5:
@@ -200,7 +175,7 @@ class RoverPeer:
                 self.log.rejected_signature += 1
             return
         now = time.monotonic()
-        if kind == "HEARTBEAT" and msg.get_srcSystem() == self.sysid_my_gcs:
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == int(self.params["SYSID_MYGCS"]):
             self.log.gcs_heartbeats += 1
         elif kind == "RC_CHANNELS_OVERRIDE":
             self._on_override(msg, now)
@@ -208,9 +183,24 @@ class RoverPeer:
             self._on_command(msg, now)
         elif kind == "SET_MODE" and msg.target_system == self.sysid and msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self._set_mode(int(msg.custom_mode))
+        elif kind == "PARAM_REQUEST_READ" and msg.target_system == self.sysid:
+            self._send_param(msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode())
+        elif kind == "PARAM_SET" and msg.target_system == self.sysid:
+            name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+            if name in self.params:
+                self.params[name] = float(msg.param_value)
+                self._send_param(name)
+
+    def _send_param(self, name: str) -> None:
+        """PARAM_VALUE for a known name; unknown names get no answer, as in ArduPilot."""
+        name = name.rstrip("\x00")
+        if not self.answer_params or self.muted or name not in self.params:
+            return
+        names = sorted(self.params)
+        self.conn.mav.param_value_send(name.encode(), float(self.params[name]), mav.MAV_PARAM_TYPE_REAL32, len(names), names.index(name))
 
     def _on_override(self, msg, now: float) -> None:
-        if msg.get_srcSystem() != self.sysid_my_gcs:  # GCS_Common.cpp: only accept control from our gcs
+        if msg.get_srcSystem() != int(self.params["SYSID_MYGCS"]):  # GCS_Common.cpp: only accept control from our gcs
             self.log.ignored_overrides += 1
             return
         if msg.target_system not in (0, self.sysid):
@@ -243,11 +233,12 @@ class RoverPeer:
             return mav.MAV_RESULT_ACCEPTED
         if self.never_arm:
             return self._refuse("PreArm: Hardware safety switch")
-        if now - self._boot < self.prearm_s:
-            return self._refuse("PreArm: AHRS: waiting for home")
-        throttle = self.rc_input(3)
-        if throttle is not None and throttle != self._throttle_map.trim:
-            return self._refuse("Arm: Throttle (RC3) is not neutral")
+        if self._boot is None or now - self._boot < self.prearm_s:
+            return self._refuse(self.prearm_text)
+        channel = int(self.params["RCMAP_THROTTLE"])
+        throttle = self.rc_input(channel)
+        if throttle is not None and control_in(self.params, channel, throttle, THROTTLE_HIGH) != 0:
+            return self._refuse(f"Arm: Throttle (RC{channel}) is not neutral")
         self.armed = True
         self._statustext(mav.MAV_SEVERITY_INFO, "Throttle armed")
         return mav.MAV_RESULT_ACCEPTED
@@ -305,7 +296,7 @@ class RoverPeer:
         }
 
     def _boot_ms(self, now: float) -> int:
-        return int((now - self._boot) * 1000) & 0xFFFFFFFF
+        return int((now - (self._boot or now)) * 1000) & 0xFFFFFFFF
 
     def _latlon(self, truth: CarTruth) -> tuple[float, float]:
         return self.home.to_latlon(float(truth.position[0]), float(truth.position[1]))
@@ -341,7 +332,7 @@ class RoverPeer:
     def _send_vfr_hud(self, truth: CarTruth, now: float) -> None:
         speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
         hdg = int(math.degrees(self._yaw_ned(truth))) % 360
-        self.conn.mav.vfr_hud_send(0.0, speed, hdg, int(self.motor_command().throttle * 100), float(truth.position[2]), float(truth.velocity[2]))
+        self.conn.mav.vfr_hud_send(0.0, speed, hdg, int(self.manual.throttle), float(truth.position[2]), float(truth.velocity[2]))
 
     def _send_sys_status(self, truth: CarTruth, now: float) -> None:
         self.conn.mav.sys_status_send(0, 0, 0, 200, 12100, 1500, 90, 0, 0, 0, 0, 0, 0)
@@ -349,7 +340,7 @@ class RoverPeer:
     def _send_gps_raw(self, truth: CarTruth, now: float) -> None:
         lat, lon = self._latlon(truth)
         speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
-        self.conn.mav.gps_raw_int_send(int((now - self._boot) * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
+        self.conn.mav.gps_raw_int_send(int((now - (self._boot or now)) * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
                                        int(self.home.alt * 1000), 80, 120, int(speed * 100), UINT16_MAX, 12)
 
 

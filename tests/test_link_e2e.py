@@ -103,7 +103,7 @@ def test_planner_stall_goes_neutral_and_nan_is_refused():
     with rover_and_link(arm=True, planner_deadline_s=0.3, throttle_cap=0.5) as (peer, vehicle):
         vehicle.start()
         drive_for(vehicle, 0.5, 0.0, 0.8)
-        assert peer.rc_input(3) == 1700, "throttle capped at 0.5 -> 1500 + 0.5 * 400"
+        assert peer.rc_input(3) == 1765, "throttle capped at 0.5 -> past SITL's RC3 deadzone: 1530 + 0.5 * 470"
         t_stall = time.monotonic()
         took = wait_until(lambda: peer.rc_input(3) == TRIM, 1.5)
         assert took is not None and took < 0.3 + 0.4
@@ -117,7 +117,7 @@ def test_planner_stall_goes_neutral_and_nan_is_refused():
 
         assert vehicle.command(-3.0, 0.25) is True  # clamped: full right is steer -1 -> RC1 max
         assert vehicle.status().clamped_commands == 1
-        assert wait_until(lambda: peer.rc_input(1) == 1900 and peer.rc_input(3) == 1600, 0.5) is not None
+        assert wait_until(lambda: peer.rc_input(1) == 2000 and peer.rc_input(3) == 1648, 0.5) is not None  # 1530 + ceil(117.5)
 
 
 @pytest.mark.timeout(60)
@@ -144,7 +144,7 @@ def test_signing_same_key_accepted(tmp_path, monkeypatch):
     with rover_and_link(peer_kwargs={"signing_key": key}, arm=True, signing_key_env="TEST_MAVLINK_KEY") as (peer, vehicle):
         vehicle.start()
         drive_for(vehicle, 0.5, 0.0, 0.5)
-        assert peer.armed and peer.rc_input(3) == 1700
+        assert peer.armed and peer.rc_input(3) == 1765
         assert peer.log.rejected_signature == 0 and peer.conn.mav.signing.goodsig_count > 10
         assert vehicle.counters["bad_signature"] == 0
 

@@ -58,6 +58,10 @@ def open_connection(url: str, baud: int = 115200, source_system: int = 255, sour
             reconnect_delay=0.5,
             autoreconnect=False,
         )
+    except ConnectionRefusedError:
+        raise LinkError(f"nothing accepts connections on {url} (connection refused): start the vehicle first; SITL "
+                        f"(ardurover) serves MAVLink on tcp:127.0.0.1:5760, MAVProxy forwards to udpin:0.0.0.0:14550; "
+                        f"set vehicle.url to match") from None
     except Exception as exc:  # socket, serial and value errors all mean "could not open"
         raise LinkError(f"cannot open MAVLink connection {describe(url, baud)}: {exc}") from exc
     if conn.WIRE_PROTOCOL_VERSION != "2.0":

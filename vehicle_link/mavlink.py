@@ -24,12 +24,15 @@ from vehicle_link.config import plain
 from vehicle_link.connection import describe, mavutil, open_connection
 from vehicle_link.errors import ArmingError, LinkError
 from vehicle_link.limits import CommandGate
+from vehicle_link.params import DriveSettings, advisories, settings_from_vehicle, wanted_params
+from vehicle_link.prearm import is_transient
 from vehicle_link.pwm import ChannelMap, override_fields, release_fields
 from vehicle_link.rover import DEFAULT_GCS_SYSID, MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER, mode_name, mode_number
 from vehicle_link.signing import allow_unsigned, load_key
 from vehicle_link.telemetry import DEFAULT_RATES_HZ, Telemetry
 from vehicle_link.threads import PeriodicThread
 from vehicle_link.tlog import TlogWriter
+from vehicle_link.world import WorldInfo, fetch_world, origin_offset_m
 
 log = logging.getLogger(__name__)
 mav = mavutil.mavlink
@@ -61,7 +64,10 @@ class MavlinkVehicle(Vehicle):
         mode: str | int | None = "MANUAL",
         arm: bool = False,
         arm_timeout_s: float = 20.0,
+        arm_settle_timeout_s: float = 90.0,
         arm_retry_s: float = 1.0,
+        read_params: bool = True,
+        param_timeout_s: float = 3.0,
         steer_channel: dict | None = None,
         throttle_channel: dict | None = None,
         stream_hz: float = 20.0,
@@ -71,6 +77,8 @@ class MavlinkVehicle(Vehicle):
         throttle_cap: float = 0.5,
         geofence_radius_m: float | None = 50.0,
         origin: dict | None = None,
+        world_url: str | None = None,
+        home_tolerance_m: float = 5.0,
         require_fix: bool = True,
         fix_timeout_s: float = 15.0,
         signing_key_file: str | None = None,
@@ -91,13 +99,18 @@ class MavlinkVehicle(Vehicle):
         self.telemetry_rates_hz = dict(DEFAULT_RATES_HZ if rates is None else rates)
         self.drive_mode = None if mode is None else mode_number(mode)
         self.arm_requested, self.arm_timeout_s, self.arm_retry_s = bool(arm), float(arm_timeout_s), float(arm_retry_s)
+        self.arm_settle_timeout_s = max(float(arm_settle_timeout_s), self.arm_timeout_s)
         self.steer_map = ChannelMap(**(plain(steer_channel) or {"channel": 1}))
         self.throttle_map = ChannelMap(**(plain(throttle_channel) or {"channel": 3}))
+        self.read_params, self.param_timeout_s = bool(read_params), float(param_timeout_s)
+        self.settings = DriveSettings(self.steer_map, self.throttle_map, "config", {})
         self.stream_hz = float(stream_hz)
         self.failsafe_hold = bool(failsafe_hold)
         self.geofence_radius_m = None if geofence_radius_m is None else float(geofence_radius_m)
         origin = plain(origin)
         self.origin = GeoOrigin(**origin) if origin else None
+        self.world_url, self.home_tolerance_m = world_url, float(home_tolerance_m)
+        self.world: WorldInfo | None = None
         self.require_fix, self.fix_timeout_s = bool(require_fix), float(fix_timeout_s)
         self.signing_key = load_key(signing_key_file, signing_key_env)
         self.tlog_path = tlog
@@ -113,6 +126,7 @@ class MavlinkVehicle(Vehicle):
         self._lock = threading.RLock()
         self._ack_cond = threading.Condition(self._lock)
         self._acks: dict[int, tuple[int, float]] = {}
+        self._params: dict[str, float] = {}
         self._send_lock = threading.Lock()
         self._heartbeat_seen = threading.Event()
         self._target: Command = NEUTRAL
@@ -138,6 +152,9 @@ class MavlinkVehicle(Vehicle):
         try:
             self._open()
             self._wait_heartbeat()
+            self._read_settings()
+            if self.world_url:
+                self._read_world()
             self._request_telemetry()
             if self.drive_mode is not None:
                 self.set_mode(self.drive_mode)
@@ -145,6 +162,8 @@ class MavlinkVehicle(Vehicle):
             self._streamer.start()
             if self.require_fix:
                 self._wait_fix()
+                if self.world is not None:
+                    self._check_home()
             if self.arm_requested:
                 self._arm()
             if self.camera_source is not None:
@@ -299,7 +318,9 @@ class MavlinkVehicle(Vehicle):
         image, age = self._camera.latest() if self._camera is not None else (None, float("inf"))
         if image is None:
             image = np.zeros(self.image_shape, dtype=np.uint8)
-        return Observation(image=image, timestamp=time.monotonic(), lat=lat, lon=lon, image_age=age, extras=extras, **state)
+        goal = self.world.goal if self.world is not None else None
+        return Observation(image=image, timestamp=time.monotonic(), lat=lat, lon=lon, goal_xy=goal, image_age=age,
+                           extras=extras, **state)
 
     def status(self) -> VehicleStatus:
         """Link, mode, arming and watchdog state with message ages."""
@@ -366,6 +387,9 @@ class MavlinkVehicle(Vehicle):
             elif kind == "COMMAND_ACK":
                 self._acks[msg.command] = (msg.result, now)
                 self._ack_cond.notify_all()
+            elif kind == "PARAM_VALUE":
+                name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode("ascii", "replace")
+                self._params[name.rstrip("\x00")] = float(msg.param_value)
 
     # ----------------------------------------------------------------- send
     def _on_sent(self, msg) -> None:
@@ -467,6 +491,51 @@ class MavlinkVehicle(Vehicle):
         texts = self.telemetry.texts_since(t0)
         raise ArmingError(f"vehicle on {self.describe()} did not enter {mode_name(number)}: ack {result_name(result)}; vehicle said: {texts or 'nothing'}")
 
+    def _read_settings(self) -> None:
+        """Read the RC mapping and link parameters from the vehicle; the config is the fallback for one that does not answer."""
+        if not self.read_params:
+            log.info("%s (vehicle.read_params=false)", self.settings.describe())
+            return
+        required, info = wanted_params(self.steer_map, self.throttle_map)
+        names = required + info
+        deadline = time.monotonic() + self.param_timeout_s
+        for attempt in range(2):  # a second request for what the first did not bring (lossy radios)
+            for name in names:
+                if name not in self._params:
+                    self._send("param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1)
+            self._wait_for(lambda: all(n in self._params for n in names), (deadline - time.monotonic()) / (2 - attempt))
+        with self._lock:
+            values = {n: self._params[n] for n in names if n in self._params}
+        if not values:
+            log.warning("the vehicle on %s answered no PARAM_REQUEST_READ within %.1f s; driving with the configured "
+                        "channels (vehicle.steer_channel / throttle_channel)", self.describe(), self.param_timeout_s)
+        else:
+            self.settings = settings_from_vehicle(values, self.steer_map, self.throttle_map, self.gcs_sysid, self.describe())
+            self.steer_map, self.throttle_map = self.settings.steer, self.settings.throttle
+            for note in advisories(values):
+                log.warning("vehicle on %s: %s", self.describe(), note)
+        log.info("%s", self.settings.describe())
+
+    def _read_world(self) -> None:
+        """The goal and origin the simulator publishes; the local frame is the sim's."""
+        self.world = fetch_world(self.world_url)
+        if self.origin is None:
+            self.origin = self.world.origin
+        elif origin_offset_m(self.origin, self.world.origin) > 1.0:
+            o = self.world.origin
+            raise LinkError(f"vehicle.origin {self.origin} is {origin_offset_m(self.origin, o):.0f} m from the simulator's GPS "
+                            f"origin ({self.world_url}): set vehicle.origin={{lat: {o.lat}, lon: {o.lon}, alt: {o.alt}}}")
+        log.info("goal (%.1f, %.1f) m from %s", *self.world.goal, self.world_url)
+
+    def _check_home(self) -> None:
+        """The vehicle's position must be the simulated car's: SITL's home is the sim's GPS origin."""
+        x, y = self.origin.to_local(self.telemetry.lat, self.telemetry.lon)
+        off = math.hypot(x - self.world.car[0], y - self.world.car[1])
+        if off > self.home_tolerance_m:
+            o = self.origin
+            raise LinkError(f"the vehicle reports a position {off:.0f} m from the simulated car: SITL's home is not the sim's "
+                            f"GPS origin; restart ardurover with --home {o.lat},{o.lon},{o.alt:g},0")
+
     def _wait_fix(self) -> None:
         if not self._wait_for(self.telemetry.has_fix, self.fix_timeout_s):
             raise LinkError(f"no position (GLOBAL_POSITION_INT with a fix) from the vehicle on {self.describe()} within {self.fix_timeout_s:.1f} s")
@@ -476,19 +545,32 @@ class MavlinkVehicle(Vehicle):
         log.info("local ENU origin %s", self.origin)
 
     def _arm(self) -> None:
+        """Arm, retrying while pre-arm checks fail; checks that clear by themselves (sensors settling, EKF,
+        GPS, home) keep the wait going up to arm_settle_timeout_s, anything else gives up at arm_timeout_s."""
         t0 = time.monotonic()
-        result = None
-        while time.monotonic() - t0 < self.arm_timeout_s:
+        result, reason, reported = None, None, set()
+        while True:
+            attempt = time.monotonic()
             result = self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1])
             if result == mav.MAV_RESULT_ACCEPTED and self._wait_for(lambda: self.telemetry.armed, 2.0):
                 self._armed_by_us = True
-                log.info("armed %s", self.describe())
+                log.info("armed %s after %.1f s", self.describe(), time.monotonic() - t0)
                 return
             time.sleep(self.arm_retry_s)
-        texts = self.telemetry.texts_since(t0)
+            texts = [t for t in self.telemetry.texts_since(attempt) if "arm" in t.lower()]
+            reason = texts[-1] if texts else reason
+            if reason is not None and reason not in reported:
+                reported.add(reason)
+                log.info("vehicle not armed yet: %s", reason)
+            waited = time.monotonic() - t0
+            settling = reason is not None and is_transient(reason)
+            if waited >= (self.arm_settle_timeout_s if settling else self.arm_timeout_s):
+                break
+        limit = self.arm_settle_timeout_s if settling else self.arm_timeout_s
         raise ArmingError(
-            f"vehicle on {self.describe()} did not arm within {self.arm_timeout_s:.1f} s: last ack {result_name(result)}; "
-            f"vehicle said: {list(dict.fromkeys(texts)) or 'nothing'}"
+            f"vehicle on {self.describe()} did not arm within {limit:.0f} s (last ack {result_name(result)}): "
+            + (f"it says {reason!r}; fix that on the vehicle, or arm from the transmitter without vehicle.arm=true"
+               if reason else "it gave no reason; check the vehicle's pre-arm messages in a ground station")
         )
 
     def _disarm(self) -> None:

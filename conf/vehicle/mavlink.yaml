@@ -18,17 +18,24 @@ telemetry_rates_hz:           # MAV_CMD_SET_MESSAGE_INTERVAL requests
   GPS_RAW_INT: 2.0
 mode: MANUAL                  # Rover mode set at start (by number: MANUAL 0, HOLD 4, GUIDED 15)
 arm: false                    # arm only when explicitly asked: vehicle.arm=true
-arm_timeout_s: 20.0
+arm_timeout_s: 20.0           # give up arming after this long when the vehicle refuses for a lasting reason
+arm_settle_timeout_s: 90.0    # ... or after this long while it reports only checks that clear by themselves (EKF, GPS, sensors settling)
 arm_retry_s: 1.0
-steer_channel: {channel: 1, min: 1100, trim: 1500, max: 1900, reversed: false}     # match RC1_MIN/TRIM/MAX
-throttle_channel: {channel: 3, min: 1100, trim: 1500, max: 1900, reversed: false}  # throttle 0 -> trim
+read_params: true             # read RCn_MIN/TRIM/MAX/REVERSED/DZ, RCMAP_*, SYSID_MYGCS, RC_OVERRIDE_TIME, FS_* at connect
+param_timeout_s: 3.0
+# RC channels; min/trim/max/reversed/dz are replaced by the vehicle's RCn_* when it answers PARAM_REQUEST_READ
+# (these are ArduPilot Rover's defaults, the fallback for a vehicle that does not answer)
+steer_channel: {channel: 1, min: 1100, trim: 1500, max: 1900, reversed: false, dz: 30}
+throttle_channel: {channel: 3, min: 1100, trim: 1500, max: 1900, reversed: false, dz: 30}  # throttle 0 -> trim
 stream_hz: 20.0               # RC_CHANNELS_OVERRIDE keep-alive (>= 15; never below 10 Hz; RC_OVERRIDE_TIME default 3 s)
 planner_deadline_s: 0.5       # no planner command for this long -> neutral
 resume_healthy_s: 2.0         # after link loss: healthy this long before resume is allowed
 failsafe_hold: false          # also switch to HOLD on any watchdog trip and on stop
 throttle_cap: 0.5             # max throttle sent, whatever the planner asks
 geofence_radius_m: 50.0       # farther than this from the origin -> neutral, latched
-origin: null                  # {lat, lon, alt} of local ENU (0, 0); null = first GPS fix
+origin: null                  # {lat, lon, alt} of local ENU (0, 0); null = the world's origin (world_url), else the first GPS fix
+world_url: null               # a simulator's mission (goal, origin): the observation's goal when goal is unset
+home_tolerance_m: 5.0         # with world_url: the vehicle's first fix must be this close to the simulated car
 require_fix: true
 fix_timeout_s: 15.0
 signing_key_file: null        # MAVLink2 signing key file (outside the repo), or
