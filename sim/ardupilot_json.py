@@ -15,6 +15,7 @@ import logging
 import math
 import signal
 import socket
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from sim.simulator import OffroadSim
 from sim.sitl_frames import attitude_ned, enu_to_ned, flu_to_frd
 from sim.sitl_lockstep import Lockstep
 from sim.sitl_protocol import (ROVER_STEERING, ROVER_THROTTLE, ChannelMap, ProtocolError, SensorFrame,
-                               build_reply, command_from_pwm, parse_servo_packet)
+                               build_reply, drive_from_pwm, parse_servo_packet)
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +69,11 @@ class JsonBridge:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._reply = b""
+        self._pose = (0.0, 0.0, 0.0)
         self._reset_sim()
+        if self.camera is not None:
+            self.camera.add_document("/world.json", "the mission: goal, start and car pose in local ENU metres, the GPS "
+                                     "origin (SITL's --home), world and episode seeds", self.world_info)
 
     @property
     def port(self) -> int:
@@ -141,8 +146,8 @@ class JsonBridge:
             log.debug("%d SITL frames missed before %d", step.missed, packet.frame_count)
         if step.rate_changed:
             log.info("SITL frame rate is now %d Hz", packet.frame_rate)
-        command = command_from_pwm(packet.pwm, self.steering, self.throttle, self.steer_index, self.throttle_index)
-        self._step_physics(command, step.n_steps)
+        command, brake = drive_from_pwm(packet.pwm, self.steering, self.throttle, self.steer_index, self.throttle_index)
+        self._step_physics(command, brake, step.n_steps)
         try:
             self._reply = build_reply(self.sensor_frame(step.timestamp))
         except ValueError as err:
@@ -151,9 +156,27 @@ class JsonBridge:
             self._reply = build_reply(self.sensor_frame(step.timestamp))
         return self._reply
 
+    def world_info(self) -> dict:
+        """The mission as a ground station would get it: goal, start, the car now, and the frame's GPS origin.
+
+        Read from values the serving thread keeps, so HTTP threads never touch the physics client.
+        """
+        (gx, gy), (sx, sy, syaw), (cx, cy, cyaw) = self._goal, self._start, self._pose
+        origin = self.sim.gps.origin
+        glat, glon = origin.to_latlon(gx, gy)
+        return {
+            "world_seed": self.world_seed, "episode_seed": self.episode_seed, "time": round(self.sim.time, 3),
+            "origin": {"lat": origin.lat, "lon": origin.lon, "alt": origin.alt},
+            "goal": {"x": gx, "y": gy, "lat": glat, "lon": glon},
+            "start": {"x": sx, "y": sy, "yaw": syaw},
+            "car": {"x": cx, "y": cy, "yaw": cyaw},
+            "frame": "local ENU metres from origin (x east, y north), yaw rad counter-clockwise from east",
+        }
+
     def sensor_frame(self, timestamp: float) -> SensorFrame:
         """The car's true state converted to what SITL expects (NED world, FRD body)."""
         state = self.sim.car_state()
+        self._pose = (float(state.position[0]), float(state.position[1]), float(state.yaw))
         return SensorFrame(timestamp, flu_to_frd(state.gyro), flu_to_frd(state.accel), enu_to_ned(state.position),
                            attitude_ned(state.quaternion), enu_to_ned(state.velocity))
 
@@ -161,6 +184,8 @@ class JsonBridge:
     def _reset_sim(self) -> None:
         self.sim.reset(self.world_seed, self.episode_seed, start=self.start_pose)
         state = self.sim.car_state()
+        self._goal = (float(self.sim.goal[0]), float(self.sim.goal[1]))
+        self._start = self._pose = (float(state.position[0]), float(state.position[1]), float(state.yaw))
         if abs(state.roll) > 0.5 or abs(state.pitch) > 0.5:
             log.warning("the car settled at roll %.0f deg, pitch %.0f deg at (%.1f, %.1f): it may not drive; "
                         "try another --episode-seed or a --start pose", math.degrees(state.roll),
@@ -170,9 +195,9 @@ class JsonBridge:
         self._next_camera = 0.0
         self._render_if_due()
 
-    def _step_physics(self, command: Command, n_steps: int) -> None:
+    def _step_physics(self, command: Command, brake: float, n_steps: int) -> None:
         for _ in range(n_steps):
-            self.sim.step_physics(command, update_grip=self._physics_steps % GRIP_EVERY == 0)
+            self.sim.step_physics(command, update_grip=self._physics_steps % GRIP_EVERY == 0, brake=brake)
             self._physics_steps += 1
         if self.sim.time >= self._next_humans:
             self.sim.world.update_humans(self.sim.time)
@@ -224,15 +249,27 @@ def main(argv: list[str] | None = None) -> None:
     from sim import make_sim
 
     sim = make_sim(world=args.world, physics_hz=args.physics_hz, control_dt=1.0 / args.physics_hz)
-    bridge = JsonBridge(sim, world_seed=args.seed, episode_seed=args.episode_seed,
-                        start=tuple(args.start) if args.start else None, host=args.host, port=args.port,
-                        camera_port=None if args.camera_port < 0 else args.camera_port, camera_hz=args.camera_hz,
-                        steering=args.steering, throttle=args.throttle)
+    try:
+        bridge = JsonBridge(sim, world_seed=args.seed, episode_seed=args.episode_seed,
+                            start=tuple(args.start) if args.start else None, host=args.host, port=args.port,
+                            camera_port=None if args.camera_port < 0 else args.camera_port, camera_hz=args.camera_hz,
+                            steering=args.steering, throttle=args.throttle)
+    except OSError as err:  # a port in use: another bridge is running
+        sim.close()
+        print(f"python -m sim.ardupilot_json: error: cannot listen on udp {args.port} / http {args.camera_port} ({err.strerror}): "
+              f"stop the other bridge or pass --port / --camera-port", file=sys.stderr)
+        sys.exit(2)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: bridge.stop())
     camera = bridge.camera.url if bridge.camera else "off"
+    world = bridge.world_info()
+    origin = world["origin"]
     print(f"SITL JSON bridge ready: udp {args.host}:{bridge.port}, camera {camera}, "
           f"physics {args.physics_hz} Hz", flush=True)
+    print(f"world {args.world} seed {args.seed}: car at ({world['start']['x']:.1f}, {world['start']['y']:.1f}) m, "
+          f"goal at ({world['goal']['x']:.1f}, {world['goal']['y']:.1f}) m"
+          + (f", served at {camera.rsplit('/', 1)[0]}/world.json" if bridge.camera else "")
+          + f"; start SITL with --home {origin['lat']},{origin['lon']},{origin['alt']:g},0", flush=True)
     bridge.start()
     last_frames, last_time = 0, time.perf_counter()
     try:

@@ -1,11 +1,14 @@
 """MJPEG over HTTP (multipart/x-mixed-replace) on localhost: the sim camera as a stream that
 OpenCV's VideoCapture opens like an IP camera, so the SITL path and the real car share one reader.
+Next to it, small JSON documents (the bridge's `/world.json`), and at `/` an index naming every endpoint.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
+from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import cv2
@@ -22,6 +25,7 @@ class MjpegServer:
     def __init__(self, host: str = "127.0.0.1", port: int = 8090, path: str = "/stream.mjpg",
                  jpeg_quality: int = 85, client_timeout_s: float = 5.0):
         self.path, self.jpeg_quality = path, jpeg_quality
+        self.documents: dict[str, tuple[str, Callable[[], dict]]] = {}
         self._frame: bytes | None = None
         self._seq = 0
         self._cond = threading.Condition()
@@ -41,6 +45,16 @@ class MjpegServer:
     def url(self) -> str:
         """The stream URL to hand to cv2.VideoCapture."""
         return f"http://{self._httpd.server_address[0]}:{self.port}{self.path}"
+
+    def add_document(self, path: str, description: str, produce: Callable[[], dict]) -> None:
+        """Serve `produce()` as JSON at `path` (called per request, from the server's threads)."""
+        self.documents[path] = (description, produce)
+
+    def index(self) -> dict:
+        """What `/` answers: every endpoint and what it serves."""
+        endpoints = {self.path: "the onboard camera, MJPEG (multipart/x-mixed-replace); open with cv2.VideoCapture"}
+        endpoints.update({path: description for path, (description, _) in self.documents.items()})
+        return {"endpoints": endpoints}
 
     @property
     def frames_published(self) -> int:
@@ -85,9 +99,26 @@ def _handler_class(server: MjpegServer, client_timeout_s: float) -> type[BaseHTT
         timeout = client_timeout_s  # socket timeout: a stalled client cannot block a send forever
 
         def do_GET(self) -> None:  # noqa: N802 (http.server API)
-            if self.path.split("?")[0] != server.path:
-                self.send_error(404, f"the stream is at {server.path}")
-                return
+            path = self.path.split("?")[0]
+            if path == "/":
+                self._json(server.index())
+            elif path in server.documents:
+                self._json(server.documents[path][1]())
+            elif path == server.path:
+                self._stream()
+            else:
+                self.send_error(404, f"no {path} here; endpoints: {', '.join(server.index()['endpoints'])}")
+
+        def _json(self, doc: dict) -> None:
+            body = (json.dumps(doc, indent=1) + "\n").encode("utf-8")
+            self.send_response(200)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-cache, no-store")
+            self.end_headers()
+            self.wfile.write(body)
+
+        def _stream(self) -> None:
             self.send_response(200)
             self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
             self.send_header("Cache-Control", "no-cache, no-store")

@@ -85,11 +85,13 @@ ROVER_STEERING = ChannelMap(reversed=True)
 ROVER_THROTTLE = ChannelMap()
 
 
-def command_from_pwm(pwm: tuple[int, ...], steering: ChannelMap = ROVER_STEERING,
-                     throttle: ChannelMap = ROVER_THROTTLE, steer_index: int = 0,
-                     throttle_index: int = 2) -> Command:
-    """The racecar command of a Rover's servo outputs; throttle below trim is 0 (the car has no reverse)."""
-    return Command.clamped(steering.normalized(pwm[steer_index]), max(0.0, throttle.normalized(pwm[throttle_index])))
+def drive_from_pwm(pwm: tuple[int, ...], steering: ChannelMap = ROVER_STEERING,
+                   throttle: ChannelMap = ROVER_THROTTLE, steer_index: int = 0,
+                   throttle_index: int = 2) -> tuple[Command, float]:
+    """The racecar command of a Rover's servo outputs and the brake in [0, 1]: throttle below trim brakes
+    (the car has no reverse; the racecar's drag brake already holds it at trim)."""
+    value = throttle.normalized(pwm[throttle_index])
+    return Command.clamped(steering.normalized(pwm[steer_index]), max(0.0, value)), max(0.0, -value)
 
 
 @dataclass(frozen=True)
