@@ -6,10 +6,14 @@ import math
 
 from offroad_types import NEUTRAL, Command, Observation, wrap_angle
 from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
+from planner.planners.stopping import CAR_STOPPING, StoppingModel
 
 
 class PursuitPlanner(Planner):
-    """Steers along the pure-pursuit arc to the goal; fixed throttle, stop inside the goal tolerance.
+    """Steers along the pure-pursuit arc to the goal; fixed throttle, cut in time to stop at the goal.
+
+    The throttle tapers inside `slow_radius_m` and is cut whenever the speed is more than the car
+    can stop from before the goal (`brake_decel_mps2`, `reaction_s`: planner/planners/stopping.py).
 
     With `require_camera`, stale or missing frames slow the car down and stop it
     (`image_slow_after_s` .. `image_stop_after_s`), the same guard a learned planner needs.
@@ -25,6 +29,8 @@ class PursuitPlanner(Planner):
         lookahead_m: float = 3.0,
         goal_tolerance_m: float = 1.0,
         slow_radius_m: float = 3.0,
+        brake_decel_mps2: float = CAR_STOPPING.decel_mps2,
+        reaction_s: float = CAR_STOPPING.reaction_s,
         require_camera: bool = False,
         image_slow_after_s: float = 0.5,
         image_stop_after_s: float = 1.5,
@@ -34,6 +40,7 @@ class PursuitPlanner(Planner):
         self.wheelbase_m, self.max_steer_rad = float(wheelbase_m), float(max_steer_rad)
         self.lookahead_m = float(lookahead_m)
         self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
+        self.stopping = StoppingModel(float(brake_decel_mps2), float(reaction_s))
         self.require_camera = bool(require_camera)
         self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
 
@@ -49,6 +56,7 @@ class PursuitPlanner(Planner):
         delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), lookahead)
         steer = max(-1.0, min(1.0, delta / self.max_steer_rad))
         throttle = self.throttle * min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else self.throttle
+        throttle *= self.stopping.throttle_scale(observation.speed, distance)
         camera_scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s) if self.require_camera else 1.0
         status = camera_status(camera_scale)
         if distance <= self.goal_tolerance_m:
@@ -60,6 +68,7 @@ class PursuitPlanner(Planner):
             "goal_y": goal[1],
             "distance_to_goal": distance,
             "heading_error": alpha,
+            "speed_limit": self.stopping.speed_limit(distance),
             "camera_scale": camera_scale,
         }
         return Command(steer, max(0.0, min(1.0, throttle))), diagnostics
