@@ -200,7 +200,7 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
         if interactive:
             clock = "simulated" if loop.clock == "sim" else "wall-clock"
             print(f"vehicle ready: {vehicle.status().mode}, armed={vehicle.status().armed}; "
-                  f"driving for up to {cfg.duration_s} s of {clock} time", flush=True)
+                  f"driving for up to {float(cfg.duration_s):g} s of {clock} time", flush=True)
         reason = loop.run()
     except KeyboardInterrupt:
         reason = "interrupted"
