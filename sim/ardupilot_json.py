@@ -231,7 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--episode-seed", type=int, default=0, help="episode seed (start pose jitter, sensor noise)")
     ap.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "YAW"),
                     help="start pose in local ENU (m, m, rad from east); default: the world's start")
-    ap.add_argument("--physics-hz", type=int, default=1200, help="physics rate (SITL's SIM_RATE_HZ default is 1200)")
+    ap.add_argument("--physics-hz", type=int, default=None,
+                    help="physics rate; default: the sim's own (conf/sim/default.yaml physics_hz, 240), the car the "
+                         "models were trained on, whatever SITL's SIM_RATE_HZ (1200 by default)")
     ap.add_argument("--camera-port", type=int, default=8090, help="MJPEG HTTP port on 127.0.0.1; -1 disables it")
     ap.add_argument("--camera-hz", type=float, default=10.0, help="camera frames per second of sim time")
     ap.add_argument("--steering", type=_channel, default=ROVER_STEERING,
@@ -247,8 +249,10 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     from sim import make_sim
+    from sim.config import load_group_config
 
-    sim = make_sim(world=args.world, physics_hz=args.physics_hz, control_dt=1.0 / args.physics_hz)
+    physics_hz = args.physics_hz or int(load_group_config("sim", "default").physics_hz)
+    sim = make_sim(world=args.world, physics_hz=physics_hz, control_dt=1.0 / physics_hz)
     try:
         bridge = JsonBridge(sim, world_seed=args.seed, episode_seed=args.episode_seed,
                             start=tuple(args.start) if args.start else None, host=args.host, port=args.port,
@@ -265,7 +269,7 @@ def main(argv: list[str] | None = None) -> None:
     world = bridge.world_info()
     origin = world["origin"]
     print(f"SITL JSON bridge ready: udp {args.host}:{bridge.port}, camera {camera}, "
-          f"physics {args.physics_hz} Hz", flush=True)
+          f"physics {physics_hz} Hz", flush=True)
     print(f"world {args.world} seed {args.seed}: car at ({world['start']['x']:.1f}, {world['start']['y']:.1f}) m, "
           f"goal at ({world['goal']['x']:.1f}, {world['goal']['y']:.1f}) m"
           + (f", served at {camera.rsplit('/', 1)[0]}/world.json" if bridge.camera else "")

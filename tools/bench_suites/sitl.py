@@ -66,7 +66,7 @@ class _StreamReader:
 def bridge_rate(world: str, seed: int, episode_seed: int, frames: int, camera_hz: float | None) -> tuple[float, int]:
     """Lockstep frames per second through a bridge process, and camera frames OpenCV received."""
     cmd = [sys.executable, "-m", "sim.ardupilot_json", "--port", "0", "--world", world, "--seed", str(seed),
-           "--episode-seed", str(episode_seed), "--log-level", "WARNING",
+           "--episode-seed", str(episode_seed), "--physics-hz", str(SITL_RATE_HZ), "--log-level", "WARNING",
            "--camera-port", "0" if camera_hz else "-1", "--camera-hz", str(camera_hz or 1)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     reader = None
