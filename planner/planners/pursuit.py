@@ -14,6 +14,8 @@ class PursuitPlanner(Planner):
 
     The throttle tapers inside `slow_radius_m` and is cut whenever the speed is more than the car
     can stop from before the goal (`brake_decel_mps2`, `reaction_s`: planner/planners/stopping.py).
+    A car stalled below `stall_speed_mps` (mud, a slope) gets `stall_boost_per_s` more throttle per
+    second, up to full, given back at the same rate once it moves.
 
     With `require_camera`, stale or missing frames slow the car down and stop it
     (`image_slow_after_s` .. `image_stop_after_s`), the same guard a learned planner needs.
@@ -31,6 +33,8 @@ class PursuitPlanner(Planner):
         slow_radius_m: float = 3.0,
         brake_decel_mps2: float = CAR_STOPPING.decel_mps2,
         reaction_s: float = CAR_STOPPING.reaction_s,
+        stall_speed_mps: float = 0.2,
+        stall_boost_per_s: float = 0.1,
         require_camera: bool = False,
         image_slow_after_s: float = 0.5,
         image_stop_after_s: float = 1.5,
@@ -41,11 +45,26 @@ class PursuitPlanner(Planner):
         self.lookahead_m = float(lookahead_m)
         self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
         self.stopping = StoppingModel(float(brake_decel_mps2), float(reaction_s))
+        self.stall_speed_mps, self.stall_boost_per_s = float(stall_speed_mps), float(stall_boost_per_s)
         self.require_camera = bool(require_camera)
         self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stall boost."""
+        self._boost, self._last_t = 0.0, None
+
+    def _stall_boost(self, observation: Observation, wanted: float) -> float:
+        """Extra throttle for a car that does not move under the throttle it gets (grows while stalled)."""
+        dt = 0.0 if self._last_t is None else max(0.0, observation.timestamp - self._last_t)
+        self._last_t = observation.timestamp
+        stalled = wanted > 0 and observation.speed < self.stall_speed_mps
+        step = self.stall_boost_per_s * dt
+        self._boost = min(1.0 - wanted, self._boost + step) if stalled else max(0.0, self._boost - step)
+        return self._boost
 
     def plan(self, observation: Observation) -> tuple[Command, dict]:
-        """Pure-pursuit steering toward the goal, fixed throttle tapered near the goal and on stale frames."""
+        """Pure-pursuit steering toward the goal; fixed throttle tapered near the goal and on stale frames, boosted when stalled."""
         goal = goal_in_local(observation, self.goal, self.goal_latlon)
         if goal is None:
             return NEUTRAL, {"status": "no_goal"}
@@ -55,13 +74,13 @@ class PursuitPlanner(Planner):
         lookahead = max(min(self.lookahead_m, distance), 1e-3)
         delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), lookahead)
         steer = max(-1.0, min(1.0, delta / self.max_steer_rad))
-        throttle = self.throttle * min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else self.throttle
-        throttle *= self.stopping.throttle_scale(observation.speed, distance)
         camera_scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s) if self.require_camera else 1.0
         status = camera_status(camera_scale)
+        taper = min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0
+        throttle = self.throttle * taper * camera_scale if distance > self.goal_tolerance_m else 0.0
+        throttle = (throttle + self._stall_boost(observation, throttle)) * self.stopping.throttle_scale(observation.speed, distance)
         if distance <= self.goal_tolerance_m:
             steer, throttle, status = 0.0, 0.0, "at_goal"
-        throttle *= camera_scale
         diagnostics = {
             "status": status,
             "goal_x": goal[0],
@@ -69,6 +88,7 @@ class PursuitPlanner(Planner):
             "distance_to_goal": distance,
             "heading_error": alpha,
             "speed_limit": self.stopping.speed_limit(distance),
+            "stall_boost": self._boost,
             "camera_scale": camera_scale,
         }
         return Command(steer, max(0.0, min(1.0, throttle))), diagnostics
