@@ -1,5 +1,7 @@
 # python -m tools.bench suites=[sim,link,sitl,models,planning] -- each suite reads its own sub-config below
 suites: [sim]
+repeats: 3            # runs of each suite: a row reports the median and the min
+busy_cores: 0.25      # warn when other processes used more CPU than this (in cores) during a run
 sim:
   control_steps: 200
   collect_episodes: 8

@@ -1,4 +1,4 @@
-"""`python -m tools.evaluate_drive`: one scored drive per world with the shipped model, resume, bad input."""
+"""`python -m tools.evaluate_drive`: one scored drive per world with the shipped model, resume, bad input, the figure's legend."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from rover_peer import wait_until
 from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.drive_metrics import mean_uncertainty, proportion_interval, speed_stats, timing_stats
-from tools.drive_report import ReturnWeights, aggregate, hit_approach, outcome, score_run
+from tools.drive_report import ReturnWeights, aggregate, hit_approach, legend_handles, outcome, score_run
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = "vehicle.sim_overrides={max_episode_steps: 12}"  # 12 ticks = 2.4 s of sim time per world
@@ -94,6 +94,8 @@ def test_a_collision_names_what_was_hit(tmp_path):
     score = result["worlds"]["1"]
     assert score["outcome"] == "collision" and score["hit"] in ("tree", "other_obstacle", "human")
     assert result["totals"]["hits"] == {score["hit"]: 1} and f"collision ({score['hit']})" in out
+    summary = json.loads((tmp_path / "world_1" / "summary.json").read_text())
+    assert summary["collision"] and summary["hit"] == score["hit"] and not summary["reached_goal"]
 
 
 @pytest.mark.timeout(200)
@@ -117,6 +119,8 @@ def test_a_sweep_ranks_its_runs(tmp_path):
 @pytest.mark.parametrize("overrides, message", [
     (["worlds=0"], "worlds must be at least 1"),
     (["vehicle=mavlink"], "needs vehicle=sim"),
+    (["goal=[500,0]"], "goal=[500, 0] is outside the map of world 'default'"),
+    (["vehicle.world=nope"], "vehicle.world: unknown world config 'nope'; available: default, ood"),
 ])
 def test_refuses_bad_input(tmp_path, overrides, message):
     proc = evaluate(tmp_path, *overrides)
@@ -138,6 +142,12 @@ def write_run(run_dir: Path, path: list[tuple[float, float]], goal: tuple[float,
     (run_dir / "drive.jsonl").write_text("\n".join(json.dumps(line) for line in lines) + "\n")
     (run_dir / "summary.json").write_text(json.dumps({"end_reason": end_reason, "ticks": len(path),
                                                       "final_status": {"reason": reason}}))
+
+
+def test_trajectories_legend_names_every_mark():
+    labels = [handle.get_label() for handle in legend_handles()]
+    assert labels == ["road", "tree", "other obstacle", "human's walking line", "start", "goal", "end: goal reached",
+                      "end: collision", "end: other (step limit, flip, ...)"]
 
 
 def test_score_of_a_known_path(tmp_path):

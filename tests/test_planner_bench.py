@@ -44,7 +44,7 @@ def test_models_suite_runs_a_two_frame_speed_model():
 
 def test_planning_suite_times_every_stage_of_a_hybrid_tick(tmp_path):
     """tools.bench suites=[planning] on a short drive: stage rows per horizon, ensemble share, FLOP rates."""
-    proc = subprocess.run([sys.executable, "-m", "tools.bench", "suites=[planning]", "planning.ticks=16",
+    proc = subprocess.run([sys.executable, "-m", "tools.bench", "suites=[planning]", "repeats=1", "planning.ticks=16",
                            "planning.warmup_ticks=12", "planning.horizons=[10,20]", "planning.populations=[32]",
                            f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=300,
                           cwd=Path(__file__).resolve().parents[1])

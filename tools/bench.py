@@ -2,13 +2,18 @@
 
 Benchmarks (not timed tests) are how the project shows its speed targets; every row of a
 run is measured on the same machine in the same process, so ratios between rows are fair.
+Each suite runs `repeats` times: a row's number is the median, with its min, the load average,
+CPU time against wall time, and the CPU other processes took meanwhile; a warning says when
+they took more than `busy_cores` cores (tools/bench_conditions.py).
 """
 
 from __future__ import annotations
 
 import importlib
 import json
+import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -16,16 +21,20 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from tools.bench_conditions import busy_warning, conditions_record, measure, merge_runs
+from tools.cli import fail
+
+SUITES = ("sim", "link", "sitl", "models", "planning")  # the modules of tools/bench_suites with a run(cfg)
+
 
 def machine_info() -> dict:
     """Describe the machine a benchmark ran on (quoted next to every figure)."""
-    import os
-
     return {
         "host": platform.node(),
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
+        "load_average": list(os.getloadavg()),
     }
 
 
@@ -52,12 +61,25 @@ def _fmt(value) -> str:
 @hydra.main(version_base=None, config_path="../conf", config_name="bench")
 def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    results = {"machine": machine_info(), "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "suites": {}}
+    repeats, busy_cores = int(cfg.get("repeats", 3)), float(cfg.get("busy_cores", 0.25))
+    if repeats < 1:
+        fail("tools.bench", f"repeats must be at least 1, got {repeats}")
+    results = {"machine": machine_info(), "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "repeats": repeats,
+               "suites": {}, "conditions": {}, "warnings": []}
+    unknown = [str(s) for s in cfg.suites if str(s) not in SUITES]
+    if unknown:
+        fail("tools.bench", f"suites: unknown {', '.join(unknown)}; available: {', '.join(SUITES)}")
     for suite in cfg.suites:
         module = importlib.import_module(f"tools.bench_suites.{suite}")
-        rows = module.run(cfg.get(suite, OmegaConf.create({})))
-        results["suites"][suite] = rows
-        print(f"\n## {suite}\n\n{format_table(rows)}")
+        suite_cfg = cfg.get(suite, OmegaConf.create({}))
+        runs = [measure(lambda: module.run(suite_cfg)) for _ in range(repeats)]
+        results["suites"][suite] = merge_runs(runs)
+        results["conditions"][suite] = conditions_record([cond for _, cond in runs])
+        print(f"\n## {suite}\n\n{format_table(results['suites'][suite])}")
+        warning = busy_warning(suite, [cond for _, cond in runs], busy_cores)
+        if warning:
+            results["warnings"].append(warning)
+            print(f"tools.bench: {warning}", file=sys.stderr, flush=True)
     path = out_dir / "bench.json"
     path.write_text(json.dumps(results, indent=2))
     print(f"\nmachine: {results['machine']}\nresults written to {path}")

@@ -22,6 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 import numpy as np  # noqa: E402
 
 from offroad_types import wrap_angle  # noqa: E402
@@ -182,6 +183,22 @@ def markdown(scores: dict[int, dict], totals: dict) -> str:
     return "\n".join(lines)
 
 
+def legend_handles() -> list[Line2D]:
+    """What every mark of the trajectories figure means: map features, start, goal and the three kinds of end."""
+    def mark(marker: str, colour: str, label: str, size: float = 7) -> Line2D:
+        return Line2D([], [], ls="none", marker=marker, color=colour, markersize=size, label=label,
+                      markeredgecolor="k" if marker == "*" else colour)
+
+    return [
+        Line2D([], [], color="0.8", lw=4, label="road"),
+        mark("o", "forestgreen", "tree", 4), mark("o", "saddlebrown", "other obstacle", 4),
+        Line2D([], [], color="orchid", lw=1, label="human's walking line"),
+        mark("o", "tab:blue", "start"), mark("*", "gold", "goal", 11),
+        mark("o", "tab:green", "end: goal reached"), mark("X", "tab:red", "end: collision"),
+        mark("s", "tab:orange", "end: other (step limit, flip, ...)"),
+    ]
+
+
 def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layout, np.ndarray]], out: Path,
               top_speed: float = 3.0) -> Path:
     """Top-down view per world: roads, obstacles, humans' paths, the car's path coloured by speed
@@ -217,9 +234,9 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
         what = f"hit {score['hit']}" if score["hit"] else score["outcome"]
         ax.set_title(f"world {seed}: {what}, {score['progress']:.0%}", fontsize=9)
         ax.tick_params(labelsize=7)
-    fig.suptitle("closed loop: path coloured by speed, goal (star), end (green goal / red X collision / orange other)",
-                 fontsize=9)
-    fig.tight_layout(rect=(0.0, 0.0, 0.92, 1.0 - 0.3 / fig.get_figheight()))
+    fig.suptitle("closed loop: the car's path coloured by speed", fontsize=9)
+    fig.legend(handles=legend_handles(), loc="lower center", ncol=5, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0.0, 0.55 / fig.get_figheight(), 0.92, 1.0 - 0.3 / fig.get_figheight()))
     colour_bar = fig.add_axes((0.94, 0.25, 0.012, 0.5))
     fig.colorbar(plt.cm.ScalarMappable(norm=speed_colours, cmap="viridis"), cax=colour_bar, label="speed (m/s)")
     fig.savefig(out, dpi=90)

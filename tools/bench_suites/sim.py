@@ -10,7 +10,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from offroad_types import Command
 from sim.collection import collect
-from sim.config import load_group_config
+from sim.config import CONF_DIR, load_group_config
 from sim.simulator import OffroadSim
 
 
@@ -35,6 +35,7 @@ def collection_fps(world: str, episodes: int, workers: int) -> tuple[float, int]
             "world": load_group_config("world", world), "sim": load_group_config("sim", "default"),
             "out_dir": out, "episodes": episodes, "workers": workers, "seed": 0, "episodes_per_world": 4,
             "overwrite": False, "progress": False,
+            "exploration": OmegaConf.load(CONF_DIR / "collect.yaml").exploration,  # tools.collect's own policy settings
         })
         manifest = collect(cfg)
     return manifest["frames_per_second"], manifest["samples"]
