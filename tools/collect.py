@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 from sim.collection import CollectionError, class_table, collect
 from sim.dataset_writer import SHARD_DIR
 from sim.preview import write_preview
+from tools.cli import check_folder, user_errors
 
 
 def _interrupt(signum, frame) -> None:
@@ -27,10 +28,10 @@ def _interrupt(signum, frame) -> None:
 def main(cfg: DictConfig) -> None:
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        manifest = collect(cfg)
-    except CollectionError as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+        with user_errors("tools.collect", CollectionError, ValueError):
+            if cfg.out_dir is not None:
+                check_folder("out_dir", cfg.out_dir)
+            manifest = collect(cfg)
     except KeyboardInterrupt:
         print(f"\ninterrupted: complete shards are kept in {cfg.out_dir}; rerun the same command to resume",
               file=sys.stderr)

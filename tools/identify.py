@@ -7,7 +7,6 @@ into Hydra's output dir: the open-loop errors of the paper's and the fitted para
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from tqdm import tqdm
 from planner.control.dynamics import PARAMETERS
 from planner.control.identification import (GROUPS, MODELS, Identification, IdentifySettings, ResidualScales,
                                             SURFACES, identify, predict)
+from tools.cli import user_errors
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -167,7 +167,7 @@ def main(cfg: DictConfig) -> None:
     """Fit, score on held-out episodes, write the dynamics file and the report."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     started = time.perf_counter()
-    try:
+    with user_errors("tools.identify", ValueError):
         settings = settings_from_cfg(cfg)
         if not isinstance(cfg.plot_segments, int) or cfg.plot_segments < 0:
             raise ValueError(f"plot_segments: must be a non-negative integer, got {cfg.plot_segments!r}")
@@ -177,9 +177,6 @@ def main(cfg: DictConfig) -> None:
                 bar.set_postfix(cost=f"{cost:.4g}")
 
             result = identify(settings, on_iteration=on_iteration)
-    except ValueError as exc:
-        print(f"tools.identify: error: {exc}", file=sys.stderr)
-        sys.exit(2)
     runtime = time.perf_counter() - started
     doc = dynamics_document(result, settings, list(HydraConfig.get().overrides.task), runtime)
     (out_dir / "dynamics.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))

@@ -9,7 +9,6 @@ writes visibility.json into Hydra's output dir.
 from __future__ import annotations
 
 import json
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from planner.learning.shards import DataError, DatasetInfo, load_dataset
 from sim.layout import Layout, generate_layout
 from sim.visibility import OBSTACLE_CLASSES, CameraFootprint, step0_obstacle_places
+from tools.cli import user_errors
 
 PLACES = ("in_view", "under_view", "outside_fov")
 
@@ -51,11 +51,8 @@ def table(counts: dict[str, Counter]) -> str:
 
 @hydra.main(version_base=None, config_path="../conf", config_name="label_visibility")
 def main(cfg: DictConfig) -> None:
-    try:
+    with user_errors("tools.label_visibility", DataError):
         info = load_dataset(cfg.data_dir)
-    except DataError as exc:
-        print(f"tools.label_visibility: error: {exc}", file=sys.stderr)
-        sys.exit(2)
     counts = dataset_visibility(info, list(cfg.strides))
     out = Path(HydraConfig.get().runtime.output_dir) / "visibility.json"
     out.write_text(json.dumps({"data_dir": str(cfg.data_dir), "strides": list(cfg.strides),

@@ -5,7 +5,6 @@ Trains (or resumes) an ensemble of predictive models; see docs/models.md.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import hydra
@@ -17,6 +16,7 @@ from planner.learning.losses import LossWeights
 from planner.models.config import ModelConfig
 from planner.learning.shards import DataError
 from planner.learning.training import SplitSpec, TrainSettings, train
+from tools.cli import user_errors
 
 
 def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
@@ -35,6 +35,7 @@ def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
         weight_decay=c["optim"]["weight_decay"],
         grad_clip=c["optim"]["grad_clip"],
         strides=tuple(c["strides"]),
+        label_rule=c["label_rule"],
         split=SplitSpec(**c["split"]),
         flip=c["augment"]["flip"],
         jitter=c["augment"]["jitter"],
@@ -50,11 +51,8 @@ def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
 def main(cfg: DictConfig) -> None:
     """Train, then print where the checkpoint and logs went."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    try:
+    with user_errors("tools.train", DataError, CheckpointError, ValueError, TypeError):  # TypeError: an unknown key
         result = train(settings_from_cfg(cfg), out_dir)
-    except (DataError, CheckpointError, ValueError) as exc:
-        print(f"tools.train: error: {exc}", file=sys.stderr)
-        sys.exit(2)
     if result.resumed_from_epoch:
         print(f"resumed from epoch {result.resumed_from_epoch}")
     last = result.history[-1] if result.history else {}

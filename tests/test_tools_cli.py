@@ -1,4 +1,5 @@
-"""tools.drive as a user runs it: bad inputs refused in one line (exit 2) before the car moves, the sim's clock, summary.json."""
+"""The tools as a user runs them: bad inputs refused in one line (exit 2), before the car moves for tools.drive; the sim's
+clock and summary.json of a drive."""
 
 from __future__ import annotations
 
@@ -59,6 +60,14 @@ def test_output_dir_that_is_a_file_is_refused(tmp_path, tool):
     file.write_text("a file")
     assert_refused(run_tool(tool, f"hydra.run.dir={file}"), tool, f"hydra.run.dir={file}", "is a file")
     assert_refused(run_tool(tool, f"hydra.run.dir={file / 'run'}"), tool, f"is inside {file}, which is a file")
+
+
+@pytest.mark.timeout(120)
+def test_collect_out_dir_that_is_a_file_is_refused(tmp_path):
+    file = tmp_path / "taken"
+    file.write_text("a file")
+    proc = run_tool("collect", f"out_dir={file / 'data'}", "episodes=1", f"hydra.run.dir={tmp_path / 'run'}")
+    assert_refused(proc, "collect", f"out_dir={file / 'data'} is inside {file}, which is a file")
 
 
 @pytest.mark.timeout(120)
