@@ -71,8 +71,8 @@ def test_rover_modes_and_frames():
     assert np.allclose(frd_to_flu([0.0, 0.0, -9.81]), [0.0, 0.0, 9.81])
 
 
-def _obs(x=0.0, y=0.0, yaw=0.0, image_age=0.0, lat=None, lon=None, goal_xy=None) -> Observation:
-    return Observation(image=np.zeros((4, 4, 3), np.uint8), timestamp=0.0, x=x, y=y, yaw=yaw, speed=0.0,
+def _obs(x=0.0, y=0.0, yaw=0.0, image_age=0.0, lat=None, lon=None, goal_xy=None, speed=0.0, timestamp=0.0) -> Observation:
+    return Observation(image=np.zeros((4, 4, 3), np.uint8), timestamp=timestamp, x=x, y=y, yaw=yaw, speed=speed,
                        accel=np.zeros(3), gyro=np.zeros(3), lat=lat, lon=lon, goal_xy=goal_xy, image_age=image_age)
 
 
@@ -104,3 +104,24 @@ def test_pursuit_slows_then_stops_on_stale_camera():
     assert throttles[0] == pytest.approx(0.5) and 0.0 < throttles[1] < 0.5 and throttles[2] == 0.0 and throttles[3] == 0.0
     assert planner.plan(_obs(image_age=math.inf))[1]["status"] == "camera_lost"
     assert image_age_scale(1.0, 0.5, 1.5) == pytest.approx(0.5)
+
+
+def test_stopping_model_limits_speed_by_the_distance_left():
+    from planner.planners.stopping import StoppingModel
+
+    model = StoppingModel(decel_mps2=2.5, reaction_s=0.4)
+    for distance in (0.5, 2.0, 6.0):
+        assert model.stopping_distance(model.speed_limit(distance)) == pytest.approx(distance)
+    assert model.speed_limit(0.0) == 0.0 and model.throttle_scale(0.0, 10.0) == 1.0
+    assert model.throttle_scale(model.speed_limit(3.0), 3.0) == 0.0
+
+
+def test_pursuit_cuts_the_throttle_in_time_to_stop_and_boosts_a_stalled_car():
+    planner = PursuitPlanner(goal=[2.5, 0.0], throttle=1.0, slow_radius_m=0.0)
+    fast, diag = planner.plan(_obs(speed=3.0))
+    assert fast.throttle == 0.0 and diag["speed_limit"] < 3.0, "3 m/s cannot stop within 2.5 m: brake now"
+    assert planner.plan(_obs(speed=0.5))[0].throttle == pytest.approx(1.0)
+    stalled = PursuitPlanner(goal=[50.0, 0.0], throttle=0.3)
+    throttles = [stalled.plan(_obs(timestamp=t, speed=0.0))[0].throttle for t in (0.0, 1.0, 2.0, 3.0)]
+    assert throttles == pytest.approx([0.3, 0.4, 0.5, 0.6])
+    assert stalled.plan(_obs(timestamp=4.0, speed=1.0))[0].throttle == pytest.approx(0.5), "given back once moving"

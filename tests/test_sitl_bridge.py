@@ -171,3 +171,14 @@ def test_32_channel_packets_and_frame_rate_changes(bridge_at):
     sitl.sock.sendto(build_servo_packet(400, sitl.frame_count, pwm), sitl.address)
     reply = json.loads(sitl.sock.recv(4096))
     assert reply["timestamp"] == pytest.approx(t0 + 1 / 400)
+
+
+def test_throttle_below_trim_brakes_harder_than_trim(bridge_at):
+    def speed_lost(brake_pwm: int) -> float:
+        _, sitl = bridge_at(NORTH)
+        fast = sitl.run(1800, throttle=1900)["velocity"][0]
+        return fast - sitl.run(240, throttle=brake_pwm)["velocity"][0]  # 0.2 s
+
+    at_trim, below = speed_lost(1500), speed_lost(1000)
+    assert at_trim > 0.3, "the drag brake slows the car at trim"
+    assert below > at_trim + 0.3, f"full brake lost {below:.2f} m/s against {at_trim:.2f} at trim"

@@ -42,8 +42,11 @@ def test_bridge_process_answers_sitl_and_exits_cleanly_on_sigint():
                              "--start", "0", "0", "1.57", "--log-level", "WARNING"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        ready = read_line_matching(proc.stdout, r"ready: udp 127\.0\.0\.1:(\d+), camera (http://\S+),", 60)
+        ready = read_line_matching(proc.stdout, r"ready: udp 127\.0\.0\.1:(\d+), camera (http://\S+), physics 240 Hz", 60)
         assert ready.group(2).endswith("/stream.mjpg")
+        world = read_line_matching(proc.stdout, r"goal at \(.*\) m, served at (http://\S+/world\.json); start SITL with --home (\S+)", 5)
+        assert world.group(1) == ready.group(2).replace("stream.mjpg", "world.json")
+        assert world.group(2) == "47.397742,8.545594,488,0"
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sitl:
             sitl.settimeout(5.0)
             for k in range(3):

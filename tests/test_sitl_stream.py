@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 import urllib.error
@@ -78,3 +79,21 @@ def test_stream_serves_published_frames_and_closes_with_a_client_attached():
         server.close()  # the capture is still attached
         assert time.perf_counter() - started < 3.0
     capture.release()
+
+
+def test_the_http_server_names_its_endpoints_and_publishes_the_world(bridge_at):  # noqa: F811
+    bridge, sitl = bridge_at(NORTH, camera_port=0)
+    base = bridge.camera.url.rsplit("/", 1)[0]
+    index = json.loads(urllib.request.urlopen(base + "/", timeout=5).read())
+    assert set(index["endpoints"]) == {"/stream.mjpg", "/world.json"}
+    world = json.loads(urllib.request.urlopen(base + "/world.json", timeout=5).read())
+    assert (world["goal"]["x"], world["goal"]["y"]) == pytest.approx(bridge.sim.goal)
+    assert (world["start"]["x"], world["start"]["y"]) == pytest.approx((0.0, 0.0), abs=0.05)
+    origin = bridge.sim.gps.origin
+    assert world["origin"] == {"lat": origin.lat, "lon": origin.lon, "alt": origin.alt}
+    assert (world["goal"]["lat"], world["goal"]["lon"]) == pytest.approx(origin.to_latlon(*bridge.sim.goal))
+    sitl.run(1800, throttle=1900)
+    moved = json.loads(urllib.request.urlopen(base + "/world.json", timeout=5).read())
+    assert moved["car"]["y"] > 0.5 and moved["start"] == world["start"], "the car's pose is live, the start is not"
+    with pytest.raises(urllib.error.HTTPError, match="404"):
+        urllib.request.urlopen(base + "/nothing", timeout=5)
