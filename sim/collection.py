@@ -191,7 +191,7 @@ def collect(cfg: DictConfig) -> dict:
     world_cfg = OmegaConf.to_container(cfg.world, resolve=True)
     sim_cfg = OmegaConf.to_container(cfg.sim, resolve=True)
     bar = tqdm(total=cfg.episodes, initial=len(summaries), unit="ep", desc="collect", disable=not cfg.progress)
-    pool = None
+    pool, finished = None, False
     try:
         if cfg.workers == 1:
             _init_worker(world_cfg, sim_cfg)
@@ -207,10 +207,14 @@ def collect(cfg: DictConfig) -> dict:
             write_manifest(root, cfg, summaries, fps)
             bar.update(1)
             bar.set_postfix(samples=sum(s.samples for s in summaries.values()), fps=f"{fps:.0f}")
+        finished = True
     finally:
         bar.close()
         if pool is not None:
-            pool.terminate()
+            if finished:  # idle workers leave normally, running their exit hooks (sim.config.scratch_dir)
+                pool.close()
+            else:
+                pool.terminate()
             pool.join()
         for stale in shards.glob("*.tmp"):
             stale.unlink()

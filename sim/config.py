@@ -8,12 +8,8 @@ Gymnasium env and the MAVLink test peer use these loaders, which honour the same
 from __future__ import annotations
 
 import atexit
-import multiprocessing
 import multiprocessing.util
-import signal
-import sys
 import tempfile
-import threading
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
@@ -55,18 +51,10 @@ def as_config(value: Mapping[str, Any] | DictConfig | str, group: str) -> DictCo
 def scratch_dir() -> Path:
     """A per-process temporary folder for generated assets (textures, URDF), removed when the process ends.
 
-    Removed explicitly at interpreter exit and, in a multiprocessing worker (which leaves without
-    running atexit), by multiprocessing's own exit hook; a worker ended with SIGTERM (Pool.terminate)
-    leaves through SystemExit so that hook still runs.
+    Removed explicitly at interpreter exit (no ResourceWarning) and, in a multiprocessing worker,
+    which leaves without running atexit, by multiprocessing's own exit hook.
     """
     folder = tempfile.TemporaryDirectory(prefix="offroad_")
     atexit.register(folder.cleanup)
     multiprocessing.util.Finalize(None, folder.cleanup, exitpriority=0)
-    if multiprocessing.parent_process() is not None and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL \
-            and threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _exit_on_sigterm)
     return Path(folder.name)
-
-
-def _exit_on_sigterm(signum: int, frame) -> None:
-    sys.exit(128 + signum)
