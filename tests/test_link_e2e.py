@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import socket
 import subprocess
 import time
 
@@ -204,3 +205,21 @@ def test_peer_honours_sysid_my_gcs_and_rc_override_time():
         assert peer.log.ignored_overrides == 1
         took = wait_until(lambda: peer.rc_input(3) is None, 1.0)
         assert took is not None and took < 0.5
+
+
+@pytest.mark.timeout(60)
+def test_a_frozen_autopilot_over_tcp_goes_neutral_within_the_heartbeat_timeout():
+    port = free_port(socket.SOCK_STREAM)
+    with rover_and_link(peer_url=f"tcpin:127.0.0.1:{port}", link_url=f"tcp:127.0.0.1:{port}", arm=True) as (peer, vehicle):
+        vehicle.start()
+        drive_for(vehicle, 1.0, 0.0, 0.6)
+        assert peer.rc_input(3) > TRIM
+        peer.muted = True  # SITL stopped (SIGSTOP): nothing more comes over the socket
+        t_loss = time.monotonic()
+        while vehicle.status().watchdog != wd.LINK_LOST and time.monotonic() - t_loss < 3.0:
+            vehicle.command(0.0, 0.6)
+            time.sleep(0.05)
+        last_heartbeat = vehicle.telemetry.times["HEARTBEAT"]
+        assert wait_until(lambda: neutral_since(peer, last_heartbeat), 0.5) is not None
+        first_neutral = min(o[0] for o in peer.log.overrides if o[0] > last_heartbeat and o[3] == TRIM)
+        assert first_neutral - last_heartbeat < 1.0 + 0.3
