@@ -1,6 +1,6 @@
 """How a closed-loop run drove, from its drive.jsonl records: return, speed, uncertainty, planning time.
 
-The return is the BADGR reward of DESIGN.md scored on what happened instead of on predictions,
+The return is the BADGR reward (planner/control/reward.py, docs/planning.md) scored on what happened instead of on predictions,
 so every planner (learned or not) is scored by the same rule: per tick t,
 `r_t = -[e_coll + a_pos R_pos + a_bum R_bum]` with e_coll = 1 on the colliding tick,
 R_pos = (1 - e_coll) angle(car's motion over the tick, direction to the goal) / pi + e_coll and
