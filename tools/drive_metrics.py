@@ -1,7 +1,7 @@
 """How a closed-loop run drove, from its drive.jsonl records: return, speed, uncertainty, planning time.
 
-The return is the BADGR reward (planner/control/reward.py, docs/planning.md) scored on what happened instead of on predictions,
-so every planner (learned or not) is scored by the same rule: per tick t,
+The return is the BADGR reward (planner/control/reward.py, docs/planning.md) scored on what
+happened instead of on predictions, so every planner (learned or not) is scored by the same rule: per tick t,
 `r_t = -[e_coll + a_pos R_pos + a_bum R_bum]` with e_coll = 1 on the colliding tick,
 R_pos = (1 - e_coll) angle(car's motion over the tick, direction to the goal) / pi + e_coll and
 R_bum = (1 - e_coll) bumpy + e_coll (the sim's bumpiness label of the step). Runs end at
