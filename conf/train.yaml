@@ -11,6 +11,7 @@ epochs: 10
 batch_size: 32
 samples_per_epoch: null   # null = one pass over all training windows
 strides: [1, 2, 3]        # 0.2 / 0.4 / 0.6 s steps, drawn per sample
+label_rule: stride_priority  # a stride's event: the sim's priority over all its frames (or last_frame)
 ensemble:
   size: 5
   bootstrap: true         # each member weights samples by its own bootstrap resample of episodes

@@ -37,7 +37,7 @@ def straight_episode(rows=30, yaw=math.pi / 2, collision=False) -> Episode:
 
 def test_window_targets_are_rows_t_plus_jk_in_start_frame():
     ep = straight_episode(yaw=math.pi / 2)
-    w = make_window(ep, start=2, stride=2, horizon=4, max_stride=3)
+    w = make_window(ep, start=2, stride=2, horizon=4, max_stride=3, label_rule="last_frame")
     # heading north: forward is +y in the world, +x in the start frame
     assert np.allclose(w["displacement"], [[2, 0], [4, 0], [6, 0], [8, 0]], atol=1e-5)
     assert w["event"].tolist() == [4 % 9, 6 % 9, 8 % 9, 10 % 9]
@@ -48,6 +48,29 @@ def test_window_targets_are_rows_t_plus_jk_in_start_frame():
     assert w["bumpy"].tolist() == [1, 0, 1, 0]
     # the speed at the start row, scaled like the throttle
     assert np.isclose(w["speed"], 0.1 * 2 * 2 / 3)
+
+
+def test_a_stride_takes_the_event_by_the_sims_priority_over_all_its_frames():
+    from offroad_types import EVENT_INDEX as E
+
+    ep = straight_episode(rows=30)
+    # covered rows per step at stride 3 from row 0: (1,2,3), (4,5,6), (7,8,9), (10,11,12)
+    event = np.full(30, E["grass"])
+    event[[2, 3]] = [E["human"], E["tree"]]  # two obstacles met: the first one counts
+    event[5] = E["jump"]  # a jump in the middle of the step
+    event[9] = E["road"]  # only surfaces: the last frame's
+    event[10] = E["other_obstacle"]  # an obstacle in the first frame, gone by the last
+    ep = Episode(**{**ep.__dict__, "event": event})
+    priority = make_window(ep, start=0, stride=3, horizon=4, max_stride=3)
+    assert priority["event"].tolist() == [E["human"], E["jump"], E["road"], E["other_obstacle"]]
+    last = make_window(ep, start=0, stride=3, horizon=4, max_stride=3, label_rule="last_frame")
+    assert last["event"].tolist() == [E["tree"], E["grass"], E["road"], E["grass"]]
+    assert make_window(ep, start=0, stride=1, horizon=4, max_stride=3)["event"].tolist() == event[1:5].tolist()
+
+
+def test_an_unknown_label_rule_is_refused():
+    with pytest.raises(ValueError, match="label_rule must be one of"):
+        WindowDataset([straight_episode()], WindowSpec(horizon=4, label_rule="majority"))
 
 
 def test_displacement_rotates_by_minus_start_yaw():

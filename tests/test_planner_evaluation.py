@@ -116,7 +116,10 @@ def test_cli_writes_metrics_figures_and_ood_for_several_models(tmp_path):
         assert 0.0 <= res["ood"]["event_mi"]["auroc"] <= 1.0 and res["ood"]["samples"] > 0
         kl, bd = res["uncertainty"]["kl_paide"]["mean"], res["uncertainty"]["bhattacharyya_paide"]["mean"]
         assert all(b <= k for b, k in zip(bd, kl))
-    for name in ("metrics_vs_step.png", "uncertainty_vs_step.png", "confusion_0.png", "confusion_1.png", "metrics.md"):
+        assert set(res["collision_calibration"]) == {"0", "3"} and res["label_rule"] == "stride_priority"
+        assert res["collision_calibration"]["0"]["ece"] == pytest.approx(res["per_step"]["collision_ece"][0])
+    for name in ("metrics_vs_step.png", "uncertainty_vs_step.png", "reliability.png", "confusion_0.png", "confusion_1.png",
+                 "metrics.md"):
         assert (out / name).stat().st_size > 1000 or name == "metrics.md"
     first, second = metrics["transformer H4"], metrics["lstm H4"]
     assert "f1_step0_vs_first" not in first

@@ -8,7 +8,7 @@ import pytest
 
 from planner.learning.metrics import (
     auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
-    macro_f1_of_confusions, paired_f1_difference, per_class_f1,
+    macro_f1_of_confusions, paired_f1_difference, per_class_f1, reliability,
 )
 
 
@@ -112,3 +112,15 @@ def test_paired_difference_is_zero_for_one_model_and_sees_a_small_consistent_gai
     assert low_b < high_a  # each model's own interval overlaps the other's: only the paired one sees the gain
     with pytest.raises(ValueError, match="different groups"):
         paired_f1_difference(a, b[:-1])
+
+
+def test_reliability_bins_and_expected_calibration_error_by_hand():
+    prob = np.array([0.05, 0.05, 0.15, 0.95, 0.95, 0.95, 0.95])
+    true = np.array([0, 1, 0, 1, 1, 1, 0])
+    rel = reliability(prob, true, bins=10)
+    assert rel["count"] == [2, 1, 4] and rel["frequency"] == pytest.approx([0.5, 0.0, 0.75])
+    assert rel["ece"] == pytest.approx((2 * 0.45 + 1 * 0.15 + 4 * 0.2) / 7)
+    calibrated = np.random.default_rng(0).uniform(size=200_000)
+    outcome = np.random.default_rng(1).uniform(size=calibrated.size) < calibrated
+    assert reliability(calibrated, outcome)["ece"] < 0.01
+    assert reliability(np.clip(calibrated + 0.2, 0, 1), outcome)["ece"] > 0.15

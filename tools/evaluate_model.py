@@ -16,7 +16,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from planner.models.checkpoint import CheckpointError, read_checkpoint
-from planner.learning.plots import markdown_table, plot_confusions, plot_metrics, plot_uncertainty
+from planner.learning.plots import markdown_table, plot_confusions, plot_metrics, plot_reliability, plot_uncertainty
 from planner.learning.evaluation import compare_step0_f1, evaluate_checkpoint
 from planner.learning.shards import DataError
 from planner.learning.training import compute_threads
@@ -78,7 +78,8 @@ def main(cfg: DictConfig) -> None:
     (out_dir / "metrics.json").write_text(json.dumps({"models": results}, indent=2))
     table = markdown_table(results)
     (out_dir / "metrics.md").write_text(table)
-    figures = [plot_metrics(results, out_dir / "metrics_vs_step.png"), plot_uncertainty(results, out_dir / "uncertainty_vs_step.png")]
+    figures = [plot_metrics(results, out_dir / "metrics_vs_step.png"), plot_uncertainty(results, out_dir / "uncertainty_vs_step.png"),
+               plot_reliability(results, out_dir / "reliability.png")]
     for i, (label, res) in enumerate(results.items()):
         figures.append(plot_confusions(label, res, out_dir / f"confusion_{i}.png"))
     print(table)

@@ -20,7 +20,7 @@ from torch.utils.data import Dataset
 
 from planner.models.images import colour_jitter, flip_sample, to_model_input
 from planner.learning.shards import DataError, Episode
-from planner.learning.windows import make_window, valid_strides
+from planner.learning.windows import LABEL_RULES, make_window, valid_strides
 
 _MAX_OPEN_FILES = 32
 
@@ -37,6 +37,7 @@ class WindowSpec:
     flip: bool = False
     jitter: float = 0.0
     seed: int = 0
+    label_rule: str = "stride_priority"  # planner.learning.windows.LABEL_RULES
 
 
 class WindowDataset(Dataset):
@@ -44,6 +45,8 @@ class WindowDataset(Dataset):
 
     def __init__(self, episodes: list[Episode], spec: WindowSpec) -> None:
         """Index every valid window start of `episodes`; DataError if none fits the horizon."""
+        if spec.label_rule not in LABEL_RULES:
+            raise ValueError(f"label_rule must be one of {list(LABEL_RULES)}, got {spec.label_rule!r}")
         self.episodes = episodes
         self.spec = WindowSpec(**{**spec.__dict__, "strides": tuple(sorted(spec.strides))})
         self.epoch = 0
@@ -89,7 +92,7 @@ class WindowDataset(Dataset):
         episode = self.episodes[pos]
         rng = self._rng(item, self.epoch)
         stride = self.spec.strides[rng.integers(count)]
-        window = make_window(episode, start, stride, self.spec.horizon, self.spec.strides[-1])
+        window = make_window(episode, start, stride, self.spec.horizon, self.spec.strides[-1], self.spec.label_rule)
         sample = {name: torch.from_numpy(value) for name, value in window.items()}
         rows = [start, max(start - self.spec.frame_gap * stride, 0)][: self.spec.frames]
         sample["image"] = torch.cat([to_model_input(self._image(episode, row), self.spec.image_size) for row in rows])

@@ -27,7 +27,7 @@ from planner.learning.data import WindowDataset, WindowSpec
 from planner.models.ensemble import Ensemble
 from planner.learning.metrics import (
     auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
-    paired_f1_difference, per_class_f1,
+    paired_f1_difference, per_class_f1, reliability,
 )
 from planner.learning.shards import DataError, load_dataset
 from planner.learning.training import episodes_of
@@ -72,12 +72,18 @@ def select_episodes(info, saved: dict, split: str) -> list:
     return episodes
 
 
+def checkpoint_label_rule(saved: dict) -> str:
+    """The stride label rule a checkpoint was trained with (checkpoints from before the rule existed: last_frame)."""
+    return str(saved.get("label_rule", "last_frame"))
+
+
 @torch.inference_mode()
 def predict_split(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int, batch_size: int = 64,
-                  num_workers: int = 0) -> Predictions:
+                  num_workers: int = 0, label_rule: str = "stride_priority") -> Predictions:
     """Run the ensemble over every window of `episodes` (no augmentation, fixed strides per seed)."""
     spec = WindowSpec(horizon=ensemble.cfg.horizon, strides=strides, image_size=ensemble.cfg.image_size,
-                      frames=ensemble.cfg.frames, frame_gap=ensemble.cfg.frame_gap_steps, seed=seed)
+                      frames=ensemble.cfg.frames, frame_gap=ensemble.cfg.frame_gap_steps, seed=seed,
+                      label_rule=label_rule)
     dataset = WindowDataset(episodes, spec)
     parts: dict[str, list] = {}
     for batch in DataLoader(dataset, batch_size=batch_size, num_workers=num_workers):
@@ -111,6 +117,7 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
             curves.setdefault(k, []).append(v)
         curves.setdefault("collision_auroc", []).append(auroc(p.collision_prob[:, t], p.collision_true[:, t]))
         curves.setdefault("bumpy_auroc", []).append(auroc(p.bumpy_prob[:, t], p.bumpy_true[:, t]))
+        curves.setdefault("collision_ece", []).append(reliability(p.collision_prob[:, t], p.collision_true[:, t])["ece"])
         err = np.linalg.norm(p.disp_pred[:, t] - p.disp_true[:, t], axis=-1)
         curves.setdefault("displacement_error_m", []).append(float(err.mean()))
         far = np.linalg.norm(p.disp_true[:, t], axis=-1) >= MIN_BEARING_DISTANCE_M
@@ -138,7 +145,8 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
     for name, values in p.uncertainty.items():
         cis = [grouped_bootstrap_ci(values[:, t], p.episode) for t in range(horizon)]
         uncertainty[name] = {key: [c[i] for c in cis] for i, key in enumerate(("mean", "low", "high"))}
-    return {"per_step": curves, "confusion": confusion, "per_class_f1": class_f1, "uncertainty": uncertainty,
+    calibration = {str(t): reliability(p.collision_prob[:, t], p.collision_true[:, t]) for t in sorted({0, horizon - 1})}
+    return {"per_step": curves, "confusion": confusion, "collision_calibration": calibration, "per_class_f1": class_f1, "uncertainty": uncertainty,
             "f1_step0_ci": {"f1": f1, "low": low, "high": high},
             "step0_confusion_by_world": {"worlds": worlds.tolist(), "counts": by_world.reshape(len(worlds), -1).tolist()}}
 
@@ -180,13 +188,15 @@ def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str
     info = load_dataset(data_dir)
     check_camera(saved.get("camera"), info.camera(), f"the data of {data_dir}")
     strides = tuple(saved.get("strides", (1, 2, 3)))
+    label_rule = checkpoint_label_rule(saved)
     episodes = select_episodes(info, saved, split)[::int(episode_every)]
-    preds = predict_split(ensemble, episodes, strides, seed, batch_size, num_workers)
+    preds = predict_split(ensemble, episodes, strides, seed, batch_size, num_workers, label_rule)
     result = {
         "checkpoint": str(checkpoint),
         "model": ensemble.cfg.to_dict(),
         "ensemble_size": ensemble.size,
         "trained_epochs": saved.get("epoch"),
+        "label_rule": label_rule,
         "data_dir": str(data_dir),
         "split": split,
         "samples": int(preds.event_true.shape[0]),
@@ -196,7 +206,7 @@ def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str
     if ood_dir is not None:
         ood_info = load_dataset(ood_dir)
         check_camera(saved.get("camera"), ood_info.camera(), f"the data of {ood_dir}")
-        ood_preds = predict_split(ensemble, list(ood_info.episodes), strides, seed, batch_size, num_workers)
+        ood_preds = predict_split(ensemble, list(ood_info.episodes), strides, seed, batch_size, num_workers, label_rule)
         result["ood"] = {"data_dir": str(ood_dir), "samples": int(ood_preds.event_true.shape[0]),
                          **ood_separation(preds, ood_preds)}
     return result

@@ -30,6 +30,20 @@ def auroc(scores: np.ndarray, labels: np.ndarray) -> float:
     return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
+def reliability(prob: np.ndarray, true: np.ndarray, bins: int = 10) -> dict:
+    """Reliability of a binary head: per equal-width probability bin the mean prediction, the observed
+    frequency and the count, and the expected calibration error (count-weighted mean |gap|)."""
+    prob, true = np.asarray(prob, float).ravel(), np.asarray(true, float).ravel()
+    which = np.minimum((prob * bins).astype(int), bins - 1)
+    count = np.bincount(which, minlength=bins)
+    filled = count > 0
+    mean_prob = np.bincount(which, prob, bins)[filled] / count[filled]
+    frequency = np.bincount(which, true, bins)[filled] / count[filled]
+    ece = float(np.sum(count[filled] * np.abs(mean_prob - frequency)) / max(len(prob), 1))
+    return {"mean_prob": mean_prob.tolist(), "frequency": frequency.tolist(), "count": count[filled].tolist(),
+            "ece": ece}
+
+
 def confusion_matrix(true: np.ndarray, pred: np.ndarray, num_classes: int) -> np.ndarray:
     """Counts (num_classes, num_classes): rows are the true class, columns the predicted one."""
     idx = np.asarray(true, dtype=np.int64) * num_classes + np.asarray(pred, dtype=np.int64)

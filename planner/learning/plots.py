@@ -63,6 +63,27 @@ def plot_uncertainty(results: dict[str, dict], path: Path) -> Path:
     return path
 
 
+def plot_reliability(results: dict[str, dict], path: Path) -> Path:
+    """Reliability diagram of the collision head at the first and last prediction step, one line per model."""
+    steps = sorted({step for res in results.values() for step in res.get("collision_calibration", {})}, key=int)
+    fig, axes = plt.subplots(1, len(steps), figsize=(4.4 * len(steps), 4.2), constrained_layout=True, squeeze=False)
+    for ax, step in zip(axes[0], steps):
+        ax.plot([0, 1], [0, 1], ls=":", color="grey", label="calibrated")
+        for label, res in results.items():
+            cal = res.get("collision_calibration", {}).get(step)
+            if cal:
+                ax.plot(cal["mean_prob"], cal["frequency"], marker="o", label=f"{label} (ECE {cal['ece']:.3f})")
+        ax.set_title(f"collision, prediction step {step}")
+        ax.set_xlabel("predicted probability (bin mean)")
+        ax.set_ylabel("observed frequency")
+        ax.set_xlim(0, 1), ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_confusions(label: str, result: dict, path: Path) -> Path:
     """Row-normalised confusion matrices at the evaluated steps for one model."""
     steps = list(result["confusion"])
@@ -87,7 +108,7 @@ def plot_confusions(label: str, result: dict, path: Path) -> Path:
 def markdown_table(results: dict[str, dict]) -> str:
     """One row per model: step-0 and last-step headline metrics, OOD AUROC when present."""
     head = ["model", "samples", "F1 step 0 (95% CI)", "vs first model (95% CI)", "F1 step 0 stride 1/2/3", "persistence F1 step 0 (by stride)", "F1 last", "acc step 0",
-            "coll. AUROC 0", "bump. AUROC 0", "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
+            "coll. AUROC 0", "coll. ECE 0 / last", "bump. AUROC 0", "disp err last (m)", "event MI last", "OOD AUROC (event MI)", "OOD AUROC (KL-PaiDE)"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, res in results.items():
         s = res["per_step"]
@@ -100,7 +121,9 @@ def markdown_table(results: dict[str, dict]) -> str:
         cells = [label, str(res["samples"]), _with_interval(s["macro_f1"][0], res.get("f1_step0_ci")),
                  _signed_with_interval(res.get("f1_step0_vs_first")), by_stride, persistence, f"{s['macro_f1'][-1]:.3f}",
                  f"{s['accuracy'][0]:.3f}",
-                 f"{s['collision_auroc'][0]:.3f}", f"{s['bumpy_auroc'][0]:.3f}", f"{s['displacement_error_m'][-1]:.3f}",
+                 f"{s['collision_auroc'][0]:.3f}",
+                 f"{s['collision_ece'][0]:.3f} / {s['collision_ece'][-1]:.3f}" if "collision_ece" in s else "-",
+                 f"{s['bumpy_auroc'][0]:.3f}", f"{s['displacement_error_m'][-1]:.3f}",
                  f"{res['uncertainty']['event_mi']['mean'][-1]:.4f}",
                  f"{ood['event_mi']['auroc']:.3f}" if ood else "-", f"{ood['kl_paide']['auroc']:.3f}" if ood else "-"]
         rows.append("| " + " | ".join(cells) + " |")

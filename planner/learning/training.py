@@ -65,6 +65,7 @@ class TrainSettings:
     weight_decay: float = 1e-4
     grad_clip: float = 10.0
     strides: tuple[int, ...] = (1, 2, 3)
+    label_rule: str = "stride_priority"  # how a stride's event is labelled (planner.learning.windows)
     split: SplitSpec = field(default_factory=SplitSpec)
     flip: bool = True
     jitter: float = 0.2
@@ -101,7 +102,7 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     if not train_eps:
         raise DataError(f"{settings.data_dir}: the split leaves no training episodes")
     base_spec = WindowSpec(horizon=cfg.horizon, strides=settings.strides, image_size=cfg.image_size, frames=cfg.frames,
-                           frame_gap=cfg.frame_gap_steps, seed=settings.seed)
+                           frame_gap=cfg.frame_gap_steps, seed=settings.seed, label_rule=settings.label_rule)
     train_ds = WindowDataset(train_eps, WindowSpec(**{**base_spec.__dict__, "flip": settings.flip, "jitter": settings.jitter}))
     val_ds = WindowDataset(val_eps, base_spec) if val_eps else None
 
@@ -170,6 +171,7 @@ def _provenance(settings: TrainSettings, info: DatasetInfo, split: dict) -> dict
         "split_spec": dict(settings.split.__dict__),
         "split": split,
         "strides": list(settings.strides),
+        "label_rule": settings.label_rule,
         "seed": settings.seed,
         "bootstrap": settings.bootstrap,
         "epochs": settings.epochs,
@@ -181,7 +183,7 @@ def _resume(ckpt_path: Path, state_path: Path, settings: TrainSettings, provenan
     ensemble, saved = load_checkpoint(ckpt_path, expect_config=settings.model)
     if ensemble.size != settings.ensemble_size:
         raise CheckpointError(f"{ckpt_path} has {ensemble.size} members, the config asks for {settings.ensemble_size}")
-    for key in ("data", "split", "strides", "seed", "bootstrap"):
+    for key in ("data", "split", "strides", "label_rule", "seed", "bootstrap"):
         if saved.get(key) != provenance[key]:
             raise CheckpointError(
                 f"{ckpt_path} was trained with another {key} ({saved.get(key)!r:.200} vs {provenance[key]!r:.200}); "
@@ -210,7 +212,7 @@ def window_statistics(dataset: WindowDataset, max_windows: int = 4000) -> dict:
     for i in picks:
         pos, start, count = (int(v) for v in dataset.index[i])
         for k in spec.strides[:count]:
-            windows.append(make_window(dataset.episodes[pos], start, k, spec.horizon, spec.strides[-1]))
+            windows.append(make_window(dataset.episodes[pos], start, k, spec.horizon, spec.strides[-1], spec.label_rule))
     disp = np.stack([w["displacement"] for w in windows])
     return {
         "disp_rms": np.sqrt(np.mean(disp**2, axis=0)),
@@ -223,7 +225,8 @@ def window_statistics(dataset: WindowDataset, max_windows: int = 4000) -> dict:
 def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int = 256) -> Normalization:
     """Image channel mean/std from evenly spaced unaugmented frames; displacement scale = per-step RMS (floor 5 cm)."""
     spec = dataset.spec
-    plain = WindowDataset(dataset.episodes, WindowSpec(spec.horizon, spec.strides, spec.image_size, seed=spec.seed))
+    plain = WindowDataset(dataset.episodes, WindowSpec(spec.horizon, spec.strides, spec.image_size, seed=spec.seed,
+                                                       label_rule=spec.label_rule))
     picks = np.linspace(0, len(plain) - 1, min(max_images, len(plain))).astype(int)
     images = torch.stack([plain[int(i)]["image"] for i in picks])  # current frames only: stats are per colour channel
     mean = images.mean((0, 2, 3))

@@ -2,8 +2,12 @@
 
 A window starts at row t with a stride of k frames (k = 1, 2, 3 stands for 1x, 2x, 3x
 speed). Step j = 1..H covers rows t+(j-1)k+1 .. t+jk: its action is the mean of the
-actions applied over those frames, its event class and displacement are those of row
-t+jk, and it is a collision (bumpy) step if any covered row is. Windows never cross an
+actions applied over those frames, its displacement is that of row t+jk, and it is a
+collision (bumpy) step if any covered row is. Its event class follows `label_rule`:
+`stride_priority` (the default) takes the sim's own priority over all covered rows (the
+first obstacle met in any of them, else jump if any row is one, else the last row's
+surface): a planner that skips 0.4 s must know what it passes in that 0.4 s.
+`last_frame` (checkpoints trained before that rule) takes row t+jk's class alone. Windows never cross an
 episode boundary. An episode that ends in a collision is padded as BADGR does: rows past
 the end repeat the last row (collision stays 1, the car stays put) and the action is the
 last one applied; every other episode only yields windows that fit inside it.
@@ -15,7 +19,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from offroad_types import EVENT_INDEX, OBSTACLE_CLASSES
 from planner.learning.shards import Episode
+
+LABEL_RULES = ("stride_priority", "last_frame")
+_OBSTACLE_IDS = np.array([EVENT_INDEX[name] for name in OBSTACLE_CLASSES])
+_JUMP = EVENT_INDEX["jump"]
+
+
+def stride_events(events: np.ndarray) -> np.ndarray:
+    """Event class per step of (H, k) covered rows' classes by the sim's priority (see module doc)."""
+    obstacle = np.isin(events, _OBSTACLE_IDS)
+    jump = events == _JUMP
+    first_obstacle = events[np.arange(len(events)), np.argmax(obstacle, axis=1)]
+    return np.where(obstacle.any(axis=1), first_obstacle, np.where(jump.any(axis=1), _JUMP, events[:, -1]))
 
 
 def valid_strides(episode: Episode, horizon: int, strides: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -30,7 +47,8 @@ def valid_strides(episode: Episode, horizon: int, strides: tuple[int, ...]) -> t
     return starts[keep], np.asarray(count)[keep]
 
 
-def make_window(episode: Episode, start: int, stride: int, horizon: int, max_stride: int) -> dict[str, np.ndarray]:
+def make_window(episode: Episode, start: int, stride: int, horizon: int, max_stride: int,
+                label_rule: str = "stride_priority") -> dict[str, np.ndarray]:
     """Actions (H, 2) and targets of the window at `start` with `stride` (see module doc).
 
     The throttle feature is the mean throttle times stride / max_stride, so throttle 1 at
@@ -53,7 +71,8 @@ def make_window(episode: Episode, start: int, stride: int, horizon: int, max_str
         "actions": actions.astype(np.float32),
         "speed": np.asarray(episode.speed[start] * stride / max_stride, dtype=np.float32),
         "event_now": np.asarray(episode.event[start], dtype=np.int64),  # label-persistence reference only
-        "event": episode.event[target].astype(np.int64),
+        "event": (stride_events(episode.event[rows]) if label_rule == "stride_priority"
+                  else episode.event[target]).astype(np.int64),
         "collision": episode.collision[rows].max(axis=1).astype(np.float32),
         "bumpy": episode.bumpy[rows].max(axis=1).astype(np.float32),
         "displacement": displacement.astype(np.float32),
