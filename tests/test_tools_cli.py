@@ -36,7 +36,8 @@ def assert_refused(proc: subprocess.CompletedProcess, tool: str, *fragments: str
     (["goal_latlon=[47.5,8.5]"], ["goal_latlon=[47.5, 8.5]", "outside the map"]),
     (["vehicle.world=nope"], ["vehicle.world", "'nope'", "available: default, ood"]),
     (["vehicle=mavlink", "goal=[80,0]"], ["goal is 80.0 m from the origin", "vehicle.geofence_radius_m=50"]),
-], ids=["goal_shape", "goal_off_map", "goal_latlon_off_map", "unknown_world", "goal_outside_geofence"])
+    (["vehicle=mavlink", "+vehicle.bogus=1"], ["vehicle: ", "unexpected keyword argument 'bogus'"]),
+], ids=["goal_shape", "goal_off_map", "goal_latlon_off_map", "unknown_world", "goal_outside_geofence", "vehicle_key"])
 def test_bad_goal_or_world_is_refused_before_the_car_moves(tmp_path, overrides, fragments):
     proc = run_tool("drive", "planner=pursuit", f"hydra.run.dir={tmp_path}", *overrides)
     assert_refused(proc, "drive", *fragments)

@@ -166,6 +166,15 @@ def build_planner(cfg: DictConfig) -> Planner:
         raise
 
 
+def build_vehicle(cfg: DictConfig):
+    """The configured vehicle; a constructor's error (a bad key or value) is re-raised as 'vehicle: <its message>'."""
+    try:
+        return instantiate(cfg.vehicle)
+    except InstantiationException as exc:
+        cause = exc.__cause__
+        raise ValueError(f"vehicle: {cause if cause is not None else str(exc).splitlines()[0]}") from None
+
+
 def check_model_camera(cfg: DictConfig, planner: Planner) -> None:
     """Refuse to drive the in-process sim with a model trained on another camera than the sim renders.
 
@@ -260,8 +269,8 @@ def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     with user_errors("tools.drive", ValueError):  # CheckpointError is one
         planner = check_inputs(cfg)
-    with user_errors("tools.drive", InstantiationException):
-        vehicle = instantiate(cfg.vehicle)
+    with user_errors("tools.drive", ValueError):
+        vehicle = build_vehicle(cfg)
     try:
         summary = drive_once(vehicle, planner, cfg, out_dir)
     except VEHICLE_ERRORS as exc:
