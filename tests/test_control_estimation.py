@@ -108,7 +108,7 @@ def test_estimates_below_gps_error_on_a_pybullet_drive():
 
     dynamics = ROOT / "models" / "dynamics.yaml"
     params = load_dynamics(dynamics)[0] if dynamics.is_file() else VehicleParams()
-    vehicle = SimVehicle(world="default", world_seed=1, episode_seed=0)
+    vehicle = SimVehicle(world="default", world_seed=3, episode_seed=0)  # the scripted weave hits nothing there
     vehicle.start()
     try:
         mhe = MovingHorizonEstimator(params)
