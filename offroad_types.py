@@ -1,6 +1,6 @@
 """Plain types shared by sim, vehicle_link and planner: event classes, commands, observations, geodesy.
 
-This is the one module every package may import (DESIGN.md, "Dependency direction").
+This is the one module every package may import (docs/architecture.md, the dependency direction).
 It holds data and tiny pure functions only; no simulator, no link, no model.
 """
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# Fixed order of the 9 event classes (DESIGN.md); index = class id everywhere.
+# Fixed order of the 9 event classes; index = class id everywhere.
 EVENT_CLASSES: tuple[str, ...] = (
     "tree",
     "other_obstacle",

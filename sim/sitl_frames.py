@@ -1,7 +1,7 @@
 """Frame conversions at the ArduPilot boundary: world ENU -> NED, body FLU -> FRD, attitude as
 ArduPilot's 3-2-1 Euler angles (roll, pitch, yaw) of the FRD body in NED.
 
-The sim works in ENU with an FLU body (DESIGN.md); ArduPilot's JSON backend wants NED and FRD
+The sim works in ENU with an FLU body (docs/architecture.md); ArduPilot's JSON backend wants NED and FRD
 (libraries/SITL/examples/JSON/readme.md). Both swaps are their own inverse.
 """
 

@@ -59,7 +59,10 @@ def test_killed_collection_keeps_complete_shards_and_resumes_to_the_same_data(tm
     collect(reference, "episodes=4", "workers=1", "seed=5")
     cmd = [sys.executable, "-m", "tools.collect", f"out_dir={killed}", f"hydra.run.dir={killed}_hydra",
            "episodes=4", "workers=1", "seed=5", *FAST]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    scratch = tmp_path / "tmp"  # a killed process cannot remove its scratch folder: keep it out of /tmp
+    scratch.mkdir()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "TMPDIR": str(scratch)})
     deadline = time.time() + 300
     while time.time() < deadline and not list((killed / "shards").glob("*.h5")):
         time.sleep(0.05)

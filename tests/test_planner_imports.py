@@ -1,4 +1,4 @@
-"""DESIGN.md dependency rule: the planner package imports neither sim nor vehicle_link."""
+"""The dependency rule (docs/architecture.md): the planner package imports neither sim nor vehicle_link."""
 
 import ast
 from pathlib import Path

@@ -1,7 +1,7 @@
 """The planner interface every planner implements (pursuit bring-up, hybrid CMA-ES/NMPC), plus shared guards.
 
 A planner sees only Observations and returns Commands, so the same object drives the sim
-and the real car (DESIGN.md: planner imports neither sim nor vehicle_link).
+and the real car (docs/architecture.md: planner imports neither sim nor vehicle_link).
 """
 
 from __future__ import annotations
