@@ -1,4 +1,0 @@
-- data_dir=data/v2/heldout120
-- split=all
-- ood_dir=data/v2/ood_test
-- checkpoints=[outputs/v2/transformer_h10/ensemble.pt,outputs/v2/transformer_h10_2x/ensemble.pt,outputs/v3/transformer_h10_4x/ensemble.pt]

@@ -1,4 +1,0 @@
-- data_dir=data/v2/heldout120
-- split=all
-- ood_dir=data/v2/ood_test
-- checkpoints=[models/transformer_h20.pt,outputs/v3/transformer_h20_4x/ensemble.pt]

@@ -1,3 +1,0 @@
-- data_dir=data/v2/synth20k
-- ood_dir=data/v2/ood_test
-- checkpoints=[outputs/v2/transformer_h10_k1/ensemble.pt,outputs/v2/transformer_h10/ensemble.pt,outputs/v2/lstm_h10_k1/ensemble.pt,outputs/v2/lstm_h10/ensemble.pt]
