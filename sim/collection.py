@@ -43,7 +43,7 @@ class EpisodeSummary:
     class_counts: tuple[int, ...]
     world_seed: int
     end_reason: str
-    encounters: tuple[tuple[int, int], ...] = ()  # per obstacle class: (approaches, crashes)
+    encounters: tuple[tuple[int, int], ...]  # per obstacle class: (approaches, crashes)
 
 
 def encounters(event: np.ndarray, collision: np.ndarray) -> tuple[tuple[int, int], ...]:
@@ -153,8 +153,8 @@ def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSumm
         "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
         "end_reasons": {r: sum(1 for s in summaries.values() if s.end_reason == r) for r in
                         sorted({s.end_reason for s in summaries.values()})},
-        "encounters": {name: {"approaches": int(sum(s.encounters[i][0] for s in summaries.values() if s.encounters)),
-                              "crashes": int(sum(s.encounters[i][1] for s in summaries.values() if s.encounters))}
+        "encounters": {name: {"approaches": int(sum(s.encounters[i][0] for s in summaries.values())),
+                              "crashes": int(sum(s.encounters[i][1] for s in summaries.values()))}
                        for i, name in enumerate(OBSTACLE_CLASSES)},
         "frames_per_second": round(fps, 2),
         "image_shape": [cfg.sim.sensors.camera.height, cfg.sim.sensors.camera.width, 3],

@@ -65,10 +65,9 @@ class ExplorationPolicy:
             if near:
                 self.chased = near[int(self.rng.integers(len(near)))]
                 return self._intercept(x, y, 1.0)
-        if kind == "obstacle":
+            options = []  # nobody in reach: the goal below
+        elif kind == "obstacle":
             options = [(o.x, o.y) for o in L.obstacles]
-        elif kind == "human":
-            options = []
         elif kind == "ramp":
             options = [(r.x, r.y) for r in L.ramps]
         elif kind == "road":

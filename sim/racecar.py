@@ -109,7 +109,7 @@ class Racecar:
             self.client.changeDynamics(self.body, wheel, lateralFriction=self.cfg.wheel_friction)
         self.steer_angle = 0.0
         self._sent_steer = None
-        self._braking = False
+        self._brake_torque = None  # the holding torque last sent, None while the motor drives
         self._surface_of_wheel = [-1] * len(WHEELS)
         self._velocities.clear()
         self.after_physics_step()
@@ -138,10 +138,10 @@ class Racecar:
         if command.throttle <= self.cfg.neutral_throttle:
             self._hold_wheels(self.cfg.drag_brake_decel + min(1.0, max(0.0, brake)) * self.cfg.brake_decel)
         else:
-            if self._braking:  # release the holding motor, or it would fight the drive torque
+            if self._brake_torque is not None:  # release the holding motor, or it would fight the drive torque
                 self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
                                                       targetVelocities=[0.0] * len(WHEELS), forces=[0.0] * len(WHEELS))
-                self._braking = False
+                self._brake_torque = None
             force = self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * command.throttle
             torque = force * WHEEL_RADIUS / len(WHEELS)
             # positive joint torque drives the car forward (checked in tests)
@@ -154,11 +154,15 @@ class Racecar:
                                            self._pos, p.WORLD_FRAME)
 
     def _hold_wheels(self, decel: float) -> None:
-        """Brake: every wheel is driven toward zero spin with at most the torque that gives `decel` m/s^2."""
+        """Brake: every wheel is driven toward zero spin with at most the torque that gives `decel` m/s^2.
+
+        Sent only when the torque changes: the motor keeps its setting between physics steps.
+        """
         torque = self.mass * decel * WHEEL_RADIUS / len(WHEELS)
-        self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
-                                              targetVelocities=[0.0] * len(WHEELS), forces=[torque] * len(WHEELS))
-        self._braking = True
+        if torque != self._brake_torque:
+            self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
+                                                  targetVelocities=[0.0] * len(WHEELS), forces=[torque] * len(WHEELS))
+            self._brake_torque = torque
 
     def update_grip(self, surface_under: Callable[[float, float], int]) -> None:
         """Scale each wheel's sideways friction by the grip of the surface under it."""
