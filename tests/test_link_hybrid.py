@@ -1,64 +1,36 @@
-"""The hybrid planner drives a Rover over MAVLink unchanged: the MJPEG camera stream in, RC overrides out.
+"""The hybrid planner drives a Rover over MAVLink unchanged, closed loop: docs/sitl.md's hybrid command
+against the Rover peer playing SITL, whose servo outputs move the bridge's PyBullet car, whose live
+camera stream (MJPEG) is what the planner sees.
 
-The stream repeats one sim render, so the images say nothing about where the car goes: this checks
-the plumbing (camera, estimator on telemetry, throttle and steering out, stop at the goal), with a
-goal close enough that the static view cannot lead the car astray.
+This checks the plumbing end to end (camera in, MHE on telemetry, CMA-ES steering and NMPC throttle
+out as RC overrides, stop at the goal), so the goal is 6 m ahead of world 0's start on open ground:
+how often the hybrid planner reaches far goals is measured by `tools.evaluate_drive`, not here.
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import threading
-from pathlib import Path
+import math
 
 import pytest
 
-from rover_peer import RoverPeer, free_port
-from sim.mjpeg_server import MjpegServer
-from sim.simulator import OffroadSim
-from test_link_drive import mavlink_overrides
+from test_sitl_drive import bridge, documented, drive_documented, published_world  # noqa: F401  (bridge: a fixture)
 
-REPO = Path(__file__).resolve().parent.parent
+AHEAD_M = 6.0
 
 
-def camera_view():
-    """What the sim car's camera sees at the start of world 0 (a real render, not a test pattern)."""
-    sim = OffroadSim("default")
-    try:
-        return sim.reset(0, 0).observation.image
-    finally:
-        sim.close()
-
-
-@pytest.mark.timeout(180)
-def test_hybrid_planner_drives_a_rover_to_a_goal_over_mavlink(tmp_path):
-    image, stop = camera_view(), threading.Event()
-    stream = MjpegServer(port=0)
-
-    def publish() -> None:
-        while not stop.wait(0.1):
-            stream.publish(image)
-
-    publisher = threading.Thread(target=publish, daemon=True)
-    publisher.start()
-    port = free_port()
-    try:
-        with RoverPeer(f"udpout:127.0.0.1:{port}") as peer:
-            proc = subprocess.run(
-                [sys.executable, "-m", "tools.drive", f"hydra.run.dir={tmp_path}", "planner=hybrid",
-                 *mavlink_overrides(port, peer), f"vehicle.camera={stream.url}", "goal=[4.0,0.0]", "duration_s=60"],
-                cwd=REPO, capture_output=True, text=True, timeout=150)
-            assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-            assert not peer.armed
-    finally:
-        stop.set()
-        publisher.join()
-        stream.close()
-    assert json.loads((tmp_path / "summary.json").read_text())["end_reason"] == "goal", proc.stdout[-2000:]
+@pytest.mark.timeout(300)
+def test_documented_hybrid_planner_reaches_a_goal_ahead_over_mavlink(bridge, tmp_path):  # noqa: F811
+    (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if "planner=hybrid" in c]
+    start = published_world(bridge)["start"]
+    goal = (start["x"] + AHEAD_M * math.cos(start["yaw"]), start["y"] + AHEAD_M * math.sin(start["yaw"]))
+    output, summary, rest = drive_documented(command, bridge, tmp_path, goal=goal)
+    assert summary["end_reason"] == "goal", output[-3000:]
+    assert rest < 1.5, f"came to rest {rest:.2f} m from the goal"
     rows = [json.loads(line)["diagnostics"] for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
     driving = [d for d in rows if d["status"] == "driving"]
-    assert len(driving) >= 3 and all(d["estimator_status"] in ("warming_up", "ok") for d in driving)
-    assert all(k in driving[-1] for k in ("time_estimator_s", "time_steering_s", "time_nmpc_s", "theta"))
+    estimator = [d["estimator_status"] for d in driving]
+    assert len(driving) >= 10 and set(estimator) <= {"warming_up", "ok", "max_iterations"}, estimator
+    assert estimator.count("ok") >= len(estimator) / 2, estimator  # the window fills and the MHE converges
+    assert all(k in driving[-1] for k in ("time_estimator_s", "time_steering_s", "time_nmpc_s", "theta", "sigma_plan"))
     assert rows[-1]["status"] == "at_goal"

@@ -56,15 +56,26 @@ def bridge():
         proc.wait(timeout=20)
 
 
-def drive_documented(command: list[str], bridge_ports: tuple[int, int], out: Path, **peer_kwargs) -> tuple[str, dict, float]:
-    """Run a documented drive command against the peer-as-SITL; (output, summary, distance from goal at rest)."""
+def published_world(bridge_ports: tuple[int, int]) -> dict:
+    """The bridge's /world.json: goal, start and car pose in local ENU metres."""
+    return json.loads(urllib.request.urlopen(f"http://127.0.0.1:{bridge_ports[1]}/world.json", timeout=5).read())
+
+
+def drive_documented(command: list[str], bridge_ports: tuple[int, int], out: Path, goal: tuple[float, float] | None = None,
+                     **peer_kwargs) -> tuple[str, dict, float]:
+    """Run a documented drive command against the peer-as-SITL; (output, summary, distance from goal at rest).
+
+    `goal` (local ENU metres) overrides the published goal, as `goal=[x,y]` does for a user."""
     udp, http = bridge_ports
-    world = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{http}/world.json", timeout=5).read())
+    world = published_world(bridge_ports)
+    if goal is not None:
+        world["goal"] = {"x": goal[0], "y": goal[1]}
+    extra = [] if goal is None else [f"goal=[{goal[0]:.3f},{goal[1]:.3f}]"]
     mavlink = free_port(socket.SOCK_STREAM)
     with RoverPeer(f"tcpin:127.0.0.1:{mavlink}", car=JsonCar(udp), home=documented_home(), **peer_kwargs) as peer:
         proc = subprocess.run([sys.executable, *command[1:], f"hydra.run.dir={out}", f"vehicle.url=tcp:127.0.0.1:{mavlink}",
                                f"vehicle.camera=http://127.0.0.1:{http}/stream.mjpg",
-                               f"vehicle.world_url=http://127.0.0.1:{http}/world.json"],
+                               f"vehicle.world_url=http://127.0.0.1:{http}/world.json", *extra],
                               cwd=ROOT, capture_output=True, text=True, timeout=150)
         output = proc.stdout + proc.stderr
         assert proc.returncode == 0, output[-3000:]
