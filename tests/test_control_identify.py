@@ -105,8 +105,8 @@ def test_settings_name_the_bad_key():
             IdentifySettings(**{"data_dir": "data", **kwargs})
 
 
-def run_identify(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "tools.identify", f"hydra.run.dir={tmp_path / 'out'}", "progress=false", *args]
+def run_identify(tmp_path: Path, *args: str, progress: bool = False) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "tools.identify", f"hydra.run.dir={tmp_path / 'out'}", f"progress={str(progress).lower()}", *args]
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
 
 
@@ -146,7 +146,7 @@ def test_identify_on_sim_data_beats_the_paper_parameters_and_writes_a_loadable_f
 ])
 def test_bad_input_exits_2_with_one_line(args, message, tmp_path):
     (tmp_path / "empty").mkdir()
-    result = run_identify(tmp_path, *(a.format(empty=tmp_path / "empty") for a in args))
+    result = run_identify(tmp_path, *(a.format(empty=tmp_path / "empty") for a in args), progress=True)  # no bar either
     assert result.returncode == 2
     assert result.stderr.startswith("tools.identify: error: ") and result.stderr.count("\n") == 1
     assert message in result.stderr

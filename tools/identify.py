@@ -171,7 +171,7 @@ def main(cfg: DictConfig) -> None:
         settings = settings_from_cfg(cfg)
         if not isinstance(cfg.plot_segments, int) or cfg.plot_segments < 0:
             raise ValueError(f"plot_segments: must be a non-negative integer, got {cfg.plot_segments!r}")
-        with tqdm(desc="fit", unit="iter", disable=not cfg.progress) as bar:
+        with tqdm(desc="fit", unit="iter", disable=not cfg.progress, delay=1.0) as bar:  # no bar before the data is read
             def on_iteration(cost: float) -> None:
                 bar.update(1)
                 bar.set_postfix(cost=f"{cost:.4g}")
