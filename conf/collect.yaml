@@ -1,4 +1,4 @@
-# python -m tools.collect out_dir=DIR episodes=N workers=W seed=S world=default
+# python -m tools.collect out_dir=DIR episodes=N workers=W seed=S world=default [shard=i shards=K]
 defaults:
   - world: default
   - sim: default
@@ -9,6 +9,8 @@ workers: 2
 seed: 0
 episodes_per_world: 4        # consecutive episodes share a world (new start pose and goal)
 overwrite: false
+shard: 0                     # this job's part of a collection in `shards` jobs: the episodes with
+shards: 1                    # index % shards == shard, written to out_dir/part_<shard>/ (1: out_dir itself)
 exploration:
   target_weights:            # how often each kind of target is drawn (1 for kinds not named):
     human: 2.0               # obstacle, human, ramp, mud, wet_leaves, waterhole, road, goal

@@ -3,7 +3,9 @@ always matches the shards on disk, and resume by skipping episodes already writt
 
 An episode depends only on (seed, episode index): its world seed and episode seed are
 derived from them, and the simulator rebuilds its client at every reset, so the data is
-the same whatever the number of workers or the order episodes ran in.
+the same whatever the number of workers or the order episodes ran in. The same holds
+across jobs: job `shard` of `shards` collects the episodes with index % shards == shard into
+out_dir/part_<shard>/, each file the same bytes as in a one-job collection.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from sim.labels import near_distances
 from sim.simulator import OffroadSim
 
 MANIFEST = "manifest.json"
+PART_PREFIX = "part_"
 
 
 class CollectionError(ValueError):
@@ -118,11 +121,35 @@ def _work(args: tuple[int, int, int, str, dict]) -> EpisodeSummary:
 
 
 # ---- orchestration ----------------------------------------------------------------------
+def job_part(cfg: DictConfig) -> tuple[int, int]:
+    """(shard, shards) of this job; (0, 1), one job for the whole dataset, when the config has no such keys."""
+    return cfg.get("shard", 0), cfg.get("shards", 1)
+
+
+def part_episodes(cfg: DictConfig) -> list[int]:
+    """The episode indices this job collects: every one, or those with index % shards == shard."""
+    shard, shards = job_part(cfg)
+    return list(range(shard, int(cfg.episodes), shards))
+
+
+def dataset_root(cfg: DictConfig) -> Path:
+    """Where this job writes: out_dir itself, or out_dir/part_<shard> when the collection has several jobs."""
+    shard, shards = job_part(cfg)
+    return Path(cfg.out_dir) if shards == 1 else Path(cfg.out_dir) / f"{PART_PREFIX}{shard}"
+
+
 def validate(cfg: DictConfig) -> Path:
     """Check counts and the output directory before any work starts; return the dataset root."""
-    for key in ("episodes", "workers", "episodes_per_world"):
-        if not isinstance(cfg[key], int) or cfg[key] <= 0:
-            raise CollectionError(f"{key} must be a positive integer, got {cfg[key]!r}")
+    shard, shards = job_part(cfg)
+    for key, value in (("episodes", cfg.episodes), ("workers", cfg.workers),
+                       ("episodes_per_world", cfg.episodes_per_world), ("shards", shards)):
+        if not isinstance(value, int) or value <= 0:
+            raise CollectionError(f"{key} must be a positive integer, got {value!r}")
+    if not isinstance(shard, int) or not 0 <= shard < shards:
+        raise CollectionError(f"shard must be an integer in 0..shards-1 = 0..{shards - 1}, got {shard!r}")
+    if shards > cfg.episodes:
+        raise CollectionError(f"shards must be at most episodes ({cfg.episodes}) so every job has an episode, "
+                              f"got {shards}")
     if cfg.out_dir is None or str(cfg.out_dir).strip() == "":
         raise CollectionError("out_dir is required, e.g. out_dir=data/run1")
     try:
@@ -130,7 +157,8 @@ def validate(cfg: DictConfig) -> Path:
         target_probabilities(OmegaConf.to_container(cfg.exploration.target_weights))
     except ValueError as err:
         raise CollectionError(str(err)) from None
-    root = Path(cfg.out_dir)
+    _check_layout(cfg)
+    root = dataset_root(cfg)
     manifest = root / MANIFEST
     if manifest.exists() and not cfg.overwrite:
         old = json.loads(manifest.read_text())
@@ -142,14 +170,43 @@ def validate(cfg: DictConfig) -> Path:
     return root
 
 
+def _check_layout(cfg: DictConfig) -> None:
+    """Refuse to mix a one-job collection with parts in out_dir, or parts of another collection."""
+    out, shards = Path(cfg.out_dir), job_part(cfg)[1]
+    parts = sorted(out.glob(f"{PART_PREFIX}*")) if out.is_dir() else []
+    if shards == 1:
+        if parts:
+            raise CollectionError(f"out_dir {out} holds a collection in parts ({parts[0].name}, ...); "
+                                  "collect into it with the same shards=K, or use another out_dir")
+        return
+    if (out / MANIFEST).exists():
+        raise CollectionError(f"out_dir {out} holds a one-job collection (manifest.json); "
+                              "collect the parts into another out_dir")
+    if cfg.overwrite:
+        return
+    fingerprint = config_fingerprint(cfg)
+    for part in parts:
+        if not (part / MANIFEST).is_file():
+            continue
+        other = json.loads((part / MANIFEST).read_text())
+        count = other.get("part", {}).get("count")
+        if count != shards:
+            raise CollectionError(f"{part} is part of a collection in {count} parts, this job asks for "
+                                  f"shards={shards}; use the same shards=K or another out_dir")
+        if other.get("fingerprint") != fingerprint:
+            raise CollectionError(f"{part} was collected with a different config or seed; every part of a "
+                                  "collection needs the same one (or pass overwrite=true)")
+
+
 def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSummary], fps: float) -> dict:
-    """Write manifest.json (atomically) describing exactly the shards in `summaries`."""
+    """Write manifest.json (atomically) describing exactly the shards in `summaries` (of this job's episodes)."""
+    owned = part_episodes(cfg)
     counts = np.sum([s.class_counts for s in summaries.values()], axis=0) if summaries else np.zeros(len(EVENT_CLASSES))
     manifest = {
         "samples": int(sum(s.samples for s in summaries.values())),
         "episodes": len(summaries),
-        "episodes_requested": int(cfg.episodes),
-        "complete": all(i in summaries for i in range(cfg.episodes)),
+        "episodes_requested": len(owned),
+        "complete": all(i in summaries for i in owned),
         "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
         "end_reasons": {r: sum(1 for s in summaries.values() if s.end_reason == r) for r in
                         sorted({s.end_reason for s in summaries.values()})},
@@ -166,6 +223,9 @@ def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSumm
         "code_version": code_version(),
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
+    shard, shards = job_part(cfg)
+    if shards > 1:
+        manifest["part"] = {"index": shard, "count": shards, "dataset_episodes": int(cfg.episodes)}
     tmp = root / (MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=2))
     os.replace(tmp, root / MANIFEST)
@@ -182,15 +242,16 @@ def collect(cfg: DictConfig) -> dict:
     shards.mkdir(parents=True, exist_ok=True)
     for stale in shards.glob("*.tmp"):  # left by an interrupted run: never complete
         stale.unlink()
-    summaries = {s.index: s for s in map(read_summary, sorted(shards.glob("*.h5"))) if s.index < cfg.episodes}
-    todo = [i for i in range(cfg.episodes) if i not in summaries]
+    owned = set(part_episodes(cfg))
+    summaries = {s.index: s for s in map(read_summary, sorted(shards.glob("*.h5"))) if s.index in owned}
+    todo = [i for i in part_episodes(cfg) if i not in summaries]
     write_manifest(root, cfg, summaries, 0.0)
     started, written = time.perf_counter(), 0
     weights = OmegaConf.to_container(cfg.exploration.target_weights)
     jobs = [(int(cfg.seed), i, int(cfg.episodes_per_world), str(root), weights) for i in todo]
     world_cfg = OmegaConf.to_container(cfg.world, resolve=True)
     sim_cfg = OmegaConf.to_container(cfg.sim, resolve=True)
-    bar = tqdm(total=cfg.episodes, initial=len(summaries), unit="ep", desc="collect", disable=not cfg.progress)
+    bar = tqdm(total=len(owned), initial=len(summaries), unit="ep", desc="collect", disable=not cfg.progress)
     pool, finished = None, False
     try:
         if cfg.workers == 1:
@@ -198,8 +259,9 @@ def collect(cfg: DictConfig) -> dict:
             results = map(_work, jobs)
         else:
             pool = mp.get_context("spawn").Pool(cfg.workers, _init_worker, (world_cfg, sim_cfg))
-            # a world's episodes go to one worker together, so each worker builds each world once
-            results = pool.imap_unordered(_work, jobs, chunksize=int(cfg.episodes_per_world))
+            # a world's episodes (of this job) go to one worker together, so each worker builds each world once
+            chunk = -(-int(cfg.episodes_per_world) // job_part(cfg)[1])
+            results = pool.imap_unordered(_work, jobs, chunksize=chunk)
         for summary in results:
             summaries[summary.index] = summary
             written += summary.samples
@@ -221,7 +283,7 @@ def collect(cfg: DictConfig) -> dict:
         # a worker may have finished a shard the loop had not yet seen: the manifest lists it too
         for path in shards.glob("*.h5"):
             summary = read_summary(path)
-            if summary.index < cfg.episodes and summary.index not in summaries:
+            if summary.index in owned and summary.index not in summaries:
                 summaries[summary.index] = summary
                 written += summary.samples
         fps = written / max(time.perf_counter() - started, 1e-9) if written else 0.0

@@ -1,19 +1,19 @@
-"""`python -m tools.collect out_dir=DIR episodes=N workers=W seed=S world=default [preview=true]`
+"""`python -m tools.collect out_dir=DIR episodes=N workers=W seed=S world=default [preview=true] [shard=i shards=K]`
 
 Collects synthetic driving data from the procedural sim into HDF5 shards + manifest.json
-(docs/dataset.md). Rerunning the same command resumes an interrupted collection.
+(docs/dataset.md). Rerunning the same command resumes an interrupted collection. With
+shards=K, job shard=i collects its part of the same dataset into DIR/part_i/.
 """
 
 from __future__ import annotations
 
 import signal
 import sys
-from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
-from sim.collection import CollectionError, class_table, collect
+from sim.collection import CollectionError, class_table, collect, dataset_root
 from sim.dataset_writer import SHARD_DIR
 from sim.preview import write_preview
 from tools.cli import check_folder, user_errors
@@ -37,10 +37,11 @@ def main(cfg: DictConfig) -> None:
               file=sys.stderr)
         sys.exit(130)
     print(f"\n{class_table(manifest)}\n")
+    root = dataset_root(cfg)
+    part = f" (part {cfg.shard} of {cfg.shards})" if cfg.shards > 1 else ""
     print(f"{manifest['samples']} samples in {manifest['episodes']} episodes, "
-          f"{manifest['frames_per_second']:.1f} labelled frames/s; dataset at {cfg.out_dir}")
+          f"{manifest['frames_per_second']:.1f} labelled frames/s; dataset at {root}{part}")
     if cfg.preview:
-        root = Path(cfg.out_dir)
         out = write_preview(sorted((root / SHARD_DIR).glob("*.h5")), root / "preview.png", cfg.preview_frames, cfg.seed)
         print(f"preview written to {out}")
 
