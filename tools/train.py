@@ -1,6 +1,7 @@
 """`python -m tools.train data_dir=DIR model=transformer horizon=20 ensemble.size=5 epochs=E`.
 
-Trains (or resumes) an ensemble of predictive models; see docs/models.md.
+Trains (or resumes) an ensemble of predictive models; see docs/models.md. Under
+`torchrun --nproc_per_node=N -m tools.train ...` the N processes train one model together.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from planner.learning.distributed import process_group_from_env
 from planner.models.checkpoint import CheckpointError
 from planner.learning.losses import LossWeights
 from planner.models.config import ModelConfig
@@ -49,10 +51,13 @@ def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
 
 @hydra.main(version_base=None, config_path="../conf", config_name="train")
 def main(cfg: DictConfig) -> None:
-    """Train, then print where the checkpoint and logs went."""
+    """Train (in every torchrun process), then print where the checkpoint and logs went (rank 0)."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     with user_errors("tools.train", DataError, CheckpointError, ValueError, TypeError):  # TypeError: an unknown key
-        result = train(settings_from_cfg(cfg), out_dir)
+        with process_group_from_env() as ranks:
+            result = train(settings_from_cfg(cfg), out_dir)
+    if not ranks.main:
+        return
     if result.resumed_from_epoch:
         print(f"resumed from epoch {result.resumed_from_epoch}")
     last = result.history[-1] if result.history else {}

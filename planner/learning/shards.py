@@ -1,7 +1,8 @@
 """Read and validate a dataset directory (docs/dataset.md): manifest, shards, per-episode labels.
 
-Only the small per-row arrays are loaded here; images stay on disk and are read by
-`planner.learning.data` one frame at a time.
+A directory of parts (part_0/ ... part_<K-1>/, one per collection job) reads as the one
+dataset they make up. Only the small per-row arrays are loaded here; images stay on disk
+(in their part) and are read by `planner.learning.data` one frame at a time.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import numpy as np
 from offroad_types import EVENT_CLASSES
 
 REQUIRED_DATASETS = ("images", "actions", "event", "collision", "bumpy", "pose", "speed")
+PART_PREFIX = "part_"
+PARTS_AGREE_ON = ("fingerprint", "seed", "world", "image_shape", "dt")  # what every part of one dataset shares
 
 
 class DataError(ValueError):
@@ -72,11 +75,34 @@ class DatasetInfo:
 
 
 def load_dataset(root: str | Path) -> DatasetInfo:
-    """Validate `root` against docs/dataset.md and load every episode's labels; DataError if not."""
+    """Validate `root` (a dataset, or a directory of its parts) against docs/dataset.md and load every
+    episode's labels; DataError if not."""
     root = Path(root).expanduser()
-    manifest_path = root / "manifest.json"
     if not root.is_dir():
         raise DataError(f"data_dir {root} does not exist or is not a directory")
+    parts = part_dirs(root)
+    if not parts:
+        return _load_one(root)
+    if (root / "manifest.json").exists():
+        raise DataError(f"data_dir {root} holds both a manifest.json and parts ({parts[0][1].name}, ...); "
+                        "a dataset is one or the other")
+    return _load_parts(root, parts)
+
+
+def part_dirs(root: Path) -> list[tuple[int, Path]]:
+    """The part_<i> folders of `root` as (i, path), sorted by i; DataError for a part_ name without a number."""
+    parts = []
+    for path in root.glob(f"{PART_PREFIX}*"):
+        suffix = path.name[len(PART_PREFIX):]
+        if not path.is_dir() or not suffix.isdigit():
+            raise DataError(f"{path} is not a part folder (expected {PART_PREFIX}<index>/ as tools.collect shards=K writes)")
+        parts.append((int(suffix), path))
+    return sorted(parts)
+
+
+def _load_one(root: Path) -> DatasetInfo:
+    """One dataset directory: manifest.json and shards/."""
+    manifest_path = root / "manifest.json"
     if not manifest_path.is_file():
         raise DataError(f"data_dir {root} has no manifest.json; is it a `tools.collect` output?")
     try:
@@ -101,6 +127,76 @@ def load_dataset(root: str | Path) -> DatasetInfo:
         episodes.append(episode)
     episodes.sort(key=lambda ep: ep.index)
     return DatasetInfo(root=root, manifest=manifest, episodes=tuple(episodes), image_shape=image_shape)
+
+
+def _load_parts(root: Path, parts: list[tuple[int, Path]]) -> DatasetInfo:
+    """The parts of one collection as one dataset: each complete, all agreeing, every episode once."""
+    for i, path in parts:
+        if not (path / "manifest.json").is_file() or not any((path / "shards").glob("episode_*.h5")):
+            raise DataError(f"{path} is incomplete: no manifest.json or no episodes yet; run or rerun its job "
+                            f"(tools.collect shard={i} shards=K) to finish it")
+    loaded = [(i, _load_one(path)) for i, path in parts]
+    first = loaded[0][1]
+    count = first.manifest.get("part", {}).get("count")
+    total = first.manifest.get("part", {}).get("dataset_episodes")
+    for i, info in loaded:
+        part = info.manifest.get("part", {})
+        if part.get("index") != i or part.get("count") != count or part.get("dataset_episodes") != total:
+            raise DataError(f"{info.root}: its manifest's part {part} does not match the folder name or {parts[0][1].name}'s "
+                            f"(part {first.manifest.get('part')}); every part must come from one tools.collect shards=K")
+        for key in PARTS_AGREE_ON:
+            if info.manifest.get(key) != first.manifest.get(key):
+                raise DataError(f"{info.root} differs from {first.root} in {key} ({info.manifest.get(key)!r} vs "
+                                f"{first.manifest.get(key)!r}): the parts were collected with different configs or seeds")
+        expected = len(range(i, total, count))
+        if len(info.episodes) != expected or not info.manifest.get("complete"):
+            raise DataError(f"{info.root} is incomplete: {len(info.episodes)} of its {expected} episodes; rerun its job "
+                            f"(shard={i} shards={count}) to finish it, or use that part alone as data_dir")
+        for ep in info.episodes:
+            if ep.index % count != i:
+                raise DataError(f"{ep.path} holds episode {ep.index}, which belongs to {PART_PREFIX}{ep.index % count}")
+    missing = sorted(set(range(count)) - {i for i, _ in loaded})
+    if missing:
+        raise DataError(f"data_dir {root}: {', '.join(f'{PART_PREFIX}{i}' for i in missing)} of {count} parts missing; "
+                        f"run their jobs (shard={missing[0]} shards={count} ...)")
+    episodes = sorted((ep for _, info in loaded for ep in info.episodes), key=lambda ep: ep.index)
+    if [ep.index for ep in episodes] != list(range(total)):
+        raise DataError(f"data_dir {root}: the parts' episode indices are not 0..{total - 1} once each")
+    return DatasetInfo(root=root, manifest=merge_manifests([info.manifest for _, info in loaded]),
+                       episodes=tuple(episodes), image_shape=first.image_shape)
+
+
+def merge_manifests(manifests: list[dict]) -> dict:
+    """The manifest of the dataset the parts make up: counts summed, shared keys kept, each part listed."""
+    first = manifests[0]
+
+    def summed(key: str) -> dict:
+        out: dict = {}
+        for m in manifests:
+            for name, value in m.get(key, {}).items():
+                out[name] = ({k: out.get(name, {}).get(k, 0) + v for k, v in value.items()} if isinstance(value, dict)
+                             else out.get(name, 0) + value)
+        return out
+
+    versions = sorted({m.get("code_version", "") for m in manifests})
+    return {
+        "samples": sum(m["samples"] for m in manifests),
+        "episodes": sum(m["episodes"] for m in manifests),
+        "episodes_requested": first["part"]["dataset_episodes"],
+        "complete": all(m.get("complete") for m in manifests),
+        "class_counts": {name: summed("class_counts").get(name, 0) for name in EVENT_CLASSES},
+        "end_reasons": dict(sorted(summed("end_reasons").items())),
+        "encounters": summed("encounters"),
+        "frames_per_second": round(sum(m.get("frames_per_second", 0.0) for m in manifests), 2),
+        **{key: first.get(key) for key in PARTS_AGREE_ON},
+        "world_seeds": dict(sorted(((k, v) for m in manifests for k, v in m.get("world_seeds", {}).items()),
+                                   key=lambda kv: int(kv[0]))),
+        "code_version": ",".join(versions),
+        "config": first.get("config", {}),
+        "parts": [{"index": m["part"]["index"], "episodes": m["episodes"], "samples": m["samples"],
+                   "frames_per_second": m.get("frames_per_second"), "code_version": m.get("code_version")}
+                  for m in manifests],
+    }
 
 
 def _read_episode(path: Path) -> tuple[Episode, tuple[int, int, int]]:

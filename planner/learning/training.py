@@ -2,7 +2,9 @@
 
 Deterministic for a seed: member initialisation, bootstrap resamples, sample order,
 strides, augmentation and dropout are all drawn from generators seeded by (seed, epoch),
-so a resumed run ends with the same weights as an uninterrupted one.
+so a resumed run ends with the same weights as an uninterrupted one. Under torchrun each
+process takes its share of every batch (planner.learning.distributed) and rank 0 alone
+validates and writes.
 """
 
 from __future__ import annotations
@@ -17,11 +19,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.distributed as dist
 from torch.utils.data import DataLoader, RandomSampler
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from offroad_types import EVENT_CLASSES
+from planner.learning import distributed
+from planner.learning.distributed import RankBatches, Ranks
 from planner.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from planner.learning.data import WindowDataset, WindowSpec
 from planner.models.ensemble import Ensemble, Normalization
@@ -90,8 +95,12 @@ class TrainResult:
 def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     """Train (or resume) the ensemble described by `settings`, writing into `out_dir`."""
     out_dir = Path(out_dir)
+    ranks = distributed.current()
+    if settings.batch_size % ranks.world:
+        raise ValueError(f"batch_size must be a multiple of the number of processes ({ranks.world}), "
+                         f"got {settings.batch_size}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(compute_threads(settings.threads, settings.num_workers))
+    torch.set_num_threads(compute_threads(settings.threads, settings.num_workers, ranks.local_world))
     cfg = settings.model
     info = load_dataset(settings.data_dir)
     split = split_episodes(
@@ -126,16 +135,20 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
         "bumpy_pos_weight": positive_weight(stats["bumpy_rate"]),
         "weights": settings.loss,
     }
-    writer = SummaryWriter(str(out_dir / "tb"))
+    if ranks.world > 1:
+        dist.barrier()  # every rank has decided fresh start or resume before rank 0 writes again
+    writer = SummaryWriter(str(out_dir / "tb")) if ranks.main else None
     best_path = out_dir / BEST_NAME
     try:
         for epoch in range(start_epoch, settings.epochs):
             _set_lr(optimizer, settings.lr * 0.5 * (1 + math.cos(math.pi * epoch / settings.epochs)))
-            train_stats = _train_epoch(ensemble, optimizer, train_ds, counts, loss_args, settings, epoch)
-            val_stats = evaluate_loss(ensemble, val_ds, loss_args, settings) if val_ds else {}
+            train_stats = _train_epoch(ensemble, optimizer, train_ds, counts, loss_args, settings, epoch, ranks)
             record = {"epoch": epoch + 1, **{f"train/{k}": v for k, v in train_stats.items()}}
-            record.update({f"val/{k}": v for k, v in val_stats.items()})
             history.append(record)
+            if not ranks.main:
+                continue
+            val_stats = evaluate_loss(ensemble, val_ds, loss_args, settings) if val_ds else {}
+            record.update({f"val/{k}": v for k, v in val_stats.items()})
             for key, value in record.items():
                 if key != "epoch":
                     writer.add_scalar(key, value, epoch + 1)
@@ -149,17 +162,19 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
             if score[-1] <= min(score):
                 shutil.copyfile(ckpt_path, best_path)
     finally:
-        writer.close()
+        if writer is not None:
+            writer.close()
     return TrainResult(ckpt_path, best_path, out_dir / "tb", history, start_epoch)
 
 
-def compute_threads(threads: int | None, num_workers: int) -> int:
-    """torch intra-op threads: as given, or the cores left after the DataLoader workers.
+def compute_threads(threads: int | None, num_workers: int, processes: int = 1) -> int:
+    """torch intra-op threads: as given, or this process's share of the cores (`processes` training
+    processes on the machine) left after its DataLoader workers.
 
     More threads than free cores makes every op wait for a descheduled thread: on a busy
     2-core machine 2 threads trained 5x slower than 1.
     """
-    return threads or max(1, (os.cpu_count() or 1) - num_workers)
+    return threads or max(1, (os.cpu_count() or 1) // processes - num_workers)
 
 
 def _provenance(settings: TrainSettings, info: DatasetInfo, split: dict) -> dict:
@@ -260,11 +275,14 @@ def _set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
         group["lr"] = lr
 
 
-def _loader(dataset: WindowDataset, settings: TrainSettings, generator: torch.Generator | None) -> DataLoader:
-    sampler = None
-    if generator is not None:
-        sampler = RandomSampler(dataset, num_samples=settings.samples_per_epoch, generator=generator)
-    return DataLoader(dataset, batch_size=settings.batch_size, sampler=sampler, num_workers=settings.num_workers)
+def _loader(dataset: WindowDataset, settings: TrainSettings, generator: torch.Generator | None,
+            ranks: Ranks = Ranks()) -> DataLoader:
+    """In order (validation), or shuffled by `generator` with each batch cut to this rank's share (training)."""
+    if generator is None:
+        return DataLoader(dataset, batch_size=settings.batch_size, num_workers=settings.num_workers)
+    sampler = RandomSampler(dataset, num_samples=settings.samples_per_epoch, generator=generator)
+    return DataLoader(dataset, batch_sampler=RankBatches(sampler, settings.batch_size, ranks),
+                      num_workers=settings.num_workers)
 
 
 def clip_per_member(ensemble: Ensemble, max_norm: float) -> None:
@@ -278,14 +296,19 @@ def clip_per_member(ensemble: Ensemble, max_norm: float) -> None:
 
 def train_step(
     ensemble: Ensemble, optimizer: torch.optim.Optimizer, batch: dict, sample_weights: torch.Tensor, loss_args: dict,
-    grad_clip: float,
+    grad_clip: float, ranks: Ranks = Ranks(),
 ) -> dict[str, float]:
-    """One optimisation step of all members on a shared batch; returns the mean loss terms."""
+    """One optimisation step of all members on a shared batch (this rank's share of it); returns the mean loss terms."""
     raw = ensemble(batch["image"], batch["actions"], batch["speed"])
     terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
-    loss, parts = ensemble_loss(terms, sample_weights)
+    if ranks.world == 1:
+        loss, parts = ensemble_loss(terms, sample_weights)
+    else:
+        loss, member_terms = distributed.global_ensemble_loss(terms, sample_weights)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
+    if ranks.world > 1:
+        parts = distributed.sum_gradients(list(ensemble.parameters()), member_terms)
     if grad_clip > 0:
         clip_per_member(ensemble, grad_clip)
     optimizer.step()
@@ -294,19 +317,19 @@ def train_step(
 
 def _train_epoch(
     ensemble: Ensemble, optimizer: torch.optim.Optimizer, dataset: WindowDataset, counts: torch.Tensor, loss_args: dict,
-    settings: TrainSettings, epoch: int,
+    settings: TrainSettings, epoch: int, ranks: Ranks,
 ) -> dict[str, float]:
-    """One pass over the training windows (or `samples_per_epoch` of them)."""
+    """One pass over the training windows (or `samples_per_epoch` of them), this rank's share of each batch."""
     ensemble.train()
     torch.manual_seed(settings.seed * 7919 + epoch)  # dropout
     dataset.epoch = epoch
     generator = torch.Generator().manual_seed(settings.seed * 104729 + epoch)
     sums: dict[str, float] = {}
     batches = 0
-    bar = tqdm(_loader(dataset, settings, generator), desc=f"epoch {epoch + 1}/{settings.epochs}",
-               disable=not settings.progress, leave=False)
+    bar = tqdm(_loader(dataset, settings, generator, ranks), desc=f"epoch {epoch + 1}/{settings.epochs}",
+               disable=not settings.progress or not ranks.main, leave=False)
     for batch in bar:
-        parts = train_step(ensemble, optimizer, batch, counts[:, batch["episode"]], loss_args, settings.grad_clip)
+        parts = train_step(ensemble, optimizer, batch, counts[:, batch["episode"]], loss_args, settings.grad_clip, ranks)
         for k, v in parts.items():
             sums[k] = sums.get(k, 0.0) + v
         batches += 1
