@@ -80,6 +80,44 @@ def check_settings(out_dir: Path, settings: dict) -> None:
                          "use a new hydra.run.dir")
 
 
+def world_seeds(cfg: DictConfig) -> list[int]:
+    """The world seeds an evaluation drives: first_world .. first_world + worlds - 1."""
+    return list(range(int(cfg.first_world), int(cfg.first_world) + int(cfg.worlds)))
+
+
+def drive_worlds(cfg: DictConfig, out_dir: Path) -> None:
+    """Drive every world not yet finished in out_dir; KeyboardInterrupt when a run is interrupted."""
+    for seed in tqdm(world_seeds(cfg), desc="worlds", unit="world", disable=not cfg.progress):
+        run_dir = out_dir / f"world_{seed}"
+        if not is_finished(run_dir) and drive_world(cfg, seed, run_dir) in CUT_SHORT:
+            raise KeyboardInterrupt  # an error is re-raised by drive_once; only an interrupt gets here
+
+
+def score_worlds(cfg: DictConfig, out_dir: Path) -> tuple[dict, str, Path]:
+    """Score the driven worlds; write closed_loop.json, closed_loop.md and trajectories.png; return (result, table, figure)."""
+    seeds = world_seeds(cfg)
+    sim_cfg = load_group_config("sim", "default", cfg.vehicle.sim_overrides)
+    world_cfg = load_group_config("world", cfg.vehicle.world)
+    layouts = {seed: generate_layout(world_cfg, seed) for seed in seeds}
+    weights = ReturnWeights(int(sim_cfg.max_episode_steps), float(cfg.score.position_weight),
+                            float(cfg.score.bumpiness_weight))
+    scores = {seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt), weights) for seed in seeds}
+    for seed, score in scores.items():
+        if score["hit"]:
+            score["hit_approach"] = hit_approach(out_dir / f"world_{seed}", layouts[seed], score["hit"], HIT_LOOKBACK_S,
+                                                 float(sim_cfg.control_dt), sim_cfg.sensors.camera)
+    totals = aggregate(scores)
+    records = {seed: read_records(out_dir / f"world_{seed}" / "drive.jsonl") for seed in seeds}
+    totals["planning_ms"] = timing_stats([record for seed in seeds for record in records[seed]])
+    result = {"planner": cfg.planner._target_, "checkpoint": cfg.checkpoint, "world": cfg.vehicle.world,
+              "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}
+    (out_dir / "closed_loop.json").write_text(json.dumps(result, indent=2))
+    table = markdown(scores, totals)
+    (out_dir / "closed_loop.md").write_text(table + "\n")
+    runs = {seed: (*path_of(records[seed]), scores[seed], layouts[seed], speeds_of(records[seed])) for seed in seeds}
+    return result, table, plot_runs(runs, out_dir / "trajectories.png")
+
+
 @hydra.main(version_base=None, config_path="../conf", config_name="evaluate_drive")
 def main(cfg: DictConfig) -> None:
     if int(cfg.worlds) < 1:
@@ -95,36 +133,14 @@ def main(cfg: DictConfig) -> None:
     with user_errors("tools.evaluate_drive", ValueError):  # CheckpointError is one
         check_inputs(cfg)
         check_settings(out_dir, driving_settings(cfg))
-    seeds = list(range(int(cfg.first_world), int(cfg.first_world) + int(cfg.worlds)))
     try:
-        for seed in tqdm(seeds, desc="worlds", unit="world", disable=not cfg.progress):
-            run_dir = out_dir / f"world_{seed}"
-            if not is_finished(run_dir) and drive_world(cfg, seed, run_dir) in CUT_SHORT:
-                raise KeyboardInterrupt  # an error is re-raised by drive_once; only an interrupt gets here
+        drive_worlds(cfg, out_dir)
     except KeyboardInterrupt:
         print(f"\ninterrupted: finished worlds are kept in {out_dir}; rerun with hydra.run.dir={out_dir} to resume",
               file=sys.stderr)
         sys.exit(130)
-    sim_cfg = load_group_config("sim", "default", cfg.vehicle.sim_overrides)
-    world_cfg = load_group_config("world", cfg.vehicle.world)
-    layouts = {seed: generate_layout(world_cfg, seed) for seed in seeds}
-    weights = ReturnWeights(int(sim_cfg.max_episode_steps), float(cfg.score.position_weight),
-                            float(cfg.score.bumpiness_weight))
-    scores = {seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt), weights) for seed in seeds}
-    for seed, score in scores.items():
-        if score["hit"]:
-            score["hit_approach"] = hit_approach(out_dir / f"world_{seed}", layouts[seed], score["hit"], HIT_LOOKBACK_S,
-                                                 float(sim_cfg.control_dt), sim_cfg.sensors.camera)
-    totals = aggregate(scores)
-    records = {seed: read_records(out_dir / f"world_{seed}" / "drive.jsonl") for seed in seeds}
-    totals["planning_ms"] = timing_stats([record for seed in seeds for record in records[seed]])
-    (out_dir / "closed_loop.json").write_text(json.dumps(
-        {"planner": cfg.planner._target_, "checkpoint": cfg.checkpoint, "world": cfg.vehicle.world,
-         "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}, indent=2))
-    table = markdown(scores, totals)
-    (out_dir / "closed_loop.md").write_text(table + "\n")
-    runs = {seed: (*path_of(records[seed]), scores[seed], layouts[seed], speeds_of(records[seed])) for seed in seeds}
-    figure = plot_runs(runs, out_dir / "trajectories.png")
+    result, table, figure = score_worlds(cfg, out_dir)
+    totals = result["totals"]
     print(table)
     plan = totals["planning_ms"].get("plan_time", {})
     print(f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions "

@@ -55,21 +55,17 @@ def warn_training_overlap(path: str, run: dict, cfg: DictConfig) -> None:
         print(f"tools.evaluate_model: {warning}", file=sys.stderr, flush=True)
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="evaluate_model")
-def main(cfg: DictConfig) -> None:
-    """Evaluate every given checkpoint on the same data and write results."""
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
-    torch.set_num_threads(compute_threads(cfg.threads, cfg.num_workers))
-    paths = [str(p) for p in cfg.checkpoints] + ([str(cfg.checkpoint)] if cfg.checkpoint else [])
-    if not paths:
-        fail("tools.evaluate_model", "give checkpoint=FILE or checkpoints=[FILE,...]")
-    with user_errors("tools.evaluate_model", DataError, CheckpointError, ValueError):
-        check_data_dirs(cfg)
-        runs = [
-            evaluate_checkpoint(p, cfg.data_dir, cfg.split, cfg.ood_dir, cfg.batch_size, cfg.num_workers, cfg.seed,
-                                episode_every=cfg.episode_every)
-            for p in paths
-        ]
+def evaluate_models(cfg: DictConfig, paths: list[str], out_dir: Path) -> tuple[dict, str, list[Path]]:
+    """Score every checkpoint on the same data; write metrics.json, metrics.md and figures; return (results, table, figures).
+
+    DataError, CheckpointError and ValueError (a bad data dir or checkpoint) reach the caller.
+    """
+    check_data_dirs(cfg)
+    runs = [
+        evaluate_checkpoint(p, cfg.data_dir, cfg.split, cfg.ood_dir, cfg.batch_size, cfg.num_workers, cfg.seed,
+                            episode_every=cfg.episode_every)
+        for p in paths
+    ]
     for path, run in zip(paths, runs):
         warn_training_overlap(path, run, cfg)
     for run in runs[1:]:
@@ -82,6 +78,19 @@ def main(cfg: DictConfig) -> None:
                plot_reliability(results, out_dir / "reliability.png")]
     for i, (label, res) in enumerate(results.items()):
         figures.append(plot_confusions(label, res, out_dir / f"confusion_{i}.png"))
+    return results, table, figures
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="evaluate_model")
+def main(cfg: DictConfig) -> None:
+    """Evaluate every given checkpoint on the same data and write results."""
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    torch.set_num_threads(compute_threads(cfg.threads, cfg.num_workers))
+    paths = [str(p) for p in cfg.checkpoints] + ([str(cfg.checkpoint)] if cfg.checkpoint else [])
+    if not paths:
+        fail("tools.evaluate_model", "give checkpoint=FILE or checkpoints=[FILE,...]")
+    with user_errors("tools.evaluate_model", DataError, CheckpointError, ValueError):
+        _, table, figures = evaluate_models(cfg, paths, out_dir)
     print(table)
     print(f"metrics written to {out_dir / 'metrics.json'} and {out_dir / 'metrics.md'}")
     print("figures: " + ", ".join(str(f) for f in figures))
