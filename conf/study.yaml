@@ -5,7 +5,7 @@
 #   evaluate_model tools.evaluate_model of the trained checkpoint on its held-out test episodes (and ood data)
 #   evaluate_drive tools.evaluate_drive: closed loop on drive.worlds sim worlds with `planner`
 # A stage whose output exists complete is reused (the job log says so). Every seed comes from this config,
-# so rerunning a job reproduces it. Read the results: python -m tools.aggregate <the multirun dir>
+# so rerunning a job reproduces it. The multirun ends by writing aggregate.md (python -m tools.aggregate DIR).
 defaults:
   - world: default          # the collection's world
   - sim: default            # the collection's sim (camera, labels, episode length)
@@ -61,12 +61,10 @@ hydra:
   callbacks:
     output_dir_check:
       _target_: tools.cli.OutputDirCheck
-  job:
-    config:
-      override_dirname:
-        exclude_keys: [experiment]
+    study_report:             # after -m: aggregate.csv / aggregate.md in the sweep dir, failed jobs named
+      _target_: tools.study.StudyReport
   run:
     dir: outputs/study/${name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: multirun/study/${name}/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.override_dirname}
+    subdir: ${hydra.job.num}     # a job's overrides: <job dir>/.hydra/overrides.yaml

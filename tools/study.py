@@ -3,8 +3,8 @@
 A study is a Hydra multirun: the experiment file (conf/experiment/) sets `hydra.sweeper.params`, the
 launcher runs one job per sweep point, and each job runs the stages of conf/study.yaml in order
 (tools/study_stages.py) and writes metrics.json (scalars and per-step curves) into its job dir.
-`python -m tools.aggregate DIR` reads the multirun dir into one table. A job that fails writes its
-error into its log (`study.log`) and the others go on. Before any job starts, the config of every
+The multirun ends by writing the sweep's table (tools.aggregate). A job whose config is refused
+writes its error into its log (`study.log`), the others go on, and the multirun lists it and exits 1. Before any job starts, the config of every
 value of every swept key is composed once: an unknown experiment or key is one line, exit code 2.
 """
 
@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import hydra
+from hydra.experimental.callback import Callback
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from hydra.utils import to_absolute_path
@@ -33,8 +34,21 @@ NEEDS = {"train": "collect", "evaluate_model": "train"}
 METRICS = "metrics.json"
 
 
-class StudyJobError(Exception):
-    """A job of a multirun refused its config: Hydra marks the job failed and the sweep's other jobs go on."""
+class StudyReport(Callback):
+    """Hydra callback: after a study's multirun, write its aggregate table and name every failed job in one line each."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        """aggregate.csv / aggregate.md in the sweep dir; exit code 1 when a job failed."""
+        from tools.aggregate import aggregate
+
+        root = Path(config.hydra.sweep.dir)
+        jobs, _, _ = aggregate(root, root)
+        failed = [job for job in jobs if job.status != "ok"]
+        print(f"{len(jobs) - len(failed)} of {len(jobs)} jobs finished; table: {root / 'aggregate.md'}", flush=True)
+        for job in failed:
+            print(f"{TOOL}: error: job {job.path.relative_to(root)} failed: {job.error}", file=sys.stderr, flush=True)
+        if failed:
+            sys.exit(1)
 
 
 def check_stages(stages: list[str]) -> list[str]:
@@ -94,14 +108,14 @@ def main(cfg: DictConfig) -> None:
         run_stages(cfg, out_dir)
     except (ValueError, TypeError) as exc:  # a bad value: a tool's own one-line error
         message = str(exc) or type(exc).__name__
-        log.error("job failed: %s", message)
+        log.error("%s", message)
         if os.environ.get(DEBUG_ENV) == "1":
             raise
         if hydra_cfg.mode == RunMode.MULTIRUN:
-            raise StudyJobError(message) from None
+            return  # the job log holds the error; the sweep's other jobs go on and StudyReport lists this one
         fail(TOOL, message)
     except Exception as exc:
-        log.error("job failed: %s: %s", type(exc).__name__, exc)
+        log.error("%s: %s", type(exc).__name__, exc)
         raise
     print(f"metrics written to {out_dir / METRICS}", flush=True)
 

@@ -79,5 +79,6 @@ def preflight(tool: str, args: list[str]) -> list[str]:
     multirun = any(arg in MULTIRUN_FLAGS for arg in args)
     if multirun and "joblib" in str(base.hydra.launcher.get("_target_", "")) and \
             not any(o.get_key_element() == "hydra.launcher.n_jobs" for o in overrides):
-        args = [*args, f"hydra.launcher.n_jobs={len(os.sched_getaffinity(0))}"]
+        at = args.index(texts[-1]) + 1  # beside the other overrides: argparse takes them as one block
+        args = [*args[:at], f"hydra.launcher.n_jobs={len(os.sched_getaffinity(0))}", *args[at:]]
     return args

@@ -1,12 +1,15 @@
 """Scalar and per-step metrics from the outputs of tools.train, tools.evaluate_model and tools.evaluate_drive.
 
 Plain dict in, flat dict out, so tools.study's metrics.json and tools.aggregate's tables name every
-metric the same way. No planner or torch import: reading result files needs neither.
+metric the same way; and the t-interval of a metric over seed replicates. No planner or torch import:
+reading result files needs neither.
 """
 
 from __future__ import annotations
 
 import math
+
+from scipy import stats
 
 MODEL_CURVES = ("macro_f1", "accuracy", "collision_auroc", "collision_ece", "bumpy_auroc", "displacement_error_m")
 MODEL_UNCERTAINTY = ("event_mi", "collision_mi")  # epistemic terms (planner.learning.evaluation.UNCERTAINTY_MEASURES)
@@ -68,3 +71,14 @@ def train_scalars(history: list[dict]) -> dict[str, float]:
     out = {"epochs": float(len(history))}
     out.update({k: _finite(v) for k, v in last.items() if k != "epoch"})
     return {k: v for k, v in out.items() if v is not None}
+
+
+def t_interval(values: list[float]) -> tuple[float, float, float]:
+    """(mean, low, high): the 95% t-interval of the mean; low = high = nan with fewer than two values."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, math.nan, math.nan
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    half = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
+    return mean, mean - half, mean + half

@@ -120,8 +120,12 @@ def evaluate_model_stage(cfg: DictConfig, checkpoint: Path, data_dir: Path, ood_
 
     path = out_dir / "metrics.json"
     if path.is_file():
+        done = next(iter(json.loads(path.read_text())["models"].values()))
+        if (done["checkpoint"], done["data_dir"], (done.get("ood") or {}).get("data_dir")) != \
+                (str(checkpoint), str(data_dir), None if ood_dir is None else str(ood_dir)):
+            raise ValueError(f"{out_dir} holds an evaluation of another checkpoint or data; use a new hydra.sweep.dir")
         log.info("evaluate_model: reusing %s", path)
-        return next(iter(json.loads(path.read_text())["models"].values())), "reused"
+        return done, "reused"
     settings = OmegaConf.merge(tool_defaults("evaluate_model"), cfg.evaluate_model, {
         "checkpoint": str(checkpoint), "data_dir": str(data_dir), "ood_dir": None if ood_dir is None else str(ood_dir)})
     torch.set_num_threads(compute_threads(settings.threads, settings.num_workers))

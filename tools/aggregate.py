@@ -1,0 +1,242 @@
+"""`python -m tools.aggregate DIR [--out DIR]`: one table of a multirun dir, whatever launcher ran it.
+
+Finds every Hydra job under DIR (its `.hydra/overrides.yaml`) of tools.study, tools.train,
+tools.evaluate_model or tools.evaluate_drive and reads its metrics: the study's metrics.json,
+evaluate_model's metrics.json, evaluate_drive's closed_loop.json, the history in train's
+ensemble.pt. A job without metrics is `failed`, with the error its log recorded (tools.study logs
+it) or, under submitit, the last line of the job's .err file or the error in its result .pkl.
+Writes aggregate.csv (a row per job: status, error, every override, every scalar), aggregate.md
+(the rows, then means with 95% t-intervals over seed replicates) and figures where they apply.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import pickle
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from tools.cli import check_folder, fail
+from tools.study_metrics import drive_scalars, model_per_step, model_scalars, t_interval, train_scalars
+
+TOOL = "tools.aggregate"
+SEED_KEY = re.compile(r"(^|[._/])(planner_)?seed$")  # seed, planner_seed, collect.seed, planner.seed: replicates
+MAIN_METRICS = ("goal_rate", "collision_rate", "mean_return", "mean_progress", "mean_speed_m_s", "mean_uncertainty",
+                "macro_f1@0", "macro_f1@last", "collision_auroc@0", "displacement_error_m@last", "uncertainty/event_mi",
+                "ood_auroc/event_mi", "val/total")  # the columns of aggregate.md when present (the csv has all)
+LOG_ERROR = re.compile(r"\]\[ERROR\] - (.*)$")
+
+
+@dataclass
+class Job:
+    """One Hydra job dir: its overrides, whether it finished, its scalars and per-step curves, or its error."""
+
+    path: Path
+    overrides: dict[str, str]
+    status: str = "ok"
+    error: str = ""
+    scalars: dict[str, float] = field(default_factory=dict)
+    per_step: dict[str, list] = field(default_factory=dict)
+
+
+def parse_overrides(path: Path) -> dict[str, str]:
+    """.hydra/overrides.yaml as key -> value text (a leading + or ~ dropped from the key)."""
+    pairs = yaml.safe_load(path.read_text()) or []
+    return dict((key.lstrip("+~"), value) for key, _, value in (str(p).partition("=") for p in pairs))
+
+
+def read_metrics(job_dir: Path) -> tuple[dict, dict]:
+    """(scalars, per-step curves) of whichever tool's output the job dir holds; both empty when none."""
+    scalars, per_step = {}, {}
+    metrics = job_dir / "metrics.json"
+    if metrics.is_file():
+        data = json.loads(metrics.read_text())
+        if "scalars" in data:  # tools.study
+            return data["scalars"], data.get("per_step", {})
+        models = data.get("models", {})  # tools.evaluate_model: one entry per checkpoint
+        for label, run in models.items():
+            prefix = "" if len(models) == 1 else f"{label}: "
+            scalars.update({prefix + k: v for k, v in model_scalars(run).items()})
+            per_step.update({prefix + k: v for k, v in model_per_step(run).items()})
+    closed_loop = job_dir / "closed_loop.json"
+    if closed_loop.is_file():
+        scalars.update(drive_scalars(json.loads(closed_loop.read_text())))
+    checkpoint = job_dir / "ensemble.pt"
+    if checkpoint.is_file():
+        import torch  # only a train job needs it
+
+        info = torch.load(checkpoint, map_location="cpu", weights_only=True).get("info", {})
+        scalars.update(train_scalars(info.get("history", [])))
+    return scalars, per_step
+
+
+def log_error(job_dir: Path) -> str:
+    """The last ERROR line of the job's Hydra log files, if any."""
+    found = ""
+    for log_file in sorted(job_dir.glob("*.log")):
+        for line in log_file.read_text(errors="replace").splitlines():
+            match = LOG_ERROR.search(line)
+            if match:
+                found = match.group(1).strip()
+    return found
+
+
+def submitit_error(job_dir: Path, root: Path) -> str:
+    """Under submitit: the error in the job's result .pkl, else the last line of its .err file."""
+    hydra_file = job_dir / ".hydra" / "hydra.yaml"
+    if not hydra_file.is_file():
+        return ""
+    job_id = str((yaml.safe_load(hydra_file.read_text()) or {}).get("hydra", {}).get("job", {}).get("id", ""))
+    if not job_id:
+        return ""
+    for result in sorted(root.rglob(f".submitit/**/{job_id}_*_result.pkl")):
+        try:
+            outcome, value = pickle.loads(result.read_bytes())
+        except Exception:  # a result pickled by another version: fall back to the .err file
+            break
+        if outcome == "error":
+            return str(value).strip().splitlines()[-1]
+        error = getattr(value, "_return_value", None)
+        if isinstance(error, BaseException):
+            return f"{type(error).__name__}: {error}"
+    for err in sorted(root.rglob(f".submitit/**/{job_id}_*_log.err")):
+        lines = [line for line in err.read_text(errors="replace").splitlines() if line.strip()]
+        if lines:
+            return lines[-1].strip()
+    return ""
+
+
+def find_jobs(root: Path) -> list[Job]:
+    """Every Hydra job dir under root (not submitit's own folders), in path order, with its metrics or error."""
+    jobs = []
+    for overrides in sorted(root.rglob(".hydra/overrides.yaml")):
+        job_dir = overrides.parent.parent
+        if ".submitit" in job_dir.relative_to(root).parts:
+            continue
+        job = Job(job_dir, parse_overrides(overrides))
+        job.scalars, job.per_step = read_metrics(job_dir)
+        if not job.scalars:
+            job.status = "failed"
+            job.error = (log_error(job_dir) or submitit_error(job_dir, root)
+                         or "no metrics and no error recorded (still running, killed, or see the launcher's output)")
+        jobs.append(job)
+    return sorted(jobs, key=lambda j: _natural(str(j.path.relative_to(root))))
+
+
+def _natural(text: str) -> list:
+    """Sort key that orders job 10 after job 9."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text)]
+
+
+def varying_keys(jobs: list[Job]) -> list[str]:
+    """Override keys whose value differs between jobs (or is missing in some), in first-seen order."""
+    keys = list(dict.fromkeys(k for job in jobs for k in job.overrides))
+    return [k for k in keys if len({job.overrides.get(k) for job in jobs}) > 1]
+
+
+def group_label(job: Job, keys: list[str]) -> str:
+    """The job's varying overrides other than seeds: jobs with the same label are replicates."""
+    return " ".join(f"{k}={job.overrides[k]}" for k in keys if k in job.overrides and not SEED_KEY.search(k)) or "all"
+
+
+def groups(jobs: list[Job], keys: list[str]) -> dict[str, list[Job]]:
+    """The finished jobs by group label, in first-seen order."""
+    out: dict[str, list[Job]] = {}
+    for job in jobs:
+        if job.status == "ok":
+            out.setdefault(group_label(job, keys), []).append(job)
+    return out
+
+
+def metric_columns(jobs: list[Job]) -> list[str]:
+    """Every scalar of the finished jobs, in first-seen order."""
+    return list(dict.fromkeys(k for job in jobs for k in job.scalars))
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return "-" if math.isnan(value) else f"{value:.4g}"
+    return str(value)
+
+
+def write_csv(jobs: list[Job], root: Path, path: Path) -> None:
+    """A row per job: its dir, status, error, every override key and every scalar."""
+    keys = list(dict.fromkeys(k for job in jobs for k in job.overrides))
+    metrics = metric_columns(jobs)
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["job", "status", "error", *keys, *metrics])
+        for job in jobs:
+            writer.writerow([str(job.path.relative_to(root)) or ".", job.status, job.error,
+                             *(job.overrides.get(k, "") for k in keys), *(job.scalars.get(m, "") for m in metrics)])
+
+
+def markdown(jobs: list[Job], root: Path) -> str:
+    """The rows (varying overrides, status, main metrics) and the grouped means with 95% intervals."""
+    keys = varying_keys(jobs)
+    metrics = [m for m in MAIN_METRICS if any(m in job.scalars for job in jobs)] or metric_columns(jobs)[:12]
+    common = {k: v for k, v in jobs[0].overrides.items() if k not in keys} if jobs else {}
+    lines = [f"# {root}", "", f"{sum(j.status == 'ok' for j in jobs)} of {len(jobs)} jobs finished."]
+    if common:
+        lines += ["", "Every job: " + " ".join(f"`{k}={v}`" for k, v in common.items())]
+    lines += ["", "| job | " + " | ".join(keys) + " | status | " + " | ".join(metrics) + " |",
+              "|---|" + "---|" * len(keys) + "---|" + "---:|" * len(metrics)]
+    for job in jobs:
+        status = job.status if job.status == "ok" else f"failed: {job.error}".replace("|", "\\|")
+        lines.append(f"| {job.path.relative_to(root) or '.'} | " + " | ".join(job.overrides.get(k, "") for k in keys)
+                     + f" | {status} | " + " | ".join(_fmt(job.scalars.get(m, "")) for m in metrics) + " |")
+    lines += ["", "Means over seed replicates, with 95% t-intervals (none for a single replicate):", "",
+              "| group | n | " + " | ".join(metrics) + " |", "|---|---:|" + "---:|" * len(metrics)]
+    for label, members in groups(jobs, keys).items():
+        cells = []
+        for m in metrics:
+            values = [j.scalars[m] for j in members if isinstance(j.scalars.get(m), (int, float))]
+            if not values:
+                cells.append("")
+                continue
+            mean, low, high = t_interval(values)
+            cells.append(_fmt(mean) if math.isnan(low) else f"{_fmt(mean)} [{_fmt(low)}, {_fmt(high)}]")
+        lines.append(f"| {label} | {len(members)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def aggregate(root: Path, out: Path) -> tuple[list[Job], str, list[Path]]:
+    """Read every job under root; write aggregate.csv, aggregate.md and the figures that apply into out."""
+    jobs = find_jobs(root)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(jobs, root, out / "aggregate.csv")
+    table = markdown(jobs, root)
+    (out / "aggregate.md").write_text(table)
+    from tools.aggregate_plots import plot_all  # matplotlib only when there is something to plot
+
+    keys = varying_keys(jobs)
+    return jobs, table, plot_all(groups(jobs, keys), keys, out)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Aggregate DIR into aggregate.csv, aggregate.md and figures (in DIR, or --out)."""
+    parser = argparse.ArgumentParser(prog="python -m tools.aggregate", description=__doc__.splitlines()[0])
+    parser.add_argument("dir", type=Path, help="a multirun dir (or any dir holding Hydra job dirs)")
+    parser.add_argument("--out", type=Path, default=None, help="where to write the table and figures (default: DIR)")
+    args = parser.parse_args(argv)
+    if not args.dir.is_dir():
+        fail(TOOL, f"DIR={args.dir} does not exist or is not a directory")
+    if not any(args.dir.rglob(".hydra/overrides.yaml")):
+        fail(TOOL, f"DIR={args.dir} holds no Hydra job (no .hydra/overrides.yaml under it)")
+    out = args.out or args.dir
+    try:
+        check_folder("--out", out)
+    except ValueError as exc:
+        fail(TOOL, str(exc))
+    _, table, figures = aggregate(args.dir, out)
+    print(table)
+    print(f"written: {out / 'aggregate.csv'}, {out / 'aggregate.md'}" + "".join(f", {f}" for f in figures))
+
+
+if __name__ == "__main__":
+    main()
