@@ -148,13 +148,13 @@ def _load_parts(root: Path, parts: list[tuple[int, Path]]) -> DatasetInfo:
             if info.manifest.get(key) != first.manifest.get(key):
                 raise DataError(f"{info.root} differs from {first.root} in {key} ({info.manifest.get(key)!r} vs "
                                 f"{first.manifest.get(key)!r}): the parts were collected with different configs or seeds")
+        for ep in info.episodes:
+            if ep.index % count != i:
+                raise DataError(f"{ep.path} holds episode {ep.index}, which belongs to {PART_PREFIX}{ep.index % count}")
         expected = len(range(i, total, count))
         if len(info.episodes) != expected or not info.manifest.get("complete"):
             raise DataError(f"{info.root} is incomplete: {len(info.episodes)} of its {expected} episodes; rerun its job "
                             f"(shard={i} shards={count}) to finish it, or use that part alone as data_dir")
-        for ep in info.episodes:
-            if ep.index % count != i:
-                raise DataError(f"{ep.path} holds episode {ep.index}, which belongs to {PART_PREFIX}{ep.index % count}")
     missing = sorted(set(range(count)) - {i for i, _ in loaded})
     if missing:
         raise DataError(f"data_dir {root}: {', '.join(f'{PART_PREFIX}{i}' for i in missing)} of {count} parts missing; "
