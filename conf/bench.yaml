@@ -1,4 +1,4 @@
-# python -m tools.bench suites=[sim,link,sitl,models,planning] -- each suite reads its own sub-config below
+# python -m tools.bench suites=[sim,link,sitl,models,planning,sweep] -- each suite reads its own sub-config below
 suites: [sim]
 repeats: 3            # runs of each suite: a row reports the median and the min
 busy_cores: 0.25      # warn when other processes used more CPU than this (in cores) during a run
@@ -23,6 +23,10 @@ planning:             # one hybrid tick and its stages on real sim observations 
   horizons: [10, 20]  # H20: the shipped weights, position table extended (steps 11-20 reuse step 10's)
   populations: [32, 64]
   threads: 1
+sweep:                # a joblib multirun of trivial jobs against their own work (tools/bench_suites/sweep.py)
+  jobs: 4
+  n_jobs: 2
+  work_s: 2.0         # each job's pure-Python loop
 
 hydra:
   callbacks:

@@ -1,4 +1,4 @@
-# python -m tools.study +experiment=model|speed|planner|sensitivity -m [hydra/launcher=joblib] [overrides]
+# python -m tools.study -m +experiment=model|speed|planner|sensitivity [hydra/launcher=joblib|submitit_local|cluster] [overrides]
 # One Hydra job per sweep point; each job runs `stages` in order and writes metrics.json into its job dir:
 #   collect        tools.collect into <store>/data/<key>: keyed by the collection settings, shared by every job
 #   train          tools.train into <store>/train/<key>: keyed by the training settings (a finished run is reused)

@@ -1,4 +1,4 @@
-"""`python -m tools.study +experiment=NAME -m [hydra/launcher=joblib|submitit_local|cluster] [overrides]`.
+"""`python -m tools.study -m +experiment=NAME [hydra/launcher=joblib|submitit_local|cluster] [overrides]`.
 
 A study is a Hydra multirun: the experiment file (conf/experiment/) sets `hydra.sweeper.params`, the
 launcher runs one job per sweep point, and each job runs the stages of conf/study.yaml in order

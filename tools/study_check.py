@@ -2,7 +2,8 @@
 
 Hydra reports a missing config or key as a multi-line block with exit code 1, and a launcher may have
 queued jobs by then; a study fails before that, in one line with exit code 2 (tools/cli.py's rule).
-With `hydra/launcher=joblib` and no `hydra.launcher.n_jobs`, it runs one job per core.
+With `hydra/launcher=joblib` and no `hydra.launcher.n_jobs`, it runs one job per core; `-m` may stand
+anywhere among the overrides.
 """
 
 from __future__ import annotations
@@ -77,6 +78,8 @@ def preflight(tool: str, args: list[str]) -> list[str]:
             except (HydraException, OmegaConfBaseException) as exc:
                 fail(tool, f"{key}={value}: {one_line(exc)}")
     multirun = any(arg in MULTIRUN_FLAGS for arg in args)
+    if multirun:  # argparse takes the overrides as one block: -m between them would split it
+        args = ["--multirun", *(arg for arg in args if arg not in MULTIRUN_FLAGS)]
     if multirun and "joblib" in str(base.hydra.launcher.get("_target_", "")) and \
             not any(o.get_key_element() == "hydra.launcher.n_jobs" for o in overrides):
         at = args.index(texts[-1]) + 1  # beside the other overrides: argparse takes them as one block

@@ -1,10 +1,10 @@
 # @package _global_
 # How sensitive is the hybrid planner to its uncertainty weight? beta_sigma over a grid, two planner
 # seeds, closed loop. A key given on the command line joins the sweep, or replaces this file's sweep of it:
-#   python -m tools.study +experiment=sensitivity -m hydra/launcher=joblib
-#   python -m tools.study +experiment=sensitivity -m planner.nmpc.beta_sigma=1 planner.nmpc.beta_v=0.5,1,2
-#   python -m tools.study +experiment=sensitivity -m planner.nmpc.beta_sigma=1 planner/optimizer=cmaes,cem,mppi
-#   python -m tools.study +experiment=sensitivity -m planner.nmpc.beta_sigma=1 planner/nmpc=ipopt,cmaes
+#   python -m tools.study -m +experiment=sensitivity hydra/launcher=joblib
+#   python -m tools.study -m +experiment=sensitivity planner.nmpc.beta_sigma=1 planner.nmpc.beta_v=0.5,1,2
+#   python -m tools.study -m +experiment=sensitivity planner.nmpc.beta_sigma=1 planner/optimizer=cmaes,cem,mppi
+#   python -m tools.study -m +experiment=sensitivity planner.nmpc.beta_sigma=1 planner/nmpc=ipopt,cmaes
 # Full size: add drive.worlds=80 planner_seed=0,1,2.
 name: sensitivity
 stages: [evaluate_drive]

@@ -1,5 +1,5 @@
 # @package hydra.launcher
-# Your SLURM cluster: edit these, then python -m tools.study +experiment=NAME -m hydra/launcher=cluster
+# Your SLURM cluster: edit these, then python -m tools.study -m +experiment=NAME hydra/launcher=cluster
 # (submitit's own keys: hydra-submitit-launcher's SlurmQueueConf, e.g. qos, account, constraint,
 # additional_parameters). Point `store=` at a folder every node sees.
 defaults:
