@@ -1,6 +1,6 @@
 """Training across processes: two gloo ranks on the CPU train the model one process trains with the
-same global batch (loss history and weights equal to float rounding), resume, rank 0 alone writes,
-and tools.train under torchrun."""
+same global batch (loss history and weights equal to float rounding) and resume a one-process run;
+rank 0 alone writes; tools.train under torchrun."""
 
 from __future__ import annotations
 
@@ -33,13 +33,12 @@ SETTINGS = {"epochs": 2, "samples_per_epoch": 36, "batch_size": 8, "lr": LR}
 
 
 def _rank(rank: int, store: str, data: str, out: str) -> None:
-    """One training process: a fresh run into its own folder, then a run interrupted and resumed in a shared one."""
+    """One training process: a fresh run into its own folder, then the resumption of a one-process run."""
     os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(Path(out) / f"torch_cache_{rank}")  # a spawned rank skips atexit
     dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=2)
     torch.set_num_threads(1)
     try:
         train(tiny(data, **SETTINGS), Path(out) / f"fresh_rank{rank}")
-        train(tiny(data, **{**SETTINGS, "epochs": 1}), Path(out) / "resumed")
         train(tiny(data, **SETTINGS), Path(out) / "resumed")
     finally:
         dist.destroy_process_group()
@@ -54,9 +53,10 @@ def assert_close_weights(a: Path, b: Path) -> None:
         assert float((wa[name] - wb[name]).abs().max()) < tolerance, name
 
 
-def test_two_processes_train_the_one_process_model_and_resume(tmp_path):
+def test_two_processes_train_the_one_process_model_and_resume_a_one_process_run(tmp_path):
     data = str(shared_dataset())
     single = train(tiny(data, **SETTINGS), tmp_path / "single")
+    train(tiny(data, **{**SETTINGS, "epochs": 1}), tmp_path / "resumed")  # one process, then two resume it
     mp.spawn(_rank, args=(str(tmp_path / "store"), data, str(tmp_path)), nprocs=2, join=True)
     fresh, resumed = tmp_path / "fresh_rank0", tmp_path / "resumed"
     assert not list((tmp_path / "fresh_rank1").iterdir())  # rank 1 wrote no checkpoint, state or TensorBoard
