@@ -109,3 +109,23 @@ def test_a_bad_experiment_or_swept_key_is_one_line_before_any_job(tmp_path, args
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"tools.study: error: {message}"), result.stderr
     assert not sweep.exists()
+
+
+def test_a_single_run_with_a_bad_stage_list_is_one_line_exit_2(tmp_path):
+    result = study(tmp_path, "stages=[evaluate_model]", f"hydra.run.dir={tmp_path / 'run'}")
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == ["tools.study: error: stages: evaluate_model needs train"]
+    assert not (tmp_path / "run" / "metrics.json").exists()
+
+
+def test_the_cluster_launcher_file_is_submitit_slurm_with_its_user_keys():
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        cfg = compose("study", overrides=["+experiment=model", "hydra/launcher=cluster", "hydra.launcher.partition=cpu"],
+                      return_hydra_config=True)
+    launcher = cfg.hydra.launcher
+    assert launcher._target_ == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"
+    assert (launcher.partition, launcher.timeout_min, launcher.cpus_per_task, launcher.gpus_per_node, launcher.mem_gb) == \
+        ("cpu", 240, 4, 0, 16)
+    assert launcher.submitit_folder == f"{cfg.hydra.sweep.dir}/.submitit/%j"

@@ -62,7 +62,7 @@ def plot_beta_sigma(groups: dict, keys: list[str], out: Path) -> Path | None:
         return None
     lines: dict[str, dict[float, list]] = {}
     for label, jobs in groups.items():
-        rest = " ".join(part for part in label.split(" ") if not part.startswith(f"{beta}=")) or beta
+        rest = " ".join(part for part in label.split(" ") if not part.startswith(f"{beta}=")) or "all"
         for job in jobs:
             lines.setdefault(rest, {}).setdefault(float(job.overrides[beta]), []).append(job)
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.5 * len(metrics), 3.4), squeeze=False)
