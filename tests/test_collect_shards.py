@@ -42,7 +42,8 @@ def collections(tmp_path_factory) -> tuple[Path, Path]:
     """The same 5 episodes collected by one job and by 2 jobs (a Hydra multirun over shard=0,1)."""
     tmp = tmp_path_factory.mktemp("collections")
     collect(f"out_dir={tmp / 'one'}", f"hydra.run.dir={tmp / 'one_hydra'}", *EPISODES)
-    collect("-m", f"out_dir={tmp / 'parts'}", f"hydra.sweep.dir={tmp / 'parts_hydra'}", "shard=0,1", "shards=2", *EPISODES)
+    collect("-m", f"out_dir={tmp / 'parts'}", f"hydra.sweep.dir={tmp / 'parts_hydra'}", "shard=0,1", "shards=2",
+            *EPISODES)
     return tmp / "one", tmp / "parts"
 
 
@@ -130,7 +131,8 @@ def test_reader_names_a_missing_incomplete_or_different_part(collections, tmp_pa
         path.write_text(json.dumps({**json.loads(path.read_text()), **changes}))
 
     refused(lambda r: shutil.rmtree(r / "part_1"), r"part_1 of 2 parts missing; run their jobs \(shard=1 shards=2")
-    refused(lambda r: ((r / "part_0" / "shards" / "episode_000002.h5").unlink(), set_manifest(r, "part_0", complete=False)),
+    refused(lambda r: ((r / "part_0" / "shards" / "episode_000002.h5").unlink(),
+                       set_manifest(r, "part_0", complete=False)),
             r"part_0 is incomplete: 2 of its 3 episodes; rerun its job \(shard=0 shards=2\)")
     refused(lambda r: shutil.rmtree(r / "part_1" / "shards"), r"part_1 is incomplete: no manifest.json or no episodes")
     refused(lambda r: set_manifest(r, "part_1", fingerprint="0123456789abcdef"),

@@ -95,7 +95,8 @@ def part_dirs(root: Path) -> list[tuple[int, Path]]:
     for path in root.glob(f"{PART_PREFIX}*"):
         suffix = path.name[len(PART_PREFIX):]
         if not path.is_dir() or not suffix.isdigit():
-            raise DataError(f"{path} is not a part folder (expected {PART_PREFIX}<index>/ as tools.collect shards=K writes)")
+            raise DataError(f"{path} is not a part folder "
+                            f"(expected {PART_PREFIX}<index>/ as tools.collect shards=K writes)")
         parts.append((int(suffix), path))
     return sorted(parts)
 
@@ -142,19 +143,21 @@ def _load_parts(root: Path, parts: list[tuple[int, Path]]) -> DatasetInfo:
     for i, info in loaded:
         part = info.manifest.get("part", {})
         if part.get("index") != i or part.get("count") != count or part.get("dataset_episodes") != total:
-            raise DataError(f"{info.root}: its manifest's part {part} does not match the folder name or {parts[0][1].name}'s "
-                            f"(part {first.manifest.get('part')}); every part must come from one tools.collect shards=K")
+            raise DataError(f"{info.root}: its manifest's part {part} does not match the folder name or "
+                            f"{first.root.name}'s (part {first.manifest.get('part')}); every part must come from "
+                            "one tools.collect shards=K")
         for key in PARTS_AGREE_ON:
             if info.manifest.get(key) != first.manifest.get(key):
                 raise DataError(f"{info.root} differs from {first.root} in {key} ({info.manifest.get(key)!r} vs "
-                                f"{first.manifest.get(key)!r}): the parts were collected with different configs or seeds")
+                                f"{first.manifest.get(key)!r}): the parts were collected with different configs "
+                                "or seeds")
         for ep in info.episodes:
             if ep.index % count != i:
                 raise DataError(f"{ep.path} holds episode {ep.index}, which belongs to {PART_PREFIX}{ep.index % count}")
         expected = len(range(i, total, count))
         if len(info.episodes) != expected or not info.manifest.get("complete"):
-            raise DataError(f"{info.root} is incomplete: {len(info.episodes)} of its {expected} episodes; rerun its job "
-                            f"(shard={i} shards={count}) to finish it, or use that part alone as data_dir")
+            raise DataError(f"{info.root} is incomplete: {len(info.episodes)} of its {expected} episodes; rerun its "
+                            f"job (shard={i} shards={count}) to finish it, or use that part alone as data_dir")
     missing = sorted(set(range(count)) - {i for i, _ in loaded})
     if missing:
         raise DataError(f"data_dir {root}: {', '.join(f'{PART_PREFIX}{i}' for i in missing)} of {count} parts missing; "
