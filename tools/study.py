@@ -4,8 +4,9 @@ A study is a Hydra multirun: the experiment file (conf/experiment/) sets `hydra.
 launcher runs one job per sweep point, and each job runs the stages of conf/study.yaml in order
 (tools/study_stages.py) and writes metrics.json (scalars and per-step curves) into its job dir.
 The multirun ends by writing the sweep's table (tools.aggregate). A job whose config is refused
-writes its error into its log (`study.log`), the others go on, and the multirun lists it and exits 1. Before any job starts, the config of every
-value of every swept key is composed once: an unknown experiment or key is one line, exit code 2.
+writes its error into its log (`study.log`), the others go on, and the multirun names it and exits
+with code 1. Before any job starts, the config of every value of every swept key is composed once
+(tools/study_check.py): an unknown experiment or key is one line, exit code 2.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ import sys
 from pathlib import Path
 
 import hydra
-from hydra.experimental.callback import Callback
 from hydra.core.hydra_config import HydraConfig
+from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from hydra.utils import to_absolute_path
 from omegaconf import DictConfig
