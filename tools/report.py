@@ -1,0 +1,72 @@
+"""`python -m tools.report [DIR ...] [--out FILE]`: finished studies as one static HTML page.
+
+Each DIR is a multirun dir (of tools.study, or any dir tools.aggregate reads); without DIRs, every
+study under multirun/study/<name>/<time>/. A dir without aggregate.csv / aggregate.md is aggregated
+first (tools.aggregate). Per study the page shows its question (the experiment file's opening
+comment), its sweep, the command that reruns it into the same dir, aggregate.md's tables, its
+figures (embedded, tools/report_html.py says why) and links to its source tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from pathlib import Path
+
+from tools.cli import check_folder, fail
+from tools.report_html import page
+from tools.report_study import MULTIRUN_FILE, SOURCES, is_multirun_dir, load_study
+
+TOOL = "tools.report"
+STUDIES = Path("multirun/study")  # tools.study's sweep dirs: multirun/study/<name>/<time>
+DEFAULT_OUT = STUDIES / "report.html"
+
+
+def study_dirs(given: list[Path]) -> list[Path]:
+    """The dirs to report: those given (each checked, duplicates dropped), else every study under multirun/study."""
+    if not given:
+        found = sorted(p.parent for p in STUDIES.glob(f"*/*/{MULTIRUN_FILE}"))
+        if not found:
+            fail(TOOL, f"no studies: no DIR given and no {STUDIES}/<name>/<time>/{MULTIRUN_FILE}; run tools.study first")
+        return found
+    for path in given:
+        problem = is_multirun_dir(path)
+        if problem:
+            fail(TOOL, problem)
+    return list(dict.fromkeys(given))
+
+
+def build(dirs: list[Path], out: Path, command: str) -> Path:
+    """Aggregate the dirs that lack their table, then write the page to out."""
+    studies = []
+    for path in dirs:
+        if not all((path / name).is_file() for name in SOURCES):
+            from tools.aggregate import aggregate  # matplotlib only when a table is missing
+
+            aggregate(path, path)
+        studies.append(load_study(path))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page(studies, out.parent.resolve(), command), encoding="utf-8")
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Write the page of the given studies (or of every study under multirun/study)."""
+    parser = argparse.ArgumentParser(prog=f"python -m {TOOL}", description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", type=Path, nargs="*", metavar="DIR", help="a multirun dir (default: multirun/study/*/*)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"the page to write (default: {DEFAULT_OUT})")
+    args = parser.parse_args(argv)
+    if args.out.is_dir():
+        fail(TOOL, f"--out={args.out} is a directory; give the page's file name")
+    try:
+        check_folder("--out", args.out.parent)
+    except ValueError as exc:
+        fail(TOOL, str(exc))
+    dirs = study_dirs(args.dirs)
+    command = shlex.join(["python", "-m", TOOL, *map(str, args.dirs), "--out", str(args.out)])
+    out = build(dirs, args.out, command)
+    print(f"{len(dirs)} {'study' if len(dirs) == 1 else 'studies'}: {out}")
+
+
+if __name__ == "__main__":
+    main()
