@@ -41,6 +41,7 @@ def test_scores_every_world_and_resumes_without_driving_again(tmp_path):
     assert proc.returncode == 0, out
     result = json.loads((tmp_path / "closed_loop.json").read_text())
     assert set(result["worlds"]) == {"3", "4"} and result["totals"]["runs"] == 2
+    assert result["checkpoint"] == "models/transformer_h10.pt"  # the sampling planner's model
     for seed, score in result["worlds"].items():
         summary = json.loads((tmp_path / f"world_{seed}" / "summary.json").read_text())
         assert score["end_reason"] == summary["end_reason"] and score["ticks"] == summary["ticks"]
@@ -92,6 +93,7 @@ def test_a_collision_names_what_was_hit(tmp_path):
     assert proc.returncode == 0, out
     result = json.loads((tmp_path / "closed_loop.json").read_text())
     score = result["worlds"]["1"]
+    assert result["checkpoint"] is None  # pursuit drives no model
     assert score["outcome"] == "collision" and score["hit"] in ("tree", "other_obstacle", "human")
     assert result["totals"]["hits"] == {score["hit"]: 1} and f"collision ({score['hit']})" in out
     summary = json.loads((tmp_path / "world_1" / "summary.json").read_text())

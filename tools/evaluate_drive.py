@@ -109,7 +109,8 @@ def score_worlds(cfg: DictConfig, out_dir: Path) -> tuple[dict, str, Path]:
     totals = aggregate(scores)
     records = {seed: read_records(out_dir / f"world_{seed}" / "drive.jsonl") for seed in seeds}
     totals["planning_ms"] = timing_stats([record for seed in seeds for record in records[seed]])
-    result = {"planner": cfg.planner._target_, "checkpoint": cfg.checkpoint, "world": cfg.vehicle.world,
+    # the model the planner drove (planner=badgr names its own; pursuit has none), not the top-level default
+    result = {"planner": cfg.planner._target_, "checkpoint": cfg.planner.get("checkpoint"), "world": cfg.vehicle.world,
               "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}
     (out_dir / "closed_loop.json").write_text(json.dumps(result, indent=2))
     table = markdown(scores, totals)
