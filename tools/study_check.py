@@ -9,14 +9,17 @@ anywhere among the overrides.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
-from sim.config import CONF_DIR
 from tools.cli import fail
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"  # tools.study's config_path; not sim.config's, whose import
+# loads PyBullet and Gymnasium into the launching process and into every joblib worker
 
 SKIP_FLAGS = ("-h", "--help", "--hydra-help", "-i", "--info", "-cp", "--config-path", "-cn", "--config-name",
               "-cd", "--config-dir", "--shell-completion", "-sc")  # Hydra answers these itself

@@ -2,14 +2,13 @@
 
 Plain dict in, flat dict out, so tools.study's metrics.json and tools.aggregate's tables name every
 metric the same way; and the t-interval of a metric over seed replicates. No planner or torch import:
-reading result files needs neither.
+reading result files needs neither; scipy (1-2 s to import) only once an interval is computed, so that
+every study job, which imports this module, does not pay for it.
 """
 
 from __future__ import annotations
 
 import math
-
-from scipy import stats
 
 MODEL_CURVES = ("macro_f1", "accuracy", "collision_auroc", "collision_ece", "bumpy_auroc", "displacement_error_m")
 MODEL_UNCERTAINTY = ("event_mi", "collision_mi")  # epistemic terms (planner.learning.evaluation.UNCERTAINTY_MEASURES)
@@ -79,6 +78,8 @@ def t_interval(values: list[float]) -> tuple[float, float, float]:
     mean = sum(values) / n
     if n < 2:
         return mean, math.nan, math.nan
+    from scipy import stats
+
     sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
     half = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
     return mean, mean - half, mean + half
