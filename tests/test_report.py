@@ -126,6 +126,12 @@ def test_the_reproduce_command_reruns_the_study_into_its_dir_reusing_every_stage
         assert json.loads((model / name / "metrics.json").read_text())["scalars"] == before[name]
 
 
+def scratch_env(folder: Path) -> dict[str, str]:
+    """The environment with home, config, cache and temporary files in folder: Chromium writes to all four."""
+    return {**os.environ, "TMPDIR": str(folder), "HOME": str(folder), "XDG_CONFIG_HOME": str(folder / "config"),
+            "XDG_CACHE_HOME": str(folder / "cache")}
+
+
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="no chromium binary on PATH (apt-get install chromium)")
 def test_headless_chromium_draws_every_figure(page, tmp_path):
     out, html = page
@@ -134,7 +140,7 @@ def test_headless_chromium_draws_every_figure(page, tmp_path):
     try:
         result = subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu",
                                  f"--user-data-dir={tmp_path / 'profile'}", "--dump-dom", check.as_uri()],
-                                capture_output=True, text=True, timeout=120, env={**os.environ, "TMPDIR": str(tmp_path)})
+                                capture_output=True, text=True, timeout=120, env=scratch_env(tmp_path))
     finally:
         check.unlink()
     assert result.returncode == 0, result.stderr[-2000:]
@@ -150,13 +156,19 @@ def test_bad_input_is_one_line_exit_2(studies, tmp_path, monkeypatch, capsys):
              ([str(model / "0")], f"DIR={model / '0'} is not a multirun dir (no multirun.yaml in it)"),
              ([str(model), "--out", str(tmp_path)], f"--out={tmp_path} is a directory; give the page's file name"),
              ([], "no studies: no DIR given and no multirun/study/<name>/<time>/multirun.yaml; run tools.study first")]
+    broken = tmp_path / "broken"
+    (broken / "0" / ".hydra").mkdir(parents=True)
+    (broken / "0" / ".hydra" / "overrides.yaml").write_text("[]\n")
+    (broken / "multirun.yaml").write_text("hydra: {job: {name: study}}\n")
+    cases.append(([str(broken)], f"DIR={broken}: its multirun.yaml is not Hydra's multirun config "
+                                 "(no runtime, overrides section)"))
     monkeypatch.chdir(tmp_path)
     for argv, message in cases:
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 2
         assert capsys.readouterr().err.splitlines() == [f"tools.report: error: {message}"]
-    assert not list(tmp_path.iterdir())  # nothing written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken"] and not (broken / "aggregate.csv").exists()
 
 
 def test_the_module_runs_as_a_command(studies, tmp_path):

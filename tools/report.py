@@ -23,17 +23,15 @@ DEFAULT_OUT = STUDIES / "report.html"
 
 
 def study_dirs(given: list[Path]) -> list[Path]:
-    """The dirs to report: those given (each checked, duplicates dropped), else every study under multirun/study."""
-    if not given:
-        found = sorted(p.parent for p in STUDIES.glob(f"*/*/{MULTIRUN_FILE}"))
-        if not found:
-            fail(TOOL, f"no studies: no DIR given and no {STUDIES}/<name>/<time>/{MULTIRUN_FILE}; run tools.study first")
-        return found
-    for path in given:
+    """The dirs to report, each checked: those given (duplicates dropped), else every study under multirun/study."""
+    dirs = list(dict.fromkeys(given)) or sorted(p.parent for p in STUDIES.glob(f"*/*/{MULTIRUN_FILE}"))
+    if not dirs:
+        fail(TOOL, f"no studies: no DIR given and no {STUDIES}/<name>/<time>/{MULTIRUN_FILE}; run tools.study first")
+    for path in dirs:
         problem = is_multirun_dir(path)
         if problem:
             fail(TOOL, problem)
-    return list(dict.fromkeys(given))
+    return dirs
 
 
 def build(dirs: list[Path], out: Path, command: str) -> Path:
@@ -53,7 +51,8 @@ def build(dirs: list[Path], out: Path, command: str) -> Path:
 def main(argv: list[str] | None = None) -> None:
     """Write the page of the given studies (or of every study under multirun/study)."""
     parser = argparse.ArgumentParser(prog=f"python -m {TOOL}", description=__doc__.splitlines()[0])
-    parser.add_argument("dirs", type=Path, nargs="*", metavar="DIR", help="a multirun dir (default: multirun/study/*/*)")
+    parser.add_argument("dirs", type=Path, nargs="*", metavar="DIR",
+                        help="a multirun dir (default: multirun/study/*/*)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"the page to write (default: {DEFAULT_OUT})")
     args = parser.parse_args(argv)
     if args.out.is_dir():

@@ -53,6 +53,13 @@ def is_multirun_dir(path: Path) -> str:
         return f"DIR={path} is not a multirun dir (no {MULTIRUN_FILE} in it)"
     if not any(path.rglob(".hydra/overrides.yaml")):
         return f"DIR={path} holds no Hydra job (no .hydra/overrides.yaml under it)"
+    try:
+        hydra = yaml.safe_load((path / MULTIRUN_FILE).read_text())["hydra"]
+        missing = [key for key in ("runtime", "job", "overrides") if not isinstance(hydra.get(key), dict)]
+    except (yaml.YAMLError, TypeError, KeyError, AttributeError):
+        missing = ["hydra"]
+    if missing:
+        return f"DIR={path}: its {MULTIRUN_FILE} is not Hydra's multirun config (no {', '.join(missing)} section)"
     return ""
 
 
@@ -92,7 +99,7 @@ def experiment_question(conf_dir: Path, experiment: str) -> str:
 
 
 def sweep_of(config: dict) -> dict[str, list[str]]:
-    """Every swept key with its values: the experiment's hydra.sweeper.params, replaced or joined by the command line's."""
+    """Every swept key with its values: the experiment's sweeper params, replaced or joined by the command line's."""
     params = (config["hydra"].get("sweeper") or {}).get("params") or {}
     texts = [f"{k}={v}" for k, v in params.items()] + [str(o) for o in config["hydra"]["overrides"].get("task") or []]
     sweep: dict[str, list[str]] = {}
@@ -127,7 +134,8 @@ def load_study(path: Path) -> Study:
     question = experiment_question(conf_dirs[0], experiment) if experiment and conf_dirs else ""
     if not question:
         swept = "; ".join(f"{k} over {', '.join(v)}" for k, v in sweep.items()) or "no swept key"
-        question = f"How the metrics change with {swept} ({'experiment ' + experiment if experiment else 'no experiment file'})."
+        source = f"experiment {experiment}" if experiment else "no experiment file"
+        question = f"How the metrics change with {swept} ({source})."
     notes, tables = parse_tables((path / "aggregate.md").read_text())
     name = str(config.get("name") or experiment or hydra["job"]["name"])
     figures = sorted(path.glob("*.png"))

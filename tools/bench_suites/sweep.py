@@ -36,7 +36,7 @@ def iterations_for(seconds: float) -> int:
 
 
 def _timed(args: list[str], cwd: str) -> tuple[float, float, float]:
-    """(wall time, epoch start, epoch end) of one command (run in cwd, its own Hydra dirs there); raises when it fails."""
+    """(wall time, epoch start, epoch end) of one command (run in cwd, its own Hydra dirs there); raises if it fails."""
     started, clock = time.perf_counter(), time.time()
     subprocess.run(args, cwd=cwd, check=True, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
     return time.perf_counter() - started, clock, time.time()
@@ -68,9 +68,9 @@ def run(cfg: DictConfig) -> list[dict]:
     iterations = iterations_for(work_s)
     with tempfile.TemporaryDirectory() as tmp:
         sweep = Path(tmp) / "multirun"
-        wall, started, ended = _timed([*JOB, "-m", f"+iterations={iterations}", f"+job={','.join(map(str, range(jobs)))}",
-                                       "hydra/launcher=joblib", f"hydra.launcher.n_jobs={n_jobs}",
-                                       f"hydra.sweep.dir={sweep}"], tmp)
+        wall, started, ended = _timed([*JOB, "-m", f"+iterations={iterations}",
+                                       f"+job={','.join(map(str, range(jobs)))}", "hydra/launcher=joblib",
+                                       f"hydra.launcher.n_jobs={n_jobs}", f"hydra.sweep.dir={sweep}"], tmp)
         records = [json.loads((sweep / str(i) / "work.json").read_text()) for i in range(jobs)]
         single, _, _ = _timed([*JOB, "+iterations=0", f"hydra.run.dir={Path(tmp) / 'single'}"], tmp)
     inside = [r["work_s"] for r in records]
