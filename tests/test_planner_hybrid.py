@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -140,6 +141,23 @@ def test_badgr_and_no_uncertainty_swap_boxes_by_config():
     assert badgr.optimizer._target_.endswith("MPPI") and badgr.nmpc._target_.endswith("FixedThrottle")
     assert badgr.estimator._target_.endswith("MeasuredState")
     assert planner_config("hybrid_no_uncertainty").nmpc.beta_sigma == 0.0
+
+
+@pytest.mark.timeout(120)
+def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
+    """planner=badgr out of the box: BADGR's LSTM ensemble from models/, planning every tick of a short sim drive."""
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        planner = instantiate(compose("drive", ["planner=badgr"]).planner)
+    assert planner.ensemble.cfg.kind == "lstm" and planner.horizon == 10 and planner.ensemble.size == 5
+    proc = subprocess.run([sys.executable, "-m", "tools.drive", "planner=badgr", "pace=false", "print_every_s=0",
+                           "deadline_s=null",  # lockstep: a loaded machine must not turn ticks into safe stops
+                           "vehicle.sim_overrides={max_episode_steps: 10}", f"hydra.run.dir={tmp_path}"],
+                          cwd=CONF.parent, capture_output=True, text=True, timeout=100)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
+    driving = [r for r in rows if r["diagnostics"]["status"] == "driving"]
+    assert len(driving) >= 8 and all(r["diagnostics"]["steering_evaluations"] > 0 for r in driving)
+    assert any(r["command"]["throttle"] > 0 for r in driving)
 
 
 @pytest.mark.parametrize("override, message", [
