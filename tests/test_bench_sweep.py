@@ -23,4 +23,5 @@ def test_sweep_suite_rows():
     parts = ["launching process: start to first worker", "worker: start to its first job (mean)",
              "between two jobs in one worker (mean)", "last job's end to the multirun's exit"]
     assert all(rows[p]["value"] > 0 for p in parts)
-    assert sum(rows[p]["value"] for p in parts) < wall  # the parts are inside the multirun's wall time
+    # each part lies inside the multirun's wall time; their sum need not: the second worker starts while the first works
+    assert all(rows[p]["value"] < wall for p in parts)
