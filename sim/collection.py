@@ -14,6 +14,7 @@ import hashlib
 import json
 import multiprocessing as mp
 import os
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,7 +113,13 @@ _worker_sim: OffroadSim | None = None
 
 def _init_worker(world_cfg: dict, sim_cfg: dict) -> None:
     global _worker_sim
+    signal.signal(signal.SIGTERM, _leave)  # Pool.terminate() sends SIGTERM: leave through the exit hooks
     _worker_sim = OffroadSim(OmegaConf.create(world_cfg), OmegaConf.create(sim_cfg))
+
+
+def _leave(signum: int, frame) -> None:
+    """Exit a worker as SystemExit, so multiprocessing runs its finalizers (the sim's scratch folder goes too)."""
+    raise SystemExit(128 + signum)
 
 
 def _work(args: tuple[int, int, int, str, dict]) -> EpisodeSummary:

@@ -99,13 +99,17 @@ def test_sigterm_stops_workers_and_leaves_a_manifest_matching_the_shards(tmp_pat
     out = tmp_path / "term"
     cmd = [sys.executable, "-m", "tools.collect", f"out_dir={out}", f"hydra.run.dir={out}_hydra",
            "episodes=30", "workers=2", "seed=2", *FAST]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    scratch = tmp_path / "scratch"  # the processes' temporary folders, to see that none is left
+    scratch.mkdir()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "TMPDIR": str(scratch)})
     deadline = time.time() + 300
     while time.time() < deadline and len(list((out / "shards").glob("*.h5"))) < 2:
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "rerun the same command to resume" in err
+    assert not list(scratch.iterdir())  # the terminated workers removed their scratch folders
     manifest = json.loads((out / "manifest.json").read_text())
     shards = sorted((out / "shards").glob("*.h5"))
     assert manifest["episodes"] == len(shards) < 30 and not manifest["complete"]
