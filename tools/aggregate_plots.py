@@ -46,12 +46,7 @@ def plot_per_step(groups: dict, out: Path) -> Path | None:
             ax.plot(range(1, steps + 1), means, marker=".", label=label)
         ax.set_xlabel("prediction step")
         ax.set_title(metric)
-    axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "per_step.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, axes[0][0], out / "per_step.png")
 
 
 def plot_beta_sigma(groups: dict, keys: list[str], out: Path) -> Path | None:
@@ -74,12 +69,7 @@ def plot_beta_sigma(groups: dict, keys: list[str], out: Path) -> Path | None:
         ax.set_xscale("symlog", linthresh=0.1)
         ax.set_xlabel(beta)
         ax.set_title(metric)
-    axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "beta_sigma.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, axes[0][0], out / "beta_sigma.png")
 
 
 def plot_speed_uncertainty(groups: dict, out: Path) -> Path | None:
@@ -98,9 +88,13 @@ def plot_speed_uncertainty(groups: dict, out: Path) -> Path | None:
             ax.errorbar([x], [y], xerr=[dx], yerr=[dy], marker="o", capsize=3, label=label)
     ax.set_xlabel(x_key)
     ax.set_ylabel(y_key)
-    ax.legend(fontsize=7)
+    return _save(fig, ax, out / "speed_uncertainty.png")
+
+
+def _save(fig, legend_axes, path: Path) -> Path:
+    """Legend, layout, write and close: the end every study figure shares."""
+    legend_axes.legend(fontsize=7)
     fig.tight_layout()
-    path = out / "speed_uncertainty.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
