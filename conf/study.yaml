@@ -22,7 +22,7 @@ horizon: 10                 # tools.train's horizon, seed and strides
 seed: 0
 strides: [1, 2, 3]
 planner_seed: 0             # planner.seed of the planners that have one (sampling, hybrid, badgr)
-checkpoint: models/transformer_h10.pt  # the model every learned planner drives; the trained one when `train` runs
+checkpoint: null            # the model every learned planner drives; null: each planner's own (badgr: the LSTM); the trained one when `train` runs
 goal: null                  # as tools.evaluate_drive: null = each world's own goal
 goal_latlon: null
 deadline_s: null            # no planning deadline: lockstep results do not depend on the machine

@@ -129,3 +129,21 @@ def test_the_cluster_launcher_file_is_submitit_slurm_with_its_user_keys():
     assert (launcher.partition, launcher.timeout_min, launcher.cpus_per_task, launcher.gpus_per_node, launcher.mem_gb) == \
         ("cpu", 240, 4, 0, 16)
     assert launcher.submitit_folder == f"{cfg.hydra.sweep.dir}/.submitit/%j"
+
+
+@pytest.mark.parametrize("planner, checkpoint, expected", [
+    ("badgr", None, "models/lstm_h10.pt"),
+    ("sampling", None, "models/transformer_h10.pt"),
+    ("badgr", "/data/trained.pt", "/data/trained.pt"),
+    ("hybrid", "/data/trained.pt", "/data/trained.pt"),
+])
+def test_each_planner_drives_its_own_model_unless_the_study_names_one(planner, checkpoint, expected):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from tools.study_stages import drive_config
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        cfg = compose("study", overrides=["+experiment=planner", f"planner={planner}"])
+    settings = drive_config(cfg, checkpoint)
+    assert OmegaConf.to_container(settings, resolve=True)["planner"]["checkpoint"] == expected

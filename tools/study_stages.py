@@ -135,18 +135,21 @@ def evaluate_model_stage(cfg: DictConfig, checkpoint: Path, data_dir: Path, ood_
     return next(iter(results.values())), "ran"
 
 
-def drive_config(cfg: DictConfig, checkpoint: str) -> DictConfig:
+def drive_config(cfg: DictConfig, checkpoint: str | None) -> DictConfig:
     """tools.evaluate_drive's config: conf/evaluate_drive.yaml under the study's vehicle, planner and drive keys.
 
-    Every planner with a model drives `checkpoint`, and takes its seed from planner_seed.
+    Every planner with a model drives `checkpoint` (None: its own config's model, the LSTM for
+    badgr and the shipped transformer for the others), and takes its seed from planner_seed.
     """
+    defaults = tool_defaults("evaluate_drive")
     planner = OmegaConf.to_container(cfg.planner, resolve=False)
-    if "checkpoint" in planner:
+    if "checkpoint" in planner and checkpoint is not None:
         planner["checkpoint"] = "${checkpoint}"
     if "seed" in planner:
         planner["seed"] = int(cfg.planner_seed)
-    return OmegaConf.merge(tool_defaults("evaluate_drive"), cfg.drive, {
-        "vehicle": OmegaConf.to_container(cfg.vehicle, resolve=False), "planner": planner, "checkpoint": checkpoint,
+    return OmegaConf.merge(defaults, cfg.drive, {
+        "vehicle": OmegaConf.to_container(cfg.vehicle, resolve=False), "planner": planner,
+        "checkpoint": defaults.checkpoint if checkpoint is None else checkpoint,
         "goal": cfg.goal, "goal_latlon": cfg.goal_latlon, "deadline_s": cfg.deadline_s, "progress": bool(cfg.progress)})
 
 
