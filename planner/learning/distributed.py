@@ -18,6 +18,8 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import Sampler
 
+from planner.learning.losses import LossWeights, member_losses
+
 
 @dataclass(frozen=True)
 class Ranks:
@@ -82,13 +84,10 @@ class RankBatches(Sampler[list[int]]):
         return full + int(rest >= self.ranks.world)
 
 
-def global_ensemble_loss(terms: dict[str, torch.Tensor], sample_weights: torch.Tensor) -> tuple[torch.Tensor, dict]:
+def global_ensemble_loss(terms: dict, sample_weights: torch.Tensor, weights: LossWeights) -> tuple[torch.Tensor, dict]:
     """This rank's share of the global batch's loss (losses.ensemble_loss over all ranks' samples):
-    each member's weighted sum over this rank's samples divided by its weight sum over every rank."""
-    norm = sample_weights.sum(1)
-    dist.all_reduce(norm)
-    norm = norm.clamp_min(1.0)
-    member = {k: (v * sample_weights).sum(1) / norm for k, v in terms.items()}
+    each member's weighted sum over this rank's samples divided by its weight (and label) sums over every rank."""
+    member = member_losses(terms, sample_weights, weights, all_reduce=dist.all_reduce)
     return member["total"].sum(), member
 
 

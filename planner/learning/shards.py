@@ -16,6 +16,8 @@ import numpy as np
 
 from offroad_types import EVENT_CLASSES
 
+MISSING_EVENT = -1  # contract sentinels of a row without that label (docs/dataset.md "Missing labels")
+MISSING_FLAG = 255  # collision, bumpy
 REQUIRED_DATASETS = ("images", "actions", "event", "collision", "bumpy", "pose", "speed")
 PART_PREFIX = "part_"
 PARTS_AGREE_ON = ("fingerprint", "seed", "world", "image_shape", "dt")  # what every part of one dataset shares
@@ -38,6 +40,8 @@ class Episode:
     bumpy: np.ndarray  # uint8 (T,)
     pose: np.ndarray  # float32 (T, 5)
     speed: np.ndarray  # float32 (T,) forward speed, m/s
+    source: str = "sim"  # shard attr `source`: "sim" (absent) or "recorded"
+    camera: dict | None = None  # shard attr `camera` (recorded runs): width, height, fov_h_deg, intrinsics
 
     @property
     def length(self) -> int:
@@ -47,7 +51,7 @@ class Episode:
     @property
     def ends_in_collision(self) -> bool:
         """True when the last row records a collision (windows may then run past the end)."""
-        return bool(self.collision[-1])
+        return bool(self.collision[-1] == 1)
 
 
 @dataclass(frozen=True)
@@ -69,9 +73,17 @@ class DatasetInfo:
         }
 
     def camera(self) -> dict | None:
-        """The sim camera settings the data was collected with (manifest config), None if not recorded."""
+        """The camera the data was taken with: the sim's (manifest config) or the shards' `camera` attribute; None if unknown."""
         camera = self.manifest.get("config", {}).get("sim", {}).get("sensors", {}).get("camera")
-        return dict(camera) if camera else None
+        if camera:
+            return dict(camera)
+        return next((dict(ep.camera) for ep in self.episodes if ep.camera), None)
+
+    def geometry(self) -> dict:
+        """Image height and width (pixels) and horizontal field of view (deg, None if unknown) of this data."""
+        fov = (self.camera() or {}).get("fov_h_deg")
+        return {"height": self.image_shape[0], "width": self.image_shape[1],
+                "fov_h_deg": None if fov is None else float(fov)}
 
 
 def load_dataset(root: str | Path) -> DatasetInfo:
@@ -125,6 +137,9 @@ def _load_one(root: Path) -> DatasetInfo:
         if image_shape and shape != image_shape:
             raise DataError(f"{path}: images are {shape}, manifest.json says image_shape {list(image_shape)}")
         image_shape = image_shape or shape
+        if episodes and _fov(episode.camera) != _fov(episodes[0].camera):
+            raise DataError(f"{path}: camera field of view {_fov(episode.camera)} deg differs from {episodes[0].path.name}'s "
+                            f"({_fov(episodes[0].camera)} deg); one data dir holds one camera")
         episodes.append(episode)
     episodes.sort(key=lambda ep: ep.index)
     return DatasetInfo(root=root, manifest=manifest, episodes=tuple(episodes), image_shape=image_shape)
@@ -202,6 +217,11 @@ def merge_manifests(manifests: list[dict]) -> dict:
     }
 
 
+def _fov(camera: dict | None) -> float | None:
+    """Horizontal field of view of a shard's camera attribute, None when it has none."""
+    return None if not camera or camera.get("fov_h_deg") is None else float(camera["fov_h_deg"])
+
+
 def _read_episode(path: Path) -> tuple[Episode, tuple[int, int, int]]:
     """Load one shard's label arrays and check their shapes agree."""
     try:
@@ -216,16 +236,23 @@ def _read_episode(path: Path) -> tuple[Episode, tuple[int, int, int]]:
             arrays = {name: f[name][()] for name in REQUIRED_DATASETS if name != "images"}
             index = int(f.attrs.get("episode_index", int(path.stem.split("_")[-1])))
             world_seed = int(f.attrs.get("world_seed", -1))
+            source = str(f.attrs.get("source", "sim"))
+            camera = json.loads(f.attrs["camera"]) if "camera" in f.attrs else None
     except OSError as exc:
         raise DataError(f"{path}: cannot be read as HDF5 ({exc})") from exc
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{path}: attribute camera is not valid JSON ({exc})") from exc
     for name, array in arrays.items():
         if array.shape[0] != rows:
             raise DataError(f"{path}: {name} has {array.shape[0]} rows, images has {rows}")
     if arrays["actions"].shape[1:] != (2,) or arrays["pose"].shape[1:] != (5,):
         raise DataError(f"{path}: actions must be (T, 2) and pose (T, 5)")
     event = arrays["event"].astype(np.int64)
-    if rows and (event.min() < 0 or event.max() >= len(EVENT_CLASSES)):
-        raise DataError(f"{path}: event labels outside 0..{len(EVENT_CLASSES) - 1}")
+    if rows and (event.min() < MISSING_EVENT or event.max() >= len(EVENT_CLASSES)):
+        raise DataError(f"{path}: event labels outside 0..{len(EVENT_CLASSES) - 1} (or {MISSING_EVENT}: no label)")
+    for name in ("collision", "bumpy"):
+        if not np.isin(arrays[name], (0, 1, MISSING_FLAG)).all():
+            raise DataError(f"{path}: {name} labels must be 0, 1 or {MISSING_FLAG} (no label)")
     episode = Episode(
         path=path,
         index=index,
@@ -236,5 +263,7 @@ def _read_episode(path: Path) -> tuple[Episode, tuple[int, int, int]]:
         bumpy=arrays["bumpy"].astype(np.uint8),
         pose=arrays["pose"].astype(np.float32),
         speed=arrays["speed"].astype(np.float32).reshape(rows),
+        source=source,
+        camera=camera,
     )
     return episode, shape

@@ -1,4 +1,8 @@
-"""Train an ensemble on a dataset directory: split, normalise, fit, validate, checkpoint, resume.
+"""Train an ensemble on one or several dataset directories: split, normalise, fit, validate, checkpoint, resume.
+
+Several data dirs (sim collections and recorded runs) are split each by its own episodes and
+their windows pooled (optionally drawn with a per-dir weight); they must share one camera
+geometry unless `resize_images`. `init` starts from another checkpoint's weights (fine-tuning).
 
 Deterministic for a seed: member initialisation, bootstrap resamples, sample order,
 strides, augmentation and dropout are all drawn from generators seeded by (seed, epoch),
@@ -9,6 +13,7 @@ validates and writes.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import os
@@ -20,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
-from torch.utils.data import DataLoader, RandomSampler
+from torch.utils.data import DataLoader, RandomSampler, WeightedRandomSampler
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
@@ -30,7 +35,7 @@ from planner.learning.distributed import RankBatches, Ranks
 from planner.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from planner.learning.data import WindowDataset, WindowSpec
 from planner.models.ensemble import Ensemble, Normalization
-from planner.learning.losses import LossWeights, class_weights, ensemble_loss, per_sample_loss, positive_weight
+from planner.learning.losses import HEADS, LossWeights, class_weights, ensemble_loss, per_sample_loss, positive_weight
 from planner.learning.metrics import classification_report
 from planner.models.config import ModelConfig
 from planner.learning.shards import DataError, DatasetInfo, Episode, load_dataset
@@ -58,7 +63,7 @@ class SplitSpec:
 class TrainSettings:
     """Everything `train` needs; built from the Hydra config by `tools.train`."""
 
-    data_dir: str
+    data_dir: str | tuple[str, ...]  # one dataset dir, or several (pooled)
     model: ModelConfig
     ensemble_size: int = 5
     bootstrap: bool = True
@@ -79,6 +84,18 @@ class TrainSettings:
     num_workers: int = 1
     threads: int | None = None  # None: one per core not taken by a DataLoader worker
     progress: bool = True
+    data_weights: tuple[float, ...] | None = None  # per data dir: a window's relative chance to be drawn
+    init: str | None = None  # checkpoint to start from (fine-tuning)
+    init_normalization: str = "checkpoint"  # with init: keep the checkpoint's normalisation, or "data": this data's
+    resize_images: bool = False  # allow data dirs of different image sizes (all are resized to model.image_size)
+
+    @property
+    def data_dirs(self) -> tuple[str, ...]:
+        """The data dirs as a tuple (a single string is one dir)."""
+        return (self.data_dir,) if isinstance(self.data_dir, (str, Path)) else tuple(self.data_dir)
+
+
+INIT_NORMALIZATIONS = ("checkpoint", "data")
 
 
 @dataclass
@@ -102,24 +119,30 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(compute_threads(settings.threads, settings.num_workers, ranks.local_world))
     cfg = settings.model
-    info = load_dataset(settings.data_dir)
-    split = split_episodes(
-        info.episodes, settings.split.by, settings.split.val_fraction, settings.split.test_fraction, settings.split.seed
-    )
-    train_eps = episodes_of(info, split["train"])
-    val_eps = episodes_of(info, split["val"])
+    dirs = settings.data_dirs
+    infos = [load_dataset(d) for d in dirs]
+    check_geometry(dirs, infos, settings.resize_images)
+    weights = dir_weights(settings.data_weights, len(dirs))
+    splits = [_split(settings, d, info) for d, info in zip(dirs, infos)]
+    train_eps = [ep for info, split in zip(infos, splits) for ep in episodes_of(info, split["train"])]
+    val_eps = [ep for info, split in zip(infos, splits) for ep in episodes_of(info, split["val"])]
     if not train_eps:
-        raise DataError(f"{settings.data_dir}: the split leaves no training episodes")
+        raise DataError(f"{', '.join(map(str, dirs))}: the split leaves no training episodes")
     base_spec = WindowSpec(horizon=cfg.horizon, strides=settings.strides, image_size=cfg.image_size, frames=cfg.frames,
                            frame_gap=cfg.frame_gap_steps, seed=settings.seed, label_rule=settings.label_rule)
     train_ds = WindowDataset(train_eps, WindowSpec(**{**base_spec.__dict__, "flip": settings.flip, "jitter": settings.jitter}))
     val_ds = WindowDataset(val_eps, base_spec) if val_eps else None
+    dir_of = np.repeat(np.arange(len(dirs)), [len(split["train"]) for split in splits])  # training episode -> dir
+    window_weights = None if len(set(weights)) == 1 else np.asarray(weights)[dir_of[train_ds.index[:, 0]]]
 
     ckpt_path, state_path = out_dir / CHECKPOINT_NAME, out_dir / STATE_NAME
-    provenance = _provenance(settings, info, split)
+    provenance = _provenance(settings, dirs, infos, splits, weights)
     stats = window_statistics(train_ds)
     if ckpt_path.exists():
         ensemble, history, opt_state = _resume(ckpt_path, state_path, settings, provenance)
+    elif settings.init:
+        ensemble = initial_ensemble(settings, train_ds, stats)
+        history, opt_state = [], None
     else:
         ensemble = Ensemble(cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, stats))
         history, opt_state = [], None
@@ -142,7 +165,8 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     try:
         for epoch in range(start_epoch, settings.epochs):
             _set_lr(optimizer, settings.lr * 0.5 * (1 + math.cos(math.pi * epoch / settings.epochs)))
-            train_stats = _train_epoch(ensemble, optimizer, train_ds, counts, loss_args, settings, epoch, ranks)
+            train_stats = _train_epoch(ensemble, optimizer, train_ds, counts, loss_args, settings, epoch, ranks,
+                                       window_weights)
             record = {"epoch": epoch + 1, **{f"train/{k}": v for k, v in train_stats.items()}}
             history.append(record)
             if not ranks.main:
@@ -177,20 +201,100 @@ def compute_threads(threads: int | None, num_workers: int, processes: int = 1) -
     return threads or max(1, (os.cpu_count() or 1) // processes - num_workers)
 
 
-def _provenance(settings: TrainSettings, info: DatasetInfo, split: dict) -> dict:
-    """What a checkpoint records about its data and training, checked again on resume."""
+def _split(settings: TrainSettings, data_dir: str, info: DatasetInfo) -> dict:
+    """One data dir's episode split (each dir is split by itself, so each contributes to train, val and test)."""
+    spec = settings.split
+    try:
+        return split_episodes(info.episodes, spec.by, spec.val_fraction, spec.test_fraction, spec.seed)
+    except DataError as exc:
+        raise DataError(f"data_dir {data_dir}: {exc}") from exc
+
+
+def dir_weights(data_weights: tuple[float, ...] | None, count: int) -> list[float]:
+    """Per data dir sampling weight (all 1 by default); ValueError naming data_weights when they do not fit."""
+    if data_weights is None:
+        return [1.0] * count
+    values = list(data_weights)
+    if len(values) != count or any(not isinstance(w, (int, float)) or not w > 0 for w in values):
+        raise ValueError(f"data_weights must be {count} positive numbers, one per data_dir, got {values}")
+    return [float(w) for w in values]
+
+
+def check_geometry(dirs: tuple[str, ...], infos: list[DatasetInfo], resize_images: bool) -> None:
+    """Refuse data dirs of different fields of view (always) or image sizes (unless resize_images), naming each."""
+    geometry = [info.geometry() for info in infos]
+    listed = "; ".join(f"{d}: {g['width']}x{g['height']} px, fov_h_deg {g['fov_h_deg']}" for d, g in zip(dirs, geometry))
+    if len({g["fov_h_deg"] for g in geometry if g["fov_h_deg"] is not None}) > 1:
+        raise DataError(f"data_dir mixes camera fields of view ({listed}); a model learns one camera's view, "
+                        "so train on data of one field of view (resize_images does not change it)")
+    if len({(g["height"], g["width"]) for g in geometry}) > 1 and not resize_images:
+        raise DataError(f"data_dir mixes image sizes ({listed}); pass resize_images=true to resize every image "
+                        "to the model's image_size")
+
+
+def file_fingerprint(path: str | Path) -> str:
+    """sha256 of a file's bytes (first 16 hex digits): names a checkpoint whatever its path."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def trained_data(saved: dict) -> list[dict]:
+    """A checkpoint's data dirs as [{path, fingerprint, split, weight}] (also for checkpoints of one dir before
+    `data_dirs` was recorded)."""
+    if "data_dirs" in saved:
+        return list(saved["data_dirs"])
+    return [{"path": saved.get("data_dir"), "fingerprint": saved.get("data"), "split": saved.get("split"), "weight": 1.0}]
+
+
+def _provenance(settings: TrainSettings, dirs: tuple[str, ...], infos: list[DatasetInfo], splits: list[dict],
+                weights: list[float]) -> dict:
+    """What a checkpoint records about its data and training, checked again on resume.
+
+    `data_dirs` lists every dir; `data_dir`, `data` and `split` are the first dir's (what readers of one dir use).
+    """
+    entries = [{"path": str(Path(d).resolve()), "fingerprint": info.fingerprint(), "geometry": info.geometry(),
+                "split": split, "weight": weight} for d, info, split, weight in zip(dirs, infos, splits, weights)]
+    init = None
+    if settings.init:
+        init = {"path": str(Path(settings.init).resolve()), "sha256": file_fingerprint(settings.init),
+                "normalization": settings.init_normalization}
     return {
-        "data_dir": str(Path(settings.data_dir).resolve()),
-        "data": info.fingerprint(),
-        "camera": info.camera(),
+        "data_dir": entries[0]["path"],
+        "data": entries[0]["fingerprint"],
+        "data_dirs": entries,
+        "camera": infos[0].camera(),
         "split_spec": dict(settings.split.__dict__),
-        "split": split,
+        "split": entries[0]["split"],
         "strides": list(settings.strides),
         "label_rule": settings.label_rule,
         "seed": settings.seed,
         "bootstrap": settings.bootstrap,
         "epochs": settings.epochs,
+        "init": init,
     }
+
+
+def _same_run_keys(info: dict) -> dict:
+    """The parts of a checkpoint's info that must match for a resume: each dir's data, split and weight, and the rest."""
+    data = [{k: entry.get(k, 1.0 if k == "weight" else None) for k in ("fingerprint", "split", "weight")}
+            for entry in trained_data(info)]
+    return {"data": data, **{k: info.get(k) for k in ("strides", "label_rule", "seed", "bootstrap", "init")}}
+
+
+def initial_ensemble(settings: TrainSettings, dataset: WindowDataset, stats: dict) -> Ensemble:
+    """The ensemble of `settings.init` to fine-tune: same model config, ensemble size and horizon, or CheckpointError."""
+    if settings.init_normalization not in INIT_NORMALIZATIONS:
+        raise ValueError(f"init_normalization must be one of {list(INIT_NORMALIZATIONS)}, got {settings.init_normalization!r}")
+    if not Path(settings.init).is_file():
+        raise CheckpointError(f"init={settings.init} does not exist or is not a file")
+    loaded, _ = load_checkpoint(settings.init, expect_config=settings.model)
+    if loaded.size != settings.ensemble_size:
+        raise CheckpointError(f"init={settings.init} has {loaded.size} members, the config asks for "
+                              f"ensemble.size={settings.ensemble_size}")
+    if settings.init_normalization == "checkpoint":
+        return loaded
+    ensemble = Ensemble(settings.model, settings.ensemble_size, settings.seed, compute_normalization(dataset, stats))
+    ensemble.load_stacked_state(loaded.stacked_state())
+    return ensemble
 
 
 def _resume(ckpt_path: Path, state_path: Path, settings: TrainSettings, provenance: dict) -> tuple[Ensemble, list, dict]:
@@ -198,10 +302,11 @@ def _resume(ckpt_path: Path, state_path: Path, settings: TrainSettings, provenan
     ensemble, saved = load_checkpoint(ckpt_path, expect_config=settings.model)
     if ensemble.size != settings.ensemble_size:
         raise CheckpointError(f"{ckpt_path} has {ensemble.size} members, the config asks for {settings.ensemble_size}")
-    for key in ("data", "split", "strides", "label_rule", "seed", "bootstrap"):
-        if saved.get(key) != provenance[key]:
+    ours, theirs = _same_run_keys(provenance), _same_run_keys(saved)
+    for key, value in ours.items():
+        if theirs[key] != value:
             raise CheckpointError(
-                f"{ckpt_path} was trained with another {key} ({saved.get(key)!r:.200} vs {provenance[key]!r:.200}); "
+                f"{ckpt_path} was trained with another {key} ({theirs[key]!r:.200} vs {value!r:.200}); "
                 "use a new output dir (hydra.run.dir=...) to start a fresh run"
             )
     if not state_path.exists():
@@ -229,12 +334,19 @@ def window_statistics(dataset: WindowDataset, max_windows: int = 4000) -> dict:
         for k in spec.strides[:count]:
             windows.append(make_window(dataset.episodes[pos], start, k, spec.horizon, spec.strides[-1], spec.label_rule))
     disp = np.stack([w["displacement"] for w in windows])
+    events = np.concatenate([w["event"] for w in windows])
     return {
         "disp_rms": np.sqrt(np.mean(disp**2, axis=0)),
-        "collision_rate": float(np.mean([w["collision"].mean() for w in windows])),
-        "bumpy_rate": float(np.mean([w["bumpy"].mean() for w in windows])),
-        "event_counts": np.bincount(np.concatenate([w["event"] for w in windows]), minlength=len(EVENT_CLASSES)),
+        "collision_rate": _labelled_rate([w["collision"] for w in windows]),
+        "bumpy_rate": _labelled_rate([w["bumpy"] for w in windows]),
+        "event_counts": np.bincount(events[events >= 0], minlength=len(EVENT_CLASSES)),
     }
+
+
+def _labelled_rate(targets: list[np.ndarray]) -> float:
+    """Mean over windows of each window's positive rate among its labelled steps (NaN = no label); 0 if none."""
+    rates = [t[~np.isnan(t)].mean() for t in targets if not np.isnan(t).all()]
+    return float(np.mean(rates)) if rates else 0.0
 
 
 def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int = 256) -> Normalization:
@@ -276,11 +388,16 @@ def _set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
 
 
 def _loader(dataset: WindowDataset, settings: TrainSettings, generator: torch.Generator | None,
-            ranks: Ranks = Ranks()) -> DataLoader:
-    """In order (validation), or shuffled by `generator` with each batch cut to this rank's share (training)."""
+            ranks: Ranks = Ranks(), window_weights: np.ndarray | None = None) -> DataLoader:
+    """In order (validation), or shuffled by `generator` with each batch cut to this rank's share (training);
+    with `window_weights`, windows are drawn with replacement in proportion to them."""
     if generator is None:
         return DataLoader(dataset, batch_size=settings.batch_size, num_workers=settings.num_workers)
-    sampler = RandomSampler(dataset, num_samples=settings.samples_per_epoch, generator=generator)
+    if window_weights is None:
+        sampler = RandomSampler(dataset, num_samples=settings.samples_per_epoch, generator=generator)
+    else:
+        sampler = WeightedRandomSampler(window_weights.tolist(), settings.samples_per_epoch or len(dataset),
+                                        generator=generator)
     return DataLoader(dataset, batch_sampler=RankBatches(sampler, settings.batch_size, ranks),
                       num_workers=settings.num_workers)
 
@@ -302,9 +419,9 @@ def train_step(
     raw = ensemble(batch["image"], batch["actions"], batch["speed"])
     terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
     if ranks.world == 1:
-        loss, parts = ensemble_loss(terms, sample_weights)
+        loss, parts = ensemble_loss(terms, sample_weights, loss_args["weights"])
     else:
-        loss, member_terms = distributed.global_ensemble_loss(terms, sample_weights)
+        loss, member_terms = distributed.global_ensemble_loss(terms, sample_weights, loss_args["weights"])
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if ranks.world > 1:
@@ -317,7 +434,7 @@ def train_step(
 
 def _train_epoch(
     ensemble: Ensemble, optimizer: torch.optim.Optimizer, dataset: WindowDataset, counts: torch.Tensor, loss_args: dict,
-    settings: TrainSettings, epoch: int, ranks: Ranks,
+    settings: TrainSettings, epoch: int, ranks: Ranks, window_weights: np.ndarray | None = None,
 ) -> dict[str, float]:
     """One pass over the training windows (or `samples_per_epoch` of them), this rank's share of each batch."""
     ensemble.train()
@@ -326,7 +443,7 @@ def _train_epoch(
     generator = torch.Generator().manual_seed(settings.seed * 104729 + epoch)
     sums: dict[str, float] = {}
     batches = 0
-    bar = tqdm(_loader(dataset, settings, generator, ranks), desc=f"epoch {epoch + 1}/{settings.epochs}",
+    bar = tqdm(_loader(dataset, settings, generator, ranks, window_weights), desc=f"epoch {epoch + 1}/{settings.epochs}",
                disable=not settings.progress or not ranks.main, leave=False)
     for batch in bar:
         parts = train_step(ensemble, optimizer, batch, counts[:, batch["episode"]], loss_args, settings.grad_clip, ranks)
@@ -339,20 +456,27 @@ def _train_epoch(
 
 @torch.no_grad()
 def evaluate_loss(ensemble: Ensemble, dataset: WindowDataset, loss_args: dict, settings: TrainSettings) -> dict[str, float]:
-    """Validation: mean loss terms over members (no bootstrap weights) and step-0 event metrics."""
+    """Validation: mean loss terms over members and labelled steps (no bootstrap weights) and step-0 event metrics
+    (over the windows whose step 0 has an event label; left out when none has)."""
     ensemble.eval()
-    sums: dict[str, float] = {}
+    sums = {k: 0.0 for k in HEADS}
+    labelled = {k: 0.0 for k in HEADS}
     true, pred = [], []
     for batch in _loader(dataset, settings, None):
         raw = ensemble(batch["image"], batch["actions"], batch["speed"])
         terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
-        for k, v in terms.items():
-            sums[k] = sums.get(k, 0.0) + float(v.mean(0).sum())
-        true.append(batch["event"][:, 0])
-        pred.append(raw["event_logits"].softmax(-1).mean(0)[:, 0].argmax(-1))
-    stats = {k: v / len(dataset) for k, v in sums.items()}
-    report = classification_report(torch.cat(true).numpy(), torch.cat(pred).numpy(), len(EVENT_CLASSES))
-    stats.update({"event_accuracy_step0": report["accuracy"], "event_macro_f1_step0": report["macro_f1"]})
+        for k in HEADS:
+            sums[k] += float(terms[k].mean(0).sum())
+            labelled[k] += float(terms["labelled"][k].sum())
+        known = batch["event"][:, 0] >= 0
+        true.append(batch["event"][known, 0])
+        pred.append(raw["event_logits"].softmax(-1).mean(0)[known, 0].argmax(-1))
+    terms = {k: sums[k] / labelled[k] if labelled[k] else 0.0 for k in HEADS}
+    stats = {"total": sum(getattr(loss_args["weights"], k) * terms[k] for k in HEADS), **terms}
+    true_all = torch.cat(true).numpy()
+    if len(true_all):
+        report = classification_report(true_all, torch.cat(pred).numpy(), len(EVENT_CLASSES))
+        stats.update({"event_accuracy_step0": report["accuracy"], "event_macro_f1_step0": report["macro_f1"]})
     return stats
 
 

@@ -11,6 +11,10 @@ surface): a planner that skips 0.4 s must know what it passes in that 0.4 s.
 episode boundary. An episode that ends in a collision is padded as BADGR does: rows past
 the end repeat the last row (collision stays 1, the car stays put) and the action is the
 last one applied; every other episode only yields windows that fit inside it.
+A step whose covered rows include a row without that label (docs/dataset.md "Missing labels":
+event -1, collision/bumpy 255) has no label: event -1, collision/bumpy NaN, whatever the
+other covered rows say (a stride's label summarises all of its rows, so it is unknown when one
+of them is); the loss and the metrics skip it.
 The window also carries the car's speed at its start, scaled like the throttle (times
 stride / max stride): at stride k the data stands for a car k times as fast.
 """
@@ -20,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from offroad_types import EVENT_INDEX, OBSTACLE_CLASSES
-from planner.learning.shards import Episode
+from planner.learning.shards import MISSING_EVENT, MISSING_FLAG, Episode
 
 LABEL_RULES = ("stride_priority", "last_frame")
 _OBSTACLE_IDS = np.array([EVENT_INDEX[name] for name in OBSTACLE_CLASSES])
@@ -33,6 +37,12 @@ def stride_events(events: np.ndarray) -> np.ndarray:
     jump = events == _JUMP
     first_obstacle = events[np.arange(len(events)), np.argmax(obstacle, axis=1)]
     return np.where(obstacle.any(axis=1), first_obstacle, np.where(jump.any(axis=1), _JUMP, events[:, -1]))
+
+
+def _flag_target(flags: np.ndarray) -> np.ndarray:
+    """Per step of (H, k) covered rows' 0/1 flags: 1 if any row is set, NaN if any row has no label."""
+    target = flags.max(axis=1).astype(np.float32)
+    return np.where((flags == MISSING_FLAG).any(axis=1), np.float32(np.nan), target)
 
 
 def valid_strides(episode: Episode, horizon: int, strides: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -71,9 +81,10 @@ def make_window(episode: Episode, start: int, stride: int, horizon: int, max_str
         "actions": actions.astype(np.float32),
         "speed": np.asarray(episode.speed[start] * stride / max_stride, dtype=np.float32),
         "event_now": np.asarray(episode.event[start], dtype=np.int64),  # label-persistence reference only
-        "event": (stride_events(episode.event[rows]) if label_rule == "stride_priority"
-                  else episode.event[target]).astype(np.int64),
-        "collision": episode.collision[rows].max(axis=1).astype(np.float32),
-        "bumpy": episode.bumpy[rows].max(axis=1).astype(np.float32),
+        "event": np.where((episode.event[rows] == MISSING_EVENT).any(axis=1), MISSING_EVENT,
+                          stride_events(episode.event[rows]) if label_rule == "stride_priority"
+                          else episode.event[target]).astype(np.int64),
+        "collision": _flag_target(episode.collision[rows]),
+        "bumpy": _flag_target(episode.bumpy[rows]),
         "displacement": displacement.astype(np.float32),
     }
