@@ -16,6 +16,8 @@ pace: true                  # hold the loop to rate_hz; pace=false runs the lock
 print_every_s: 1.0          # status line period; 0 = none
 stop_at_goal: true          # end the run when the planner reports status at_goal
 resume_after_link_loss: false  # true: after a link loss, ask to resume once the link is healthy again
+record: false               # true: write the run as a dataset (docs/dataset.md "Recorded runs"): frames, commands, telemetry
+record_dir: null            # folder of the recorded dataset; null = dataset/ in the run's output dir. Runs append shards
 
 hydra:
   callbacks:

@@ -33,6 +33,7 @@ from planner.models.checkpoint import check_camera
 from sim.config import load_group_config
 from tools.cli import DEBUG_ENV, fail, user_errors
 from tools.goal_check import check_goal
+from tools.recording import Recorder, open_recorder
 from vehicle_link import watchdog as wd
 from vehicle_link.errors import ArmingError, LinkError
 from vehicle_link.sim import SimVehicle
@@ -74,8 +75,9 @@ def clock_of(vehicle) -> str:
 class DriveLoop:
     """The control loop: fixed rate, safe on every way out, logging as it goes."""
 
-    def __init__(self, vehicle, planner, cfg: DictConfig, out_dir: Path) -> None:
+    def __init__(self, vehicle, planner, cfg: DictConfig, out_dir: Path, recorder: Recorder | None = None) -> None:
         self.vehicle, self.planner, self.cfg, self.out_dir = vehicle, planner, cfg, out_dir
+        self.recorder = recorder  # record=true: every tick journalled (tools/recording.py)
         self.clock = clock_of(vehicle)
         self.ticks = 0
         self.running = False
@@ -94,7 +96,7 @@ class DriveLoop:
         """Drive until the time limit, the goal, the end of the episode or a link loss; returns the end reason."""
         period = 1.0 / float(self.cfg.rate_hz)
         next_print = 0.0 if float(self.cfg.print_every_s) > 0 else math.inf  # 0 = no per-tick lines
-        with open(self.out_dir / "drive.jsonl", "w") as log_file:
+        with open(self.out_dir / "drive.jsonl", "w", buffering=1) as log_file:  # line by line: a killed run keeps its ticks
             self.started = next_tick = time.monotonic()
             if self.clock == "sim":
                 self.sim_start = self.vehicle.observe().timestamp
@@ -120,9 +122,12 @@ class DriveLoop:
                 accepted = self.vehicle.command(cmd.steer, cmd.throttle)
                 self.ticks += 1
                 self.last_diag = diag
+                if self.recorder is not None:
+                    self.recorder.add(obs, cmd, self.sim_start if self.clock == "sim" else self.started)
                 log_file.write(json.dumps(self._record(elapsed, obs, cmd, accepted, diag, status)) + "\n")
                 if elapsed >= next_print:
-                    print(self._line(elapsed, self.clock, status, cmd, diag), flush=True)
+                    rec = f" rec={self.recorder.frames} frames" if self.recorder is not None else ""
+                    print(self._line(elapsed, self.clock, status, cmd, diag) + rec, flush=True)
                     next_print = elapsed + float(self.cfg.print_every_s)
                 if self.cfg.stop_at_goal and diag.get("status") == "at_goal":
                     return "goal"
@@ -186,13 +191,15 @@ def check_model_camera(cfg: DictConfig, planner: Planner) -> None:
     check_camera(planner.trained_camera, camera, "the sim vehicle")
 
 
-def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bool = True) -> dict:
+def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bool = True,
+               recorder: Recorder | None = None) -> dict:
     """Start the vehicle, run the loop, always stop and close it; write and return summary.json's content.
 
     An error inside the loop is re-raised after the vehicle is safe and the summary written.
     `interactive` installs the Ctrl-C / SIGTERM handlers described above and announces the start.
+    A recorder is closed (its run finalised into a shard) once the vehicle is safe.
     """
-    loop = DriveLoop(vehicle, planner, cfg, out_dir)
+    loop = DriveLoop(vehicle, planner, cfg, out_dir, recorder)
 
     def request_stop(_signum, _frame) -> None:
         if loop.running and not loop.stop_requested:
@@ -221,6 +228,8 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
         vehicle.stop()
         final = vehicle.status()
         vehicle.close()
+        if recorder is not None:
+            recorder.close(reason)
     summary = run_summary(loop, reason, error, run_time, final)
     partial = out_dir / "summary.json.tmp"  # renamed when complete: an interrupt never leaves half a summary
     partial.write_text(json.dumps(summary, indent=2))
@@ -271,8 +280,10 @@ def main(cfg: DictConfig) -> None:
         planner = check_inputs(cfg)
     with user_errors("tools.drive", ValueError):
         vehicle = build_vehicle(cfg)
+    with user_errors("tools.drive", ValueError):  # record=true: record_dir checked before the vehicle starts
+        recorder = open_recorder(cfg, out_dir, HydraConfig.get().runtime.choices.get("vehicle") or cfg.vehicle._target_)
     try:
-        summary = drive_once(vehicle, planner, cfg, out_dir)
+        summary = drive_once(vehicle, planner, cfg, out_dir, recorder=recorder)
     except VEHICLE_ERRORS as exc:
         if os.environ.get(DEBUG_ENV) == "1":
             raise

@@ -87,6 +87,8 @@ class MavlinkVehicle(Vehicle):
         camera: int | str | None = None,
         image_width: int = 160,
         image_height: int = 120,
+        camera_fov_h_deg: float | None = None,
+        camera_calibration: str | None = None,
     ) -> None:
         if stream_hz < 15.0:
             raise ValueError(f"stream_hz={stream_hz}: must be >= 15 so RC overrides never fall below 10 Hz")
@@ -116,6 +118,9 @@ class MavlinkVehicle(Vehicle):
         self.tlog_path = tlog
         self.camera_source = camera
         self.image_shape = (int(image_height), int(image_width), 3)
+        # the camera's geometry, for whoever records the frames (tools.recording); the link itself never uses it
+        self.camera_fov_h_deg = None if camera_fov_h_deg is None else float(camera_fov_h_deg)
+        self.camera_calibration = camera_calibration
 
         self.gate = CommandGate(throttle_cap)
         self.watchdog = wd.Watchdog(planner_deadline_s, heartbeat_timeout_s, resume_healthy_s)
@@ -307,6 +312,7 @@ class MavlinkVehicle(Vehicle):
             origin = self.origin or GeoOrigin()
             state = t.enu_state(origin)
             lat, lon = (t.lat, t.lon) if t.has_fix() else (None, None)
+            imu_rms, imu_samples = t.take_imu_window()
             extras = {
                 "mode": self._mode_name(),
                 "armed": t.armed,
@@ -314,6 +320,10 @@ class MavlinkVehicle(Vehicle):
                 "satellites": t.satellites,
                 "battery_v": t.battery_v,
                 "groundspeed": t.groundspeed,
+                "z": None if t.alt is None else t.alt - origin.alt,
+                "imu_vertical_rms": imu_rms,
+                "imu_samples": imu_samples,
+                "telemetry_time": t.telemetry_time(),
             }
         image, age = self._camera.latest() if self._camera is not None else (None, float("inf"))
         if image is None:

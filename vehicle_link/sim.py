@@ -31,19 +31,32 @@ class SimVehicle(Vehicle):
         from sim import make_sim
 
         self.sim = make_sim(world=self.world, **self.sim_overrides)
-        self._step = self.sim.reset(world_seed=self.world_seed, episode_seed=self.episode_seed)
+        self._step = self._with_window(self.sim.reset(world_seed=self.world_seed, episode_seed=self.episode_seed), 0)
         self.origin = GeoOrigin(**plain(self.sim.cfg.sensors.gps.origin))
 
     def observe(self) -> Observation:
-        """Observation of the latest step (rendered at that step: image_age 0)."""
+        """Observation of the latest step (rendered at that step: image_age 0), with the step's IMU window.
+
+        extras gain the sim's own window stats of the step: `imu_vertical_rms` (its bumpiness label, the
+        RMS of the world-vertical acceleration over the physics sub-steps), `imu_samples` (the sub-steps;
+        0 at the reset frame), `telemetry_time` (the step's time) and `z` (the car's height, m).
+        """
         return self._step.observation
+
+    @staticmethod
+    def _with_window(step, samples: int):
+        """The step with its IMU-window extras (see observe)."""
+        obs = step.observation
+        obs.extras.update(imu_vertical_rms=float(step.labels.bumpiness) if samples else float("nan"),
+                          imu_samples=samples, telemetry_time=obs.timestamp, z=float(step.pose[3]))
+        return step
 
     def command(self, steer: float, throttle: float) -> bool:
         """Advance one control period with the (clamped) command, or at neutral when refused."""
         if self._stopped or self._step.done:
             return False
         cmd = self.gate.check(steer, throttle)
-        self._step = self.sim.step(NEUTRAL if cmd is None else cmd)
+        self._step = self._with_window(self.sim.step(NEUTRAL if cmd is None else cmd), self.sim.substeps)
         self.steps += 1
         return cmd is not None
 

@@ -26,6 +26,18 @@ DEFAULT_RATES_HZ: dict[str, float] = {
 }
 
 
+IMU_WINDOW_MAX = 1024  # body-z samples kept between observations (50 s at 20 Hz): bounded if nobody reads them
+POSE_MESSAGES = ("GLOBAL_POSITION_INT", "ATTITUDE", "SCALED_IMU", "RAW_IMU", "VFR_HUD")  # what an observation's pose/speed/IMU come from
+
+
+def vertical_window_stats(samples) -> tuple[float, int]:
+    """(RMS of the samples' deviation from their mean, count); NaN below 2 samples. The recorder's imu_vertical_rms."""
+    z = np.asarray(samples, dtype=np.float64)
+    if len(z) < 2:
+        return float("nan"), len(z)
+    return float(np.sqrt(np.mean(np.square(z - z.mean())))), len(z)
+
+
 def frd_to_flu(v) -> np.ndarray:
     """Body forward-right-down (ArduPilot) vector to forward-left-up (the project's body frame)."""
     return np.array([v[0], -v[1], -v[2]], dtype=np.float64)
@@ -58,6 +70,7 @@ class Telemetry:
     custom_mode: int | None = None
     times: dict[str, float] = field(default_factory=dict)
     statustext: deque = field(default_factory=lambda: deque(maxlen=32))
+    imu_z_window: deque = field(default_factory=lambda: deque(maxlen=IMU_WINDOW_MAX))  # body-z FLU since take_imu_window()
 
     def update(self, msg, now: float) -> None:
         """Fold one message from the vehicle into the state."""
@@ -74,6 +87,17 @@ class Telemetry:
     def texts_since(self, t0: float) -> list[str]:
         """STATUSTEXT lines received at or after monotonic time t0."""
         return [text for t, _sev, text in self.statustext if t >= t0]
+
+    def take_imu_window(self) -> tuple[float, int]:
+        """Stats of the body-z specific force received since the last call (vertical_window_stats), and start a new window."""
+        stats = vertical_window_stats(self.imu_z_window)
+        self.imu_z_window.clear()
+        return stats
+
+    def telemetry_time(self) -> float | None:
+        """Monotonic time of the newest message an observation's pose, speed or IMU comes from (None before any)."""
+        times = [self.times[kind] for kind in POSE_MESSAGES if kind in self.times]
+        return max(times) if times else None
 
     def enu_state(self, origin: GeoOrigin) -> dict:
         """Local ENU pose, forward speed and FLU IMU vectors (the Observation's physical fields)."""
@@ -108,6 +132,7 @@ class Telemetry:
 
     def _on_scaled_imu(self, msg, now: float) -> None:
         self.accel_frd = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=np.float64) * (G0 / 1000.0)
+        self.imu_z_window.append(-float(self.accel_frd[2]))  # FRD down -> FLU up
         self.gyro_frd = np.array([msg.xgyro, msg.ygyro, msg.zgyro], dtype=np.float64) * 1e-3
 
     _on_raw_imu = _on_scaled_imu  # ArduPilot fills RAW_IMU in the same mG and mrad/s units

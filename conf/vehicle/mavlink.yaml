@@ -44,3 +44,5 @@ tlog: ${hydra:runtime.output_dir}/vehicle.tlog
 camera: null                  # OpenCV source: device index (0), file, or stream URL
 image_width: 160
 image_height: 120
+camera_fov_h_deg: null        # the camera's horizontal field of view (deg), recorded with record=true; null = unknown
+camera_calibration: null      # OpenCV calibration file (camera_matrix, distortion_coefficients; YAML or JSON), or null

@@ -9,6 +9,7 @@ camera: http://127.0.0.1:8090/stream.mjpg   # MJPEG stream served by sim.ardupil
 world_url: http://127.0.0.1:8090/world.json # the bridge's goal and GPS origin: no goal=[x,y] needed
 image_width: 128                            # the sim camera's size (conf/sim/default.yaml sensors.camera)
 image_height: 72
+camera_fov_h_deg: 100.0                     # the sim camera's horizontal field of view (sensors.camera.fov_h_deg)
 origin: null                                # taken from world_url (the sim's GPS origin; SITL's --home must be it)
 throttle_cap: 1.0                           # a simulated car: the planner's full throttle range
 # fallback mapping (rover.parm's RC1/RC3 1000..2000, Rover's deadzone 30) if SITL does not answer parameter reads
