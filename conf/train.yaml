@@ -4,7 +4,11 @@ defaults:
   - model: transformer
   - _self_
 
-data_dir: ???
+data_dir: ???             # a dataset dir, or a list [DIR1,DIR2] (sim collections and recorded runs, pooled)
+data_weights: null        # per data_dir, e.g. [1,4]: a window's relative chance to be drawn (null: all alike)
+resize_images: false      # allow data dirs of different image sizes (fields of view must agree always)
+init: null                # checkpoint to fine-tune from (same model config, ensemble size, horizon)
+init_normalization: checkpoint  # with init: keep the checkpoint's normalisation, or `data` to recompute it
 horizon: 20
 seed: 0
 epochs: 10

@@ -1,6 +1,7 @@
 """`python -m tools.train data_dir=DIR model=transformer horizon=20 ensemble.size=5 epochs=E`.
 
-Trains (or resumes) an ensemble of predictive models; see docs/models.md. Under
+Trains (or resumes) an ensemble of predictive models; see docs/models.md. `data_dir=[DIR1,DIR2]`
+pools several datasets (sim and recorded), `init=FILE` fine-tunes a checkpoint. Under
 `torchrun --nproc_per_node=N -m tools.train ...` the N processes train one model together.
 """
 
@@ -9,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import hydra
+import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
@@ -24,8 +26,12 @@ from tools.cli import user_errors
 def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
     """Map the Hydra config onto TrainSettings."""
     c = OmegaConf.to_container(cfg, resolve=True)
+    data_dir = c["data_dir"]
+    if not (isinstance(data_dir, str) or isinstance(data_dir, list) and data_dir and all(isinstance(d, str) for d in data_dir)):
+        raise ValueError(f"data_dir must be a dir or a non-empty list of dirs, got {data_dir!r}")
+    weights = c["data_weights"]
     return TrainSettings(
-        data_dir=c["data_dir"],
+        data_dir=data_dir if isinstance(data_dir, str) else tuple(data_dir),
         model=ModelConfig.from_dict({**c["model"], "horizon": c["horizon"]}),
         ensemble_size=c["ensemble"]["size"],
         bootstrap=c["ensemble"]["bootstrap"],
@@ -46,6 +52,10 @@ def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
         num_workers=c["num_workers"],
         threads=c["threads"],
         progress=c["progress"],
+        data_weights=None if weights is None else tuple(np.atleast_1d(weights).tolist()),
+        init=c["init"],
+        init_normalization=c["init_normalization"],
+        resize_images=c["resize_images"],
     )
 
 

@@ -10,6 +10,9 @@ the label the car has at the window's start, which no camera sees (it is under t
 which bounds what the label's own dynamics allow without looking ahead. Step-0 macro F1
 carries a 95% CI that resamples whole worlds (episodes of one world are alike), and two
 models scored on the same windows are compared by a paired CI of their difference.
+Steps without a label (recorded data: event -1, collision/bumpy NaN; docs/dataset.md "Missing
+labels") are left out of that head's metrics; a metric with no labelled step at all is NaN, and
+`event_labelled` says what share of the scored steps had an event label.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from planner.learning.metrics import (
     paired_f1_difference, per_class_f1, reliability,
 )
 from planner.learning.shards import DataError, load_dataset
-from planner.learning.training import episodes_of
+from planner.learning.training import episodes_of, trained_data
 
 UNCERTAINTY_MEASURES = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
 MIN_BEARING_DISTANCE_M = 0.1  # below this the true bearing is noise and is left out
@@ -61,12 +64,13 @@ def select_episodes(info, saved: dict, split: str) -> list:
         return list(info.episodes)
     if split not in ("train", "val", "test"):
         raise ValueError(f"split must be train, val, test or all, got {split!r}")
-    if saved.get("data") != info.fingerprint():
+    entry = next((e for e in trained_data(saved) if e.get("fingerprint") == info.fingerprint()), None)
+    if entry is None:
         raise DataError(
-            f"{info.root} is not the data this checkpoint was trained on, so its {split} split is unknown; "
+            f"{info.root} is not data this checkpoint was trained on, so its {split} split is unknown; "
             "pass split=all to evaluate on every episode of it"
         )
-    episodes = episodes_of(info, saved["split"][split])
+    episodes = episodes_of(info, entry["split"][split])
     if not episodes:
         raise DataError(f"the {split} split of {info.root} is empty")
     return episodes
@@ -110,14 +114,19 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
     """Per-step metric curves, confusion matrices and uncertainty curves with 95% CIs."""
     horizon = p.event_true.shape[1]
     pred_class = p.event_probs.argmax(-1)
+    events = p.event_true >= 0  # (N, H) steps with an event label
+    coll, bump = ~np.isnan(p.collision_true), ~np.isnan(p.bumpy_true)
     curves: dict[str, list[float]] = {}
     for t in range(horizon):
-        report = classification_report(p.event_true[:, t], pred_class[:, t], len(EVENT_CLASSES))
+        ev = events[:, t]
+        report = classification_report(p.event_true[ev, t], pred_class[ev, t], len(EVENT_CLASSES))
         for k, v in report.items():
             curves.setdefault(k, []).append(v)
-        curves.setdefault("collision_auroc", []).append(auroc(p.collision_prob[:, t], p.collision_true[:, t]))
-        curves.setdefault("bumpy_auroc", []).append(auroc(p.bumpy_prob[:, t], p.bumpy_true[:, t]))
-        curves.setdefault("collision_ece", []).append(reliability(p.collision_prob[:, t], p.collision_true[:, t])["ece"])
+        c, b = coll[:, t], bump[:, t]
+        curves.setdefault("collision_auroc", []).append(auroc(p.collision_prob[c, t], p.collision_true[c, t]))
+        curves.setdefault("bumpy_auroc", []).append(auroc(p.bumpy_prob[b, t], p.bumpy_true[b, t]))
+        curves.setdefault("collision_ece", []).append(
+            reliability(p.collision_prob[c, t], p.collision_true[c, t])["ece"] if c.any() else float("nan"))
         err = np.linalg.norm(p.disp_pred[:, t] - p.disp_true[:, t], axis=-1)
         curves.setdefault("displacement_error_m", []).append(float(err.mean()))
         far = np.linalg.norm(p.disp_true[:, t], axis=-1) >= MIN_BEARING_DISTANCE_M
@@ -125,28 +134,32 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         pred_b = np.arctan2(p.disp_pred[far, t, 1], p.disp_pred[far, t, 0])
         diff = np.abs((pred_b - true_b + np.pi) % (2 * np.pi) - np.pi)
         curves.setdefault("bearing_error_deg", []).append(float(np.degrees(diff).mean()) if far.any() else float("nan"))
+        now = ev & (p.event_now >= 0)
         for k in np.unique(p.stride):
-            rows = p.stride == k
+            rows = ev & (p.stride == k)
             report = classification_report(p.event_true[rows, t], pred_class[rows, t], len(EVENT_CLASSES))
             curves.setdefault(f"macro_f1_stride{k}", []).append(report["macro_f1"])
+            rows = now & (p.stride == k)
             persistence = classification_report(p.event_true[rows, t], p.event_now[rows], len(EVENT_CLASSES))
             curves.setdefault(f"persistence_macro_f1_stride{k}", []).append(persistence["macro_f1"])
-        persistence = classification_report(p.event_true[:, t], p.event_now, len(EVENT_CLASSES))
+        persistence = classification_report(p.event_true[now, t], p.event_now[now], len(EVENT_CLASSES))
         curves.setdefault("persistence_macro_f1", []).append(persistence["macro_f1"])
     confusion = {
-        str(t): confusion_matrix(p.event_true[:, t], pred_class[:, t], len(EVENT_CLASSES)).tolist()
+        str(t): confusion_matrix(p.event_true[events[:, t], t], pred_class[events[:, t], t], len(EVENT_CLASSES)).tolist()
         for t in confusion_steps
         if t < horizon
     }
     class_f1 = {t: dict(zip(EVENT_CLASSES, per_class_f1(np.asarray(cm)).round(4).tolist())) for t, cm in confusion.items()}
-    worlds, by_world = group_confusions(p.event_true[:, 0], pred_class[:, 0], p.world, len(EVENT_CLASSES))
-    f1, low, high = bootstrap_macro_f1(by_world)
+    ev = events[:, 0]
+    worlds, by_world = group_confusions(p.event_true[ev, 0], pred_class[ev, 0], p.world[ev], len(EVENT_CLASSES))
+    f1, low, high = bootstrap_macro_f1(by_world) if ev.any() else (float("nan"),) * 3
     uncertainty = {}
     for name, values in p.uncertainty.items():
         cis = [grouped_bootstrap_ci(values[:, t], p.episode) for t in range(horizon)]
         uncertainty[name] = {key: [c[i] for c in cis] for i, key in enumerate(("mean", "low", "high"))}
-    calibration = {str(t): reliability(p.collision_prob[:, t], p.collision_true[:, t]) for t in sorted({0, horizon - 1})}
-    return {"per_step": curves, "confusion": confusion, "collision_calibration": calibration, "per_class_f1": class_f1, "uncertainty": uncertainty,
+    calibration = {str(t): reliability(p.collision_prob[coll[:, t], t], p.collision_true[coll[:, t], t])
+                   for t in sorted({0, horizon - 1})}
+    return {"per_step": curves, "event_labelled": float(events.mean()) if events.size else 0.0, "confusion": confusion, "collision_calibration": calibration, "per_class_f1": class_f1, "uncertainty": uncertainty,
             "f1_step0_ci": {"f1": f1, "low": low, "high": high},
             "step0_confusion_by_world": {"worlds": worlds.tolist(), "counts": by_world.reshape(len(worlds), -1).tolist()}}
 
