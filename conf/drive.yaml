@@ -18,6 +18,7 @@ stop_at_goal: true          # end the run when the planner reports status at_goa
 resume_after_link_loss: false  # true: after a link loss, ask to resume once the link is healthy again
 record: false               # true: write the run as a dataset (docs/dataset.md "Recorded runs"): frames, commands, telemetry
 record_dir: null            # folder of the recorded dataset; null = dataset/ in the run's output dir. Runs append shards
+viz: none                   # rerun: record a live view (camera, candidate paths, predictions, command) to drive.rrd; needs pip install -e ".[viz]"
 
 hydra:
   callbacks:

@@ -18,6 +18,7 @@ pace: false                 # lockstep sim: run flat out, the result is the same
 print_every_s: 0            # no per-tick lines; the progress bar shows the worlds
 stop_at_goal: true
 resume_after_link_loss: false
+viz: none                   # rerun: record a live view (camera, candidate paths, predictions, command) to drive.rrd; needs pip install -e ".[viz]"
 progress: true
 score:                      # the return every run is scored by (tools/drive_metrics.py), the same for every planner
   position_weight: 1.0      # BADGR's a_pos: angle between the car's motion and the goal direction / pi

@@ -34,6 +34,7 @@ from sim.config import load_group_config
 from tools.cli import DEBUG_ENV, fail, user_errors
 from tools.goal_check import check_goal
 from tools.recording import Recorder, open_recorder
+from tools.viz import check_viz, open_viz
 from vehicle_link import watchdog as wd
 from vehicle_link.errors import ArmingError, LinkError
 from vehicle_link.sim import SimVehicle
@@ -85,6 +86,7 @@ class DriveLoop:
         self.last_diag: dict = {}
         self.started = time.monotonic()
         self.sim_start = 0.0
+        self.viz = open_viz(cfg, planner, out_dir)  # viz=rerun: a live view of every tick; None for viz=none
 
     def elapsed(self) -> float:
         """Time since the loop started on its clock: simulated seconds on the sim, wall-clock seconds otherwise."""
@@ -125,6 +127,8 @@ class DriveLoop:
                 if self.recorder is not None:
                     self.recorder.add(obs, cmd, self.sim_start if self.clock == "sim" else self.started)
                 log_file.write(json.dumps(self._record(elapsed, obs, cmd, accepted, diag, status)) + "\n")
+                if self.viz is not None:
+                    self.viz.tick(elapsed, obs, cmd, diag)
                 if elapsed >= next_print:
                     rec = f" rec={self.recorder.frames} frames" if self.recorder is not None else ""
                     print(self._line(elapsed, self.clock, status, cmd, diag) + rec, flush=True)
@@ -230,6 +234,8 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
         vehicle.close()
         if recorder is not None:
             recorder.close(reason)
+        if loop.viz is not None:
+            loop.viz.close()
     summary = run_summary(loop, reason, error, run_time, final)
     partial = out_dir / "summary.json.tmp"  # renamed when complete: an interrupt never leaves half a summary
     partial.write_text(json.dumps(summary, indent=2))
@@ -263,6 +269,7 @@ def run_summary(loop: DriveLoop, reason: str, error: Exception | None, run_time:
 def check_inputs(cfg: DictConfig) -> Planner:
     """Everything checkable before the car moves (goal, world, planner, model camera); ValueError naming the key."""
     check_goal(cfg)
+    check_viz(cfg)
     if "world" in cfg.vehicle:
         try:
             load_group_config("world", cfg.vehicle.world)

@@ -28,7 +28,7 @@ from planner.control.estimation import Measurement, MovingHorizonEstimator
 from planner.control.nmpc import ThrottleNMPC
 from planner.control.optimizers import TrajectoryOptimizer
 from planner.control.reward import BadgrReward
-from planner.planners.learned import FRAME_STEP_S, EnsemblePlanner, Situation
+from planner.planners.learned import FRAME_STEP_S, Candidates, EnsemblePlanner, Situation
 
 log = logging.getLogger(__name__)
 
@@ -113,6 +113,7 @@ class HybridPlanner(EnsemblePlanner):
     def plan(self, observation: Observation) -> tuple[Command, dict]:
         """One hybrid tick; every failure ends in the safe command with the reason logged."""
         started = time.perf_counter()
+        self.last_candidates = None
         here = self.situation(observation)
         if not isinstance(here, Situation):
             self.last_command = here[0]
@@ -147,10 +148,15 @@ class HybridPlanner(EnsemblePlanner):
         times["time_encode_s"] = time.perf_counter() - clock
         goal_local = self._goal_in_car_frame(here.goal, state)
         throttle_plan = np.r_[self.throttle[1:], self.throttle[-1:]]
+        scored: list[tuple[np.ndarray, np.ndarray]] = []  # (paths, costs) of every generation, for keep_candidates
 
         def steering_cost(population: np.ndarray) -> np.ndarray:
             throttles = np.broadcast_to(throttle_plan, population.shape)
-            return -self.reward(self._predict(encoded, population, throttles).mean(), goal_local)
+            mean = self._predict(encoded, population, throttles).mean()
+            cost = -self.reward(mean, goal_local)
+            if self.keep_candidates:
+                scored.append((mean["displacement"].numpy(), cost))
+            return cost
 
         clock = time.perf_counter()
         budget = None if self.deadline_s is None else max(self.deadline_s - self.nmpc_reserve_s - (clock - started), 0.0)
@@ -180,8 +186,18 @@ class HybridPlanner(EnsemblePlanner):
         if self.deadline_s is not None and times["time_total_s"] > self.deadline_s:
             return self._safe(f"deadline {self.deadline_s:.3f} s overrun", here, started, **diagnostics)
         self.steering, self.throttle = steering, np.asarray(speed_plan.throttle, dtype=float)
+        if self.keep_candidates:
+            self.last_candidates = self._candidates(encoded, scored)
         throttle, status = self.shaped_throttle(self.throttle[0], observation, here)
         return Command(float(steering[0]), throttle), {"status": status, **diagnostics}
+
+    def _candidates(self, encoded, scored: list[tuple[np.ndarray, np.ndarray]]) -> Candidates:
+        """The tick's scored generations and one more ensemble call for what the driven plan predicts."""
+        prediction = self._predict(encoded, self.steering[None], self.throttle[None])
+        mean = prediction.mean()
+        return Candidates(np.concatenate([paths for paths, _ in scored]), np.concatenate([costs for _, costs in scored]),
+                          mean["displacement"][0].numpy(), mean["event_probs"][0].numpy(), mean["collision"][0].numpy(),
+                          self._sigma(prediction)[0])
 
     def _predict(self, encoded, steering: np.ndarray, throttles: np.ndarray):
         """Ensemble prediction of (P, H) steering and throttle sequences at this planner's stride."""

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from offroad_types import NEUTRAL, Command, Observation
@@ -34,8 +35,30 @@ class Situation:
         return {"goal_x": self.goal[0], "goal_y": self.goal[1], "distance_to_goal": self.distance}
 
 
+@dataclass(frozen=True)
+class Candidates:
+    """One tick's search for a live view: the predicted paths it scored and what the driven plan predicts.
+
+    Positions are in the car's frame at planning time (x forward, y left), one row per model step.
+    """
+
+    paths: np.ndarray  # (N, H, 2) predicted positions of every scored sequence
+    costs: np.ndarray  # (N,) their costs, lower is better
+    chosen: np.ndarray  # (H, 2) predicted positions of the driven plan
+    event_probs: np.ndarray  # (H, C) its predicted event probabilities
+    collision: np.ndarray  # (H,) its predicted collision probability
+    uncertainty: np.ndarray  # (H,) its epistemic uncertainty (the terms the planner weighs)
+
+
 class EnsemblePlanner(Planner):
-    """Base of planners that score action sequences with a checkpoint's ensemble."""
+    """Base of planners that score action sequences with a checkpoint's ensemble.
+
+    With `keep_candidates` set (tools/viz.py sets it), every planned tick leaves its Candidates in
+    `last_candidates` (None on a tick without a search); off by default, costing nothing.
+    """
+
+    keep_candidates: bool = False
+    last_candidates: Candidates | None = None
 
     def __init__(self, checkpoint: str | Path, goal, goal_latlon, goal_tolerance_m: float, slow_radius_m: float,
                  image_slow_after_s: float, image_stop_after_s: float, threads: int | None) -> None:

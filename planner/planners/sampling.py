@@ -22,7 +22,7 @@ import torch
 
 from offroad_types import EVENT_INDEX, Command, Observation
 from planner.control.optimizers import shooting_population
-from planner.planners.learned import EnsemblePlanner, Situation
+from planner.planners.learned import Candidates, EnsemblePlanner, Situation
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
 
@@ -102,6 +102,7 @@ class SamplingPlanner(EnsemblePlanner):
 
     def plan(self, observation: Observation) -> tuple[Command, dict]:
         """Score the candidates on the current image and drive the first step of the best one."""
+        self.last_candidates = None
         here = self.situation(observation)
         if not isinstance(here, Situation):
             return here
@@ -126,6 +127,11 @@ class SamplingPlanner(EnsemblePlanner):
         cost = w_goal * goal_cost + w_collision * collision + w_uncertainty * uncertainty + events
         best = int(np.argmin(cost))
         self.previous = steering[best]
+        if self.keep_candidates:
+            paths = mean["displacement"].numpy()
+            self.last_candidates = Candidates(paths, cost, paths[best], mean["event_probs"][best].numpy(),
+                                              mean["collision"][best].numpy(),
+                                              (unc["collision_mi"] + unc["event_mi"])[best].numpy())
         throttle, status = self.shaped_throttle(throttles[best], observation, here)
         diagnostics = {
             "status": status, **here.diagnostics(),
