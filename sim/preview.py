@@ -27,17 +27,29 @@ def write_preview(shard_paths: list[Path], out: Path, frames: int = 48, seed: in
         for event in sorted(pool):
             if pool[event] and len(picks) < frames:
                 picks.append(pool[event].pop(int(rng.integers(len(pool[event])))))
-    rows = max(1, -(-len(picks) // columns))
+    tiles = []
+    for path, t in sorted(picks, key=lambda p: (str(p[0]), p[1])):
+        with h5py.File(path, "r") as f:
+            action = f["actions"][t]
+            caption = f"{EVENT_CLASSES[f['event'][t]]}{' COLL' if f['collision'][t] else ''}{' bumpy' if f['bumpy'][t] else ''}"
+            tiles.append((f["images"][t], f"{caption}\nv={f['speed'][t]:.1f} s={action[0]:+.1f} th={action[1]:.1f}", None))
+    return draw_contact_sheet(tiles, out, columns)
+
+
+def draw_contact_sheet(tiles: list[tuple[np.ndarray, str, object]], out: Path, columns: int = 8,
+                       legend: dict[str, object] | None = None) -> Path:
+    """Save a PNG grid of (image, caption, caption colour or None) tiles, with an optional legend name -> colour."""
+    rows = max(1, -(-len(tiles) // columns))
     fig, axes = plt.subplots(rows, columns, figsize=(2.2 * columns, 1.6 * rows), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, (path, t) in zip(axes.ravel(), sorted(picks, key=lambda p: (str(p[0]), p[1]))):
-        with h5py.File(path, "r") as f:
-            ax.imshow(f["images"][t])
-            action = f["actions"][t]
-            caption = f"{EVENT_CLASSES[f['event'][t]]}{' COLL' if f['collision'][t] else ''}{' bumpy' if f['bumpy'][t] else ''}"
-            ax.set_title(f"{caption}\nv={f['speed'][t]:.1f} s={action[0]:+.1f} th={action[1]:.1f}", fontsize=7)
-    fig.tight_layout()
+    for ax, (image, caption, colour) in zip(axes.ravel(), tiles):
+        ax.imshow(image)
+        ax.set_title(caption, fontsize=7, color=colour or "black")
+    if legend:
+        handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in legend.values()]
+        fig.legend(handles, list(legend), loc="lower center", ncol=min(len(legend), 10), fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.06 if legend else 0, 1, 1))
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out

@@ -1,0 +1,138 @@
+"""`python -m tools.label data_dir=DIR labels=FILE [default_class=NAME]`: import time-interval event labels.
+
+FILE is a CSV `start,end,class` (seconds since the run start; a 4th column `episode` names the
+run when DIR holds several). Each run the file names gets new event labels (rows outside every
+interval: -1, no label, or `default_class`), its `labels` attribute says `event: imported:<FILE
+name>`, and a contact sheet `DIR/labels/episode_NNNNNN.png` shows frames along the run captioned
+with time and label. Everything is checked before anything is written; each shard is rewritten
+as a copy and renamed over the old one, then the manifest's class_counts (see docs/dataset.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import h5py
+import hydra
+import matplotlib
+import numpy as np
+from omegaconf import DictConfig
+
+from offroad_types import EVENT_CLASSES, EVENT_INDEX
+from planner.learning.shards import DataError, load_dataset
+from sim.preview import draw_contact_sheet
+from tools.cli import user_errors
+from tools.label_intervals import NO_LABEL, Run, event_labels, read_intervals
+
+CLASS_COLOURS = {name: matplotlib.colormaps["tab10"](i) for i, name in enumerate(EVENT_CLASSES)}
+NO_LABEL_COLOUR = (0.5, 0.5, 0.5, 1.0)
+
+
+def runs_of(data_dir: Path) -> dict[int, tuple[Path, Run]]:
+    """Episode index -> (shard path, Run) of every shard in a dataset dir."""
+    info = load_dataset(data_dir)
+    runs = {}
+    for episode in info.episodes:
+        with h5py.File(episode.path, "r") as f:
+            if "timestamps" not in f:
+                raise DataError(f"{episode.path}: no timestamps dataset; labels are matched to rows by time")
+            times = f["timestamps"][()].astype(np.float64)
+            dt = float(f.attrs.get("dt", np.median(np.diff(times)) if len(times) > 1 else 0.0))
+        runs[episode.index] = (episode.path, Run(episode.index, times, float(times[-1]) + dt))
+    return runs
+
+
+def default_event(name: str | None) -> int:
+    """Class index of `default_class` (NO_LABEL when None); ValueError naming the key for an unknown class."""
+    if name is None:
+        return NO_LABEL
+    if name not in EVENT_INDEX:
+        raise ValueError(f"default_class={name} is not an event class; one of {', '.join(EVENT_CLASSES)}")
+    return EVENT_INDEX[name]
+
+
+def relabelled_copy(shard: Path, event: np.ndarray, source: str) -> Path:
+    """A complete copy of `shard` (shard.h5.tmp) with the new event labels and `labels` attribute, ready to rename."""
+    tmp = shard.with_name(shard.name + ".tmp")
+    shutil.copyfile(shard, tmp)
+    with h5py.File(tmp, "r+") as f:
+        f["event"][...] = event
+        labels = json.loads(f.attrs["labels"]) if "labels" in f.attrs else {}
+        f.attrs["labels"] = json.dumps({**labels, "event": source})
+    with open(tmp, "rb") as handle:
+        os.fsync(handle.fileno())
+    return tmp
+
+
+def update_class_counts(data_dir: Path, shards: list[Path]) -> dict:
+    """Rewrite manifest.json (tmp + rename) with class_counts recounted over every shard's labelled rows."""
+    counts = np.zeros(len(EVENT_CLASSES), dtype=np.int64)
+    for path in shards:
+        with h5py.File(path, "r") as f:
+            event = f["event"][()].astype(np.int64)
+        counts += np.bincount(event[event >= 0], minlength=len(EVENT_CLASSES))
+    manifest_path = data_dir / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    manifest["class_counts"] = {name: int(c) for name, c in zip(EVENT_CLASSES, counts)}
+    tmp = manifest_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(manifest, indent=2))
+    os.replace(tmp, manifest_path)
+    return manifest["class_counts"]
+
+
+def contact_sheet(shard: Path, out: Path, frames: int, columns: int) -> Path:
+    """Frames evenly spaced along a run, each captioned with its time and event label in the class's colour."""
+    with h5py.File(shard, "r") as f:
+        rows = np.unique(np.linspace(0, len(f["event"]) - 1, frames).round().astype(int))
+        times, events = f["timestamps"][()], f["event"][()]
+        tiles = []
+        for t in rows:
+            name = EVENT_CLASSES[events[t]] if events[t] >= 0 else "no label"
+            tiles.append((f["images"][t], f"{times[t]:.1f} s\n{name}", CLASS_COLOURS.get(name, NO_LABEL_COLOUR)))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return draw_contact_sheet(tiles, out, columns, legend={**CLASS_COLOURS, "no label": NO_LABEL_COLOUR})
+
+
+def import_labels(data_dir: str | Path, labels: str | Path, default_class: str | None = None,
+                  sheet_frames: int = 24, sheet_columns: int = 6) -> dict:
+    """Import a labels CSV into a dataset dir; returns {episode: rows labelled}, the new class_counts and the sheets."""
+    data_dir, labels = Path(data_dir), Path(labels)
+    if sheet_frames < 1 or sheet_columns < 1:
+        raise ValueError(f"sheet_frames and sheet_columns must be positive, got {sheet_frames} and {sheet_columns}")
+    default = default_event(default_class)
+    runs = runs_of(data_dir)
+    new = event_labels(labels, read_intervals(labels), [run for _, run in runs.values()], default)
+    source = f"imported:{labels.name}"
+    ready: list[tuple[Path, Path]] = []
+    try:
+        for episode, event in sorted(new.items()):
+            ready.append((runs[episode][0], relabelled_copy(runs[episode][0], event, source)))
+    except BaseException:
+        for _, tmp in ready:
+            tmp.unlink(missing_ok=True)
+        raise
+    for shard, tmp in ready:
+        os.replace(tmp, shard)
+    counts = update_class_counts(data_dir, [path for path, _ in runs.values()])
+    sheets = [contact_sheet(shard, data_dir / "labels" / f"{shard.stem}.png", sheet_frames, sheet_columns)
+              for shard, _ in ready]
+    return {"labelled": {episode: int((event >= 0).sum()) for episode, event in new.items()},
+            "class_counts": counts, "sheets": sheets}
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="label")
+def main(cfg: DictConfig) -> None:
+    """Import the labels and print per run how many rows got a label and where the contact sheets are."""
+    with user_errors("tools.label", DataError, ValueError):
+        result = import_labels(cfg.data_dir, cfg.labels, cfg.default_class, cfg.sheet_frames, cfg.sheet_columns)
+    for episode, count in sorted(result["labelled"].items()):
+        print(f"episode {episode}: {count} rows labelled")
+    print("class_counts: " + ", ".join(f"{k}={v}" for k, v in result["class_counts"].items()))
+    print("contact sheets: " + ", ".join(str(p) for p in result["sheets"]))
+
+
+if __name__ == "__main__":
+    main()
