@@ -27,8 +27,9 @@ from sim.preview import draw_contact_sheet
 from tools.cli import user_errors
 from tools.label_intervals import NO_LABEL, Run, event_labels, read_intervals
 
-CLASS_COLOURS = {name: matplotlib.colormaps["tab10"](i) for i, name in enumerate(EVENT_CLASSES)}
-NO_LABEL_COLOUR = (0.5, 0.5, 0.5, 1.0)
+_TAB10_WITHOUT_GREY = (0, 1, 2, 3, 4, 5, 6, 8, 9)  # tab10's grey (7) is the no-label colour
+CLASS_COLOURS = {name: matplotlib.colormaps["tab10"](i) for i, name in zip(_TAB10_WITHOUT_GREY, EVENT_CLASSES)}
+NO_LABEL_COLOUR = matplotlib.colormaps["tab10"](7)
 
 
 def runs_of(data_dir: Path) -> dict[int, tuple[Path, Run]]:
