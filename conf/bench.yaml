@@ -1,4 +1,4 @@
-# python -m tools.bench suites=[sim,link,sitl,models,planning,sweep] -- each suite reads its own sub-config below
+# python -m tools.bench suites=[sim,link,sitl,models,planning,sweep,record] -- each suite reads its own sub-config below
 suites: [sim]
 repeats: 3            # runs of each suite: a row reports the median and the min
 busy_cores: 0.25      # warn when other processes used more CPU than this (in cores) during a run
@@ -27,6 +27,8 @@ sweep:                # a joblib multirun of trivial jobs against their own work
   jobs: 4
   n_jobs: 2
   work_s: 2.0         # each job's pure-Python loop
+record:               # a sim-vehicle tick at 128x72 with and without record=true's journal write (tools/bench_suites/record.py)
+  ticks: 100
 
 hydra:
   callbacks:

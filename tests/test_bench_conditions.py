@@ -49,4 +49,4 @@ def test_unknown_suite_is_refused_with_the_list(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "tools.bench", "suites=[simm]", f"hydra.run.dir={tmp_path}"], cwd=REPO, capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "tools.bench: error: suites: unknown simm; available: sim, link, sitl, models, planning, sweep"
+    assert proc.stderr.strip() == "tools.bench: error: suites: unknown simm; available: sim, link, sitl, models, planning, sweep, record"

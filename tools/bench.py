@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from tools.bench_conditions import busy_warning, conditions_record, measure, merge_runs
 from tools.cli import fail
 
-SUITES = ("sim", "link", "sitl", "models", "planning", "sweep")  # the modules of tools/bench_suites with a run(cfg)
+SUITES = ("sim", "link", "sitl", "models", "planning", "sweep", "record")  # the modules of tools/bench_suites with a run(cfg)
 
 
 def machine_info() -> dict:
