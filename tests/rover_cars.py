@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,16 @@ class CarTruth:
     roll: float = 0.0
 
 
+@dataclass(frozen=True)
+class TickTruth:
+    """What the sim knows about one tick: when it ended (monotonic s), obstacle contact, per-physics-step vertical accel, x/y."""
+
+    time: float
+    contact: bool
+    vertical_accel: tuple[float, ...]
+    position: tuple[float, float]
+
+
 def servo_frame(servo1: int, servo3: int) -> tuple[int, ...]:
     """16 servo outputs as SITL sends them: steering on 1, throttle on 3, the rest idle at 1500."""
     pwm = [1500] * 16
@@ -41,18 +52,29 @@ class SimCar:
     """The project's PyBullet racecar (sim.make_sim), stepped tick_steps physics steps per tick."""
 
     def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0,
-                 start: tuple[float, float, float] | None = (0.0, 0.0, 0.0), tick_steps: int = 4) -> None:
+                 start: tuple[float, float, float] | None = (0.0, 0.0, 0.0), tick_steps: int = 4,
+                 log_truth: bool = False) -> None:
         from sim import make_sim
 
         self.sim = make_sim(world=world)
         self.sim.reset(world_seed=world_seed, episode_seed=episode_seed, start=start)
         self.tick_steps = tick_steps
         self.tick_s = tick_steps * self.sim.physics_dt
+        self.truth_log: list[TickTruth] | None = [] if log_truth else None
 
     def drive(self, servo1: int, servo3: int) -> None:
-        """One tick under these servo outputs (mapped as the JSON bridge maps them)."""
+        """One tick under these servo outputs (mapped as the JSON bridge maps them); logs its truth when asked."""
         command, brake = drive_from_pwm(servo_frame(servo1, servo3))
-        self.sim.step_physics(command, self.tick_steps, brake=brake)
+        if self.truth_log is None:
+            self.sim.step_physics(command, self.tick_steps, brake=brake)
+            return
+        car, obstacles = self.sim.car, self.sim.world.bodies.obstacle_event
+        vertical, contact = [], False
+        for _ in range(self.tick_steps):  # what sim.OffroadSim.step labels from, per physics step
+            self.sim.step_physics(command, 1, brake=brake)
+            vertical.append(car.vertical_accel)
+            contact |= any(pt[2] in obstacles for pt in self.sim.client.getContactPoints(bodyA=car.body))
+        self.truth_log.append(TickTruth(time.monotonic(), contact, tuple(vertical), tuple(car.position[:2])))
 
     def truth(self) -> CarTruth:
         """Current true state."""

@@ -8,9 +8,10 @@ collision[t] = 1 when any of:
     impact_decel`, or the forward specific force of row t is below `-impact_specific_force`;
   - stuck: throttle at least `stuck_throttle` in force and no progress (|speed| below `stuck_speed`,
     or the position moved less than `stuck_distance_m` over the step) for `stuck_steps` rows in a
-    row, except rows whose forward specific force exceeds `climb_specific_force` (nose up: the car
-    stalled on a slope it cannot climb, not on an obstacle): every row of such a run is labelled
-    (labels are made after the drive, so a run is known whole);
+    row; every row of such a run is labelled (labels are made after the drive, so a run is known
+    whole) when it began with an impact (within a row of its start) or the car was about level
+    (median forward specific force, g sin pitch at rest, at most `climb_specific_force`): nose up
+    and no impact is a car stalled on a slope it cannot climb, not one against an obstacle;
   - bumper: the optional per-row bumper switch was closed.
 bumpiness[t] = `rms_offset + rms_scale * imu_vertical_rms[t]` where that window RMS is known (finite),
 else `sample_offset + sample_scale * sqrt(mean((a_z - g)^2))` over row t's and row t-1's single
@@ -36,9 +37,9 @@ class SensorLabelSettings:
     stuck_speed: float = 0.1  # m/s: |speed| below this is no progress
     stuck_distance_m: float = 0.0  # metres per step: less than this is no progress (0 = position not used)
     stuck_steps: int = 3  # rows in a row of pushing without progress that make "stuck"
-    climb_specific_force: float = 0.7  # m/s^2 forward specific force (g sin pitch) above which a stall is a climb
-    rms_offset: float = 0.0  # bumpiness from imu_vertical_rms: offset, m/s^2 ...
-    rms_scale: float = 1.0  # ... and scale
+    climb_specific_force: float = 0.7  # m/s^2 (g sin 4 deg): a stall without impact nose-up beyond this is a climb
+    rms_offset: float = 0.15  # bumpiness from imu_vertical_rms: offset, m/s^2 ...
+    rms_scale: float = 1.1  # ... and scale (fitted to the sim on a 20 Hz IMU drive)
     sample_offset: float = 0.94  # bumpiness from the single per-row samples: offset, m/s^2 ...
     sample_scale: float = 0.63  # ... and scale
     bumpy_threshold: float = 7.0  # m/s^2, as the sim's labels.bumpy_threshold
@@ -48,18 +49,10 @@ class SensorLabelSettings:
             raise ValueError(f"stuck_steps must be >= 1, got {self.stuck_steps}")
 
 
-def _runs_at_least(mask: np.ndarray, length: int) -> np.ndarray:
-    """Rows of `mask` that belong to a run of True of at least `length` rows."""
-    out = np.zeros_like(mask)
-    start = None
-    for t, on in enumerate(np.append(mask, False)):
-        if on and start is None:
-            start = t
-        elif not on and start is not None:
-            if t - start >= length:
-                out[start:t] = True
-            start = None
-    return out
+def _runs(mask: np.ndarray, length: int) -> list[tuple[int, int]]:
+    """(start, stop) of every run of True in `mask` at least `length` rows long."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]) if b - a >= length]
 
 
 def collision_labels(timestamps: np.ndarray, throttle: np.ndarray, speed: np.ndarray, imu_accel: np.ndarray,
@@ -73,8 +66,10 @@ def collision_labels(timestamps: np.ndarray, throttle: np.ndarray, speed: np.nda
     dt = np.diff(timestamps)
     with np.errstate(invalid="ignore", divide="ignore"):
         decel = np.where(dt > 0, (speed[:-1] - speed[1:]) / np.where(dt > 0, dt, 1.0), 0.0)
-    hit[1:] |= decel > settings.impact_decel
-    hit |= imu_accel[:, 0] < -settings.impact_specific_force
+    impact = np.zeros(n, bool)
+    impact[1:] = decel > settings.impact_decel
+    impact |= imu_accel[:, 0] < -settings.impact_specific_force
+    hit |= impact
     no_progress = np.abs(speed) < settings.stuck_speed
     if positions is not None and settings.stuck_distance_m > 0:
         step = np.full(n, np.inf)
@@ -82,8 +77,10 @@ def collision_labels(timestamps: np.ndarray, throttle: np.ndarray, speed: np.nda
         no_progress |= step < settings.stuck_distance_m  # NaN positions compare False: no evidence
     pushing = np.zeros(n, bool)
     pushing[1:] = throttle[:-1] >= settings.stuck_throttle
-    climbing = imu_accel[:, 0] > settings.climb_specific_force  # nose up: stalled on a slope, not on an obstacle
-    hit |= _runs_at_least(pushing & no_progress & ~climbing, settings.stuck_steps)
+    for start, stop in _runs(pushing & no_progress, settings.stuck_steps):
+        struck = impact[max(start - 1, 0):start + 2].any()
+        level = np.median(imu_accel[start:stop, 0]) <= settings.climb_specific_force
+        hit[start:stop] |= bool(struck or level)  # nose up with no impact: stalled on a slope, not on an obstacle
     if bumper is not None:
         hit |= np.asarray(bumper, bool)
     return hit

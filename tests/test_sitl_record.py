@@ -1,0 +1,102 @@
+"""The real-data path checked against the sim's truth: a MAVLink drive, its sensor labels, positions and timing.
+
+The tests' Rover-like peer (tests/rover_peer.py) drives the project's PyBullet racecar in-process
+(SimCar), so the truth comes straight from the sim: SimCar logs, every peer tick, whether the car
+touched an obstacle and the world-vertical acceleration of each physics step, the quantities
+sim/labels.py labels collision and bumpiness from. The drive is tools.drive's own loop
+(drive_once) over MavlinkVehicle, with a scripted planner: from a start 7 m north of a tree in
+world 0 it drives south through a mud patch (rough ground), coasts on the drag brake, then drives
+into the tree (steering at it) and keeps pushing against it, as a real car with no episode end would.
+Each logged row is labelled with planner.learning.sensor_labels from what the car reported;
+the truth of row t covers the peer ticks between the telemetry behind rows t-1 and t.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from offroad_types import Command
+from planner.learning.sensor_labels import sensor_labels
+from planner.planners.base import Planner
+from rover_cars import SimCar
+from rover_peer import rover_and_link
+from sim.labels import bumpiness
+from tools.drive import drive_once
+
+ROOT = Path(__file__).resolve().parents[1]
+GPS_NOISE_M = 0.3  # conf/sim/default.yaml sensors.gps.noise_std_m: what a recorded position may be off by
+TREE = (14.8, -7.8)  # a tree of world 0 with mud on its north side and nothing else within 2 m of the line
+START = (TREE[0], TREE[1] + 7.0, -math.pi / 2)  # facing it
+SCRIPT = ((2.5, 1.0), (3.5, 0.0), (12.0, 1.0))  # (until s, throttle): mud, coast, into the tree and push
+
+
+class ScriptedPlanner(Planner):
+    """Steers at the tree with the throttle of SCRIPT at the time since the first plan."""
+
+    def __init__(self) -> None:
+        self.t0: float | None = None
+
+    def plan(self, observation):
+        self.t0 = observation.timestamp if self.t0 is None else self.t0
+        t = observation.timestamp - self.t0
+        throttle = next((thr for until, thr in SCRIPT if t < until), 0.0)
+        bearing = math.atan2(TREE[1] - observation.y, TREE[0] - observation.x) - observation.yaw
+        steer = max(-1.0, min(1.0, 2.0 * math.remainder(bearing, 2 * math.pi)))
+        return Command(steer, throttle), {"script_t": t}
+
+
+def drive_config(out_dir: Path):
+    """conf/drive.yaml as a user's run gets it, for the loop's own keys."""
+    with initialize_config_dir(str(ROOT / "conf"), version_base=None):
+        return compose("drive", ["planner=pursuit", f"duration_s={SCRIPT[-1][0]}", "print_every_s=0", "stop_at_goal=false"])
+
+
+def truth_rows(log, row_times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sim collision and bumpiness of the steps between consecutive row times (the first row: nothing before it)."""
+    times = np.array([tick.time for tick in log])
+    collision = np.zeros(len(row_times), bool)
+    bump = np.zeros(len(row_times))
+    for t in range(1, len(row_times)):
+        ticks = [log[i] for i in np.flatnonzero((times > row_times[t - 1]) & (times <= row_times[t]))]
+        collision[t] = any(tick.contact for tick in ticks)
+        bump[t] = bumpiness(np.concatenate([tick.vertical_accel for tick in ticks])) if ticks else np.nan
+    return collision, bump
+
+
+def f1(truth: np.ndarray, predicted: np.ndarray) -> float:
+    """F1 of boolean labels."""
+    tp = float(np.sum(truth & predicted))
+    return 2 * tp / max(float(truth.sum() + predicted.sum()), 1.0)
+
+
+@pytest.mark.timeout(150)
+def test_sensor_labels_of_a_mavlink_drive_match_the_sims_truth(tmp_path):
+    car = SimCar(world_seed=0, start=START, log_truth=True)
+    with rover_and_link({"car": car}, arm=True) as (peer, vehicle):
+        drive_once(vehicle, ScriptedPlanner(), drive_config(tmp_path), tmp_path, interactive=False)
+        log = list(car.truth_log)
+    rows = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
+    obs = [r["observation"] for r in rows]
+    stamps = np.array([o["timestamp"] for o in obs])
+    telemetry = np.array([o["extras"]["telemetry_time"] for o in obs])
+    labels = sensor_labels(stamps - stamps[0], [r["command"]["throttle"] for r in rows], [o["speed"] for o in obs],
+                           [o["accel"] for o in obs], [o["extras"]["imu_vertical_rms"] for o in obs],
+                           [[o["x"], o["y"]] for o in obs])
+    collision, bump = truth_rows(log, telemetry)
+    predicted, known = labels["collision"].astype(bool), np.isfinite(bump)
+    assert collision.sum() >= 10 and (~collision).sum() >= 20 and bump[known].max() > 3.0, "the drive hits the tree and crosses mud"
+    assert f1(collision, predicted) >= 0.9, (collision.astype(int), predicted.astype(int))
+    assert np.corrcoef(bump[known], labels["bumpiness"][known])[0, 1] >= 0.8
+    truth_t = np.array([tick.time for tick in log])
+    truth_xy = np.array([tick.position for tick in log])
+    true_xy = np.stack([np.interp(telemetry, truth_t, truth_xy[:, k]) for k in range(2)], axis=1)
+    error = np.hypot(*(np.array([[o["x"], o["y"]] for o in obs]) - true_xy).T)
+    assert np.percentile(error, 95) < GPS_NOISE_M, f"recorded positions off the sim's by {np.percentile(error, 95):.2f} m (95th percentile)"
+    period = 1.0 / float(drive_config(tmp_path).rate_hz)
+    assert np.all(np.abs(telemetry - stamps) < period), "telemetry within one control period of its row"
