@@ -159,9 +159,10 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         uncertainty[name] = {key: [c[i] for c in cis] for i, key in enumerate(("mean", "low", "high"))}
     calibration = {str(t): reliability(p.collision_prob[coll[:, t], t], p.collision_true[coll[:, t], t])
                    for t in sorted({0, horizon - 1})}
-    return {"per_step": curves, "event_labelled": float(events.mean()) if events.size else 0.0, "confusion": confusion, "collision_calibration": calibration, "per_class_f1": class_f1, "uncertainty": uncertainty,
+    return {"per_step": curves, "event_labelled": float(events.mean()) if events.size else 0.0,
+            "confusion": confusion, "collision_calibration": calibration, "per_class_f1": class_f1, "uncertainty": uncertainty,
             "f1_step0_ci": {"f1": f1, "low": low, "high": high},
-            "step0_confusion_by_world": {"worlds": worlds.tolist(), "counts": by_world.reshape(len(worlds), -1).tolist()}}
+            "step0_confusion_by_world": {"worlds": worlds.tolist(), "counts": by_world.reshape(len(worlds), len(EVENT_CLASSES) ** 2).tolist()}}
 
 
 def compare_step0_f1(reference: dict, other: dict) -> dict | None:

@@ -48,10 +48,12 @@ def class_weights(counts: np.ndarray, scheme: str, max_weight: float = 10.0) -> 
     if power is None:
         raise ValueError(f"class_weighting must be none, inverse or sqrt_inverse, got {scheme!r}")
     seen = counts > 0
+    if not seen.any():  # no labelled sample (recorded data before tools.label): nothing to weight
+        return np.ones_like(counts, dtype=np.float32)
     w = np.zeros_like(counts)
     w[seen] = counts[seen] ** -power
     w[seen] = np.minimum(w[seen], w[seen].min() * max_weight)
-    w[~seen] = w[seen].min() * max_weight if seen.any() else 1.0
+    w[~seen] = w[seen].min() * max_weight
     w /= (w * counts).sum() / counts.sum() if counts.sum() else 1.0
     return w.astype(np.float32)
 
