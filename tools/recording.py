@@ -88,10 +88,10 @@ class Recorder:
         """Close the journal, finalise it into the shard and rewrite the manifest; the shard's path (None: no frames)."""
         self.journal.close()
         shard = finalize_journal(self.journal.path, drive_end_reason(end_reason))
-        write_manifest(self.root)
         if shard is None:
-            print(f"recorded no frames; nothing written to {self.root}", flush=True)
+            print(f"recorded no frames; no shard written to {self.root}", flush=True)
         else:
+            write_manifest(self.root)
             print(f"recorded {self.frames} frames to {shard}", flush=True)
         return shard
 
