@@ -4,11 +4,12 @@ The tests' Rover-like peer (tests/rover_peer.py) drives the project's PyBullet r
 (SimCar), so the truth comes straight from the sim: SimCar logs, every peer tick, whether the car
 touched an obstacle and the world-vertical acceleration of each physics step, the quantities
 sim/labels.py labels collision and bumpiness from. The drive is tools.drive's own loop
-(drive_once) over MavlinkVehicle, with a scripted planner: from a start 7 m north of a tree in
-world 0 it drives south through a mud patch (rough ground), coasts on the drag brake, then drives
-into the tree (steering at it) and keeps pushing against it, as a real car with no episode end would.
-Each logged row is labelled with planner.learning.sensor_labels from what the car reported;
-the truth of row t covers the peer ticks between the telemetry behind rows t-1 and t.
+(drive_once) over MavlinkVehicle with `record=true`'s recorder, and a scripted planner: from a start
+7 m north of a tree in world 0 it drives south through a mud patch (rough ground), coasts on the drag
+brake, then drives into the tree (steering at it) and keeps pushing against it, as a real car with
+no episode end would. The recorded shard's labels (planner.learning.sensor_labels, applied by the
+recorder) are compared with the truth of the peer ticks between the telemetry behind rows t-1 and t.
+The in-process car has no camera, so frame times (image_time) are not checked here.
 """
 
 from __future__ import annotations
@@ -17,17 +18,18 @@ import json
 import math
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
 from offroad_types import Command
-from planner.learning.sensor_labels import sensor_labels
 from planner.planners.base import Planner
 from rover_cars import SimCar
 from rover_peer import rover_and_link
 from sim.labels import bumpiness
 from tools.drive import drive_once
+from tools.recording import open_recorder
 
 ROOT = Path(__file__).resolve().parents[1]
 GPS_NOISE_M = 0.3  # conf/sim/default.yaml sensors.gps.noise_std_m: what a recorded position may be off by
@@ -52,9 +54,11 @@ class ScriptedPlanner(Planner):
 
 
 def drive_config(out_dir: Path):
-    """conf/drive.yaml as a user's run gets it, for the loop's own keys."""
+    """conf/drive.yaml as a user's `vehicle=mavlink record=true` run gets it (no tlog: the test builds the link)."""
     with initialize_config_dir(str(ROOT / "conf"), version_base=None):
-        return compose("drive", ["planner=pursuit", f"duration_s={SCRIPT[-1][0]}", "print_every_s=0", "stop_at_goal=false"])
+        return compose("drive", ["planner=pursuit", "vehicle=mavlink", "vehicle.tlog=null", "record=true",
+                                 f"record_dir={out_dir / 'dataset'}", f"duration_s={SCRIPT[-1][0]}", "print_every_s=0",
+                                 "stop_at_goal=false"])
 
 
 def truth_rows(log, row_times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -76,27 +80,29 @@ def f1(truth: np.ndarray, predicted: np.ndarray) -> float:
 
 
 @pytest.mark.timeout(150)
-def test_sensor_labels_of_a_mavlink_drive_match_the_sims_truth(tmp_path):
+def test_a_recorded_mavlink_drive_matches_the_sims_truth(tmp_path):
     car = SimCar(world_seed=0, start=START, log_truth=True)
+    cfg = drive_config(tmp_path)
     with rover_and_link({"car": car}, arm=True) as (peer, vehicle):
-        drive_once(vehicle, ScriptedPlanner(), drive_config(tmp_path), tmp_path, interactive=False)
+        recorder = open_recorder(cfg, tmp_path, "mavlink")
+        drive_once(vehicle, ScriptedPlanner(), cfg, tmp_path, interactive=False, recorder=recorder)
         log = list(car.truth_log)
-    rows = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
-    obs = [r["observation"] for r in rows]
-    stamps = np.array([o["timestamp"] for o in obs])
-    telemetry = np.array([o["extras"]["telemetry_time"] for o in obs])
-    labels = sensor_labels(stamps - stamps[0], [r["command"]["throttle"] for r in rows], [o["speed"] for o in obs],
-                           [o["accel"] for o in obs], [o["extras"]["imu_vertical_rms"] for o in obs],
-                           [[o["x"], o["y"]] for o in obs])
+    (shard,) = (tmp_path / "dataset" / "shards").glob("*.h5")
+    with h5py.File(shard) as f:
+        rec = {name: f[name][:] for name in ("timestamps", "telemetry_time", "pose", "collision", "bumpiness")}
+        assert json.loads(f.attrs["labels"])["collision"] == "sensors"
+    first = json.loads((tmp_path / "drive.jsonl").read_text().splitlines()[0])
+    origin = first["observation"]["timestamp"] - rec["timestamps"][0]  # the run's start on the monotonic clock
+    telemetry = rec["telemetry_time"] + origin
     collision, bump = truth_rows(log, telemetry)
-    predicted, known = labels["collision"].astype(bool), np.isfinite(bump)
+    predicted, known = rec["collision"].astype(bool), np.isfinite(bump)
     assert collision.sum() >= 10 and (~collision).sum() >= 20 and bump[known].max() > 3.0, "the drive hits the tree and crosses mud"
     assert f1(collision, predicted) >= 0.9, (collision.astype(int), predicted.astype(int))
-    assert np.corrcoef(bump[known], labels["bumpiness"][known])[0, 1] >= 0.8
+    assert np.corrcoef(bump[known], rec["bumpiness"][known])[0, 1] >= 0.8
     truth_t = np.array([tick.time for tick in log])
     truth_xy = np.array([tick.position for tick in log])
     true_xy = np.stack([np.interp(telemetry, truth_t, truth_xy[:, k]) for k in range(2)], axis=1)
-    error = np.hypot(*(np.array([[o["x"], o["y"]] for o in obs]) - true_xy).T)
+    error = np.hypot(*(rec["pose"][:, :2] - true_xy).T)
     assert np.percentile(error, 95) < GPS_NOISE_M, f"recorded positions off the sim's by {np.percentile(error, 95):.2f} m (95th percentile)"
-    period = 1.0 / float(drive_config(tmp_path).rate_hz)
-    assert np.all(np.abs(telemetry - stamps) < period), "telemetry within one control period of its row"
+    assert np.all(np.abs(rec["telemetry_time"] - rec["timestamps"]) < 1.0 / float(cfg.rate_hz)), \
+        "telemetry within one control period of its row"
