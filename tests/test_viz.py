@@ -12,14 +12,12 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from offroad_types import EVENT_CLASSES
 from tools.viz import check_viz
 
 REPO = Path(__file__).resolve().parents[1]
 SHORT = "vehicle.sim_overrides={max_episode_steps: 10}"  # 10 ticks of the sim
-PER_TICK = {"/camera/image", "/world/car", "/world/goal", "/car/speed", "/command/steer", "/command/throttle"}
-PLAN = {"/world/candidates", "/world/chosen", "/plan/collision", "/plan/uncertainty",
-        *(f"/plan/events/{name}" for name in EVENT_CLASSES)}
+PER_TICK = {"/camera/image", "/world/car", "/world/goal", "/car/speed", "/command"}
+PLAN = {"/world/candidates", "/world/chosen", "/plan/collision", "/plan/uncertainty", "/plan/events"}
 MISSING = 'viz=rerun needs rerun-sdk: pip install -e ".[viz]"'
 
 

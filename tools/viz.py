@@ -5,10 +5,10 @@ lands on the `loop_time` timeline (the loop's clock: simulated seconds on the si
   camera/image                       the frame the planner saw
   world/car, world/goal              the car's and the goal's position (local ENU metres, top-down)
   world/candidates, world/chosen     the predicted paths the planner scored and the one it drove
-  plan/collision, plan/uncertainty   the driven plan's predicted collision probability and
-  plan/events/<class>                epistemic uncertainty and event probabilities, each averaged
-                                     over the plan's steps
-  car/speed, command/steer, command/throttle
+  plan/collision, plan/uncertainty   the driven plan's predicted collision probability, epistemic
+  plan/events                        uncertainty and event probabilities (one series per class),
+                                     each averaged over the plan's steps
+  car/speed, command                 the measured speed; the command sent (series steer, throttle)
 Paths and plan predictions come from learned planners (planner.keep_candidates); the pursuit
 planner gives only the rest. rerun-sdk is an optional extra (`pip install -e ".[viz]"`);
 viz=none, the default, never imports it. Open a recording with `rerun <out_dir>/drive.rrd`.
@@ -68,30 +68,29 @@ class RerunView:
         self.rec.set_log_time_enabled(False)  # the loop's own clock is the one timeline
         self.rec.send_recording_name(path.parent.name)
         self.rec.save(path)
+        self.rec.log("plan/events", rr.SeriesLines(names=list(EVENT_CLASSES)), static=True)
+        self.rec.log("command", rr.SeriesLines(names=["steer", "throttle"]), static=True)
 
     def tick(self, t: float, obs: Observation, cmd: Command, diag: dict) -> None:
         """Log one tick at loop time `t` seconds: image, positions, the planner's candidates and predictions, the command."""
         rr, rec = self.rr, self.rec
         rec.set_time(TIMELINE, duration=t)
-        rec.log("camera/image", rr.Image(obs.image))
+        rec.log("camera/image", rr.Image(obs.image, color_model="RGB"))
         rec.log("world/car", rr.Points2D([[obs.x, obs.y]], radii=0.15))
         if "goal_x" in diag and "goal_y" in diag:
             rec.log("world/goal", rr.Points2D([[diag["goal_x"], diag["goal_y"]]], radii=0.3))
         rec.log("car/speed", rr.Scalars(obs.speed))
-        rec.log("command/steer", rr.Scalars(cmd.steer))
-        rec.log("command/throttle", rr.Scalars(cmd.throttle))
+        rec.log("command", rr.Scalars([cmd.steer, cmd.throttle]))
         found = getattr(self.planner, "last_candidates", None)
         if found is None:
             return
-        start = np.array([[obs.x, obs.y]])
-        paths = [np.r_[start, p] for p in to_world(found.paths, obs)]
+        paths = to_world(np.concatenate([np.zeros((len(found.paths), 1, 2)), found.paths], axis=1), obs)  # from the car
+        chosen = to_world(np.r_[np.zeros((1, 2)), found.chosen], obs)
         rec.log("world/candidates", rr.LineStrips2D(paths, colors=CANDIDATE_COLOR, radii=0.02))
-        rec.log("world/chosen", rr.LineStrips2D([np.r_[start, to_world(found.chosen, obs)]], colors=CHOSEN_COLOR,
-                                                radii=0.05))
+        rec.log("world/chosen", rr.LineStrips2D(chosen[None], colors=CHOSEN_COLOR, radii=0.05))
         rec.log("plan/collision", rr.Scalars(float(found.collision.mean())))
         rec.log("plan/uncertainty", rr.Scalars(float(found.uncertainty.mean())))
-        for name, probability in zip(EVENT_CLASSES, found.event_probs.mean(0)):
-            rec.log(f"plan/events/{name}", rr.Scalars(float(probability)))
+        rec.log("plan/events", rr.Scalars(found.event_probs.mean(0)))
 
     def close(self) -> None:
         """Flush and finish the .rrd file."""
