@@ -156,7 +156,7 @@ def test_mavlink_drive_records_imu_windows(tmp_path):
     assert len(arrays["images"]) == len(rows) >= 10 and attrs["vehicle"] == "mavlink"
     assert json.loads(attrs["camera"]) == {"width": 160, "height": 120, "fov_h_deg": None, "intrinsics": None}
     assert json.loads(attrs["labels"])["pose"] == "gps" and attrs["end_reason"] == "duration"
-    assert np.mean(arrays["imu_samples"] >= 1) >= 0.8  # 20 Hz SCALED_IMU, 5 Hz control
+    assert arrays["imu_samples"][0] == 0 and np.mean(arrays["imu_samples"] >= 1) >= 0.8  # 20 Hz SCALED_IMU, 5 Hz control
     several = arrays["imu_samples"] >= 2
     assert np.isfinite(arrays["imu_vertical_rms"][several]).all() and np.isnan(arrays["imu_vertical_rms"][~several]).all()
     assert np.isnan(arrays["image_time"]).all()  # no camera configured: the frames are blank, their time unknown

@@ -66,7 +66,8 @@ class Recorder:
         age = obs.image_age if math.isfinite(obs.image_age) else math.nan  # no frame yet: capture time unknown
         telemetry = extras.get("telemetry_time")
         z = extras.get("z")
-        rms = extras.get("imu_vertical_rms")
+        first = self.journal.frames == 0  # no step ends at row 0: its IMU window is empty (whatever came before the drive)
+        rms = None if first else extras.get("imu_vertical_rms")
         self.journal.append({
             "images": obs.image,
             "actions": (cmd.steer, cmd.throttle),
@@ -79,7 +80,7 @@ class Recorder:
             "imu_accel": obs.accel,
             "imu_gyro": obs.gyro,
             "imu_vertical_rms": math.nan if rms is None else rms,
-            "imu_samples": int(extras.get("imu_samples", 0)),
+            "imu_samples": 0 if first else int(extras.get("imu_samples", 0)),
             "goal_xy": self.nan2 if obs.goal_xy is None else obs.goal_xy,
             "goal_latlon": extras.get("goal_latlon") or self.nan2,
         })
