@@ -51,7 +51,13 @@ def loop_times(run_dir: Path) -> list[float]:
 
 
 def check_recording(run_dir: Path) -> dict[str, list[int]]:
-    """Every entity holds one row per tick at the tick's loop time, on the one timeline; returns the strip counts."""
+    """rerun verifies the file; every entity holds one row per tick at the tick's loop time, on one timeline.
+
+    Returns the line strips per row of each line entity.
+    """
+    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(run_dir / "drive.rrd")],
+                            capture_output=True, text=True, timeout=60)
+    assert verify.returncode == 0, verify.stderr
     times, strips, timelines = recorded(run_dir / "drive.rrd")
     ticks = json.loads((run_dir / "summary.json").read_text())["ticks"]
     assert ticks == 10
