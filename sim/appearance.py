@@ -91,3 +91,12 @@ def ground_texture(surfaces: np.ndarray, palette: str, rng: np.random.Generator,
         if name == "mud":  # wet shine in low spots
             tex[mask] += 0.12 * np.clip(-broad[mask], 0, None)[:, None]
     return (np.clip(tex, 0, 1) * 255).astype(np.uint8)
+
+
+def jitter_colour(colour, rng: np.random.Generator, scale_range, jitter: float) -> tuple[float, float, float]:
+    """A colour scaled by one factor drawn from `scale_range` and jittered per channel (std `jitter`), in [0, 1].
+
+    Domain randomisation's variation of an object's colour (sim/randomization.py).
+    """
+    scaled = np.asarray(colour, dtype=float) * rng.uniform(*scale_range) * (1 + rng.normal(0, jitter, 3))
+    return tuple(float(c) for c in np.clip(scaled, 0, 1))

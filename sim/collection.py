@@ -28,6 +28,8 @@ from offroad_types import EVENT_CLASSES, EVENT_INDEX, OBSTACLE_CLASSES
 from sim.dataset_writer import SHARD_DIR, EpisodeRecorder, code_version, shard_path
 from sim.exploration import ExplorationPolicy, target_probabilities
 from sim.labels import near_distances
+from sim import randomization
+from sim.sensors import camera_record
 from sim.simulator import OffroadSim
 
 MANIFEST = "manifest.json"
@@ -68,9 +70,23 @@ def episode_seeds(seed: int, index: int, episodes_per_world: int) -> tuple[int, 
     return world, episode
 
 
+def _data_sim_config(sim_cfg: DictConfig) -> dict:
+    """The sim config without the camera keys whose defaults change nothing (no calibration, no randomisation).
+
+    So a collection made before those keys existed keeps its fingerprint, and resumes.
+    """
+    out = OmegaConf.to_container(sim_cfg, resolve=True)
+    if not (out.get("randomization") or {}).get("factors"):
+        out.pop("randomization", None)
+    camera = out.get("sensors", {}).get("camera", {})
+    if camera.get("calibration") is None:
+        camera.pop("calibration", None)
+    return out
+
+
 def config_fingerprint(cfg: DictConfig) -> str:
     """Hash of everything that changes the data of an episode (not its count or workers)."""
-    keyed = {"world": OmegaConf.to_container(cfg.world, resolve=True), "sim": OmegaConf.to_container(cfg.sim, resolve=True),
+    keyed = {"world": OmegaConf.to_container(cfg.world, resolve=True), "sim": _data_sim_config(cfg.sim),
              "seed": cfg.seed, "episodes_per_world": cfg.episodes_per_world,
              "exploration": OmegaConf.to_container(cfg.exploration, resolve=True)}
     return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()[:16]
@@ -91,7 +107,8 @@ def run_episode(sim: OffroadSim, seed: int, index: int, episodes_per_world: int,
     attrs = {"episode_index": index, "episode_seed": episode_seed, "world_seed": world_seed,
              "world": str(sim.world_cfg.name), "dt": sim.control_dt, "goal_xy": np.array(sim.goal),
              "goal_latlon": np.array(sim.gps.origin.to_latlon(*sim.goal)),
-             "end_reason": step.end_reason, "code_version": code_version()}
+             "end_reason": step.end_reason, "code_version": code_version(),
+             "camera": json.dumps(camera_record(sim.cfg.sensors.camera))}
     arrays = recorder.write(shard_path(root, index), attrs)
     counts = np.bincount(arrays["event"], minlength=len(EVENT_CLASSES))
     return EpisodeSummary(index, len(arrays["event"]), tuple(int(c) for c in counts), world_seed, step.end_reason,
@@ -160,6 +177,8 @@ def validate(cfg: DictConfig) -> Path:
     if cfg.out_dir is None or str(cfg.out_dir).strip() == "":
         raise CollectionError("out_dir is required, e.g. out_dir=data/run1")
     try:
+        camera_record(cfg.sim.sensors.camera)  # a bad calibration file
+        randomization.check(cfg.sim.get("randomization"))
         near_distances(cfg.sim.labels.near_distance_m)
         target_probabilities(OmegaConf.to_container(cfg.exploration.target_weights))
     except ValueError as err:
@@ -208,6 +227,7 @@ def _check_layout(cfg: DictConfig) -> None:
 def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSummary], fps: float) -> dict:
     """Write manifest.json (atomically) describing exactly the shards in `summaries` (of this job's episodes)."""
     owned = part_episodes(cfg)
+    camera = camera_record(cfg.sim.sensors.camera)
     counts = np.sum([s.class_counts for s in summaries.values()], axis=0) if summaries else np.zeros(len(EVENT_CLASSES))
     manifest = {
         "samples": int(sum(s.samples for s in summaries.values())),
@@ -221,7 +241,8 @@ def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSumm
                               "crashes": int(sum(s.encounters[i][1] for s in summaries.values()))}
                        for i, name in enumerate(OBSTACLE_CLASSES)},
         "frames_per_second": round(fps, 2),
-        "image_shape": [cfg.sim.sensors.camera.height, cfg.sim.sensors.camera.width, 3],
+        "image_shape": [camera["height"], camera["width"], 3],
+        "camera": camera,
         "dt": cfg.sim.control_dt,
         "seed": int(cfg.seed),
         "world": str(cfg.world.name),

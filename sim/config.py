@@ -31,11 +31,19 @@ def load_group_config(group: str, name: str, overrides: Mapping[str, Any] | None
         raise ValueError(f"unknown {group} config {name!r}; available: {', '.join(available(group))}")
     raw = OmegaConf.load(path)
     defaults = raw.pop("defaults", [])
-    bases = [load_group_config(group, d) for d in defaults if d != "_self_"]
+    bases = [_default_config(group, d) for d in defaults if d != "_self_"]
     merged = OmegaConf.merge(*bases, raw) if bases else raw
     if overrides:
         merged = OmegaConf.merge(merged, OmegaConf.create(dict(overrides)))
     return merged
+
+
+def _default_config(group: str, entry: Any) -> DictConfig:
+    """One `defaults:` entry: another config of the group, or `{subgroup: name}` placed under its key (as Hydra does)."""
+    if isinstance(entry, str):
+        return load_group_config(group, entry)
+    ((subgroup, name),) = entry.items()
+    return OmegaConf.create({subgroup: load_group_config(f"{group}/{subgroup}", name)})
 
 
 def as_config(value: Mapping[str, Any] | DictConfig | str, group: str) -> DictConfig:

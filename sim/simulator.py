@@ -21,6 +21,7 @@ from sim.config import as_config
 from sim.labels import StepLabels, bumpiness, event_label, near_distances, nearest_obstacle
 from sim.layout import Layout, generate_layout
 from sim.racecar import CarState, Racecar
+from sim.randomization import Randomization
 from sim.sensors import Camera, Gps, imu_reading
 from sim.terrain import Terrain, build_terrain
 from sim.world import World
@@ -57,6 +58,7 @@ class OffroadSim:
         self.world: World | None = None
         self._built_seed: int | None = None
         self.car = Racecar(self.client, self.cfg.car, self.world_cfg.surfaces, self.physics_dt)
+        self.randomization = Randomization(self.cfg.get("randomization"))
 
     # ---- episode ---------------------------------------------------------------------------
     def world_for(self, world_seed: int) -> tuple[Layout, Terrain]:
@@ -100,7 +102,8 @@ class OffroadSim:
         gx, gy = layout.goal
         self.goal = (gx + float(self.rng.uniform(-2, 2)), gy + float(self.rng.uniform(-2, 2)))
         self.car.spawn(start[0], start[1], start[2], terrain.ground_top)
-        self.camera = Camera(c, self.cfg.sensors.camera)
+        look = self.randomization.episode(c, self.world, world_seed, episode_seed, self.car.body)
+        self.camera = Camera(c, self.cfg.sensors.camera, look)
         self.gps = Gps(self.cfg.sensors.gps)
         self.time = 0.0
         self.steps = 0

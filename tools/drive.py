@@ -25,12 +25,14 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from offroad_types import Command, Observation
 from planner.planners.base import Planner
 from planner.models.checkpoint import check_camera
+from sim import randomization
 from sim.config import load_group_config
+from sim.sensors import camera_record
 from tools.cli import DEBUG_ENV, fail, user_errors
 from tools.goal_check import check_goal
 from tools.recording import Recorder, open_recorder
@@ -191,7 +193,9 @@ def check_model_camera(cfg: DictConfig, planner: Planner) -> None:
     """
     if "sim_overrides" not in cfg.vehicle:
         return
-    camera = load_group_config("sim", "default", cfg.vehicle.sim_overrides).sensors.camera
+    sim_cfg = load_group_config("sim", "default", cfg.vehicle.sim_overrides)
+    randomization.check(sim_cfg.get("randomization"))
+    camera = {**OmegaConf.to_container(sim_cfg.sensors.camera), **camera_record(sim_cfg.sensors.camera)}
     check_camera(planner.trained_camera, camera, "the sim vehicle")
 
 

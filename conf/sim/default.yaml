@@ -1,4 +1,7 @@
 # Racecar, sensors, labels and rates (sim/racecar.py, sim/sensors.py, sim/labels.py).
+defaults:
+  - randomization: none       # sim/randomization=default: domain randomisation of the camera's view (docs/camera.md)
+  - _self_
 physics_hz: 240
 solver_iterations: 30         # Bullet's contact solver; at 10 a braked car creeps down a 12-degree slope at 1 cm/s
 control_dt: 0.2              # s; data and control at 5 Hz
@@ -26,6 +29,7 @@ sensors:
     tilt_down_deg: 12.0
     far_m: 35.0
     noise_std: 2.0           # uint8 levels of Gaussian pixel noise
+    calibration: null        # an OpenCV calibration file: its size, intrinsics and distortion replace width, height, fov_h_deg (docs/camera.md)
   imu:
     accel_noise_std: 0.05    # m/s^2
     gyro_noise_std: 0.005    # rad/s
