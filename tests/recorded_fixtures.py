@@ -2,7 +2,7 @@
 
 A recorded run differs from a sim episode by its attributes (`source`, `vehicle`, `camera`,
 `labels`, `started_at`), the time and IMU-window datasets, and missing-label sentinels (event -1
-until tools.label imports intervals).
+until tools.label imports intervals); the manifest is the recorder's (tools.recording.write_manifest).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from offroad_types import EVENT_CLASSES
 from planner_fixtures import write_synthetic_dataset
+from tools.recording import write_manifest
 
 
 def write_recorded_dataset(root: str | Path, episodes: int = 3, frames: int = 60, seed: int = 5,
@@ -42,10 +42,6 @@ def write_recorded_dataset(root: str | Path, episodes: int = 3, frames: int = 60
             f.create_dataset("imu_samples", data=np.full(rows, 10, dtype=np.uint16))
             if missing_events:
                 f["event"][...] = -1
-    manifest = json.loads((sim / "manifest.json").read_text())
-    if missing_events:
-        manifest["class_counts"] = {name: 0 for name in EVENT_CLASSES}
-    manifest.update({"seed": None, "world": None, "world_seeds": {}, "config": {}})
-    (root / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    write_manifest(root)  # the recorder's own manifest of a recorded dir
     shutil.rmtree(sim)
     return root

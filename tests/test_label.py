@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from offroad_types import EVENT_CLASSES, EVENT_INDEX
-from planner.learning.shards import load_dataset
+from planner.learning.shards import DataError, load_dataset
+from planner_fixtures import write_synthetic_dataset
 from recorded_fixtures import write_recorded_dataset
 from tools.label import import_labels
 from tools.label_intervals import LabelError
@@ -53,6 +54,7 @@ def test_one_run_gets_interval_labels_a_sheet_and_counts(tmp_path):
     manifest = json.loads((data / "manifest.json").read_text())
     assert manifest["class_counts"]["mud"] == 10 and manifest["class_counts"]["human"] == 6
     assert manifest["class_counts"]["road"] == 10 and sum(manifest["class_counts"].values()) == 26
+    assert manifest["unlabelled"] == 34 and manifest["source"] == "recorded"
     sheet = data / "labels" / "episode_000000.png"
     assert result["sheets"] == [sheet] and sheet.stat().st_size > 10_000
     assert sorted(p.name for p in (data / "shards").iterdir()) == ["episode_000000.h5"]  # no tmp left
@@ -137,4 +139,12 @@ def test_cli_imports_and_refuses_a_bad_header_and_an_unknown_default(tmp_path):
         f"tools.label: error: default_class=lava is not an event class; one of {', '.join(EVENT_CLASSES)}")
     labels.write_text("begin,end,class\n0,2,mud\n")
     with pytest.raises(LabelError, match=r"line 1 \('begin,end,class'\): the header must be start,end,class"):
+        import_labels(data, labels)
+
+
+def test_a_sim_collection_is_not_relabelled(tmp_path):
+    data = write_synthetic_dataset(tmp_path / "sim", episodes=1, frames=20)
+    labels = tmp_path / "a.csv"
+    labels.write_text("start,end,class\n0,1,mud\n")
+    with pytest.raises(DataError, match="is a tools.collect dataset .*tools.label imports labels into recorded runs"):
         import_labels(data, labels)

@@ -5,7 +5,8 @@ run when DIR holds several). Each run the file names gets new event labels (rows
 interval: -1, no label, or `default_class`), its `labels` attribute says `event: imported:<FILE
 name>`, and a contact sheet `DIR/labels/episode_NNNNNN.png` shows frames along the run captioned
 with time and label. Everything is checked before anything is written; each shard is rewritten
-as a copy and renamed over the old one, then the manifest's class_counts (see docs/dataset.md).
+as a copy and renamed over the old one, then the manifest is rebuilt from the shards as the
+recorder does (see docs/dataset.md).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from planner.learning.shards import DataError, load_dataset
 from sim.preview import draw_contact_sheet
 from tools.cli import user_errors
 from tools.label_intervals import NO_LABEL, Run, event_labels, read_intervals
+from tools.recording import write_manifest
 
 _TAB10_WITHOUT_GREY = (0, 1, 2, 3, 4, 5, 6, 8, 9)  # tab10's grey (7) is the no-label colour
 CLASS_COLOURS = {name: matplotlib.colormaps["tab10"](i) for i, name in zip(_TAB10_WITHOUT_GREY, EVENT_CLASSES)}
@@ -33,8 +35,11 @@ NO_LABEL_COLOUR = matplotlib.colormaps["tab10"](7)
 
 
 def runs_of(data_dir: Path) -> dict[int, tuple[Path, Run]]:
-    """Episode index -> (shard path, Run) of every shard in a dataset dir."""
+    """Episode index -> (shard path, Run) of every shard in a recorded dataset dir; DataError for a sim collection."""
     info = load_dataset(data_dir)
+    if info.manifest.get("source") != "recorded":
+        raise DataError(f"data_dir {data_dir} is a tools.collect dataset (its labels come from the sim); "
+                        "tools.label imports labels into recorded runs (tools.drive record=true)")
     runs = {}
     for episode in info.episodes:
         with h5py.File(episode.path, "r") as f:
@@ -66,22 +71,6 @@ def relabelled_copy(shard: Path, event: np.ndarray, source: str) -> Path:
     with open(tmp, "rb") as handle:
         os.fsync(handle.fileno())
     return tmp
-
-
-def update_class_counts(data_dir: Path, shards: list[Path]) -> dict:
-    """Rewrite manifest.json (tmp + rename) with class_counts recounted over every shard's labelled rows."""
-    counts = np.zeros(len(EVENT_CLASSES), dtype=np.int64)
-    for path in shards:
-        with h5py.File(path, "r") as f:
-            event = f["event"][()].astype(np.int64)
-        counts += np.bincount(event[event >= 0], minlength=len(EVENT_CLASSES))
-    manifest_path = data_dir / "manifest.json"
-    manifest = json.loads(manifest_path.read_text())
-    manifest["class_counts"] = {name: int(c) for name, c in zip(EVENT_CLASSES, counts)}
-    tmp = manifest_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(manifest, indent=2))
-    os.replace(tmp, manifest_path)
-    return manifest["class_counts"]
 
 
 def contact_sheet(shard: Path, out: Path, frames: int, columns: int) -> Path:
@@ -117,7 +106,7 @@ def import_labels(data_dir: str | Path, labels: str | Path, default_class: str |
         raise
     for shard, tmp in ready:
         os.replace(tmp, shard)
-    counts = update_class_counts(data_dir, [path for path, _ in runs.values()])
+    counts = write_manifest(data_dir)["class_counts"]
     sheets = [contact_sheet(shard, data_dir / "labels" / f"{shard.stem}.png", sheet_frames, sheet_columns)
               for shard, _ in ready]
     return {"labelled": {episode: int((event >= 0).sum()) for episode, event in new.items()},
