@@ -38,7 +38,7 @@ def camera_record(cfg: DictConfig) -> dict:
     intr = camera_intrinsics(cfg)
     if intr is None:
         return {"width": int(cfg.width), "height": int(cfg.height), "fov_h_deg": float(cfg.fov_h_deg), "intrinsics": None}
-    return {"width": intr.width, "height": intr.height, "fov_h_deg": intr.fov_h_deg, "intrinsics": intr.record()}
+    return {"width": intr.width, "height": intr.height, "fov_h_deg": round(intr.fov_h_deg, 4), "intrinsics": intr.record()}
 
 
 class Camera:

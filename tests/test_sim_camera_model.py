@@ -103,7 +103,7 @@ def test_the_record_names_the_rendered_camera(tmp_path):
     record = camera_record(calibrated.sensors.camera)
     assert (record["width"], record["height"]) == SIZE
     assert record["intrinsics"] == {"fx": 200.0, "fy": 195.0, "cx": 180.0, "cy": 100.0, "dist": DIST.tolist()}
-    assert record["fov_h_deg"] == pytest.approx(np.degrees(np.arctan(180.5 / 200) + np.arctan(139.5 / 200)))
+    assert record["fov_h_deg"] == pytest.approx(np.degrees(np.arctan(180.5 / 200) + np.arctan(139.5 / 200)), abs=1e-4)
 
 
 def marker_errors(world_cfg, calibration: Path, dist: np.ndarray) -> list[float]:
@@ -173,3 +173,14 @@ def test_a_calibration_of_the_fov_camera_renders_its_images(tmp_path, empty_worl
         finally:
             sim.close()
     assert np.mean(images[0] != images[1]) < 0.001
+
+
+def test_a_recorded_sim_drive_names_the_calibrated_camera(tmp_path):
+    from omegaconf import OmegaConf
+
+    from tools.camera_info import camera_geometry
+
+    calibration = write_json(tmp_path / "c.json")
+    vehicle = OmegaConf.create({"sim_overrides": {"sensors": {"camera": {"calibration": str(calibration)}}}})
+    assert camera_geometry(vehicle) == camera_record(load_group_config("sim", "default", vehicle.sim_overrides).sensors.camera)
+    assert camera_geometry(vehicle)["intrinsics"]["fx"] == 200.0
