@@ -201,13 +201,13 @@ def test_calibration_file_gives_intrinsics_and_fov(tmp_path):
     storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
     storage.write("image_width", 320)
     storage.write("image_height", 240)
-    storage.write("camera_matrix", np.array([[160.0, 0, 160.0], [0, 160.0, 120.0], [0, 0, 1]]))
+    storage.write("camera_matrix", np.array([[160.0, 0, 159.5], [0, 160.0, 119.5], [0, 0, 1]]))
     storage.write("distortion_coefficients", np.array([[-0.1, 0.01, 0.0, 0.0, 0.0]]))
     storage.release()
     vehicle = OmegaConf.create({"image_width": 160, "image_height": 120, "camera_fov_h_deg": None,
                                 "camera_calibration": str(path)})
     camera = camera_geometry(vehicle)
-    assert camera["intrinsics"] == {"fx": 80.0, "fy": 80.0, "cx": 80.0, "cy": 60.0, "dist": [-0.1, 0.01, 0.0, 0.0, 0.0]}
+    assert camera["intrinsics"] == {"fx": 80.0, "fy": 80.0, "cx": 79.5, "cy": 59.5, "dist": [-0.1, 0.01, 0.0, 0.0, 0.0]}
     assert camera["fov_h_deg"] == pytest.approx(90.0)
     vehicle.camera_calibration = str(tmp_path / "missing.yaml")
     with pytest.raises(ValueError, match="vehicle.camera_calibration=.*missing.yaml: no such file"):
