@@ -76,6 +76,8 @@ def test_camera_record_is_compared_by_geometry():
     assert camera_differences(trained, dict(trained, noise_std=5.0, far_m=20.0)) == {}  # not geometry
     assert camera_differences(None, trained) == {} and camera_differences(trained, None) == {}  # unknown: unchecked
     assert camera_differences(trained, dict(trained, fov_h_deg=120)) == {"fov_h_deg": (100.0, 120)}
-    assert camera_differences(trained, {k: v for k, v in trained.items() if k != "height_m"}) == {"height_m": (0.3, None)}
+    unmounted = {k: v for k, v in trained.items() if k not in ("height_m", "forward_m", "tilt_down_deg")}
+    assert camera_differences(trained, unmounted) == {}  # a recorded run's camera names no mounting: unchecked
+    assert camera_differences(trained, dict(unmounted, width=320)) == {"width": (128, 320)}
     with pytest.raises(CheckpointError, match=r"another camera than the robot.*sensors.camera.tilt_down_deg=12.0"):
         check_camera(trained, dict(trained, tilt_down_deg=20.0), "the robot")

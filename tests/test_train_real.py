@@ -132,7 +132,8 @@ def test_a_recorded_dir_alone_trains_only_the_labelled_heads(dirs, tmp_path):
 
 def test_evaluating_recorded_data_with_some_event_labels(dirs, tmp_path):
     sim, recorded = dirs
-    run = train(tiny((str(recorded), str(sim))), tmp_path / "run")  # the first dir's camera: the recorded one
+    run = train(tiny((str(sim), str(recorded))), tmp_path / "run")  # the sim's camera and mounting
+    assert read_checkpoint(run.checkpoint)["info"]["camera"].get("tilt_down_deg") is not None
     part = write_recorded_dataset(tmp_path / "part", episodes=3, frames=40, seed=8, missing_events=False)
     with h5py.File(part / "shards" / "episode_000001.h5", "r+") as f:
         f["event"][10:] = -1

@@ -73,11 +73,16 @@ class DatasetInfo:
         }
 
     def camera(self) -> dict | None:
-        """The camera the data was taken with: the sim's (manifest config) or the shards' `camera` attribute; None if unknown."""
-        camera = self.manifest.get("config", {}).get("sim", {}).get("sensors", {}).get("camera")
-        if camera:
-            return dict(camera)
-        return next((dict(ep.camera) for ep in self.episodes if ep.camera), None)
+        """The camera the data was taken with; None if unknown.
+
+        A sim collection's config camera (its mounting) under its `camera` record (the rendered size,
+        FOV and intrinsics, which a calibration sets); a recorded run's shard `camera` attribute.
+        """
+        config = self.manifest.get("config", {}).get("sim", {}).get("sensors", {}).get("camera")
+        record = self.manifest.get("camera") or next((ep.camera for ep in self.episodes if ep.camera), None)
+        if not config and not record:
+            return None
+        return {**(config or {}), **(record or {})}
 
     def geometry(self) -> dict:
         """Image height and width (pixels) and horizontal field of view (deg, None if unknown) of this data."""

@@ -116,14 +116,15 @@ def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None) 
 def camera_differences(trained: Mapping | None, camera: Mapping | None) -> dict[str, tuple]:
     """Geometry settings where `camera` differs from the camera a checkpoint was trained with: {key: (trained, given)}.
 
-    Empty when they match, or when either is unknown (a checkpoint trained before the record was kept);
-    a setting neither records (a recorded run's camera names no mounting) is not a difference.
+    Only settings both sides know are compared: a record that is unknown (a checkpoint trained before
+    the record was kept) or a setting one side lacks (a real camera's recorded run names no mounting)
+    is not checked.
     """
     if not trained or not camera:
         return {}
-    return {key: (trained.get(key), camera.get(key)) for key in CAMERA_GEOMETRY
-            if (trained.get(key) is None) != (camera.get(key) is None)
-            or trained.get(key) is not None and not math.isclose(float(trained[key]), float(camera[key]), abs_tol=1e-9)}
+    return {key: (trained[key], camera[key]) for key in CAMERA_GEOMETRY
+            if trained.get(key) is not None and camera.get(key) is not None
+            and not math.isclose(float(trained[key]), float(camera[key]), abs_tol=1e-9)}
 
 
 def check_camera(trained: Mapping | None, camera: Mapping | None, source: str) -> None:
