@@ -18,6 +18,8 @@ import sys
 import urllib.request
 from pathlib import Path
 
+import h5py
+import numpy as np
 import pytest
 
 from offroad_types import GeoOrigin
@@ -62,15 +64,16 @@ def published_world(bridge_ports: tuple[int, int]) -> dict:
 
 
 def drive_documented(command: list[str], bridge_ports: tuple[int, int], out: Path, goal: tuple[float, float] | None = None,
-                     **peer_kwargs) -> tuple[str, dict, float]:
+                     extra: tuple[str, ...] = (), **peer_kwargs) -> tuple[str, dict, float]:
     """Run a documented drive command against the peer-as-SITL; (output, summary, distance from goal at rest).
 
-    `goal` (local ENU metres) overrides the published goal, as `goal=[x,y]` does for a user."""
+    `goal` (local ENU metres) overrides the published goal, as `goal=[x,y]` does for a user; `extra`
+    are further overrides."""
     udp, http = bridge_ports
     world = published_world(bridge_ports)
     if goal is not None:
         world["goal"] = {"x": goal[0], "y": goal[1]}
-    extra = [] if goal is None else [f"goal=[{goal[0]:.3f},{goal[1]:.3f}]"]
+    extra = [*extra, *([] if goal is None else [f"goal=[{goal[0]:.3f},{goal[1]:.3f}]"])]
     mavlink = free_port(socket.SOCK_STREAM)
     with RoverPeer(f"tcpin:127.0.0.1:{mavlink}", car=JsonCar(udp), home=documented_home(), **peer_kwargs) as peer:
         proc = subprocess.run([sys.executable, *command[1:], f"hydra.run.dir={out}", f"vehicle.url=tcp:127.0.0.1:{mavlink}",
@@ -90,8 +93,10 @@ def drive_documented(command: list[str], bridge_ports: tuple[int, int], out: Pat
 def test_documented_pursuit_reaches_the_published_goal_and_rests_there(bridge, tmp_path):
     (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if "planner=pursuit" in c]
     assert not any(a.startswith(("goal=", "vehicle.throttle_cap", "vehicle.steer_channel", "vehicle.throttle_channel")) for a in command)
-    output, summary, rest = drive_documented(command, bridge, tmp_path, prearm_s=3.0, prearm_text="PreArm: Accels inconsistent")
+    output, summary, rest = drive_documented(command, bridge, tmp_path, extra=("record=true",),
+                                             prearm_s=3.0, prearm_text="PreArm: Accels inconsistent")
     assert summary["end_reason"] == "goal", output[-3000:]
+    recorded_frames_follow_the_ticks(tmp_path / "dataset", period=0.2)
     assert rest < 1.5, f"came to rest {rest:.2f} m from the goal"
     assert re.search(r"RC mapping from the vehicle: steering RC1 1000/1500/2000 dz 30, throttle RC3 1000/1500/2000 dz 30", output)
     assert "vehicle not armed yet: PreArm: Accels inconsistent" in output
@@ -103,3 +108,16 @@ def test_documented_learned_planner_reaches_the_published_goal_and_rests_there(b
     output, summary, rest = drive_documented(command, bridge, tmp_path)
     assert summary["end_reason"] == "goal", output[-3000:]
     assert rest < 1.5, f"came to rest {rest:.2f} m from the goal"
+
+
+def recorded_frames_follow_the_ticks(record_dir: Path, period: float) -> None:
+    """The recorded run's camera frames and telemetry are each within one control period of their tick."""
+    (shard,) = sorted((record_dir / "shards").glob("*.h5"))
+    with h5py.File(shard, "r") as f:
+        ticks, image, telemetry = (f[k][:] for k in ("timestamps", "image_time", "telemetry_time"))
+        mean_brightness = f["images"][:].reshape(len(ticks), -1).mean(axis=1)
+    framed = np.isfinite(image)
+    assert framed[1:].all(), "every tick after the first has a camera frame"
+    assert np.all(ticks[framed] - image[framed] < period) and np.all(image[framed] <= ticks[framed] + 1e-6)
+    assert np.all(np.abs(ticks - telemetry) < period)
+    assert (mean_brightness[framed] > 10).all(), "the frames are the bridge's camera, not blank"
