@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -15,7 +16,8 @@ from offroad_types import EVENT_CLASSES
 from planner.control.dynamics import PARAMETERS, VehicleParams, load_dynamics, rk4_step
 from planner.control.identification import (SURFACES, IdentifySettings, Track, cut_segments, fit_parameters,
                                             open_loop_errors, predict, track_from_episode)
-from planner.learning.shards import Episode
+from planner.learning.shards import Episode, load_dataset
+from recorded_fixtures import write_recorded_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.2
@@ -151,3 +153,14 @@ def test_bad_input_exits_2_with_one_line(args, message, tmp_path):
     assert result.stderr.startswith("tools.identify: error: ") and result.stderr.count("\n") == 1
     assert message in result.stderr
     assert not (tmp_path / "out" / "dynamics.yaml").exists()
+
+
+def test_a_recorded_run_without_event_labels_fits_the_global_set_and_unknown_collisions_are_not_hits(tmp_path):
+    root = write_recorded_dataset(tmp_path / "runs", episodes=1, frames=40)
+    with h5py.File(root / "shards" / "episode_000000.h5", "r+") as f:
+        f["collision"][...] = 255  # no collision label at all
+        f["event"][:20] = EVENT_CLASSES.index("mud")  # the first half imported as mud
+    (episode,) = load_dataset(root).episodes
+    track = track_from_episode(episode)
+    assert (track.surface[:20] == SURFACES.index("mud")).all() and (track.surface[20:] == -1).all()
+    assert track.usable[20:].any()  # unknown collision labels do not end the usable rows

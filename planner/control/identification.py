@@ -20,7 +20,7 @@ from scipy.optimize import least_squares
 
 from offroad_types import EVENT_CLASSES
 from planner.control.dynamics import PARAMETERS, VehicleParams, rk4_step
-from planner.learning.shards import Episode, load_dataset
+from planner.learning.shards import MISSING_EVENT, Episode, load_dataset
 from planner.learning.splits import split_episodes
 
 SURFACES = ("road", "grass", "mud", "wet_leaves", "waterhole")
@@ -153,15 +153,18 @@ def track_from_episode(episode: Episode) -> Track:
     Unusable: the first collision row and every row after it, jump-labelled rows (mound contact
     or airborne during the step ending there), and stalls: STALL_ROWS or more rows in a row below
     STALL_SPEED_MPS at throttle >= STALL_THROTTLE (a contact the model has no force for).
-    Obstacle-labelled rows use the global set.
+    Obstacle-labelled rows, and rows without an event label (a recorded run's), use the global set;
+    a row without a collision label is not a collision.
     """
     pose = episode.pose.astype(np.float64)
     states = np.stack([pose[:, 0], pose[:, 1], np.unwrap(pose[:, 2]), episode.speed.astype(np.float64), pose[:, 4]], 1)
     usable = (episode.event != _JUMP) & ~_stalled(states[:, 3], episode.actions[:, 1])
-    hits = np.flatnonzero(episode.collision)
+    hits = np.flatnonzero(episode.collision == 1)
     if hits.size:
         usable[hits[0]:] = False
-    return Track(states=states, controls=episode.actions.astype(np.float64), surface=_SURFACE_OF_EVENT[episode.event],
+    labelled = episode.event != MISSING_EVENT
+    surface = np.where(labelled, _SURFACE_OF_EVENT[np.where(labelled, episode.event, 0)], -1)
+    return Track(states=states, controls=episode.actions.astype(np.float64), surface=surface,
                  usable=usable, episode=episode.index)
 
 
