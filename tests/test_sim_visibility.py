@@ -14,6 +14,7 @@ from omegaconf import OmegaConf
 from offroad_types import EVENT_INDEX
 from sim.config import load_group_config
 from sim.layout import HumanPath, Layout, Obstacle
+from recorded_fixtures import write_recorded_dataset
 from sim.visibility import CameraFootprint, step0_obstacle_places
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,3 +90,8 @@ def test_cli_reports_a_collection_and_refuses_a_missing_dir(tmp_path):
     assert counted <= 3 * obstacle_rows  # each labelled row is step 0 of at most one window per stride
     bad = subprocess.run([*run, f"data_dir={tmp_path / 'nope'}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "does not exist" in bad.stderr
+    runs = write_recorded_dataset(tmp_path / "runs", episodes=1, frames=20)
+    recorded = subprocess.run([*run, f"data_dir={runs}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert recorded.returncode == 2 and recorded.stderr.strip().splitlines() == [
+        f"tools.label_visibility: error: data_dir: {runs} holds recorded runs; label_visibility rebuilds "
+        "each episode's world and needs a tools.collect dataset"]

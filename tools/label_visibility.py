@@ -19,7 +19,9 @@ from omegaconf import DictConfig, OmegaConf
 from planner.learning.shards import DataError, DatasetInfo, load_dataset
 from sim.layout import Layout, generate_layout
 from sim.visibility import OBSTACLE_CLASSES, CameraFootprint, step0_obstacle_places
-from tools.cli import user_errors
+from tools.cli import fail, user_errors
+
+TOOL = "tools.label_visibility"
 
 PLACES = ("in_view", "under_view", "outside_fov")
 
@@ -51,8 +53,11 @@ def table(counts: dict[str, Counter]) -> str:
 
 @hydra.main(version_base=None, config_path="../conf", config_name="label_visibility")
 def main(cfg: DictConfig) -> None:
-    with user_errors("tools.label_visibility", DataError):
+    with user_errors(TOOL, DataError):
         info = load_dataset(cfg.data_dir)
+    if "world" not in info.manifest.get("config", {}):
+        fail(TOOL, f"data_dir: {cfg.data_dir} holds recorded runs; label_visibility rebuilds each episode's "
+                   "world and needs a tools.collect dataset")
     counts = dataset_visibility(info, list(cfg.strides))
     out = Path(HydraConfig.get().runtime.output_dir) / "visibility.json"
     out.write_text(json.dumps({"data_dir": str(cfg.data_dir), "strides": list(cfg.strides),
