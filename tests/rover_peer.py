@@ -5,7 +5,9 @@ MAV_AUTOPILOT_ARDUPILOTMEGA with the Rover mode number in custom_mode and the ar
 COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE and MAV_CMD_SET_MESSAGE_INTERVAL;
 arming refused (FAILED + "PreArm: ..." STATUSTEXT) until its checks pass; RC_CHANNELS_OVERRIDE accepted
 only from SYSID_MYGCS and ignored after RC_OVERRIDE_TIME; telemetry only at requested intervals;
-MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS; parameters answered to
+MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS; RC_CHANNELS as GCS_MAVLINK::send_rc_channels
+sends it (chancount = the receiver's channels, each channel's input with an RC override in its place; the receiver's
+inputs over time given by `rc_inputs`); parameters answered to
 PARAM_REQUEST_READ (SITL's Rover with rover.parm by default, tests/rover_rc.py). MANUAL mode reads
 RC1/RC3 through RCn_MIN/TRIM/MAX/DZ as ArduPilot does and drives servo 1/3, which move the project's
 PyBullet racecar in-process (SimCar) or through the SITL JSON bridge (JsonCar), as SITL's JSON
@@ -20,6 +22,7 @@ import threading
 import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -51,6 +54,7 @@ class PeerLog:
     ignored_overrides: int = 0
     rejected_signature: int = 0
     commands: list = field(default_factory=list)  # (command id, param1, param2, result)
+    rc_channels: list = field(default_factory=list)  # (monotonic t, the 18 chanN_raw values) of every RC_CHANNELS sent
     gcs_heartbeats: int = 0
 
 
@@ -71,7 +75,11 @@ class RoverPeer:
         home: GeoOrigin = GeoOrigin(),
         params: dict[str, float] | None = None,
         answer_params: bool = True,
+        rc_inputs: Callable[[float], dict[int, int]] | None = None,
+        rc_channels: int = 16,
     ) -> None:
+        """`rc_inputs(t)`: the receiver's PWM per channel at t s after boot (channels it leaves out read their trim,
+        1500); `rc_channels`: how many channels the receiver gives (RC_CHANNELS.chancount)."""
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1, dialect="ardupilotmega")
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
@@ -79,6 +87,7 @@ class RoverPeer:
         self.sysid = sysid
         self.params = {**ROVER_SITL_PARAMS, "SYSID_MYGCS": sysid_my_gcs, "RC_OVERRIDE_TIME": rc_override_time_s, **(params or {})}
         self.answer_params = answer_params
+        self.rc_inputs, self.rc_channels = rc_inputs, int(rc_channels)
         self.manual = ManualMode(self.params)
         self.servo = (1500, 1500)  # servo 1, servo 3 PWM last output
         self.prearm_s, self.prearm_text, self.never_arm = prearm_s, prearm_text, never_arm
@@ -293,6 +302,7 @@ class RoverPeer:
             mav.MAVLINK_MSG_ID_VFR_HUD: self._send_vfr_hud,
             mav.MAVLINK_MSG_ID_SYS_STATUS: self._send_sys_status,
             mav.MAVLINK_MSG_ID_GPS_RAW_INT: self._send_gps_raw,
+            mav.MAVLINK_MSG_ID_RC_CHANNELS: self._send_rc_channels,
         }
 
     def _boot_ms(self, now: float) -> int:
@@ -342,6 +352,17 @@ class RoverPeer:
         speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
         self.conn.mav.gps_raw_int_send(int((now - (self._boot or now)) * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
                                        int(self.home.alt * 1000), 80, 120, int(speed * 100), UINT16_MAX, 12)
+
+
+    def _send_rc_channels(self, truth: CarTruth, now: float) -> None:
+        received = self.rc_inputs(now - (self._boot or now)) if self.rc_inputs is not None else {}
+        values = []
+        for channel in range(1, 19):
+            override = self.rc_input(channel, now)
+            radio = received.get(channel, 1500) if channel <= self.rc_channels else 0
+            values.append(override if override is not None else radio)
+        self.log.rc_channels.append((now, values))
+        self.conn.mav.rc_channels_send(self._boot_ms(now), self.rc_channels, *values, 255)
 
 
 def drive_for(vehicle, seconds: float, steer: float, throttle: float, rate_hz: float = 10.0) -> None:

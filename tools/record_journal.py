@@ -21,11 +21,12 @@ from pathlib import Path
 import numpy as np
 
 META, FRAMES, LOCK = "meta.json", "frames.bin", "lock"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the bumper switch byte
 
 
-def row_dtype(image_shape: tuple[int, int, int]) -> np.dtype:
-    """One record: the frame and everything the shard's row holds, then a CRC-32 of the bytes before it."""
+def row_dtype(image_shape: tuple[int, int, int], version: int = FORMAT_VERSION) -> np.dtype:
+    """One record of a journal of format `version`: the frame and everything the shard's row holds, then a CRC-32 of the bytes before it."""
+    bumper = [("bumper", np.uint8)] if version >= 2 else []
     return np.dtype([
         ("images", np.uint8, tuple(image_shape)),
         ("actions", np.float32, (2,)),
@@ -41,6 +42,7 @@ def row_dtype(image_shape: tuple[int, int, int]) -> np.dtype:
         ("imu_samples", np.uint16),
         ("goal_xy", np.float64, (2,)),
         ("goal_latlon", np.float64, (2,)),
+        *bumper,
         ("crc", np.uint32),
     ], align=False)
 
@@ -114,7 +116,7 @@ def read_journal(path: Path) -> tuple[dict, np.ndarray, int]:
         meta = json.loads((path / META).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ValueError(f"{path}: no readable {META} ({exc})") from None
-    dtype = row_dtype(tuple(meta["image_shape"]))
+    dtype = row_dtype(tuple(meta["image_shape"]), int(meta.get("format", 1)))
     data = (path / FRAMES).read_bytes() if (path / FRAMES).exists() else b""
     whole = len(data) // dtype.itemsize
     rows = np.frombuffer(data, dtype=dtype, count=whole)

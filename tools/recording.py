@@ -34,6 +34,7 @@ MANIFEST = "manifest.json"
 JOURNAL_SUFFIX = ".journal"
 KILLED = "killed"  # end_reason of a run whose journal was finalised after the fact
 WRITE_CHUNK = 256  # rows per image write when finalising
+NO_BUMPER = 255  # a row's bumper byte when the step brought no switch reading (or the vehicle has no switch)
 
 
 def shard_name(index: int) -> str:
@@ -83,6 +84,7 @@ class Recorder:
             "imu_samples": 0 if first else int(extras.get("imu_samples", 0)),
             "goal_xy": self.nan2 if obs.goal_xy is None else obs.goal_xy,
             "goal_latlon": extras.get("goal_latlon") or self.nan2,
+            "bumper": bumper_byte(extras.get("bumper")),
         })
 
     def close(self, end_reason: str) -> Path | None:
@@ -95,6 +97,16 @@ class Recorder:
             write_manifest(self.root)
             print(f"recorded {self.frames} frames to {shard}", flush=True)
         return shard
+
+
+def bumper_byte(closed: bool | None) -> int:
+    """A row's bumper byte from the observation's extras["bumper"]: 1 closed, 0 open, NO_BUMPER without a reading."""
+    return NO_BUMPER if closed is None else int(bool(closed))
+
+
+def has_bumper(vehicle_cfg: DictConfig) -> bool:
+    """Whether the configured vehicle has a bumper switch (vehicle.bumper_channel set, or the sim's vehicle.bumper)."""
+    return vehicle_cfg.get("bumper_channel") is not None or vehicle_cfg.get("bumper") is True
 
 
 def drive_end_reason(reason: str) -> str:
@@ -123,12 +135,14 @@ def open_recorder(cfg: DictConfig, out_dir: Path, vehicle_name: str) -> Recorder
     if finalize_leftovers(root):
         write_manifest(root)
     check_compatible(root, camera, dt)
+    bumper = has_bumper(cfg.vehicle)
     meta = {
         "vehicle": vehicle_name,
         "camera": camera,
         "dt": dt,
         "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "labels": {"collision": "sensors", "bumpiness": "sensors", "bumpy": "sensors",
+        "bumper": bumper,
+        "labels": {"collision": "sensors+bumper" if bumper else "sensors", "bumpiness": "sensors", "bumpy": "sensors",
                    "pose": "sim" if vehicle_name == "sim" else "gps", "event": None},
         "config": OmegaConf.to_container(cfg, resolve=True),
         **sim_attrs(cfg.vehicle),
@@ -218,7 +232,7 @@ def finalize_journal(journal: Path, end_reason: str) -> Path | None:
         return None
     tmp = shard.with_name(shard.name + ".tmp")
     with h5py.File(tmp, "w") as f:
-        for name, data in shard_arrays(rows).items():
+        for name, data in shard_arrays(rows, bool(meta.get("bumper"))).items():
             f.create_dataset(name, data=data)
         images = f.create_dataset("images", shape=rows["images"].shape, dtype=np.uint8,
                                   chunks=(1, *rows["images"].shape[1:]), compression="lzf")
@@ -233,14 +247,16 @@ def finalize_journal(journal: Path, end_reason: str) -> Path | None:
     return shard
 
 
-def shard_arrays(rows: np.ndarray) -> dict[str, np.ndarray]:
-    """Every per-row dataset of the shard but the images: the journal's columns, labels from the car's sensors."""
+def shard_arrays(rows: np.ndarray, bumper: bool = False) -> dict[str, np.ndarray]:
+    """Every per-row dataset of the shard but the images: the journal's columns (`bumper` too when the vehicle has
+    a switch), labels from the car's sensors (a closed switch is a collision; a row without a reading is not)."""
     n = len(rows)
-    arrays = {name: np.ascontiguousarray(rows[name]) for name in
-              ("actions", "timestamps", "image_time", "telemetry_time", "pose", "speed", "gps", "imu_accel",
-               "imu_gyro", "imu_vertical_rms", "imu_samples")}
+    names = ("actions", "timestamps", "image_time", "telemetry_time", "pose", "speed", "gps", "imu_accel",
+             "imu_gyro", "imu_vertical_rms", "imu_samples") + (("bumper",) if bumper else ())
+    arrays = {name: np.ascontiguousarray(rows[name]) for name in names}
+    closed = arrays["bumper"] == 1 if bumper else None
     labels = sensor_labels(arrays["timestamps"], arrays["actions"][:, 1], arrays["speed"], arrays["imu_accel"],
-                           arrays["imu_vertical_rms"], arrays["pose"][:, :2], SensorLabelSettings())
+                           arrays["imu_vertical_rms"], arrays["pose"][:, :2], SensorLabelSettings(), bumper=closed)
     return {**arrays, "event": np.full(n, -1, np.int8), "collision": labels["collision"].astype(np.uint8),
             "bumpiness": labels["bumpiness"].astype(np.float32), "bumpy": labels["bumpy"].astype(np.uint8)}
 

@@ -29,7 +29,7 @@ from vehicle_link.prearm import is_transient
 from vehicle_link.pwm import ChannelMap, override_fields, release_fields
 from vehicle_link.rover import DEFAULT_GCS_SYSID, MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER, mode_name, mode_number
 from vehicle_link.signing import allow_unsigned, load_key
-from vehicle_link.telemetry import DEFAULT_RATES_HZ, Telemetry
+from vehicle_link.telemetry import DEFAULT_RATES_HZ, Telemetry, bumper_settings
 from vehicle_link.threads import PeriodicThread
 from vehicle_link.tlog import TlogWriter
 from vehicle_link.world import WorldInfo, fetch_world, origin_offset_m
@@ -89,9 +89,12 @@ class MavlinkVehicle(Vehicle):
         image_height: int = 120,
         camera_fov_h_deg: float | None = None,
         camera_calibration: str | None = None,
+        bumper_channel: int | None = None,
+        bumper_pwm: float = 1700.0,
     ) -> None:
         if stream_hz < 15.0:
             raise ValueError(f"stream_hz={stream_hz}: must be >= 15 so RC overrides never fall below 10 Hz")
+        self.bumper_channel, self.bumper_pwm = bumper_settings(bumper_channel, bumper_pwm)
         self.url, self.baud = str(url), int(baud)
         self.gcs_sysid, self.gcs_compid = int(gcs_sysid), int(gcs_compid)
         self.target_sysid = None if vehicle_sysid is None else int(vehicle_sysid)
@@ -99,6 +102,9 @@ class MavlinkVehicle(Vehicle):
         self.connect_timeout_s, self.ack_timeout_s = float(connect_timeout_s), float(ack_timeout_s)
         rates = plain(telemetry_rates_hz)
         self.telemetry_rates_hz = dict(DEFAULT_RATES_HZ if rates is None else rates)
+        if self.bumper_channel is not None and "RC_CHANNELS" not in self.telemetry_rates_hz:
+            # the fastest telemetry rate (the IMU's 20 Hz by default): a press shorter than a control period is seen
+            self.telemetry_rates_hz["RC_CHANNELS"] = max(self.telemetry_rates_hz.values(), default=DEFAULT_RATES_HZ["ATTITUDE"])
         self.drive_mode = None if mode is None else mode_number(mode)
         self.arm_requested, self.arm_timeout_s, self.arm_retry_s = bool(arm), float(arm_timeout_s), float(arm_retry_s)
         self.arm_settle_timeout_s = max(float(arm_settle_timeout_s), self.arm_timeout_s)
@@ -106,6 +112,7 @@ class MavlinkVehicle(Vehicle):
         self.throttle_map = ChannelMap(**(plain(throttle_channel) or {"channel": 3}))
         self.read_params, self.param_timeout_s = bool(read_params), float(param_timeout_s)
         self.settings = DriveSettings(self.steer_map, self.throttle_map, "config", {})
+        self._check_bumper_channel("the configured")
         self.stream_hz = float(stream_hz)
         self.failsafe_hold = bool(failsafe_hold)
         self.geofence_radius_m = None if geofence_radius_m is None else float(geofence_radius_m)
@@ -124,7 +131,7 @@ class MavlinkVehicle(Vehicle):
 
         self.gate = CommandGate(throttle_cap)
         self.watchdog = wd.Watchdog(planner_deadline_s, heartbeat_timeout_s, resume_healthy_s)
-        self.telemetry = Telemetry()
+        self.telemetry = Telemetry(bumper_channel=self.bumper_channel, bumper_pwm=self.bumper_pwm)
         self.interval_results: dict[str, str] = {}
         self.counters: Counter = Counter()
         self.other_systems: set[int] = set()
@@ -306,7 +313,11 @@ class MavlinkVehicle(Vehicle):
 
     # ----------------------------------------------------------------- observations
     def observe(self) -> Observation:
-        """Newest telemetry as an ENU Observation, with the camera frame and its age."""
+        """Newest telemetry as an ENU Observation, with the camera frame and its age.
+
+        With a bumper_channel, extras["bumper"] is whether the switch read closed in any RC_CHANNELS received
+        since the previous observe() (a press shorter than a control period is kept), None when none arrived.
+        """
         with self._lock:
             t = self.telemetry
             origin = self.origin or GeoOrigin()
@@ -325,6 +336,8 @@ class MavlinkVehicle(Vehicle):
                 "imu_samples": imu_samples,
                 "telemetry_time": t.telemetry_time(),
             }
+            if self.bumper_channel is not None:
+                extras["bumper"] = t.take_bumper()
         image, age = self._camera.latest() if self._camera is not None else (None, float("inf"))
         if image is None:
             image = np.zeros(self.image_shape, dtype=np.uint8)
@@ -353,6 +366,13 @@ class MavlinkVehicle(Vehicle):
                 clamped_commands=self.gate.clamped,
                 watchdog_trips=self.watchdog.trips,
             )
+
+    def _check_bumper_channel(self, whose: str) -> None:
+        """ValueError when the bumper switch shares a channel this link overrides (RC_CHANNELS would report the override)."""
+        for role, channel_map in (("steer", self.steer_map), ("throttle", self.throttle_map)):
+            if self.bumper_channel == channel_map.channel:
+                raise ValueError(f"bumper_channel={self.bumper_channel}: is {whose} {role} channel; the link "
+                                 "overrides it, so RC_CHANNELS reports the override, not the switch")
 
     def _mode_name(self) -> str:
         return "UNKNOWN" if self.telemetry.custom_mode is None else mode_name(self.telemetry.custom_mode)
@@ -522,6 +542,7 @@ class MavlinkVehicle(Vehicle):
         else:
             self.settings = settings_from_vehicle(values, self.steer_map, self.throttle_map, self.gcs_sysid, self.describe())
             self.steer_map, self.throttle_map = self.settings.steer, self.settings.throttle
+            self._check_bumper_channel(f"the vehicle's (RCMAP_*, {self.describe()})")
             for note in advisories(values):
                 log.warning("vehicle on %s: %s", self.describe(), note)
         log.info("%s", self.settings.describe())

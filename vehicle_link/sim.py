@@ -6,6 +6,7 @@ The only vehicle_link module that imports `sim`. The simulation is lockstep: eac
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from offroad_types import NEUTRAL, GeoOrigin, Observation
@@ -17,8 +18,12 @@ from vehicle_link.limits import CommandGate
 class SimVehicle(Vehicle):
     """OffroadSim episode driven through the Vehicle interface; refused commands step it at neutral."""
 
-    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, throttle_cap: float = 1.0, sim_overrides: dict[str, Any] | None = None) -> None:
+    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, throttle_cap: float = 1.0,
+                 sim_overrides: dict[str, Any] | None = None, bumper: bool = False) -> None:
+        if not isinstance(bumper, bool):
+            raise ValueError(f"bumper={bumper!r}: must be true or false")
         self.world, self.world_seed, self.episode_seed = world, int(world_seed), int(episode_seed)
+        self.bumper = bumper
         self.sim_overrides = plain(sim_overrides) or {}
         self.gate = CommandGate(throttle_cap)
         self.sim = None
@@ -39,16 +44,22 @@ class SimVehicle(Vehicle):
 
         extras gain the sim's own window stats of the step: `imu_vertical_rms` (its bumpiness label, the
         RMS of the world-vertical acceleration over the physics sub-steps), `imu_samples` (the sub-steps;
-        0 at the reset frame), `telemetry_time` (the step's time) and `z` (the car's height, m).
+        0 at the reset frame), `telemetry_time` (the step's time) and `z` (the car's height, m). With bumper=true,
+        `bumper` is whether the chassis touched an obstacle during the step (the sim's collision), as a bumper switch
+        on the car would report it; the contact then does not end the episode (a real car drives on).
         """
         return self._step.observation
 
-    @staticmethod
-    def _with_window(step, samples: int):
-        """The step with its IMU-window extras (see observe)."""
+    def _with_window(self, step, samples: int):
+        """The step with its IMU-window extras and, with a bumper, the switch (see observe)."""
         obs = step.observation
         obs.extras.update(imu_vertical_rms=float(step.labels.bumpiness) if samples else float("nan"),
                           imu_samples=samples, telemetry_time=obs.timestamp, z=float(step.pose[3]))
+        if self.bumper:
+            obs.extras["bumper"] = bool(step.labels.collision)
+            if step.end_reason == "collision":  # the sim's other ends still apply while the car touches the obstacle
+                reason = self.sim._end_reason(self.sim.car_state(), replace(step.labels, collision=False))
+                step = replace(step, done=reason is not None, end_reason=reason)
         return step
 
     def command(self, steer: float, throttle: float) -> bool:

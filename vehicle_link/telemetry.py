@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from offroad_types import GeoOrigin, wrap_angle
+from vehicle_link.pwm import OVERRIDE_CHANNELS, UINT16_MAX
 
 G0 = 9.80665  # m/s^2 per g; ArduPilot reports IMU accelerations in mG
 MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -28,6 +29,27 @@ DEFAULT_RATES_HZ: dict[str, float] = {
 
 IMU_WINDOW_MAX = 1024  # body-z samples kept between observations (50 s at 20 Hz): bounded if nobody reads them
 POSE_MESSAGES = ("GLOBAL_POSITION_INT", "ATTITUDE", "SCALED_IMU", "RAW_IMU", "VFR_HUD")  # what an observation's pose/speed/IMU come from
+
+
+PWM_RANGE = (800.0, 2200.0)  # microseconds: anything an RC input reads
+
+
+def bumper_settings(channel, pwm) -> tuple[int | None, float]:
+    """(channel, threshold) of a bumper switch from the config; ValueError naming the key when either is not usable."""
+    if channel is not None:
+        text = str(channel).strip()
+        if isinstance(channel, bool) or not text.isdigit() or not 1 <= int(text) <= OVERRIDE_CHANNELS:
+            raise ValueError(f"bumper_channel={channel!r}: must be an RC input channel 1-{OVERRIDE_CHANNELS} "
+                             "(or null: no bumper switch)")
+        channel = int(text)
+    try:
+        threshold = float(pwm)
+    except (TypeError, ValueError):
+        threshold = math.nan
+    if isinstance(pwm, bool) or not PWM_RANGE[0] <= threshold <= PWM_RANGE[1]:
+        raise ValueError(f"bumper_pwm={pwm!r}: must be a PWM in microseconds, {PWM_RANGE[0]:g}-{PWM_RANGE[1]:g} "
+                         "(the switch reads closed above it)")
+    return channel, threshold
 
 
 def vertical_window_stats(samples) -> tuple[float, int]:
@@ -71,6 +93,9 @@ class Telemetry:
     times: dict[str, float] = field(default_factory=dict)
     statustext: deque = field(default_factory=lambda: deque(maxlen=32))
     imu_z_window: deque = field(default_factory=lambda: deque(maxlen=IMU_WINDOW_MAX))  # body-z FLU since take_imu_window()
+    bumper_channel: int | None = None  # RC input channel wired to a bumper switch (None: no switch)
+    bumper_pwm: float = 1700.0  # the switch reads closed above this PWM
+    bumper_window: bool | None = None  # closed at any RC_CHANNELS since take_bumper() (None: no reading since)
 
     def update(self, msg, now: float) -> None:
         """Fold one message from the vehicle into the state."""
@@ -93,6 +118,11 @@ class Telemetry:
         stats = vertical_window_stats(self.imu_z_window)
         self.imu_z_window.clear()
         return stats
+
+    def take_bumper(self) -> bool | None:
+        """Whether the switch read closed in any RC_CHANNELS since the last call (None: no reading), and start a new window."""
+        closed, self.bumper_window = self.bumper_window, None
+        return closed
 
     def telemetry_time(self) -> float | None:
         """Monotonic time of the newest message an observation's pose, speed or IMU comes from (None before any)."""
@@ -145,6 +175,16 @@ class Telemetry:
 
     def _on_sys_status(self, msg, now: float) -> None:
         self.battery_v = msg.voltage_battery * 1e-3 if msg.voltage_battery != 65535 else None
+
+    def _on_rc_channels(self, msg, now: float) -> None:
+        # ArduPilot (GCS_MAVLINK::send_rc_channels): chancount = the receiver's valid channels, chanN_raw = each
+        # channel's radio_in (an RC override replaces it); a channel beyond chancount, 0 or UINT16_MAX has no reading
+        channel = self.bumper_channel
+        if channel is None or channel > int(msg.chancount):
+            return
+        pwm = int(getattr(msg, f"chan{channel}_raw"))
+        if 0 < pwm < UINT16_MAX:
+            self.bumper_window = bool(self.bumper_window) or pwm > self.bumper_pwm
 
     def _on_statustext(self, msg, now: float) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")

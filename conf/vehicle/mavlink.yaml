@@ -46,3 +46,5 @@ image_width: 160
 image_height: 120
 camera_fov_h_deg: null        # the camera's horizontal field of view (deg), recorded with record=true; null = unknown
 camera_calibration: null      # OpenCV calibration file (camera_matrix, distortion_coefficients; YAML or JSON), or null
+bumper_channel: null          # RC input channel (1-18) wired to a bumper switch, read from RC_CHANNELS; null = no switch
+bumper_pwm: 1700              # the switch reads closed above this PWM (us)
