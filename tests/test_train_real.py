@@ -127,6 +127,7 @@ def test_a_recorded_dir_alone_trains_only_the_labelled_heads(dirs, tmp_path):
     assert "val/event_accuracy_step0" not in last  # no event label to score
     result = evaluate_checkpoint(run.checkpoint, recorded, "test")
     assert result["event_labelled"] == 0.0 and all(math.isnan(v) for v in result["per_step"]["macro_f1"])
+    assert result["per_class_f1"] == {}  # no per-class F1 of 0.00 for classes nobody labelled
     assert all(math.isfinite(v) for v in result["per_step"]["displacement_error_m"])
 
 

@@ -149,7 +149,8 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         for t in confusion_steps
         if t < horizon
     }
-    class_f1 = {t: dict(zip(EVENT_CLASSES, per_class_f1(np.asarray(cm)).round(4).tolist())) for t, cm in confusion.items()}
+    class_f1 = {t: dict(zip(EVENT_CLASSES, per_class_f1(np.asarray(cm)).round(4).tolist()))
+                for t, cm in confusion.items() if np.asarray(cm).sum() > 0}  # none without event labels
     ev = events[:, 0]
     worlds, by_world = group_confusions(p.event_true[ev, 0], pred_class[ev, 0], p.world[ev], len(EVENT_CLASSES))
     f1, low, high = bootstrap_macro_f1(by_world) if ev.any() else (float("nan"),) * 3
