@@ -16,6 +16,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from offroad_types import Command
+from planner.learning.sensor_labels import sensor_labels
 from planner.planners.base import Planner
 from rover_peer import rover_and_link
 from tools.drive import drive_once
@@ -100,7 +101,8 @@ def test_a_short_press_over_mavlink_is_the_collision_of_its_tick(tmp_path):
 
 
 class RammingPlanner(Planner):
-    """Steers at the static obstacle nearest to the car's start, drives into it and keeps pushing."""
+    """Steers at the static obstacle nearest to the car's start, drives into it and keeps pushing (below the stuck
+    rule's throttle: the car's other sensors see little of the contact, the bumper sees all of it)."""
 
     def __init__(self, vehicle: SimVehicle) -> None:
         self.vehicle = vehicle
@@ -111,12 +113,12 @@ class RammingPlanner(Planner):
             self.target = min(((o.x, o.y) for o in self.vehicle.sim.world.layout.obstacles),
                               key=lambda p: math.hypot(p[0] - observation.x, p[1] - observation.y))
         bearing = math.atan2(self.target[1] - observation.y, self.target[0] - observation.x) - observation.yaw
-        return Command(max(-1.0, min(1.0, 2.0 * math.remainder(bearing, 2 * math.pi))), 0.6), {}
+        return Command(max(-1.0, min(1.0, 2.0 * math.remainder(bearing, 2 * math.pi))), 0.45), {}
 
 
 @pytest.mark.timeout(180)
 def test_the_sim_vehicle_with_a_bumper_labels_its_contact_rows(tmp_path):
-    cfg = drive_config(tmp_path, "sim", "vehicle.bumper=true", "duration_s=30", "pace=false")
+    cfg = drive_config(tmp_path, "sim", "vehicle.bumper=true", "duration_s=10", "pace=false")
     vehicle = SimVehicle(bumper=True)
     planner = RammingPlanner(vehicle)
     recorder = open_recorder(cfg, tmp_path, "sim")
@@ -129,6 +131,9 @@ def test_the_sim_vehicle_with_a_bumper_labels_its_contact_rows(tmp_path):
     assert len(contact) >= 3, "the car reached the obstacle and pushed on against it"
     assert summary["end_reason"] != "episode_collision" and not summary["collision"]  # contact does not end the run
     assert (arrays["collision"][contact] == 1).all()
+    sensors_only = sensor_labels(arrays["timestamps"], arrays["actions"][:, 1], arrays["speed"], arrays["imu_accel"],
+                                 arrays["imu_vertical_rms"], arrays["pose"][:, :2])["collision"]
+    assert sensors_only[contact].mean() < 0.5, "without the switch most contact rows go unlabelled"
     assert not bumper[:contact[0]].any() and len(bumper) > contact[0] + 2
     position = arrays["pose"][contact[0], :2]
     assert math.hypot(position[0] - target[0], position[1] - target[1]) < 3.0  # touching the obstacle driven at
