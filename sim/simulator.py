@@ -190,11 +190,13 @@ class OffroadSim:
                     "bumpy": bool(labels.bumpy)},
         )
         pose = np.array([state.position[0], state.position[1], state.yaw, state.position[2], state.pitch], np.float32)
-        reason = self._end_reason(state, labels)
+        reason = self.end_reason(state, labels)
         return SimStep(obs, labels, pose, command, reason is not None, reason, hit)
 
-    def _end_reason(self, state: CarState, labels: StepLabels) -> str | None:
-        if labels.collision:
+    def end_reason(self, state: CarState, labels: StepLabels, collision_ends: bool = True) -> str | None:
+        """Why the episode ends after a step with this state and labels, or None; a car with a bumper
+        switch drives on after a contact (`collision_ends=False`)."""
+        if labels.collision and collision_ends:
             return "collision"
         rot = np.array(self.client.getMatrixFromQuaternion(state.quaternion)).reshape(3, 3)
         if rot[2, 2] < 0.3:

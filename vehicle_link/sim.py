@@ -58,7 +58,7 @@ class SimVehicle(Vehicle):
         if self.bumper:
             obs.extras["bumper"] = bool(step.labels.collision)
             if step.end_reason == "collision":  # the sim's other ends still apply while the car touches the obstacle
-                reason = self.sim._end_reason(self.sim.car_state(), replace(step.labels, collision=False))
+                reason = self.sim.end_reason(self.sim.car_state(), step.labels, collision_ends=False)
                 step = replace(step, done=reason is not None, end_reason=reason)
         return step
 
