@@ -1,0 +1,5 @@
+- planner=badgr
+- planner_seed=0
+- vehicle.world=default
+- +experiment=planner
+- drive.worlds=80

@@ -1,0 +1,5 @@
+- planner=pursuit
+- planner_seed=1
+- vehicle.world=default
+- +experiment=planner
+- drive.worlds=80
