@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import atexit
+import getpass
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -34,3 +37,18 @@ def empty_world_cfg():
 def fast_sim_cfg():
     """Sim config with short episodes."""
     return load_group_config("sim", "default", {"max_episode_steps": 12})
+
+
+def _remove_empty_tmp_root() -> None:
+    try:
+        (Path(tempfile.gettempdir()) / f"pytest-of-{getpass.getuser()}").rmdir()
+    except OSError:
+        pass  # absent, or holds a failed test's folder (kept to debug it) or another run's
+
+
+def pytest_configure(config):
+    """A passing run leaves nothing in the temp folder: pytest's per-user root goes once it is empty.
+
+    tmp_path_retention_policy = "failed" removes the passing tests' folders; pytest removes its numbered
+    base folder at exit, so this handler is registered first, to run after pytest's own (atexit is LIFO)."""
+    atexit.register(_remove_empty_tmp_root)
