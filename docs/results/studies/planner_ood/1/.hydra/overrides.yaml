@@ -1,0 +1,5 @@
+- planner=hybrid
+- planner_seed=1
+- vehicle.world=ood
+- +experiment=planner
+- drive.worlds=40

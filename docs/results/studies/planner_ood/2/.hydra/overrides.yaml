@@ -1,0 +1,5 @@
+- planner=hybrid_no_uncertainty
+- planner_seed=0
+- vehicle.world=ood
+- +experiment=planner
+- drive.worlds=40

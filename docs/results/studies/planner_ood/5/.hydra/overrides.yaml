@@ -1,0 +1,5 @@
+- planner=badgr
+- planner_seed=1
+- vehicle.world=ood
+- +experiment=planner
+- drive.worlds=40

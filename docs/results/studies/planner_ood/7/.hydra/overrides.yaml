@@ -1,0 +1,5 @@
+- planner=sampling
+- planner_seed=1
+- vehicle.world=ood
+- +experiment=planner
+- drive.worlds=40

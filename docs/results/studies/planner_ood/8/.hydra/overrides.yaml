@@ -1,0 +1,5 @@
+- planner=pursuit
+- planner_seed=0
+- vehicle.world=ood
+- +experiment=planner
+- drive.worlds=40
