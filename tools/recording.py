@@ -198,7 +198,12 @@ def check_compatible(root: Path, camera: dict, dt: float) -> None:
 def shard_attrs(path: Path) -> dict:
     """A shard's attributes as plain Python values."""
     with h5py.File(path, "r") as f:
-        return {k: (v.item() if hasattr(v, "item") and np.ndim(v) == 0 else v) for k, v in f.attrs.items()}
+        return plain_attrs(f)
+
+
+def plain_attrs(f: h5py.File) -> dict:
+    """An open shard's attributes, numpy scalars as Python values."""
+    return {k: (v.item() if hasattr(v, "item") and np.ndim(v) == 0 else v) for k, v in f.attrs.items()}
 
 
 def next_index(root: Path) -> int:
@@ -290,8 +295,7 @@ def write_manifest(root: Path) -> dict:
     summaries = []
     for path in sorted((root / SHARD_DIR).glob("episode_*.h5")):
         with h5py.File(path, "r") as f:
-            attrs = {k: (v.item() if hasattr(v, "item") and np.ndim(v) == 0 else v) for k, v in f.attrs.items()}
-            summaries.append((attrs, f["event"][()], tuple(f["images"].shape[1:])))
+            summaries.append((plain_attrs(f), f["event"][()], tuple(f["images"].shape[1:])))
     counts = np.zeros(len(EVENT_CLASSES), np.int64)
     for _attrs, event, _shape in summaries:
         counts += np.bincount(event[event >= 0].astype(np.int64), minlength=len(EVENT_CLASSES))

@@ -29,8 +29,6 @@ DEFAULT_RATES_HZ: dict[str, float] = {
 
 IMU_WINDOW_MAX = 1024  # body-z samples kept between observations (50 s at 20 Hz): bounded if nobody reads them
 POSE_MESSAGES = ("GLOBAL_POSITION_INT", "ATTITUDE", "SCALED_IMU", "RAW_IMU", "VFR_HUD")  # what an observation's pose/speed/IMU come from
-
-
 PWM_RANGE = (800.0, 2200.0)  # microseconds: anything an RC input reads
 
 
