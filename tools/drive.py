@@ -267,6 +267,7 @@ def run_summary(loop: DriveLoop, reason: str, error: Exception | None, run_time:
         "elapsed_s": round(time.monotonic() - loop.started, 3),
         "final_diagnostics": _json_value(diagnostics),
         "final_status": _json_value(final.as_dict()),
+        "firmware": getattr(loop.vehicle, "firmware", None),  # the autopilot's version, as the vehicle read it
     }
 
 
