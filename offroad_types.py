@@ -31,7 +31,12 @@ EARTH_RADIUS_M = 6_378_137.0  # WGS-84 equatorial radius
 
 @dataclass(frozen=True)
 class Command:
-    """A drive command: steer in [-1, 1] (positive = left), throttle in [0, 1]."""
+    """A drive command: steer in [-1, 1] (positive = left), throttle in [-1, 1].
+
+    A positive throttle drives forward. A negative one brakes while the car rolls forward and
+    reverses once it stands, as an RC car's ESC in forward/brake/reverse mode does (ArduPilot Rover
+    passes below-trim throttle to it the same way); 0 is neutral (the ESC's drag brake).
+    """
 
     steer: float
     throttle: float
@@ -41,7 +46,7 @@ class Command:
         """Clamp to the valid ranges; raise ValueError on NaN or inf (never sent)."""
         if not (math.isfinite(steer) and math.isfinite(throttle)):
             raise ValueError(f"non-finite command steer={steer!r} throttle={throttle!r}")
-        return Command(min(1.0, max(-1.0, float(steer))), min(1.0, max(0.0, float(throttle))))
+        return Command(min(1.0, max(-1.0, float(steer))), min(1.0, max(-1.0, float(throttle))))
 
     def is_valid(self) -> bool:
         """True when both fields are finite and inside their ranges."""
@@ -49,7 +54,7 @@ class Command:
             math.isfinite(self.steer)
             and math.isfinite(self.throttle)
             and -1.0 <= self.steer <= 1.0
-            and 0.0 <= self.throttle <= 1.0
+            and -1.0 <= self.throttle <= 1.0
         )
 
 

@@ -146,8 +146,8 @@ class JsonBridge:
             log.debug("%d SITL frames missed before %d", step.missed, packet.frame_count)
         if step.rate_changed:
             log.info("SITL frame rate is now %d Hz", packet.frame_rate)
-        command, brake = drive_from_pwm(packet.pwm, self.steering, self.throttle, self.steer_index, self.throttle_index)
-        self._step_physics(command, brake, step.n_steps)
+        command = drive_from_pwm(packet.pwm, self.steering, self.throttle, self.steer_index, self.throttle_index)
+        self._step_physics(command, step.n_steps)
         try:
             self._reply = build_reply(self.sensor_frame(step.timestamp))
         except ValueError as err:
@@ -195,9 +195,9 @@ class JsonBridge:
         self._next_camera = 0.0
         self._render_if_due()
 
-    def _step_physics(self, command: Command, brake: float, n_steps: int) -> None:
+    def _step_physics(self, command: Command, n_steps: int) -> None:
         for _ in range(n_steps):
-            self.sim.step_physics(command, update_grip=self._physics_steps % GRIP_EVERY == 0, brake=brake)
+            self.sim.step_physics(command, update_grip=self._physics_steps % GRIP_EVERY == 0)
             self._physics_steps += 1
         if self.sim.time >= self._next_humans:
             self.sim.world.update_humans(self.sim.time)

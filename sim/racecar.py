@@ -2,8 +2,10 @@
 falls with speed, `F = m (Cm1 - Cm2 V) D` (the structure of the paper's vehicle model), and
 surface effects (rolling resistance, water drag, lateral grip) applied from the surface map.
 At neutral the motor brakes as an RC car's ESC does (drag brake): the wheels are held by a
-velocity motor of bounded torque, so the car holds still on a slope and slows when coasting;
-a brake request (the MAVLink path's throttle below trim) raises that torque.
+velocity motor of bounded torque, so the car holds still on a slope and slows when coasting.
+A negative throttle is the ESC's forward/brake/reverse mode: while the car rolls forward it
+raises that torque (up to `brake_decel` more), once the car stands it drives backwards with
+`reverse_fraction` of the forward force and top speed.
 """
 
 from __future__ import annotations
@@ -119,11 +121,8 @@ class Racecar:
         """Base position after the last physics step (cached: read once per step)."""
         return self._pos
 
-    def apply(self, command: Command, surface_id: int, brake: float = 0.0) -> None:
-        """Set steering, motor torque (or the brake) and the surface's resistance for the next physics step.
-
-        `brake` in [0, 1] is a brake request on top of the drag brake (used only at zero throttle).
-        """
+    def apply(self, command: Command, surface_id: int) -> None:
+        """Set steering, motor torque (or the brake) and the surface's resistance for the next physics step."""
         target = command.steer * self.cfg.max_steer_rad
         max_delta = self.cfg.steer_rate_rad_s * self.physics_dt
         self.steer_angle += min(max_delta, max(-max_delta, target - self.steer_angle))
@@ -135,23 +134,33 @@ class Racecar:
         qx, qy, qz, qw = self._orn
         yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         forward = vx * math.cos(yaw) + vy * math.sin(yaw)
-        if command.throttle <= self.cfg.neutral_throttle:
-            self._hold_wheels(self.cfg.drag_brake_decel + min(1.0, max(0.0, brake)) * self.cfg.brake_decel)
-        else:
-            if self._brake_torque is not None:  # release the holding motor, or it would fight the drive torque
-                self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
-                                                      targetVelocities=[0.0] * len(WHEELS), forces=[0.0] * len(WHEELS))
-                self._brake_torque = None
-            force = self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * command.throttle
-            torque = force * WHEEL_RADIUS / len(WHEELS)
-            # positive joint torque drives the car forward (checked in tests)
-            self.client.setJointMotorControlArray(self.body, WHEELS, p.TORQUE_CONTROL, forces=[torque] * len(WHEELS))
+        throttle = command.throttle
+        if abs(throttle) <= self.cfg.neutral_throttle:
+            self._hold_wheels(self.cfg.drag_brake_decel)
+        elif throttle < 0.0 and forward > self.cfg.reverse_below_speed:
+            self._hold_wheels(self.cfg.drag_brake_decel - throttle * self.cfg.brake_decel)
+        elif throttle > 0.0:
+            self._drive(self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * throttle)
+        else:  # standing or already backing: reverse with a fraction of the motor's force and top speed
+            fraction = self.cfg.reverse_fraction
+            self._drive(self.mass * fraction * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(-forward, 0.0) / fraction)
+                        * throttle)
         surface = self.surface_params[surface_id]
         speed = math.hypot(vx, vy)
         if speed > 1e-3:  # rolling resistance and drag, opposite to motion
             magnitude = self.mass * (surface.rolling * math.tanh(speed / 0.3) + surface.drag_quadratic * speed**2)
             self.client.applyExternalForce(self.body, -1, [-magnitude * vx / speed, -magnitude * vy / speed, 0.0],
                                            self._pos, p.WORLD_FRAME)
+
+    def _drive(self, force: float) -> None:
+        """Motor torque for a signed force along the car's heading (positive forward)."""
+        if self._brake_torque is not None:  # release the holding motor, or it would fight the drive torque
+            self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
+                                                  targetVelocities=[0.0] * len(WHEELS), forces=[0.0] * len(WHEELS))
+            self._brake_torque = None
+        torque = force * WHEEL_RADIUS / len(WHEELS)
+        # positive joint torque drives the car forward (checked in tests)
+        self.client.setJointMotorControlArray(self.body, WHEELS, p.TORQUE_CONTROL, forces=[torque] * len(WHEELS))
 
     def _hold_wheels(self, decel: float) -> None:
         """Brake: every wheel is driven toward zero spin with at most the torque that gives `decel` m/s^2.

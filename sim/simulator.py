@@ -135,16 +135,13 @@ class OffroadSim:
         labels = self._labels(vertical, touched_ramp, airborne / self.substeps, hit is not None)
         return self._step_result(command, labels, hit)
 
-    def step_physics(self, command: Command, n_steps: int = 1, update_grip: bool = True, brake: float = 0.0) -> None:
-        """Advance physics by n_steps of physics_dt with a command (for lockstep bridges).
-
-        `brake` in [0, 1] adds to the drag brake at zero throttle (a Rover's throttle below trim).
-        """
+    def step_physics(self, command: Command, n_steps: int = 1, update_grip: bool = True) -> None:
+        """Advance physics by n_steps of physics_dt with a command (for lockstep bridges)."""
         for _ in range(n_steps):
             if update_grip:
                 self.car.update_grip(self.world.surface_at)
             x, y, _ = self.car.position
-            self.car.apply(command, self.world.surface_at(x, y), brake)
+            self.car.apply(command, self.world.surface_at(x, y))
             self.client.stepSimulation()
             self.car.after_physics_step()
             self.time += self.physics_dt

@@ -87,11 +87,10 @@ ROVER_THROTTLE = ChannelMap()
 
 def drive_from_pwm(pwm: tuple[int, ...], steering: ChannelMap = ROVER_STEERING,
                    throttle: ChannelMap = ROVER_THROTTLE, steer_index: int = 0,
-                   throttle_index: int = 2) -> tuple[Command, float]:
-    """The racecar command of a Rover's servo outputs and the brake in [0, 1]: throttle below trim brakes
-    (the car has no reverse; the racecar's drag brake already holds it at trim)."""
-    value = throttle.normalized(pwm[throttle_index])
-    return Command.clamped(steering.normalized(pwm[steer_index]), max(0.0, value)), max(0.0, -value)
+                   throttle_index: int = 2) -> Command:
+    """The racecar command of a Rover's servo outputs: throttle below trim is a negative throttle, which
+    the racecar's ESC turns into a brake while rolling forward and reverse once it stands."""
+    return Command.clamped(steering.normalized(pwm[steer_index]), throttle.normalized(pwm[throttle_index]))
 
 
 @dataclass(frozen=True)

@@ -64,14 +64,14 @@ class SimCar:
 
     def drive(self, servo1: int, servo3: int) -> None:
         """One tick under these servo outputs (mapped as the JSON bridge maps them); logs its truth when asked."""
-        command, brake = drive_from_pwm(servo_frame(servo1, servo3))
+        command = drive_from_pwm(servo_frame(servo1, servo3))
         if self.truth_log is None:
-            self.sim.step_physics(command, self.tick_steps, brake=brake)
+            self.sim.step_physics(command, self.tick_steps)
             return
         car, obstacles = self.sim.car, self.sim.world.bodies.obstacle_event
         vertical, contact = [], False
         for _ in range(self.tick_steps):  # what sim.OffroadSim.step labels from, per physics step
-            self.sim.step_physics(command, 1, brake=brake)
+            self.sim.step_physics(command, 1)
             vertical.append(car.vertical_accel)
             contact |= any(pt[2] in obstacles for pt in self.sim.client.getContactPoints(bodyA=car.body))
         self.truth_log.append(TickTruth(time.monotonic(), contact, tuple(vertical), tuple(car.position[:2])))

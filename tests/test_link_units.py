@@ -36,7 +36,8 @@ def test_command_gate_refuses_clamps_and_caps():
     assert gate.refused == 2
     cmd = gate.check(2.0, 0.9)
     assert (cmd.steer, cmd.throttle) == (1.0, 0.4) and gate.clamped == 0 + 1
-    assert gate.check(-0.5, -1.0).throttle == 0.0 and gate.clamped == 2
+    assert gate.check(-0.5, -1.0).throttle == -1.0 and gate.clamped == 1, "the cap limits driving, never braking"
+    assert gate.check(0.0, -3.0).throttle == -1.0 and gate.clamped == 2
 
 
 def test_watchdog_stall_recovers_but_link_loss_latches():

@@ -169,27 +169,42 @@ def test_without_the_drag_brake_the_car_rolls_back_down(empty_world_cfg):
     assert rolled < -1.0
 
 
-def test_the_car_drives_off_after_braking_and_brakes_harder_on_request(empty_world_cfg):
-    def stopping_distance(brake: float) -> float:
-        sim = OffroadSim(empty_world_cfg, "default")
-        sim.add_world(3, surface_world(None))
-        sim.reset(3, 0, start=(0.0, 0.0, 0.0))
-        for _ in range(5):
-            sim.step(Command(0.0, 0.0))  # braked at rest first: the drive must release the wheels
-        for _ in range(15):
-            sim.step(Command(0.0, 1.0))
-        assert sim.car_state().forward_speed > 2.0
+def _rolling_at_2_m_s(empty_world_cfg) -> OffroadSim:
+    sim = OffroadSim(empty_world_cfg, "default")
+    sim.add_world(3, surface_world(None))
+    sim.reset(3, 0, start=(0.0, 0.0, 0.0))
+    for _ in range(5):
+        sim.step(Command(0.0, 0.0))  # braked at rest first: the drive must release the wheels
+    for _ in range(15):
+        sim.step(Command(0.0, 1.0))
+    assert sim.car_state().forward_speed > 2.0
+    return sim
+
+
+def test_the_car_drives_off_after_braking_and_a_negative_throttle_brakes_harder(empty_world_cfg):
+    def stopping_distance(throttle: float) -> float:
+        sim = _rolling_at_2_m_s(empty_world_cfg)
         x0 = sim.car_state().position[0]
-        sim.step_physics(Command(0.0, 0.0), n_steps=480, brake=brake)  # 2 s
-        stopped = sim.car_state().forward_speed
+        for _ in range(480):  # at most 2 s, until the car stands
+            sim.step_physics(Command(0.0, throttle))
+            if sim.car_state().forward_speed < 0.05:
+                break
         distance = float(sim.car_state().position[0] - x0)
+        assert abs(sim.car_state().forward_speed) < 0.1
         sim.close()
-        assert abs(stopped) < 0.05
         return distance
 
-    assert stopping_distance(1.0) < 0.8 * stopping_distance(0.0)
+    assert stopping_distance(-1.0) < 0.8 * stopping_distance(0.0)
 
 
+def test_a_negative_throttle_held_after_the_car_stands_backs_it_up_slower_than_it_drives(empty_world_cfg):
+    sim = _rolling_at_2_m_s(empty_world_cfg)
+    for _ in range(15):  # 3 s: brake, stand, reverse
+        sim.step(Command(0.0, -1.0))
+    state = sim.car_state()
+    sim.close()
+    assert -1.8 < state.forward_speed < -0.3, "reversing with half the forward force and top speed"
+    assert state.velocity[0] < 0.0
 def test_humans_never_walk_through_obstacles_or_near_the_start():
     sim = OffroadSim("default", "default")
     for world_seed in range(3):

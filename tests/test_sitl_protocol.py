@@ -72,23 +72,19 @@ def test_malformed_datagrams_are_protocol_errors(data):
         parse_servo_packet(data)
 
 
-def test_rover_pwm_maps_to_steer_left_positive_and_throttle_below_trim_to_brake():
+def test_rover_pwm_maps_to_steer_left_positive_and_throttle_below_trim_to_a_negative_throttle():
     def cmd(steer_pwm: int, throttle_pwm: int):
         pwm = [1500] * 16
         pwm[0], pwm[2] = steer_pwm, throttle_pwm
-        return drive_from_pwm(tuple(pwm))[0]
-
-    def brake(throttle_pwm: int) -> float:
-        return drive_from_pwm((1500, 1500, throttle_pwm) + (1500,) * 13)[1]
+        return drive_from_pwm(tuple(pwm))
 
     assert cmd(1500, 1500) == cmd(0, 0) == cmd(1500, 0)  # trim and undriven channels are neutral
     assert cmd(1500, 1500).steer == 0.0 and cmd(1500, 1500).throttle == 0.0
     assert cmd(2000, 2000).steer == -1.0 and cmd(2000, 2000).throttle == 1.0  # above trim: right turn, full
-    assert cmd(1000, 1000).steer == 1.0 and cmd(1000, 1000).throttle == 0.0  # below trim: left; no reverse
+    assert cmd(1000, 1000).steer == 1.0 and cmd(1000, 1000).throttle == -1.0  # below trim: left; brake/reverse
     assert cmd(1750, 1750).steer == pytest.approx(-0.5) and cmd(1750, 1750).throttle == pytest.approx(0.5)
+    assert cmd(1500, 1250).throttle == pytest.approx(-0.5)
     assert cmd(2100, 2150).steer == -1.0 and cmd(2100, 2150).throttle == 1.0  # clamped
-    assert brake(1500) == brake(1750) == brake(0) == 0.0
-    assert brake(1250) == pytest.approx(0.5) and brake(1000) == 1.0  # below trim: a brake request
 
 
 def test_reply_is_one_compact_newline_framed_json_line_that_ardupilot_parses():

@@ -1,4 +1,4 @@
-"""Command gate at the vehicle boundary: refuse non-finite commands, clamp ranges, cap throttle, count both."""
+"""Command gate at the vehicle boundary: refuse non-finite commands, clamp ranges, cap the forward throttle, count both."""
 
 from __future__ import annotations
 
@@ -33,4 +33,4 @@ class CommandGate:
         if cmd.steer != steer_f or cmd.throttle != throttle_f:
             with self._lock:
                 self.clamped += 1
-        return Command(cmd.steer, min(cmd.throttle, self.throttle_cap))
+        return Command(cmd.steer, min(cmd.throttle, self.throttle_cap))  # the cap limits driving, never braking

@@ -11,11 +11,15 @@ car:
   # tuned so that full throttle on flat road settles near 3 m/s
   cm1: 12.0
   cm2: 3.6
-  # ESC at neutral: throttle at or below neutral_throttle holds the wheels with a torque worth
-  # drag_brake_decel (m/s^2; 15-degree slopes need 2.5); a brake request adds up to brake_decel
+  # ESC at neutral: |throttle| at or below neutral_throttle holds the wheels with a torque worth
+  # drag_brake_decel (m/s^2; 15-degree slopes need 2.5). A negative throttle brakes (up to
+  # brake_decel more) while the car rolls forward faster than reverse_below_speed (m/s), and
+  # below that drives backwards with reverse_fraction of the forward force and top speed (forward/brake/reverse ESC)
   neutral_throttle: 0.0
   drag_brake_decel: 4.0
   brake_decel: 5.0
+  reverse_below_speed: 0.15
+  reverse_fraction: 0.5
   max_steer_rad: 0.55
   steer_rate_rad_s: 4.0
   wheel_friction: 1.0
