@@ -1,13 +1,16 @@
-"""One-file ensemble checkpoint: all members' weights, model config, class list, normalisation.
+"""One-file ensemble checkpoint: all members' weights, model config, class list, normalisation, and an
+optional post-hoc calibration record (planner.models.calibration).
 
 Saved as plain tensors, numbers and strings so `torch.load(weights_only=True)` reads it;
-loading validates every part and raises CheckpointError with a readable message.
+loading validates every part and raises CheckpointError with a readable message. A checkpoint
+without a calibration record loads as before (uncalibrated).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import warnings
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -15,6 +18,7 @@ from pathlib import Path
 import torch
 
 from offroad_types import EVENT_CLASSES
+from planner.models.calibration import Calibration, CalibrationError
 from planner.models.ensemble import Ensemble, Normalization
 from planner.models.config import ModelConfig
 
@@ -28,8 +32,12 @@ class CheckpointError(ValueError):
     """A checkpoint that is missing, unreadable, or does not match what the caller expects."""
 
 
+_WARNED_UNCALIBRATED: set[str] = set()  # paths already warned about (once per process)
+
+
 def save_checkpoint(path: str | Path, ensemble: Ensemble, info: dict) -> Path:
-    """Write the ensemble and `info` (training/data provenance) atomically to `path`."""
+    """Write the ensemble, its calibration record (if it has one) and `info` (training/data provenance)
+    atomically to `path`."""
     path = Path(path)
     payload = {
         "format": FORMAT,
@@ -41,6 +49,8 @@ def save_checkpoint(path: str | Path, ensemble: Ensemble, info: dict) -> Path:
         "weights": {name: t.clone() for name, t in ensemble.stacked_state().items()},
         "info": info,
     }
+    if ensemble.calibration is not None:
+        payload["calibration"] = ensemble.calibration.to_dict()
     tmp = path.with_name(path.name + ".tmp")
     torch.save(payload, tmp)
     os.replace(tmp, path)
@@ -73,10 +83,13 @@ def read_checkpoint(path: str | Path) -> dict:
     return payload
 
 
-def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None) -> tuple[Ensemble, dict]:
+def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None,
+                    calibrated: bool = False) -> tuple[Ensemble, dict]:
     """Rebuild the ensemble from `path`; with `expect_config`, refuse a checkpoint of another config.
 
-    Returns (ensemble in eval mode, info dict).
+    The checkpoint's calibration record (if any) is attached as `ensemble.calibration` (with its
+    uncertainty quantiles); `calibrated=True` makes predictions apply it. A checkpoint without one
+    then warns once and predicts uncalibrated. Returns (ensemble in eval mode, info dict).
     """
     payload = read_checkpoint(path)
     try:
@@ -110,7 +123,23 @@ def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None) 
     if bad:
         raise CheckpointError(f"{path}: weight shapes differ from the model config, e.g. {bad[0]}: {got[bad[0]]} vs {expected[bad[0]]}")
     ensemble.load_stacked_state(payload["weights"])
+    ensemble.set_calibration(read_calibration(path, payload, cfg.horizon), apply=calibrated)
+    if calibrated and ensemble.calibration is None and str(path) not in _WARNED_UNCALIBRATED:
+        _WARNED_UNCALIBRATED.add(str(path))
+        warnings.warn(f"{path} has no calibration record: its probabilities are uncalibrated "
+                      "(fit one: python -m tools.evaluate_model checkpoint=... calibrate=true)", stacklevel=2)
     return ensemble.eval(), payload["info"]
+
+
+def read_calibration(path: str | Path, payload: dict, horizon: int) -> Calibration | None:
+    """The checkpoint's calibration record (None for one without); CheckpointError when it does not fit the model."""
+    record = payload.get("calibration")
+    if record is None:
+        return None
+    try:
+        return Calibration.from_dict(record, horizon)
+    except CalibrationError as exc:
+        raise CheckpointError(f"{path}: {exc}") from exc
 
 
 def camera_differences(trained: Mapping | None, camera: Mapping | None) -> dict[str, tuple]:

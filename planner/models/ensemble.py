@@ -19,6 +19,7 @@ import torch
 import torch.nn as nn
 from torch.func import stack_module_state
 
+from planner.models.calibration import Calibration
 from planner.models.images import to_model_input
 from planner.models.config import ModelConfig
 from planner.models.members import Member
@@ -120,6 +121,34 @@ class Ensemble(nn.Module):
         self.register_buffer("image_mean", torch.tensor(stats["image_mean"]).view(3, 1, 1))
         self.register_buffer("image_std", torch.tensor(stats["image_std"]).view(3, 1, 1))
         self.register_buffer("disp_scale", stats["disp_scale"].clone())
+        self.calibration: Calibration | None = None  # a checkpoint's post-hoc calibration record, if any
+        self._calibrated = False  # whether predictions apply it
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether `predict`, `predict_encoded` and `predict_batch` apply the calibration maps."""
+        return self._calibrated
+
+    @calibrated.setter
+    def calibrated(self, value: bool) -> None:
+        """Turn the calibration on or off; on needs a calibration record."""
+        if value and self.calibration is None:
+            raise ValueError("this ensemble has no calibration record to apply (fit one: tools.evaluate_model calibrate=true)")
+        self._calibrated = bool(value)
+
+    def set_calibration(self, calibration: Calibration | None, apply: bool = True) -> None:
+        """Attach (or, with None, remove) a calibration record, applied by predictions when `apply`."""
+        if calibration is not None and calibration.horizon != self.cfg.horizon:
+            raise ValueError(f"the calibration covers {calibration.horizon} steps, the model predicts {self.cfg.horizon}")
+        self.calibration = calibration
+        self._calibrated = bool(apply and calibration is not None)
+
+    @property
+    def uncertainty_quantiles(self) -> dict | None:
+        """In-distribution quantiles of `Prediction.uncertainty()` per step, as this ensemble now predicts
+        (calibrated or not): {"levels": [0.5, 0.9, 0.95, 0.99], "event_mi": [[q per level] per step], ...,
+        "event_mi+collision_mi": [...]}; None without a calibration record."""
+        return None if self.calibration is None else self.calibration.uncertainty_quantiles(self._calibrated)
 
     @property
     def base(self) -> Member:
@@ -176,8 +205,11 @@ class Ensemble(nn.Module):
             raise ValueError(f"this model takes {frames} frame(s) stacked as {3 * frames} channels, got {images.shape[-3]}")
         return (images - self.image_mean.repeat(frames, 1, 1)) / self.image_std.repeat(frames, 1, 1)
 
-    def to_prediction(self, raw: dict[str, torch.Tensor]) -> Prediction:
-        """Turn raw outputs into probabilities and metres."""
+    def to_prediction(self, raw: dict[str, torch.Tensor], calibrated: bool | None = None) -> Prediction:
+        """Turn raw outputs into probabilities and metres, through the calibration maps when `calibrated`
+        (None: as the ensemble is set)."""
+        if self._calibrated if calibrated is None else calibrated:
+            raw = self.calibration.apply(raw)
         return Prediction(
             event_probs=softmax(raw["event_logits"], -1),
             collision=torch.sigmoid(raw["collision_logit"]),
