@@ -1,7 +1,10 @@
-"""`python -m tools.evaluate_model checkpoint=FILE data_dir=DIR [ood_dir=DIR]`: per-step model evaluation.
+"""`python -m tools.evaluate_model checkpoint=FILE data_dir=DIR [ood_dir=DIR] [calibrate=true]`: per-step model evaluation.
 
 Writes metrics.json, metrics.md and PNG figures into Hydra's output dir; see docs/models.md.
 Warns when the data holds episodes or worlds a checkpoint trained on (split=all on its own data).
+`calibrate=true` first fits each checkpoint's calibration (on its validation episodes in
+`calibration_dir`, or all of a held-out collection) and writes the calibrated checkpoint;
+a calibrated checkpoint is scored before and after its calibration (calibration.json/.md/.png).
 """
 
 from __future__ import annotations
@@ -15,9 +18,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from planner.models.checkpoint import CheckpointError, read_checkpoint
-from planner.learning.plots import markdown_table, plot_confusions, plot_metrics, plot_reliability, plot_uncertainty
-from planner.learning.evaluation import compare_step0_f1, evaluate_checkpoint
+from planner.models.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
+from planner.learning.plots import (
+    calibration_table, markdown_table, plot_calibration, plot_confusions, plot_metrics, plot_reliability, plot_uncertainty,
+)
+from planner.learning.evaluation import compare_step0_f1, evaluate_checkpoint, fit_checkpoint_calibration
 from planner.learning.shards import DataError
 from planner.learning.training import compute_threads
 from tools.cli import fail, user_errors
@@ -40,6 +45,34 @@ def check_data_dirs(cfg: DictConfig) -> None:
             raise ValueError(f"{key}={path} does not exist or is not a directory")
         if not (Path(path) / "manifest.json").is_file():
             raise ValueError(f"{key}={path} has no manifest.json; is it a tools.collect output?")
+
+
+def command_line() -> str:
+    """This run as a command (its overrides, with this directory's absolute prefix dropped): kept with a calibration."""
+    here = str(Path.cwd().resolve()) + "/"
+    overrides = [o.replace(here, "") for o in HydraConfig.get().overrides.task]
+    return " ".join(["python -m tools.evaluate_model", *overrides])
+
+
+def calibrate_checkpoints(cfg: DictConfig, paths: list[str], out_dir: Path) -> list[str]:
+    """Fit and write each checkpoint's calibration (calibrate=true); return the calibrated checkpoints' paths."""
+    key = "calibration_dir" if cfg.calibration_dir is not None else "data_dir"
+    data = cfg.calibration_dir if cfg.calibration_dir is not None else cfg.data_dir
+    if not Path(data).is_dir():
+        raise ValueError(f"{key}={data} does not exist or is not a directory")
+    if cfg.calibrated_checkpoint is not None and len(paths) != 1:
+        raise ValueError(f"calibrated_checkpoint={cfg.calibrated_checkpoint} names one file, but {len(paths)} "
+                         "checkpoints were given; calibrate them one at a time")
+    written = []
+    for path in paths:
+        ensemble, saved, calibration = fit_checkpoint_calibration(
+            path, data, cfg.calibration_split, key, cfg.batch_size, cfg.num_workers, cfg.seed, command_line())
+        target = Path(cfg.calibrated_checkpoint) if cfg.calibrated_checkpoint is not None else out_dir / Path(path).name
+        save_checkpoint(target, ensemble, saved)
+        print(f"calibration of {path} fitted on {calibration.fitted_on['samples']} windows of "
+              f"{calibration.fitted_on['data_dir']} ({cfg.calibration_split}); calibrated checkpoint written to {target}")
+        written.append(str(target))
+    return written
 
 
 def warn_training_overlap(path: str, run: dict, cfg: DictConfig) -> None:
@@ -76,6 +109,12 @@ def evaluate_models(cfg: DictConfig, paths: list[str], out_dir: Path) -> tuple[d
     (out_dir / "metrics.md").write_text(table)
     figures = [plot_metrics(results, out_dir / "metrics_vs_step.png"), plot_uncertainty(results, out_dir / "uncertainty_vs_step.png"),
                plot_reliability(results, out_dir / "reliability.png")]
+    calibrated = {label: res["calibration"] for label, res in results.items() if res.get("calibration")}
+    if calibrated:
+        (out_dir / "calibration.json").write_text(json.dumps({"models": calibrated}, indent=2))
+        (out_dir / "calibration.md").write_text(calibration_table(calibrated))
+        figures.append(plot_calibration(calibrated, out_dir / "calibration.png"))
+        table += "\n" + calibration_table(calibrated)
     for i, (label, res) in enumerate(results.items()):
         figures.append(plot_confusions(label, res, out_dir / f"confusion_{i}.png"))
     return results, table, figures
@@ -90,6 +129,8 @@ def main(cfg: DictConfig) -> None:
     if not paths:
         fail("tools.evaluate_model", "give checkpoint=FILE or checkpoints=[FILE,...]")
     with user_errors("tools.evaluate_model", DataError, CheckpointError, ValueError):
+        if cfg.calibrate:
+            paths = calibrate_checkpoints(cfg, paths, out_dir)
         _, table, figures = evaluate_models(cfg, paths, out_dir)
     print(table)
     print(f"metrics written to {out_dir / 'metrics.json'} and {out_dir / 'metrics.md'}")

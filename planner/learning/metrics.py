@@ -44,6 +44,13 @@ def reliability(prob: np.ndarray, true: np.ndarray, bins: int = 10) -> dict:
             "ece": ece}
 
 
+def top_label_reliability(probs: np.ndarray, true: np.ndarray, bins: int = 10) -> dict:
+    """Reliability of a categorical head's top label: its predicted probability (the confidence) against
+    whether it was the true class, as `reliability` bins them (confidence ECE)."""
+    probs, true = np.asarray(probs, float), np.asarray(true).astype(int)
+    return reliability(probs.max(-1), probs.argmax(-1) == true, bins)
+
+
 def confusion_matrix(true: np.ndarray, pred: np.ndarray, num_classes: int) -> np.ndarray:
     """Counts (num_classes, num_classes): rows are the true class, columns the predicted one."""
     idx = np.asarray(true, dtype=np.int64) * num_classes + np.asarray(pred, dtype=np.int64)

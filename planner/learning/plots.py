@@ -84,6 +84,55 @@ def plot_reliability(results: dict[str, dict], path: Path) -> Path:
     return path
 
 
+HEAD_TITLES = {"collision": "collision", "bumpy": "bumpiness", "event": "event (top label)"}
+
+
+def plot_calibration(calibrated: dict[str, dict], path: Path) -> Path:
+    """Reliability diagrams before (dashed) and after (solid) calibration: one row per head, one column per
+    step (first and last), one colour per model; ECE before -> after in the legend."""
+    steps = sorted({s for cal in calibrated.values() for s in cal["after"]["reliability"]["collision"]}, key=int)
+    fig, axes = plt.subplots(len(HEAD_TITLES), len(steps), figsize=(4.4 * len(steps), 4.0 * len(HEAD_TITLES)),
+                             constrained_layout=True, squeeze=False)
+    for row, (head, title) in zip(axes, HEAD_TITLES.items()):
+        for ax, step in zip(row, steps):
+            ax.plot([0, 1], [0, 1], ls=":", color="grey")
+            for label, cal in calibrated.items():
+                before = cal["before"]["reliability"][head].get(step)
+                after = cal["after"]["reliability"][head].get(step)
+                if not before or not after:
+                    continue
+                (line,) = ax.plot(after["mean_prob"], after["frequency"], marker="o",
+                                  label=f"{label}: ECE {before['ece']:.3f} -> {after['ece']:.3f}")
+                ax.plot(before["mean_prob"], before["frequency"], marker="x", ls="--", color=line.get_color(), alpha=0.6)
+            ax.set_title(f"{title}, step {step} (dashed: uncalibrated)", fontsize=9)
+            ax.set_xlabel("predicted probability (bin mean)")
+            ax.set_ylabel("observed frequency")
+            ax.set_xlim(0, 1), ax.set_ylim(0, 1)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="upper left")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def calibration_table(calibrated: dict[str, dict]) -> str:
+    """Markdown: per model and head, the ECE at every step before -> after calibration, and where it was fitted."""
+    horizon = max(len(cal["after"]["per_step"]["collision_ece"]) for cal in calibrated.values())
+    head = ["model", "head", *[f"ECE step {t}" for t in range(horizon)]]
+    rows = ["Expected calibration error per step, uncalibrated -> calibrated:\n", "| " + " | ".join(head) + " |",
+            "|" + "---|" * len(head)]
+    for label, cal in calibrated.items():
+        for name, title in HEAD_TITLES.items():
+            before, after = cal["before"]["per_step"][f"{name}_ece"], cal["after"]["per_step"][f"{name}_ece"]
+            rows.append("| " + " | ".join([label, title, *[f"{b:.3f} -> {a:.3f}" for b, a in zip(before, after)]]) + " |")
+    rows.append("")
+    for label, cal in calibrated.items():
+        fit = cal["fitted_on"]
+        rows.append(f"- {label}: fitted on {fit.get('samples')} windows of {fit.get('data_dir')} "
+                    f"(split {fit.get('split')}, {len(fit.get('episodes', []))} episodes); `{fit.get('command')}`")
+    return "\n".join(rows) + "\n"
+
+
 def plot_confusions(label: str, result: dict, path: Path) -> Path:
     """Row-normalised confusion matrices at the evaluated steps for one model."""
     steps = list(result["confusion"])
