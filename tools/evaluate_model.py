@@ -69,6 +69,9 @@ def calibrate_checkpoints(cfg: DictConfig, paths: list[str], out_dir: Path) -> l
             path, data, cfg.calibration_split, key, cfg.batch_size, cfg.num_workers, cfg.seed, command_line())
         target = Path(cfg.calibrated_checkpoint) if cfg.calibrated_checkpoint is not None else out_dir / Path(path).name
         save_checkpoint(target, ensemble, saved)
+        warning = overlap_warning(path, key, data, training_overlap(saved, data, calibration.fitted_on["episodes"]))
+        if warning:
+            print(f"tools.evaluate_model: {warning} (the calibration was fitted on them)", file=sys.stderr, flush=True)
         print(f"calibration of {path} fitted on {calibration.fitted_on['samples']} windows of "
               f"{calibration.fitted_on['data_dir']} ({cfg.calibration_split}); calibrated checkpoint written to {target}")
         written.append(str(target))
