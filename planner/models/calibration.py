@@ -43,6 +43,10 @@ class Calibration:
     quantiles: dict = field(default_factory=dict)  # mode -> {"levels": [...], term: [[q per level] per step]}
     fitted_on: dict = field(default_factory=dict)  # data (relative path, fingerprint, split, episodes), command, metrics
 
+    def __post_init__(self) -> None:
+        """Keep 1 / T as a (H, 1) column: the per-call work is then three fused ops."""
+        object.__setattr__(self, "_inverse_temperature", (1.0 / self.event_temperature).unsqueeze(-1))
+
     @property
     def horizon(self) -> int:
         """Number of prediction steps the maps cover."""
@@ -57,13 +61,15 @@ class Calibration:
     def apply(self, raw: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Raw member outputs (M, N, H, ...) with calibrated event, collision and bumpiness logits."""
         z = raw["collision_logit"]
-        like = {"device": z.device, "dtype": z.dtype}
-        inverse_t = (1.0 / self.event_temperature).to(**like).unsqueeze(-1)
+        params = (self._inverse_temperature, self.collision_scale, self.collision_bias, self.bumpy_scale, self.bumpy_bias)
+        if z.device != params[0].device or z.dtype != params[0].dtype:
+            params = tuple(p.to(device=z.device, dtype=z.dtype) for p in params)
+        inverse_t, c_scale, c_bias, b_scale, b_bias = params
         return {
             **raw,
             "event_logits": raw["event_logits"] * inverse_t,
-            "collision_logit": torch.addcmul(self.collision_bias.to(**like), z, self.collision_scale.to(**like)),
-            "bumpy_logit": torch.addcmul(self.bumpy_bias.to(**like), raw["bumpy_logit"], self.bumpy_scale.to(**like)),
+            "collision_logit": torch.addcmul(c_bias, z, c_scale),
+            "bumpy_logit": torch.addcmul(b_bias, raw["bumpy_logit"], b_scale),
         }
 
     def uncertainty_quantiles(self, calibrated: bool) -> dict | None:
