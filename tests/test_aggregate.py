@@ -1,5 +1,6 @@
 """tools.aggregate on multirun dirs laid out as each tool and launcher writes them: rows, statuses and errors,
-t-intervals over seed replicates, figures, and bad input refused in one line."""
+t-intervals over seed replicates, a closed-loop study's Wilson rates and paired comparisons against the reference its
+experiment names, figures with captions, and bad input refused in one line."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import yaml
 from scipy import stats
 
 from tools.aggregate import aggregate, find_jobs
+from tools.outcome_stats import paired_bootstrap, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,7 +49,7 @@ def test_study_rows_grouped_over_seeds_with_t_intervals_and_figures(tmp_path):
     mean, sd = 7 / 3, math.sqrt(((1 - 7 / 3) ** 2 + (2 - 7 / 3) ** 2 + (4 - 7 / 3) ** 2) / 2)
     half = stats.t.ppf(0.975, 2) * sd / math.sqrt(3)
     line = next(row for row in table.splitlines() if row.startswith("| planner.nmpc.beta_sigma=0 | 3 |"))
-    assert f"{mean:.4g} [{mean - half:.4g}, {mean + half:.4g}]" in line
+    assert f"{mean:.3g} [{mean - half:.3g}, {mean + half:.3g}]" in line
     assert "Every job: `experiment=sensitivity`" in table
     with open(tmp_path / "aggregate.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
@@ -112,3 +114,73 @@ def test_cli_writes_into_out_and_refuses_a_missing_or_empty_dir(tmp_path):
     (tmp_path / "empty").mkdir()
     empty = run(str(tmp_path / "empty"))
     assert empty.returncode == 2 and "holds no Hydra job" in empty.stderr and len(empty.stderr.splitlines()) == 1
+
+
+def world_score(outcome: str, ret: float, time_s: float, hit: str | None = None) -> dict:
+    """One world of closed_loop.json as tools.evaluate_drive scores it."""
+    return {"end_reason": f"episode_{outcome}", "outcome": outcome, "hit": hit, "return": ret, "sim_time_s": time_s,
+            "mean_speed_m_s": 2.0 - ret / 100, "mean_uncertainty": 0.03 + ret / 1000, "progress": 0.9}
+
+
+def planner_study(root: Path, outcomes: dict[str, list[str]]) -> None:
+    """A planner study of two seeds: per planner and world its outcome (g goal, t tree, h human, s step limit)."""
+    names = {"g": "goal", "t": "collision", "h": "collision", "s": "step_limit"}
+    for i, (planner, ends) in enumerate(outcomes.items()):
+        for seed in (0, 1):
+            path = job(root, f"{2 * i + seed}", ["+experiment=planner", f"planner={planner}", f"planner_seed={seed}"])
+            worlds = {str(w): world_score(names[e], -float(w + seed + i), 10.0 + w + i if e == "g" else 30.0,
+                                          {"t": "tree", "h": "human"}.get(e)) for w, e in enumerate(ends)}
+            (path / "evaluate_drive").mkdir()
+            (path / "evaluate_drive" / "closed_loop.json").write_text(json.dumps({"world": "ood", "worlds": worlds}))
+            scalars = {"runs": len(ends), "goal_rate": ends.count("g") / len(ends)}  # tools.study's metrics.json
+            (path / "metrics.json").write_text(json.dumps({"study": "planner", "scalars": scalars, "per_step": {}}))
+
+
+def test_a_planner_study_gets_wilson_rates_and_pairs_against_the_experiments_reference(tmp_path):
+    planner_study(tmp_path, {"hybrid": list("ggggt"), "hybrid_no_uncertainty": list("gghst"),
+                             "sampling": list("ggtth")})
+    failed = job(tmp_path, "6", ["+experiment=planner", "planner=badgr", "planner_seed=0"])
+    (failed / "study.log").write_text("[t][__main__][ERROR] - no checkpoint models/lstm_h10.pt\n")
+    jobs, table, figures = aggregate(tmp_path, tmp_path)
+    assert [j.status for j in jobs] == ["ok"] * 6 + ["failed"]
+    assert "Not finished (1 of 7; the tables are built from the rest): job `6` no checkpoint models/lstm_h10.pt" in table
+    low, high = wilson_interval(8, 10)
+    assert f"| hybrid | 10 | 0.80 [{low:.2f}, {high:.2f}] | 0.20 [" in table and "| tree 2 |" in table
+    with open(tmp_path / "paired.csv", newline="") as handle:
+        paired = {(r["setting"], r["reference"]): r for r in csv.DictReader(handle)}
+    assert list(paired) == [("hybrid", "sampling"), ("hybrid_no_uncertainty", "sampling"),
+                            ("hybrid", "hybrid_no_uncertainty")]  # the experiment's reference, then its own pair
+    row = paired[("hybrid", "sampling")]
+    assert (row["pairs"], row["goal_only_setting"], row["goal_only_reference"]) == ("10", "4", "0")
+    assert float(row["goal_p_value"]) == pytest.approx(stats.binomtest(4, 4).pvalue)  # 0.125
+    hybrid = [-float(w + s) for s in (0, 1) for w in range(5)]
+    sampling = [-float(w + s + 2) for s in (0, 1) for w in range(5)]
+    expected = paired_bootstrap(hybrid, sampling, seed=0)
+    assert float(row["return_difference"]) == pytest.approx(2.0) and float(row["return_low"]) == expected["low"]
+    assert row["time_to_goal_pairs"] == "4" and float(row["time_to_goal_difference"]) == pytest.approx(-2.0)
+    assert "| hybrid | sampling | 10 | 4 / 0 | 0.12 | 0 / 4 |" in table
+    info = json.loads((tmp_path / "study.json").read_text())
+    assert (info["worlds"], info["seeds"], info["world_kinds"], info["reference"]) == (5, ["0", "1"], ["ood"], "sampling")
+    captions = {f["file"]: f["caption"] for f in info["figures"]}
+    assert [f.name for f in figures] == ["rates.png", "hits.png", "outcomes.png", "paired.png", "speed_uncertainty.png"]
+    assert "per-run means" in captions["speed_uncertainty.png"]  # no drive logs kept: said so
+    assert all(f.stat().st_size > 10_000 for f in figures)
+
+
+def test_a_reference_the_study_does_not_hold_is_one_line_exit_2(tmp_path):
+    planner_study(tmp_path / "mr", {"hybrid": list("gg"), "pursuit": list("gt")})
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "tools.aggregate", str(tmp_path / "mr"), *args], cwd=ROOT,
+                              capture_output=True, text=True, timeout=120)
+
+    named = run()
+    assert named.returncode == 2 and named.stderr.splitlines() == [
+        f"tools.aggregate: error: DIR={tmp_path / 'mr'}: reference setting sampling (named by experiment planner) "
+        "is not in the study; it holds hybrid, pursuit"]
+    given = run("--reference", "badgr")
+    assert given.returncode == 2 and given.stderr.strip().endswith("badgr (given) is not in the study; it holds hybrid, pursuit")
+    assert not (tmp_path / "mr" / "aggregate.md").exists()  # refused before anything was written
+    ok = run("--reference", "pursuit")
+    assert ok.returncode == 0, ok.stderr
+    assert "| hybrid | pursuit | 4 | 2 / 0 | 0.5 | 0 / 2 | 0.5 |" in ok.stdout

@@ -5,8 +5,12 @@ tools.evaluate_model or tools.evaluate_drive and reads its metrics: the study's 
 evaluate_model's metrics.json, evaluate_drive's closed_loop.json, the history in train's
 ensemble.pt. A job without metrics is `failed`, with the error its log recorded (tools.study logs
 it) or, under submitit, the last line of the job's .err file or the error in its result .pkl.
-Writes aggregate.csv (a row per job: status, error, every override, every scalar), aggregate.md
-(the rows, then means with 95% t-intervals over seed replicates) and figures where they apply.
+Writes aggregate.csv (a row per job: status, error, every override, every scalar), aggregate.md (the
+rows, then for a closed-loop study the rates of every setting over all its runs with Wilson intervals,
+the settings paired by (world, seed) against a reference (--reference, else the one the experiment
+names) and the seed-to-seed spread; for other studies means with 95% t-intervals over seed replicates),
+for a closed-loop study runs.csv, settings.csv, paired.csv and seeds.csv (the same numbers unrounded),
+figures where they apply and study.json (what was swept and fixed, unfinished jobs, figure captions).
 """
 
 from __future__ import annotations
@@ -20,9 +24,14 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
+
 from tools.cli import check_folder, fail
+from tools.study_compare import (Run, by_setting, closed_loop_file, comparisons, reference_plan, runs_of, seed_rows,
+                                 setting_rows, short_names)
 from tools.study_metrics import drive_scalars, model_per_step, model_scalars, t_interval, train_scalars
+from tools.study_tables import drive_markdown, write_drive_csvs
 
 TOOL = "tools.aggregate"
 SEED_KEY = re.compile(r"(^|[._/])(planner_)?seed$")  # seed, planner_seed, collect.seed, planner.seed: replicates
@@ -159,8 +168,9 @@ def metric_columns(jobs: list[Job]) -> list[str]:
 
 
 def _fmt(value) -> str:
+    """A scalar to three significant digits (what a study's runs carry); '-' for NaN."""
     if isinstance(value, float):
-        return "-" if math.isnan(value) else f"{value:.4g}"
+        return "-" if math.isnan(value) else f"{value:.3g}"
     return str(value)
 
 
@@ -176,12 +186,83 @@ def write_csv(jobs: list[Job], root: Path, path: Path) -> None:
                              *(job.overrides.get(k, "") for k in keys), *(job.scalars.get(m, "") for m in metrics)])
 
 
-def markdown(jobs: list[Job], root: Path) -> str:
-    """The rows (varying overrides, status, main metrics) and the grouped means with 95% intervals."""
+def seed_of(job: Job) -> str:
+    """The job's seed replicate (its first seed override), or "" without one."""
+    return next((v for k, v in job.overrides.items() if SEED_KEY.search(k)), "")
+
+
+@dataclass
+class Drive:
+    """A closed-loop study's runs with the statistics of them, and what the per-world folders hold besides."""
+
+    runs: list[Run]
+    rows: list[dict]
+    compared: list[dict]
+    seeds: list[dict]
+    reference: str | None
+    extra: dict[str, str]
+    points: dict[str, tuple[np.ndarray, np.ndarray]]
+    per_tick: bool
+    trajectories: list[dict]
+    world_kinds: list[str]
+
+
+def drive_study(jobs: list[Job], keys: list[str], reference: str | None = None,
+                pairs: dict[str, str] | None = None) -> Drive | None:
+    """The runs of every finished closed-loop job, compared with the reference; None for a study without any.
+
+    ValueError naming the settings the study holds when the reference (given, or named by the experiment) is not one.
+    """
+    drives = [(job, path) for job in jobs if job.status == "ok" and (path := closed_loop_file(job.path))]
+    if not drives:
+        return None
+    names = short_names(list(dict.fromkeys(group_label(job, keys) for job, _ in drives)))
+    runs, trajectories, kinds, ticks = [], [], [], {}
+    per_tick = True
+    for job, path in drives:
+        result = json.loads(path.read_text())
+        setting, seed = names[group_label(job, keys)], seed_of(job)
+        runs += runs_of(result, setting, seed)
+        kinds.append(str(result.get("world", "")))
+        if (path.parent / "trajectories.png").is_file():
+            trajectories.append({"setting": setting, "seed": seed, "file": path.parent / "trajectories.png"})
+        for world in result.get("worlds") or {}:
+            log = path.parent / f"world_{world}" / "drive.jsonl"
+            if not log.is_file():
+                per_tick = False
+                continue
+            speeds, uncertainties = ticks.setdefault(setting, ([], []))
+            for line in log.read_text().splitlines():
+                record = json.loads(line)
+                speeds.append(float(record.get("observation", {}).get("speed", math.nan)))
+                value = record.get("diagnostics", {}).get("uncertainty")
+                uncertainties.append(float(value) if isinstance(value, (int, float)) else math.nan)
+    if not runs:  # totals without per-world scores: nothing to pair
+        return None
+    settings = list(dict.fromkeys(r.setting for r in runs))
+    experiment = str(drives[0][0].overrides.get("experiment", ""))
+    ref, extra, problem = reference_plan(settings, experiment, reference, pairs)
+    if problem:
+        raise ValueError(problem)
+    if per_tick:
+        points = {s: (np.asarray(u, float), np.asarray(v, float)) for s, (v, u) in ticks.items()}
+    else:
+        points = {s: (np.array([r.uncertainty for r in members]), np.array([r.speed for r in members]))
+                  for s, members in by_setting(runs).items()}
+    return Drive(runs, setting_rows(runs), comparisons(runs, ref, extra), seed_rows(runs), ref, extra, points,
+                 per_tick, trajectories, sorted(set(kinds) - {""}))
+
+
+def markdown(jobs: list[Job], root: Path, drive: Drive | None = None) -> str:
+    """The rows (varying overrides, status, main metrics), then the closed-loop tables or the grouped means."""
     keys = varying_keys(jobs)
     metrics = [m for m in MAIN_METRICS if any(m in job.scalars for job in jobs)] or metric_columns(jobs)[:12]
     common = {k: v for k, v in jobs[0].overrides.items() if k not in keys} if jobs else {}
-    lines = [f"# {root}", "", f"{sum(j.status == 'ok' for j in jobs)} of {len(jobs)} jobs finished."]
+    unfinished = [j for j in jobs if j.status != "ok"]
+    lines = [f"# {root}", "", f"{len(jobs) - len(unfinished)} of {len(jobs)} jobs finished."]
+    if unfinished:
+        lines += ["", f"Not finished ({len(unfinished)} of {len(jobs)}; the tables are built from the rest): "
+                  + "; ".join(f"job `{j.path.relative_to(root)}` {j.error}" for j in unfinished)]
     if common:
         lines += ["", "Every job: " + " ".join(f"`{k}={v}`" for k, v in common.items())]
     lines += ["", "| job | " + " | ".join(keys) + " | status | " + " | ".join(metrics) + " |",
@@ -190,6 +271,9 @@ def markdown(jobs: list[Job], root: Path) -> str:
         status = job.status if job.status == "ok" else f"failed: {job.error}".replace("|", "\\|")
         lines.append(f"| {job.path.relative_to(root) or '.'} | " + " | ".join(job.overrides.get(k, "") for k in keys)
                      + f" | {status} | " + " | ".join(_fmt(job.scalars.get(m, "")) for m in metrics) + " |")
+    if drive is not None:
+        lines += drive_markdown(drive.rows, drive.compared, drive.seeds, drive.reference, drive.extra)
+        return "\n".join(lines) + "\n"
     lines += ["", "Means over seed replicates, with 95% t-intervals (none for a single replicate):", "",
               "| group | n | " + " | ".join(metrics) + " |", "|---|---:|" + "---:|" * len(metrics)]
     for label, members in groups(jobs, keys).items():
@@ -205,17 +289,74 @@ def markdown(jobs: list[Job], root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def aggregate(root: Path, out: Path) -> tuple[list[Job], str, list[Path]]:
-    """Read every job under root; write aggregate.csv, aggregate.md and the figures that apply into out."""
+def summary(jobs: list[Job], root: Path, drive: Drive | None, figures: list[tuple[Path, str]],
+            sources: list[Path]) -> dict:
+    """study.json: what the study swept and fixed, its worlds and seeds, unfinished jobs, figures and sources."""
+    keys = varying_keys(jobs)
+    swept = {k: list(dict.fromkeys(j.overrides[k] for j in jobs if k in j.overrides)) for k in keys}
+    fixed = {k: v for k, v in jobs[0].overrides.items() if k not in keys} if jobs else {}
+    out = {"jobs": len(jobs), "finished": sum(j.status == "ok" for j in jobs),
+           "experiment": next((j.overrides["experiment"] for j in jobs if "experiment" in j.overrides), ""),
+           "swept": swept, "fixed": fixed,
+           "unfinished": [{"job": str(j.path.relative_to(root)), "error": j.error} for j in jobs if j.status != "ok"],
+           "figures": [{"file": p.name, "caption": c} for p, c in figures], "sources": [p.name for p in sources]}
+    if drive is not None:
+        out.update({"settings": list(dict.fromkeys(r.setting for r in drive.runs)),
+                    "worlds": len({r.world for r in drive.runs}),
+                    "seeds": sorted({r.seed for r in drive.runs}, key=lambda v: (len(v), v)),
+                    "world_kinds": drive.world_kinds, "runs": len(drive.runs), "reference": drive.reference,
+                    "pairs": drive.extra, "per_tick": drive.per_tick,
+                    "trajectories": [{**t, "file": str(t["file"].relative_to(root))} for t in drive.trajectories]})
+    return out
+
+
+def aggregate(root: Path, out: Path, reference: str | None = None,
+              pairs: dict[str, str] | None = None) -> tuple[list[Job], str, list[Path]]:
+    """Read every job under root; write aggregate.csv, aggregate.md, the closed-loop tables, figures and study.json.
+
+    ValueError (before anything is written) when the reference is not a setting of the study.
+    """
     jobs = find_jobs(root)
+    keys = varying_keys(jobs)
+    drive = drive_study(jobs, keys, reference, pairs)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(jobs, root, out / "aggregate.csv")
-    table = markdown(jobs, root)
+    table = markdown(jobs, root, drive)
     (out / "aggregate.md").write_text(table)
-    from tools.aggregate_plots import plot_all  # matplotlib only when there is something to plot
+    sources = [out / "aggregate.csv", out / "aggregate.md"]
+    from tools.aggregate_plots import CAPTIONS, plot_all  # matplotlib only when there is something to plot
 
-    keys = varying_keys(jobs)
-    return jobs, table, plot_all(groups(jobs, keys), keys, out)
+    figures = [(f, CAPTIONS[f.name]) for f in plot_all(groups(jobs, keys), keys, out, drive is None)]
+    if drive is not None:
+        from tools.study_plots import plot_drive
+
+        sources += write_drive_csvs(drive.runs, drive.rows, drive.compared, drive.seeds, out)
+        figures = plot_drive(drive.rows, drive.runs, drive.compared, drive.points, drive.per_tick, out) + figures
+    (out / "study.json").write_text(json.dumps(summary(jobs, root, drive, figures, sources), indent=1,
+                                               default=_json_default) + "\n")
+    return jobs, table, [f for f, _ in figures]
+
+
+def _json_default(value):
+    return str(value)
+
+
+def pair_option(text: str) -> tuple[str, str]:
+    """--pair SETTING:REFERENCE as a tuple."""
+    setting, sep, ref = text.partition(":")
+    if not sep or not setting or not ref:
+        raise argparse.ArgumentTypeError(f"--pair={text}: give SETTING:REFERENCE, e.g. hybrid:hybrid_no_uncertainty")
+    return setting, ref
+
+
+def add_reference_options(parser: argparse.ArgumentParser) -> None:
+    """--reference and --pair, shared with tools.report."""
+    parser.add_argument("--reference", default=None, metavar="SETTING",
+                        help="the setting every other is compared with, paired by world and seed "
+                             "(default: the one the experiment names, e.g. sampling for planner)")
+    parser.add_argument("--pair", type=pair_option, action="append", default=None, metavar="SETTING:REFERENCE",
+                        help="also compare SETTING with its own REFERENCE (default: the experiment's, e.g. "
+                             "hybrid:hybrid_no_uncertainty for planner)")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -223,6 +364,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m tools.aggregate", description=__doc__.splitlines()[0])
     parser.add_argument("dir", type=Path, help="a multirun dir (or any dir holding Hydra job dirs)")
     parser.add_argument("--out", type=Path, default=None, help="where to write the table and figures (default: DIR)")
+    add_reference_options(parser)
     args = parser.parse_args(argv)
     if not args.dir.is_dir():
         fail(TOOL, f"DIR={args.dir} does not exist or is not a directory")
@@ -231,11 +373,12 @@ def main(argv: list[str] | None = None) -> None:
     out = args.out or args.dir
     try:
         check_folder("--out", out)
+        _, table, figures = aggregate(args.dir, out, args.reference, dict(args.pair) if args.pair else None)
     except ValueError as exc:
-        fail(TOOL, str(exc))
-    _, table, figures = aggregate(args.dir, out)
+        fail(TOOL, f"DIR={args.dir}: {exc}")
     print(table)
-    print(f"written: {out / 'aggregate.csv'}, {out / 'aggregate.md'}" + "".join(f", {f}" for f in figures))
+    written = [out / name for name in ("aggregate.csv", "aggregate.md", "study.json")] + figures
+    print("written: " + ", ".join(map(str, written)))
 
 
 if __name__ == "__main__":

@@ -1,13 +1,14 @@
 """Figures of tools.aggregate, each drawn only when the jobs hold what it needs (matplotlib, Agg).
 
-per_step.png: metrics per prediction step, a line per group (model and horizon, strides, ...);
-beta_sigma.png: goal rate and return against a swept beta_sigma; speed_uncertainty.png: mean
-uncertainty against speed (closed loop) or training stride (model studies), a point per group.
-Lines and points are means over seed replicates, bars their 95% t-intervals.
+Model and sweep studies: per_step.png (metrics per prediction step, a line per group), calibration.png
+(the collision head's reliability per group), beta_sigma.png (goal rate and return against a swept
+beta_sigma) and speed_uncertainty.png (mean uncertainty against training stride), means over seed
+replicates with 95% t-intervals. Closed-loop studies: tools/study_plots.py, over every run.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -21,6 +22,16 @@ from tools.study_metrics import t_interval  # noqa: E402
 STEP_METRICS = ("macro_f1", "collision_auroc", "displacement_error_m", "uncertainty/event_mi")
 BETA_METRICS = ("goal_rate", "mean_return")
 SPEED_PAIRS = (("mean_speed_m_s", "mean_uncertainty"), ("stride_mean", "uncertainty/event_mi"))
+CAPTIONS = {
+    "per_step.png": "Model metrics per prediction step (macro F1, collision AUROC, displacement error, epistemic "
+                    "uncertainty): a line per setting, the mean over its seed replicates.",
+    "calibration.png": "Reliability of the collision head at the last prediction step: observed collision frequency "
+                       "against the predicted probability in 10 equal-width bins, a line per job (seed replicate).",
+    "beta_sigma.png": "Goal rate and return against the swept beta_sigma: means over seed replicates, bars 95% "
+                      "t-intervals over the replicates.",
+    "speed_uncertainty.png": "Mean uncertainty against speed (or training stride), a point per setting: means over "
+                             "seed replicates, bars 95% t-intervals over the replicates.",
+}
 
 
 def _mean_ci(values: list[float]) -> tuple[float, float]:
@@ -91,6 +102,35 @@ def plot_speed_uncertainty(groups: dict, out: Path) -> Path | None:
     return _save(fig, ax, out / "speed_uncertainty.png")
 
 
+def calibration_of(job) -> dict | None:
+    """The collision head's reliability at the job's last evaluated step (tools.evaluate_model's metrics.json)."""
+    for path in sorted(job.path.rglob("metrics.json")):
+        models = json.loads(path.read_text()).get("models") or {}
+        for run in models.values():
+            steps = run.get("collision_calibration") or {}
+            if steps:
+                return steps[max(steps, key=int)]
+    return None
+
+
+def plot_calibration(groups: dict, out: Path) -> Path | None:
+    """Reliability diagram of the collision head, a line per job coloured by its group."""
+    curves = {label: [c for c in map(calibration_of, jobs) if c and c.get("mean_prob")] for label, jobs in groups.items()}
+    if not any(curves.values()):
+        return None
+    fig, ax = plt.subplots(figsize=(5.0, 4.0))
+    ax.plot([0, 1], [0, 1], ls=":", color="grey", label="calibrated")
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (label, found) in enumerate(curves.items()):
+        for k, cal in enumerate(found):
+            ax.plot(cal["mean_prob"], cal["frequency"], marker="o", color=cycle[i % len(cycle)],
+                    label=f"{label} (ECE {cal['ece']:.2g})" if k == 0 else None)
+    ax.set_xlim(0, 1), ax.set_ylim(0, 1)
+    ax.set_xlabel("predicted collision probability (bin mean)")
+    ax.set_ylabel("observed frequency")
+    return _save(fig, ax, out / "calibration.png")
+
+
 def _save(fig, legend_axes, path: Path) -> Path:
     """Legend, layout, write and close: the end every study figure shares."""
     legend_axes.legend(fontsize=7)
@@ -100,7 +140,8 @@ def _save(fig, legend_axes, path: Path) -> Path:
     return path
 
 
-def plot_all(groups: dict, keys: list[str], out: Path) -> list[Path]:
-    """Every figure that applies to these groups of finished jobs."""
-    figures = [plot_per_step(groups, out), plot_beta_sigma(groups, keys, out), plot_speed_uncertainty(groups, out)]
+def plot_all(groups: dict, keys: list[str], out: Path, speed: bool = True) -> list[Path]:
+    """Every figure that applies to these groups of finished jobs (speed=False: a closed-loop study draws its own)."""
+    figures = [plot_per_step(groups, out), plot_calibration(groups, out), plot_beta_sigma(groups, keys, out),
+               plot_speed_uncertainty(groups, out) if speed else None]
     return [f for f in figures if f is not None]

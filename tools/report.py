@@ -1,10 +1,12 @@
 """`python -m tools.report [DIR ...] [--out FILE]`: finished studies as one static HTML page.
 
 Each DIR is a multirun dir (of tools.study, or any dir tools.aggregate reads); without DIRs, every
-study under multirun/study/<name>/<time>/. A dir without aggregate.csv / aggregate.md is aggregated
-first (tools.aggregate). Per study the page shows its question (the experiment file's opening
-comment), its sweep, the command that reruns it into the same dir, aggregate.md's tables, its
-figures (embedded, tools/report_html.py says why) and links to its source tables.
+study under multirun/study/<name>/<time>/. Each is aggregated first (tools.aggregate, into the dir),
+so the page and the dir's tables show the same numbers. Per study the page shows what it swept and
+fixed, its question (the experiment file's opening comment), the rates with Wilson intervals, the
+settings paired by world and seed against the reference (--reference, else the experiment's), the
+seed-to-seed spread, its figures with captions (embedded, tools/report_html.py says why), the
+trajectory sheets linked, the jobs, the command that reruns it into the same dir and its source tables.
 """
 
 from __future__ import annotations
@@ -13,9 +15,10 @@ import argparse
 import shlex
 from pathlib import Path
 
+from tools.aggregate import add_reference_options
 from tools.cli import check_folder, fail
 from tools.report_html import page
-from tools.report_study import MULTIRUN_FILE, SOURCES, is_multirun_dir, load_study
+from tools.report_study import MULTIRUN_FILE, is_multirun_dir, load_study
 
 TOOL = "tools.report"
 STUDIES = Path("multirun/study")  # tools.study's sweep dirs: multirun/study/<name>/<time>
@@ -34,14 +37,17 @@ def study_dirs(given: list[Path]) -> list[Path]:
     return dirs
 
 
-def build(dirs: list[Path], out: Path, command: str) -> Path:
-    """Aggregate the dirs that lack their table, then write the page to out."""
+def build(dirs: list[Path], out: Path, command: str, reference: str | None = None,
+          pairs: dict[str, str] | None = None) -> Path:
+    """Aggregate every dir (refused in one line when the reference is not one of its settings), then write the page."""
+    from tools.aggregate import aggregate
+
     studies = []
     for path in dirs:
-        if not all((path / name).is_file() for name in SOURCES):
-            from tools.aggregate import aggregate  # matplotlib only when a table is missing
-
-            aggregate(path, path)
+        try:
+            aggregate(path, path, reference, pairs)
+        except ValueError as exc:
+            fail(TOOL, f"DIR={path}: {exc}")
         studies.append(load_study(path))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(page(studies, out.parent.resolve(), command), encoding="utf-8")
@@ -54,6 +60,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("dirs", type=Path, nargs="*", metavar="DIR",
                         help="a multirun dir (default: multirun/study/*/*)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"the page to write (default: {DEFAULT_OUT})")
+    add_reference_options(parser)
     args = parser.parse_args(argv)
     if args.out.is_dir():
         fail(TOOL, f"--out={args.out} is a directory; give the page's file name")
@@ -62,8 +69,9 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as exc:
         fail(TOOL, str(exc))
     dirs = study_dirs(args.dirs)
-    command = shlex.join(["python", "-m", TOOL, *map(str, args.dirs), "--out", str(args.out)])
-    out = build(dirs, args.out, command)
+    given = ([f"--reference={args.reference}"] if args.reference else []) + [f"--pair={a}:{b}" for a, b in args.pair or []]
+    command = shlex.join(["python", "-m", TOOL, *map(str, args.dirs), "--out", str(args.out), *given])
+    out = build(dirs, args.out, command, args.reference, dict(args.pair) if args.pair else None)
     print(f"{len(dirs)} {'study' if len(dirs) == 1 else 'studies'}: {out}")
 
 

@@ -1,12 +1,14 @@
-"""One finished study as tools.report shows it: its question, sweep, tables, figures and reproducing command.
+"""One finished study as tools.report shows it: what it holds, its tables, figures and reproducing command.
 
-Reads a multirun dir (its `multirun.yaml`, the jobs' `.hydra/overrides.yaml`, aggregate.md and the
-figures tools.aggregate wrote beside it); aggregate.md is the page's source table, parsed rather than
-recomputed, so the page and the table can never disagree. No planner or torch import.
+Reads a multirun dir (its `multirun.yaml`, aggregate.md, study.json and the figures tools.aggregate
+wrote beside them); aggregate.md is the page's source table, parsed rather than recomputed, and
+study.json says what was swept and fixed, which jobs did not finish and what each figure shows, so the
+page and the tables can never disagree. No planner or torch import.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 from dataclasses import dataclass, field
@@ -16,7 +18,7 @@ import yaml
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
 MULTIRUN_FILE = "multirun.yaml"
-SOURCES = ("aggregate.csv", "aggregate.md")  # what tools.aggregate writes and the page is built from
+SOURCES = ("aggregate.csv", "aggregate.md", "study.json")  # what tools.aggregate writes and the page is built from
 HYDRA_ADDED = ("hydra.mode=",)  # overrides Hydra adds itself: `-m` stands for them
 UNESCAPED_BAR = re.compile(r"(?<!\\)\|")
 SENTENCE_END = re.compile(r"(?<=[.?!])\s+")
@@ -42,7 +44,49 @@ class Study:
     notes: list[str]
     tables: list[Table]
     command: str
-    figures: list[Path] = field(default_factory=list)
+    figures: list[tuple[Path, str]] = field(default_factory=list)  # each with its caption
+    title: str = ""
+    lede: str = ""
+    sources: list[Path] = field(default_factory=list)
+    trajectories: list[dict] = field(default_factory=list)  # setting, seed, file (a path in the study dir)
+    drive: bool = False
+
+
+def _values(values: list[str]) -> str:
+    return ", ".join(values)
+
+
+def describe(name: str, info: dict) -> tuple[str, str]:
+    """(title, first line): the experiment, what it swept and fixed, its world kind, worlds and seeds."""
+    fixed = dict(info.get("fixed") or {})
+    swept = {k: v for k, v in (info.get("swept") or {}).items() if k not in ("experiment",)}
+    kinds = info.get("world_kinds") or ([fixed["vehicle.world"]] if "vehicle.world" in fixed else [])
+    main = {k: v for k, v in swept.items() if not k.endswith("seed")}
+    head = "; ".join(f"{k} = {_values(v)}" for k, v in main.items()) or "no swept setting"
+    where = f" on {' and '.join(kinds)} worlds" if kinds else ""
+    if "worlds" in info:
+        seeds = info.get("seeds") or []
+        head += f"; {info['worlds']} worlds x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}"
+    title = f"{name}{where}: {head}"
+    parts = ["Swept: " + ("; ".join(f"{k} over {_values(v)}" for k, v in swept.items()) or "nothing") + "."]
+    shown = {k: v for k, v in fixed.items() if k != "experiment"}
+    if shown:
+        parts.append("Fixed: " + ", ".join(f"{k}={v}" for k, v in shown.items()) + ".")
+    if "runs" in info:
+        settings = info.get("settings") or []
+        seeds = info.get("seeds") or []
+        named = f" ({_values(seeds)})" if any(seeds) else ""
+        parts.append(f"{info['runs']} runs: {len(settings)} settings x {info['worlds']} worlds x {len(seeds)} "
+                     f"seed{'s' if len(seeds) != 1 else ''}{named}.")
+        ref = info.get("reference")
+        pairs = info.get("pairs") or {}
+        if ref or pairs:
+            parts.append("Reference: " + (ref or "none") + "".join(f"; {a} against {b}" for a, b in pairs.items())
+                         + ".")
+    if info.get("unfinished"):
+        parts.append(f"{len(info['unfinished'])} of {info['jobs']} jobs did not finish (listed below); the numbers are "
+                     "from the rest.")
+    return title, " ".join(parts)
 
 
 def is_multirun_dir(path: Path) -> str:
@@ -138,5 +182,13 @@ def load_study(path: Path) -> Study:
         question = f"How the metrics change with {swept} ({source})."
     notes, tables = parse_tables((path / "aggregate.md").read_text())
     name = str(config.get("name") or experiment or hydra["job"]["name"])
-    figures = sorted(path.glob("*.png"))
-    return Study(path, name, question, sweep, notes, tables, reproduce_command(config, path), figures)
+    info = json.loads((path / "study.json").read_text()) if (path / "study.json").is_file() else {}
+    if info:
+        figures = [(path / f["file"], f["caption"]) for f in info.get("figures", []) if (path / f["file"]).is_file()]
+        sources = [path / s for s in info.get("sources", []) if (path / s).is_file()] + [path / "study.json"]
+    else:
+        figures = [(f, f.name) for f in sorted(path.glob("*.png"))]
+        sources = [path / s for s in SOURCES if (path / s).is_file()]
+    title, lede = describe(name, info)
+    return Study(path, name, question, sweep, notes, tables, reproduce_command(config, path), figures, title, lede,
+                 sources, info.get("trajectories", []), "runs" in info)
