@@ -4,11 +4,14 @@ What it reproduces (ArduPilot sources named in docs/vehicle.md): HEARTBEAT as MA
 MAV_AUTOPILOT_ARDUPILOTMEGA with the Rover mode number in custom_mode and the armed flag;
 COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE and MAV_CMD_SET_MESSAGE_INTERVAL;
 arming refused (FAILED + "PreArm: ..." STATUSTEXT) until its checks pass; RC_CHANNELS_OVERRIDE accepted
-only from SYSID_MYGCS and ignored after RC_OVERRIDE_TIME; telemetry only at requested intervals;
+only from the GCS system id (SYSID_MYGCS, MAV_GCS_SYSID from 4.7) and ignored after RC_OVERRIDE_TIME; telemetry only at requested intervals;
 MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS; RC_CHANNELS as GCS_MAVLINK::send_rc_channels
 sends it (chancount = the receiver's channels, each channel's input with an RC override in its place; the receiver's
 inputs over time given by `rc_inputs`); parameters answered to
-PARAM_REQUEST_READ (SITL's Rover with rover.parm by default, tests/rover_rc.py). MANUAL mode reads
+PARAM_REQUEST_READ (SITL's Rover with rover.parm by default, under the names of the firmware it plays: 4.5/4.6 or
+4.7, tests/rover_rc.py), optionally only `param_delay_s` after boot as a booting SITL; AUTOPILOT_VERSION for
+MAV_CMD_REQUEST_MESSAGE (COMMAND_ACK first, then the message, as GCS_MAVLINK::handle_command_request_message).
+MANUAL mode reads
 RC1/RC3 through RCn_MIN/TRIM/MAX/DZ as ArduPilot does and drives servo 1/3, which move the project's
 PyBullet racecar in-process (SimCar) or through the SITL JSON bridge (JsonCar), as SITL's JSON
 backend does. Over TCP (`tcpin:`) it boots only once a client connects, as SITL does on 5760.
@@ -28,7 +31,7 @@ import numpy as np
 
 from offroad_types import GeoOrigin
 from rover_cars import CarTruth, SimCar
-from rover_rc import ROVER_SITL_PARAMS, THROTTLE_HIGH, ManualMode, control_in
+from rover_rc import THROTTLE_HIGH, ManualMode, control_in, gcs_sysid_name, rover_params
 from vehicle_link.connection import mavutil
 from vehicle_link.pwm import UINT16_MAX
 from vehicle_link.rover import ROVER_MODE_NAMES, ROVER_MODES
@@ -37,6 +40,8 @@ from vehicle_link.signing import allow_unsigned
 mav = mavutil.mavlink
 G0 = 9.80665
 DEFAULT_INTERVALS = {mav.MAVLINK_MSG_ID_HEARTBEAT: 1.0}  # everything else streams only when requested
+FIRMWARE_46 = (4, 6, 2, 255)  # (major, minor, patch, FIRMWARE_VERSION_TYPE): Rover 4.6.2 official
+FIRMWARE_47 = (4, 7, 0, 0)  # Rover 4.7.0-dev, today's ArduPilot master
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
@@ -54,6 +59,7 @@ class PeerLog:
     ignored_overrides: int = 0
     rejected_signature: int = 0
     commands: list = field(default_factory=list)  # (command id, param1, param2, result)
+    arm_requests: list = field(default_factory=list)  # monotonic t of every MAV_CMD_COMPONENT_ARM_DISARM(1) received
     rc_channels: list = field(default_factory=list)  # (monotonic t, the 18 chanN_raw values) of every RC_CHANNELS sent
     gcs_heartbeats: int = 0
 
@@ -77,15 +83,23 @@ class RoverPeer:
         answer_params: bool = True,
         rc_inputs: Callable[[float], dict[int, int]] | None = None,
         rc_channels: int = 16,
+        firmware: tuple[int, int, int, int] = FIRMWARE_46,
+        answer_version: bool = True,
+        param_delay_s: float = 0.0,
     ) -> None:
         """`rc_inputs(t)`: the receiver's PWM per channel at t s after boot (channels it leaves out read their trim,
-        1500); `rc_channels`: how many channels the receiver gives (RC_CHANNELS.chancount)."""
+        1500); `rc_channels`: how many channels the receiver gives (RC_CHANNELS.chancount); `firmware`: the version it
+        reports and whose parameter names it has (4.7 renames SYSID_MYGCS); `answer_version=False`: a vehicle that sends
+        nothing for MAV_CMD_REQUEST_MESSAGE; `param_delay_s`: it answers parameter reads only this long after boot."""
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1, dialect="ardupilotmega")
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
         self.car = car if car is not None else SimCar()
         self.sysid = sysid
-        self.params = {**ROVER_SITL_PARAMS, "SYSID_MYGCS": sysid_my_gcs, "RC_OVERRIDE_TIME": rc_override_time_s, **(params or {})}
+        names = rover_params(firmware)
+        self.gcs_sysid_name = gcs_sysid_name(names)
+        self.params = {**names, self.gcs_sysid_name: sysid_my_gcs, "RC_OVERRIDE_TIME": rc_override_time_s, **(params or {})}
+        self.firmware, self.answer_version, self.param_delay_s = tuple(firmware), bool(answer_version), float(param_delay_s)
         self.answer_params = answer_params
         self.rc_inputs, self.rc_channels = rc_inputs, int(rc_channels)
         self.manual = ManualMode(self.params)
@@ -147,6 +161,11 @@ class RoverPeer:
         steer_pwm = self.rc_input(int(self.params["RCMAP_ROLL"])) if driving else None
         return self.manual.outputs(steer_pwm, self.rc_input(int(self.params["RCMAP_THROTTLE"])), driving, self.tick_s)
 
+    @property
+    def gcs_sysid(self) -> int:
+        """The system id RC overrides are taken from (SYSID_MYGCS, MAV_GCS_SYSID from 4.7)."""
+        return int(self.params.get(self.gcs_sysid_name, 255))  # a test may delete it: Rover's default then
+
     def booted(self) -> bool:
         """True once the vehicle runs: at once on UDP, after a client connected on TCP (SITL's SERIAL0 waits)."""
         if self._boot is None and getattr(self.conn, "port", True) is not None:
@@ -184,7 +203,7 @@ class RoverPeer:
                 self.log.rejected_signature += 1
             return
         now = time.monotonic()
-        if kind == "HEARTBEAT" and msg.get_srcSystem() == int(self.params["SYSID_MYGCS"]):
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == self.gcs_sysid:
             self.log.gcs_heartbeats += 1
         elif kind == "RC_CHANNELS_OVERRIDE":
             self._on_override(msg, now)
@@ -205,11 +224,13 @@ class RoverPeer:
         name = name.rstrip("\x00")
         if not self.answer_params or self.muted or name not in self.params:
             return
+        if self._boot is None or time.monotonic() - self._boot < self.param_delay_s:
+            return  # still booting: parameter reads go unanswered
         names = sorted(self.params)
         self.conn.mav.param_value_send(name.encode(), float(self.params[name]), mav.MAV_PARAM_TYPE_REAL32, len(names), names.index(name))
 
     def _on_override(self, msg, now: float) -> None:
-        if msg.get_srcSystem() != int(self.params["SYSID_MYGCS"]):  # GCS_Common.cpp: only accept control from our gcs
+        if msg.get_srcSystem() != self.gcs_sysid:  # GCS_Common.cpp: only accept control from our gcs
             self.log.ignored_overrides += 1
             return
         if msg.target_system not in (0, self.sysid):
@@ -226,16 +247,25 @@ class RoverPeer:
     def _on_command(self, msg, now: float) -> None:
         cmd = msg.command
         if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 == 1:
+                self.log.arm_requests.append(now)
             result = self._arm(now) if msg.param1 == 1 else self._disarm()
         elif cmd == mav.MAV_CMD_DO_SET_MODE:
             result = self._set_mode(int(msg.param2)) if int(msg.param1) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else mav.MAV_RESULT_DENIED
         elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(int(msg.param1), int(msg.param2), now)
+        elif cmd == mav.MAV_CMD_REQUEST_MESSAGE:
+            result = mav.MAV_RESULT_ACCEPTED if int(msg.param1) == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION else mav.MAV_RESULT_FAILED
+            if not self.answer_version:
+                self.log.commands.append((cmd, msg.param1, msg.param2, None))
+                return  # a vehicle that says nothing at all
         else:
             result = mav.MAV_RESULT_UNSUPPORTED
         self.log.commands.append((cmd, msg.param1, msg.param2, result))
         if not self.muted:
             self.conn.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+            if cmd == mav.MAV_CMD_REQUEST_MESSAGE and result == mav.MAV_RESULT_ACCEPTED:
+                self._send_autopilot_version()
 
     def _arm(self, now: float) -> int:
         if self.armed:
@@ -342,7 +372,7 @@ class RoverPeer:
     def _send_vfr_hud(self, truth: CarTruth, now: float) -> None:
         speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
         hdg = int(math.degrees(self._yaw_ned(truth))) % 360
-        self.conn.mav.vfr_hud_send(0.0, speed, hdg, int(self.manual.throttle), float(truth.position[2]), float(truth.velocity[2]))
+        self.conn.mav.vfr_hud_send(0.0, speed, hdg, int(abs(self.manual.throttle)), float(truth.position[2]), float(truth.velocity[2]))
 
     def _send_sys_status(self, truth: CarTruth, now: float) -> None:
         self.conn.mav.sys_status_send(0, 0, 0, 200, 12100, 1500, 90, 0, 0, 0, 0, 0, 0)
@@ -353,6 +383,14 @@ class RoverPeer:
         self.conn.mav.gps_raw_int_send(int((now - (self._boot or now)) * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
                                        int(self.home.alt * 1000), 80, 120, int(speed * 100), UINT16_MAX, 12)
 
+
+    def _send_autopilot_version(self) -> None:
+        """AUTOPILOT_VERSION as GCS_MAVLINK::send_autopilot_version fills it: flight_sw_version = major.minor.patch.type."""
+        major, minor, patch, kind = self.firmware
+        version = (major << 24) | (minor << 16) | (patch << 8) | kind
+        git = list(b"3e5f7a9c")  # flight_custom_version: the git hash's first 8 characters
+        capabilities = mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+        self.conn.mav.autopilot_version_send(capabilities, version, 0, 0, 0, git, [0] * 8, [0] * 8, 0, 0, 0)
 
     def _send_rc_channels(self, truth: CarTruth, now: float) -> None:
         received = self.rc_inputs(now - (self._boot or now)) if self.rc_inputs is not None else {}

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 STEER_HIGH, THROTTLE_HIGH = 4500, 100
 
-# What SITL's Rover runs with after Tools/autotest/default_params/rover.parm (RC and SERVO 1000..2000),
+# What SITL's Rover 4.5/4.6 runs with after Tools/autotest/default_params/rover.parm (RC and SERVO 1000..2000),
 # with Rover's own defaults for the rest (dead zones 30, SYSID_MYGCS 255, RC_OVERRIDE_TIME 3 s).
 ROVER_SITL_PARAMS: dict[str, float] = {
     "RC1_MIN": 1000, "RC1_TRIM": 1500, "RC1_MAX": 2000, "RC1_REVERSED": 0, "RC1_DZ": 30,
@@ -21,9 +21,27 @@ ROVER_SITL_PARAMS: dict[str, float] = {
     "RCMAP_ROLL": 1, "RCMAP_THROTTLE": 3,
     "SERVO1_MIN": 1000, "SERVO1_TRIM": 1500, "SERVO1_MAX": 2000, "SERVO1_REVERSED": 0,
     "SERVO3_MIN": 1000, "SERVO3_TRIM": 1500, "SERVO3_MAX": 2000, "SERVO3_REVERSED": 0,
-    "SYSID_MYGCS": 255, "RC_OVERRIDE_TIME": 3.0, "MOT_SLEWRATE": 100,
+    "SYSID_MYGCS": 255, "SYSID_THISMAV": 1, "SYSID_ENFORCE": 0, "RC_OVERRIDE_TIME": 3.0, "MOT_SLEWRATE": 100,
     "FS_GCS_ENABLE": 0, "FS_ACTION": 2, "FS_TIMEOUT": 1.5, "FS_THR_ENABLE": 1,
 }
+# ArduPilot 4.7 (master, 4.7.0-dev) moved the MAVLink ids into MAV_ (SYSID_ENFORCE became a MAV_OPTIONS bit)
+# and added FS_GCS_TIMEOUT; the rest is unchanged (measured on a 4.7.0-dev SITL's 1,235 parameters).
+RENAMED_47 = {"SYSID_MYGCS": "MAV_GCS_SYSID", "SYSID_THISMAV": "MAV_SYSID"}
+ADDED_47 = {"MAV_OPTIONS": 0, "FS_GCS_TIMEOUT": 5.0}
+REMOVED_47 = ("SYSID_ENFORCE",)
+
+
+def rover_params(firmware: tuple[int, int, int, int] | None) -> dict[str, float]:
+    """The parameters of SITL's Rover under the names its firmware (major, minor, patch, type) uses; None = 4.5/4.6 names."""
+    if firmware is None or tuple(firmware[:2]) < (4, 7):
+        return dict(ROVER_SITL_PARAMS)
+    params = {RENAMED_47.get(name, name): value for name, value in ROVER_SITL_PARAMS.items() if name not in REMOVED_47}
+    return {**params, **ADDED_47}
+
+
+def gcs_sysid_name(params: dict[str, float]) -> str:
+    """The name this parameter set gives the GCS system id (SYSID_MYGCS, MAV_GCS_SYSID from 4.7)."""
+    return "MAV_GCS_SYSID" if "MAV_GCS_SYSID" in params else "SYSID_MYGCS"
 
 
 def _trunc_div(a: int, b: int) -> int:

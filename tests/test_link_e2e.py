@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import socket
 import subprocess
+import threading
 import time
 
 import pytest
@@ -99,6 +101,78 @@ def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
         assert peer.rc_input(3) > TRIM
 
 
+def freeze_when_arming(peer, seconds: float) -> threading.Thread:
+    """Mute the peer (a SITL whose physics froze) `seconds` from its first arm request; returns the thread, which
+    records (mute, unmute) times in its `window`."""
+    def run() -> None:
+        if wait_until(lambda: peer.log.arm_requests, 20.0) is None:
+            return
+        peer.muted = True
+        thread.window = [time.monotonic()]
+        time.sleep(seconds)
+        peer.muted = False
+        thread.window.append(time.monotonic())
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.window = []
+    thread.start()
+    return thread
+
+
+@pytest.mark.timeout(60)
+def test_a_link_loss_while_waiting_to_arm_is_waited_out_and_the_run_drives(caplog):
+    caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
+    peer_kwargs = {"prearm_s": 3.0, "prearm_text": "PreArm: Accels inconsistent"}
+    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arm_retry_s=0.3, resume_healthy_s=0.5) as (peer, vehicle):
+        freeze = freeze_when_arming(peer, 1.8)
+        vehicle.start()
+        freeze.join()
+        muted, unmuted = freeze.window
+        assert peer.armed and vehicle.status().watchdog == wd.WAITING, "not latched: the run can drive"
+        lost = muted + 1.0 + 0.3  # heartbeat timeout, plus scheduling
+        assert not [t for t in peer.log.arm_requests if lost < t < unmuted + 0.5 - 0.05], "no arming into a lost link"
+        drive_for(vehicle, 1.0, 0.0, 0.6)
+        assert peer.rc_input(3) > TRIM and peer.truth().position[0] > 0.1
+    assert "before any command was sent; waiting for it before arming" in caplog.text
+    assert "heartbeat back and healthy" in caplog.text
+
+
+@pytest.mark.timeout(60)
+def test_a_link_that_stays_lost_before_arming_ends_without_arming():
+    with rover_and_link(peer_kwargs={"prearm_s": 3.0}, arm=True, arm_retry_s=0.3, connect_timeout_s=2.0) as (peer, vehicle):
+        freeze_when_arming(peer, 30.0)
+        with pytest.raises(LinkError, match="lost its heartbeat during start-up .*nothing was driven or armed"):
+            vehicle.start()
+        assert not peer.armed and all(o[3] in (0, TRIM) for o in peer.log.overrides)
+
+
+@pytest.mark.timeout(60)
+def test_negative_throttle_arrives_below_trim_brakes_harder_than_neutral_then_reverses():
+    def forward_speed() -> float:
+        truth = peer.truth()
+        return float(truth.velocity[0] * math.cos(truth.yaw) + truth.velocity[1] * math.sin(truth.yaw))
+
+    def slowing(throttle: float, seconds: float = 0.3) -> float:
+        """Deceleration (m/s^2) under `throttle` from the speed full throttle reaches in 1.5 s."""
+        drive_for(vehicle, 1.5, 0.0, 1.0)
+        v0 = forward_speed()
+        drive_for(vehicle, seconds, 0.0, throttle)
+        return (v0 - forward_speed()) / seconds
+
+    # MOT_SLEWRATE 0: the servo output follows the input at once, so the brake shows from the first tick
+    with rover_and_link(peer_kwargs={"params": {"MOT_SLEWRATE": 0}}, arm=True) as (peer, vehicle):
+        vehicle.start()
+        neutral = slowing(0.0)
+        assert peer.rc_input(3) == TRIM
+        braking = slowing(-1.0)
+        assert peer.rc_input(3) == 1000, "full brake is RC3 min, below trim"
+        assert braking > 1.2 * neutral and neutral > 1.0, (neutral, braking)
+        drive_for(vehicle, 2.5, 0.0, -0.4)  # standing: the ESC reverses, slowly
+        assert peer.rc_input(3) == 1470 - math.ceil(0.4 * 470)
+        assert -1.5 < forward_speed() < -0.1
+    assert not peer.armed
+
+
 @pytest.mark.timeout(60)
 def test_planner_stall_goes_neutral_and_nan_is_refused():
     with rover_and_link(arm=True, planner_deadline_s=0.3, throttle_cap=0.5) as (peer, vehicle):
@@ -163,7 +237,7 @@ def test_signing_wrong_key_rejected(tmp_path):
 
 @pytest.mark.timeout(60)
 def test_unsigned_link_rejected_by_signing_vehicle():
-    with rover_and_link(peer_kwargs={"signing_key": b"\x05" * 32}, arm=True) as (peer, vehicle):
+    with rover_and_link(peer_kwargs={"signing_key": b"\x05" * 32}, arm=True, connect_timeout_s=2.0, ack_timeout_s=0.5) as (peer, vehicle):
         with pytest.raises(LinkError, match="acknowledged no"):
             vehicle.start()
         assert peer.log.rejected_signature > 0

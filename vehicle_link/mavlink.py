@@ -23,8 +23,9 @@ from vehicle_link.camera import CameraReader
 from vehicle_link.config import plain
 from vehicle_link.connection import describe, mavutil, open_connection
 from vehicle_link.errors import ArmingError, LinkError
+from vehicle_link.firmware import FirmwareVersion, describe_firmware, expected, param_candidates
 from vehicle_link.limits import CommandGate
-from vehicle_link.params import DriveSettings, advisories, settings_from_vehicle, wanted_params
+from vehicle_link.params import DriveSettings, advisories, lookup, settings_from_vehicle, wanted_params
 from vehicle_link.prearm import is_transient
 from vehicle_link.pwm import ChannelMap, override_fields, release_fields
 from vehicle_link.rover import DEFAULT_GCS_SYSID, MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER, mode_name, mode_number
@@ -44,6 +45,13 @@ def result_name(result: int | None) -> str:
         return "NO_ACK"
     entry = mav.enums["MAV_RESULT"].get(result)
     return entry.name.replace("MAV_RESULT_", "") if entry else str(result)
+
+
+def _git_hash(custom_version) -> str | None:
+    """AUTOPILOT_VERSION.flight_custom_version as ArduPilot fills it (the git hash's first 8 characters), None if not text."""
+    raw = bytes(custom_version) if not isinstance(custom_version, (bytes, str)) else custom_version
+    text = (raw.decode("ascii", "replace") if isinstance(raw, bytes) else raw).rstrip("\x00")
+    return text if text and all(c in "0123456789abcdefABCDEF" for c in text) else None
 
 
 class MavlinkVehicle(Vehicle):
@@ -139,6 +147,8 @@ class MavlinkVehicle(Vehicle):
         self._ack_cond = threading.Condition(self._lock)
         self._acks: dict[int, tuple[int, float]] = {}
         self._params: dict[str, float] = {}
+        self.firmware_version: FirmwareVersion | None = None  # from AUTOPILOT_VERSION; None until (unless) it arrives
+        self._firmware_git: str | None = None
         self._send_lock = threading.Lock()
         self._heartbeat_seen = threading.Event()
         self._target: Command = NEUTRAL
@@ -164,6 +174,7 @@ class MavlinkVehicle(Vehicle):
         try:
             self._open()
             self._wait_heartbeat()
+            self._read_firmware()
             self._read_settings()
             if self.world_url:
                 self._read_world()
@@ -178,6 +189,7 @@ class MavlinkVehicle(Vehicle):
                     self._check_home()
             if self.arm_requested:
                 self._arm()
+            self._settle_link("before driving")
             if self.camera_source is not None:
                 self._camera = CameraReader(self.camera_source, self.image_shape[1], self.image_shape[0]).start()
         except BaseException:
@@ -240,6 +252,13 @@ class MavlinkVehicle(Vehicle):
     def describe(self) -> str:
         """The connection as shown in messages."""
         return describe(self.url, self.baud)
+
+    @property
+    def firmware(self) -> dict | None:
+        """The autopilot's version as read at connect (JSON-ready, for summary.json); None when it did not say."""
+        if self.firmware_version is None:
+            return None
+        return {**self.firmware_version.as_dict(), "git": self._firmware_git}
 
     # ----------------------------------------------------------------- driving
     def command(self, steer: float, throttle: float) -> bool:
@@ -417,6 +436,9 @@ class MavlinkVehicle(Vehicle):
             elif kind == "COMMAND_ACK":
                 self._acks[msg.command] = (msg.result, now)
                 self._ack_cond.notify_all()
+            elif kind == "AUTOPILOT_VERSION":
+                self.firmware_version = FirmwareVersion.decode(msg.flight_sw_version)
+                self._firmware_git = _git_hash(msg.flight_custom_version)
             elif kind == "PARAM_VALUE":
                 name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode("ascii", "replace")
                 self._params[name.rstrip("\x00")] = float(msg.param_value)
@@ -439,7 +461,8 @@ class MavlinkVehicle(Vehicle):
     def _send_override(self, cmd: Command) -> None:
         # ArduPilot steering is positive to the right (Rover/mode.h); the project's steer is positive left.
         steer_pwm = self.steer_map.to_pwm(-cmd.steer)
-        throttle_pwm = self.throttle_map.to_pwm(cmd.throttle)  # throttle 0 -> trim (stopped), never reverse
+        # 0 -> trim (neutral); below trim the Rover passes to its ESC, which brakes while rolling forward, then reverses
+        throttle_pwm = self.throttle_map.to_pwm(cmd.throttle)
         fields = override_fields({self.steer_map.channel: steer_pwm, self.throttle_map.channel: throttle_pwm})
         self._send("rc_channels_override_send", self._tsys(), self.target_compid, *fields)
         self._last_override_t = time.monotonic()
@@ -521,31 +544,81 @@ class MavlinkVehicle(Vehicle):
         texts = self.telemetry.texts_since(t0)
         raise ArmingError(f"vehicle on {self.describe()} did not enter {mode_name(number)}: ack {result_name(result)}; vehicle said: {texts or 'nothing'}")
 
+    def _read_firmware(self) -> None:
+        """Ask for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE, as ArduPilot answers: COMMAND_ACK, then the message)."""
+        for _ in range(2):
+            self.command_long(mav.MAV_CMD_REQUEST_MESSAGE, [mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION])
+            if self._wait_for(lambda: self.firmware_version is not None, self.ack_timeout_s):
+                git = f" (git {self._firmware_git})" if self._firmware_git else ""
+                log.info("vehicle on %s runs %s%s", self.describe(), describe_firmware(self.firmware_version), git)
+                return
+        log.warning("the vehicle on %s sent no AUTOPILOT_VERSION for MAV_CMD_REQUEST_MESSAGE: firmware unknown, reading "
+                    "each renamed parameter under both names (SYSID_MYGCS or MAV_GCS_SYSID, whichever it has)", self.describe())
+
+    def _request_params(self, names: list[str], done, timeout: float, attempts: int = 2) -> None:
+        """PARAM_REQUEST_READ for the names not answered yet, `attempts` times within `timeout`, until done() holds."""
+        deadline = time.monotonic() + timeout
+        for attempt in range(attempts):  # a second request for what the first did not bring (lossy radios)
+            with self._lock:
+                unanswered = [n for n in names if n not in self._params]
+            for name in unanswered:
+                self._send("param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1)
+            if self._wait_for(done, (deadline - time.monotonic()) / (attempts - attempt)):
+                return
+
     def _read_settings(self) -> None:
-        """Read the RC mapping and link parameters from the vehicle; the config is the fallback for one that does not answer."""
+        """Read the RC mapping and link parameters under the names the firmware uses (both when it is unknown); the
+        config is the fallback for a vehicle that answers none, even after connect_timeout_s of booting."""
         if not self.read_params:
             log.info("%s (vehicle.read_params=false)", self.settings.describe())
             return
         required, info = wanted_params(self.steer_map, self.throttle_map)
-        names = required + info
-        deadline = time.monotonic() + self.param_timeout_s
-        for attempt in range(2):  # a second request for what the first did not bring (lossy radios)
-            for name in names:
-                if name not in self._params:
-                    self._send("param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1)
-            self._wait_for(lambda: all(n in self._params for n in names), (deadline - time.monotonic()) / (2 - attempt))
-        with self._lock:
-            values = {n: self._params[n] for n in names if n in self._params}
-        if not values:
+        firmware = self.firmware_version
+        keys = required + [key for key in info if expected(key, firmware) is not False]
+        awaited = [key for key in keys if expected(key, firmware)]  # not what an unknown version may lack
+        # a known firmware's own name; both names when the version is unknown
+        first = {key: param_candidates(key, firmware)[: 1 if firmware is not None else 2] for key in keys}
+        names = [name for key in keys for name in first[key]]
+
+        def answered(key: str) -> bool:
+            return any(name in self._params for name in param_candidates(key, None))
+
+        # a booting vehicle (SITL while it starts) sends heartbeats seconds before it answers parameter reads
+        boot_wait = max(self.param_timeout_s, self.connect_timeout_s)
+        if not self._wait_first_param(names, boot_wait):
             log.warning("the vehicle on %s answered no PARAM_REQUEST_READ within %.1f s; driving with the configured "
-                        "channels (vehicle.steer_channel / throttle_channel)", self.describe(), self.param_timeout_s)
-        else:
-            self.settings = settings_from_vehicle(values, self.steer_map, self.throttle_map, self.gcs_sysid, self.describe())
-            self.steer_map, self.throttle_map = self.settings.steer, self.settings.throttle
-            self._check_bumper_channel(f"the vehicle's (RCMAP_*, {self.describe()})")
-            for note in advisories(values):
-                log.warning("vehicle on %s: %s", self.describe(), note)
+                        "channels (vehicle.steer_channel / throttle_channel)", self.describe(), boot_wait)
+            log.info("%s", self.settings.describe())
+            return
+        self._request_params(names, lambda: all(answered(k) for k in awaited), self.param_timeout_s)
+        others = [param_candidates(key, firmware)[1] for key in keys if firmware is not None
+                  and len(param_candidates(key, firmware)) > 1 and not answered(key)]
+        if others:  # a build whose names are not its version's (a development build from before the rename)
+            self._request_params(others, lambda: all(answered(k) for k in awaited), self.param_timeout_s)
+        with self._lock:
+            values = dict(self._params)
+        self.settings = settings_from_vehicle(values, self.steer_map, self.throttle_map, self.gcs_sysid, self.describe(), firmware)
+        self.steer_map, self.throttle_map = self.settings.steer, self.settings.throttle
+        self._check_bumper_channel(f"the vehicle's (RCMAP_*, {self.describe()})")
+        for note in advisories(values):
+            log.warning("vehicle on %s: %s", self.describe(), note)
+        found = lookup(values, "GCS_SYSID")
+        if firmware is None and found is not None:
+            log.info("vehicle on %s names its parameters as ArduPilot %s does (%s)", self.describe(),
+                     "4.7" if found[0].startswith("MAV_") else "4.5/4.6", found[0])
         log.info("%s", self.settings.describe())
+
+    def _wait_first_param(self, names: list[str], timeout: float) -> bool:
+        """Ask for `names` about once a second until the vehicle answers any of them; False after `timeout`."""
+        deadline = time.monotonic() + timeout
+        while True:
+            for name in names:
+                self._send("param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1)
+            remaining = deadline - time.monotonic()
+            if self._wait_for(lambda: bool(self._params), min(1.0, max(0.0, remaining))):
+                return True
+            if time.monotonic() >= deadline:
+                return False
 
     def _read_world(self) -> None:
         """The goal and origin the simulator publishes; the local frame is the sim's."""
@@ -581,6 +654,7 @@ class MavlinkVehicle(Vehicle):
         t0 = time.monotonic()
         result, reason, reported = None, None, set()
         while True:
+            self._settle_link("before arming")  # never arm into a lost link, nor with a loss latched
             attempt = time.monotonic()
             result = self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1])
             if result == mav.MAV_RESULT_ACCEPTED and self._wait_for(lambda: self.telemetry.armed, 2.0):
@@ -603,6 +677,25 @@ class MavlinkVehicle(Vehicle):
             + (f"it says {reason!r}; fix that on the vehicle, or arm from the transmitter without vehicle.arm=true"
                if reason else "it gave no reason; check the vehicle's pre-arm messages in a ground station")
         )
+
+    def _settle_link(self, when: str) -> None:
+        """A heartbeat loss during start-up (before any command): wait for the link to be back and healthy for
+        resume_healthy_s, then carry on, logging it; LinkError (nothing driven, not armed here) when it stays away."""
+        with self._lock:
+            self.watchdog.evaluate(time.monotonic())  # latch a loss now, not only at the streamer's next tick
+            reason = self.watchdog.latched_detail if self.watchdog.latched is not None else None
+        if reason is None:
+            return
+        t0 = time.monotonic()
+        log.warning("vehicle on %s: %s during start-up, before any command was sent; waiting for it %s",
+                    self.describe(), reason, when)
+        limit = self.connect_timeout_s + self.watchdog.resume_healthy_s
+        if not self._wait_for(lambda: self.watchdog.clear_before_driving(time.monotonic()), limit):
+            raise LinkError(f"the vehicle on {self.describe()} lost its heartbeat during start-up ({reason}) and the link was "
+                            f"not healthy again within {limit:.1f} s; nothing was driven{' or armed' if not self._armed_by_us else ''}: "
+                            f"check the vehicle and the radio, then start again")
+        log.info("vehicle on %s: heartbeat back and healthy for %.1f s after %.1f s; the loss came before any command was "
+                 "sent, so the run goes on %s", self.describe(), self.watchdog.resume_healthy_s, time.monotonic() - t0, when)
 
     def _disarm(self) -> None:
         result = self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0], timeout=2.0)

@@ -2,7 +2,9 @@
 
 Planner stalls recover by themselves when commands come again. Link loss, faults and
 geofence breaches latch: driving resumes only after the link has been healthy for
-`resume_healthy_s` and the control loop calls `resume()` (geofence never resumes).
+`resume_healthy_s` and the control loop calls `resume()` (geofence never resumes). A link loss
+before the first command (the vehicle stalled while the link was still starting) is cleared by
+`clear_before_driving()` on the same condition, so a run never starts latched.
 """
 
 from __future__ import annotations
@@ -101,6 +103,15 @@ class Watchdog:
             self.last_command = None  # a fresh command is needed before anything moves
             return True
         return False
+
+    def clear_before_driving(self, now: float) -> bool:
+        """Clear a link loss that came and went before any command was sent (nothing drove, so there is nothing to
+        resume), once the link has been healthy for resume_healthy_s; True when nothing is latched any more."""
+        if self.latched is None:
+            return True
+        if self.latched != LINK_LOST or self.last_command is not None:
+            return False
+        return self.resume(now)
 
     def _healthy_for(self, now: float) -> float:
         return 0.0 if self.healthy_since is None else now - self.healthy_since
