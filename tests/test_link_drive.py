@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from rover_peer import RoverPeer, free_port, wait_until
+from rover_peer import FIRMWARE_47, RoverPeer, free_port, wait_until
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -38,6 +38,7 @@ def test_pursuit_drives_to_a_local_goal_over_mavlink(tmp_path):
         assert not peer.armed
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["end_reason"] == "goal", out
+    assert summary["firmware"]["version"] == "4.6.2" and summary["firmware"]["type"] == "official"
     assert "link=ok" in out and "mode=MANUAL" in out and "armed=yes" in out and "goal_dist=" in out
     assert f"results written to {tmp_path}" in out
     rows = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
@@ -84,3 +85,17 @@ def test_link_loss_ends_the_run_at_neutral(tmp_path):
         assert proc.returncode == 0, out
         assert not peer.armed and peer.rc_input(3) is None
     assert json.loads((tmp_path / "summary.json").read_text())["end_reason"].startswith("link_lost")
+
+
+@pytest.mark.timeout(90)
+def test_a_parameter_under_neither_name_is_one_line_and_exit_2(tmp_path):
+    port = free_port()
+    with RoverPeer(f"udpout:127.0.0.1:{port}", firmware=FIRMWARE_47) as peer:
+        del peer.params["MAV_GCS_SYSID"]
+        proc = drive(tmp_path, *mavlink_overrides(port, peer), "goal=[4.0,0.0]", "vehicle.param_timeout_s=0.6")
+        out, _ = proc.communicate(timeout=60)
+        assert proc.returncode == 2, out
+        assert not peer.armed
+    errors = [line for line in out.splitlines() if line.startswith("tools.drive: error: ")]
+    assert len(errors) == 1 and "neither MAV_GCS_SYSID nor SYSID_MYGCS" in errors[0] and "4.7.0-dev" in errors[0], out
+    assert "Traceback" not in out and "run ended before driving" in out
