@@ -97,7 +97,7 @@ def plot_outcome_grid(runs: list[Run], out: Path) -> tuple[Path, str]:
     where = {row: i for i, row in enumerate(rows)}
     for r in runs:
         grid[where[(r.setting, r.seed)], index[r.world]] = ends.index(r.end)
-    fig, ax = plt.subplots(figsize=(min(14.0, 3.0 + 0.11 * len(worlds)), 1.2 + 0.28 * len(rows)), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(min(14.0, 4.0 + 0.11 * len(worlds)), 1.8 + 0.28 * len(rows)), constrained_layout=True)
     ax.imshow(np.ma.masked_invalid(grid), cmap=ListedColormap(colours), vmin=-0.5, vmax=len(ends) - 0.5,
               aspect="auto", interpolation="nearest")
     ax.set_yticks(range(len(rows)), [f"{s} seed {seed}" for s, seed in rows], fontsize=8)
@@ -117,7 +117,7 @@ def plot_paired(compared: list[dict], out: Path) -> tuple[Path, str] | None:
     """Paired differences of return and time to goal (setting minus reference) with their bootstrap intervals."""
     if not compared:
         return None
-    fig, axes = plt.subplots(1, 2, figsize=(10.0, 1.4 + 0.45 * len(compared)), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 1.9 + 0.45 * len(compared)), constrained_layout=True)
     labels = [f"{c['setting']} - {c['reference']}" for c in compared]
     y = np.arange(len(compared))[::-1]
     for ax, key, title in ((axes[0], "return", "return"), (axes[1], "time_to_goal", "time to goal (s)")):
@@ -137,13 +137,13 @@ def plot_paired(compared: list[dict], out: Path) -> tuple[Path, str] | None:
 
 
 def binned(x: np.ndarray, y: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(bin centre of x, mean y, count) of the bins holding at least MIN_PER_BIN points."""
+    """(median x, mean y, count) of the bins holding at least MIN_PER_BIN points (the median: a runaway x stays put)."""
     which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
     centres, means, counts = [], [], []
     for b in range(len(edges) - 1):
         mask = which == b
         if mask.sum() >= MIN_PER_BIN:
-            centres.append(float(np.mean(x[mask])))
+            centres.append(float(np.median(x[mask])))
             means.append(float(np.mean(y[mask])))
             counts.append(int(mask.sum()))
     return np.array(centres), np.array(means), np.array(counts)
@@ -167,14 +167,21 @@ def plot_speed_uncertainty(points: dict[str, tuple[np.ndarray, np.ndarray]], per
         if len(edges) > 1:
             centres, means, _ = binned(u[keep], v[keep], edges)
             ax.plot(centres, means, marker="o", label=setting, color=colour)
+    top = float(np.quantile(pooled, 0.99))
+    beyond = int(np.sum(pooled > 1.5 * top))
+    if beyond:  # a few runaway values would squeeze the rest into one corner
+        low = float(pooled.min())
+        ax.set_xlim(low - 0.05 * (1.5 * top - low), 1.5 * top)
     ax.set_xlabel("uncertainty (mutual information, nats)")
     ax.set_ylabel("speed (m/s)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     what = "every control tick" if per_tick else "per-run means (the study keeps no per-tick drive logs), dots the runs"
     return _save(fig, out / "speed_uncertainty.png"), (
-        f"Speed against the planner's uncertainty, {what}: lines the mean speed in {len(edges) - 1} quantile bins of the "
-        f"pooled uncertainty (bins of at least {MIN_PER_BIN} points); settings that log no uncertainty are left out.")
+        f"Speed against the planner's uncertainty, {what}: lines the mean speed at the median uncertainty of {len(edges) - 1} quantile bins of the "
+        f"pooled uncertainty (bins of at least {MIN_PER_BIN} points); settings that log no uncertainty are left out"
+        + (f"; {beyond} point{'s' if beyond != 1 else ''} beyond {1.5 * top:.2g} nats off the axis (in the bins)."
+           if beyond else "."))
 
 
 def plot_drive(rows: list[dict], runs: list[Run], compared: list[dict],

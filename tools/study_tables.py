@@ -19,7 +19,7 @@ def sig(value: float, digits: int = 3) -> str:
         return "-"
     if isinstance(value, int):
         return str(value)
-    return f"{value:.{digits}g}"
+    return f"{0.0 if abs(value) < 1e-9 else value:.{digits}g}"  # a bootstrap bound at 1e-17 is 0
 
 
 def rate(value: float, low: float, high: float) -> str:
