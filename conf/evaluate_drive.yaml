@@ -20,6 +20,7 @@ stop_at_goal: true
 resume_after_link_loss: false
 viz: none                   # rerun: record a live view (camera, candidate paths, predictions, command) to drive.rrd; needs pip install -e ".[viz]"
 progress: true
+compare_to: null            # another evaluation's closed_loop.json: per-world pairs, McNemar, paired bootstrap
 score:                      # the return every run is scored by (tools/drive_metrics.py), the same for every planner
   position_weight: 1.0      # BADGR's a_pos: angle between the car's motion and the goal direction / pi
   bumpiness_weight: 0.5     # BADGR's a_bum: per bumpy step

@@ -37,6 +37,31 @@ class SimStep:
     done: bool
     end_reason: str | None
     hit: str | None = None  # class of the obstacle the car touched during the step (None: no collision)
+    contact: dict | None = None  # how the first touch happened (`contact_record`), None without one
+
+
+CHASSIS_CENTRE_M = 0.16  # ahead of the base origin: the middle of the chassis collision box
+
+
+def contact_record(car: CarState, point: tuple[float, float, float], obstacle_velocity: tuple[float, float],
+                   time_s: float) -> dict:
+    """Who ran into whom at a touch: the bearing of the contact point off the car's heading (deg, + left,
+    from the chassis centre), both velocities (ENU m/s) and how fast each closed the gap along the
+    line from the chassis centre to the point; `struck_by` is "car" when the car closed it at least
+    as fast as the obstacle did, else "obstacle" (a walker reaching the car's side or back)."""
+    c, s = math.cos(car.yaw), math.sin(car.yaw)
+    cx, cy = car.position[0] + CHASSIS_CENTRE_M * c, car.position[1] + CHASSIS_CENTRE_M * s
+    dx, dy = point[0] - cx, point[1] - cy
+    norm = math.hypot(dx, dy) or 1.0
+    ux, uy = dx / norm, dy / norm
+    car_closing = float(car.velocity[0] * ux + car.velocity[1] * uy)
+    obstacle_closing = float(-(obstacle_velocity[0] * ux + obstacle_velocity[1] * uy))
+    bearing = math.degrees(math.remainder(math.atan2(dy, dx) - car.yaw, 2 * math.pi))
+    return {"time_s": round(time_s, 3), "bearing_deg": round(bearing, 1),
+            "car_velocity": [round(float(v), 3) for v in car.velocity[:2]],
+            "obstacle_velocity": [round(float(v), 3) for v in obstacle_velocity],
+            "car_closing_mps": round(car_closing, 3), "obstacle_closing_mps": round(obstacle_closing, 3),
+            "struck_by": "car" if car_closing >= obstacle_closing else "obstacle"}
 
 
 class OffroadSim:
@@ -120,20 +145,29 @@ class OffroadSim:
         ground, obstacles = self.world.bodies.ground, self.world.bodies.obstacle_event
         ramps = self.world.bodies.ramps
         vertical = np.empty(self.substeps)
-        touched_ramp, airborne, hit = False, 0, None
+        touched_ramp, airborne, hit, contact = False, 0, None, None
         for k in range(self.substeps):
             self.step_physics(command, update_grip=(k % 8 == 0))
             vertical[k] = self.car.vertical_accel
-            touching = {pt[2] for pt in self.client.getContactPoints(bodyA=self.car.body)}
+            points = self.client.getContactPoints(bodyA=self.car.body)
+            touching = {pt[2] for pt in points}
             touched_ramp |= bool(touching & ramps)
             if hit is None:
                 hit_bodies = [b for b in touching if b in obstacles]
-                hit = obstacles[min(hit_bodies)] if hit_bodies else None
+                if hit_bodies:
+                    body = min(hit_bodies)
+                    hit = obstacles[body]
+                    at = next(pt[6] for pt in points if pt[2] == body)
+                    contact = contact_record(self.car.state(), at, self.world.human_velocity(body), self.time)
             airborne += not (touching & ground)
-        self.world.update_humans(self.time)
+        if self.world.reaction is None:
+            self.world.update_humans(self.time)
+        else:  # people who see the car coming wait for it
+            state = self.car.state()
+            self.world.update_humans(self.time, tuple(state.position[:2]), tuple(state.velocity[:2]))
         self.steps += 1
         labels = self._labels(vertical, touched_ramp, airborne / self.substeps, hit is not None)
-        return self._step_result(command, labels, hit)
+        return self._step_result(command, labels, hit, contact)
 
     def step_physics(self, command: Command, n_steps: int = 1, update_grip: bool = True) -> None:
         """Advance physics by n_steps of physics_dt with a command (for lockstep bridges)."""
@@ -171,7 +205,8 @@ class OffroadSim:
         bump = bumpiness(vertical)
         return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold)
 
-    def _step_result(self, command: Command, labels: StepLabels, hit: str | None = None) -> SimStep:
+    def _step_result(self, command: Command, labels: StepLabels, hit: str | None = None,
+                     contact: dict | None = None) -> SimStep:
         state = self.car.state()
         sensors = self.cfg.sensors
         accel, gyro = imu_reading(state, sensors.imu, self.rng)
@@ -188,7 +223,7 @@ class OffroadSim:
         )
         pose = np.array([state.position[0], state.position[1], state.yaw, state.position[2], state.pitch], np.float32)
         reason = self.end_reason(state, labels)
-        return SimStep(obs, labels, pose, command, reason is not None, reason, hit)
+        return SimStep(obs, labels, pose, command, reason is not None, reason, hit, contact)
 
     def end_reason(self, state: CarState, labels: StepLabels, collision_ends: bool = True) -> str | None:
         """Why the episode ends after a step with this state and labels, or None; a car with a bumper

@@ -40,6 +40,27 @@ class WorldBodies:
         return {self.terrain} | self.ramps
 
 
+@dataclass(frozen=True)
+class WalkerReaction:
+    """When a person sees the car coming: within `distance_m`, closing at `closing_mps`, inside their view."""
+
+    enabled: bool = True
+    distance_m: float = 3.0
+    closing_mps: float = 0.2
+    view_deg: float = 100.0
+
+    def waits(self, person: tuple[float, float, float], car_xy: tuple[float, float],
+              car_velocity: tuple[float, float]) -> bool:
+        """Whether the person at (x, y, heading) stops for the car at car_xy moving at car_velocity."""
+        dx, dy = car_xy[0] - person[0], car_xy[1] - person[1]
+        distance = math.hypot(dx, dy)
+        if distance > self.distance_m or distance < 1e-6:
+            return distance < 1e-6
+        closing = -(car_velocity[0] * dx + car_velocity[1] * dy) / distance
+        bearing = abs(math.remainder(math.atan2(dy, dx) - person[2], 2 * math.pi))
+        return closing >= self.closing_mps and math.degrees(bearing) <= self.view_deg / 2
+
+
 class World:
     """A built world in one PyBullet client: bodies, light, and queries used by labels and physics."""
 
@@ -62,6 +83,11 @@ class World:
         self._obstacle_ids = np.array(list(self.bodies.obstacle_event), dtype=np.int64)
         self._obstacle_xy = np.array([[o.x, o.y] for o in layout.obstacles] + [[0.0, 0.0]] * len(layout.humans),
                                      dtype=np.float64).reshape(-1, 2)
+        reaction = cfg.get("walker_reaction") or {}
+        self.reaction = WalkerReaction(**reaction) if reaction.get("enabled") else None
+        self._walked = np.zeros(len(layout.humans))  # each person's own walking clock (stops while they wait)
+        self._waiting = np.zeros(len(layout.humans), dtype=bool)
+        self._human_t = 0.0
         self.update_humans(0.0)
 
     # ---- queries -------------------------------------------------------------------------
@@ -74,16 +100,39 @@ class World:
         d2 = np.sum((self._obstacle_xy - (x, y)) ** 2, axis=1)
         return self._obstacle_ids[d2 < (radius + 2.0) ** 2].tolist()
 
-    def update_humans(self, t: float) -> None:
-        """Place every walking person where their path puts them at time t."""
+    def update_humans(self, t: float, car_xy: tuple[float, float] | None = None,
+                      car_velocity: tuple[float, float] | None = None) -> None:
+        """Place every walking person where their path puts them at time t.
+
+        With `walker_reaction` enabled and the car's position and velocity given, a person who sees
+        the car coming waits (their own walking clock stops) until it no longer approaches them.
+        """
         first_human = len(self.layout.obstacles)
+        dt, self._human_t = max(0.0, t - self._human_t), t
+        if t == 0.0:
+            self._walked[:] = 0.0
         for i, (body, head, path) in enumerate(self.bodies.humans):
-            x, y, heading = path.position(t)
+            if self.reaction is None or car_xy is None or car_velocity is None:
+                self._walked[i] = t
+            else:
+                self._waiting[i] = self.reaction.waits(path.position(self._walked[i]), car_xy, car_velocity)
+                self._walked[i] += 0.0 if self._waiting[i] else dt
+            x, y, heading = path.position(self._walked[i])
             self._obstacle_xy[first_human + i] = (x, y)
             z = self.terrain.height_at(x, y)
             orn = self.client.getQuaternionFromEuler([0, 0, heading])
             self.client.resetBasePositionAndOrientation(body, [x, y, z], orn)
             self.client.resetBasePositionAndOrientation(head, [x, y, z + path.height - 0.12], orn)
+
+    def human_velocity(self, body: int) -> tuple[float, float]:
+        """Walking velocity (m/s, ENU) of the person whose body id this is, (0, 0) while waiting or not a person."""
+        for i, (person, _, path) in enumerate(self.bodies.humans):
+            if person == body:
+                if self._waiting[i]:
+                    return 0.0, 0.0
+                _, _, heading = path.position(self._walked[i])
+                return path.speed * math.cos(heading), path.speed * math.sin(heading)
+        return 0.0, 0.0
 
     # ---- building ------------------------------------------------------------------------
     def _body(self, collision: int, visual: int, pos, yaw: float = 0.0) -> int:

@@ -82,11 +82,14 @@ def score_run(run_dir: Path, control_dt: float, weights: ReturnWeights) -> dict:
     start = math.dist(xy[0], goal)
     end = math.dist(xy[-1], goal)
     reason = (summary.get("final_status") or {}).get("reason") or ""
+    contact = (summary.get("final_status") or {}).get("contact")
     result = outcome(summary["end_reason"])
     return {
         "end_reason": summary["end_reason"],
         "outcome": result,
         "hit": reason.removeprefix("hit ") if reason.startswith("hit ") else None,
+        "contact": contact if result == "collision" else None,
+        "recoveries": max((r["diagnostics"].get("recoveries") or 0 for r in records), default=0),
         "ticks": summary["ticks"],
         "sim_time_s": round(summary["ticks"] * control_dt, 3),
         "start_distance_m": round(start, 3),
@@ -143,6 +146,10 @@ def aggregate(scores: dict[int, dict]) -> dict:
         "collisions": sum(r["outcome"] == "collision" for r in runs),
         "hits": dict(sorted(hits.items(), key=lambda kv: str(kv[0]))),
         "hits_in_camera_view_before": sum(bool((r.get("hit_approach") or {}).get("in_camera_view")) for r in runs),
+        "collisions_car_drove_into": sum((r.get("contact") or {}).get("struck_by") == "car" for r in runs),
+        "collisions_obstacle_reached_car": sum((r.get("contact") or {}).get("struck_by") == "obstacle" for r in runs),
+        "recoveries": sum(r.get("recoveries", 0) for r in runs),
+        "unheeded_warnings": sum(r.get("unheeded_warnings", 0) for r in runs),
         "mean_progress": round(float(np.mean([r["progress"] for r in runs])), 4) if n else None,
         "mean_path_length_m": round(float(np.mean([r["path_length_m"] for r in runs])), 3) if n else None,
         "goal_rate_ci95": proportion_interval(sum(r["outcome"] == "goal" for r in runs), n),
@@ -166,6 +173,12 @@ def markdown(scores: dict[int, dict], totals: dict) -> str:
              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for seed, r in sorted(scores.items()):
         what = f"{r['outcome']} ({r['hit']})" if r["hit"] else r["outcome"]
+        if r.get("contact"):
+            c = r["contact"]
+            what += f", {'car drove into it' if c['struck_by'] == 'car' else 'it reached the car'} at {c['bearing_deg']:+.0f} deg"
+        if r.get("warning_before"):
+            w = r["warning_before"]
+            what += f"; risk {w['risk']:.2f} {w['seconds_before']:g} s before at throttle {w['throttle']:.2f}, {w['speed_m_s']:.1f} m/s"
         if r.get("hit_approach"):
             a = r["hit_approach"]
             what += f", {a['seconds_before']:g} s before at {a['distance_m']:.1f} m, {a['bearing_deg']:+.0f} deg"

@@ -2,8 +2,11 @@
 
 Drives the sim car once per world seed with the configured planner (tools.drive's loop, in
 lockstep, flat out), each run in its own `world_<seed>/` folder, then writes
-closed_loop.json (a score per world and the totals), closed_loop.md and trajectories.png
-into Hydra's output dir. Worlds already driven there are kept, so an interrupted
+closed_loop.json (a score per world and the totals; per collision who ran into whom and the
+riskiest prediction of the 2 s before it; warnings not acted on; recoveries), closed_loop.md,
+trajectories.png and speed_sigma.png (speed over every tick against the plan's uncertainty) into
+Hydra's output dir. `compare_to=DIR/closed_loop.json` pairs the worlds with another evaluation of
+them (McNemar's exact test on goals and collisions, a paired bootstrap of the return). Worlds already driven there are kept, so an interrupted
 evaluation resumes when rerun with the same hydra.run.dir; a rerun with other driving
 settings (planner, vehicle, checkpoint, ...) is refused there.
 """
@@ -25,6 +28,7 @@ from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.cli import user_errors
 from tools.drive import build_planner, check_inputs, drive_once
+from tools.collision_review import lookback, paired_comparison, paired_markdown, plot_speed_against_sigma, unheeded
 from tools.drive_metrics import timing_stats
 from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, path_of, plot_runs, read_records,
                                 score_run, speeds_of)
@@ -33,6 +37,8 @@ FINISHED = "summary.json"
 CUT_SHORT = ("interrupted", "error")  # end reasons of a run that has to be driven again
 SETTINGS = "evaluation_settings.json"  # what every world of a run dir was driven with
 HIT_LOOKBACK_S = 1.0  # where a hit obstacle was this long before the collision
+WARNING_LOOKBACK_S = 2.0  # the riskiest prediction this long before a collision
+WARNING_RISK = 0.5  # a tick predicting at least this risk and still driving is a warning not acted on
 
 
 def _interrupt(signum, frame) -> None:
@@ -80,6 +86,19 @@ def check_settings(out_dir: Path, settings: dict) -> None:
                          "use a new hydra.run.dir")
 
 
+def check_reference(cfg: DictConfig) -> None:
+    """compare_to, when given, must be another evaluation's closed_loop.json (ValueError naming the key)."""
+    path = cfg.get("compare_to")
+    if not path:
+        return
+    try:
+        worlds = json.loads(Path(path).read_text())["worlds"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise ValueError(f"compare_to={path}: not a closed_loop.json of tools.evaluate_drive ({exc})") from None
+    if not isinstance(worlds, dict):
+        raise ValueError(f"compare_to={path}: its worlds are not a mapping of world seed to score")
+
+
 def world_seeds(cfg: DictConfig) -> list[int]:
     """The world seeds an evaluation drives: first_world .. first_world + worlds - 1."""
     return list(range(int(cfg.first_world), int(cfg.first_world) + int(cfg.worlds)))
@@ -106,15 +125,26 @@ def score_worlds(cfg: DictConfig, out_dir: Path) -> tuple[dict, str, Path]:
         if score["hit"]:
             score["hit_approach"] = hit_approach(out_dir / f"world_{seed}", layouts[seed], score["hit"], HIT_LOOKBACK_S,
                                                  float(sim_cfg.control_dt), sim_cfg.sensors.camera)
-    totals = aggregate(scores)
     records = {seed: read_records(out_dir / f"world_{seed}" / "drive.jsonl") for seed in seeds}
+    control_dt = float(sim_cfg.control_dt)
+    for seed, score in scores.items():
+        score["unheeded_warnings"] = unheeded(records[seed], WARNING_RISK)
+        if score["outcome"] == "collision":
+            score["warning_before"] = lookback(records[seed], WARNING_LOOKBACK_S, control_dt)
+    totals = aggregate(scores)
     totals["planning_ms"] = timing_stats([record for seed in seeds for record in records[seed]])
     # the model the planner drove (planner=badgr names its own; pursuit has none), not the top-level default
     result = {"planner": cfg.planner._target_, "checkpoint": cfg.planner.get("checkpoint"), "world": cfg.vehicle.world,
               "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}
-    (out_dir / "closed_loop.json").write_text(json.dumps(result, indent=2))
     table = markdown(scores, totals)
+    if cfg.get("compare_to"):
+        reference = json.loads(Path(cfg.compare_to).read_text())["worlds"]
+        result["paired"] = paired_comparison(scores, {int(k): v for k, v in reference.items()})
+        result["paired"]["reference"] = str(cfg.compare_to)
+        table += "\n\n" + paired_markdown(result["paired"], str(cfg.compare_to))
+    (out_dir / "closed_loop.json").write_text(json.dumps(result, indent=2))
     (out_dir / "closed_loop.md").write_text(table + "\n")
+    plot_speed_against_sigma(records, out_dir / "speed_sigma.png")
     runs = {seed: (*path_of(records[seed]), scores[seed], layouts[seed], speeds_of(records[seed])) for seed in seeds}
     return result, table, plot_runs(runs, out_dir / "trajectories.png")
 
@@ -132,6 +162,7 @@ def main(cfg: DictConfig) -> None:
     signal.signal(signal.SIGTERM, _interrupt)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     with user_errors("tools.evaluate_drive", ValueError):  # CheckpointError is one
+        check_reference(cfg)
         check_inputs(cfg)
         check_settings(out_dir, driving_settings(cfg))
     try:
@@ -145,7 +176,9 @@ def main(cfg: DictConfig) -> None:
     print(table)
     plan = totals["planning_ms"].get("plan_time", {})
     print(f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions "
-          f"({totals['hits_in_camera_view_before']} of them in the camera's view {HIT_LOOKBACK_S:g} s before), "
+          f"({totals['collisions_car_drove_into']} the car drove into, {totals['collisions_obstacle_reached_car']} "
+          f"reached the car; {totals['hits_in_camera_view_before']} in the camera's view {HIT_LOOKBACK_S:g} s before), "
+          f"{totals['recoveries']} recoveries, {totals['unheeded_warnings']} warnings not acted on, "
           f"mean progress {totals['mean_progress']:.0%}, mean return {totals['mean_return']:.1f}, "
           f"speed {totals['mean_speed_m_s']:.2f} m/s, planning {plan.get('median_ms', float('nan')):.1f} ms median")
     print(f"results: {out_dir / 'closed_loop.json'}, {out_dir / 'closed_loop.md'}, {figure}")

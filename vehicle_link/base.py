@@ -27,6 +27,7 @@ class VehicleStatus:
     watchdog_trips: int = 0
     done: bool = False
     end_reason: str | None = None
+    contact: dict | None = None  # how a collision happened, where the vehicle can tell (the sim: sim.simulator.contact_record)
 
     def as_dict(self) -> dict:
         """JSON-ready dict (infinite ages become None)."""

@@ -88,6 +88,7 @@ class SimVehicle(Vehicle):
             clamped_commands=self.gate.clamped,
             done=done,
             end_reason=self._step.end_reason if done else None,
+            contact=self._step.contact if done else None,
         )
 
     def stop(self) -> None:

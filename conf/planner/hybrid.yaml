@@ -1,5 +1,6 @@
 # The paper's hybrid planner (planner/planners/hybrid.py): MHE estimate -> CMA-ES steering over the
-# ensemble (BADGR reward) -> throttle NMPC trading speed against the ensemble's uncertainty.
+# ensemble (BADGR reward, risk and uncertainty) -> throttle NMPC trading speed against the expected
+# collision cost and the ensemble's uncertainty -> stop rule -> backup recovery.
 # Every stage is its own config group: planner/optimizer=cem, planner/nmpc=cmaes, ... swap one box.
 defaults:
   - optimizer: cmaes
@@ -25,6 +26,45 @@ image_slow_after_s: 0.5
 image_stop_after_s: 1.5
 seed: 0                       # seeds the optimizer and the NMPC
 threads: 1                    # torch threads of the drive process (null: torch's default)
+risk_weight: 1.0              # steering cost per unit of summed risk-averse obstacle risk (on top of BADGR's reward)
+berth_m: 1.0                  # a scored path within this of the chosen one lends it its predicted person risk
+# The last layers (planner/control/safety.py, caution.py); a study swaps or tunes one by override,
+# e.g. planner.stop_rule.threshold=0.6, planner.risk.kappa=0, planner.recovery=null.
+risk:                         # per-step obstacle risk: mean + kappa x std over the members
+  _target_: planner.control.safety.RiskModel
+  kappa: 1.0
+  person_weight: 1.5          # a predicted person counts 1.5 times its probability
+caution:                      # uncertainty against the checkpoint's in-distribution quantile
+  _target_: planner.control.caution.UncertaintyCaution
+  weight: 0.3                 # steering cost per step at the reference sigma
+  level: 0.95                 # the reference: this quantile of the validation split's sigma, per step
+  cap: 10.0
+  speed_limit: true           # the speed limit falls with sigma above the reference
+  v_max: ${..nmpc.v_max}
+  v_min: 1.0                  # m/s at high_ratio x the reference and beyond
+  high_ratio: 8.0
+  steps: 3                    # of the chosen plan whose sigma sets the limit
+  fallback_sigma: 0.1         # nats, for a checkpoint without quantiles (a warning says so)
+stop_rule:                    # brake for a predicted obstacle within the stopping distance
+  _target_: planner.control.safety.StopRule
+  threshold: 0.5
+  release: 0.35               # once braking, the car holds until the risk falls below this
+  reaction_s: 0.3
+  brake_decel_mps2: 5.0       # below the racecar's 9 (drag brake 4 + brake 5): loose ground
+  margin_m: 0.3
+  min_steps: 2
+person_memory:                # walking pace while a person seen near the path may still walk into it
+  _target_: planner.control.safety.PersonMemory
+  threshold: 0.5             # of the weighted person risk (person_weight x probability, risk-averse)
+  hold_s: 2.0
+  speed_mps: 1.2
+recovery:                     # back off with the wheel that turns the nose toward the way out
+  _target_: planner.control.safety.BackupRecovery
+  stuck_s: 1.0
+  backup_s: 1.2
+  throttle: -0.6
+  max_tries: 4
+  cooldown_s: 1.0
 optimizer:
   _partial_: true             # completed with the planner's seed
 nmpc:

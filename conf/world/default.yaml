@@ -28,6 +28,11 @@ obstacles:
   human:          {count: 10, speed_mps: [0.5, 1.5], path_length_m: [6.0, 16.0],
                    clearance_m: 0.5,          # walking line to the surface of any tree, rock or mound
                    start_clearance_m: 4.0}    # walking line beyond start_clear_radius_m from the start
+walker_reaction:             # a person who sees the car coming stops walking until it has passed
+  enabled: false             # off: people walk blind to the car (the harder test)
+  distance_m: 3.0            # the car within this of the person...
+  closing_mps: 0.2           # ...and approaching them at least this fast
+  view_deg: 100.0            # ...inside this field of view around their walking direction
 jumps:
   count: 10
   length_m: [1.6, 2.4]

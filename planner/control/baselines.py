@@ -7,6 +7,7 @@ by config (planner/nmpc=fixed, planner/estimator=measured) changes one box and n
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Callable
 
@@ -32,14 +33,15 @@ class FixedThrottle:
 
     def solve(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray,
               query: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-              warm_start: np.ndarray | None = None) -> NMPCResult:
-        """The constant plan, with the ensemble's sigma and risk along it (one query of one sequence)."""
+              warm_start: np.ndarray | None = None, speed_limit: float = math.inf) -> NMPCResult:
+        """The constant plan, with the ensemble's sigma and risk along it (one query of one sequence);
+        a fixed throttle knows no speed limit."""
         start = time.perf_counter()
         throttle = np.full(self.horizon, self.throttle)
         controls = np.stack([np.asarray(steering, dtype=float), throttle], axis=-1)
         speed = rollout(np.asarray(x0, dtype=float), controls, np.asarray(theta, dtype=float), self.dt, self.constants)[:, 3]
         sigma, risk = query(throttle[None])
-        return NMPCResult(throttle, speed, sigma[0], risk[0], 0.0, 0.0, 0.0, 0.0, "ok",
+        return NMPCResult(throttle, speed, sigma[0], risk[0], 0.0, 0.0, 0.0, 0.0, 0.0, "ok",
                           time.perf_counter() - start, 0, 1)
 
 

@@ -1,13 +1,18 @@
 """The paper's vehicle model (Verschueren et al. 2014, plus slope), written once and run three ways.
 
 State `[X, Y, psi, V, phi]` (local ENU metres, yaw rad, forward speed m/s, pitch rad nose up),
-input `[steer, D]` (the Command's steer in [-1, 1] and throttle duty in [0, 1]); the steering
+input `[steer, D]` (the Command's steer in [-1, 1] and signed throttle in [-1, 1]); the steering
 angle is `delta = steer * max_steer_rad`:
 
     dX   = V cos(psi + C1 delta)          dY = V sin(psi + C1 delta)
     dpsi = V delta C2
-    dV   = (Cm1 - Cm2 V) D - Cr2 V|V| - Cr0 tanh(V / V_STOP) - V|V| delta^2 C2 C1^2 - g sin(phi)
+    dV   = motor(V, D) - Cr2 V|V| - Cr0 tanh(V / V_STOP) - V|V| delta^2 C2 C1^2 - g sin(phi)
     dphi = 0
+
+motor(V, D) = (Cm1 - Cm2 V) D for D >= 0, the paper's. A negative D is the ESC's brake while the
+car rolls forward, `brake_decel |D|`, and its reverse once it stands, `rf (Cm1 + Cm2 V / rf) D` with
+rf = `reverse_fraction` (half the force and top speed backwards); the two blend smoothly around
+V_REVERSE, so casadi differentiates it. Both are constants of the car, not identified.
 
 The resistances oppose the motion in both directions: the rolling resistance Cr0 is smoothed
 through tanh so that a standing car is not pushed backwards (the paper's constant Cr0 would),
@@ -34,6 +39,7 @@ STATE = ("X", "Y", "psi", "V", "phi")
 INPUT = ("steer", "D")
 PARAMETERS = ("C1", "C2", "Cm1", "Cm2", "Cr2", "Cr0")
 V_STOP = 0.1  # m/s: speed scale of the smoothed rolling resistance
+V_REVERSE = 0.15  # m/s: below this forward speed a negative throttle reverses instead of braking
 SUBSTEP_S = 0.1  # longest RK4 substep; a 0.6-s planned step takes 6
 
 
@@ -49,6 +55,8 @@ class VehicleParams:
     Cr0: float = 0.7  # m/s^2, rolling resistance
     g: float = 9.81
     max_steer_rad: float = 0.55  # steering angle at steer = 1
+    brake_decel: float = 5.0  # m/s^2 at full brake (throttle -1) on top of the resistances
+    reverse_fraction: float = 0.5  # of the motor's force and top speed, backwards
 
     def __post_init__(self) -> None:
         """Refuse missing, non-finite or non-positive values by name (a bad dynamics file fails here)."""
@@ -56,8 +64,9 @@ class VehicleParams:
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"vehicle parameter {f.name} must be a finite number, got {value!r}")
-        if self.max_steer_rad <= 0 or self.g <= 0 or self.Cm1 <= 0 or self.C2 <= 0:
-            raise ValueError("vehicle parameters Cm1, C2, g and max_steer_rad must be positive")
+        if min(self.max_steer_rad, self.g, self.Cm1, self.C2, self.brake_decel, self.reverse_fraction) <= 0:
+            raise ValueError("vehicle parameters Cm1, C2, g, max_steer_rad, brake_decel and reverse_fraction "
+                             "must be positive")
         if min(self.Cm2, self.Cr2, self.Cr0, self.C1) < 0:
             raise ValueError("vehicle parameters C1, Cm2, Cr2 and Cr0 must not be negative")
 
@@ -114,6 +123,15 @@ def _namespace(x):
                            split=lambda a: [a[..., i] for i in range(a.shape[-1])], stack=lambda parts: np.stack(parts, -1))
 
 
+def motor(v, duty, cm1, cm2, constants: VehicleParams, ops):
+    """Acceleration from the ESC at a signed throttle: drive, brake while rolling forward, reverse standing."""
+    forward, backward = 0.5 * (duty + ops.abs(duty)), 0.5 * (duty - ops.abs(duty))  # D >= 0 and D <= 0 parts
+    rolling = 0.5 * (1.0 + ops.tanh((v - V_REVERSE) / (0.5 * V_STOP)))  # 1 rolling forward, 0 standing or backing
+    rf = constants.reverse_fraction
+    return ((cm1 - cm2 * v) * forward
+            + backward * (rolling * constants.brake_decel + (1.0 - rolling) * rf * (cm1 + cm2 * v / rf)))
+
+
 def derivative(state, control, theta, constants: VehicleParams):
     """d state / dt for state (..., 5), control (..., 2), parameters theta (..., 6) in PARAMETERS order.
 
@@ -126,7 +144,7 @@ def derivative(state, control, theta, constants: VehicleParams):
     delta = steer * constants.max_steer_rad
     heading = psi + c1 * delta
     v_abs_v = v * ops.abs(v)
-    dv = ((cm1 - cm2 * v) * duty - cr2 * v_abs_v - cr0 * ops.tanh(v / V_STOP)
+    dv = (motor(v, duty, cm1, cm2, constants, ops) - cr2 * v_abs_v - cr0 * ops.tanh(v / V_STOP)
           - v_abs_v * delta**2 * c2 * c1**2 - constants.g * ops.sin(phi))
     return ops.stack([v * ops.cos(heading), v * ops.sin(heading), v * delta * c2, dv, 0.0 * phi])
 

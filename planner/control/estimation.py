@@ -67,8 +67,8 @@ class Measurement:
                 raise ValueError(f"measurement {f.name} must be a finite number, got {value!r}")
         if not -1.0 <= self.steer <= 1.0:
             raise ValueError(f"measurement steer must be in [-1, 1], got {self.steer}")
-        if not 0.0 <= self.throttle <= 1.0:
-            raise ValueError(f"measurement throttle must be in [0, 1], got {self.throttle}")
+        if not -1.0 <= self.throttle <= 1.0:
+            raise ValueError(f"measurement throttle must be in [-1, 1] (negative: brake or reverse), got {self.throttle}")
 
     @classmethod
     def from_observation(cls, observation: Observation, steer: float, throttle: float) -> "Measurement":

@@ -3,9 +3,12 @@
 Over D_0..D_{H-1} in [0, 1], subject to the vehicle model (RK4 at the planned step dt) and the
 speed limit V_t <= v_max, it maximises
 
-    J = beta_sigma * mean_t (sigma_ref / sigma_t)^2 + beta_v * mean_t (V_t / v_max)^2 - penalty,
+    J = beta_sigma * mean_t (sigma_ref / sigma_t)^2 + beta_v * mean_t (V_t / v_max)^2
+        - risk_weight * mean_t risk_t(V_t) - penalty,
 
-the paper's sum_t beta_sigma / sigma_t^2 + beta_V V_t^2 rescaled. sigma_t is the ensemble's
+the paper's sum_t beta_sigma / sigma_t^2 + beta_V V_t^2 rescaled, less the expected cost of what
+the ensemble predicts along the plan at the speed it chooses (risk_t(V_t): the probability of
+meeting an obstacle at step t, the steering's collision cost per step). sigma_t is the ensemble's
 epistemic uncertainty at model step t (t = 1..H) and V_t the planned speed at the end of planned
 step t, the speed that answer was asked at. Scaling: sigma_ref is the smallest sigma among the
 sequences queried this tick, so the uncertainty term is about 1 at the least uncertain queried
@@ -23,8 +26,9 @@ makes any rise of sigma with speed count, however small sigma is; near zero thro
 uncertainty is lowest (a standing car looks safe), so with the paper's beta_sigma = 10 that
 reference keeps the car standing.
 
-The speed limit is max(v_max, speed at zero throttle) per step, so a car already above v_max
-is asked to slow as fast as it can, never for the impossible. The optional chance constraint
+The speed limit is max(min(v_max, the tick's `speed_limit`), speed at zero throttle) per step, so
+a car already above it is asked to slow as fast as it can, never for the impossible; the planner
+lowers the tick's limit where the ensemble is unsure or a person was seen. The optional chance constraint
 `risk_limit` caps the predicted per-step obstacle/collision probability: logit risk_t(V_t) <=
 logit(risk_limit) + s_t with slack s_t >= 0 costing `constraint_penalty` x mean_t s_t, so the
 problem stays feasible and, where even a standstill is too risky, the plan takes the least risky
@@ -70,7 +74,7 @@ class NMPCResult:
 
     speed holds V_0..V_H; sigma and risk are the surrogate's (ipopt, sqpmethod) or the
     ensemble's (cmaes) values at the plan, NaN when the solve failed. objective =
-    uncertainty_term + speed_term - penalty_term. solve_time_s excludes the time inside `query`.
+    uncertainty_term + speed_term - risk_term - penalty_term. solve_time_s excludes the time inside `query`.
     """
 
     throttle: np.ndarray  # (H,)
@@ -80,6 +84,7 @@ class NMPCResult:
     objective: float
     uncertainty_term: float
     speed_term: float
+    risk_term: float
     penalty_term: float
     status: str  # "ok" | "solver_failed"
     solve_time_s: float
@@ -121,7 +126,7 @@ class _SurrogateNLP:
     """
 
     def __init__(self, constants: VehicleParams, horizon: int, dt: float, beta_sigma: float, beta_v: float,
-                 v_max: float, risk_limit: float | None, constraint_penalty: float, plugin: str,
+                 v_max: float, risk_weight: float, risk_limit: float | None, constraint_penalty: float, plugin: str,
                  max_iter: int, tol: float, solver_options: Mapping, saturating: bool) -> None:
         """Build the casadi rollout of the planned speeds and the NLP solver."""
         h = horizon
@@ -144,12 +149,14 @@ class _SurrogateNLP:
         z = _quadratic(log_sigma, u)  # log(sigma / sigma_ref)
         confidence = 1.0 / (1.0 + casadi.exp(2.0 * z)) if saturating else casadi.exp(-2.0 * z)
         uncertainty = beta_sigma * casadi.sum1(confidence) / h
-        objective = -(uncertainty + beta_v * casadi.sum1(u * u) / h)
-        variables, params, constraints = [duty, speed], [x0, theta, steer, casadi.vec(log_sigma)], dynamics
+        risk_logit = casadi.SX.sym("risk_logit", h, 3)
+        expected_cost = risk_weight * casadi.sum1(1.0 / (1.0 + casadi.exp(-_quadratic(risk_logit, u)))) / h
+        objective = -(uncertainty + beta_v * casadi.sum1(u * u) / h) + expected_cost
+        variables, constraints = [duty, speed], dynamics
+        params = [x0, theta, steer, casadi.vec(log_sigma), casadi.vec(risk_logit)]
         if risk_limit is not None:
-            risk_logit, slack = casadi.SX.sym("risk_logit", h, 3), casadi.SX.sym("s", h)
+            slack = casadi.SX.sym("s", h)
             variables.append(slack)
-            params.append(casadi.vec(risk_logit))
             constraints.append(_quadratic(risk_logit, u) - slack)
             objective += constraint_penalty * casadi.sum1(slack) / h
         nlp = {"x": casadi.vertcat(*variables), "p": casadi.vertcat(*params),
@@ -164,12 +171,11 @@ class _SurrogateNLP:
         """(throttle (H,) or None when the solver did not succeed, iterations) from D, V_1..V_H guesses."""
         h = self.horizon
         log_sigma = surrogate.log_sigma - np.array([log_sigma_ref, 0.0, 0.0])
-        params = [x0, theta, steering, log_sigma.ravel(order="F")]
+        params = [x0, theta, steering, log_sigma.ravel(order="F"), surrogate.risk_logit.ravel(order="F")]
         start = [guess, np.minimum(guess_speed, speed_bound)]
         lbx, ubx = [np.zeros(h), np.full(h, -np.inf)], [np.ones(h), speed_bound]
         lbg, ubg = [np.zeros(h)], [np.zeros(h)]
         if self.risk_limit is not None:
-            params.append(surrogate.risk_logit.ravel(order="F"))
             start.append(slack_guess)
             lbx.append(np.zeros(h))
             ubx.append(np.full(h, np.inf))
@@ -230,7 +236,7 @@ class ThrottleNMPC:
     """The throttle sequence along a fixed steering plan that maximises J (module docstring)."""
 
     def __init__(self, constants: VehicleParams, horizon: int, dt: float = 0.2, beta_sigma: float = 10.0,
-                 beta_v: float = 1.0, v_max: float = 3.0,
+                 beta_v: float = 1.0, v_max: float = 3.0, risk_weight: float = 0.0,
                  throttle_levels: tuple[float, ...] | list[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
                  solver: str = "ipopt", risk_limit: float | None = None, constraint_penalty: float = 1000.0,
                  ridge: float = 1e-3, max_iter: int = 100, tol: float = 1e-6, population: int = 24,
@@ -244,14 +250,15 @@ class ThrottleNMPC:
         casadi nlpsol options, e.g. {"ipopt.hessian_approximation": "limited-memory"});
         `population`, `generations`, `cma_sigma0` (initial step size in throttle units) and `seed`
         drive CMA-ES. `sigma_ref` (nats) picks the saturating uncertainty term of the module doc;
-        None keeps the per-tick reference.
+        None keeps the per-tick reference. `risk_weight` weighs the mean predicted risk along the plan
+        against the speed term (0: the paper's objective).
         """
         levels = tuple(float(level) for level in throttle_levels)
         _require(_integer(horizon, 1), "horizon", f"must be an integer >= 1, got {horizon!r}")
         for key, value in (("dt", dt), ("v_max", v_max), ("tol", tol), ("ridge", ridge),
                            ("constraint_penalty", constraint_penalty), ("cma_sigma0", cma_sigma0)):
             _require(math.isfinite(value) and value > 0, key, f"must be a positive number, got {value!r}")
-        for key, value in (("beta_sigma", beta_sigma), ("beta_v", beta_v)):
+        for key, value in (("beta_sigma", beta_sigma), ("beta_v", beta_v), ("risk_weight", risk_weight)):
             _require(math.isfinite(value) and value >= 0, key, f"must be >= 0, got {value!r}")
         _require(beta_sigma + beta_v > 0, "beta_sigma", "and beta_v are both 0: nothing to optimise")
         _require(sigma_ref is None or (math.isfinite(sigma_ref) and sigma_ref > 0), "sigma_ref",
@@ -266,6 +273,7 @@ class ThrottleNMPC:
         _require(_integer(generations, 1), "generations", f"must be an integer >= 1, got {generations!r}")
         self.constants, self.horizon, self.dt = constants, horizon, float(dt)
         self.beta_sigma, self.beta_v, self.v_max = float(beta_sigma), float(beta_v), float(v_max)
+        self.risk_weight = float(risk_weight)
         self.levels = np.array(levels)
         self.solver, self.risk_limit = solver, risk_limit
         self.sigma_ref = None if sigma_ref is None else float(sigma_ref)
@@ -273,7 +281,7 @@ class ThrottleNMPC:
         self.population, self.generations, self.cma_sigma0 = int(population), int(generations), float(cma_sigma0)
         self.seed = seed
         self._nlp = None if solver == "cmaes" else _SurrogateNLP(
-            constants, horizon, self.dt, self.beta_sigma, self.beta_v, self.v_max, risk_limit,
+            constants, horizon, self.dt, self.beta_sigma, self.beta_v, self.v_max, self.risk_weight, risk_limit,
             self.constraint_penalty, solver, int(max_iter), float(tol), solver_options or {}, sigma_ref is not None)
         self._candidate_speeds = None if self._nlp is None else self._nlp.speeds.map(len(levels) + 2)
         self.reset()
@@ -284,8 +292,10 @@ class ThrottleNMPC:
         self.rng = np.random.default_rng(self.seed)
 
     def solve(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray, query: Query,
-              warm_start: np.ndarray | None = None) -> NMPCResult:
+              warm_start: np.ndarray | None = None, speed_limit: float = math.inf) -> NMPCResult:
         """Plan the throttle along `steering` (H,) from state x0 (5,) with parameters theta (6,).
+
+        `speed_limit` (m/s) lowers v_max for this tick.
 
         `query(throttles (P, H)) -> (sigma (P, H), risk (P, H))` is one batched ensemble call
         along this steering. A solver failure or unusable answers give status "solver_failed"
@@ -301,17 +311,20 @@ class ThrottleNMPC:
         else:
             guess = None
         timed = _TimedQuery(query)
+        if not speed_limit > 0:
+            raise ValueError(f"speed_limit must be positive, got {speed_limit}")
+        v_limit = min(self.v_max, float(speed_limit))
         if self._nlp is None:
-            result = self._solve_cmaes(x0, theta, steering, timed, guess)
+            result = self._solve_cmaes(x0, theta, steering, timed, guess, v_limit)
         else:
-            result = self._solve_nlp(x0, theta, steering, timed, guess)
+            result = self._solve_nlp(x0, theta, steering, timed, guess, v_limit)
         self._previous = result.throttle if result.status == "ok" else None
         result.solve_time_s = time.perf_counter() - start - timed.seconds
         result.queried = timed.count
         return result
 
     def _solve_nlp(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray, timed: _TimedQuery,
-                   guess: np.ndarray | None) -> NMPCResult:
+                   guess: np.ndarray | None, v_limit: float) -> NMPCResult:
         """Query the levels, fit the surrogate, solve the NLP from the best candidate start."""
         h = self.horizon
         levels = np.repeat(self.levels[:, None], h, axis=1)
@@ -319,7 +332,7 @@ class ThrottleNMPC:
         rows = np.vstack([np.zeros(h), levels, np.zeros(h) if guess is None else guess])
         speeds = np.asarray(self._candidate_speeds(x0, theta, steering, rows.T), dtype=np.float64).T
         zero_speed = speeds[0]
-        speed_bound = np.maximum(self.v_max, zero_speed[1:] + 1e-6)
+        speed_bound = np.maximum(v_limit, zero_speed[1:] + 1e-6)
         answers = timed(levels)
         if answers is None:
             return self._failed(zero_speed, 0)
@@ -342,14 +355,14 @@ class ThrottleNMPC:
         return _result(throttle, speed, plan_sigma, surrogate.risk(speed[1:]), terms, iterations)
 
     def _solve_cmaes(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray, timed: _TimedQuery,
-                     guess: np.ndarray | None) -> NMPCResult:
+                     guess: np.ndarray | None, v_limit: float) -> NMPCResult:
         """CMA-ES over throttle sequences, scored on the exact answers of `query`."""
         h = self.horizon
         candidates = np.repeat(self.levels[:, None], h, axis=1)
         if guess is not None:
             candidates = np.vstack([candidates, guess])
         zero_speed = self._rollout(x0, theta, steering, np.zeros((1, h)))[0]
-        speed_bound = np.maximum(self.v_max, zero_speed[1:] + 1e-6)
+        speed_bound = np.maximum(v_limit, zero_speed[1:] + 1e-6)
         answers = timed(candidates)
         if answers is None:
             return self._failed(zero_speed, 0)
@@ -379,14 +392,15 @@ class ThrottleNMPC:
         return _result(throttle, speed, plan_sigma, plan_risk, best_terms, self.generations)
 
     def _terms(self, speed: np.ndarray, sigma: np.ndarray, logit_risk: np.ndarray, sigma_ref: float,
-               speed_bound: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(uncertainty, speed, penalty) terms (P,) of J for speeds V_1..V_H, sigma and logit risk (P, H)."""
+               speed_bound: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(uncertainty, speed, risk, penalty) terms (P,) of J for speeds V_1..V_H, sigma and logit risk (P, H)."""
         ratio = (sigma / sigma_ref) ** 2
         confidence = 1.0 / (1.0 + ratio) if self.sigma_ref is not None else 1.0 / ratio
         uncertainty = self.beta_sigma * np.mean(confidence, axis=-1)
         speed_term = self.beta_v * np.mean((speed / self.v_max) ** 2, axis=-1)
+        risk_term = self.risk_weight * np.mean(1.0 / (1.0 + np.exp(-logit_risk)), axis=-1)
         excess = np.maximum(speed - speed_bound, 0.0) / self.v_max + self._excess_risk(logit_risk)
-        return uncertainty, speed_term, self.constraint_penalty * np.mean(excess, axis=-1)
+        return uncertainty, speed_term, risk_term, self.constraint_penalty * np.mean(excess, axis=-1)
 
     def _sigma_ref(self, sigma: np.ndarray) -> float:
         """The configured reference, or the least uncertain answer at the levels of this tick."""
@@ -408,21 +422,21 @@ class ThrottleNMPC:
         """The safe plan: zero throttle, the speeds it implies, nothing known of sigma or risk."""
         unknown = np.full(self.horizon, np.nan)
         return NMPCResult(np.zeros(self.horizon), zero_speed, unknown, unknown.copy(), math.nan, math.nan,
-                          math.nan, math.nan, "solver_failed", 0.0, iterations, 0)
+                          math.nan, math.nan, math.nan, "solver_failed", 0.0, iterations, 0)
 
 
-def _objective(terms: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
-    """J = uncertainty term + speed term - penalty."""
-    uncertainty, speed, penalty = terms
-    return uncertainty + speed - penalty
+def _objective(terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """J = uncertainty term + speed term - risk term - penalty."""
+    uncertainty, speed, risk, penalty = terms
+    return uncertainty + speed - risk - penalty
 
 
 def _result(throttle: np.ndarray, speed: np.ndarray, sigma: np.ndarray, risk: np.ndarray,
             terms: tuple, iterations: int) -> NMPCResult:
     """A successful plan; solve time and query count are filled in by `solve`."""
-    uncertainty, speed_term, penalty = (float(np.squeeze(term)) for term in terms)
-    return NMPCResult(throttle, speed, sigma, risk, uncertainty + speed_term - penalty, uncertainty,
-                      speed_term, penalty, "ok", 0.0, iterations, 0)
+    uncertainty, speed_term, risk_term, penalty = (float(np.squeeze(term)) for term in terms)
+    return NMPCResult(throttle, speed, sigma, risk, uncertainty + speed_term - risk_term - penalty, uncertainty,
+                      speed_term, risk_term, penalty, "ok", 0.0, iterations, 0)
 
 
 def _require(condition: bool, key: str, message: str) -> None:

@@ -2,9 +2,14 @@
 
     Observation -> MHE (state [X, Y, psi, V, phi] and drifting parameters)
                 -> steering optimizer (CMA-ES by default) maximising the BADGR reward over the
-                   ensemble's mean predictions, one batched call per generation
-                -> throttle NMPC trading speed against the ensemble's uncertainty along that steering
-                -> Command (first step of both plans) and diagnostics
+                   ensemble's mean predictions less the risk-averse obstacle risk and the
+                   uncertainty along each candidate, one batched call per generation
+                -> throttle NMPC trading speed against the expected collision cost and the
+                   ensemble's uncertainty along that steering, under a speed limit that falls with
+                   the uncertainty and near a remembered person
+                -> stop rule: a predicted obstacle within the stopping distance brakes the car
+                -> backup recovery when the car stands blocked
+                -> Command (first step of both plans, or the brake, or the backup) and diagnostics
 
 The image is encoded once per tick and reused by every ensemble call of the tick. Any failure
 of a stage, non-finite estimate or an overrun of the tick's deadline gives the safe command
@@ -22,18 +27,29 @@ from typing import Callable
 import numpy as np
 import torch
 
-from offroad_types import EVENT_INDEX, OBSTACLE_CLASSES, Command, Observation
+from offroad_types import Command, Observation
+from planner.control.caution import UncertaintyCaution
 from planner.control.dynamics import VehicleParams, load_dynamics
 from planner.control.estimation import Measurement, MovingHorizonEstimator
 from planner.control.nmpc import ThrottleNMPC
 from planner.control.optimizers import TrajectoryOptimizer
 from planner.control.reward import BadgrReward
+from planner.control.safety import BackupRecovery, PersonMemory, RiskModel, StopRule
+from planner.models.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
 from planner.planners.learned import FRAME_STEP_S, Candidates, EnsemblePlanner, Situation
 
 log = logging.getLogger(__name__)
 
-OBSTACLES = [EVENT_INDEX[name] for name in OBSTACLE_CLASSES]
-UNCERTAINTY_TERMS = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
+STANDING_MPS = 0.15  # below this forward speed a brake command would reverse: hold at neutral instead
+THROTTLE_DEADBAND = 0.02  # a planned throttle below this is neutral, so the ESC's drag brake holds the car
+# Prediction.uncertainty()'s terms, each computed only when the planner weighs it
+UNCERTAINTY_TERMS = {
+    "event_mi": lambda p: categorical_mi(p.event_probs),
+    "collision_mi": lambda p: bernoulli_mi(p.collision),
+    "bumpy_mi": lambda p: bernoulli_mi(p.bumpy),
+    "kl_paide": lambda p: kl_paide(p.disp_mean, p.disp_var),
+    "bhattacharyya_paide": lambda p: bhattacharyya_paide(p.disp_mean, p.disp_var),
+}
 SIGMA_FLOOR = 1e-4  # nats: the NMPC divides by sigma^2
 
 
@@ -47,6 +63,13 @@ class HybridPlanner(EnsemblePlanner):
         nmpc: Callable[..., ThrottleNMPC],
         estimator: Callable[..., MovingHorizonEstimator],
         reward: BadgrReward,
+        risk: RiskModel | None = None,
+        caution: UncertaintyCaution | None = None,
+        stop_rule: StopRule | None = None,
+        person_memory: PersonMemory | None = None,
+        recovery: BackupRecovery | None = None,
+        risk_weight: float = 1.0,
+        berth_m: float = 1.0,
         dynamics: str | Path | None = None,
         goal: list[float] | tuple[float, float] | None = None,
         goal_latlon: list[float] | tuple[float, float] | None = None,
@@ -73,6 +96,10 @@ class HybridPlanner(EnsemblePlanner):
         candidates are scored at before any NMPC plan exists (then the last plan, shifted).
         `deadline_s` bounds the tick (None: no bound, as lockstep evaluations use so that their
         results do not depend on the machine); the optimizer gets it less `nmpc_reserve_s`.
+        The last layers (planner/control/safety.py, caution.py) are optional: `risk` (None: the
+        ensemble mean, kappa 0), `caution`, `stop_rule`, `person_memory`, `recovery` (None: off).
+        `risk_weight` weighs the summed risk in the steering cost; a candidate whose predicted path
+        passes within `berth_m` of the chosen one lends it its person risk.
         """
         super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, slow_radius_m, image_slow_after_s,
                          image_stop_after_s, threads)
@@ -95,6 +122,13 @@ class HybridPlanner(EnsemblePlanner):
         self.nmpc = nmpc(constants=self.params, horizon=self.horizon, dt=self.dt, seed=int(seed))
         self.estimator = estimator(params=self.params, dt=FRAME_STEP_S)
         self.uncertainty = tuple(uncertainty)
+        if not (math.isfinite(risk_weight) and risk_weight >= 0 and berth_m >= 0):
+            raise ValueError(f"planner.risk_weight and planner.berth_m must be >= 0, got {risk_weight}, {berth_m}")
+        self.risk_model = risk if risk is not None else RiskModel(kappa=0.0, person_weight=1.0)
+        self.risk_weight, self.berth_m = float(risk_weight), float(berth_m)
+        self.caution, self.stop_rule, self.person_memory, self.recovery = caution, stop_rule, person_memory, recovery
+        if self.caution is not None:
+            self.caution.bind(getattr(self.ensemble, "uncertainty_quantiles", None), self.uncertainty, self.horizon)
         self.steering_throttle = float(steering_throttle)
         self.deadline_s = None if deadline_s is None else float(deadline_s)
         self.nmpc_reserve_s = float(nmpc_reserve_s)
@@ -106,6 +140,9 @@ class HybridPlanner(EnsemblePlanner):
         self.optimizer.reset()
         self.estimator.reset()
         self.nmpc.reset()
+        for layer in (self.stop_rule, self.person_memory, self.recovery):
+            if layer is not None:
+                layer.reset()
         self.steering = np.zeros(self.horizon)
         self.throttle = np.full(self.horizon, self.steering_throttle)
         self.last_command = Command(0.0, 0.0)
@@ -135,12 +172,16 @@ class HybridPlanner(EnsemblePlanner):
     def _tick(self, observation: Observation, here: Situation, started: float) -> tuple[Command, dict]:
         times: dict[str, float] = {}
         clock = time.perf_counter()
-        command = self.last_command
+        command, now = self.last_command, float(observation.timestamp)
         estimate = self.estimator.update(Measurement.from_observation(observation, command.steer, command.throttle))
         times["time_estimator_s"] = time.perf_counter() - clock
         state, theta = np.asarray(estimate.state, dtype=float), np.asarray(estimate.theta, dtype=float)
         if not (np.isfinite(state).all() and np.isfinite(theta).all()):
             return self._safe("non-finite estimate", here, started, estimator_status=estimate.status, **times)
+        if self.recovery is not None and self.recovery.backing(now):
+            return Command(self.recovery.steer, self.recovery.throttle), {
+                "status": "recovering", **here.diagnostics(), **times, "recoveries": self.recovery.tries,
+                "time_total_s": time.perf_counter() - started}
 
         clock = time.perf_counter()
         encoded = self.ensemble.encode(observation.image, self.earlier_image(observation),
@@ -149,13 +190,26 @@ class HybridPlanner(EnsemblePlanner):
         goal_local = self._goal_in_car_frame(here.goal, state)
         throttle_plan = np.r_[self.throttle[1:], self.throttle[-1:]]
         scored: list[tuple[np.ndarray, np.ndarray]] = []  # (paths, costs) of every generation, for keep_candidates
+        best: dict = {"cost": math.inf}  # what the cheapest candidate so far predicts
+        last: dict = {}  # the last generation's paths and risks, for the berth and the way out
+        careful = self.caution is not None and self.caution.active
 
         def steering_cost(population: np.ndarray) -> np.ndarray:
-            throttles = np.broadcast_to(throttle_plan, population.shape)
-            mean = self._predict(encoded, population, throttles).mean()
-            cost = -self.reward(mean, goal_local)
+            prediction = self._predict(encoded, population, np.broadcast_to(throttle_plan, population.shape))
+            mean = prediction.mean()
+            risk = self.risk_model(prediction)
+            sigma = self._sigma(prediction) if careful else None
+            cost = -self.reward(mean, goal_local) + self.risk_weight * risk.obstacle.sum(-1)
+            if careful:
+                cost = cost + self.caution.steering_cost(sigma)
+            paths = mean["displacement"].numpy()
+            i = int(np.argmin(cost))
+            if cost[i] < best["cost"]:
+                best.update(cost=float(cost[i]), steer=population[i].copy(), risk=risk.obstacle[i],
+                            person=risk.person[i], displacement=paths[i], sigma=None if sigma is None else sigma[i])
+            last.update(population=population, paths=paths, person=risk.person, obstacle=risk.obstacle)
             if self.keep_candidates:
-                scored.append((mean["displacement"].numpy(), cost))
+                scored.append((paths, cost))
             return cost
 
         clock = time.perf_counter()
@@ -163,13 +217,21 @@ class HybridPlanner(EnsemblePlanner):
         result = self.optimizer.optimize(steering_cost, np.r_[self.steering[1:], self.steering[-1:]], budget_s=budget)
         times["time_steering_s"] = time.perf_counter() - clock
         steering = np.clip(np.asarray(result.best, dtype=float), -1.0, 1.0)
+        person = self._person_near_path(best, last)
+        limits = {"caution": math.inf, "person": math.inf}
+        if careful:
+            limits["caution"] = self.caution.speed_limit(best["sigma"])
+        if self.person_memory is not None:
+            self.person_memory.update(now, person)
+            limits["person"] = self.person_memory.speed_limit(now)
 
         def query(throttles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             prediction = self._predict(encoded, np.broadcast_to(steering, throttles.shape), throttles)
-            return self._sigma(prediction), self._risk(prediction.mean())
+            return self._sigma(prediction), self.risk_model(prediction).obstacle
 
         clock = time.perf_counter()
-        speed_plan = self.nmpc.solve(state, theta, steering, query, warm_start=throttle_plan)
+        speed_limit = min(limits.values())
+        speed_plan = self.nmpc.solve(state, theta, steering, query, warm_start=throttle_plan, speed_limit=speed_limit)
         times["time_nmpc_s"] = time.perf_counter() - clock
         times["time_total_s"] = time.perf_counter() - started
         diagnostics = {
@@ -179,8 +241,12 @@ class HybridPlanner(EnsemblePlanner):
             "steering_stopped_by": result.stopped_by, "reward": -float(result.best_cost),
             "steering_plan": steering, "nmpc_status": speed_plan.status, "throttle_plan": speed_plan.throttle,
             "speed_plan": speed_plan.speed, "sigma_plan": speed_plan.sigma, "risk_plan": speed_plan.risk,
-            "uncertainty": float(np.mean(speed_plan.sigma)),
+            "uncertainty": float(np.mean(speed_plan.sigma)), "steering_risk_plan": best["risk"],
+            "person_risk": person, "speed_limit": speed_limit if math.isfinite(speed_limit) else None,
+            "speed_limited_by": min(limits, key=limits.get) if math.isfinite(speed_limit) else None,
         }
+        if careful:
+            diagnostics["sigma_ratio"] = float(np.max(self.caution.ratio(best["sigma"])[: self.caution.steps]))
         if speed_plan.status != "ok":
             return self._safe(f"nmpc {speed_plan.status}", here, started, **diagnostics)
         if self.deadline_s is not None and times["time_total_s"] > self.deadline_s:
@@ -188,8 +254,47 @@ class HybridPlanner(EnsemblePlanner):
         self.steering, self.throttle = steering, np.asarray(speed_plan.throttle, dtype=float)
         if self.keep_candidates:
             self.last_candidates = self._candidates(encoded, scored)
-        throttle, status = self.shaped_throttle(self.throttle[0], observation, here)
-        return Command(float(steering[0]), throttle), {"status": status, **diagnostics}
+        return self._last_layers(observation, here, now, best, last, speed_plan, diagnostics)
+
+    def _last_layers(self, observation: Observation, here: Situation, now: float, best: dict, last: dict,
+                     speed_plan, diagnostics: dict) -> tuple[Command, dict]:
+        """The stop rule over the chosen plan, then the backup recovery; else the planned command, shaped."""
+        steer = float(self.steering[0])
+        blocked = False
+        if self.stop_rule is not None:
+            risk = np.maximum(best["risk"], speed_plan.risk)
+            decision = self.stop_rule.decide(observation.speed, risk, best["displacement"])
+            blocked = decision.brake
+            diagnostics.update(stop_risk=decision.risk, stop_steps=decision.steps, stop_distance_m=decision.distance_m)
+        if self.recovery is not None:
+            way_out = self._way_out(last)
+            if self.recovery.update(now, observation.speed, blocked, way_out):
+                diagnostics.update(recoveries=self.recovery.tries, way_out=way_out)
+                return Command(self.recovery.steer, self.recovery.throttle), {"status": "recovering", **diagnostics}
+            diagnostics["recoveries"] = self.recovery.tries
+        if blocked:
+            brake = -1.0 if observation.speed > STANDING_MPS else 0.0
+            return Command(steer, brake), {"status": "braking", "reason": "predicted obstacle within stopping distance",
+                                           **diagnostics}
+        planned = float(self.throttle[0]) if self.throttle[0] >= THROTTLE_DEADBAND else 0.0
+        throttle, status = self.shaped_throttle(planned, observation, here)
+        return Command(steer, throttle), {"status": status, **diagnostics}
+
+    def _person_near_path(self, best: dict, last: dict) -> float:
+        """The largest person risk of the chosen plan or of any last-generation path within berth_m of it."""
+        person = float(np.max(best["person"]))
+        if self.berth_m > 0 and last:
+            gap = np.linalg.norm(last["paths"] - best["displacement"][None], axis=-1).max(-1)
+            near = gap <= self.berth_m
+            if near.any():
+                person = max(person, float(np.max(last["person"][near])))
+        return person
+
+    @staticmethod
+    def _way_out(last: dict) -> float:
+        """Mean steering over the first steps of the last generation's least risky candidate."""
+        safest = int(np.argmin(last["obstacle"].sum(-1)))
+        return float(np.mean(last["population"][safest][:3]))
 
     def _candidates(self, encoded, scored: list[tuple[np.ndarray, np.ndarray]]) -> Candidates:
         """The tick's scored generations and one more ensemble call for what the driven plan predicts."""
@@ -207,14 +312,8 @@ class HybridPlanner(EnsemblePlanner):
 
     def _sigma(self, prediction) -> np.ndarray:
         """(P, H) epistemic uncertainty: the configured MI terms summed, floored away from 0."""
-        terms = prediction.uncertainty()
-        return np.maximum(sum(terms[name].numpy() for name in self.uncertainty), SIGMA_FLOOR)
-
-    @staticmethod
-    def _risk(mean: dict) -> np.ndarray:
-        """(P, H) probability of meeting an obstacle: the larger of collision and obstacle events."""
-        obstacle = mean["event_probs"][..., OBSTACLES].sum(-1)
-        return np.maximum(mean["collision"].numpy(), obstacle.numpy())
+        total = sum(UNCERTAINTY_TERMS[name](prediction) for name in self.uncertainty)
+        return np.maximum(total.numpy().astype(np.float64), SIGMA_FLOOR)
 
     @staticmethod
     def _goal_in_car_frame(goal: tuple[float, float], state: np.ndarray) -> np.ndarray:
