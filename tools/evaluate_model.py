@@ -109,6 +109,9 @@ def evaluate_models(cfg: DictConfig, paths: list[str], out_dir: Path) -> tuple[d
     results = dict(zip(model_labels(paths, runs), runs))
     (out_dir / "metrics.json").write_text(json.dumps({"models": results}, indent=2))
     table = markdown_table(results)
+    uncalibrated = [label for label, res in results.items() if not res.get("calibration")]
+    if uncalibrated:
+        table += "\nNo calibration record (probabilities uncalibrated): " + ", ".join(uncalibrated) + "\n"
     (out_dir / "metrics.md").write_text(table)
     figures = [plot_metrics(results, out_dir / "metrics_vs_step.png"), plot_uncertainty(results, out_dir / "uncertainty_vs_step.png"),
                plot_reliability(results, out_dir / "reliability.png")]
