@@ -683,8 +683,8 @@ class MavlinkVehicle(Vehicle):
         resume_healthy_s, then carry on, logging it; LinkError (nothing driven, not armed here) when it stays away."""
         with self._lock:
             self.watchdog.evaluate(time.monotonic())  # latch a loss now, not only at the streamer's next tick
-            reason = self.watchdog.latched_detail if self.watchdog.latched is not None else None
-        if reason is None:
+            reason = self.watchdog.latched_detail if self.watchdog.latched == wd.LINK_LOST else None
+        if reason is None:  # nothing latched, or a fault the run reports as it always does
             return
         t0 = time.monotonic()
         log.warning("vehicle on %s: %s during start-up, before any command was sent; waiting for it %s",

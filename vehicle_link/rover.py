@@ -1,4 +1,4 @@
-"""ArduPilot Rover constants the link and its test peer share (Rover/mode.h, SYSID_MYGCS default 255)."""
+"""ArduPilot Rover constants the link and its test peer share (Rover/mode.h; the GCS system id SYSID_MYGCS, MAV_GCS_SYSID from 4.7, default 255)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ ROVER_MODES: dict[str, int] = {
 }
 ROVER_MODE_NAMES: dict[int, str] = {number: name for name, number in ROVER_MODES.items()}
 
-DEFAULT_GCS_SYSID = 255  # SYSID_MYGCS default in Rover/Parameters.cpp
+DEFAULT_GCS_SYSID = 255  # SYSID_MYGCS (MAV_GCS_SYSID from 4.7) default
 MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_COMP_ID_MISSIONPLANNER = 190  # component id ground stations use
 
