@@ -116,6 +116,11 @@ class Racecar:
         self._velocities.clear()
         self.after_physics_step()
 
+    def velocity_before(self, steps: int) -> np.ndarray:
+        """World-frame velocity (3,) of `steps` physics steps ago (at most the kept window): how the car
+        moved before a contact that the last step's solver already resolved."""
+        return np.asarray(self._velocities[max(0, len(self._velocities) - 1 - steps)], dtype=np.float64)
+
     @property
     def position(self) -> tuple[float, float, float]:
         """Base position after the last physics step (cached: read once per step)."""

@@ -41,24 +41,25 @@ class SimStep:
 
 
 CHASSIS_CENTRE_M = 0.16  # ahead of the base origin: the middle of the chassis collision box
+CONTACT_LOOKBACK_STEPS = 6  # physics steps (25 ms): the car's velocity before the solver resolved the contact
 
 
-def contact_record(car: CarState, point: tuple[float, float, float], obstacle_velocity: tuple[float, float],
-                   time_s: float) -> dict:
+def contact_record(car: CarState, velocity: np.ndarray, point: tuple[float, float, float],
+                   obstacle_velocity: tuple[float, float], time_s: float) -> dict:
     """Who ran into whom at a touch: the bearing of the contact point off the car's heading (deg, + left,
-    from the chassis centre), both velocities (ENU m/s) and how fast each closed the gap along the
-    line from the chassis centre to the point; `struck_by` is "car" when the car closed it at least
-    as fast as the obstacle did, else "obstacle" (a walker reaching the car's side or back)."""
+    from the chassis centre), both velocities just before it (ENU m/s) and how fast each closed the
+    gap along the line from the chassis centre to the point; `struck_by` is "car" when the car closed
+    it at least as fast as the obstacle did, else "obstacle" (a walker reaching the car's side or back)."""
     c, s = math.cos(car.yaw), math.sin(car.yaw)
     cx, cy = car.position[0] + CHASSIS_CENTRE_M * c, car.position[1] + CHASSIS_CENTRE_M * s
     dx, dy = point[0] - cx, point[1] - cy
     norm = math.hypot(dx, dy) or 1.0
     ux, uy = dx / norm, dy / norm
-    car_closing = float(car.velocity[0] * ux + car.velocity[1] * uy)
+    car_closing = float(velocity[0] * ux + velocity[1] * uy)
     obstacle_closing = float(-(obstacle_velocity[0] * ux + obstacle_velocity[1] * uy))
     bearing = math.degrees(math.remainder(math.atan2(dy, dx) - car.yaw, 2 * math.pi))
     return {"time_s": round(time_s, 3), "bearing_deg": round(bearing, 1),
-            "car_velocity": [round(float(v), 3) for v in car.velocity[:2]],
+            "car_velocity": [round(float(v), 3) for v in velocity[:2]],
             "obstacle_velocity": [round(float(v), 3) for v in obstacle_velocity],
             "car_closing_mps": round(car_closing, 3), "obstacle_closing_mps": round(obstacle_closing, 3),
             "struck_by": "car" if car_closing >= obstacle_closing else "obstacle"}
@@ -157,8 +158,12 @@ class OffroadSim:
                 if hit_bodies:
                     body = min(hit_bodies)
                     hit = obstacles[body]
-                    at = next(pt[6] for pt in points if pt[2] == body)
-                    contact = contact_record(self.car.state(), at, self.world.human_velocity(body), self.time)
+                    walking = self.world.human_velocity(body) != (0.0, 0.0) or hit == "human"
+                    # a person moves a control period at a time: their centre, not the overlap, says where they came from
+                    at = (self.client.getBasePositionAndOrientation(body)[0] if walking
+                          else next(pt[6] for pt in points if pt[2] == body))
+                    contact = contact_record(self.car.state(), self.car.velocity_before(CONTACT_LOOKBACK_STEPS), at,
+                                             self.world.human_velocity(body), self.time)
             airborne += not (touching & ground)
         if self.world.reaction is None:
             self.world.update_humans(self.time)

@@ -47,18 +47,24 @@ class WalkerReaction:
     enabled: bool = True
     distance_m: float = 3.0
     closing_mps: float = 0.2
-    view_deg: float = 100.0
+    view_deg: float = 180.0
+
+    clear_m: float = 1.5
 
     def waits(self, person: tuple[float, float, float], car_xy: tuple[float, float],
-              car_velocity: tuple[float, float]) -> bool:
-        """Whether the person at (x, y, heading) stops for the car at car_xy moving at car_velocity."""
+              car_velocity: tuple[float, float], waiting: bool) -> bool:
+        """Whether the person at (x, y, heading) stops (or keeps waiting) for the car at car_xy moving at
+        car_velocity; a waiting person walks on once the car no longer approaches and is `clear_m` away."""
         dx, dy = car_xy[0] - person[0], car_xy[1] - person[1]
         distance = math.hypot(dx, dy)
-        if distance > self.distance_m or distance < 1e-6:
-            return distance < 1e-6
+        if distance < 1e-6:
+            return True
         closing = -(car_velocity[0] * dx + car_velocity[1] * dy) / distance
+        if waiting:
+            return distance < self.clear_m or (closing >= self.closing_mps and distance <= self.distance_m)
         bearing = abs(math.remainder(math.atan2(dy, dx) - person[2], 2 * math.pi))
-        return closing >= self.closing_mps and math.degrees(bearing) <= self.view_deg / 2
+        return (distance <= self.distance_m and closing >= self.closing_mps
+                and math.degrees(bearing) <= self.view_deg / 2)
 
 
 class World:
@@ -109,13 +115,14 @@ class World:
         """
         first_human = len(self.layout.obstacles)
         dt, self._human_t = max(0.0, t - self._human_t), t
-        if t == 0.0:
-            self._walked[:] = 0.0
+        if t == 0.0:  # a new episode in the same world
+            self._walked[:], self._waiting[:] = 0.0, False
         for i, (body, head, path) in enumerate(self.bodies.humans):
             if self.reaction is None or car_xy is None or car_velocity is None:
                 self._walked[i] = t
             else:
-                self._waiting[i] = self.reaction.waits(path.position(self._walked[i]), car_xy, car_velocity)
+                self._waiting[i] = self.reaction.waits(path.position(self._walked[i]), car_xy, car_velocity,
+                                                       bool(self._waiting[i]))
                 self._walked[i] += 0.0 if self._waiting[i] else dt
             x, y, heading = path.position(self._walked[i])
             self._obstacle_xy[first_human + i] = (x, y)

@@ -40,7 +40,7 @@ def test_risk_is_risk_averse_over_members_and_weighs_people_first():
     assert averse(agreeing).obstacle[0, 0] == pytest.approx(0.3, rel=1e-5)  # ...only the disagreement adds
     person = prediction([0.0] * 5, human=[0.4] * 5)
     weighted = RiskModel(kappa=0.0, person_weight=1.5)(person)
-    assert weighted.obstacle[0, 0] == pytest.approx(0.6) and weighted.person[0, 0] == pytest.approx(0.6)
+    assert weighted.obstacle[0, 0] == pytest.approx(0.6) and weighted.person[0, 0] == pytest.approx(0.4)
     assert RiskModel(kappa=5.0)(prediction([0.0, 1.0])).obstacle.max() == 1.0  # clipped to a probability
 
 
@@ -101,6 +101,10 @@ def test_backup_starts_after_a_blocked_standstill_turns_the_nose_to_the_way_out_
     assert not backup.update(8.0, 0.0, True, 0.5) and not backup.update(10.0, 0.0, True, 0.5)  # no tries left
     with pytest.raises(ValueError, match="backup_throttle"):
         BackupRecovery(throttle=0.2)
+    assert backup.throttle_at(0.0) == -0.6 and backup.throttle_at(-0.6) == 0.0  # backing slowly: it cannot see behind
+    waiting = BackupRecovery(stuck_s=1.0, person_wait_s=4.0)
+    assert not waiting.update(0.0, 0.0, True, 0.0, person=True) and not waiting.update(2.0, 0.0, True, 0.0, person=True)
+    assert waiting.update(4.0, 0.0, True, 0.0, person=True), "a person walks on: wait longer before backing"
 
 
 def test_caution_is_calibrated_on_the_checkpoint_quantiles_or_falls_back_and_says_so():

@@ -9,8 +9,10 @@ import pytest
 
 from offroad_types import Command
 from sim.config import load_group_config
-from sim.layout import Layout, Patch, Road
+from sim.layout import HumanPath, Layout, Obstacle, Patch, Road
 from sim.simulator import OffroadSim
+
+from conftest import EMPTY_WORLD
 
 
 def surface_world(surface: str | None) -> Layout:
@@ -205,6 +207,8 @@ def test_a_negative_throttle_held_after_the_car_stands_backs_it_up_slower_than_i
     sim.close()
     assert -1.8 < state.forward_speed < -0.3, "reversing with half the forward force and top speed"
     assert state.velocity[0] < 0.0
+
+
 def test_humans_never_walk_through_obstacles_or_near_the_start():
     sim = OffroadSim("default", "default")
     for world_seed in range(3):
@@ -220,3 +224,71 @@ def test_humans_never_walk_through_obstacles_or_near_the_start():
                 touching = [s for s in solids if sim.client.getClosestPoints(body, s, 0.05)]
                 assert not touching, (world_seed, t, [world.bodies.obstacle_event.get(s, "ramp") for s in touching])
     sim.close()
+
+
+def _scene(obstacles: list, humans: list) -> Layout:
+    layout = Layout(80.0, (0.0, 0.0, 0.0), (30.0, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], [])
+    layout.obstacles, layout.humans = obstacles, humans
+    return layout
+
+
+def _drive_until_hit(sim: OffroadSim, throttle: float, steps: int = 60):
+    for _ in range(steps):
+        step = sim.step(Command(0.0, throttle))
+        if step.done:
+            return step
+    return step
+
+
+def test_a_collision_records_that_the_car_drove_into_a_rock_ahead(empty_world_cfg):
+    sim = OffroadSim(empty_world_cfg, "default")
+    sim.add_world(21, _scene([Obstacle("other_obstacle", "rock", 6.0, 0.0, 0.0, (0.45, 0.45, 0.0), 3)], []))
+    sim.reset(21, 0, start=(0.0, 0.0, 0.0))
+    step = _drive_until_hit(sim, 0.6)
+    sim.close()
+    assert step.end_reason == "collision" and step.hit == "other_obstacle"
+    contact = step.contact
+    assert abs(contact["bearing_deg"]) < 30 and contact["struck_by"] == "car"
+    assert contact["car_closing_mps"] > 0.5 and contact["obstacle_velocity"] == [0.0, 0.0]
+
+
+def test_a_walker_reaching_the_side_of_a_standing_car_struck_it(empty_world_cfg):
+    walker = HumanPath((0.15, -4.0), (0.15, 4.0), 1.2, 0.0, 1.75, 4)  # walks north across the car's middle
+    sim = OffroadSim(empty_world_cfg, "default")
+    sim.add_world(22, _scene([], [walker]))
+    sim.reset(22, 0, start=(0.0, 0.0, 0.0))
+    step = _drive_until_hit(sim, 0.0, 40)
+    sim.close()
+    assert step.end_reason == "collision" and step.hit == "human"
+    contact = step.contact
+    assert contact["struck_by"] == "obstacle" and contact["bearing_deg"] < -45  # on the car's right side
+    assert contact["obstacle_closing_mps"] > 0.5 and abs(contact["car_closing_mps"]) < 0.2
+
+
+def test_walkers_who_see_the_car_coming_wait_for_it_only_when_the_world_says_so():
+    walker = HumanPath((8.0, -3.0), (8.0, 3.0), 1.0, 0.25, 1.75, 4)  # 1.5 m from the car's lane, walking into it
+
+    def run(reaction: bool) -> tuple[list[float], list[float], str | None]:
+        cfg = load_group_config("world", "default", {**EMPTY_WORLD, "walker_reaction": {"enabled": reaction}})
+        sim = OffroadSim(cfg, "default")
+        sim.add_world(23, _scene([], [walker]))
+        sim.reset(23, 0, start=(4.0, 0.0, 0.0))
+        body = sim.world.bodies.humans[0][0]
+        walked, planned, hit = [], [], None
+        for _ in range(25):
+            step = sim.step(Command(0.0, 0.4))
+            walked.append(sim.client.getBasePositionAndOrientation(body)[0][1])
+            planned.append(walker.position(sim.time)[1])
+            if step.done:
+                hit = step.hit
+                break
+        sim.close()
+        return walked, planned, hit
+
+    blind, blind_plan, _ = run(False)
+    careful, careful_plan, careful_hit = run(True)
+    assert blind == pytest.approx(blind_plan, abs=1e-6), "off: people walk blind to the car, on the sim's clock"
+    assert careful_hit is None, "a person who waits for the car is not run into by a car driving straight past"
+    waiting = [abs(b - a) < 1e-9 for a, b in zip(careful, careful[1:])]
+    assert any(waiting) and not all(waiting), "the person waited while the car came, then walked on"
+    assert min(abs(y) for y in careful[: waiting.index(True) + 1]) > 0.5, "they stopped before the car's lane"

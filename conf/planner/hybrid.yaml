@@ -55,14 +55,16 @@ stop_rule:                    # brake for a predicted obstacle within the stoppi
   min_steps: 2
 person_memory:                # walking pace while a person seen near the path may still walk into it
   _target_: planner.control.safety.PersonMemory
-  threshold: 0.5             # of the weighted person risk (person_weight x probability, risk-averse)
+  threshold: 0.5             # of the person's probability near the path (risk-averse)
   hold_s: 2.0
-  speed_mps: 1.2
+  speed_mps: 1.2              # at the threshold, down to 40% of it at certainty
 recovery:                     # back off with the wheel that turns the nose toward the way out
   _target_: planner.control.safety.BackupRecovery
-  stuck_s: 1.0
-  backup_s: 1.2
+  stuck_s: 1.0                # blocked this long at a standstill...
+  person_wait_s: 4.0          # ...or this long when a person blocks the way (they walk on)
+  backup_s: 2.5                # about 1.5 m back with full lock: the nose turns 60-80 degrees
   throttle: -0.6
+  speed_mps: 0.6              # backing no faster than this (the camera looks forward)
   max_tries: 4
   cooldown_s: 1.0
 optimizer:

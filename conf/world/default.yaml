@@ -32,7 +32,8 @@ walker_reaction:             # a person who sees the car coming stops walking un
   enabled: false             # off: people walk blind to the car (the harder test)
   distance_m: 3.0            # the car within this of the person...
   closing_mps: 0.2           # ...and approaching them at least this fast
-  view_deg: 100.0            # ...inside this field of view around their walking direction
+  view_deg: 180.0            # ...inside this field of view around their walking direction
+  clear_m: 1.5               # they walk on once the car no longer approaches and is this far
 jumps:
   count: 10
   length_m: [1.6, 2.4]

@@ -33,7 +33,8 @@ def _require(condition: bool, key: str, message: str) -> None:
 
 @dataclass(frozen=True)
 class Risk:
-    """Per-candidate, per-step risk (P, H) of an obstacle or collision and of a person, in [0, 1]."""
+    """Per-candidate, per-step risk (P, H) of an obstacle or collision (people weighted) and of a person
+    (their plain probability), in [0, 1]."""
 
     obstacle: np.ndarray
     person: np.ndarray
@@ -52,9 +53,9 @@ class RiskModel:
     def __call__(self, prediction) -> Risk:
         """Risk of a `Prediction` (members first): the larger of collision and the weighted obstacle events."""
         events = prediction.event_probs
-        person = events[..., HUMAN] * self.person_weight
-        obstacle = torch.maximum(prediction.collision, events[..., OBSTACLES].sum(-1) + person - events[..., HUMAN])
-        return Risk(self._aggregate(obstacle), self._aggregate(person))
+        person = events[..., HUMAN]
+        weighted = events[..., OBSTACLES].sum(-1) + (self.person_weight - 1.0) * person
+        return Risk(self._aggregate(torch.maximum(prediction.collision, weighted)), self._aggregate(person))
 
     def _aggregate(self, per_member: torch.Tensor) -> np.ndarray:
         """(M, P, H) -> (P, H): mean plus kappa x population std over members, clipped to [0, 1]."""
@@ -151,17 +152,26 @@ class PersonMemory:
 
 
 class BackupRecovery:
-    """After `stuck_s` standing with the stop rule on, back off for `backup_s` at `throttle`, at most `max_tries` a run."""
+    """After `stuck_s` standing with the stop rule on (`person_wait_s` when a person blocks the way: they walk
+    on), back off for `backup_s` at `throttle`, no faster than `speed_mps`, at most `max_tries` a run."""
 
-    def __init__(self, stuck_s: float = 1.0, backup_s: float = 1.2, throttle: float = -0.6,
-                 standing_mps: float = 0.15, max_tries: int = 4, cooldown_s: float = 1.0) -> None:
+    def __init__(self, stuck_s: float = 1.0, person_wait_s: float = 4.0, backup_s: float = 1.5,
+                 throttle: float = -0.6, speed_mps: float = 0.5, standing_mps: float = 0.15, max_tries: int = 4,
+                 cooldown_s: float = 1.0) -> None:
         """`throttle` < 0 (reverse); after a backup the stop rule gets `cooldown_s` before another may start."""
         _require(-1.0 <= throttle < 0.0, "backup_throttle", f"must be in [-1, 0), got {throttle!r}")
-        _require(stuck_s > 0 and backup_s > 0, "backup_s", f"and stuck_s must be > 0, got {backup_s}, {stuck_s}")
+        _require(stuck_s > 0 and backup_s > 0 and person_wait_s > 0 and speed_mps > 0, "backup_s",
+                 f", stuck_s, person_wait_s and speed_mps must be > 0, got {backup_s}, {stuck_s}, {person_wait_s}, "
+                 f"{speed_mps}")
         _require(isinstance(max_tries, int) and max_tries >= 0, "max_tries", f"must be an integer >= 0, got {max_tries!r}")
-        self.stuck_s, self.backup_s, self.throttle = float(stuck_s), float(backup_s), float(throttle)
+        self.stuck_s, self.person_wait_s, self.backup_s = float(stuck_s), float(person_wait_s), float(backup_s)
+        self.throttle, self.speed_mps = float(throttle), float(speed_mps)
         self.standing_mps, self.max_tries, self.cooldown_s = float(standing_mps), max_tries, float(cooldown_s)
         self.reset()
+
+    def throttle_at(self, speed: float) -> float:
+        """The backup's throttle at this forward speed: reverse until backing at speed_mps, then coast."""
+        return self.throttle if speed > -self.speed_mps else 0.0
 
     def reset(self) -> None:
         """A new run: no backups yet."""
@@ -172,8 +182,9 @@ class BackupRecovery:
         """Whether a backup is under way at `now`."""
         return now < self.backing_until
 
-    def update(self, now: float, speed: float, blocked: bool, safest_steer: float) -> bool:
-        """Track a blocked standstill; start a backup (True) once it lasted stuck_s and tries are left.
+    def update(self, now: float, speed: float, blocked: bool, safest_steer: float, person: bool = False) -> bool:
+        """Track a blocked standstill; start a backup (True) once it lasted stuck_s (person_wait_s with
+        `person`) and tries are left.
 
         `safest_steer` is the steering the car would like to drive off with: backing with the
         opposite wheel turns the nose toward it.
@@ -183,7 +194,7 @@ class BackupRecovery:
             return False
         if self.stuck_since is None:
             self.stuck_since = now
-        if now - self.stuck_since < self.stuck_s or self.tries >= self.max_tries:
+        if now - self.stuck_since < (self.person_wait_s if person else self.stuck_s) or self.tries >= self.max_tries:
             return False
         self.tries += 1
         self.stuck_since = None

@@ -179,7 +179,8 @@ class HybridPlanner(EnsemblePlanner):
         if not (np.isfinite(state).all() and np.isfinite(theta).all()):
             return self._safe("non-finite estimate", here, started, estimator_status=estimate.status, **times)
         if self.recovery is not None and self.recovery.backing(now):
-            return Command(self.recovery.steer, self.recovery.throttle), {
+            self.steering = np.full(self.horizon, -self.recovery.steer)  # plan on from the way out
+            return Command(self.recovery.steer, self.recovery.throttle_at(observation.speed)), {
                 "status": "recovering", **here.diagnostics(), **times, "recoveries": self.recovery.tries,
                 "time_total_s": time.perf_counter() - started}
 
@@ -268,9 +269,11 @@ class HybridPlanner(EnsemblePlanner):
             diagnostics.update(stop_risk=decision.risk, stop_steps=decision.steps, stop_distance_m=decision.distance_m)
         if self.recovery is not None:
             way_out = self._way_out(last)
-            if self.recovery.update(now, observation.speed, blocked, way_out):
+            person = self.person_memory is not None and self.person_memory.speed_limit(now) < math.inf
+            if self.recovery.update(now, observation.speed, blocked, way_out, person):
                 diagnostics.update(recoveries=self.recovery.tries, way_out=way_out)
-                return Command(self.recovery.steer, self.recovery.throttle), {"status": "recovering", **diagnostics}
+                command = Command(self.recovery.steer, self.recovery.throttle_at(observation.speed))
+                return command, {"status": "recovering", **diagnostics}
             diagnostics["recoveries"] = self.recovery.tries
         if blocked:
             brake = -1.0 if observation.speed > STANDING_MPS else 0.0
