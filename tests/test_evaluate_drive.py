@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from planner_fixtures import trained_checkpoint
@@ -98,6 +99,33 @@ def test_a_collision_names_what_was_hit(tmp_path):
     assert result["totals"]["hits"] == {score["hit"]: 1} and f"collision ({score['hit']})" in out
     summary = json.loads((tmp_path / "world_1" / "summary.json").read_text())
     assert summary["collision"] and summary["hit"] == score["hit"] and not summary["reached_goal"]
+    contact = score["contact"]  # who ran into whom, from the sim's contact
+    assert contact["struck_by"] in ("car", "obstacle") and -180 <= contact["bearing_deg"] <= 180
+    totals = result["totals"]
+    assert totals["collisions_car_drove_into"] + totals["collisions_obstacle_reached_car"] == 1
+    assert totals["risk_by_throttle"] is None and score["warning_before"] is None  # pursuit predicts nothing
+
+
+@pytest.mark.timeout(200)
+def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
+    reference, compared = tmp_path / "reference", tmp_path / "compared"
+    out = finish(evaluate(reference, "worlds=2", "first_world=1", "planner=pursuit", "planner.throttle=0.5", SHORT))
+    proc = evaluate(compared, "worlds=2", "first_world=1", "planner=pursuit", "planner.throttle=0.3", SHORT,
+                    f"compare_to={reference / 'closed_loop.json'}")
+    out = finish(proc)
+    assert proc.returncode == 0, out
+    mine = json.loads((compared / "closed_loop.json").read_text())
+    theirs = json.loads((reference / "closed_loop.json").read_text())["worlds"]
+    paired = mine["paired"]
+    assert paired["worlds"] == 2 and set(paired["outcomes"]) == {"1", "2"}
+    goals = [(mine["worlds"][w]["outcome"] == "goal", theirs[w]["outcome"] == "goal") for w in ("1", "2")]
+    g = paired["goal"]
+    assert (g["both"], g["only_a"], g["only_b"], g["neither"]) == (
+        sum(a and b for a, b in goals), sum(a and not b for a, b in goals),
+        sum(b and not a for a, b in goals), sum(not a and not b for a, b in goals))
+    differences = [mine["worlds"][w]["return"] - theirs[w]["return"] for w in ("1", "2")]
+    assert paired["return"]["mean_difference"] == pytest.approx(np.mean(differences), abs=1e-9)
+    assert "Paired against" in (compared / "closed_loop.md").read_text()
 
 
 @pytest.mark.timeout(200)
@@ -123,6 +151,7 @@ def test_a_sweep_ranks_its_runs(tmp_path):
     (["vehicle=mavlink"], "needs vehicle=sim"),
     (["goal=[500,0]"], "goal=[500, 0] is outside the map of world 'default'"),
     (["vehicle.world=nope"], "vehicle.world: unknown world config 'nope'; available: default, ood"),
+    (["compare_to=/nonexistent/closed_loop.json"], "compare_to=/nonexistent/closed_loop.json: not a closed_loop.json"),
 ])
 def test_refuses_bad_input(tmp_path, overrides, message):
     proc = evaluate(tmp_path, *overrides)

@@ -6,6 +6,7 @@
   of a run, with its sigma, throttle and speed: did the car see the collision coming?
 - `unheeded(records, threshold)`: ticks whose plan predicted a risk of `threshold` or more while the
   car kept driving (throttle > 0): warnings not acted on.
+- `risk_by_throttle(records)`: how the predicted risk grows with the throttle the NMPC asked about.
 - `paired_comparison(scores, reference)`: per-world outcome pairs against another evaluation of
   the same worlds, McNemar's exact test on goals and on collisions, a paired bootstrap of the return.
 - `plot_speed_against_sigma`: speed over every tick, binned by the plan's uncertainty.
@@ -69,6 +70,21 @@ def lookback(records: list[dict], seconds: float, control_dt: float) -> dict | N
 def unheeded(records: list[dict], threshold: float) -> int:
     """Ticks that predicted a risk of at least `threshold` and still drove on (throttle > 0)."""
     return sum(1 for r in records if (warning_of(r) or 0.0) >= threshold and float(r["command"]["throttle"]) > 0.0)
+
+
+def risk_by_throttle(records_by_world: dict[int, list[dict]]) -> dict | None:
+    """How the ensemble's predicted risk grows with speed: over every tick's NMPC query at constant
+    throttles, the median risk per throttle and the share of ticks whose risk at full throttle exceeds
+    that at zero (None for planners that log no such query)."""
+    rows = [np.asarray(r["diagnostics"]["risk_by_throttle"], dtype=np.float64)
+            for records in records_by_world.values() for r in records
+            if r["diagnostics"].get("risk_by_throttle") is not None]
+    if not rows:
+        return None
+    throttles, risks = rows[0][0], np.stack([row[1] for row in rows])
+    return {"throttles": [round(float(t), 3) for t in throttles],
+            "median_risk": [round(float(v), 4) for v in np.median(risks, axis=0)],
+            "share_growing": round(float(np.mean(risks[:, -1] > risks[:, 0])), 3), "ticks": len(rows)}
 
 
 def paired_comparison(scores: dict[int, dict], reference: dict[int, dict], seed: int = 0) -> dict:

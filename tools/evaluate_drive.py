@@ -28,7 +28,8 @@ from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.cli import user_errors
 from tools.drive import build_planner, check_inputs, drive_once
-from tools.collision_review import lookback, paired_comparison, paired_markdown, plot_speed_against_sigma, unheeded
+from tools.collision_review import (lookback, paired_comparison, paired_markdown, plot_speed_against_sigma,
+                                    risk_by_throttle, unheeded)
 from tools.drive_metrics import timing_stats
 from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, path_of, plot_runs, read_records,
                                 score_run, speeds_of)
@@ -133,6 +134,7 @@ def score_worlds(cfg: DictConfig, out_dir: Path) -> tuple[dict, str, Path]:
             score["warning_before"] = lookback(records[seed], WARNING_LOOKBACK_S, control_dt)
     totals = aggregate(scores)
     totals["planning_ms"] = timing_stats([record for seed in seeds for record in records[seed]])
+    totals["risk_by_throttle"] = risk_by_throttle(records)
     # the model the planner drove (planner=badgr names its own; pursuit has none), not the top-level default
     result = {"planner": cfg.planner._target_, "checkpoint": cfg.planner.get("checkpoint"), "world": cfg.vehicle.world,
               "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}

@@ -226,9 +226,14 @@ class HybridPlanner(EnsemblePlanner):
             self.person_memory.update(now, person)
             limits["person"] = self.person_memory.speed_limit(now)
 
+        asked: list[tuple[np.ndarray, np.ndarray]] = []  # the NMPC's first query: risk by constant throttle
+
         def query(throttles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             prediction = self._predict(encoded, np.broadcast_to(steering, throttles.shape), throttles)
-            return self._sigma(prediction), self.risk_model(prediction).obstacle
+            sigma, risk = self._sigma(prediction), self.risk_model(prediction).obstacle
+            if not asked:
+                asked.append((throttles.mean(-1), risk.mean(-1)))
+            return sigma, risk
 
         clock = time.perf_counter()
         speed_limit = min(limits.values())
@@ -244,6 +249,7 @@ class HybridPlanner(EnsemblePlanner):
             "speed_plan": speed_plan.speed, "sigma_plan": speed_plan.sigma, "risk_plan": speed_plan.risk,
             "uncertainty": float(np.mean(speed_plan.sigma)), "steering_risk_plan": best["risk"],
             "person_risk": person, "speed_limit": speed_limit if math.isfinite(speed_limit) else None,
+            "risk_by_throttle": np.stack(asked[0]) if asked else None,  # (2, L): constant throttles, mean risk
             "speed_limited_by": min(limits, key=limits.get) if math.isfinite(speed_limit) else None,
         }
         if careful:
