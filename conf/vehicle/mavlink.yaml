@@ -2,8 +2,8 @@
 _target_: vehicle_link.mavlink.MavlinkVehicle
 url: udpin:0.0.0.0:14550      # udpin/udpout/tcp/tcpin HOST:PORT, or a serial device: /dev/ttyUSB0 (baud below)
 baud: 57600                   # serial only: SiK radios 57600, USB 115200
-gcs_sysid: 255                # must equal the vehicle's SYSID_MYGCS, or RC overrides are ignored
-vehicle_sysid: 1              # SYSID_THISMAV; null = first autopilot heard
+gcs_sysid: 255                # must equal the vehicle's MAV_GCS_SYSID (SYSID_MYGCS before 4.7), or RC overrides are ignored
+vehicle_sysid: 1              # MAV_SYSID (SYSID_THISMAV before 4.7); null = first autopilot heard
 vehicle_compid: 1
 connect_timeout_s: 10.0
 heartbeat_timeout_s: 1.0      # heartbeat loss -> neutral (HEARTBEAT requested at 4 Hz below)
@@ -21,7 +21,7 @@ arm: false                    # arm only when explicitly asked: vehicle.arm=true
 arm_timeout_s: 20.0           # give up arming after this long when the vehicle refuses for a lasting reason
 arm_settle_timeout_s: 90.0    # ... or after this long while it reports only checks that clear by themselves (EKF, GPS, sensors settling)
 arm_retry_s: 1.0
-read_params: true             # read RCn_MIN/TRIM/MAX/REVERSED/DZ, RCMAP_*, SYSID_MYGCS, RC_OVERRIDE_TIME, FS_* at connect
+read_params: true             # read RCn_MIN/TRIM/MAX/REVERSED/DZ, RCMAP_*, MAV_GCS_SYSID / SYSID_MYGCS, RC_OVERRIDE_TIME, FS_* at connect
 param_timeout_s: 3.0
 # RC channels; min/trim/max/reversed/dz are replaced by the vehicle's RCn_* when it answers PARAM_REQUEST_READ
 # (these are ArduPilot Rover's defaults, the fallback for a vehicle that does not answer)
