@@ -197,3 +197,25 @@ def test_calibration_data_without_the_validation_episodes_is_one_line_naming_the
     assert len(proc.stderr.strip().splitlines()) == 1
     other = run_tool(tmp_path / "b", "calibrate=true", f"data_dir={shared_dataset('ood')}", "split=all")
     assert other.returncode == 2 and "error: data_dir=" in other.stderr and "validation episodes" in other.stderr
+
+
+def test_the_fit_reads_some_parts_of_the_training_collection(tmp_path):
+    """Only the validation episodes, each collected as its own part (tools.collect shards=K shard=i), are enough."""
+    from planner.learning.evaluation import fit_checkpoint_calibration
+
+    source = shared_dataset()
+    manifest = json.loads((source / "manifest.json").read_text())
+    val = read_checkpoint(trained_checkpoint())["info"]["split"]["val"]
+    count = manifest["episodes"]
+    for index in val:
+        part = tmp_path / "parts" / f"part_{index}"
+        (part / "shards").mkdir(parents=True)
+        shutil.copy(source / "shards" / f"episode_{index:06d}.h5", part / "shards")
+        (part / "manifest.json").write_text(json.dumps(
+            {**manifest, "episodes": 1, "part": {"index": index, "count": count, "dataset_episodes": count}}))
+    ensemble, _, calibration = fit_checkpoint_calibration(trained_checkpoint(), tmp_path / "parts", key="calibration_dir")
+    assert calibration.fitted_on["episodes"] == val and not ensemble.calibrated
+    assert ensemble.uncertainty_quantiles["levels"] == list(QUANTILE_LEVELS)
+    shutil.rmtree(tmp_path / "parts" / f"part_{val[0]}")
+    with pytest.raises(ValueError, match=rf"calibration_dir=.* lacks 1 of the checkpoint's {len(val)} validation episodes"):
+        fit_checkpoint_calibration(trained_checkpoint(), tmp_path / "parts", key="calibration_dir")
