@@ -38,6 +38,7 @@ def test_risk_is_risk_averse_over_members_and_weighs_people_first():
     assert mean_only(disagreeing).obstacle[0, 0] == pytest.approx(0.3)  # same mean...
     assert averse(disagreeing).obstacle[0, 0] == pytest.approx(0.3 + np.std([0, 0, 0, 0.75, 0.75]), rel=1e-5)
     assert averse(agreeing).obstacle[0, 0] == pytest.approx(0.3, rel=1e-5)  # ...only the disagreement adds
+    assert averse(disagreeing).obstacle_mean[0, 0] == pytest.approx(0.3), "the stop rule's mean stays the mean"
     person = prediction([0.0] * 5, human=[0.4] * 5)
     weighted = RiskModel(kappa=0.0, person_weight=1.5)(person)
     assert weighted.obstacle[0, 0] == pytest.approx(0.6) and weighted.person[0, 0] == pytest.approx(0.4)
@@ -45,7 +46,7 @@ def test_risk_is_risk_averse_over_members_and_weighs_people_first():
 
 
 def test_stop_rule_looks_as_far_as_the_car_needs_to_stop():
-    rule = StopRule(threshold=0.5, release=0.35, reaction_s=0.3, brake_decel_mps2=5.0, margin_m=0.3, min_steps=2)
+    rule = StopRule(threshold=0.5, creep_risk=0.35, reaction_s=0.3, brake_decel_mps2=5.0, margin_m=0.3, min_steps=2)
     assert rule.stopping_distance(2.0) == pytest.approx(2.0 * 0.3 + 4.0 / 10.0 + 0.3)
     path = np.stack([0.4 * np.arange(1, H + 1), np.zeros(H)], -1)  # 0.4 m a step (2 m/s)
     risk_far = np.zeros(H)
@@ -57,9 +58,10 @@ def test_stop_rule_looks_as_far_as_the_car_needs_to_stop():
     standing = rule.decide(0.0, risk_near, path)
     assert standing.brake and standing.steps == 2  # a standing car still checks its first steps
     assert rule.decide(0.0, risk_far, np.zeros((H, 2))).steps == H  # a plan that does not move: all of it is near
-    assert rule.decide(0.0, np.full(H, 0.49), path).brake, "holding: the risk must fall below the release"
-    assert not rule.decide(0.0, np.full(H, 0.3), path).brake
-    assert not rule.decide(0.0, np.full(H, 0.49), path).brake, "not holding: 0.49 is under the threshold"
+    edging = rule.decide(0.0, np.full(H, 0.45), path)
+    assert not edging.brake and edging.creep, "just under the threshold: crawl on, do not stand"
+    free = rule.decide(0.0, np.full(H, 0.3), path)
+    assert not free.brake and not free.creep
 
 
 @pytest.mark.parametrize("kwargs, key", [({"threshold": 0.0}, "stop_threshold"), ({"threshold": 1.0}, "stop_threshold"),
@@ -95,6 +97,8 @@ def test_backup_starts_after_a_blocked_standstill_turns_the_nose_to_the_way_out_
     assert not backup.update(0.8, 0.0, True, 0.5)
     assert backup.update(1.8, 0.0, True, 0.5) and backup.backing(2.5) and not backup.backing(3.0)
     assert backup.steer == -1.0  # reversing with the wheel right turns the nose left, toward +0.5
+    assert backup.detour_angle(2.5) == 0.0 and backup.detour_angle(3.5) == pytest.approx(math.radians(60))
+    assert backup.detour_angle(6.1) == 0.0, "the detour (aim left of the goal) lasts detour_s after the backup"
     assert not backup.update(3.5, 0.0, True, -0.5)  # cooldown after the backup
     assert not backup.update(4.0, 0.0, True, -0.5) and backup.update(5.0, 0.0, True, -0.5)
     assert backup.steer == 1.0 and backup.tries == 2

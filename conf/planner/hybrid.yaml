@@ -48,7 +48,8 @@ caution:                      # uncertainty against the checkpoint's in-distribu
 stop_rule:                    # brake for a predicted obstacle within the stopping distance
   _target_: planner.control.safety.StopRule
   threshold: 0.5
-  release: 0.35               # once braking, the car holds until the risk falls below this
+  creep_risk: 0.35            # from this risk up to the threshold the car crawls...
+  creep_mps: 0.5              # ...no faster than this
   reaction_s: 0.3
   brake_decel_mps2: 5.0       # below the racecar's 9 (drag brake 4 + brake 5): loose ground
   margin_m: 0.3
@@ -57,7 +58,7 @@ person_memory:                # walking pace while a person seen near the path m
   _target_: planner.control.safety.PersonMemory
   threshold: 0.5             # of the person's probability near the path (risk-averse)
   hold_s: 2.0
-  speed_mps: 1.2              # at the threshold, down to 40% of it at certainty
+  speed_mps: 1.5              # at the threshold, down to 40% of it at certainty
 recovery:                     # back off with the wheel that turns the nose toward the way out
   _target_: planner.control.safety.BackupRecovery
   stuck_s: 1.0                # blocked this long at a standstill...
@@ -67,6 +68,8 @@ recovery:                     # back off with the wheel that turns the nose towa
   speed_mps: 0.6              # backing no faster than this (the camera looks forward)
   max_tries: 4
   cooldown_s: 1.0
+  detour_s: 3.0               # after a backup the car aims this long...
+  detour_deg: 60.0            # ...this far off the goal toward the way out
 optimizer:
   _partial_: true             # completed with the planner's seed
 nmpc:

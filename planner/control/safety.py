@@ -4,7 +4,9 @@
   over the ensemble (mean plus kappa times the members' spread: uncertainty-aware collision
   avoidance, Kahn et al. 2017), with people weighted first.
 - `StopRule`: brake when the chosen plan's risk within the stopping distance (reaction time plus
-  braking at the car's deceleration) passes a threshold, whatever the optimizers said.
+  braking at the car's deceleration) passes a threshold, whatever the optimizers said. It judges
+  the members' mean risk: the risk-averse one steers and sets the speed, but out of distribution,
+  where every member disagrees about everything, braking on it would keep the car standing.
 - `PersonMemory`: a person seen near the path is remembered for the seconds they may take to
   walk into it; the car keeps to a walking-pace speed meanwhile.
 - `BackupRecovery`: a car that stopped with no safe plan ahead backs off a short way with the
@@ -38,6 +40,7 @@ class Risk:
 
     obstacle: np.ndarray
     person: np.ndarray
+    obstacle_mean: np.ndarray  # the members' mean obstacle risk (kappa 0): what the stop rule brakes on
 
 
 class RiskModel:
@@ -55,46 +58,50 @@ class RiskModel:
         events = prediction.event_probs
         person = events[..., HUMAN]
         weighted = events[..., OBSTACLES].sum(-1) + (self.person_weight - 1.0) * person
-        return Risk(self._aggregate(torch.maximum(prediction.collision, weighted)), self._aggregate(person))
+        obstacle = torch.maximum(prediction.collision, weighted)
+        return Risk(self._aggregate(obstacle), self._aggregate(person), self._aggregate(obstacle, kappa=0.0))
 
-    def _aggregate(self, per_member: torch.Tensor) -> np.ndarray:
+    def _aggregate(self, per_member: torch.Tensor, kappa: float | None = None) -> np.ndarray:
         """(M, P, H) -> (P, H): mean plus kappa x population std over members, clipped to [0, 1]."""
+        kappa = self.kappa if kappa is None else kappa
         value = per_member.mean(0)
-        if self.kappa > 0 and per_member.shape[0] > 1:
-            value = value + self.kappa * per_member.std(0, unbiased=False)
+        if kappa > 0 and per_member.shape[0] > 1:
+            value = value + kappa * per_member.std(0, unbiased=False)
         return value.clamp(0.0, 1.0).numpy().astype(np.float64)
 
 
 @dataclass(frozen=True)
 class StopDecision:
-    """Whether to brake this tick, the risk that decided it and within how many steps it was looked for."""
+    """This tick's verdict: brake, creep (at most `creep_mps`) or drive; the risk that decided it and
+    within how many steps and metres it was looked for."""
 
     brake: bool
+    creep: bool
     risk: float
     steps: int
     distance_m: float
 
 
 class StopRule:
-    """Brake when the plan's risk within the stopping distance reaches `threshold`; hold until it falls below `release`."""
+    """Brake when the plan's risk within the stopping distance reaches `threshold`; creep while it is
+    at least `creep_risk`, so a car stopped by a risk just under the threshold edges on instead of
+    standing (and brakes again if the risk rises)."""
 
-    def __init__(self, threshold: float = 0.5, release: float = 0.35, reaction_s: float = 0.3,
-                 brake_decel_mps2: float = 5.0, margin_m: float = 0.3, min_steps: int = 2) -> None:
-        """`threshold` in (0, 1), `release` in (0, threshold]; the stopping distance is v reaction_s +
+    def __init__(self, threshold: float = 0.5, creep_risk: float = 0.35, creep_mps: float = 0.5,
+                 reaction_s: float = 0.3, brake_decel_mps2: float = 5.0, margin_m: float = 0.3,
+                 min_steps: int = 2) -> None:
+        """`threshold` in (0, 1), `creep_risk` in (0, threshold]; the stopping distance is v reaction_s +
         v^2 / (2 brake_decel) + margin_m, and at least the first `min_steps` predicted steps are always checked."""
         _require(0.0 < threshold < 1.0, "stop_threshold", f"must be in (0, 1), got {threshold!r}")
-        _require(0.0 < release <= threshold, "release", f"must be in (0, threshold], got {release!r}")
+        _require(0.0 < creep_risk <= threshold, "creep_risk", f"must be in (0, threshold], got {creep_risk!r}")
+        _require(creep_mps > 0, "creep_mps", f"must be > 0, got {creep_mps!r}")
         _require(math.isfinite(brake_decel_mps2) and brake_decel_mps2 > 0, "brake_decel_mps2",
                  f"must be > 0, got {brake_decel_mps2!r}")
         _require(reaction_s >= 0 and margin_m >= 0, "reaction_s", f"and margin_m must be >= 0, got {reaction_s}, {margin_m}")
         _require(isinstance(min_steps, int) and min_steps >= 1, "min_steps", f"must be an integer >= 1, got {min_steps!r}")
-        self.threshold, self.release, self.reaction_s = float(threshold), float(release), float(reaction_s)
-        self.brake_decel, self.margin_m, self.min_steps = float(brake_decel_mps2), float(margin_m), min_steps
-        self.reset()
-
-    def reset(self) -> None:
-        """A new run: not holding."""
-        self.holding = False
+        self.threshold, self.creep_risk, self.creep_mps = float(threshold), float(creep_risk), float(creep_mps)
+        self.reaction_s, self.brake_decel, self.margin_m = float(reaction_s), float(brake_decel_mps2), float(margin_m)
+        self.min_steps = min_steps
 
     def stopping_distance(self, speed: float) -> float:
         """Metres from `speed` to rest when braking now, with the reaction time and the margin."""
@@ -102,14 +109,13 @@ class StopRule:
         return v * self.reaction_s + v * v / (2.0 * self.brake_decel) + self.margin_m
 
     def decide(self, speed: float, risk: np.ndarray, displacement: np.ndarray) -> StopDecision:
-        """Brake or not for the chosen plan's risk (H,) and predicted displacement (H, 2) from the car."""
+        """Brake, creep or drive for the chosen plan's risk (H,) and predicted displacement (H, 2) from the car."""
         distance = self.stopping_distance(speed)
         travelled = np.hypot(displacement[:, 0], displacement[:, 1])
         within = max(self.min_steps, int(np.searchsorted(travelled, distance, side="right")) + 1)
         within = min(within, len(risk))
         worst = float(np.max(risk[:within]))
-        self.holding = worst >= (self.release if self.holding else self.threshold)
-        return StopDecision(self.holding, worst, within, distance)
+        return StopDecision(worst >= self.threshold, self.creep_risk <= worst < self.threshold, worst, within, distance)
 
 
 class PersonMemory:
@@ -157,8 +163,10 @@ class BackupRecovery:
 
     def __init__(self, stuck_s: float = 1.0, person_wait_s: float = 4.0, backup_s: float = 1.5,
                  throttle: float = -0.6, speed_mps: float = 0.5, standing_mps: float = 0.15, max_tries: int = 4,
-                 cooldown_s: float = 1.0) -> None:
-        """`throttle` < 0 (reverse); after a backup the stop rule gets `cooldown_s` before another may start."""
+                 cooldown_s: float = 1.0, detour_s: float = 3.0, detour_deg: float = 60.0) -> None:
+        """`throttle` < 0 (reverse); after a backup the stop rule gets `cooldown_s` before another may start,
+        and for `detour_s` the planner aims `detour_deg` off the goal toward the way out, so it drives
+        past what blocked it instead of turning straight back at it."""
         _require(-1.0 <= throttle < 0.0, "backup_throttle", f"must be in [-1, 0), got {throttle!r}")
         _require(stuck_s > 0 and backup_s > 0 and person_wait_s > 0 and speed_mps > 0, "backup_s",
                  f", stuck_s, person_wait_s and speed_mps must be > 0, got {backup_s}, {stuck_s}, {person_wait_s}, "
@@ -167,7 +175,16 @@ class BackupRecovery:
         self.stuck_s, self.person_wait_s, self.backup_s = float(stuck_s), float(person_wait_s), float(backup_s)
         self.throttle, self.speed_mps = float(throttle), float(speed_mps)
         self.standing_mps, self.max_tries, self.cooldown_s = float(standing_mps), max_tries, float(cooldown_s)
+        _require(detour_s >= 0 and 0 <= detour_deg <= 90, "detour_deg", f"must be in [0, 90] and detour_s >= 0, "
+                 f"got {detour_deg}, {detour_s}")
+        self.detour_s, self.detour = float(detour_s), math.radians(detour_deg)
         self.reset()
+
+    def detour_angle(self, now: float) -> float:
+        """How far (rad, + left) the planner turns the goal toward the way out at `now`; 0 outside a detour."""
+        if self.backing_until <= now < self.backing_until + self.detour_s:
+            return -self.steer * self.detour  # backing with the wheel right turned the nose left: the way out
+        return 0.0
 
     def throttle_at(self, speed: float) -> float:
         """The backup's throttle at this forward speed: reverse until backing at speed_mps, then coast."""

@@ -140,7 +140,7 @@ class HybridPlanner(EnsemblePlanner):
         self.optimizer.reset()
         self.estimator.reset()
         self.nmpc.reset()
-        for layer in (self.stop_rule, self.person_memory, self.recovery):
+        for layer in (self.person_memory, self.recovery):
             if layer is not None:
                 layer.reset()
         self.steering = np.zeros(self.horizon)
@@ -189,6 +189,11 @@ class HybridPlanner(EnsemblePlanner):
                                        observation.speed * self.stride / self.max_stride)
         times["time_encode_s"] = time.perf_counter() - clock
         goal_local = self._goal_in_car_frame(here.goal, state)
+        detour = 0.0 if self.recovery is None else self.recovery.detour_angle(now)
+        if detour:
+            cos_d, sin_d = math.cos(detour), math.sin(detour)
+            goal_local = np.array([cos_d * goal_local[0] - sin_d * goal_local[1],
+                                   sin_d * goal_local[0] + cos_d * goal_local[1]])
         throttle_plan = np.r_[self.throttle[1:], self.throttle[-1:]]
         scored: list[tuple[np.ndarray, np.ndarray]] = []  # (paths, costs) of every generation, for keep_candidates
         best: dict = {"cost": math.inf}  # what the cheapest candidate so far predicts
@@ -207,6 +212,7 @@ class HybridPlanner(EnsemblePlanner):
             i = int(np.argmin(cost))
             if cost[i] < best["cost"]:
                 best.update(cost=float(cost[i]), steer=population[i].copy(), risk=risk.obstacle[i],
+                            risk_mean=risk.obstacle_mean[i],
                             person=risk.person[i], displacement=paths[i], sigma=None if sigma is None else sigma[i])
             last.update(population=population, paths=paths, person=risk.person, obstacle=risk.obstacle)
             if self.keep_candidates:
@@ -250,6 +256,7 @@ class HybridPlanner(EnsemblePlanner):
             "uncertainty": float(np.mean(speed_plan.sigma)), "steering_risk_plan": best["risk"],
             "person_risk": person, "speed_limit": speed_limit if math.isfinite(speed_limit) else None,
             "risk_by_throttle": np.stack(asked[0]) if asked else None,  # (2, L): constant throttles, mean risk
+            "detour_deg": math.degrees(detour),
             "speed_limited_by": min(limits, key=limits.get) if math.isfinite(speed_limit) else None,
         }
         if careful:
@@ -267,11 +274,10 @@ class HybridPlanner(EnsemblePlanner):
                      speed_plan, diagnostics: dict) -> tuple[Command, dict]:
         """The stop rule over the chosen plan, then the backup recovery; else the planned command, shaped."""
         steer = float(self.steering[0])
-        blocked = False
+        blocked, creep = False, False
         if self.stop_rule is not None:
-            risk = np.maximum(best["risk"], speed_plan.risk)
-            decision = self.stop_rule.decide(observation.speed, risk, best["displacement"])
-            blocked = decision.brake
+            decision = self.stop_rule.decide(observation.speed, best["risk_mean"], best["displacement"])
+            blocked, creep = decision.brake, decision.creep
             diagnostics.update(stop_risk=decision.risk, stop_steps=decision.steps, stop_distance_m=decision.distance_m)
         if self.recovery is not None:
             way_out = self._way_out(last)
@@ -286,8 +292,11 @@ class HybridPlanner(EnsemblePlanner):
             return Command(steer, brake), {"status": "braking", "reason": "predicted obstacle within stopping distance",
                                            **diagnostics}
         planned = float(self.throttle[0]) if self.throttle[0] >= THROTTLE_DEADBAND else 0.0
+        if creep and observation.speed >= self.stop_rule.creep_mps:
+            planned = 0.0  # a risk just under the brake's: no faster than a crawl
         throttle, status = self.shaped_throttle(planned, observation, here)
-        return Command(steer, throttle), {"status": status, **diagnostics}
+        return Command(steer, throttle), {"status": "creeping" if creep and status == "driving" else status,
+                                          **diagnostics}
 
     def _person_near_path(self, best: dict, last: dict) -> float:
         """The largest person risk of the chosen plan or of any last-generation path within berth_m of it."""
