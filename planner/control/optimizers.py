@@ -18,6 +18,9 @@ from dataclasses import dataclass
 
 import cma
 import numpy as np
+from cma.boundary_handler import BoundTransform
+from cma.transformations import BoxConstraintsLinQuadTransformation
+from cma.utilities import utils as cma_utils
 
 CostFn = Callable[[np.ndarray], np.ndarray]
 Search = Generator[np.ndarray, np.ndarray, None]  # yields populations (P, H), is sent their costs (P,)
@@ -124,6 +127,65 @@ class TrajectoryOptimizer(ABC):
         """Yield populations (P, H) within [-1, 1], the first holding `anchor_sequences(x0, arcs)`; receive costs."""
 
 
+def into_bounds(transform: BoxConstraintsLinQuadTransformation, population: np.ndarray) -> list[np.ndarray]:
+    """cma's bound transform (`BoxConstraintsLinQuadTransformation.__call__`) of every row (P, N) in one numpy pass.
+
+    The same elementwise operations in the same order as cma's per-row call, so the same numbers;
+    a row it leaves alone is returned as a view of `population`, as cma returns the row itself.
+    """
+    if len(transform._lb) != population.shape[1]:
+        transform.initialize(population.shape[1])
+    lb, ub, al, au = transform._lb, transform._ub, transform._al, transform._au
+    y, changed = population, np.zeros(len(population), dtype=bool)
+
+    def step(mask: np.ndarray, value) -> np.ndarray:
+        """y with value(y) where mask (evaluated only when some element needs it)."""
+        nonlocal changed
+        if not mask.any():
+            return y
+        changed |= mask.any(axis=1)
+        return np.where(mask, value(y), y)
+
+    period, start = 2 * (ub - lb + al + au), lb - 2 * al - (ub - lb) / 2.0  # far outside: shifted by whole periods
+    y = step((y < start) | (y > ub + 2 * au + (ub - lb) / 2.0), lambda y: y - period * ((y - start) // period))
+    y = step(y > ub + au, lambda y: y - 2 * (y - ub - au))
+    y = step(y < lb - al, lambda y: y + 2 * (lb - al - y))
+    y = step(y < lb + al, lambda y: lb + (y - (lb - al)) ** 2 / 4 / al)
+    y = step(y > ub - au, lambda y: ub - (y - (ub + au)) ** 2 / 4 / au)
+    return [y[i] if changed[i] else population[i] for i in range(len(population))]
+
+
+class _BatchedCMA(cma.CMAEvolutionStrategy):
+    """cma's strategy whose `ask` maps the whole population into the bounds at once (`into_bounds`).
+
+    cma maps it one row at a time (3-5 ms of a planning tick at population 32-64); everything else
+    is cma's own ask. Options it does not cover (a gradient, another transform) take cma's path.
+    """
+
+    def ask(self, number=None, xmean=None, sigma_fac=1, gradf=None, args=(), **kwargs):
+        """cma's `ask`, the bound transform batched; the same solutions, archived as cma archives them."""
+        handler = self.boundary_handler
+        if not (gradf is None and self.gp.isidentity and self.gp.fixed_values is None
+                and type(handler) is BoundTransform and handler.bounds is not None
+                and not (handler.bounds[0] is None and handler.bounds[1] is None)
+                and type(handler.bounds_tf) is BoxConstraintsLinQuadTransformation):
+            return super().ask(number, xmean, sigma_fac, gradf, args, **kwargs)
+        assert self.countiter >= 0
+        if self.countiter == 0:
+            self.timer = cma_utils.ElapsedWCTime()
+        else:
+            self.timer.tic
+        pop_geno = self.ask_geno(number, xmean, sigma_fac, **kwargs)
+        if not (isinstance(pop_geno, np.ndarray) and pop_geno.ndim == 2 and pop_geno.dtype == np.float64):
+            pop_pheno = [self.gp.pheno(x, copy=True, into_bounds=self.boundary_handler.repair) for x in pop_geno]
+        else:
+            pop_pheno = into_bounds(self.boundary_handler.bounds_tf, pop_geno)
+        for i in range(len(pop_geno)):
+            self.sent_solutions.insert(pop_pheno[i], geno=pop_geno[i], iteration=self.countiter)
+        self._round_integer_variables.round_population(pop_pheno)
+        return pop_pheno
+
+
 class CMAES(TrajectoryOptimizer):
     """CMA-ES (the `cma` package, ask/tell) with bounds [-1, 1], mean started at x0.
 
@@ -159,7 +221,7 @@ class CMAES(TrajectoryOptimizer):
 
     def _search(self, x0: np.ndarray) -> Search:
         """cma ask/tell from mean x0; the first generation starts with the injected anchors."""
-        es = cma.CMAEvolutionStrategy(x0, self.sigma0, self._cma_options(len(x0)))
+        es = _BatchedCMA(x0, self.sigma0, self._cma_options(len(x0)))
         es.inject([es.boundary_handler.inverse(a) for a in anchor_sequences(x0, self.arcs)], force=True)
         while True:
             asked = es.ask()

@@ -12,6 +12,8 @@ only the action part for the candidate sequences.
 from __future__ import annotations
 
 import copy
+import ctypes
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +26,33 @@ from planner.models.images import to_model_input
 from planner.models.config import ModelConfig
 from planner.models.members import Member
 from planner.models.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
+
+
+# glibc mallopt parameters: serve allocations up to 32 MiB (glibc's largest) from the heap, and keep
+# up to 256 MiB of freed heap instead of handing it back to the kernel
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD_BYTES, TRIM_THRESHOLD_BYTES = 32 << 20, 256 << 20
+_memory_kept: bool | None = None  # None: not tried yet
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc reuse freed memory instead of returning it to the kernel (once per process; False off glibc).
+
+    A planning tick allocates and frees the same few-MB tensors in every ensemble call; returned to
+    the kernel, each reuse page-faults every 4 kB anew (about 10,000 faults, a third of a loaded
+    H20 tick). Only where memory lives changes, never a number computed in it.
+    """
+    global _memory_kept
+    if _memory_kept is None:
+        _memory_kept = False
+        if sys.platform.startswith("linux"):
+            try:
+                libc = ctypes.CDLL("libc.so.6")
+                _memory_kept = bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+                                    and libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+            except (OSError, AttributeError):  # not glibc (musl, another libc): its allocator as it is
+                pass
+    return _memory_kept
 
 
 def softmax(x: torch.Tensor, dim: int) -> torch.Tensor:
@@ -239,7 +268,9 @@ class Ensemble(nn.Module):
 
         The image is resized as in training. A two-frame model also needs the image of one
         step (0.2 s) earlier, a speed_input model the speed feature (m/s, scaled like the throttle).
+        Planning from here on keeps freed memory for reuse (`keep_freed_memory`).
         """
+        keep_freed_memory()
         frames = [image]
         if self.cfg.frames == 2:
             if previous_image is None:
