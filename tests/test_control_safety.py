@@ -38,10 +38,11 @@ def test_risk_is_risk_averse_over_members_and_weighs_people_first():
     assert mean_only(disagreeing).obstacle[0, 0] == pytest.approx(0.3)  # same mean...
     assert averse(disagreeing).obstacle[0, 0] == pytest.approx(0.3 + np.std([0, 0, 0, 0.75, 0.75]), rel=1e-5)
     assert averse(agreeing).obstacle[0, 0] == pytest.approx(0.3, rel=1e-5)  # ...only the disagreement adds
-    assert averse(disagreeing).obstacle_mean[0, 0] == pytest.approx(0.3), "the stop rule's mean stays the mean"
+    assert averse(disagreeing).collision[0, 0] == pytest.approx(0.3), "the stop rule's mean stays the mean"
     person = prediction([0.0] * 5, human=[0.4] * 5)
     weighted = RiskModel(kappa=0.0, person_weight=1.5)(person)
     assert weighted.obstacle[0, 0] == pytest.approx(0.6) and weighted.person[0, 0] == pytest.approx(0.4)
+    assert weighted.collision[0, 0] == pytest.approx(0.4), "the stop rule: collision or a person, unweighted"
     assert RiskModel(kappa=5.0)(prediction([0.0, 1.0])).obstacle.max() == 1.0  # clipped to a probability
 
 

@@ -150,7 +150,7 @@ def test_a_sweep_ranks_its_runs(tmp_path):
     (["worlds=0"], "worlds must be at least 1"),
     (["vehicle=mavlink"], "needs vehicle=sim"),
     (["goal=[500,0]"], "goal=[500, 0] is outside the map of world 'default'"),
-    (["vehicle.world=nope"], "vehicle.world: unknown world config 'nope'; available: default, ood"),
+    (["vehicle.world=nope"], "vehicle.world: unknown world config 'nope'; available: default, ood, reactive"),
     (["compare_to=/nonexistent/closed_loop.json"], "compare_to=/nonexistent/closed_loop.json: not a closed_loop.json"),
 ])
 def test_refuses_bad_input(tmp_path, overrides, message):

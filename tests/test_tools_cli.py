@@ -34,7 +34,7 @@ def assert_refused(proc: subprocess.CompletedProcess, tool: str, *fragments: str
     (["goal=[1,2,3]"], ["goal=[1, 2, 3]", "two numbers", "3 values"]),
     (["goal=[500,0]"], ["goal=[500, 0]", "outside the map", "[-39, 39] m", "80 m square"]),
     (["goal_latlon=[47.5,8.5]"], ["goal_latlon=[47.5, 8.5]", "outside the map"]),
-    (["vehicle.world=nope"], ["vehicle.world", "'nope'", "available: default, ood"]),
+    (["vehicle.world=nope"], ["vehicle.world", "'nope'", "available: default, ood, reactive"]),
     (["vehicle=mavlink", "goal=[80,0]"], ["goal is 80.0 m from the origin", "vehicle.geofence_radius_m=50"]),
     (["vehicle=mavlink", "+vehicle.bogus=1"], ["vehicle: ", "unexpected keyword argument 'bogus'"]),
 ], ids=["goal_shape", "goal_off_map", "goal_latlon_off_map", "unknown_world", "goal_outside_geofence", "vehicle_key"])
