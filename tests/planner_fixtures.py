@@ -12,7 +12,10 @@ from __future__ import annotations
 import atexit
 import functools
 import json
+import os
 import shutil
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -152,3 +155,28 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool
         ensemble_size=3, epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,
     )
     return train(settings, out).checkpoint
+
+
+def evaluate_model_tool(run_dir: Path, *overrides: str) -> "subprocess.CompletedProcess":
+    """`python -m tools.evaluate_model` on the shared trained checkpoint and dataset, one thread, into run_dir."""
+    root = Path(__file__).resolve().parents[1]
+    return subprocess.run([sys.executable, "-m", "tools.evaluate_model", f"checkpoint={trained_checkpoint()}",
+                           f"data_dir={shared_dataset()}", "threads=1", "num_workers=0", f"hydra.run.dir={run_dir}",
+                           *overrides], cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True,
+                          text=True, timeout=300)
+
+
+def drive_scene(sim, planner, world_seed: int, steps: int, record) -> tuple[str | None, str | None, list]:
+    """A planner in the loop on a hand-built scene from (0, 0) facing east until it ends: (end reason, what
+    was hit, `record(observation, diagnostics)` of every tick). At the goal the planner's own status ends it."""
+    step = sim.reset(world_seed, 0, start=(0.0, 0.0, 0.0))
+    log = []
+    for _ in range(steps):
+        command, diagnostics = planner.plan(step.observation)
+        log.append(record(step.observation, diagnostics))
+        if diagnostics["status"] == "at_goal":
+            return "goal", None, log
+        step = sim.step(command)
+        if step.done:
+            return step.end_reason, step.hit, log
+    return None, None, log

@@ -3,30 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from planner.models.checkpoint import read_checkpoint
-from planner_fixtures import shared_dataset, trained_checkpoint
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def evaluate(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tools.evaluate_model", f"checkpoint={trained_checkpoint()}",
-                           f"data_dir={shared_dataset()}", "threads=1", "num_workers=0", f"hydra.run.dir={tmp_path}",
-                           *overrides], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True,
-                          text=True, timeout=300)
+from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
 
 
 @pytest.mark.timeout(300)
 def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_path):
     train = read_checkpoint(trained_checkpoint())["info"]["split"]["train"]
-    everything = evaluate(tmp_path / "all", "split=all")
+    everything = evaluate_model_tool(tmp_path / "all", "split=all")
     assert everything.returncode == 0, everything.stderr[-2000:]
     warning = [line for line in everything.stderr.splitlines() if "warning:" in line]
     assert len(warning) == 1 and f"data_dir={shared_dataset()}" in warning[0], everything.stderr
@@ -34,7 +21,7 @@ def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_pa
     overlap = json.loads((tmp_path / "all" / "metrics.json").read_text())["models"]["transformer H4"]["training_overlap"]
     assert overlap == {"episodes": len(train), "of_episodes": 12, "worlds": len(train), "of_worlds": 12}
 
-    held_out = evaluate(tmp_path / "test", "split=test", f"ood_dir={shared_dataset('ood')}")
+    held_out = evaluate_model_tool(tmp_path / "test", "split=test", f"ood_dir={shared_dataset('ood')}")
     assert held_out.returncode == 0, held_out.stderr[-2000:]
     assert "warning:" not in held_out.stderr
     model = json.loads((tmp_path / "test" / "metrics.json").read_text())["models"]["transformer H4"]
@@ -44,6 +31,6 @@ def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_pa
 
 @pytest.mark.timeout(120)
 def test_missing_ood_dir_is_named_as_ood_dir(tmp_path):
-    proc = evaluate(tmp_path / "run", f"ood_dir={tmp_path / 'missing'}")
+    proc = evaluate_model_tool(tmp_path / "run", f"ood_dir={tmp_path / 'missing'}")
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"tools.evaluate_model: error: ood_dir={tmp_path / 'missing'} does not exist or is not a directory"

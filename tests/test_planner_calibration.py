@@ -4,10 +4,7 @@ the checkpoint, old checkpoints load uncalibrated, the planner's quantiles, and 
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -18,10 +15,9 @@ import torch
 from planner.learning.metrics import reliability, top_label_reliability
 from planner.models.calibration import QUANTILE_LEVELS, SUM_TERM, UNCERTAINTY_TERMS, Calibration, fit_calibration, quantile_table
 from planner.models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
-from planner_fixtures import shared_dataset, trained_checkpoint
+from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
 
 torch.set_num_threads(1)
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def overconfident(n: int, horizon: int = 3, members: int = 4, classes: int = 5, seed: int = 0):
@@ -159,17 +155,10 @@ def test_a_record_of_another_horizon_is_a_checkpoint_error(tmp_path):
         load_checkpoint(tmp_path / "bad.pt")
 
 
-def run_tool(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tools.evaluate_model", f"checkpoint={trained_checkpoint()}",
-                           f"data_dir={shared_dataset()}", "threads=1", "num_workers=0", f"hydra.run.dir={tmp_path}",
-                           *overrides], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True,
-                          text=True, timeout=300)
-
-
 @pytest.mark.timeout(300)
 def test_tool_fits_on_the_validation_episodes_and_writes_the_calibrated_checkpoint(tmp_path):
     out = tmp_path / "out"
-    proc = run_tool(out, "calibrate=true", f"calibrated_checkpoint={tmp_path / 'cal.pt'}")
+    proc = evaluate_model_tool(out, "calibrate=true", f"calibrated_checkpoint={tmp_path / 'cal.pt'}")
     assert proc.returncode == 0, proc.stderr[-2000:]
     val = read_checkpoint(trained_checkpoint())["info"]["split"]["val"]
     ensemble, _ = load_checkpoint(tmp_path / "cal.pt", calibrated=True)
@@ -191,11 +180,11 @@ def test_calibration_data_without_the_validation_episodes_is_one_line_naming_the
     val = read_checkpoint(trained_checkpoint())["info"]["split"]["val"]
     for index in val:
         (partial / "shards" / f"episode_{index:06d}.h5").unlink()
-    proc = run_tool(tmp_path / "a", "calibrate=true", f"calibration_dir={partial}")
+    proc = evaluate_model_tool(tmp_path / "a", "calibrate=true", f"calibration_dir={partial}")
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith(f"tools.evaluate_model: error: calibration_dir={partial} lacks {len(val)} of")
     assert len(proc.stderr.strip().splitlines()) == 1
-    other = run_tool(tmp_path / "b", "calibrate=true", f"data_dir={shared_dataset('ood')}", "split=all")
+    other = evaluate_model_tool(tmp_path / "b", "calibrate=true", f"data_dir={shared_dataset('ood')}", "split=all")
     assert other.returncode == 2 and "error: data_dir=" in other.stderr and "validation episodes" in other.stderr
 
 

@@ -17,6 +17,8 @@ from offroad_types import Command
 from sim.layout import HumanPath, Layout, Obstacle, Road
 from sim.simulator import OffroadSim
 
+from planner_fixtures import drive_scene
+
 CONF = Path(__file__).resolve().parents[1] / "conf"
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "transformer_h10.pt"
 
@@ -43,23 +45,17 @@ def crossing_scene() -> Layout:
 
 
 def drive(sim: OffroadSim, planner, steps: int) -> tuple[str | None, str | None, list[dict]]:
-    """Planner in the loop on the sim until the episode ends; (end reason, what was hit, diagnostics).
+    """Planner in the loop on the crossing scene until the episode ends; (end reason, what was hit, diagnostics).
 
     Each tick's diagnostics also get `human_m`: the distance from the car to the walking person.
     """
-    step = sim.reset(11, 0, start=(0.0, 0.0, 0.0))
-    human = sim.world.layout.humans[0]
-    log = []
-    for _ in range(steps):
-        command, diagnostics = planner.plan(step.observation)
-        hx, hy, _ = human.position(step.observation.timestamp)
-        log.append({**diagnostics, "human_m": float(np.hypot(hx - step.observation.x, hy - step.observation.y))})
-        if diagnostics["status"] == "at_goal":
-            return "goal", None, log
-        step = sim.step(command)
-        if step.done:
-            return step.end_reason, step.hit, log
-    return None, None, log
+    human = sim.world_for(11)[0].humans[0]
+
+    def record(obs, diagnostics: dict) -> dict:
+        hx, hy, _ = human.position(obs.timestamp)
+        return {**diagnostics, "human_m": float(np.hypot(hx - obs.x, hy - obs.y))}
+
+    return drive_scene(sim, planner, 11, steps, record)
 
 
 def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):

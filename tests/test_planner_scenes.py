@@ -11,6 +11,7 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from conftest import EMPTY_WORLD
+from planner_fixtures import drive_scene
 from sim.config import load_group_config
 from sim.layout import HumanPath, Layout, Obstacle, Road
 from sim.simulator import OffroadSim
@@ -38,21 +39,10 @@ def scene(obstacles: list[Obstacle], humans: list[HumanPath]) -> Layout:
 def drive(world: str, layout: Layout, steps: int = 150) -> tuple[str | None, str | None, list[tuple]]:
     """The hybrid planner on the scene until it ends; (end reason, what was hit, per tick (t, x, y, speed, status))."""
     sim = OffroadSim(load_group_config("world", world, EMPTY_WORLD), "default")
-    planner = hybrid()
     try:
         sim.add_world(31, layout)
-        step = sim.reset(31, 0, start=(0.0, 0.0, 0.0))
-        log = []
-        for _ in range(steps):
-            command, diagnostics = planner.plan(step.observation)
-            obs = step.observation
-            log.append((obs.timestamp, obs.x, obs.y, obs.speed, diagnostics["status"]))
-            if diagnostics["status"] == "at_goal":
-                return "goal", None, log
-            step = sim.step(command)
-            if step.done:
-                return step.end_reason, step.hit, log
-        return None, None, log
+        return drive_scene(sim, hybrid(), 31, steps,
+                           lambda obs, diag: (obs.timestamp, obs.x, obs.y, obs.speed, diag["status"]))
     finally:
         sim.close()
 

@@ -5,11 +5,11 @@
   avoidance, Kahn et al. 2017), with people weighted first.
 - `StopRule`: brake when the chosen plan's predicted collision within the stopping distance
   (reaction time plus braking at the car's deceleration) passes a threshold, whatever the
-  optimizers said. It judges the members' mean of the collision head and of a person's event: an
-  obstacle event says only that a tree or rock is within a metre ahead, which a standing car next
-  to one keeps predicting whatever it plans (the steering and the speed weigh it), while a person
-  may walk into the car; and out of distribution, where the members disagree about everything, a
-  risk-averse value would keep the car standing in the open.
+  optimizers said. It judges the members' mean (out of distribution, where the members disagree
+  about everything, a risk-averse value would keep the car standing in the open) of the collision
+  head and of a person's event, and, while the car moves faster than a crawl, of the obstacle
+  events too: they warn of a tree or rock a metre ahead earlier than the collision head does, but
+  a car standing next to one keeps predicting them whatever it plans.
 - `PersonMemory`: a person seen near the path is remembered for the seconds they may take to
   walk into it; the car keeps to a walking-pace speed meanwhile.
 - `BackupRecovery`: a car that stopped with no safe plan ahead backs off a short way with the
@@ -43,7 +43,8 @@ class Risk:
 
     obstacle: np.ndarray
     person: np.ndarray
-    collision: np.ndarray  # the members' mean of the larger of collision and a person: what the stop rule brakes on
+    collision: np.ndarray  # the members' mean of the larger of collision and a person: the stop rule's, always
+    obstacle_mean: np.ndarray  # the members' mean obstacle risk: the stop rule's too while the car moves
 
 
 class RiskModel:
@@ -63,7 +64,8 @@ class RiskModel:
         weighted = events[..., OBSTACLES].sum(-1) + (self.person_weight - 1.0) * person
         obstacle = torch.maximum(prediction.collision, weighted)
         collision = torch.maximum(prediction.collision, person)
-        return Risk(self._aggregate(obstacle), self._aggregate(person), self._aggregate(collision, kappa=0.0))
+        return Risk(self._aggregate(obstacle), self._aggregate(person), self._aggregate(collision, kappa=0.0),
+                    self._aggregate(obstacle, kappa=0.0))
 
     def _aggregate(self, per_member: torch.Tensor, kappa: float | None = None) -> np.ndarray:
         """(M, P, H) -> (P, H): mean plus kappa x population std over members, clipped to [0, 1]."""

@@ -212,7 +212,7 @@ class HybridPlanner(EnsemblePlanner):
             i = int(np.argmin(cost))
             if cost[i] < best["cost"]:
                 best.update(cost=float(cost[i]), steer=population[i].copy(), risk=risk.obstacle[i],
-                            collision=risk.collision[i],
+                            collision=risk.collision[i], obstacle_mean=risk.obstacle_mean[i],
                             person=risk.person[i], displacement=paths[i], sigma=None if sigma is None else sigma[i])
             last.update(population=population, paths=paths, person=risk.person, obstacle=risk.obstacle)
             if self.keep_candidates:
@@ -276,7 +276,9 @@ class HybridPlanner(EnsemblePlanner):
         steer = float(self.steering[0])
         blocked, creep = False, False
         if self.stop_rule is not None:
-            decision = self.stop_rule.decide(observation.speed, best["collision"], best["displacement"])
+            moving = observation.speed > self.stop_rule.creep_mps  # obstacle events warn early, but also of a tree beside
+            risk = np.maximum(best["collision"], best["obstacle_mean"]) if moving else best["collision"]
+            decision = self.stop_rule.decide(observation.speed, risk, best["displacement"])
             blocked, creep = decision.brake, decision.creep
             diagnostics.update(stop_risk=decision.risk, stop_steps=decision.steps, stop_distance_m=decision.distance_m)
         if self.recovery is not None:
