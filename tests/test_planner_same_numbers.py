@@ -91,3 +91,15 @@ def test_hybrid_planner_commands_and_diagnostics_equal_the_plain_paths(monkeypat
     monkeypatch.setattr(optimizers, "_BatchedCMA", cma.CMAEvolutionStrategy)
     plain = drive()
     assert [i for i, (a, b) in enumerate(zip(fast, plain)) if not same(a, b)] == []
+
+
+def test_bernoulli_mi_equals_the_categorical_mi_of_both_outcomes():
+    from planner.models.uncertainty import bernoulli_mi, categorical_mi
+
+    gen = torch.Generator().manual_seed(5)
+    for trial in range(400):
+        shape = tuple(int(torch.randint(1, n, (1,), generator=gen)) for n in (7, 70, 25))
+        p = torch.sigmoid(torch.randn(shape, generator=gen) * (0.5, 3.0, 10.0, 40.0)[trial % 4])
+        p[..., 0] = 0.0 if trial % 3 == 0 else p[..., 0]  # saturated members too
+        p[..., -1] = 1.0 if trial % 5 == 0 else p[..., -1]
+        assert torch.equal(bernoulli_mi(p), categorical_mi(torch.stack([p, 1.0 - p], dim=-1)))

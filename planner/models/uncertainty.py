@@ -25,8 +25,14 @@ def categorical_mi(probs: torch.Tensor) -> torch.Tensor:
 
 
 def bernoulli_mi(p: torch.Tensor) -> torch.Tensor:
-    """Mutual information (nats) of members' Bernoulli probabilities (M, ...) -> (...)."""
-    return categorical_mi(torch.stack([p, 1.0 - p], dim=-1))
+    """Mutual information (nats) of members' Bernoulli probabilities (M, ...) -> (...).
+
+    `categorical_mi` of [p, 1 - p] with the members' entropies summed over the two outcomes
+    directly (a two-element sum is the same number either way) instead of over a stacked axis.
+    """
+    q = 1.0 - p
+    per_member = p * torch.log(p.clamp_min(1e-12)) + q * torch.log(q.clamp_min(1e-12))  # minus the entropy
+    return (entropy(torch.stack([p, q], dim=-1).mean(0)) + per_member.mean(0)).clamp_min(0.0)
 
 
 def kl_diag_gaussian(mu_a: torch.Tensor, var_a: torch.Tensor, mu_b: torch.Tensor, var_b: torch.Tensor) -> torch.Tensor:
