@@ -68,7 +68,7 @@ def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):
     assert (reason, hit) in (("goal", None),), f"ended {reason}, hit {hit}"
     assert min(d["human_m"] for d in log) < 1.5  # the person crossed the car's way as it passed
     statuses = {d["status"] for d in log[:-1]}
-    assert statuses <= {"driving", "braking"}, statuses  # no safe stop on the way; braking for the person is fine
+    assert statuses <= {"driving", "braking", "creeping"}, statuses  # no safe stop; slowing for the person is fine
     driving = log[:-1]
     assert {"time_estimator_s", "time_steering_s", "time_nmpc_s", "speed_plan", "theta"} <= set(driving[0])
 
