@@ -69,8 +69,12 @@ def test_planning_keeps_freed_memory_on_glibc():
 
 
 def test_hybrid_planner_commands_and_diagnostics_equal_the_plain_paths(monkeypatch):
-    """40 ticks on a recorded sim drive: every command and diagnostic equals the plain cma ask's."""
+    """40 ticks on a recorded sim drive: every command and diagnostic equals those of cma's own ask and the
+    stacked Bernoulli MI."""
     from hydra.utils import instantiate
+
+    from planner.models.uncertainty import categorical_mi
+    from planner.planners import hybrid
 
     observations = sim_observations(0, 40)
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
@@ -89,6 +93,8 @@ def test_hybrid_planner_commands_and_diagnostics_equal_the_plain_paths(monkeypat
     fast = drive()
     assert {d["status"] for _, d in fast} - {"safe_stop"}, "the planner must drive for the comparison to mean anything"
     monkeypatch.setattr(optimizers, "_BatchedCMA", cma.CMAEvolutionStrategy)
+    monkeypatch.setitem(hybrid.UNCERTAINTY_TERMS, "collision_mi",
+                        lambda p: categorical_mi(torch.stack([p.collision, 1.0 - p.collision], dim=-1)))
     plain = drive()
     assert [i for i, (a, b) in enumerate(zip(fast, plain)) if not same(a, b)] == []
 
