@@ -1,9 +1,9 @@
-# python -m tools.drive vehicle=sim|mavlink|sitl planner=sampling|pursuit goal=[x,y] duration_s=60
-# The defaults drive the sim car with the shipped model (planner=sampling, models/transformer_h10.pt).
+# python -m tools.drive vehicle=sim|mavlink|sitl planner=hybrid|sampling|pursuit goal=[x,y] duration_s=60
+# The defaults drive the sim car with the shipped model (planner=hybrid, models/transformer_h10.pt).
 # Logs (drive.jsonl, summary.json, vehicle.tlog for MAVLink) go to Hydra's output dir.
 defaults:
   - vehicle: sim
-  - planner: sampling
+  - planner: hybrid
   - _self_
 
 checkpoint: models/transformer_h10.pt  # model of learned planners (pursuit ignores it); see README

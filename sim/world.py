@@ -42,7 +42,8 @@ class WorldBodies:
 
 @dataclass(frozen=True)
 class WalkerReaction:
-    """When a person sees the car coming: within `distance_m`, closing at `closing_mps`, inside their view."""
+    """When a person sees the car coming (within `distance_m`, closing at `closing_mps`, inside their view) or
+    standing in their way (within `clear_m`), they wait."""
 
     enabled: bool = True
     distance_m: float = 3.0
@@ -63,8 +64,8 @@ class WalkerReaction:
         if waiting:
             return distance < self.clear_m or (closing >= self.closing_mps and distance <= self.distance_m)
         bearing = abs(math.remainder(math.atan2(dy, dx) - person[2], 2 * math.pi))
-        return (distance <= self.distance_m and closing >= self.closing_mps
-                and math.degrees(bearing) <= self.view_deg / 2)
+        coming = closing >= self.closing_mps or distance < self.clear_m  # nor does anyone walk into a standing car
+        return distance <= self.distance_m and coming and math.degrees(bearing) <= self.view_deg / 2
 
 
 class World:

@@ -95,10 +95,10 @@ def test_scoring_fewer_steps_uses_the_predictions_up_to_that_step():
 
 @pytest.mark.timeout(240)
 def test_drive_defaults_run_the_shipped_model_in_closed_loop(tmp_path):
-    """`python -m tools.drive` with no planner arguments: the sampling planner on the shipped checkpoint."""
+    """`python -m tools.drive planner=sampling` with no other planner arguments: the shipped checkpoint."""
     repo = Path(__file__).resolve().parents[1]
     proc = subprocess.run(
-        [sys.executable, "-m", "tools.drive", f"hydra.run.dir={tmp_path}", "pace=false", "duration_s=120",
+        [sys.executable, "-m", "tools.drive", "planner=sampling", f"hydra.run.dir={tmp_path}", "pace=false", "duration_s=120",
          "vehicle.sim_overrides={max_episode_steps: 150}"],
         cwd=repo, capture_output=True, text=True, timeout=220,
     )
@@ -184,8 +184,8 @@ def test_drive_refuses_a_sim_camera_the_model_was_not_trained_with(tmp_path):
     repo = Path(__file__).resolve().parents[1]
 
     def drive(*overrides: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "tools.drive", f"hydra.run.dir={tmp_path}", "pace=false",
-                               f"checkpoint={checkpoint}", "goal=[20,0]", *overrides],
+        return subprocess.run([sys.executable, "-m", "tools.drive", "planner=sampling", f"hydra.run.dir={tmp_path}",
+                               "pace=false", f"checkpoint={checkpoint}", "goal=[20,0]", *overrides],
                               cwd=repo, capture_output=True, text=True, timeout=100)
 
     tilted = drive("vehicle.sim_overrides={sensors: {camera: {tilt_down_deg: 31.0}}}")

@@ -13,7 +13,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 README = (REPO / "README.md").read_text()
-QUICK_PLANNERS = ("sampling", "pursuit")  # the hybrid planners' examples take minutes of CPU each
+QUICK_PLANNERS = ("sampling", "pursuit")  # the other examples take minutes of CPU each; the main job runs anyway
+DEFAULT_PLANNER = re.search(r"^  - planner: (\w+)$", (REPO / "conf" / "drive.yaml").read_text(), flags=re.M).group(1)
 
 
 def sim_drive_examples() -> list[list[str]]:
@@ -23,8 +24,8 @@ def sim_drive_examples() -> list[list[str]]:
         for match in re.finditer(r"python -m tools\.drive\b([^\n#&]*)", block):
             args = shlex.split(match.group(1))
             vehicle = next((a.split("=", 1)[1] for a in args if a.startswith("vehicle=")), "sim")
-            planner = next((a.split("=", 1)[1] for a in args if a.startswith("planner=")), "sampling")
-            if vehicle == "sim" and planner in QUICK_PLANNERS and args not in commands:
+            planner = next((a.split("=", 1)[1] for a in args if a.startswith("planner=")), DEFAULT_PLANNER)
+            if vehicle == "sim" and (planner in QUICK_PLANNERS or not args) and args not in commands:
                 commands.append(args)
     return commands
 
@@ -37,9 +38,12 @@ def test_the_readme_has_the_examples_this_test_drives():
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("args", sim_drive_examples(), ids=lambda args: " ".join(args) or "defaults")
 def test_readme_sim_example_reaches_its_goal(tmp_path, args):
-    overrides = [a for a in args if not a.startswith("pace=")] + ["pace=false", "print_every_s=0", f"hydra.run.dir={tmp_path}"]
+    # pace=false: the lockstep sim gives the same run, faster than real time; without a planning deadline a tick
+    # that a loaded machine makes slow cannot change it either
+    overrides = [a for a in args if not a.startswith("pace=")] + ["pace=false", "deadline_s=null", "print_every_s=0",
+                                                                  f"hydra.run.dir={tmp_path}"]
     proc = subprocess.run([sys.executable, "-m", "tools.drive", *overrides], cwd=REPO, capture_output=True, text=True,
-                          timeout=280)  # pace=false: the lockstep sim gives the same run, faster than real time
+                          timeout=280)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["reached_goal"] and not summary["collision"], summary

@@ -263,6 +263,13 @@ def test_a_walker_reaching_the_side_of_a_standing_car_struck_it(empty_world_cfg)
     contact = step.contact
     assert contact["struck_by"] == "obstacle" and contact["bearing_deg"] < -45  # on the car's right side
     assert contact["obstacle_closing_mps"] > 0.5 and abs(contact["car_closing_mps"]) < 0.2
+    seeing = OffroadSim(load_group_config("world", "default", {**EMPTY_WORLD, "walker_reaction": {"enabled": True}}),
+                        "default")
+    seeing.add_world(22, _scene([], [walker]))
+    seeing.reset(22, 0, start=(0.0, 0.0, 0.0))
+    step = _drive_until_hit(seeing, 0.0, 40)
+    seeing.close()
+    assert step.hit is None, "a walker who sees a standing car in their way waits instead of walking into it"
 
 
 def test_walkers_who_see_the_car_coming_wait_for_it_only_when_the_world_says_so():

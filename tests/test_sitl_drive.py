@@ -104,7 +104,7 @@ def test_documented_pursuit_reaches_the_published_goal_and_rests_there(bridge, t
 
 @pytest.mark.timeout(300)
 def test_documented_learned_planner_reaches_the_published_goal_and_rests_there(bridge, tmp_path):
-    (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if not any(a.startswith("planner=") for a in c)]
+    (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if "planner=sampling" in c]
     output, summary, rest = drive_documented(command, bridge, tmp_path)
     assert summary["end_reason"] == "goal", output[-3000:]
     assert rest < 1.5, f"came to rest {rest:.2f} m from the goal"

@@ -94,8 +94,8 @@ def test_missing_rerun_sdk_is_one_line(tmp_path, module):
 
 def test_sim_drive_records_every_tick(tmp_path):
     pytest.importorskip("rerun", reason=f"rerun-sdk is not installed ({MISSING})")
-    proc = run("tools.drive", f"hydra.run.dir={tmp_path}", "vehicle=sim", "pace=false", "print_every_s=0", SHORT,
-               "viz=rerun")
+    proc = run("tools.drive", f"hydra.run.dir={tmp_path}", "vehicle=sim", "planner=sampling", "pace=false",
+               "print_every_s=0", SHORT, "viz=rerun")
     assert proc.returncode == 0, proc.stderr
     strips = check_recording(tmp_path)
     assert set(strips["/world/candidates"]) == {64}  # the sampling planner's candidates of every tick
