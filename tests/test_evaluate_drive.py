@@ -197,6 +197,8 @@ def test_score_of_a_known_path(tmp_path):
     assert a["return"] == pytest.approx(-0.5 - 8 * 2.5) and b["return"] == pytest.approx(0.0)
     totals = aggregate({0: a, 1: b})
     assert totals == {"runs": 2, "goals": 1, "collisions": 1, "hits": {"human": 1}, "hits_in_camera_view_before": 0,
+                      "collisions_car_drove_into": 0, "collisions_obstacle_reached_car": 0,  # no contact was recorded
+                      "recoveries": 0, "unheeded_warnings": 0,
                       "mean_progress": pytest.approx((a["progress"] + 0.95) / 2, abs=1e-4),
                       "mean_path_length_m": pytest.approx(8.25),
                       "goal_rate_ci95": pytest.approx([0.0945, 0.9055], abs=1e-4),

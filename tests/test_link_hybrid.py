@@ -1,4 +1,4 @@
-"""The hybrid planner drives a Rover over MAVLink unchanged, closed loop: docs/sitl.md's hybrid command
+"""The hybrid planner drives a Rover over MAVLink unchanged, closed loop: docs/sitl.md's default (hybrid) command
 against the Rover peer playing SITL, whose servo outputs move the bridge's PyBullet car, whose live
 camera stream (MJPEG) is what the planner sees.
 
@@ -20,8 +20,8 @@ AHEAD_M = 6.0
 
 
 @pytest.mark.timeout(300)
-def test_documented_hybrid_planner_reaches_a_goal_ahead_over_mavlink(bridge, tmp_path):  # noqa: F811
-    (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if "planner=hybrid" in c]
+def test_documented_default_hybrid_planner_reaches_a_goal_ahead_over_mavlink(bridge, tmp_path):  # noqa: F811
+    (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if not any(a.startswith("planner=") for a in c)]
     start = published_world(bridge)["start"]
     goal = (start["x"] + AHEAD_M * math.cos(start["yaw"]), start["y"] + AHEAD_M * math.sin(start["yaw"]))
     # no tick deadline: on a loaded runner every tick overran 0.15 s and the planner, as designed, held the car
