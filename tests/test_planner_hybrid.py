@@ -71,6 +71,7 @@ def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):
     assert statuses <= {"driving", "braking", "creeping"}, statuses  # no safe stop; slowing for the person is fine
     driving = log[:-1]
     assert {"time_estimator_s", "time_steering_s", "time_nmpc_s", "speed_plan", "theta"} <= set(driving[0])
+    assert driving[0]["sigma_reference"] == "checkpoint", "the shipped model's own quantiles, not the fallback"
 
 
 def _observations(sim: OffroadSim, count: int) -> list:
@@ -160,6 +161,9 @@ def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
     ("planner.horizon=20", "tools.drive: error: planner: planner.horizon is 20 but the checkpoint"),
     ("planner.optimizer._target_=planner.control.optimizers.Nope", "tools.drive: error: planner: Error locating target"),
     ("planner.nmpc.beta_sigma=-1", "tools.drive: error: planner: nmpc beta_sigma must be >= 0"),
+    ("planner.stop_rule.threshold=1.5", "tools.drive: error: planner: planner.safety.stop_threshold must be in (0, 1)"),
+    ("planner.risk.kappa=-1", "tools.drive: error: planner: planner.safety.kappa must be >= 0"),
+    ("planner.stop_rule.brake_decel_mps2=0", "tools.drive: error: planner: planner.safety.brake_decel_mps2 must be > 0"),
 ])
 def test_tools_drive_refuses_a_bad_hybrid_config_in_one_line(tmp_path, override, message):
     proc = subprocess.run([sys.executable, "-m", "tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}"],

@@ -261,6 +261,8 @@ class HybridPlanner(EnsemblePlanner):
         }
         if careful:
             diagnostics["sigma_ratio"] = float(np.max(self.caution.ratio(best["sigma"])[: self.caution.steps]))
+            # an old checkpoint without quantiles: the fallback reference, named in every tick and the summary
+            diagnostics["sigma_reference"] = "checkpoint" if self.caution.calibrated else "fallback"
         if speed_plan.status != "ok":
             return self._safe(f"nmpc {speed_plan.status}", here, started, **diagnostics)
         if self.deadline_s is not None and times["time_total_s"] > self.deadline_s:
