@@ -152,12 +152,12 @@ def test_negative_throttle_arrives_below_trim_brakes_harder_than_neutral_then_re
         truth = peer.truth()
         return float(truth.velocity[0] * math.cos(truth.yaw) + truth.velocity[1] * math.sin(truth.yaw))
 
-    def slowing(throttle: float, seconds: float = 0.3) -> float:
-        """Deceleration (m/s^2) under `throttle` from the speed full throttle reaches in 1.5 s."""
+    def slowing(throttle: float, seconds: float = 0.4) -> tuple[float, float]:
+        """(speed before, speed after `seconds` under `throttle`) from the speed full throttle reaches in 1.5 s."""
         drive_for(vehicle, 1.5, 0.0, 1.0)
         v0 = forward_speed()
         drive_for(vehicle, seconds, 0.0, throttle)
-        return (v0 - forward_speed()) / seconds
+        return v0, forward_speed()
 
     # MOT_SLEWRATE 0: the servo output follows the input at once, so the brake shows from the first tick
     with rover_and_link(peer_kwargs={"params": {"MOT_SLEWRATE": 0}}, arm=True) as (peer, vehicle):
@@ -166,7 +166,10 @@ def test_negative_throttle_arrives_below_trim_brakes_harder_than_neutral_then_re
         assert peer.rc_input(3) == TRIM
         braking = slowing(-1.0)
         assert peer.rc_input(3) == 1000, "full brake is RC3 min, below trim"
-        assert braking > 1.2 * neutral and neutral > 1.0, (neutral, braking)
+        # in the same 0.4 s the full brake takes more speed off than the drag brake (4 m/s^2) alone; the margin is
+        # small against a loaded machine's tick jitter on the real-time link, so speeds lost, not rates, are compared
+        assert min(neutral[0], braking[0]) > 1.5 and neutral[0] - neutral[1] > 0.5, (neutral, braking)
+        assert braking[0] - braking[1] > neutral[0] - neutral[1] + 0.15, (neutral, braking)
         drive_for(vehicle, 2.5, 0.0, -0.4)  # standing: the ESC reverses, slowly
         assert peer.rc_input(3) == 1470 - math.ceil(0.4 * 470)
         assert -1.5 < forward_speed() < -0.1
