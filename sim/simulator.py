@@ -158,9 +158,8 @@ class OffroadSim:
                 if hit_bodies:
                     body = min(hit_bodies)
                     hit = obstacles[body]
-                    walking = self.world.human_velocity(body) != (0.0, 0.0) or hit == "human"
                     # a person moves a control period at a time: their centre, not the overlap, says where they came from
-                    at = (self.client.getBasePositionAndOrientation(body)[0] if walking
+                    at = (self.client.getBasePositionAndOrientation(body)[0] if hit == "human"
                           else next(pt[6] for pt in points if pt[2] == body))
                     contact = contact_record(self.car.state(), self.car.velocity_before(CONTACT_LOOKBACK_STEPS), at,
                                              self.world.human_velocity(body), self.time)

@@ -108,7 +108,7 @@ def test_pursuit_slows_then_stops_on_stale_camera():
 
 
 def test_stopping_model_limits_speed_by_the_distance_left():
-    from planner.planners.stopping import StoppingModel
+    from planner.control.stopping import StoppingModel
 
     model = StoppingModel(decel_mps2=2.5, reaction_s=0.4)
     for distance in (0.5, 2.0, 6.0):

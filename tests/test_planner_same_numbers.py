@@ -74,7 +74,7 @@ def test_hybrid_planner_commands_and_diagnostics_equal_the_plain_paths(monkeypat
     from hydra.utils import instantiate
 
     from planner.models.uncertainty import categorical_mi
-    from planner.planners import hybrid
+    from planner.models import ensemble
 
     observations = sim_observations(0, 40)
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
@@ -93,7 +93,7 @@ def test_hybrid_planner_commands_and_diagnostics_equal_the_plain_paths(monkeypat
     fast = drive()
     assert {d["status"] for _, d in fast} - {"safe_stop"}, "the planner must drive for the comparison to mean anything"
     monkeypatch.setattr(optimizers, "_BatchedCMA", cma.CMAEvolutionStrategy)
-    monkeypatch.setitem(hybrid.UNCERTAINTY_TERMS, "collision_mi",
+    monkeypatch.setitem(ensemble.UNCERTAINTY_TERMS, "collision_mi",
                         lambda p: categorical_mi(torch.stack([p.collision, 1.0 - p.collision], dim=-1)))
     plain = drive()
     assert [i for i, (a, b) in enumerate(zip(fast, plain)) if not same(a, b)] == []

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from offroad_types import EVENT_INDEX, OBSTACLE_CLASSES
+from planner.control.stopping import StoppingModel
 
 OBSTACLES = [EVENT_INDEX[name] for name in OBSTACLE_CLASSES]
 HUMAN = EVENT_INDEX["human"]
@@ -63,17 +64,21 @@ class RiskModel:
         person = events[..., HUMAN]
         weighted = events[..., OBSTACLES].sum(-1) + (self.person_weight - 1.0) * person
         obstacle = torch.maximum(prediction.collision, weighted)
-        collision = torch.maximum(prediction.collision, person)
-        return Risk(self._aggregate(obstacle), self._aggregate(person), self._aggregate(collision, kappa=0.0),
-                    self._aggregate(obstacle, kappa=0.0))
+        obstacle_mean = obstacle.mean(0)
+        collision = torch.maximum(prediction.collision, person).mean(0)
+        return Risk(self._averse(obstacle, obstacle_mean), self._averse(person, person.mean(0)), _probability(collision),
+                    _probability(obstacle_mean))
 
-    def _aggregate(self, per_member: torch.Tensor, kappa: float | None = None) -> np.ndarray:
-        """(M, P, H) -> (P, H): mean plus kappa x population std over members, clipped to [0, 1]."""
-        kappa = self.kappa if kappa is None else kappa
-        value = per_member.mean(0)
-        if kappa > 0 and per_member.shape[0] > 1:
-            value = value + kappa * per_member.std(0, unbiased=False)
-        return value.clamp(0.0, 1.0).numpy().astype(np.float64)
+    def _averse(self, per_member: torch.Tensor, mean: torch.Tensor) -> np.ndarray:
+        """(M, P, H) -> (P, H): the members' mean plus kappa x their population std, as a probability."""
+        if self.kappa > 0 and per_member.shape[0] > 1:
+            mean = mean + self.kappa * per_member.std(0, unbiased=False)
+        return _probability(mean)
+
+
+def _probability(value: torch.Tensor) -> np.ndarray:
+    """A risk clipped to [0, 1], float64 numpy."""
+    return value.clamp(0.0, 1.0).numpy().astype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -106,13 +111,12 @@ class StopRule:
         _require(reaction_s >= 0 and margin_m >= 0, "reaction_s", f"and margin_m must be >= 0, got {reaction_s}, {margin_m}")
         _require(isinstance(min_steps, int) and min_steps >= 1, "min_steps", f"must be an integer >= 1, got {min_steps!r}")
         self.threshold, self.creep_risk, self.creep_mps = float(threshold), float(creep_risk), float(creep_mps)
-        self.reaction_s, self.brake_decel, self.margin_m = float(reaction_s), float(brake_decel_mps2), float(margin_m)
-        self.min_steps = min_steps
+        self.braking = StoppingModel(decel_mps2=float(brake_decel_mps2), reaction_s=float(reaction_s))
+        self.margin_m, self.min_steps = float(margin_m), min_steps
 
     def stopping_distance(self, speed: float) -> float:
         """Metres from `speed` to rest when braking now, with the reaction time and the margin."""
-        v = max(0.0, speed)
-        return v * self.reaction_s + v * v / (2.0 * self.brake_decel) + self.margin_m
+        return self.braking.stopping_distance(speed) + self.margin_m
 
     def decide(self, speed: float, risk: np.ndarray, displacement: np.ndarray) -> StopDecision:
         """Brake, creep or drive for the chosen plan's risk (H,) and predicted displacement (H, 2) from the car."""

@@ -96,15 +96,20 @@ class Prediction:
             "bearing": torch.atan2(disp[..., 1], disp[..., 0]),
         }
 
-    def uncertainty(self) -> dict[str, torch.Tensor]:
-        """Epistemic uncertainty per sequence and step (N, H), in nats."""
-        return {
-            "event_mi": categorical_mi(self.event_probs),
-            "collision_mi": bernoulli_mi(self.collision),
-            "bumpy_mi": bernoulli_mi(self.bumpy),
-            "kl_paide": kl_paide(self.disp_mean, self.disp_var),
-            "bhattacharyya_paide": bhattacharyya_paide(self.disp_mean, self.disp_var),
-        }
+    def uncertainty(self, terms: tuple[str, ...] | list[str] | None = None) -> dict[str, torch.Tensor]:
+        """Epistemic uncertainty per sequence and step (N, H), in nats: every term of UNCERTAINTY_TERMS,
+        or only the named `terms` (a planner computes just those it weighs)."""
+        return {name: UNCERTAINTY_TERMS[name](self) for name in (UNCERTAINTY_TERMS if terms is None else terms)}
+
+
+# The terms of Prediction.uncertainty(), each a function of the prediction
+UNCERTAINTY_TERMS = {
+    "event_mi": lambda p: categorical_mi(p.event_probs),
+    "collision_mi": lambda p: bernoulli_mi(p.collision),
+    "bumpy_mi": lambda p: bernoulli_mi(p.bumpy),
+    "kl_paide": lambda p: kl_paide(p.disp_mean, p.disp_var),
+    "bhattacharyya_paide": lambda p: bhattacharyya_paide(p.disp_mean, p.disp_var),
+}
 
 
 @dataclass(frozen=True)

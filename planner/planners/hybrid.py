@@ -35,21 +35,13 @@ from planner.control.nmpc import ThrottleNMPC
 from planner.control.optimizers import TrajectoryOptimizer
 from planner.control.reward import BadgrReward
 from planner.control.safety import BackupRecovery, PersonMemory, RiskModel, StopRule
-from planner.models.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
+from planner.models.ensemble import UNCERTAINTY_TERMS
 from planner.planners.learned import FRAME_STEP_S, Candidates, EnsemblePlanner, Situation
 
 log = logging.getLogger(__name__)
 
 STANDING_MPS = 0.15  # below this forward speed a brake command would reverse: hold at neutral instead
 THROTTLE_DEADBAND = 0.02  # a planned throttle below this is neutral, so the ESC's drag brake holds the car
-# Prediction.uncertainty()'s terms, each computed only when the planner weighs it
-UNCERTAINTY_TERMS = {
-    "event_mi": lambda p: categorical_mi(p.event_probs),
-    "collision_mi": lambda p: bernoulli_mi(p.collision),
-    "bumpy_mi": lambda p: bernoulli_mi(p.bumpy),
-    "kl_paide": lambda p: kl_paide(p.disp_mean, p.disp_var),
-    "bhattacharyya_paide": lambda p: bhattacharyya_paide(p.disp_mean, p.disp_var),
-}
 SIGMA_FLOOR = 1e-4  # nats: the NMPC divides by sigma^2
 
 
@@ -334,7 +326,7 @@ class HybridPlanner(EnsemblePlanner):
 
     def _sigma(self, prediction) -> np.ndarray:
         """(P, H) epistemic uncertainty: the configured MI terms summed, floored away from 0."""
-        total = sum(UNCERTAINTY_TERMS[name](prediction) for name in self.uncertainty)
+        total = sum(prediction.uncertainty(self.uncertainty).values())
         return np.maximum(total.numpy().astype(np.float64), SIGMA_FLOOR)
 
     @staticmethod

@@ -18,7 +18,7 @@ from offroad_types import NEUTRAL, Command, Observation
 from planner.models.checkpoint import load_checkpoint
 from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 from planner.planners.frame_history import FrameHistory
-from planner.planners.stopping import CAR_STOPPING
+from planner.control.stopping import CAR_STOPPING
 
 FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
 
@@ -108,7 +108,7 @@ class EnsemblePlanner(Planner):
         return self.frames.previous(observation.image, observation.timestamp - observation.image_age)
 
     def shaped_throttle(self, throttle: float, observation: Observation, here: Situation) -> tuple[float, str]:
-        """The planned throttle tapered near the goal, cut in time to stop at it (planner/planners/stopping.py),
+        """The planned throttle tapered near the goal, cut in time to stop at it (planner/control/stopping.py),
         and tapered for a stale camera frame; the status says which camera case it is."""
         scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
         near = min(1.0, here.distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0

@@ -6,14 +6,14 @@ import math
 
 from offroad_types import NEUTRAL, Command, Observation, wrap_angle
 from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
-from planner.planners.stopping import CAR_STOPPING, StoppingModel
+from planner.control.stopping import CAR_STOPPING, StoppingModel
 
 
 class PursuitPlanner(Planner):
     """Steers along the pure-pursuit arc to the goal; fixed throttle, cut in time to stop at the goal.
 
     The throttle tapers inside `slow_radius_m` and is cut whenever the speed is more than the car
-    can stop from before the goal (`brake_decel_mps2`, `reaction_s`: planner/planners/stopping.py).
+    can stop from before the goal (`brake_decel_mps2`, `reaction_s`: planner/control/stopping.py).
     A car stalled below `stall_speed_mps` (mud, a slope) gets `stall_boost_per_s` more throttle per
     second, up to full, given back at the same rate once it moves.
 
