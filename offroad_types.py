@@ -42,7 +42,7 @@ class Command:
     throttle: float
 
     @staticmethod
-    def clamped(steer: float, throttle: float) -> "Command":
+    def clamped(steer: float, throttle: float) -> Command:
         """Clamp to the valid ranges; raise ValueError on NaN or inf (never sent)."""
         if not (math.isfinite(steer) and math.isfinite(throttle)):
             raise ValueError(f"non-finite command steer={steer!r} throttle={throttle!r}")

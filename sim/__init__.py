@@ -35,8 +35,11 @@ if "OffroadRacecar-v0" not in gymnasium.registry:
     from sim.config import load_group_config
 
     # the episode length the env truncates at (conf/sim/default.yaml), so spec.max_episode_steps tells it
-    gymnasium.register(id="OffroadRacecar-v0", entry_point="sim.env:OffroadRacecarEnv",
-                       max_episode_steps=int(load_group_config("sim", "default").max_episode_steps))
+    gymnasium.register(
+        id="OffroadRacecar-v0",
+        entry_point="sim.env:OffroadRacecarEnv",
+        max_episode_steps=int(load_group_config("sim", "default").max_episode_steps),
+    )
 
 
 def make_sim(world: str = "default", sim: str = "default", **sim_overrides: Any) -> OffroadSim:

@@ -26,7 +26,13 @@ PALETTES: dict[str, dict[str, list[tuple[float, float, float]]]] = {
         "log": [(0.45, 0.32, 0.20), (0.40, 0.28, 0.18)],
         "fence": [(0.85, 0.85, 0.82), (0.60, 0.45, 0.30)],
         "crate": [(0.70, 0.55, 0.30), (0.25, 0.35, 0.65), (0.70, 0.20, 0.18)],
-        "clothes": [(0.85, 0.15, 0.15), (0.15, 0.25, 0.80), (0.95, 0.75, 0.10), (0.85, 0.85, 0.85), (0.10, 0.10, 0.12)],
+        "clothes": [
+            (0.85, 0.15, 0.15),
+            (0.15, 0.25, 0.80),
+            (0.95, 0.75, 0.10),
+            (0.85, 0.85, 0.85),
+            (0.10, 0.10, 0.12),
+        ],
         "skin": [(0.92, 0.75, 0.62), (0.70, 0.52, 0.38), (0.45, 0.32, 0.24)],
         "ramp": [(0.80, 0.70, 0.45), (0.90, 0.80, 0.20)],
     },
@@ -49,11 +55,15 @@ PALETTES: dict[str, dict[str, list[tuple[float, float, float]]]] = {
 }
 
 
-def pick_colour(palette: str, part: str, rng: np.random.Generator, jitter: float = 0.06) -> tuple[float, float, float]:
+def pick_colour(
+    palette: str, part: str, rng: np.random.Generator, jitter: float = 0.06
+) -> tuple[float, float, float]:
     """One colour of the part's family with a small random variation, as RGB in [0, 1]."""
     family = PALETTES[palette][part]
     base = np.array(family[rng.integers(len(family))])
-    return tuple(float(c) for c in np.clip(base * rng.uniform(0.85, 1.15) + rng.normal(0, jitter / 2, 3), 0, 1))
+    return tuple(
+        float(c) for c in np.clip(base * rng.uniform(0.85, 1.15) + rng.normal(0, jitter / 2, 3), 0, 1)
+    )
 
 
 def value_noise(rng: np.random.Generator, shape: tuple[int, int], scales: tuple[int, ...]) -> np.ndarray:

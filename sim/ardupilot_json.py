@@ -25,8 +25,16 @@ from sim.mjpeg_server import MjpegServer
 from sim.simulator import OffroadSim
 from sim.sitl_frames import attitude_ned, enu_to_ned, flu_to_frd
 from sim.sitl_lockstep import Lockstep
-from sim.sitl_protocol import (ROVER_STEERING, ROVER_THROTTLE, ChannelMap, ProtocolError, SensorFrame,
-                               build_reply, drive_from_pwm, parse_servo_packet)
+from sim.sitl_protocol import (
+    ROVER_STEERING,
+    ROVER_THROTTLE,
+    ChannelMap,
+    ProtocolError,
+    SensorFrame,
+    build_reply,
+    drive_from_pwm,
+    parse_servo_packet,
+)
 
 log = logging.getLogger(__name__)
 
@@ -49,11 +57,21 @@ class BridgeStats:
 class JsonBridge:
     """Serves one OffroadSim to SITL over UDP; optionally streams its camera. Not reentrant."""
 
-    def __init__(self, sim: OffroadSim, world_seed: int = 0, episode_seed: int = 0,
-                 start: tuple[float, float, float] | None = None, host: str = "127.0.0.1", port: int = 9002,
-                 camera_port: int | None = 8090, camera_hz: float = 10.0,
-                 steering: ChannelMap = ROVER_STEERING, throttle: ChannelMap = ROVER_THROTTLE,
-                 steer_index: int = 0, throttle_index: int = 2):
+    def __init__(
+        self,
+        sim: OffroadSim,
+        world_seed: int = 0,
+        episode_seed: int = 0,
+        start: tuple[float, float, float] | None = None,
+        host: str = "127.0.0.1",
+        port: int = 9002,
+        camera_port: int | None = 8090,
+        camera_hz: float = 10.0,
+        steering: ChannelMap = ROVER_STEERING,
+        throttle: ChannelMap = ROVER_THROTTLE,
+        steer_index: int = 0,
+        throttle_index: int = 2,
+    ):
         if camera_hz <= 0:
             raise ValueError(f"camera_hz must be positive, got {camera_hz}")
         self.sim, self.world_seed, self.episode_seed, self.start_pose = sim, world_seed, episode_seed, start
@@ -72,8 +90,12 @@ class JsonBridge:
         self._pose = (0.0, 0.0, 0.0)
         self._reset_sim()
         if self.camera is not None:
-            self.camera.add_document("/world.json", "the mission: goal, start and car pose in local ENU metres, the GPS "
-                                     "origin (SITL's --home), world and episode seeds", self.world_info)
+            self.camera.add_document(
+                "/world.json",
+                "the mission: goal, start and car pose in local ENU metres, the GPS "
+                "origin (SITL's --home), world and episode seeds",
+                self.world_info,
+            )
 
     @property
     def port(self) -> int:
@@ -96,7 +118,7 @@ class JsonBridge:
             if reply is not None:
                 self.sock.sendto(reply, address)
 
-    def start(self) -> "JsonBridge":
+    def start(self) -> JsonBridge:
         """Serve from a background thread (tests, benchmarks)."""
         self._thread = threading.Thread(target=self.serve_forever, name="sitl-json-bridge", daemon=True)
         self._thread.start()
@@ -146,7 +168,9 @@ class JsonBridge:
             log.debug("%d SITL frames missed before %d", step.missed, packet.frame_count)
         if step.rate_changed:
             log.info("SITL frame rate is now %d Hz", packet.frame_rate)
-        command = drive_from_pwm(packet.pwm, self.steering, self.throttle, self.steer_index, self.throttle_index)
+        command = drive_from_pwm(
+            packet.pwm, self.steering, self.throttle, self.steer_index, self.throttle_index
+        )
         self._step_physics(command, step.n_steps)
         try:
             self._reply = build_reply(self.sensor_frame(step.timestamp))
@@ -165,7 +189,9 @@ class JsonBridge:
         origin = self.sim.gps.origin
         glat, glon = origin.to_latlon(gx, gy)
         return {
-            "world_seed": self.world_seed, "episode_seed": self.episode_seed, "time": round(self.sim.time, 3),
+            "world_seed": self.world_seed,
+            "episode_seed": self.episode_seed,
+            "time": round(self.sim.time, 3),
             "origin": {"lat": origin.lat, "lon": origin.lon, "alt": origin.alt},
             "goal": {"x": gx, "y": gy, "lat": glat, "lon": glon},
             "start": {"x": sx, "y": sy, "yaw": syaw},
@@ -177,8 +203,14 @@ class JsonBridge:
         """The car's true state converted to what SITL expects (NED world, FRD body)."""
         state = self.sim.car_state()
         self._pose = (float(state.position[0]), float(state.position[1]), float(state.yaw))
-        return SensorFrame(timestamp, flu_to_frd(state.gyro), flu_to_frd(state.accel), enu_to_ned(state.position),
-                           attitude_ned(state.quaternion), enu_to_ned(state.velocity))
+        return SensorFrame(
+            timestamp,
+            flu_to_frd(state.gyro),
+            flu_to_frd(state.accel),
+            enu_to_ned(state.position),
+            attitude_ned(state.quaternion),
+            enu_to_ned(state.velocity),
+        )
 
     # ---- internals -------------------------------------------------------------------------
     def _reset_sim(self) -> None:
@@ -187,9 +219,14 @@ class JsonBridge:
         self._goal = (float(self.sim.goal[0]), float(self.sim.goal[1]))
         self._start = self._pose = (float(state.position[0]), float(state.position[1]), float(state.yaw))
         if abs(state.roll) > 0.5 or abs(state.pitch) > 0.5:
-            log.warning("the car settled at roll %.0f deg, pitch %.0f deg at (%.1f, %.1f): it may not drive; "
-                        "try another --episode-seed or a --start pose", math.degrees(state.roll),
-                        math.degrees(state.pitch), state.position[0], state.position[1])
+            log.warning(
+                "the car settled at roll %.0f deg, pitch %.0f deg at (%.1f, %.1f): it may not drive; "
+                "try another --episode-seed or a --start pose",
+                math.degrees(state.roll),
+                math.degrees(state.pitch),
+                state.position[0],
+                state.position[1],
+            )
         self._physics_steps = 0
         self._next_humans = HUMANS_EVERY_S
         self._next_camera = 0.0
@@ -217,28 +254,51 @@ def _channel(text: str) -> ChannelMap:
     """Parse 'min,trim,max[,reversed]' (reversed: 0/1)."""
     parts = [int(p) for p in text.split(",")]
     if len(parts) not in (3, 4) or not parts[0] < parts[1] < parts[2]:
-        raise argparse.ArgumentTypeError(f"expected min,trim,max[,reversed] with min < trim < max, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected min,trim,max[,reversed] with min < trim < max, got {text!r}"
+        )
     return ChannelMap(parts[0], parts[1], parts[2], bool(parts[3]) if len(parts) == 4 else False)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options of the bridge."""
     ap = argparse.ArgumentParser(prog="python -m sim.ardupilot_json", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--host", default="127.0.0.1", help="UDP address to listen on (0.0.0.0 for SITL on another host)")
+    ap.add_argument(
+        "--host", default="127.0.0.1", help="UDP address to listen on (0.0.0.0 for SITL on another host)"
+    )
     ap.add_argument("--port", type=int, default=9002, help="UDP port SITL sends servo packets to")
     ap.add_argument("--world", default="default", help="conf/world/<name>.yaml")
     ap.add_argument("--seed", type=int, default=0, help="world seed")
-    ap.add_argument("--episode-seed", type=int, default=0, help="episode seed (start pose jitter, sensor noise)")
-    ap.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "YAW"),
-                    help="start pose in local ENU (m, m, rad from east); default: the world's start")
-    ap.add_argument("--physics-hz", type=int, default=None,
-                    help="physics rate; default: the sim's own (conf/sim/default.yaml physics_hz, 240), the car the "
-                         "models were trained on, whatever SITL's SIM_RATE_HZ (1200 by default)")
-    ap.add_argument("--camera-port", type=int, default=8090, help="MJPEG HTTP port on 127.0.0.1; -1 disables it")
+    ap.add_argument(
+        "--episode-seed", type=int, default=0, help="episode seed (start pose jitter, sensor noise)"
+    )
+    ap.add_argument(
+        "--start",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "YAW"),
+        help="start pose in local ENU (m, m, rad from east); default: the world's start",
+    )
+    ap.add_argument(
+        "--physics-hz",
+        type=int,
+        default=None,
+        help="physics rate; default: the sim's own (conf/sim/default.yaml physics_hz, 240), the car the "
+        "models were trained on, whatever SITL's SIM_RATE_HZ (1200 by default)",
+    )
+    ap.add_argument(
+        "--camera-port", type=int, default=8090, help="MJPEG HTTP port on 127.0.0.1; -1 disables it"
+    )
     ap.add_argument("--camera-hz", type=float, default=10.0, help="camera frames per second of sim time")
-    ap.add_argument("--steering", type=_channel, default=ROVER_STEERING,
-                    help="SERVO1 min,trim,max[,reversed]; reversed=1 by default (Rover: above trim = right)")
-    ap.add_argument("--throttle", type=_channel, default=ROVER_THROTTLE, help="SERVO3 min,trim,max[,reversed]")
+    ap.add_argument(
+        "--steering",
+        type=_channel,
+        default=ROVER_STEERING,
+        help="SERVO1 min,trim,max[,reversed]; reversed=1 by default (Rover: above trim = right)",
+    )
+    ap.add_argument(
+        "--throttle", type=_channel, default=ROVER_THROTTLE, help="SERVO3 min,trim,max[,reversed]"
+    )
     ap.add_argument("--stats-s", type=float, default=10.0, help="seconds between frame-rate log lines")
     ap.add_argument("--log-level", default="INFO")
     return ap
@@ -247,42 +307,65 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     """Run the bridge until SIGINT / SIGTERM."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
     from sim import make_sim
     from sim.config import load_group_config
 
     physics_hz = args.physics_hz or int(load_group_config("sim", "default").physics_hz)
     sim = make_sim(world=args.world, physics_hz=physics_hz, control_dt=1.0 / physics_hz)
     try:
-        bridge = JsonBridge(sim, world_seed=args.seed, episode_seed=args.episode_seed,
-                            start=tuple(args.start) if args.start else None, host=args.host, port=args.port,
-                            camera_port=None if args.camera_port < 0 else args.camera_port, camera_hz=args.camera_hz,
-                            steering=args.steering, throttle=args.throttle)
+        bridge = JsonBridge(
+            sim,
+            world_seed=args.seed,
+            episode_seed=args.episode_seed,
+            start=tuple(args.start) if args.start else None,
+            host=args.host,
+            port=args.port,
+            camera_port=None if args.camera_port < 0 else args.camera_port,
+            camera_hz=args.camera_hz,
+            steering=args.steering,
+            throttle=args.throttle,
+        )
     except OSError as err:  # a port in use: another bridge is running
         sim.close()
-        print(f"python -m sim.ardupilot_json: error: cannot listen on udp {args.port} / http {args.camera_port} ({err.strerror}): "
-              f"stop the other bridge or pass --port / --camera-port", file=sys.stderr)
+        print(
+            f"python -m sim.ardupilot_json: error: cannot listen on udp {args.port} / http {args.camera_port} ({err.strerror}): "
+            f"stop the other bridge or pass --port / --camera-port",
+            file=sys.stderr,
+        )
         sys.exit(2)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: bridge.stop())
     camera = bridge.camera.url if bridge.camera else "off"
     world = bridge.world_info()
     origin = world["origin"]
-    print(f"SITL JSON bridge ready: udp {args.host}:{bridge.port}, camera {camera}, "
-          f"physics {physics_hz} Hz", flush=True)
-    print(f"world {args.world} seed {args.seed}: car at ({world['start']['x']:.1f}, {world['start']['y']:.1f}) m, "
-          f"goal at ({world['goal']['x']:.1f}, {world['goal']['y']:.1f}) m"
-          + (f", served at {camera.rsplit('/', 1)[0]}/world.json" if bridge.camera else "")
-          + f"; start SITL with --home {origin['lat']},{origin['lon']},{origin['alt']:g},0", flush=True)
+    print(
+        f"SITL JSON bridge ready: udp {args.host}:{bridge.port}, camera {camera}, physics {physics_hz} Hz",
+        flush=True,
+    )
+    print(
+        f"world {args.world} seed {args.seed}: car at ({world['start']['x']:.1f}, {world['start']['y']:.1f}) m, "
+        f"goal at ({world['goal']['x']:.1f}, {world['goal']['y']:.1f}) m"
+        + (f", served at {camera.rsplit('/', 1)[0]}/world.json" if bridge.camera else "")
+        + f"; start SITL with --home {origin['lat']},{origin['lon']},{origin['alt']:g},0",
+        flush=True,
+    )
     bridge.start()
     last_frames, last_time = 0, time.perf_counter()
     try:
         while bridge.wait(args.stats_s):
             now, frames = time.perf_counter(), bridge.stats.frames
             if frames > last_frames:
-                log.info("%.0f frames/s, sim time %.1f s, %d camera frames, %d dropped, %d restarts",
-                         (frames - last_frames) / (now - last_time), bridge.sim.time, bridge.stats.camera_frames,
-                         bridge.stats.dropped, bridge.stats.restarts)
+                log.info(
+                    "%.0f frames/s, sim time %.1f s, %d camera frames, %d dropped, %d restarts",
+                    (frames - last_frames) / (now - last_time),
+                    bridge.sim.time,
+                    bridge.stats.camera_frames,
+                    bridge.stats.dropped,
+                    bridge.stats.restarts,
+                )
             last_frames, last_time = frames, now
     finally:
         bridge.close()

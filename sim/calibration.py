@@ -86,7 +86,11 @@ def _read_filestorage(path: Path) -> dict[str, Any]:
             node = fs.getNode(key)
             if node.empty() or node.isNone():
                 continue
-            out[key] = node.mat() if node.isMap() else (node.real() if node.isReal() or node.isInt() else node.string())
+            out[key] = (
+                node.mat()
+                if node.isMap()
+                else (node.real() if node.isReal() or node.isInt() else node.string())
+            )
         return out
     finally:
         fs.release()
@@ -103,9 +107,13 @@ def _read(path: Path) -> dict[str, Any]:
         else:
             raw = yaml.safe_load(text)
     except (cv2.error, json.JSONDecodeError, yaml.YAMLError) as exc:
-        raise _fail(path, f"cannot be read as an OpenCV calibration (YAML or JSON): {str(exc).splitlines()[0]}") from None
+        raise _fail(
+            path, f"cannot be read as an OpenCV calibration (YAML or JSON): {str(exc).splitlines()[0]}"
+        ) from None
     if not isinstance(raw, dict):
-        raise _fail(path, "is not a mapping with image_width, image_height, camera_matrix, distortion_coefficients")
+        raise _fail(
+            path, "is not a mapping with image_width, image_height, camera_matrix, distortion_coefficients"
+        )
     return raw
 
 
@@ -142,15 +150,24 @@ def _checked(path: Path, _mtime: int) -> Intrinsics:
         raise _fail(path, f"camera_matrix must be 3x3, got {k.shape[0]}x{k.shape[1]}")
     dist = _matrix(raw["distortion_coefficients"], "distortion_coefficients", path).ravel()
     if dist.size not in DIST_LENGTHS:
-        raise _fail(path, f"distortion_coefficients must hold 4 or 5 numbers (k1 k2 p1 p2 [k3]), got {dist.size}")
+        raise _fail(
+            path, f"distortion_coefficients must hold 4 or 5 numbers (k1 k2 p1 p2 [k3]), got {dist.size}"
+        )
     if not (np.all(np.isfinite(k)) and np.all(np.isfinite(dist))):
         raise _fail(path, "camera_matrix and distortion_coefficients must be finite numbers")
     if k[0, 0] <= 0 or k[1, 1] <= 0:
         raise _fail(path, f"focal lengths must be positive, got fx={k[0, 0]:g} fy={k[1, 1]:g}")
     if k[0, 1] != 0 or k[1, 0] != 0 or not np.allclose(k[2], [0, 0, 1]):
         raise _fail(path, "camera_matrix must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)")
-    intrinsics = Intrinsics(width, height, float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]),
-                            tuple(float(d) for d in dist))
+    intrinsics = Intrinsics(
+        width,
+        height,
+        float(k[0, 0]),
+        float(k[1, 1]),
+        float(k[0, 2]),
+        float(k[1, 2]),
+        tuple(float(d) for d in dist),
+    )
     if any(intrinsics.dist):
         try:
             lens_for(intrinsics)  # refuses a distortion that cannot be inverted over the image
@@ -159,20 +176,23 @@ def _checked(path: Path, _mtime: int) -> Intrinsics:
     return intrinsics
 
 
-def opengl_projection(fx: float, fy: float, cx: float, cy: float, width: int, height: int,
-                      near: float, far: float) -> list[float]:
+def opengl_projection(
+    fx: float, fy: float, cx: float, cy: float, width: int, height: int, near: float, far: float
+) -> list[float]:
     """PyBullet's (column-major OpenGL) projection matrix of a pinhole with these intrinsics.
 
     An off-centre principal point gives an asymmetric frustum. TinyRenderer draws OpenCV pixel u
     (column) at NDC x = 2u / W - 1 and pixel v (row) at NDC y = 1 - 2 (v + 1) / H (measured with a
     marker: tests/test_sim_camera_model.py), so the matrix maps a point to those.
     """
-    rows = np.array([
-        [2 * fx / width, 0.0, 1 - 2 * cx / width, 0.0],
-        [0.0, 2 * fy / height, 2 * (cy + 1) / height - 1, 0.0],
-        [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
-        [0.0, 0.0, -1.0, 0.0],
-    ])
+    rows = np.array(
+        [
+            [2 * fx / width, 0.0, 1 - 2 * cx / width, 0.0],
+            [0.0, 2 * fy / height, 2 * (cy + 1) / height - 1, 0.0],
+            [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
     return rows.T.ravel().tolist()
 
 
@@ -187,13 +207,20 @@ class LensDistortion:
         ideal = cv2.undistortPoints(pixels, k, dist, R=None, P=k, criteria=criteria).reshape(-1, 2)
         normal = (ideal - [intr.cx, intr.cy]) / [intr.fx, intr.fy]
         back, _ = cv2.projectPoints(np.c_[normal, np.ones(len(normal))], np.zeros(3), np.zeros(3), k, dist)
-        if not np.all(np.isfinite(ideal)) or np.abs(back.reshape(-1, 2) - pixels.reshape(-1, 2)).max() > INVERSE_TOLERANCE_PX:
-            raise ValueError("distortion_coefficients cannot be inverted over the image (the lens model folds)")
+        if (
+            not np.all(np.isfinite(ideal))
+            or np.abs(back.reshape(-1, 2) - pixels.reshape(-1, 2)).max() > INVERSE_TOLERANCE_PX
+        ):
+            raise ValueError(
+                "distortion_coefficients cannot be inverted over the image (the lens model folds)"
+            )
         lo, hi = np.floor(ideal.min(0)) - 1, np.ceil(ideal.max(0)) + 1
         size = hi - lo + 1
         if size[0] > MAX_CANVAS_SCALE * intr.width or size[1] > MAX_CANVAS_SCALE * intr.height:
-            raise ValueError("distortion_coefficients bend the image beyond what can be rendered "
-                            f"({int(size[0])}x{int(size[1])} pinhole pixels for a {intr.width}x{intr.height} image)")
+            raise ValueError(
+                "distortion_coefficients bend the image beyond what can be rendered "
+                f"({int(size[0])}x{int(size[1])} pinhole pixels for a {intr.width}x{intr.height} image)"
+            )
         self.canvas = (int(size[0]), int(size[1]))  # (width, height) of the pinhole render
         self.canvas_cx, self.canvas_cy = intr.cx - lo[0], intr.cy - lo[1]
         maps = (ideal - lo).astype(np.float32).reshape(intr.height, intr.width, 2)

@@ -25,10 +25,10 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from offroad_types import EVENT_CLASSES, EVENT_INDEX, OBSTACLE_CLASSES
+from sim import randomization
 from sim.dataset_writer import SHARD_DIR, EpisodeRecorder, code_version, shard_path
 from sim.exploration import ExplorationPolicy, target_probabilities
 from sim.labels import near_distances
-from sim import randomization
 from sim.sensors import camera_record
 from sim.simulator import OffroadSim
 
@@ -86,33 +86,61 @@ def _data_sim_config(sim_cfg: DictConfig) -> dict:
 
 def config_fingerprint(cfg: DictConfig) -> str:
     """Hash of everything that changes the data of an episode (not its count or workers)."""
-    keyed = {"world": OmegaConf.to_container(cfg.world, resolve=True), "sim": _data_sim_config(cfg.sim),
-             "seed": cfg.seed, "episodes_per_world": cfg.episodes_per_world,
-             "exploration": OmegaConf.to_container(cfg.exploration, resolve=True)}
+    keyed = {
+        "world": OmegaConf.to_container(cfg.world, resolve=True),
+        "sim": _data_sim_config(cfg.sim),
+        "seed": cfg.seed,
+        "episodes_per_world": cfg.episodes_per_world,
+        "exploration": OmegaConf.to_container(cfg.exploration, resolve=True),
+    }
     return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def run_episode(sim: OffroadSim, seed: int, index: int, episodes_per_world: int, root: Path,
-                target_weights: dict | None = None) -> EpisodeSummary:
+def run_episode(
+    sim: OffroadSim,
+    seed: int,
+    index: int,
+    episodes_per_world: int,
+    root: Path,
+    target_weights: dict | None = None,
+) -> EpisodeSummary:
     """Drive one exploration episode and write its shard."""
     world_seed, episode_seed = episode_seeds(seed, index, episodes_per_world)
     step = sim.reset(world_seed, episode_seed)
-    policy = ExplorationPolicy(sim.world.layout, np.random.default_rng(episode_seed), sim.control_dt,
-                               target_weights, clock=lambda: sim.time)
+    policy = ExplorationPolicy(
+        sim.world.layout,
+        np.random.default_rng(episode_seed),
+        sim.control_dt,
+        target_weights,
+        clock=lambda: sim.time,
+    )
     recorder = EpisodeRecorder()
     recorder.add(step)
     while not step.done:
         step = sim.step(policy.act(step.observation))
         recorder.add(step)
-    attrs = {"episode_index": index, "episode_seed": episode_seed, "world_seed": world_seed,
-             "world": str(sim.world_cfg.name), "dt": sim.control_dt, "goal_xy": np.array(sim.goal),
-             "goal_latlon": np.array(sim.gps.origin.to_latlon(*sim.goal)),
-             "end_reason": step.end_reason, "code_version": code_version(),
-             "camera": json.dumps(camera_record(sim.cfg.sensors.camera))}
+    attrs = {
+        "episode_index": index,
+        "episode_seed": episode_seed,
+        "world_seed": world_seed,
+        "world": str(sim.world_cfg.name),
+        "dt": sim.control_dt,
+        "goal_xy": np.array(sim.goal),
+        "goal_latlon": np.array(sim.gps.origin.to_latlon(*sim.goal)),
+        "end_reason": step.end_reason,
+        "code_version": code_version(),
+        "camera": json.dumps(camera_record(sim.cfg.sensors.camera)),
+    }
     arrays = recorder.write(shard_path(root, index), attrs)
     counts = np.bincount(arrays["event"], minlength=len(EVENT_CLASSES))
-    return EpisodeSummary(index, len(arrays["event"]), tuple(int(c) for c in counts), world_seed, step.end_reason,
-                          encounters(arrays["event"], arrays["collision"]))
+    return EpisodeSummary(
+        index,
+        len(arrays["event"]),
+        tuple(int(c) for c in counts),
+        world_seed,
+        step.end_reason,
+        encounters(arrays["event"], arrays["collision"]),
+    )
 
 
 def read_summary(path: Path) -> EpisodeSummary:
@@ -120,8 +148,14 @@ def read_summary(path: Path) -> EpisodeSummary:
     with h5py.File(path, "r") as f:
         event, collision = f["event"][:], f["collision"][:]
         counts = np.bincount(event, minlength=len(EVENT_CLASSES))
-        return EpisodeSummary(int(f.attrs["episode_index"]), int(len(event)), tuple(int(c) for c in counts),
-                              int(f.attrs["world_seed"]), str(f.attrs["end_reason"]), encounters(event, collision))
+        return EpisodeSummary(
+            int(f.attrs["episode_index"]),
+            int(len(event)),
+            tuple(int(c) for c in counts),
+            int(f.attrs["world_seed"]),
+            str(f.attrs["end_reason"]),
+            encounters(event, collision),
+        )
 
 
 # ---- worker processes -------------------------------------------------------------------
@@ -165,15 +199,20 @@ def dataset_root(cfg: DictConfig) -> Path:
 def validate(cfg: DictConfig) -> Path:
     """Check counts and the output directory before any work starts; return the dataset root."""
     shard, shards = job_part(cfg)
-    for key, value in (("episodes", cfg.episodes), ("workers", cfg.workers),
-                       ("episodes_per_world", cfg.episodes_per_world), ("shards", shards)):
+    for key, value in (
+        ("episodes", cfg.episodes),
+        ("workers", cfg.workers),
+        ("episodes_per_world", cfg.episodes_per_world),
+        ("shards", shards),
+    ):
         if not isinstance(value, int) or value <= 0:
             raise CollectionError(f"{key} must be a positive integer, got {value!r}")
     if not isinstance(shard, int) or not 0 <= shard < shards:
         raise CollectionError(f"shard must be an integer in 0..shards-1 = 0..{shards - 1}, got {shard!r}")
     if shards > cfg.episodes:
-        raise CollectionError(f"shards must be at most episodes ({cfg.episodes}) so every job has an episode, "
-                              f"got {shards}")
+        raise CollectionError(
+            f"shards must be at most episodes ({cfg.episodes}) so every job has an episode, got {shards}"
+        )
     if cfg.out_dir is None or str(cfg.out_dir).strip() == "":
         raise CollectionError("out_dir is required, e.g. out_dir=data/run1")
     try:
@@ -189,8 +228,10 @@ def validate(cfg: DictConfig) -> Path:
     if manifest.exists() and not cfg.overwrite:
         old = json.loads(manifest.read_text())
         if old.get("fingerprint") != config_fingerprint(cfg):
-            raise CollectionError(f"{root} holds a dataset made with a different config or seed "
-                                  f"(fingerprint {old.get('fingerprint')}); pass overwrite=true to replace it")
+            raise CollectionError(
+                f"{root} holds a dataset made with a different config or seed "
+                f"(fingerprint {old.get('fingerprint')}); pass overwrite=true to replace it"
+            )
     elif root.exists() and not cfg.overwrite and any((root / SHARD_DIR).glob("*.h5")):
         raise CollectionError(f"{root} holds shards but no manifest; pass overwrite=true to replace them")
     return root
@@ -202,12 +243,16 @@ def _check_layout(cfg: DictConfig) -> None:
     parts = sorted(out.glob(f"{PART_PREFIX}*")) if out.is_dir() else []
     if shards == 1:
         if parts:
-            raise CollectionError(f"out_dir {out} holds a collection in parts ({parts[0].name}, ...); "
-                                  "collect into it with the same shards=K, or use another out_dir")
+            raise CollectionError(
+                f"out_dir {out} holds a collection in parts ({parts[0].name}, ...); "
+                "collect into it with the same shards=K, or use another out_dir"
+            )
         return
     if (out / MANIFEST).exists():
-        raise CollectionError(f"out_dir {out} holds a one-job collection (manifest.json); "
-                              "collect the parts into another out_dir")
+        raise CollectionError(
+            f"out_dir {out} holds a one-job collection (manifest.json); "
+            "collect the parts into another out_dir"
+        )
     if cfg.overwrite:
         return
     fingerprint = config_fingerprint(cfg)
@@ -217,29 +262,43 @@ def _check_layout(cfg: DictConfig) -> None:
         other = json.loads((part / MANIFEST).read_text())
         count = other.get("part", {}).get("count")
         if count != shards:
-            raise CollectionError(f"{part} is part of a collection in {count} parts, this job asks for "
-                                  f"shards={shards}; use the same shards=K or another out_dir")
+            raise CollectionError(
+                f"{part} is part of a collection in {count} parts, this job asks for "
+                f"shards={shards}; use the same shards=K or another out_dir"
+            )
         if other.get("fingerprint") != fingerprint:
-            raise CollectionError(f"{part} was collected with a different config or seed; every part of a "
-                                  "collection needs the same one (or pass overwrite=true)")
+            raise CollectionError(
+                f"{part} was collected with a different config or seed; every part of a "
+                "collection needs the same one (or pass overwrite=true)"
+            )
 
 
 def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSummary], fps: float) -> dict:
     """Write manifest.json (atomically) describing exactly the shards in `summaries` (of this job's episodes)."""
     owned = part_episodes(cfg)
     camera = camera_record(cfg.sim.sensors.camera)
-    counts = np.sum([s.class_counts for s in summaries.values()], axis=0) if summaries else np.zeros(len(EVENT_CLASSES))
+    counts = (
+        np.sum([s.class_counts for s in summaries.values()], axis=0)
+        if summaries
+        else np.zeros(len(EVENT_CLASSES))
+    )
     manifest = {
         "samples": int(sum(s.samples for s in summaries.values())),
         "episodes": len(summaries),
         "episodes_requested": len(owned),
         "complete": all(i in summaries for i in owned),
         "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
-        "end_reasons": {r: sum(1 for s in summaries.values() if s.end_reason == r) for r in
-                        sorted({s.end_reason for s in summaries.values()})},
-        "encounters": {name: {"approaches": int(sum(s.encounters[i][0] for s in summaries.values())),
-                              "crashes": int(sum(s.encounters[i][1] for s in summaries.values()))}
-                       for i, name in enumerate(OBSTACLE_CLASSES)},
+        "end_reasons": {
+            r: sum(1 for s in summaries.values() if s.end_reason == r)
+            for r in sorted({s.end_reason for s in summaries.values()})
+        },
+        "encounters": {
+            name: {
+                "approaches": int(sum(s.encounters[i][0] for s in summaries.values())),
+                "crashes": int(sum(s.encounters[i][1] for s in summaries.values())),
+            }
+            for i, name in enumerate(OBSTACLE_CLASSES)
+        },
         "frames_per_second": round(fps, 2),
         "image_shape": [camera["height"], camera["width"], 3],
         "camera": camera,
@@ -323,6 +382,9 @@ def class_table(manifest: dict) -> str:
     """The class distribution as a Markdown table (like the paper's Table II)."""
     total = max(manifest["samples"], 1)
     rows = ["| class | samples | share |", "|---|---:|---:|"]
-    rows += [f"| {name} | {count} | {100 * count / total:.1f}% |" for name, count in manifest["class_counts"].items()]
+    rows += [
+        f"| {name} | {count} | {100 * count / total:.1f}% |"
+        for name, count in manifest["class_counts"].items()
+    ]
     rows.append(f"| total | {manifest['samples']} | 100% |")
     return "\n".join(rows)

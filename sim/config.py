@@ -10,9 +10,10 @@ from __future__ import annotations
 import atexit
 import multiprocessing.util
 import tempfile
+from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 

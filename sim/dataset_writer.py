@@ -30,8 +30,13 @@ def code_version() -> str:
     except metadata.PackageNotFoundError:
         version = "0+unknown"
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent, timeout=5).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = ""
     return f"{version}+{commit}" if commit else version
@@ -49,7 +54,9 @@ class EpisodeRecorder:
     def arrays(self) -> dict[str, np.ndarray]:
         """Column arrays in the shard's layout (row t's action is the one applied after it)."""
         s = self.steps
-        actions = np.array([[st.command.steer, st.command.throttle] for st in s[1:]] + [[0.0, 0.0]], np.float32)
+        actions = np.array(
+            [[st.command.steer, st.command.throttle] for st in s[1:]] + [[0.0, 0.0]], np.float32
+        )
         return {
             "images": np.stack([st.observation.image for st in s]),
             "actions": actions,

@@ -24,16 +24,25 @@ class OffroadRacecarEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
 
-    def __init__(self, world: str = "default", sim: str = "default", render_mode: str | None = None,
-                 collision_penalty: float = 10.0, bumpy_penalty: float = 0.5, sim_overrides: dict | None = None):
+    def __init__(
+        self,
+        world: str = "default",
+        sim: str = "default",
+        render_mode: str | None = None,
+        collision_penalty: float = 10.0,
+        bumpy_penalty: float = 0.5,
+        sim_overrides: dict | None = None,
+    ):
         self.sim = OffroadSim(load_group_config("world", world), load_group_config("sim", sim, sim_overrides))
         self.render_mode = render_mode
         self.collision_penalty, self.bumpy_penalty = collision_penalty, bumpy_penalty
         cam = self.sim.cfg.sensors.camera
-        self.observation_space = spaces.Dict({
-            "image": spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8),
-            "state": spaces.Box(-1e4, 1e4, (len(STATE_FIELDS),), np.float32),
-        })
+        self.observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8),
+                "state": spaces.Box(-1e4, 1e4, (len(STATE_FIELDS),), np.float32),
+            }
+        )
         self.action_space = spaces.Box(np.array([-1.0, 0.0], np.float32), np.array([1.0, 1.0], np.float32))
         self._last: SimStep | None = None
 
@@ -64,8 +73,14 @@ class OffroadRacecarEnv(gym.Env):
         return self._obs(step), float(reward), terminated, truncated, self._info(step)
 
     def _info(self, step: SimStep) -> dict[str, Any]:
-        return {"event": step.labels.event, "collision": step.labels.collision, "bumpiness": step.labels.bumpiness,
-                "end_reason": step.end_reason, "goal_distance": self._goal_distance(step), "pose": step.pose}
+        return {
+            "event": step.labels.event,
+            "collision": step.labels.collision,
+            "bumpiness": step.labels.bumpiness,
+            "end_reason": step.end_reason,
+            "goal_distance": self._goal_distance(step),
+            "pose": step.pose,
+        }
 
     def render(self) -> np.ndarray | None:
         """Chase-camera view behind and above the car (rgb_array)."""
@@ -85,8 +100,11 @@ def chase_view(sim: OffroadSim, width: int = 320, height: int = 240) -> np.ndarr
     state = sim.car_state()
     x, y, z = state.position
     eye = [x - 2.5 * math.cos(state.yaw), y - 2.5 * math.sin(state.yaw), z + 1.5]
-    view = sim.client.computeViewMatrix(eye, [x + 1.0 * math.cos(state.yaw), y + 1.0 * math.sin(state.yaw), z], [0, 0, 1])
+    view = sim.client.computeViewMatrix(
+        eye, [x + 1.0 * math.cos(state.yaw), y + 1.0 * math.sin(state.yaw), z], [0, 0, 1]
+    )
     proj = sim.client.computeProjectionMatrixFOV(60, width / height, 0.05, 60)
-    rgba = sim.client.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
-                                     lightDirection=sim.world.light_direction)[2]
+    rgba = sim.client.getCameraImage(
+        width, height, view, proj, renderer=p.ER_TINY_RENDERER, lightDirection=sim.world.light_direction
+    )[2]
     return np.asarray(rgba, np.uint8).reshape(height, width, 4)[:, :, :3].copy()

@@ -8,7 +8,7 @@ collector), so the data holds approaches to moving people, not only to where the
 from __future__ import annotations
 
 import math
-from typing import Callable, Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -23,10 +23,14 @@ def target_probabilities(target_weights: Mapping[str, float] | None) -> np.ndarr
     target_weights = dict(target_weights or {})
     unknown = sorted(set(target_weights) - set(TARGET_KINDS))
     if unknown:
-        raise ValueError(f"exploration.target_weights: unknown target kinds {unknown}; known: {list(TARGET_KINDS)}")
+        raise ValueError(
+            f"exploration.target_weights: unknown target kinds {unknown}; known: {list(TARGET_KINDS)}"
+        )
     weights = np.array([float(target_weights.get(k, 1.0)) for k in TARGET_KINDS])
     if not (np.all(np.isfinite(weights)) and np.all(weights >= 0) and weights.sum() > 0):
-        raise ValueError(f"exploration.target_weights must be finite, >= 0 and not all 0, got {target_weights}")
+        raise ValueError(
+            f"exploration.target_weights must be finite, >= 0 and not all 0, got {target_weights}"
+        )
     return weights / weights.sum()
 
 
@@ -37,8 +41,14 @@ class ExplorationPolicy:
     is drawn; `clock` gives the sim time, so a chased human's position is known.
     """
 
-    def __init__(self, layout: Layout, rng: np.random.Generator, dt: float,
-                 target_weights: Mapping[str, float] | None = None, clock: Callable[[], float] = lambda: 0.0):
+    def __init__(
+        self,
+        layout: Layout,
+        rng: np.random.Generator,
+        dt: float,
+        target_weights: Mapping[str, float] | None = None,
+        clock: Callable[[], float] = lambda: 0.0,
+    ):
         self.kind_p = target_probabilities(target_weights)
         self.layout, self.rng, self.dt, self.clock = layout, rng, dt, clock
         self.chased = None  # the HumanPath being chased, if the target is a person
@@ -91,11 +101,16 @@ class ExplorationPolicy:
         """Next command: steer toward the current target plus smooth noise; wandering throttle."""
         if self.chased is not None:
             self.target = self._intercept(obs.x, obs.y, obs.speed)
-        if self.target is None or math.hypot(self.target[0] - obs.x, self.target[1] - obs.y) < 1.5 \
-                or self.rng.random() < 0.02:
+        if (
+            self.target is None
+            or math.hypot(self.target[0] - obs.x, self.target[1] - obs.y) < 1.5
+            or self.rng.random() < 0.02
+        ):
             self.target = self._pick_target(obs.x, obs.y)
         bearing = wrap_angle(math.atan2(self.target[1] - obs.y, self.target[0] - obs.x) - obs.yaw)
-        self.noise += -0.5 * self.noise * self.dt / 0.5 + self.noise_scale * math.sqrt(self.dt) * self.rng.normal()
+        self.noise += (
+            -0.5 * self.noise * self.dt / 0.5 + self.noise_scale * math.sqrt(self.dt) * self.rng.normal()
+        )
         steer = float(np.clip(1.5 * bearing + self.noise, -1.0, 1.0))
         self.slow_steps = self.slow_steps + 1 if obs.speed < 0.15 else 0
         if self.slow_steps >= 6:  # stuck (mud, water, a mound's flank) or idling: push on elsewhere

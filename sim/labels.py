@@ -42,8 +42,10 @@ def near_distances(setting: float | dict) -> dict[str, float]:
         unknown = sorted(set(setting) - set(OBSTACLE_CLASSES))
         missing = [name for name in OBSTACLE_CLASSES if name not in setting]
         if unknown or missing:
-            raise ValueError(f"labels.near_distance_m: per-class map needs exactly {list(OBSTACLE_CLASSES)}"
-                             f" (unknown {unknown}, missing {missing})")
+            raise ValueError(
+                f"labels.near_distance_m: per-class map needs exactly {list(OBSTACLE_CLASSES)}"
+                f" (unknown {unknown}, missing {missing})"
+            )
         distances = {name: float(setting[name]) for name in OBSTACLE_CLASSES}
     else:
         raise ValueError(f"labels.near_distance_m must be a number or a per-class map, got {setting!r}")
@@ -53,8 +55,13 @@ def near_distances(setting: float | dict) -> dict[str, float]:
     return distances
 
 
-def event_label(nearest: tuple[str, float] | None, touched_ramp: bool,
-                airborne_share: float, airborne_fraction: float, surface: int) -> int:
+def event_label(
+    nearest: tuple[str, float] | None,
+    touched_ramp: bool,
+    airborne_share: float,
+    airborne_fraction: float,
+    surface: int,
+) -> int:
     """Apply the event rule above; `nearest` is (obstacle class, distance m) of an obstacle within its near distance, or None."""
     if nearest is not None:
         return EVENT_INDEX[nearest[0]]
@@ -74,9 +81,15 @@ def is_ahead(point: tuple[float, float, float], pose: tuple[float, float, float]
     return abs(math.atan2(math.sin(bearing), math.cos(bearing))) <= max_bearing
 
 
-def nearest_obstacle(client, car: int, obstacle_event: dict[int, str], candidates: list[int],
-                     reach: float | dict[str, float], ahead_of: tuple[float, float, float] | None = None,
-                     max_bearing: float = math.pi) -> tuple[str, float] | None:
+def nearest_obstacle(
+    client,
+    car: int,
+    obstacle_event: dict[int, str],
+    candidates: list[int],
+    reach: float | dict[str, float],
+    ahead_of: tuple[float, float, float] | None = None,
+    max_bearing: float = math.pi,
+) -> tuple[str, float] | None:
     """Closest obstacle (class, distance) among candidates within `reach` m of any car part.
 
     `reach` is one distance or one per obstacle class. With `ahead_of` = the car's (x, y, yaw),

@@ -122,9 +122,7 @@ def generate_layout(cfg: DictConfig, seed: int) -> Layout:
     roads = _roads(rng, half, start, goal, cfg.road)
     placer = _Placer(rng, half, np.array(start[:2]), np.array(goal), roads, cfg)
     patches = [
-        placer.patch(surface, spec)
-        for surface, spec in cfg.patches.items()
-        for _ in range(spec.count)
+        placer.patch(surface, spec) for surface, spec in cfg.patches.items() for _ in range(spec.count)
     ]
     placer.avoid_patches = [p for p in patches if p.surface == "waterhole"]
     layout = Layout(cfg.size_m, start, goal, roads, [p for p in patches if p is not None])
@@ -232,8 +230,14 @@ class _Placer:
         if p is None:
             return None
         yaw = float(self.rng.uniform(-math.pi, math.pi))
-        return Ramp(float(p[0]), float(p[1]), yaw, length, float(self.rng.uniform(*spec.width_m)),
-                    float(self.rng.uniform(*spec.height_m)))
+        return Ramp(
+            float(p[0]),
+            float(p[1]),
+            yaw,
+            length,
+            float(self.rng.uniform(*spec.width_m)),
+            float(self.rng.uniform(*spec.height_m)),
+        )
 
     def tree(self, spec) -> Obstacle | None:
         trunk = float(self.rng.uniform(*spec.trunk_radius_m))
@@ -242,8 +246,15 @@ class _Placer:
             return None
         height = float(self.rng.uniform(*spec.height_m))
         canopy = float(self.rng.uniform(0.25, 0.4) * height)
-        return Obstacle("tree", "trunk", float(p[0]), float(p[1]), 0.0, (trunk, height, canopy),
-                        int(self.rng.integers(2**31)))
+        return Obstacle(
+            "tree",
+            "trunk",
+            float(p[0]),
+            float(p[1]),
+            0.0,
+            (trunk, height, canopy),
+            int(self.rng.integers(2**31)),
+        )
 
     def other(self, spec) -> Obstacle | None:
         kind = str(self.rng.choice(list(spec.kinds)))
@@ -257,8 +268,15 @@ class _Placer:
         p = self._draw(footprint, road_clearance=0.4)
         if p is None:
             return None
-        return Obstacle("other_obstacle", kind, float(p[0]), float(p[1]), float(self.rng.uniform(0, math.pi)),
-                        tuple(float(s) for s in size), int(self.rng.integers(2**31)))
+        return Obstacle(
+            "other_obstacle",
+            kind,
+            float(p[0]),
+            float(p[1]),
+            float(self.rng.uniform(0, math.pi)),
+            tuple(float(s) for s in size),
+            int(self.rng.integers(2**31)),
+        )
 
     def human(self, spec) -> HumanPath | None:
         """A walking line clear of every placed solid and of the start area (None if no draw fits)."""
@@ -270,9 +288,14 @@ class _Placer:
             a = np.clip(centre - d, -self.half + 1, self.half - 1)
             b = np.clip(centre + d, -self.half + 1, self.half - 1)
             if self._walkable(np.stack([a, b]), spec):
-                return HumanPath((float(a[0]), float(a[1])), (float(b[0]), float(b[1])),
-                                 float(self.rng.uniform(*spec.speed_mps)), float(self.rng.uniform(0, 2)),
-                                 float(self.rng.uniform(1.55, 1.9)), int(self.rng.integers(2**31)))
+                return HumanPath(
+                    (float(a[0]), float(a[1])),
+                    (float(b[0]), float(b[1])),
+                    float(self.rng.uniform(*spec.speed_mps)),
+                    float(self.rng.uniform(0, 2)),
+                    float(self.rng.uniform(1.55, 1.9)),
+                    int(self.rng.integers(2**31)),
+                )
         return None
 
     def _walkable(self, line: np.ndarray, spec) -> bool:

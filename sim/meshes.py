@@ -27,18 +27,27 @@ def prism(sides: int, radius: float, height: float) -> tuple[np.ndarray, np.ndar
     """Vertical prism with its base at z=0 (trunks, barrels, human limbs, water discs)."""
     ang = np.linspace(0, 2 * math.pi, sides, endpoint=False)
     ring = np.stack([radius * np.cos(ang), radius * np.sin(ang)], 1)
-    v = np.vstack([np.c_[ring, np.zeros(sides)], np.c_[ring, np.full(sides, height)], [[0, 0, 0], [0, 0, height]]])
+    v = np.vstack(
+        [np.c_[ring, np.zeros(sides)], np.c_[ring, np.full(sides, height)], [[0, 0, 0], [0, 0, height]]]
+    )
     faces = []
     for i in range(sides):
         j = (i + 1) % sides
-        faces += [[i, j, sides + j], [i, sides + j, sides + i], [2 * sides, j, i], [2 * sides + 1, sides + i, sides + j]]
+        faces += [
+            [i, j, sides + j],
+            [i, sides + j, sides + i],
+            [2 * sides, j, i],
+            [2 * sides + 1, sides + i, sides + j],
+        ]
     return v, np.array(faces)
 
 
 def cone(sides: int, radius: float, height: float) -> tuple[np.ndarray, np.ndarray]:
     """Cone with its base at z=0 (conifer canopies)."""
     ang = np.linspace(0, 2 * math.pi, sides, endpoint=False)
-    v = np.vstack([np.c_[radius * np.cos(ang), radius * np.sin(ang), np.zeros(sides)], [[0, 0, height], [0, 0, 0]]])
+    v = np.vstack(
+        [np.c_[radius * np.cos(ang), radius * np.sin(ang), np.zeros(sides)], [[0, 0, height], [0, 0, 0]]]
+    )
     faces = []
     for i in range(sides):
         j = (i + 1) % sides
@@ -46,16 +55,27 @@ def cone(sides: int, radius: float, height: float) -> tuple[np.ndarray, np.ndarr
     return v, np.array(faces)
 
 
-def blob(radius: float, rng: np.random.Generator | None = None, bumpiness: float = 0.0,
-         squash: float = 1.0, rings: int = 4, segments: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def blob(
+    radius: float,
+    rng: np.random.Generator | None = None,
+    bumpiness: float = 0.0,
+    squash: float = 1.0,
+    rings: int = 4,
+    segments: int = 8,
+) -> tuple[np.ndarray, np.ndarray]:
     """Low-poly sphere centred at the origin; `bumpiness` perturbs radii (rocks, canopies)."""
     verts = [[0, 0, radius * squash]]
     for r in range(1, rings):
         theta = math.pi * r / rings
         for s in range(segments):
             phi = 2 * math.pi * s / segments
-            verts.append([radius * math.sin(theta) * math.cos(phi), radius * math.sin(theta) * math.sin(phi),
-                          radius * squash * math.cos(theta)])
+            verts.append(
+                [
+                    radius * math.sin(theta) * math.cos(phi),
+                    radius * math.sin(theta) * math.sin(phi),
+                    radius * squash * math.cos(theta),
+                ]
+            )
     verts.append([0, 0, -radius * squash])
     v = np.array(verts, dtype=float)
     if rng is not None and bumpiness > 0:
@@ -76,10 +96,35 @@ def mound(length: float, width: float, height: float) -> tuple[np.ndarray, np.nd
     """Jump mound centred on its footprint: a frustum the car can climb from any side and fly off."""
     l, w = length / 2, width / 2
     tl, tw = 0.25 * l, 0.25 * w
-    v = np.array([[-l, -w, 0], [l, -w, 0], [l, w, 0], [-l, w, 0],
-                  [-tl, -tw, height], [tl, -tw, height], [tl, tw, height], [-tl, tw, height]], dtype=float)
-    faces = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7],
-                      [0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    v = np.array(
+        [
+            [-l, -w, 0],
+            [l, -w, 0],
+            [l, w, 0],
+            [-l, w, 0],
+            [-tl, -tw, height],
+            [tl, -tw, height],
+            [tl, tw, height],
+            [-tl, tw, height],
+        ],
+        dtype=float,
+    )
+    faces = np.array(
+        [
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
+        ]
+    )
     return v, faces
 
 
@@ -97,4 +142,9 @@ def grid_mesh(heights: np.ndarray, size: float) -> dict:
     a = (i * n + j).ravel()
     quads = np.stack([a, a + 1, a + n + 1, a, a + n + 1, a + n], 1).ravel()
     uvs = np.stack([(X + size / 2) / size, (Y + size / 2) / size], -1).reshape(-1, 2)
-    return {"vertices": verts.tolist(), "indices": quads.tolist(), "normals": normals.tolist(), "uvs": uvs.tolist()}
+    return {
+        "vertices": verts.tolist(),
+        "indices": quads.tolist(),
+        "normals": normals.tolist(),
+        "uvs": uvs.tolist(),
+    }

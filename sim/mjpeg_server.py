@@ -22,8 +22,14 @@ BOUNDARY = "frame"
 class MjpegServer:
     """Serves the newest published frame to every client of http://host:port/stream.mjpg."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8090, path: str = "/stream.mjpg",
-                 jpeg_quality: int = 85, client_timeout_s: float = 5.0):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8090,
+        path: str = "/stream.mjpg",
+        jpeg_quality: int = 85,
+        client_timeout_s: float = 5.0,
+    ):
         self.path, self.jpeg_quality = path, jpeg_quality
         self.documents: dict[str, tuple[str, Callable[[], dict]]] = {}
         self._frame: bytes | None = None
@@ -32,8 +38,9 @@ class MjpegServer:
         self._stopping = False
         self._httpd = ThreadingHTTPServer((host, port), _handler_class(self, client_timeout_s))
         self._httpd.daemon_threads = True
-        self._thread = threading.Thread(target=self._httpd.serve_forever, kwargs={"poll_interval": 0.1},
-                                        name="mjpeg-server", daemon=True)
+        self._thread = threading.Thread(
+            target=self._httpd.serve_forever, kwargs={"poll_interval": 0.1}, name="mjpeg-server", daemon=True
+        )
         self._thread.start()
 
     @property
@@ -52,7 +59,9 @@ class MjpegServer:
 
     def index(self) -> dict:
         """What `/` answers: every endpoint and what it serves."""
-        endpoints = {self.path: "the onboard camera, MJPEG (multipart/x-mixed-replace); open with cv2.VideoCapture"}
+        endpoints = {
+            self.path: "the onboard camera, MJPEG (multipart/x-mixed-replace); open with cv2.VideoCapture"
+        }
         endpoints.update({path: description for path, (description, _) in self.documents.items()})
         return {"endpoints": endpoints}
 
@@ -63,8 +72,9 @@ class MjpegServer:
 
     def publish(self, rgb: np.ndarray) -> None:
         """JPEG-encode an RGB uint8 image and make it the frame every client gets next."""
-        ok, jpeg = cv2.imencode(".jpg", np.ascontiguousarray(rgb[:, :, ::-1]),
-                                [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        ok, jpeg = cv2.imencode(
+            ".jpg", np.ascontiguousarray(rgb[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality]
+        )
         if not ok:
             raise RuntimeError("JPEG encoding failed")
         with self._cond:
@@ -130,8 +140,12 @@ def _handler_class(server: MjpegServer, client_timeout_s: float) -> type[BaseHTT
                     seq, jpeg = server.next_frame(seq, timeout_s=0.25)
                     if jpeg is None:
                         continue
-                    self.wfile.write(f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\n"
-                                     f"Content-Length: {len(jpeg)}\r\n\r\n".encode("ascii") + jpeg + b"\r\n")
+                    self.wfile.write(
+                        f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\n"
+                        f"Content-Length: {len(jpeg)}\r\n\r\n".encode("ascii")
+                        + jpeg
+                        + b"\r\n"
+                    )
                     self.wfile.flush()
             except (BrokenPipeError, ConnectionResetError, TimeoutError):
                 log.debug("MJPEG client %s went away", self.client_address)

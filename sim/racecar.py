@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 import re
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -47,16 +47,22 @@ def racecar_urdf() -> Path:
     source = Path(pybullet_data.getDataPath()) / "racecar" / "racecar.urdf"
     text = source.read_text()
     text = re.sub(r'filename="meshes/', f'filename="{source.parent}/meshes/', text)
-    text = text.replace('<material name="blue"/>\n    </visual>\n  </link>',
-                        f'<material name="blue"/>\n    </visual>\n    {_CHASSIS_COLLISION}\n  </link>', 1)
+    text = text.replace(
+        '<material name="blue"/>\n    </visual>\n  </link>',
+        f'<material name="blue"/>\n    </visual>\n    {_CHASSIS_COLLISION}\n  </link>',
+        1,
+    )
     # the lidar and steering-hinge meshes are thousands of triangles the cameras never need
     for link in ("laser", "left_steering_hinge", "right_steering_hinge"):
         text = re.sub(rf'(<link name="{link}">.*?)<visual>.*?</visual>', r"\1", text, count=1, flags=re.S)
     # wheels collide as spheres: one contact point on heightfield triangles, no edge catching
     text = text.replace('<cylinder length="0.045" radius="0.05"/>', '<sphere radius="0.05"/>')
     # the wheel meshes are ~2000 triangles each: draw plain cylinders where the collision shape was
-    text = re.sub(r'<origin rpy="0 0 0" xyz="0 0 0"/>\s*<geometry>\s*<mesh filename="[^"]*_wheel\.obj"/>',
-                  '<origin rpy="0 0 0" xyz="0 0 -0.0225"/><geometry><cylinder length="0.045" radius="0.05"/>', text)
+    text = re.sub(
+        r'<origin rpy="0 0 0" xyz="0 0 0"/>\s*<geometry>\s*<mesh filename="[^"]*_wheel\.obj"/>',
+        '<origin rpy="0 0 0" xyz="0 0 -0.0225"/><geometry><cylinder length="0.045" radius="0.05"/>',
+        text,
+    )
     if _CHASSIS_COLLISION not in text:
         raise RuntimeError(f"unexpected racecar URDF layout in {source}")
     target = scratch_dir() / "racecar_collision.urdf"
@@ -85,8 +91,9 @@ class Racecar:
     def __init__(self, client, car_cfg: DictConfig, surfaces_cfg: DictConfig, physics_dt: float):
         self.client, self.physics_dt = client, physics_dt
         self.cfg = SimpleNamespace(**OmegaConf.to_container(car_cfg))  # plain floats: read every physics step
-        self.surface_params = [SimpleNamespace(**surfaces_cfg[name]) if name in surfaces_cfg else None
-                               for name in EVENT_CLASSES]
+        self.surface_params = [
+            SimpleNamespace(**surfaces_cfg[name]) if name in surfaces_cfg else None for name in EVENT_CLASSES
+        ]
         self.body = -1
         self.steer_angle = 0.0
         self._surface_of_wheel = [-1] * len(WHEELS)
@@ -95,17 +102,27 @@ class Racecar:
     def spawn(self, x: float, y: float, yaw: float, ground_top: Callable[[float, float], float]) -> None:
         """Load the car at (x, y, yaw), tilted to the ground under its wheels and just above it."""
         c, s = math.cos(yaw), math.sin(yaw)
-        wheel_xy = {name: (x + c * dx - s * dy, y + s * dx + c * dy) for name, (dx, dy) in WHEEL_OFFSETS.items()}
+        wheel_xy = {
+            name: (x + c * dx - s * dy, y + s * dx + c * dy) for name, (dx, dy) in WHEEL_OFFSETS.items()
+        }
         h = {name: ground_top(*xy) for name, xy in wheel_xy.items()}
         pitch = math.atan2((h["fl"] + h["fr"] - h["rl"] - h["rr"]) / 2, WHEELBASE)  # nose up positive
         roll = math.atan2((h["fr"] + h["rr"] - h["fl"] - h["rl"]) / 2, TRACK)  # right side up positive
         orn = self.client.getQuaternionFromEuler([roll, -pitch, yaw])
         rear = (h["rl"] + h["rr"]) / 2
-        tilted = {"rl": rear, "rr": rear, "fl": rear + WHEELBASE * math.sin(pitch), "fr": rear + WHEELBASE * math.sin(pitch)}
+        tilted = {
+            "rl": rear,
+            "rr": rear,
+            "fl": rear + WHEELBASE * math.sin(pitch),
+            "fr": rear + WHEELBASE * math.sin(pitch),
+        }
         lift = max(0.0, max(h[name] - tilted[name] for name in h))  # no wheel may start inside the ground
         z = rear + lift + 0.015
         self.body = self.client.loadURDF(str(racecar_urdf()), [x, y, z], orn)
-        self.mass = sum(self.client.getDynamicsInfo(self.body, link)[0] for link in range(-1, self.client.getNumJoints(self.body)))
+        self.mass = sum(
+            self.client.getDynamicsInfo(self.body, link)[0]
+            for link in range(-1, self.client.getNumJoints(self.body))
+        )
         for wheel in WHEELS:
             self.client.setJointMotorControl2(self.body, wheel, p.VELOCITY_CONTROL, targetVelocity=0, force=0)
             self.client.changeDynamics(self.body, wheel, lateralFriction=self.cfg.wheel_friction)
@@ -132,8 +149,13 @@ class Racecar:
         max_delta = self.cfg.steer_rate_rad_s * self.physics_dt
         self.steer_angle += min(max_delta, max(-max_delta, target - self.steer_angle))
         if self.steer_angle != self._sent_steer:
-            self.client.setJointMotorControlArray(self.body, STEERING_HINGES, p.POSITION_CONTROL,
-                                                  targetPositions=[self.steer_angle] * 2, forces=[20.0] * 2)
+            self.client.setJointMotorControlArray(
+                self.body,
+                STEERING_HINGES,
+                p.POSITION_CONTROL,
+                targetPositions=[self.steer_angle] * 2,
+                forces=[20.0] * 2,
+            )
             self._sent_steer = self.steer_angle
         vx, vy, _ = self._velocities[-1]
         qx, qy, qz, qw = self._orn
@@ -148,24 +170,42 @@ class Racecar:
             self._drive(self.mass * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(forward, 0.0)) * throttle)
         else:  # standing or already backing: reverse with a fraction of the motor's force and top speed
             fraction = self.cfg.reverse_fraction
-            self._drive(self.mass * fraction * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(-forward, 0.0) / fraction)
-                        * throttle)
+            self._drive(
+                self.mass
+                * fraction
+                * max(0.0, self.cfg.cm1 - self.cfg.cm2 * max(-forward, 0.0) / fraction)
+                * throttle
+            )
         surface = self.surface_params[surface_id]
         speed = math.hypot(vx, vy)
         if speed > 1e-3:  # rolling resistance and drag, opposite to motion
-            magnitude = self.mass * (surface.rolling * math.tanh(speed / 0.3) + surface.drag_quadratic * speed**2)
-            self.client.applyExternalForce(self.body, -1, [-magnitude * vx / speed, -magnitude * vy / speed, 0.0],
-                                           self._pos, p.WORLD_FRAME)
+            magnitude = self.mass * (
+                surface.rolling * math.tanh(speed / 0.3) + surface.drag_quadratic * speed**2
+            )
+            self.client.applyExternalForce(
+                self.body,
+                -1,
+                [-magnitude * vx / speed, -magnitude * vy / speed, 0.0],
+                self._pos,
+                p.WORLD_FRAME,
+            )
 
     def _drive(self, force: float) -> None:
         """Motor torque for a signed force along the car's heading (positive forward)."""
         if self._brake_torque is not None:  # release the holding motor, or it would fight the drive torque
-            self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
-                                                  targetVelocities=[0.0] * len(WHEELS), forces=[0.0] * len(WHEELS))
+            self.client.setJointMotorControlArray(
+                self.body,
+                WHEELS,
+                p.VELOCITY_CONTROL,
+                targetVelocities=[0.0] * len(WHEELS),
+                forces=[0.0] * len(WHEELS),
+            )
             self._brake_torque = None
         torque = force * WHEEL_RADIUS / len(WHEELS)
         # positive joint torque drives the car forward (checked in tests)
-        self.client.setJointMotorControlArray(self.body, WHEELS, p.TORQUE_CONTROL, forces=[torque] * len(WHEELS))
+        self.client.setJointMotorControlArray(
+            self.body, WHEELS, p.TORQUE_CONTROL, forces=[torque] * len(WHEELS)
+        )
 
     def _hold_wheels(self, decel: float) -> None:
         """Brake: every wheel is driven toward zero spin with at most the torque that gives `decel` m/s^2.
@@ -174,8 +214,13 @@ class Racecar:
         """
         torque = self.mass * decel * WHEEL_RADIUS / len(WHEELS)
         if torque != self._brake_torque:
-            self.client.setJointMotorControlArray(self.body, WHEELS, p.VELOCITY_CONTROL,
-                                                  targetVelocities=[0.0] * len(WHEELS), forces=[torque] * len(WHEELS))
+            self.client.setJointMotorControlArray(
+                self.body,
+                WHEELS,
+                p.VELOCITY_CONTROL,
+                targetVelocities=[0.0] * len(WHEELS),
+                forces=[torque] * len(WHEELS),
+            )
             self._brake_torque = torque
 
     def update_grip(self, surface_under: Callable[[float, float], int]) -> None:
@@ -207,7 +252,9 @@ class Racecar:
         """World-vertical component of accel_world, without building arrays (per physics step)."""
         if len(self._velocities) < 2:
             return 0.0
-        return (self._velocities[-1][2] - self._velocities[0][2]) / ((len(self._velocities) - 1) * self.physics_dt)
+        return (self._velocities[-1][2] - self._velocities[0][2]) / (
+            (len(self._velocities) - 1) * self.physics_dt
+        )
 
     def state(self) -> CarState:
         """Pose, velocities and IMU-like readings right now."""
@@ -217,5 +264,14 @@ class Racecar:
         roll, pitch, yaw = self.client.getEulerFromQuaternion(orn)
         specific_force = rot.T @ (self.accel_world + np.array([0.0, 0.0, 9.81]))
         lin = np.array(lin)
-        return CarState(np.array(pos), np.array(orn), lin, rot.T @ np.array(ang), specific_force,
-                        yaw, -pitch, roll, float(lin @ rot[:, 0]))
+        return CarState(
+            np.array(pos),
+            np.array(orn),
+            lin,
+            rot.T @ np.array(ang),
+            specific_force,
+            yaw,
+            -pitch,
+            roll,
+            float(lin @ rot[:, 0]),
+        )

@@ -72,7 +72,9 @@ def check(cfg: DictConfig | None) -> tuple[str, ...]:
         value = _value(cfg, key)
         ok = OmegaConf.is_list(value) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)
         if not ok or not lo <= value[0] <= value[1] <= hi:
-            raise ValueError(f"{KEY}.{key} must be [low, high] with {lo:g} <= low <= high <= {hi:g}, got {value}")
+            raise ValueError(
+                f"{KEY}.{key} must be [low, high] with {lo:g} <= low <= high <= {hi:g}, got {value}"
+            )
     for key, (lo, hi) in SCALARS.items():
         if key.split(".")[0] not in factors:
             continue
@@ -117,7 +119,9 @@ class EpisodeLook:
             out = out + self.noise_rng.normal(0.0, self.noise_std, out.shape)
         out = np.clip(out, 0, 255).astype(np.uint8)
         if self.jpeg_quality is not None:
-            ok, data = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+            ok, data = cv2.imencode(
+                ".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality]
+            )
             out = cv2.cvtColor(cv2.imdecode(data, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
         return np.ascontiguousarray(out)
 
@@ -135,19 +139,29 @@ class Randomization:
         """Apply the episode's appearance draw to the built world and return its camera look (None: no factors)."""
         if not self.factors:
             return None
-        rng = {name: np.random.default_rng(np.random.SeedSequence([world_seed, episode_seed, _SEED_TAG, i]))
-               for i, name in enumerate(FACTORS)}
+        rng = {
+            name: np.random.default_rng(np.random.SeedSequence([world_seed, episode_seed, _SEED_TAG, i]))
+            for i, name in enumerate(FACTORS)
+        }
         on, cfg = self.factors, self.cfg
         if "appearance" in on:
             self._appearance(client, world, rng["appearance"], car_body)
         look = EpisodeLook(noise_rng=rng["noise"])
         if "light" in on:
             r, light = rng["light"], cfg.light
-            elevation, azimuth = math.radians(r.uniform(*light.elevation_deg)), math.radians(r.uniform(*light.azimuth_deg))
-            look.light_direction = [math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth),
-                                    math.sin(elevation)]
-            look.light_coeffs = {"lightDiffuseCoeff": float(r.uniform(*light.diffuse)),
-                                 "lightAmbientCoeff": float(r.uniform(*light.ambient))}
+            elevation, azimuth = (
+                math.radians(r.uniform(*light.elevation_deg)),
+                math.radians(r.uniform(*light.azimuth_deg)),
+            )
+            look.light_direction = [
+                math.cos(elevation) * math.cos(azimuth),
+                math.cos(elevation) * math.sin(azimuth),
+                math.sin(elevation),
+            ]
+            look.light_coeffs = {
+                "lightDiffuseCoeff": float(r.uniform(*light.diffuse)),
+                "lightAmbientCoeff": float(r.uniform(*light.ambient)),
+            }
         if "white_balance" in on:
             look.white_balance = rng["white_balance"].uniform(*cfg.white_balance.gain, size=3)
         if "exposure" in on:

@@ -37,8 +37,18 @@ def camera_record(cfg: DictConfig) -> dict:
     """The dataset's `camera` record: the rendered width, height and horizontal FOV, and the intrinsics or None."""
     intr = camera_intrinsics(cfg)
     if intr is None:
-        return {"width": int(cfg.width), "height": int(cfg.height), "fov_h_deg": float(cfg.fov_h_deg), "intrinsics": None}
-    return {"width": intr.width, "height": intr.height, "fov_h_deg": round(intr.fov_h_deg, 4), "intrinsics": intr.record()}
+        return {
+            "width": int(cfg.width),
+            "height": int(cfg.height),
+            "fov_h_deg": float(cfg.fov_h_deg),
+            "intrinsics": None,
+        }
+    return {
+        "width": intr.width,
+        "height": intr.height,
+        "fov_h_deg": round(intr.fov_h_deg, 4),
+        "intrinsics": intr.record(),
+    }
 
 
 class Camera:
@@ -57,7 +67,9 @@ class Camera:
             self.width, self.height = int(cfg.width), int(cfg.height)
             self.canvas = (self.width, self.height)
             fov_v = 2 * math.degrees(vertical_half_fov(cfg))
-            self.projection = client.computeProjectionMatrixFOV(fov_v, cfg.width / cfg.height, 0.05, cfg.far_m)
+            self.projection = client.computeProjectionMatrixFOV(
+                fov_v, cfg.width / cfg.height, 0.05, cfg.far_m
+            )
             return
         intr = self.intrinsics
         self.width, self.height = intr.width, intr.height
@@ -83,8 +95,16 @@ class Camera:
             light_direction, light = self.look.light(light_direction)
         width, height = self.canvas
         _, _, rgba, _, _ = self.client.getCameraImage(
-            width, height, self.view_matrix(state), self.projection, renderer=p.ER_TINY_RENDERER,
-            lightDirection=light_direction, shadow=0, flags=p.ER_NO_SEGMENTATION_MASK, **light)
+            width,
+            height,
+            self.view_matrix(state),
+            self.projection,
+            renderer=p.ER_TINY_RENDERER,
+            lightDirection=light_direction,
+            shadow=0,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            **light,
+        )
         image = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
         if self.lens is not None:
             image = self.lens.apply(np.ascontiguousarray(image))

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig
 
-from offroad_types import Command, Observation, NEUTRAL
+from offroad_types import NEUTRAL, Command, Observation
 from sim.client import PhysicsClient
 from sim.config import as_config
 from sim.labels import StepLabels, bumpiness, event_label, near_distances, nearest_obstacle
@@ -25,6 +26,7 @@ from sim.randomization import Randomization
 from sim.sensors import Camera, Gps, imu_reading
 from sim.terrain import Terrain, build_terrain
 from sim.world import World
+
 
 @dataclass
 class SimStep:
@@ -44,8 +46,13 @@ CHASSIS_CENTRE_M = 0.16  # ahead of the base origin: the middle of the chassis c
 CONTACT_LOOKBACK_STEPS = 6  # physics steps (25 ms): the car's velocity before the solver resolved the contact
 
 
-def contact_record(car: CarState, velocity: np.ndarray, point: tuple[float, float, float],
-                   obstacle_velocity: tuple[float, float], time_s: float) -> dict:
+def contact_record(
+    car: CarState,
+    velocity: np.ndarray,
+    point: tuple[float, float, float],
+    obstacle_velocity: tuple[float, float],
+    time_s: float,
+) -> dict:
     """Who ran into whom at a touch: the bearing of the contact point off the car's heading (deg, + left,
     from the chassis centre), both velocities just before it (ENU m/s) and how fast each closed the
     gap along the line from the chassis centre to the point; `struck_by` is "car" when the car closed
@@ -58,18 +65,26 @@ def contact_record(car: CarState, velocity: np.ndarray, point: tuple[float, floa
     car_closing = float(velocity[0] * ux + velocity[1] * uy)
     obstacle_closing = float(-(obstacle_velocity[0] * ux + obstacle_velocity[1] * uy))
     bearing = math.degrees(math.remainder(math.atan2(dy, dx) - car.yaw, 2 * math.pi))
-    return {"time_s": round(time_s, 3), "bearing_deg": round(bearing, 1),
-            "car_velocity": [round(float(v), 3) for v in velocity[:2]],
-            "obstacle_velocity": [round(float(v), 3) for v in obstacle_velocity],
-            "car_closing_mps": round(car_closing, 3), "obstacle_closing_mps": round(obstacle_closing, 3),
-            "struck_by": "car" if car_closing >= obstacle_closing else "obstacle"}
+    return {
+        "time_s": round(time_s, 3),
+        "bearing_deg": round(bearing, 1),
+        "car_velocity": [round(float(v), 3) for v in velocity[:2]],
+        "obstacle_velocity": [round(float(v), 3) for v in obstacle_velocity],
+        "car_closing_mps": round(car_closing, 3),
+        "obstacle_closing_mps": round(obstacle_closing, 3),
+        "struck_by": "car" if car_closing >= obstacle_closing else "obstacle",
+    }
 
 
 class OffroadSim:
     """The simulated car in a procedural world. Not thread-safe; one per process or worker."""
 
-    def __init__(self, world_cfg: Mapping[str, Any] | DictConfig | str = "default",
-                 sim_cfg: Mapping[str, Any] | DictConfig | str = "default", world_cache: int = 4):
+    def __init__(
+        self,
+        world_cfg: Mapping[str, Any] | DictConfig | str = "default",
+        sim_cfg: Mapping[str, Any] | DictConfig | str = "default",
+        world_cache: int = 4,
+    ):
         self.world_cfg = as_config(world_cfg, "world")
         self.cfg = as_config(sim_cfg, "sim")
         self.physics_dt = 1.0 / self.cfg.physics_hz
@@ -103,8 +118,9 @@ class OffroadSim:
         if self._built_seed == world_seed:
             self._built_seed = None  # the client holds the old layout: rebuild at the next reset
 
-    def reset(self, world_seed: int, episode_seed: int,
-              start: tuple[float, float, float] | None = None) -> SimStep:
+    def reset(
+        self, world_seed: int, episode_seed: int, start: tuple[float, float, float] | None = None
+    ) -> SimStep:
         """Build the world afresh, place the car (at `start` or a seeded pose near the layout's start)."""
         layout, terrain = self.world_for(world_seed)
         self.rng = np.random.default_rng(np.random.SeedSequence([world_seed, episode_seed, 0xE715]))
@@ -117,14 +133,21 @@ class OffroadSim:
             c.resetSimulation()
             c.setGravity(0, 0, -9.81)
             c.setTimeStep(self.physics_dt)
-            c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSolverIterations=self.cfg.solver_iterations,
-                                        deterministicOverlappingPairs=1)
+            c.setPhysicsEngineParameter(
+                fixedTimeStep=self.physics_dt,
+                numSolverIterations=self.cfg.solver_iterations,
+                deterministicOverlappingPairs=1,
+            )
             self.world = World(c, layout, terrain, self.world_cfg, world_seed)
             self._built_seed = world_seed
         self.world.update_humans(0.0)
         if start is None:
             sx, sy, syaw = layout.start
-            start = (sx + self.rng.uniform(-1.5, 1.5), sy + self.rng.uniform(-1.5, 1.5), syaw + self.rng.uniform(-0.6, 0.6))
+            start = (
+                sx + self.rng.uniform(-1.5, 1.5),
+                sy + self.rng.uniform(-1.5, 1.5),
+                syaw + self.rng.uniform(-0.6, 0.6),
+            )
         gx, gy = layout.goal
         self.goal = (gx + float(self.rng.uniform(-2, 2)), gy + float(self.rng.uniform(-2, 2)))
         self.car.spawn(start[0], start[1], start[2], terrain.ground_top)
@@ -159,10 +182,18 @@ class OffroadSim:
                     body = min(hit_bodies)
                     hit = obstacles[body]
                     # a person moves a control period at a time: their centre, not the overlap, says where they came from
-                    at = (self.client.getBasePositionAndOrientation(body)[0] if hit == "human"
-                          else next(pt[6] for pt in points if pt[2] == body))
-                    contact = contact_record(self.car.state(), self.car.velocity_before(CONTACT_LOOKBACK_STEPS), at,
-                                             self.world.human_velocity(body), self.time)
+                    at = (
+                        self.client.getBasePositionAndOrientation(body)[0]
+                        if hit == "human"
+                        else next(pt[6] for pt in points if pt[2] == body)
+                    )
+                    contact = contact_record(
+                        self.car.state(),
+                        self.car.velocity_before(CONTACT_LOOKBACK_STEPS),
+                        at,
+                        self.world.human_velocity(body),
+                        self.time,
+                    )
             airborne += not (touching & ground)
         if self.world.reaction is None:
             self.world.update_humans(self.time)
@@ -193,24 +224,39 @@ class OffroadSim:
         self.client.disconnect()
 
     # ---- labels and observation ------------------------------------------------------------
-    def _labels(self, vertical: np.ndarray, touched_ramp: bool, airborne: float, collided: bool) -> StepLabels:
+    def _labels(
+        self, vertical: np.ndarray, touched_ramp: bool, airborne: float, collided: bool
+    ) -> StepLabels:
         near = self._near_distances
         pos, orn = self.client.getBasePositionAndOrientation(self.car.body)
         pose = (pos[0], pos[1], self.client.getEulerFromQuaternion(orn)[2])
         candidates = self.world.obstacles_near(pos[0], pos[1], max(near.values()) + 2.5)
-        nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event, candidates, near,
-                                   ahead_of=pose, max_bearing=math.radians(self.cfg.labels.near_bearing_deg))
+        nearest = nearest_obstacle(
+            self.client,
+            self.car.body,
+            self.world.bodies.obstacle_event,
+            candidates,
+            near,
+            ahead_of=pose,
+            max_bearing=math.radians(self.cfg.labels.near_bearing_deg),
+        )
         surface = self.world.surface_at(pos[0], pos[1])
         event = event_label(nearest, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         if collided and nearest is None:  # touching an obstacle always names it
-            nearest = nearest_obstacle(self.client, self.car.body, self.world.bodies.obstacle_event,
-                                       list(self.world.bodies.obstacle_event), 0.05)
+            nearest = nearest_obstacle(
+                self.client,
+                self.car.body,
+                self.world.bodies.obstacle_event,
+                list(self.world.bodies.obstacle_event),
+                0.05,
+            )
             event = event_label(nearest, touched_ramp, airborne, self.cfg.labels.airborne_fraction, surface)
         bump = bumpiness(vertical)
         return StepLabels(event, collided, bump, bump > self.cfg.labels.bumpy_threshold)
 
-    def _step_result(self, command: Command, labels: StepLabels, hit: str | None = None,
-                     contact: dict | None = None) -> SimStep:
+    def _step_result(
+        self, command: Command, labels: StepLabels, hit: str | None = None, contact: dict | None = None
+    ) -> SimStep:
         state = self.car.state()
         sensors = self.cfg.sensors
         accel, gyro = imu_reading(state, sensors.imu, self.rng)
@@ -218,14 +264,25 @@ class OffroadSim:
         obs = Observation(
             image=self.camera.render(state, self.world.light_direction, self.rng),
             timestamp=round(self.time, 9),
-            x=float(state.position[0]), y=float(state.position[1]),
+            x=float(state.position[0]),
+            y=float(state.position[1]),
             yaw=float(state.yaw + self.rng.normal(0, sensors.heading_noise_std_rad)),
             speed=float(state.forward_speed + self.rng.normal(0, sensors.wheel_speed_noise_std)),
-            accel=accel, gyro=gyro, pitch=float(state.pitch), lat=lat, lon=lon, goal_xy=self.goal,
-            extras={"goal_latlon": self.gps.origin.to_latlon(*self.goal), "gps_xy": self.gps.origin.to_local(lat, lon),
-                    "bumpy": bool(labels.bumpy)},
+            accel=accel,
+            gyro=gyro,
+            pitch=float(state.pitch),
+            lat=lat,
+            lon=lon,
+            goal_xy=self.goal,
+            extras={
+                "goal_latlon": self.gps.origin.to_latlon(*self.goal),
+                "gps_xy": self.gps.origin.to_local(lat, lon),
+                "bumpy": bool(labels.bumpy),
+            },
         )
-        pose = np.array([state.position[0], state.position[1], state.yaw, state.position[2], state.pitch], np.float32)
+        pose = np.array(
+            [state.position[0], state.position[1], state.yaw, state.position[2], state.pitch], np.float32
+        )
         reason = self.end_reason(state, labels)
         return SimStep(obs, labels, pose, command, reason is not None, reason, hit, contact)
 

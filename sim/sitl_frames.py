@@ -43,11 +43,13 @@ def euler_321(dcm: np.ndarray) -> tuple[float, float, float]:
 def quaternion_xyzw_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion given as (x, y, z, w), PyBullet's order."""
     x, y, z, w = (float(c) for c in q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def attitude_ned(quaternion_xyzw_enu_flu: np.ndarray) -> tuple[float, float, float]:

@@ -85,9 +85,13 @@ ROVER_STEERING = ChannelMap(reversed=True)
 ROVER_THROTTLE = ChannelMap()
 
 
-def drive_from_pwm(pwm: tuple[int, ...], steering: ChannelMap = ROVER_STEERING,
-                   throttle: ChannelMap = ROVER_THROTTLE, steer_index: int = 0,
-                   throttle_index: int = 2) -> Command:
+def drive_from_pwm(
+    pwm: tuple[int, ...],
+    steering: ChannelMap = ROVER_STEERING,
+    throttle: ChannelMap = ROVER_THROTTLE,
+    steer_index: int = 0,
+    throttle_index: int = 2,
+) -> Command:
     """The racecar command of a Rover's servo outputs: throttle below trim is a negative throttle, which
     the racecar's ESC turns into a brake while rolling forward and reverse once it stands."""
     return Command.clamped(steering.normalized(pwm[steer_index]), throttle.normalized(pwm[throttle_index]))

@@ -54,7 +54,7 @@ class Terrain:
     def ground_top(self, x: float, y: float) -> float:
         """Highest collision-heightfield vertex (roughness included) of the cell under a point (m)."""
         r, c, _, _ = self._cell(x, y)
-        return float(self.heights[r:r + 2, c:c + 2].max())
+        return float(self.heights[r : r + 2, c : c + 2].max())
 
 
 def grid_coords(size: float, cell: float) -> tuple[np.ndarray, np.ndarray]:
@@ -84,14 +84,20 @@ def surface_map(layout: Layout, cell: float) -> np.ndarray:
     return surfaces
 
 
-def hills(rng: np.random.Generator, X: np.ndarray, Y: np.ndarray, count: int, max_slope_deg: float) -> np.ndarray:
+def hills(
+    rng: np.random.Generator, X: np.ndarray, Y: np.ndarray, count: int, max_slope_deg: float
+) -> np.ndarray:
     """Smooth rolling hills: Gaussian bumps scaled so the steepest slope is max_slope_deg."""
     h = np.zeros_like(X)
     size = X.max() - X.min()
     for _ in range(count):
         cx, cy = rng.uniform(X.min(), X.max(), size=2)
         sigma = rng.uniform(0.08, 0.2) * size
-        h += rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.0) * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * sigma**2))
+        h += (
+            rng.choice([-1.0, 1.0])
+            * rng.uniform(0.5, 1.0)
+            * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / (2 * sigma**2))
+        )
     cell = X[0, 1] - X[0, 0]
     gy, gx = np.gradient(h, cell)
     steepest = np.hypot(gx, gy).max()
@@ -113,5 +119,11 @@ def build_terrain(layout: Layout, cfg: DictConfig, seed: int) -> Terrain:
         roughness[surfaces_coarse == EVENT_INDEX[name]] = spec.roughness_m
     heights = smooth + roughness * rng.standard_normal(X.shape)
     surface_cell = cfg.surface_resolution_m
-    return Terrain(layout.size, cfg.height_resolution_m, heights.astype(np.float32), smooth.astype(np.float32),
-                   surface_cell, surface_map(layout, surface_cell))
+    return Terrain(
+        layout.size,
+        cfg.height_resolution_m,
+        heights.astype(np.float32),
+        smooth.astype(np.float32),
+        surface_cell,
+        surface_map(layout, surface_cell),
+    )

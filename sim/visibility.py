@@ -18,7 +18,6 @@ from sim.layout import Layout
 from sim.sensors import vertical_half_fov
 
 
-
 @dataclass(frozen=True)
 class CameraFootprint:
     """Horizontal half field of view and how far ahead of the car's origin the ground comes into view."""
@@ -28,7 +27,7 @@ class CameraFootprint:
     ground_start_m: float
 
     @classmethod
-    def from_config(cls, cam: DictConfig) -> "CameraFootprint":
+    def from_config(cls, cam: DictConfig) -> CameraFootprint:
         """From `sim.sensors.camera` (width, height, fov_h_deg, height_m, forward_m, tilt_down_deg)."""
         half_h = math.radians(cam.fov_h_deg) / 2
         bottom_ray = math.radians(cam.tilt_down_deg) + vertical_half_fov(cam)
@@ -58,8 +57,14 @@ def nearest_point(points: list[tuple[float, float]], x: float, y: float) -> int:
     return min(range(len(points)), key=lambda i: math.hypot(points[i][0] - x, points[i][1] - y))
 
 
-def step0_obstacle_places(layout: Layout, event: np.ndarray, pose: np.ndarray, dt: float, strides: list[int],
-                          footprint: CameraFootprint) -> dict[str, Counter]:
+def step0_obstacle_places(
+    layout: Layout,
+    event: np.ndarray,
+    pose: np.ndarray,
+    dt: float,
+    strides: list[int],
+    footprint: CameraFootprint,
+) -> dict[str, Counter]:
     """One episode: per obstacle class, where its obstacle was at the window start for every step-0 label of it.
 
     Step 0 of a window starting at row `start` with stride k is row start + k (planner.learning.windows);

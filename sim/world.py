@@ -52,8 +52,13 @@ class WalkerReaction:
 
     clear_m: float = 1.5
 
-    def waits(self, person: tuple[float, float, float], car_xy: tuple[float, float],
-              car_velocity: tuple[float, float], waiting: bool) -> bool:
+    def waits(
+        self,
+        person: tuple[float, float, float],
+        car_xy: tuple[float, float],
+        car_velocity: tuple[float, float],
+        waiting: bool,
+    ) -> bool:
         """Whether the person at (x, y, heading) stops (or keeps waiting) for the car at car_xy moving at
         car_velocity; a waiting person walks on once the car no longer approaches and is `clear_m` away."""
         dx, dy = car_xy[0] - person[0], car_xy[1] - person[1]
@@ -64,7 +69,9 @@ class WalkerReaction:
         if waiting:
             return distance < self.clear_m or (closing >= self.closing_mps and distance <= self.distance_m)
         bearing = abs(math.remainder(math.atan2(dy, dx) - person[2], 2 * math.pi))
-        coming = closing >= self.closing_mps or distance < self.clear_m  # nor does anyone walk into a standing car
+        coming = (
+            closing >= self.closing_mps or distance < self.clear_m
+        )  # nor does anyone walk into a standing car
         return distance <= self.distance_m and coming and math.degrees(bearing) <= self.view_deg / 2
 
 
@@ -88,8 +95,9 @@ class World:
             self.bodies.humans.append((body, head, path))
         # obstacle positions for the per-step "what is near the car" query; humans' rows move
         self._obstacle_ids = np.array(list(self.bodies.obstacle_event), dtype=np.int64)
-        self._obstacle_xy = np.array([[o.x, o.y] for o in layout.obstacles] + [[0.0, 0.0]] * len(layout.humans),
-                                     dtype=np.float64).reshape(-1, 2)
+        self._obstacle_xy = np.array(
+            [[o.x, o.y] for o in layout.obstacles] + [[0.0, 0.0]] * len(layout.humans), dtype=np.float64
+        ).reshape(-1, 2)
         reaction = cfg.get("walker_reaction") or {}
         self.reaction = WalkerReaction(**reaction) if reaction.get("enabled") else None
         self._walked = np.zeros(len(layout.humans))  # each person's own walking clock (stops while they wait)
@@ -107,8 +115,12 @@ class World:
         d2 = np.sum((self._obstacle_xy - (x, y)) ** 2, axis=1)
         return self._obstacle_ids[d2 < (radius + 2.0) ** 2].tolist()
 
-    def update_humans(self, t: float, car_xy: tuple[float, float] | None = None,
-                      car_velocity: tuple[float, float] | None = None) -> None:
+    def update_humans(
+        self,
+        t: float,
+        car_xy: tuple[float, float] | None = None,
+        car_velocity: tuple[float, float] | None = None,
+    ) -> None:
         """Place every walking person where their path puts them at time t.
 
         With `walker_reaction` enabled and the car's position and velocity given, a person who sees
@@ -122,8 +134,9 @@ class World:
             if self.reaction is None or car_xy is None or car_velocity is None:
                 self._walked[i] = t
             else:
-                self._waiting[i] = self.reaction.waits(path.position(self._walked[i]), car_xy, car_velocity,
-                                                       bool(self._waiting[i]))
+                self._waiting[i] = self.reaction.waits(
+                    path.position(self._walked[i]), car_xy, car_velocity, bool(self._waiting[i])
+                )
                 self._walked[i] += 0.0 if self._waiting[i] else dt
             x, y, heading = path.position(self._walked[i])
             self._obstacle_xy[first_human + i] = (x, y)
@@ -148,30 +161,39 @@ class World:
         return self.client.createMultiBody(0, collision, visual, basePosition=pos, baseOrientation=orn)
 
     def _mesh(self, mesh: tuple[np.ndarray, np.ndarray], colour) -> int:
-        return self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[*colour, 1.0], **meshes.flat_shaded(*mesh))
+        return self.client.createVisualShape(
+            p.GEOM_MESH, rgbaColor=[*colour, 1.0], **meshes.flat_shaded(*mesh)
+        )
 
     def _build_terrain(self, rng: np.random.Generator, seed: int) -> int:
         t = self.terrain
         n = t.heights.shape[0]
         lo, hi = float(t.heights.min()), float(t.heights.max())
         collision = self.client.createCollisionShape(
-            p.GEOM_HEIGHTFIELD, meshScale=[t.cell, t.cell, 1.0], heightfieldData=t.heights.ravel().tolist(),
-            numHeightfieldRows=n, numHeightfieldColumns=n)
+            p.GEOM_HEIGHTFIELD,
+            meshScale=[t.cell, t.cell, 1.0],
+            heightfieldData=t.heights.ravel().tolist(),
+            numHeightfieldRows=n,
+            numHeightfieldColumns=n,
+        )
         # a tiny invisible visual: without one PyBullet converts the whole heightfield into a
         # render mesh (~0.15 s per world); the coarser textured mesh below is what is drawn
         hidden = self.client.createVisualShape(p.GEOM_BOX, halfExtents=[0.01] * 3, rgbaColor=[0, 0, 0, 0])
         body = self.client.createMultiBody(0, collision, hidden, basePosition=[0, 0, (lo + hi) / 2])
         self.client.changeDynamics(body, -1, lateralFriction=1.0)
         step = max(1, int(round(self.cfg.visual_resolution_m / t.cell)))
-        visual = self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[1, 1, 1, 1],
-                                               **meshes.grid_mesh(t.smooth_heights[::step, ::step], t.size))
+        visual = self.client.createVisualShape(
+            p.GEOM_MESH, rgbaColor=[1, 1, 1, 1], **meshes.grid_mesh(t.smooth_heights[::step, ::step], t.size)
+        )
         mesh_body = self.client.createMultiBody(0, -1, visual)
         self.client.changeVisualShape(mesh_body, -1, textureUniqueId=self._texture(rng, seed))
         return body
 
     def _texture(self, rng: np.random.Generator, seed: int) -> int:
         upsample = max(1, int(round(self.cfg.texture_px_per_m * self.terrain.surface_cell)))
-        key = hashlib.sha1(self.terrain.surfaces.tobytes() + f"{self.palette}|{seed}|{upsample}".encode()).hexdigest()
+        key = hashlib.sha1(
+            self.terrain.surfaces.tobytes() + f"{self.palette}|{seed}|{upsample}".encode()
+        ).hexdigest()
         if key not in _texture_files:  # generating costs ~70 ms: once per world and process
             image = ground_texture(self.terrain.surfaces, self.palette, rng, upsample)
             path = scratch_dir() / f"texture_{key[:16]}.png"
@@ -183,12 +205,21 @@ class World:
         for patch in self.layout.patches:
             if patch.surface != "waterhole":
                 continue
-            rim = [self.terrain.height_at(patch.x + patch.radius * math.cos(a), patch.y + patch.radius * math.sin(a))
-                   for a in np.linspace(0, 2 * math.pi, 12, endpoint=False)]
+            rim = [
+                self.terrain.height_at(
+                    patch.x + patch.radius * math.cos(a), patch.y + patch.radius * math.sin(a)
+                )
+                for a in np.linspace(0, 2 * math.pi, 12, endpoint=False)
+            ]
             level = min(rim) - 0.04
-            colour = pick_colour(self.palette, "waterhole", np.random.default_rng(int(patch.x * 1000) & 0xFFFF))
-            visual = self.client.createVisualShape(p.GEOM_MESH, rgbaColor=[*colour, 1.0],
-                                                   **meshes.flat_shaded(*meshes.prism(14, patch.radius * 0.95, 0.005)))
+            colour = pick_colour(
+                self.palette, "waterhole", np.random.default_rng(int(patch.x * 1000) & 0xFFFF)
+            )
+            visual = self.client.createVisualShape(
+                p.GEOM_MESH,
+                rgbaColor=[*colour, 1.0],
+                **meshes.flat_shaded(*meshes.prism(14, patch.radius * 0.95, 0.005)),
+            )
             self._body(-1, visual, [patch.x, patch.y, level])
 
     def _build_ramp(self, ramp: Ramp) -> int:
@@ -196,8 +227,11 @@ class World:
         collision = self.client.createCollisionShape(p.GEOM_MESH, vertices=v.tolist())
         colour = pick_colour(self.palette, "ramp", np.random.default_rng(int(abs(ramp.x) * 1000)))
         c, s = math.cos(ramp.yaw), math.sin(ramp.yaw)
-        corners = [(ramp.x + c * dx - s * dy, ramp.y + s * dx + c * dy)
-                   for dx in (-ramp.length / 2, ramp.length / 2) for dy in (-ramp.width / 2, ramp.width / 2)]
+        corners = [
+            (ramp.x + c * dx - s * dy, ramp.y + s * dx + c * dy)
+            for dx in (-ramp.length / 2, ramp.length / 2)
+            for dy in (-ramp.width / 2, ramp.width / 2)
+        ]
         z = min(self.terrain.height_at(x, y) for x, y in corners) - 0.01
         body = self._body(collision, self._mesh((v, f), colour), [ramp.x, ramp.y, z], ramp.yaw)
         self.client.changeDynamics(body, -1, lateralFriction=1.0)
@@ -209,32 +243,52 @@ class World:
         shape = self.cfg.appearance
         if ob.shape == "trunk":
             radius, height, canopy = ob.size
-            collision = self.client.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=height,
-                                                         collisionFramePosition=[0, 0, height / 2])
-            body = self._body(collision, self._mesh(meshes.prism(6, radius, height), pick_colour(self.palette, "trunk", rng)),
-                              [ob.x, ob.y, z - 0.05])
+            collision = self.client.createCollisionShape(
+                p.GEOM_CYLINDER, radius=radius, height=height, collisionFramePosition=[0, 0, height / 2]
+            )
+            body = self._body(
+                collision,
+                self._mesh(meshes.prism(6, radius, height), pick_colour(self.palette, "trunk", rng)),
+                [ob.x, ob.y, z - 0.05],
+            )
             leaves = pick_colour(self.palette, "canopy", rng)
             if shape.tree_shape == "conifer":
                 crown, crown_z = meshes.cone(7, canopy * 0.8, height * 0.75), z + height * 0.3
             else:
-                crown, crown_z = meshes.blob(canopy, rng, bumpiness=0.15, squash=0.8), z + height - canopy * 0.5
+                crown, crown_z = (
+                    meshes.blob(canopy, rng, bumpiness=0.15, squash=0.8),
+                    z + height - canopy * 0.5,
+                )
             self._body(-1, self._mesh(crown, leaves), [ob.x, ob.y, crown_z], float(rng.uniform(0, math.pi)))
             return body
         if ob.shape == "rock":
             radius = ob.size[0]
-            squash = min(1.0, max(0.6, ob.size[1] / radius)) if shape.rock_shape == "boulder" else 0.35  # slab: flat
+            squash = (
+                min(1.0, max(0.6, ob.size[1] / radius)) if shape.rock_shape == "boulder" else 0.35
+            )  # slab: flat
             collision = self.client.createCollisionShape(p.GEOM_SPHERE, radius=radius)
-            visual = self._mesh(meshes.blob(radius, rng, bumpiness=0.2, squash=squash), pick_colour(self.palette, "rock", rng))
+            visual = self._mesh(
+                meshes.blob(radius, rng, bumpiness=0.2, squash=squash), pick_colour(self.palette, "rock", rng)
+            )
             return self._body(collision, visual, [ob.x, ob.y, z + radius * (squash - 0.8)], ob.yaw)
         if ob.shape == "log":
             length, radius = ob.size[0], ob.size[1]
-            collision = self.client.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=length,
-                                                         collisionFrameOrientation=p.getQuaternionFromEuler([0, math.pi / 2, 0]))
+            collision = self.client.createCollisionShape(
+                p.GEOM_CYLINDER,
+                radius=radius,
+                height=length,
+                collisionFrameOrientation=p.getQuaternionFromEuler([0, math.pi / 2, 0]),
+            )
             v, f = meshes.prism(6, radius, length)
             v = v[:, [2, 1, 0]] - [length / 2, 0, 0]  # lay the prism along x
             orn = self.client.getQuaternionFromEuler([0, 0, ob.yaw])
-            return self.client.createMultiBody(0, collision, self._mesh((v, f[:, ::-1]), pick_colour(self.palette, "log", rng)),
-                                               basePosition=[ob.x, ob.y, z + radius * 0.7], baseOrientation=orn)
+            return self.client.createMultiBody(
+                0,
+                collision,
+                self._mesh((v, f[:, ::-1]), pick_colour(self.palette, "log", rng)),
+                basePosition=[ob.x, ob.y, z + radius * 0.7],
+                baseOrientation=orn,
+            )
         if ob.shape == "fence":
             length, height, thickness = ob.size
             half = [length / 2, thickness, height / 2]
@@ -242,22 +296,33 @@ class World:
             half = [ob.size[0] / 2, ob.size[1] / 2, ob.size[2] / 2]
         part = "fence" if ob.shape == "fence" else "crate"
         collision = self.client.createCollisionShape(p.GEOM_BOX, halfExtents=half)
-        visual = self.client.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[*pick_colour(self.palette, part, rng), 1])
+        visual = self.client.createVisualShape(
+            p.GEOM_BOX, halfExtents=half, rgbaColor=[*pick_colour(self.palette, part, rng), 1]
+        )
         return self._body(collision, visual, [ob.x, ob.y, z + half[2] - 0.03], ob.yaw)
 
     def _build_human(self, path: HumanPath) -> tuple[int, int]:
         rng = np.random.default_rng(path.colour_seed)
         body_height = path.height - 0.22
-        collision = self.client.createCollisionShape(p.GEOM_CYLINDER, radius=0.22, height=body_height,
-                                                     collisionFramePosition=[0, 0, body_height / 2])
+        collision = self.client.createCollisionShape(
+            p.GEOM_CYLINDER, radius=0.22, height=body_height, collisionFramePosition=[0, 0, body_height / 2]
+        )
         v, f = meshes.prism(6, 0.2, body_height)
         v[:, 0] *= 0.7  # flatter front to back
-        body = self.client.createMultiBody(0, collision, self._mesh((v, f), pick_colour(self.palette, "clothes", rng)))
-        head = self.client.createMultiBody(0, -1, self._mesh(meshes.blob(0.12), pick_colour(self.palette, "skin", rng)))
+        body = self.client.createMultiBody(
+            0, collision, self._mesh((v, f), pick_colour(self.palette, "clothes", rng))
+        )
+        head = self.client.createMultiBody(
+            0, -1, self._mesh(meshes.blob(0.12), pick_colour(self.palette, "skin", rng))
+        )
         return body, head
 
 
 def _light_direction(rng: np.random.Generator, elevation_range) -> list[float]:
     elevation = math.radians(rng.uniform(*elevation_range))
     azimuth = rng.uniform(-math.pi, math.pi)
-    return [math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation)]
+    return [
+        math.cos(elevation) * math.cos(azimuth),
+        math.cos(elevation) * math.sin(azimuth),
+        math.sin(elevation),
+    ]

@@ -26,15 +26,33 @@ from offroad_types import EVENT_CLASSES
 from sim.config import load_group_config
 
 PALETTE = np.array(
-    [[20, 90, 20], [120, 120, 120], [230, 180, 150], [40, 60, 200], [110, 70, 30],
-     [250, 250, 0], [60, 200, 60], [90, 90, 100], [200, 120, 40]],
+    [
+        [20, 90, 20],
+        [120, 120, 120],
+        [230, 180, 150],
+        [40, 60, 200],
+        [110, 70, 30],
+        [250, 250, 0],
+        [60, 200, 60],
+        [90, 90, 100],
+        [200, 120, 40],
+    ],
     dtype=np.uint8,
 )
 BUMPY_CLASSES = (4, 5, 8)  # mud, jump, wet_leaves
 
 
-def write_episode(path: Path, index: int, frames: int, rng: np.random.Generator, image_shape, collision: bool,
-                  world_seed: int, palette: np.ndarray, dt: float = 0.2) -> np.ndarray:
+def write_episode(
+    path: Path,
+    index: int,
+    frames: int,
+    rng: np.random.Generator,
+    image_shape,
+    collision: bool,
+    world_seed: int,
+    palette: np.ndarray,
+    dt: float = 0.2,
+) -> np.ndarray:
     """Write one shard (via .tmp + rename as the contract says); returns its event labels."""
     surfaces = [3, 4, 5, 6, 7, 8, 6, 7, 1, 2]
     seg_len = rng.integers(10, 20, size=frames)
@@ -56,7 +74,9 @@ def write_episode(path: Path, index: int, frames: int, rng: np.random.Generator,
         nxt = classes[min(seg_of_row[t] + 1, len(classes) - 1)]
         images[t, h // 2 :] = palette[event[t]]
         images[t, : h // 2] = palette[0 if collision and t >= frames - 12 else nxt]
-    images = np.clip(images.astype(np.int16) + rng.integers(-12, 13, size=images.shape), 0, 255).astype(np.uint8)
+    images = np.clip(images.astype(np.int16) + rng.integers(-12, 13, size=images.shape), 0, 255).astype(
+        np.uint8
+    )
     steer = np.clip(np.cumsum(rng.normal(0, 0.3, frames)), -1, 1).astype(np.float32)
     throttle = rng.uniform(0.2, 1.0, frames).astype(np.float32)
     actions = np.stack([steer, throttle], axis=1)
@@ -75,9 +95,18 @@ def write_episode(path: Path, index: int, frames: int, rng: np.random.Generator,
     bumpy = np.isin(event, BUMPY_CLASSES).astype(np.uint8)
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
-        f.attrs.update({"episode_index": index, "episode_seed": index, "world_seed": world_seed, "world": "synthetic",
-                        "dt": dt, "goal_xy": np.zeros(2), "end_reason": "collision" if collision else "step_limit",
-                        "code_version": "test"})
+        f.attrs.update(
+            {
+                "episode_index": index,
+                "episode_seed": index,
+                "world_seed": world_seed,
+                "world": "synthetic",
+                "dt": dt,
+                "goal_xy": np.zeros(2),
+                "end_reason": "collision" if collision else "step_limit",
+                "code_version": "test",
+            }
+        )
         f.create_dataset("images", data=images, chunks=(1, h, w, 3))
         f.create_dataset("actions", data=actions)
         f.create_dataset("timestamps", data=np.arange(frames) * dt)
@@ -94,9 +123,16 @@ def write_episode(path: Path, index: int, frames: int, rng: np.random.Generator,
     return event
 
 
-def write_synthetic_dataset(root: str | Path, episodes: int = 8, frames: int = 60, seed: int = 0,
-                            image_shape=(72, 128, 3), ood: bool = False, worlds: int | None = None,
-                            camera: dict | None = None) -> Path:
+def write_synthetic_dataset(
+    root: str | Path,
+    episodes: int = 8,
+    frames: int = 60,
+    seed: int = 0,
+    image_shape=(72, 128, 3),
+    ood: bool = False,
+    worlds: int | None = None,
+    camera: dict | None = None,
+) -> Path:
     """Write `episodes` shards plus manifest.json into `root`; `ood` uses a shuffled palette.
 
     The manifest records `camera` as the collection camera (default: the sim's, conf/sim/default.yaml).
@@ -110,15 +146,31 @@ def write_synthetic_dataset(root: str | Path, episodes: int = 8, frames: int = 6
     for i in range(episodes):
         world_seed = seed * 100 + (i % worlds if worlds else i)
         world_seeds[str(i)] = world_seed
-        event = write_episode(root / "shards" / f"episode_{i:06d}.h5", i, frames, rng, image_shape,
-                              collision=i % 3 == 2, world_seed=world_seed, palette=palette)
+        event = write_episode(
+            root / "shards" / f"episode_{i:06d}.h5",
+            i,
+            frames,
+            rng,
+            image_shape,
+            collision=i % 3 == 2,
+            world_seed=world_seed,
+            palette=palette,
+        )
         counts += np.bincount(event, minlength=len(EVENT_CLASSES))
     manifest = {
-        "samples": episodes * frames, "episodes": episodes,
+        "samples": episodes * frames,
+        "episodes": episodes,
         "class_counts": {name: int(c) for name, c in zip(EVENT_CLASSES, counts)},
-        "frames_per_second": 5.0, "image_shape": list(image_shape), "dt": 0.2, "seed": seed,
-        "world": "ood" if ood else "default", "world_seeds": world_seeds, "code_version": "test",
-        "config": {"sim": {"sensors": {"camera": camera or dict(load_group_config("sim", "default").sensors.camera)}}},
+        "frames_per_second": 5.0,
+        "image_shape": list(image_shape),
+        "dt": 0.2,
+        "seed": seed,
+        "world": "ood" if ood else "default",
+        "world_seeds": world_seeds,
+        "code_version": "test",
+        "config": {
+            "sim": {"sensors": {"camera": camera or dict(load_group_config("sim", "default").sensors.camera)}}
+        },
         "complete": True,
     }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=2))
@@ -144,26 +196,47 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool
 
     `motion` builds the two-frame model (the earlier frame two steps back) that also takes the car's speed.
     """
-    from planner.models.config import ModelConfig
     from planner.learning.training import TrainSettings, train
+    from planner.models.config import ModelConfig
 
     out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_{horizon}_{int(motion)}_"))
     atexit.register(shutil.rmtree, out, ignore_errors=True)
     motion_inputs = {"frames": 2, "frame_gap_steps": 2, "speed_input": True} if motion else {}
     settings = TrainSettings(
-        data_dir=str(shared_dataset()), model=ModelConfig(kind=kind, horizon=horizon, **motion_inputs, **SMALL_MODEL),
-        ensemble_size=3, epochs=8, batch_size=16, lr=3e-3, num_workers=0, threads=1, progress=False,
+        data_dir=str(shared_dataset()),
+        model=ModelConfig(kind=kind, horizon=horizon, **motion_inputs, **SMALL_MODEL),
+        ensemble_size=3,
+        epochs=8,
+        batch_size=16,
+        lr=3e-3,
+        num_workers=0,
+        threads=1,
+        progress=False,
     )
     return train(settings, out).checkpoint
 
 
-def evaluate_model_tool(run_dir: Path, *overrides: str) -> "subprocess.CompletedProcess":
+def evaluate_model_tool(run_dir: Path, *overrides: str) -> subprocess.CompletedProcess:
     """`python -m tools.evaluate_model` on the shared trained checkpoint and dataset, one thread, into run_dir."""
     root = Path(__file__).resolve().parents[1]
-    return subprocess.run([sys.executable, "-m", "tools.evaluate_model", f"checkpoint={trained_checkpoint()}",
-                           f"data_dir={shared_dataset()}", "threads=1", "num_workers=0", f"hydra.run.dir={run_dir}",
-                           *overrides], cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.evaluate_model",
+            f"checkpoint={trained_checkpoint()}",
+            f"data_dir={shared_dataset()}",
+            "threads=1",
+            "num_workers=0",
+            f"hydra.run.dir={run_dir}",
+            *overrides,
+        ],
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def drive_scene(sim, planner, world_seed: int, steps: int, record) -> tuple[str | None, str | None, list]:

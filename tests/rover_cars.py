@@ -51,9 +51,15 @@ def servo_frame(servo1: int, servo3: int) -> tuple[int, ...]:
 class SimCar:
     """The project's PyBullet racecar (sim.make_sim), stepped tick_steps physics steps per tick."""
 
-    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0,
-                 start: tuple[float, float, float] | None = (0.0, 0.0, 0.0), tick_steps: int = 4,
-                 log_truth: bool = False) -> None:
+    def __init__(
+        self,
+        world: str = "default",
+        world_seed: int = 0,
+        episode_seed: int = 0,
+        start: tuple[float, float, float] | None = (0.0, 0.0, 0.0),
+        tick_steps: int = 4,
+        log_truth: bool = False,
+    ) -> None:
         from sim import make_sim
 
         self.sim = make_sim(world=world)
@@ -79,7 +85,15 @@ class SimCar:
     def truth(self) -> CarTruth:
         """Current true state."""
         s = self.sim.car_state()
-        return CarTruth(s.position.copy(), s.velocity.copy(), s.gyro.copy(), s.accel.copy(), float(s.yaw), float(s.pitch), float(s.roll))
+        return CarTruth(
+            s.position.copy(),
+            s.velocity.copy(),
+            s.gyro.copy(),
+            s.accel.copy(),
+            float(s.yaw),
+            float(s.pitch),
+            float(s.roll),
+        )
 
     def close(self) -> None:
         """Release the PyBullet client."""
@@ -110,16 +124,24 @@ class JsonCar:
             except TimeoutError:
                 continue
         else:
-            raise TimeoutError(f"the JSON bridge on udp {self.address[1]} did not answer frame {self.frame_count}")
+            raise TimeoutError(
+                f"the JSON bridge on udp {self.address[1]} did not answer frame {self.frame_count}"
+            )
         self.frame_count += 1
         self._truth = self._from_reply(reply)
 
     @staticmethod
     def _from_reply(reply: dict) -> CarTruth:
         roll, pitch, yaw_ned = reply["attitude"]
-        return CarTruth(enu_to_ned(reply["position"]), enu_to_ned(reply["velocity"]),  # NED <-> ENU is its own inverse
-                        flu_to_frd(reply["imu"]["gyro"]), flu_to_frd(reply["imu"]["accel_body"]),
-                        math.remainder(math.pi / 2 - yaw_ned, 2 * math.pi), float(pitch), float(roll))
+        return CarTruth(
+            enu_to_ned(reply["position"]),
+            enu_to_ned(reply["velocity"]),  # NED <-> ENU is its own inverse
+            flu_to_frd(reply["imu"]["gyro"]),
+            flu_to_frd(reply["imu"]["accel_body"]),
+            math.remainder(math.pi / 2 - yaw_ned, 2 * math.pi),
+            float(pitch),
+            float(roll),
+        )
 
     def truth(self) -> CarTruth:
         """State from the last reply."""

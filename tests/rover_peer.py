@@ -23,15 +23,15 @@ import math
 import socket
 import threading
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
-from typing import Callable
 
 import numpy as np
-
-from offroad_types import GeoOrigin
 from rover_cars import CarTruth, SimCar
 from rover_rc import THROTTLE_HIGH, ManualMode, control_in, gcs_sysid_name, rover_params
+
+from offroad_types import GeoOrigin
 from vehicle_link.connection import mavutil
 from vehicle_link.pwm import UINT16_MAX
 from vehicle_link.rover import ROVER_MODE_NAMES, ROVER_MODES
@@ -59,8 +59,12 @@ class PeerLog:
     ignored_overrides: int = 0
     rejected_signature: int = 0
     commands: list = field(default_factory=list)  # (command id, param1, param2, result)
-    arm_requests: list = field(default_factory=list)  # monotonic t of every MAV_CMD_COMPONENT_ARM_DISARM(1) received
-    rc_channels: list = field(default_factory=list)  # (monotonic t, the 18 chanN_raw values) of every RC_CHANNELS sent
+    arm_requests: list = field(
+        default_factory=list
+    )  # monotonic t of every MAV_CMD_COMPONENT_ARM_DISARM(1) received
+    rc_channels: list = field(
+        default_factory=list
+    )  # (monotonic t, the 18 chanN_raw values) of every RC_CHANNELS sent
     gcs_heartbeats: int = 0
 
 
@@ -91,15 +95,26 @@ class RoverPeer:
         1500); `rc_channels`: how many channels the receiver gives (RC_CHANNELS.chancount); `firmware`: the version it
         reports and whose parameter names it has (4.7 renames SYSID_MYGCS); `answer_version=False`: a vehicle that sends
         nothing for MAV_CMD_REQUEST_MESSAGE; `param_delay_s`: it answers parameter reads only this long after boot."""
-        self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1, dialect="ardupilotmega")
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=sysid, source_component=1, dialect="ardupilotmega"
+        )
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
         self.car = car if car is not None else SimCar()
         self.sysid = sysid
         names = rover_params(firmware)
         self.gcs_sysid_name = gcs_sysid_name(names)
-        self.params = {**names, self.gcs_sysid_name: sysid_my_gcs, "RC_OVERRIDE_TIME": rc_override_time_s, **(params or {})}
-        self.firmware, self.answer_version, self.param_delay_s = tuple(firmware), bool(answer_version), float(param_delay_s)
+        self.params = {
+            **names,
+            self.gcs_sysid_name: sysid_my_gcs,
+            "RC_OVERRIDE_TIME": rc_override_time_s,
+            **(params or {}),
+        }
+        self.firmware, self.answer_version, self.param_delay_s = (
+            tuple(firmware),
+            bool(answer_version),
+            float(param_delay_s),
+        )
         self.answer_params = answer_params
         self.rc_inputs, self.rc_channels = rc_inputs, int(rc_channels)
         self.manual = ManualMode(self.params)
@@ -120,7 +135,7 @@ class RoverPeer:
         self._thread = threading.Thread(target=self._run, name="rover-peer", daemon=True)
 
     # ---------------------------------------------------------------- control
-    def start(self) -> "RoverPeer":
+    def start(self) -> RoverPeer:
         """Start the peer thread."""
         self._thread.start()
         return self
@@ -132,7 +147,7 @@ class RoverPeer:
         self.conn.close()
         self.car.close()
 
-    def __enter__(self) -> "RoverPeer":
+    def __enter__(self) -> RoverPeer:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -159,7 +174,9 @@ class RoverPeer:
         """Servo 1 / servo 3 PWM for the RC inputs now: MANUAL and armed drive, anything else holds throttle at trim."""
         driving = self.armed and self.mode == ROVER_MODES["MANUAL"]
         steer_pwm = self.rc_input(int(self.params["RCMAP_ROLL"])) if driving else None
-        return self.manual.outputs(steer_pwm, self.rc_input(int(self.params["RCMAP_THROTTLE"])), driving, self.tick_s)
+        return self.manual.outputs(
+            steer_pwm, self.rc_input(int(self.params["RCMAP_THROTTLE"])), driving, self.tick_s
+        )
 
     @property
     def gcs_sysid(self) -> int:
@@ -209,7 +226,11 @@ class RoverPeer:
             self._on_override(msg, now)
         elif kind == "COMMAND_LONG" and msg.target_system in (0, self.sysid):
             self._on_command(msg, now)
-        elif kind == "SET_MODE" and msg.target_system == self.sysid and msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        elif (
+            kind == "SET_MODE"
+            and msg.target_system == self.sysid
+            and msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        ):
             self._set_mode(int(msg.custom_mode))
         elif kind == "PARAM_REQUEST_READ" and msg.target_system == self.sysid:
             self._send_param(msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode())
@@ -227,7 +248,9 @@ class RoverPeer:
         if self._boot is None or time.monotonic() - self._boot < self.param_delay_s:
             return  # still booting: parameter reads go unanswered
         names = sorted(self.params)
-        self.conn.mav.param_value_send(name.encode(), float(self.params[name]), mav.MAV_PARAM_TYPE_REAL32, len(names), names.index(name))
+        self.conn.mav.param_value_send(
+            name.encode(), float(self.params[name]), mav.MAV_PARAM_TYPE_REAL32, len(names), names.index(name)
+        )
 
     def _on_override(self, msg, now: float) -> None:
         if msg.get_srcSystem() != self.gcs_sysid:  # GCS_Common.cpp: only accept control from our gcs
@@ -251,11 +274,19 @@ class RoverPeer:
                 self.log.arm_requests.append(now)
             result = self._arm(now) if msg.param1 == 1 else self._disarm()
         elif cmd == mav.MAV_CMD_DO_SET_MODE:
-            result = self._set_mode(int(msg.param2)) if int(msg.param1) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else mav.MAV_RESULT_DENIED
+            result = (
+                self._set_mode(int(msg.param2))
+                if int(msg.param1) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                else mav.MAV_RESULT_DENIED
+            )
         elif cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(int(msg.param1), int(msg.param2), now)
         elif cmd == mav.MAV_CMD_REQUEST_MESSAGE:
-            result = mav.MAV_RESULT_ACCEPTED if int(msg.param1) == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION else mav.MAV_RESULT_FAILED
+            result = (
+                mav.MAV_RESULT_ACCEPTED
+                if int(msg.param1) == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+                else mav.MAV_RESULT_FAILED
+            )
             if not self.answer_version:
                 self.log.commands.append((cmd, msg.param1, msg.param2, None))
                 return  # a vehicle that says nothing at all
@@ -348,31 +379,57 @@ class RoverPeer:
     def _send_heartbeat(self, truth: CarTruth, now: float) -> None:
         base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
         state = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
-        self.conn.mav.heartbeat_send(mav.MAV_TYPE_GROUND_ROVER, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, state)
+        self.conn.mav.heartbeat_send(
+            mav.MAV_TYPE_GROUND_ROVER, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, state
+        )
 
     def _send_position(self, truth: CarTruth, now: float) -> None:
         lat, lon = self._latlon(truth)
         ve, vn, vu = truth.velocity
         hdg = int(round(math.degrees(self._yaw_ned(truth)) * 100)) % 36000
         self.conn.mav.global_position_int_send(
-            self._boot_ms(now), int(round(lat * 1e7)), int(round(lon * 1e7)),
-            int((self.home.alt + truth.position[2]) * 1000), int(truth.position[2] * 1000),
-            int(round(vn * 100)), int(round(ve * 100)), int(round(-vu * 100)), hdg)
+            self._boot_ms(now),
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+            int((self.home.alt + truth.position[2]) * 1000),
+            int(truth.position[2] * 1000),
+            int(round(vn * 100)),
+            int(round(ve * 100)),
+            int(round(-vu * 100)),
+            hdg,
+        )
 
     def _send_attitude(self, truth: CarTruth, now: float) -> None:
         g = truth.gyro
         yaw = self._yaw_ned(truth)
-        self.conn.mav.attitude_send(self._boot_ms(now), truth.roll, truth.pitch, yaw if yaw <= math.pi else yaw - 2 * math.pi, g[0], -g[1], -g[2])
+        self.conn.mav.attitude_send(
+            self._boot_ms(now),
+            truth.roll,
+            truth.pitch,
+            yaw if yaw <= math.pi else yaw - 2 * math.pi,
+            g[0],
+            -g[1],
+            -g[2],
+        )
 
     def _send_imu(self, truth: CarTruth, now: float) -> None:
         a = truth.accel * (1000.0 / G0)
         g = truth.gyro * 1000.0
-        self.conn.mav.scaled_imu_send(self._boot_ms(now), int(a[0]), int(-a[1]), int(-a[2]), int(g[0]), int(-g[1]), int(-g[2]), 0, 0, 0)
+        self.conn.mav.scaled_imu_send(
+            self._boot_ms(now), int(a[0]), int(-a[1]), int(-a[2]), int(g[0]), int(-g[1]), int(-g[2]), 0, 0, 0
+        )
 
     def _send_vfr_hud(self, truth: CarTruth, now: float) -> None:
         speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
         hdg = int(math.degrees(self._yaw_ned(truth))) % 360
-        self.conn.mav.vfr_hud_send(0.0, speed, hdg, int(abs(self.manual.throttle)), float(truth.position[2]), float(truth.velocity[2]))
+        self.conn.mav.vfr_hud_send(
+            0.0,
+            speed,
+            hdg,
+            int(abs(self.manual.throttle)),
+            float(truth.position[2]),
+            float(truth.velocity[2]),
+        )
 
     def _send_sys_status(self, truth: CarTruth, now: float) -> None:
         self.conn.mav.sys_status_send(0, 0, 0, 200, 12100, 1500, 90, 0, 0, 0, 0, 0, 0)
@@ -380,9 +437,18 @@ class RoverPeer:
     def _send_gps_raw(self, truth: CarTruth, now: float) -> None:
         lat, lon = self._latlon(truth)
         speed = float(np.hypot(truth.velocity[0], truth.velocity[1]))
-        self.conn.mav.gps_raw_int_send(int((now - (self._boot or now)) * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
-                                       int(self.home.alt * 1000), 80, 120, int(speed * 100), UINT16_MAX, 12)
-
+        self.conn.mav.gps_raw_int_send(
+            int((now - (self._boot or now)) * 1e6),
+            3,
+            int(lat * 1e7),
+            int(lon * 1e7),
+            int(self.home.alt * 1000),
+            80,
+            120,
+            int(speed * 100),
+            UINT16_MAX,
+            12,
+        )
 
     def _send_autopilot_version(self) -> None:
         """AUTOPILOT_VERSION as GCS_MAVLINK::send_autopilot_version fills it: flight_sw_version = major.minor.patch.type."""
@@ -422,7 +488,12 @@ def wait_until(predicate, timeout: float, poll: float = 0.01) -> float | None:
 
 
 @contextmanager
-def rover_and_link(peer_kwargs: dict | None = None, peer_url: str | None = None, link_url: str | None = None, **vehicle_kwargs):
+def rover_and_link(
+    peer_kwargs: dict | None = None,
+    peer_url: str | None = None,
+    link_url: str | None = None,
+    **vehicle_kwargs,
+):
     """A started RoverPeer and an unstarted MavlinkVehicle pointed at it (udpout -> udpin on a free port)."""
     from vehicle_link.mavlink import MavlinkVehicle
 

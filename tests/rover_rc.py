@@ -16,13 +16,35 @@ STEER_HIGH, THROTTLE_HIGH = 4500, 100
 # What SITL's Rover 4.5/4.6 runs with after Tools/autotest/default_params/rover.parm (RC and SERVO 1000..2000),
 # with Rover's own defaults for the rest (dead zones 30, SYSID_MYGCS 255, RC_OVERRIDE_TIME 3 s).
 ROVER_SITL_PARAMS: dict[str, float] = {
-    "RC1_MIN": 1000, "RC1_TRIM": 1500, "RC1_MAX": 2000, "RC1_REVERSED": 0, "RC1_DZ": 30,
-    "RC3_MIN": 1000, "RC3_TRIM": 1500, "RC3_MAX": 2000, "RC3_REVERSED": 0, "RC3_DZ": 30,
-    "RCMAP_ROLL": 1, "RCMAP_THROTTLE": 3,
-    "SERVO1_MIN": 1000, "SERVO1_TRIM": 1500, "SERVO1_MAX": 2000, "SERVO1_REVERSED": 0,
-    "SERVO3_MIN": 1000, "SERVO3_TRIM": 1500, "SERVO3_MAX": 2000, "SERVO3_REVERSED": 0,
-    "SYSID_MYGCS": 255, "SYSID_THISMAV": 1, "SYSID_ENFORCE": 0, "RC_OVERRIDE_TIME": 3.0, "MOT_SLEWRATE": 100,
-    "FS_GCS_ENABLE": 0, "FS_ACTION": 2, "FS_TIMEOUT": 1.5, "FS_THR_ENABLE": 1,
+    "RC1_MIN": 1000,
+    "RC1_TRIM": 1500,
+    "RC1_MAX": 2000,
+    "RC1_REVERSED": 0,
+    "RC1_DZ": 30,
+    "RC3_MIN": 1000,
+    "RC3_TRIM": 1500,
+    "RC3_MAX": 2000,
+    "RC3_REVERSED": 0,
+    "RC3_DZ": 30,
+    "RCMAP_ROLL": 1,
+    "RCMAP_THROTTLE": 3,
+    "SERVO1_MIN": 1000,
+    "SERVO1_TRIM": 1500,
+    "SERVO1_MAX": 2000,
+    "SERVO1_REVERSED": 0,
+    "SERVO3_MIN": 1000,
+    "SERVO3_TRIM": 1500,
+    "SERVO3_MAX": 2000,
+    "SERVO3_REVERSED": 0,
+    "SYSID_MYGCS": 255,
+    "SYSID_THISMAV": 1,
+    "SYSID_ENFORCE": 0,
+    "RC_OVERRIDE_TIME": 3.0,
+    "MOT_SLEWRATE": 100,
+    "FS_GCS_ENABLE": 0,
+    "FS_ACTION": 2,
+    "FS_TIMEOUT": 1.5,
+    "FS_THR_ENABLE": 1,
 }
 # ArduPilot 4.7 (master, 4.7.0-dev) moved the MAVLink ids into MAV_ (SYSID_ENFORCE became a MAV_OPTIONS bit)
 # and added FS_GCS_TIMEOUT; the rest is unchanged (measured on a 4.7.0-dev SITL's 1,235 parameters).
@@ -35,7 +57,11 @@ def rover_params(firmware: tuple[int, int, int, int] | None) -> dict[str, float]
     """The parameters of SITL's Rover under the names its firmware (major, minor, patch, type) uses; None = 4.5/4.6 names."""
     if firmware is None or tuple(firmware[:2]) < (4, 7):
         return dict(ROVER_SITL_PARAMS)
-    params = {RENAMED_47.get(name, name): value for name, value in ROVER_SITL_PARAMS.items() if name not in REMOVED_47}
+    params = {
+        RENAMED_47.get(name, name): value
+        for name, value in ROVER_SITL_PARAMS.items()
+        if name not in REMOVED_47
+    }
     return {**params, **ADDED_47}
 
 
@@ -77,11 +103,17 @@ class ManualMode:
         self.params = params
         self.throttle = 0.0  # percent, after the slew limit
 
-    def outputs(self, steer_pwm: int | None, throttle_pwm: int | None, armed: bool, dt: float) -> tuple[int, int]:
+    def outputs(
+        self, steer_pwm: int | None, throttle_pwm: int | None, armed: bool, dt: float
+    ) -> tuple[int, int]:
         """(servo 1, servo 3) PWM for these RC inputs (None = no input: trim); disarmed means zero throttle."""
         p = self.params
         steering = control_in(p, int(p["RCMAP_ROLL"]), steer_pwm, STEER_HIGH) if steer_pwm is not None else 0
-        wanted = control_in(p, int(p["RCMAP_THROTTLE"]), throttle_pwm, THROTTLE_HIGH) if throttle_pwm is not None and armed else 0
+        wanted = (
+            control_in(p, int(p["RCMAP_THROTTLE"]), throttle_pwm, THROTTLE_HIGH)
+            if throttle_pwm is not None and armed
+            else 0
+        )
         slew = float(p["MOT_SLEWRATE"])
         if slew > 0:
             step = max(1.0, slew * dt)

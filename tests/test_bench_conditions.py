@@ -18,8 +18,10 @@ def workload() -> list[dict]:
     a = np.random.default_rng(0).standard_normal((256, 256))
     for _ in range(200):
         a = np.tanh(a @ a.T / 256)
-    return [{"name": "matmul", "value": float(a.std()) + 1.0, "unit": "x"},
-            {"name": "stage", "median_ms": float(abs(a).mean()), "p95_ms": float(abs(a).max()), "ticks": 4}]
+    return [
+        {"name": "matmul", "value": float(a.std()) + 1.0, "unit": "x"},
+        {"name": "stage", "median_ms": float(abs(a).mean()), "p95_ms": float(abs(a).max()), "ticks": 4},
+    ]
 
 
 def test_rows_carry_min_median_and_the_conditions_of_their_runs():
@@ -46,7 +48,15 @@ def test_a_busy_machine_is_warned_about():
 
 
 def test_unknown_suite_is_refused_with_the_list(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "tools.bench", "suites=[simm]", f"hydra.run.dir={tmp_path}"], cwd=REPO, capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.bench", "suites=[simm]", f"hydra.run.dir={tmp_path}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "tools.bench: error: suites: unknown simm; available: sim, link, sitl, models, planning, sweep, record"
+    assert (
+        proc.stderr.strip()
+        == "tools.bench: error: suites: unknown simm; available: sim, link, sitl, models, planning, sweep, record"
+    )

@@ -19,9 +19,15 @@ def test_sweep_suite_rows():
     assert work > 0 and math.isclose(ideal, 1.5 * work)  # three jobs' work over two workers
     assert rows["multirun overhead (wall - ideal)"]["value"] == wall - ideal
     assert rows["one Hydra process without work (start, compose, job dir)"]["value"] > 0
-    assert rows["worker: start to its first job (mean)"]["workers"] == 2  # loky reuses a worker for the third job
-    parts = ["launching process: start to first worker", "worker: start to its first job (mean)",
-             "between two jobs in one worker (mean)", "last job's end to the multirun's exit"]
+    assert (
+        rows["worker: start to its first job (mean)"]["workers"] == 2
+    )  # loky reuses a worker for the third job
+    parts = [
+        "launching process: start to first worker",
+        "worker: start to its first job (mean)",
+        "between two jobs in one worker (mean)",
+        "last job's end to the multirun's exit",
+    ]
     assert all(rows[p]["value"] > 0 for p in parts)
     # each part lies inside the multirun's wall time; their sum need not: the second worker starts while the first works
     assert all(rows[p]["value"] < wall for p in parts)

@@ -19,7 +19,15 @@ FAST = ["sim.max_episode_steps=10", "progress=false"]
 
 
 def collect(out: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "tools.collect", f"out_dir={out}", f"hydra.run.dir={out}_hydra", *FAST, *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tools.collect",
+        f"out_dir={out}",
+        f"hydra.run.dir={out}_hydra",
+        *FAST,
+        *args,
+    ]
     result = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=400)
     if check:
         assert result.returncode == 0, result.stderr[-2000:]
@@ -41,8 +49,17 @@ def test_collection_writes_shards_manifest_and_preview_independent_of_workers(tm
     manifest = json.loads((one / "manifest.json").read_text())
     assert manifest["episodes"] == 3 and manifest["complete"]
     assert sum(manifest["class_counts"].values()) == manifest["samples"] > 0
-    assert list(manifest["class_counts"]) == ["tree", "other_obstacle", "human", "waterhole", "mud", "jump",
-                                              "grass", "road", "wet_leaves"]
+    assert list(manifest["class_counts"]) == [
+        "tree",
+        "other_obstacle",
+        "human",
+        "waterhole",
+        "mud",
+        "jump",
+        "grass",
+        "road",
+        "wet_leaves",
+    ]
     assert manifest["frames_per_second"] > 0 and "world_seeds" in manifest
     assert "| class | samples | share |" in result.stdout
     assert (one / "preview.png").stat().st_size > 10_000
@@ -57,12 +74,26 @@ def test_collection_writes_shards_manifest_and_preview_independent_of_workers(tm
 def test_killed_collection_keeps_complete_shards_and_resumes_to_the_same_data(tmp_path):
     reference, killed = tmp_path / "ref", tmp_path / "killed"
     collect(reference, "episodes=4", "workers=1", "seed=5")
-    cmd = [sys.executable, "-m", "tools.collect", f"out_dir={killed}", f"hydra.run.dir={killed}_hydra",
-           "episodes=4", "workers=1", "seed=5", *FAST]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tools.collect",
+        f"out_dir={killed}",
+        f"hydra.run.dir={killed}_hydra",
+        "episodes=4",
+        "workers=1",
+        "seed=5",
+        *FAST,
+    ]
     scratch = tmp_path / "tmp"  # a killed process cannot remove its scratch folder: keep it out of /tmp
     scratch.mkdir()
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "TMPDIR": str(scratch)})
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "TMPDIR": str(scratch)},
+    )
     deadline = time.time() + 300
     while time.time() < deadline and not list((killed / "shards").glob("*.h5")):
         time.sleep(0.05)
@@ -74,16 +105,20 @@ def test_killed_collection_keeps_complete_shards_and_resumes_to_the_same_data(tm
     collect(killed, "episodes=4", "workers=1", "seed=5")
     assert not list((killed / "shards").glob("*.tmp"))
     assert shard_bytes(killed) == shard_bytes(reference)
-    assert json.loads((killed / "manifest.json").read_text())["samples"] == \
-        json.loads((reference / "manifest.json").read_text())["samples"]
+    assert (
+        json.loads((killed / "manifest.json").read_text())["samples"]
+        == json.loads((reference / "manifest.json").read_text())["samples"]
+    )
 
 
 def test_bad_input_is_refused_before_any_work(tmp_path):
-    for args, message in [(["episodes=0"], "episodes must be a positive integer"),
-                          (["workers=-2"], "workers must be a positive integer"),
-                          (["world=nowhere"], "nowhere"),
-                          (["+exploration.target_weights.people=2"], "unknown target kinds ['people']"),
-                          (["sim.labels.near_distance_m=-1"], "labels.near_distance_m must be finite and >= 0")]:
+    for args, message in [
+        (["episodes=0"], "episodes must be a positive integer"),
+        (["workers=-2"], "workers must be a positive integer"),
+        (["world=nowhere"], "nowhere"),
+        (["+exploration.target_weights.people=2"], "unknown target kinds ['people']"),
+        (["sim.labels.near_distance_m=-1"], "labels.near_distance_m must be finite and >= 0"),
+    ]:
         result = collect(tmp_path / "bad", *args, check=False)
         assert result.returncode != 0 and message in result.stderr, result.stderr[-800:]
         assert not (tmp_path / "bad" / "shards").exists()
@@ -97,12 +132,27 @@ def test_bad_input_is_refused_before_any_work(tmp_path):
 
 def test_sigterm_stops_workers_and_leaves_a_manifest_matching_the_shards(tmp_path):
     out = tmp_path / "term"
-    cmd = [sys.executable, "-m", "tools.collect", f"out_dir={out}", f"hydra.run.dir={out}_hydra",
-           "episodes=30", "workers=2", "seed=2", *FAST]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tools.collect",
+        f"out_dir={out}",
+        f"hydra.run.dir={out}_hydra",
+        "episodes=30",
+        "workers=2",
+        "seed=2",
+        *FAST,
+    ]
     scratch = tmp_path / "scratch"  # the processes' temporary folders, to see that none is left
     scratch.mkdir()
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "TMPDIR": str(scratch)})
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "TMPDIR": str(scratch)},
+    )
     deadline = time.time() + 300
     while time.time() < deadline and len(list((out / "shards").glob("*.h5"))) < 2:
         time.sleep(0.05)
@@ -131,13 +181,19 @@ def test_exploration_chases_a_walking_human_where_they_will_be(empty_world_cfg):
     from sim.layout import HumanPath, Layout, Road
     from sim.simulator import OffroadSim
 
-    layout = Layout(80.0, (0.0, 0.0, 0.0), (35.0, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], [])
-    layout.humans = [HumanPath((12.0, -6.0), (12.0, 30.0), 1.2, 0.0, 1.7, 1)]  # walks +y, its midpoint far off
+    layout = Layout(
+        80.0, (0.0, 0.0, 0.0), (35.0, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], []
+    )
+    layout.humans = [
+        HumanPath((12.0, -6.0), (12.0, 30.0), 1.2, 0.0, 1.7, 1)
+    ]  # walks +y, its midpoint far off
     sim = OffroadSim(empty_world_cfg, "default")
     sim.add_world(5, layout)
     step = sim.reset(5, 0, start=(0.0, 0.0, 0.0))
     only_humans = {kind: 0.0 for kind in TARGET_KINDS if kind != "human"}
-    policy = ExplorationPolicy(layout, np.random.default_rng(0), sim.control_dt, only_humans, clock=lambda: sim.time)
+    policy = ExplorationPolicy(
+        layout, np.random.default_rng(0), sim.control_dt, only_humans, clock=lambda: sim.time
+    )
     closest = np.inf
     for _ in range(40):
         step = sim.step(policy.act(step.observation))

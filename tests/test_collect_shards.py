@@ -15,23 +15,44 @@ import h5py
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from test_planner_training import tiny
 
 from planner.learning.evaluation import evaluate_checkpoint
 from planner.learning.shards import DataError, load_dataset
 from planner.learning.training import SplitSpec, train
 from planner.models.checkpoint import read_checkpoint
 from sim.collection import CollectionError, validate
-from test_planner_training import tiny
 
 ROOT = Path(__file__).resolve().parents[1]
-EPISODES = ["episodes=5", "workers=1", "seed=3", "episodes_per_world=2", "sim.max_episode_steps=10", "progress=false"]
-SUMMED = ("samples", "episodes", "episodes_requested", "complete", "class_counts", "end_reasons", "encounters",
-          "world_seeds", "fingerprint", "seed", "world", "image_shape", "dt")
+EPISODES = [
+    "episodes=5",
+    "workers=1",
+    "seed=3",
+    "episodes_per_world=2",
+    "sim.max_episode_steps=10",
+    "progress=false",
+]
+SUMMED = (
+    "samples",
+    "episodes",
+    "episodes_requested",
+    "complete",
+    "class_counts",
+    "end_reasons",
+    "encounters",
+    "world_seeds",
+    "fingerprint",
+    "seed",
+    "world",
+    "image_shape",
+    "dt",
+)
 
 
 def collect(*args: str, check: bool = True) -> subprocess.CompletedProcess:
-    result = subprocess.run([sys.executable, "-m", "tools.collect", *args], cwd=ROOT, capture_output=True, text=True,
-                            timeout=400)
+    result = subprocess.run(
+        [sys.executable, "-m", "tools.collect", *args], cwd=ROOT, capture_output=True, text=True, timeout=400
+    )
     if check:
         assert result.returncode == 0, result.stderr[-2000:]
     return result
@@ -42,8 +63,14 @@ def collections(tmp_path_factory) -> tuple[Path, Path]:
     """The same 5 episodes collected by one job and by 2 jobs (a Hydra multirun over shard=0,1)."""
     tmp = tmp_path_factory.mktemp("collections")
     collect(f"out_dir={tmp / 'one'}", f"hydra.run.dir={tmp / 'one_hydra'}", *EPISODES)
-    collect("-m", f"out_dir={tmp / 'parts'}", f"hydra.sweep.dir={tmp / 'parts_hydra'}", "shard=0,1", "shards=2",
-            *EPISODES)
+    collect(
+        "-m",
+        f"out_dir={tmp / 'parts'}",
+        f"hydra.sweep.dir={tmp / 'parts_hydra'}",
+        "shard=0,1",
+        "shards=2",
+        *EPISODES,
+    )
     return tmp / "one", tmp / "parts"
 
 
@@ -63,7 +90,9 @@ def test_parts_hold_the_one_job_files_and_read_as_that_dataset(collections):
         manifest = json.loads((parts / f"part_{i}" / "manifest.json").read_text())
         assert manifest["part"] == {"index": i, "count": 2, "dataset_episodes": 5} and manifest["complete"]
         placed.update({p.name: p for p in (parts / f"part_{i}" / "shards").glob("*.h5")})
-    assert sorted(p.parent.parent.name for p in placed.values()) == ["part_0"] * 3 + ["part_1"] * 2  # index % 2
+    assert (
+        sorted(p.parent.parent.name for p in placed.values()) == ["part_0"] * 3 + ["part_1"] * 2
+    )  # index % 2
     reference = sorted((one / "shards").glob("*.h5"))
     assert [p.name for p in reference] == sorted(placed)
     for path in reference:
@@ -75,7 +104,9 @@ def test_parts_hold_the_one_job_files_and_read_as_that_dataset(collections):
     whole, merged = load_dataset(one), load_dataset(parts)
     assert merged.fingerprint() == whole.fingerprint()
     assert {k: merged.manifest[k] for k in SUMMED} == {k: whole.manifest[k] for k in SUMMED}
-    assert [ep.path for ep in merged.episodes] == [placed[ep.path.name] for ep in whole.episodes]  # read in place
+    assert [ep.path for ep in merged.episodes] == [
+        placed[ep.path.name] for ep in whole.episodes
+    ]  # read in place
     assert [p["episodes"] for p in merged.manifest["parts"]] == [3, 2]
     assert merged.camera() == whole.camera()
 
@@ -99,20 +130,25 @@ def config(*overrides: str):
 def test_bad_part_settings_and_mismatched_parts_are_refused(collections, tmp_path):
     one, parts = collections
     out = f"out_dir={tmp_path / 'new'}"
-    for overrides, message in [(["shard=2", "shards=2"], "shard must be an integer in 0..shards-1 = 0..1, got 2"),
-                               (["shard=-1", "shards=2"], "shard must be an integer in 0..shards-1 = 0..1, got -1"),
-                               (["shards=0"], "shards must be a positive integer, got 0"),
-                               (["shards=6", "episodes=5"], "shards must be at most episodes (5)"),
-                               ([f"out_dir={one}", "shards=2"], "holds a one-job collection"),
-                               ([f"out_dir={parts}", "shards=1"], "holds a collection in parts (part_0, ...)"),
-                               ([f"out_dir={parts}", "shards=3", "episodes=5"], "in 2 parts, this job asks for shards=3"),
-                               ([f"out_dir={parts}", "shards=2", "episodes=5", "seed=4"], "different config or seed")]:
+    for overrides, message in [
+        (["shard=2", "shards=2"], "shard must be an integer in 0..shards-1 = 0..1, got 2"),
+        (["shard=-1", "shards=2"], "shard must be an integer in 0..shards-1 = 0..1, got -1"),
+        (["shards=0"], "shards must be a positive integer, got 0"),
+        (["shards=6", "episodes=5"], "shards must be at most episodes (5)"),
+        ([f"out_dir={one}", "shards=2"], "holds a one-job collection"),
+        ([f"out_dir={parts}", "shards=1"], "holds a collection in parts (part_0, ...)"),
+        ([f"out_dir={parts}", "shards=3", "episodes=5"], "in 2 parts, this job asks for shards=3"),
+        ([f"out_dir={parts}", "shards=2", "episodes=5", "seed=4"], "different config or seed"),
+    ]:
         with pytest.raises(CollectionError, match=re.escape(message)):
             validate(config(out, *overrides))
     assert not (tmp_path / "new").exists()
     refused = collect(out, "shard=2", "shards=2", f"hydra.run.dir={tmp_path / 'hydra'}", check=False)
     assert refused.returncode == 2
-    assert refused.stderr.strip() == "tools.collect: error: shard must be an integer in 0..shards-1 = 0..1, got 2"
+    assert (
+        refused.stderr.strip()
+        == "tools.collect: error: shard must be an integer in 0..shards-1 = 0..1, got 2"
+    )
 
 
 def test_reader_names_a_missing_incomplete_or_different_part(collections, tmp_path):
@@ -130,16 +166,31 @@ def test_reader_names_a_missing_incomplete_or_different_part(collections, tmp_pa
         path = root / folder / "manifest.json"
         path.write_text(json.dumps({**json.loads(path.read_text()), **changes}))
 
-    refused(lambda r: shutil.rmtree(r / "part_1"), r"part_1 of 2 parts missing; run their jobs \(shard=1 shards=2")
-    refused(lambda r: ((r / "part_0" / "shards" / "episode_000002.h5").unlink(),
-                       set_manifest(r, "part_0", complete=False)),
-            r"part_0 is incomplete: 2 of its 3 episodes; rerun its job \(shard=0 shards=2\)")
-    refused(lambda r: shutil.rmtree(r / "part_1" / "shards"), r"part_1 is incomplete: no manifest.json or no episodes")
-    refused(lambda r: set_manifest(r, "part_1", fingerprint="0123456789abcdef"),
-            r"part_1 differs from .*part_0 in fingerprint \('0123456789abcdef' vs")
-    refused(lambda r: shutil.copy(r / "part_1" / "shards" / "episode_000001.h5", r / "part_0" / "shards"),
-            r"part_0/shards/episode_000001.h5 holds episode 1, which belongs to part_1")
+    refused(
+        lambda r: shutil.rmtree(r / "part_1"), r"part_1 of 2 parts missing; run their jobs \(shard=1 shards=2"
+    )
+    refused(
+        lambda r: (
+            (r / "part_0" / "shards" / "episode_000002.h5").unlink(),
+            set_manifest(r, "part_0", complete=False),
+        ),
+        r"part_0 is incomplete: 2 of its 3 episodes; rerun its job \(shard=0 shards=2\)",
+    )
+    refused(
+        lambda r: shutil.rmtree(r / "part_1" / "shards"),
+        r"part_1 is incomplete: no manifest.json or no episodes",
+    )
+    refused(
+        lambda r: set_manifest(r, "part_1", fingerprint="0123456789abcdef"),
+        r"part_1 differs from .*part_0 in fingerprint \('0123456789abcdef' vs",
+    )
+    refused(
+        lambda r: shutil.copy(r / "part_1" / "shards" / "episode_000001.h5", r / "part_0" / "shards"),
+        r"part_0/shards/episode_000001.h5 holds episode 1, which belongs to part_1",
+    )
     refused(lambda r: shutil.copy(r / "part_0" / "manifest.json", r), r"holds both a manifest.json and parts")
     refused(lambda r: (r / "part_b").mkdir(), r"part_b is not a part folder")
-    refused(lambda r: set_manifest(r, "part_1", part={"index": 1, "count": 3, "dataset_episodes": 5}),
-            r"part_1: its manifest's part .* does not match")
+    refused(
+        lambda r: set_manifest(r, "part_1", part={"index": 1, "count": 3, "dataset_episodes": 5}),
+        r"part_1: its manifest's part .* does not match",
+    )

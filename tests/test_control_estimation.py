@@ -24,16 +24,22 @@ def true_theta() -> np.ndarray:
     return theta
 
 
-def simulated(steps: int, seed: int, start_yaw: float = 3.0, slope: float = 0.05) -> tuple[np.ndarray, list[Measurement]]:
+def simulated(
+    steps: int, seed: int, start_yaw: float = 3.0, slope: float = 0.05
+) -> tuple[np.ndarray, list[Measurement]]:
     """True model trajectory (steps + 1, 5) under varying commands and its noisy measurements (yaw wrapped)."""
     rng = np.random.default_rng(seed)
     k = np.arange(steps)
     commands = np.stack([0.6 * np.sin(0.11 * k) + 0.3, 0.55 + 0.4 * np.sin(0.37 * k)], -1)
-    trajectory = rollout(np.array([0.0, 0.0, start_yaw, 1.0, slope]), commands, true_theta(), 0.2, VehicleParams())
+    trajectory = rollout(
+        np.array([0.0, 0.0, start_yaw, 1.0, slope]), commands, true_theta(), 0.2, VehicleParams()
+    )
     noisy = trajectory + rng.normal(0.0, 1.0, trajectory.shape) * np.array(MEASUREMENT_STD)
     applied = np.vstack([[0.0, 0.0], commands])  # the command before the first measurement is never used
-    return trajectory, [Measurement(0.2 * i, *noisy[i, :2], wrap_angle(noisy[i, 2]), *noisy[i, 3:], *applied[i])
-                        for i in range(steps + 1)]
+    return trajectory, [
+        Measurement(0.2 * i, *noisy[i, :2], wrap_angle(noisy[i, 2]), *noisy[i, 3:], *applied[i])
+        for i in range(steps + 1)
+    ]
 
 
 @pytest.mark.parametrize("solver", ["gauss_newton", "ipopt"])
@@ -50,7 +56,9 @@ def test_recovers_motor_gain_and_rolling_resistance_within_ten_percent(solver):
 
 def test_yaw_is_tracked_through_several_turns_across_the_wrap():
     trajectory, measurements = simulated(150, seed=1)
-    assert trajectory[-1, 2] - trajectory[0, 2] > 4 * math.pi  # the car circles left past +-pi again and again
+    assert (
+        trajectory[-1, 2] - trajectory[0, 2] > 4 * math.pi
+    )  # the car circles left past +-pi again and again
     mhe = MovingHorizonEstimator(VehicleParams())
     estimates = [mhe.update(m) for m in measurements]
     yaw = np.array([e.state[2] for e in estimates])
@@ -108,7 +116,9 @@ def test_estimates_below_gps_error_on_a_pybullet_drive():
 
     dynamics = ROOT / "models" / "dynamics.yaml"
     params = load_dynamics(dynamics)[0] if dynamics.is_file() else VehicleParams()
-    vehicle = SimVehicle(world="default", world_seed=3, episode_seed=0)  # the scripted weave hits nothing there
+    vehicle = SimVehicle(
+        world="default", world_seed=3, episode_seed=0
+    )  # the scripted weave hits nothing there
     vehicle.start()
     try:
         mhe = MovingHorizonEstimator(params)
@@ -119,7 +129,9 @@ def test_estimates_below_gps_error_on_a_pybullet_drive():
             measurement = Measurement.from_observation(obs, steer, throttle)  # the sim's noisy GPS fix
             estimate = mhe.update(measurement)
             assert estimate.status in ("ok", "warming_up")
-            errors.append(np.hypot(estimate.state[0] - obs.x, estimate.state[1] - obs.y))  # obs.x, y: true pose
+            errors.append(
+                np.hypot(estimate.state[0] - obs.x, estimate.state[1] - obs.y)
+            )  # obs.x, y: true pose
             gps_errors.append(np.hypot(measurement.x - obs.x, measurement.y - obs.y))
             steer, throttle = 0.5 * math.sin(0.15 * k), 0.5 + 0.3 * math.sin(0.4 * k)
             if k < 80:
@@ -131,8 +143,9 @@ def test_estimates_below_gps_error_on_a_pybullet_drive():
     assert rms < 0.7 * gps_rms
 
 
-def do_mpc_window_estimate(mhe: MovingHorizonEstimator, prior: np.ndarray, measured: np.ndarray,
-                           commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def do_mpc_window_estimate(
+    mhe: MovingHorizonEstimator, prior: np.ndarray, measured: np.ndarray, commands: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """do-mpc's MHE on one full window with the same model, weights, bounds and arrival cost: (last state, estimated p)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # do-mpc warns at import about its optional ONNX / OPC UA extras
@@ -157,8 +170,12 @@ def do_mpc_window_estimate(mhe: MovingHorizonEstimator, prior: np.ndarray, measu
     estimator.settings.supress_ipopt_output()
     estimator.settings.nlpsol_opts.update({"ipopt.tol": 1e-10})
     weight = lambda std: casadi.DM(np.diag(1.0 / std**2))  # noqa: E731  (P = diag(1 / std^2), as ours)
-    estimator.set_default_objective(P_x=weight(mhe.measurement_std), P_v=weight(mhe.measurement_std),
-                                    P_p=weight(mhe.param_prior_std), P_w=weight(mhe.process_std))
+    estimator.set_default_objective(
+        P_x=weight(mhe.measurement_std),
+        P_v=weight(mhe.measurement_std),
+        P_p=weight(mhe.param_prior_std),
+        P_w=weight(mhe.process_std),
+    )
     fixed = estimator.get_p_template()
     for name in PARAMETERS:
         if name not in mhe.estimated:
@@ -171,7 +188,9 @@ def do_mpc_window_estimate(mhe: MovingHorizonEstimator, prior: np.ndarray, measu
     for (low, high), name in zip(mhe.bounds, mhe.estimated):
         estimator.bounds["lower", "_p_est", name], estimator.bounds["upper", "_p_est", name] = low, high
     with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")  # do-mpc's np.any on a DM (casadi 3.8 note)
+        warnings.filterwarnings(
+            "ignore", category=FutureWarning, module="casadi"
+        )  # do-mpc's np.any on a DM (casadi 3.8 note)
         estimator.setup()
     p_prior = mhe.params.vector()[[PARAMETERS.index(name) for name in mhe.estimated]]
     estimator.x0, estimator.p_est0 = prior, p_prior
@@ -180,20 +199,32 @@ def do_mpc_window_estimate(mhe: MovingHorizonEstimator, prior: np.ndarray, measu
     estimator.opt_p_num["_p_set"], estimator.opt_p_num["_y_meas"] = fixed, window["y_meas"]
     estimator.solve()
     assert estimator.solver_stats["success"]
-    return (np.array(estimator.opt_x_num["_x", mhe.window, -1]).ravel(),
-            np.array(estimator.opt_x_num["_p_est"]).ravel())
+    return (
+        np.array(estimator.opt_x_num["_x", mhe.window, -1]).ravel(),
+        np.array(estimator.opt_x_num["_p_est"]).ravel(),
+    )
 
 
 def test_agrees_with_do_mpc_on_a_full_window():
-    _, measurements = simulated(10, seed=5, start_yaw=0.5)  # yaw stays inside (-pi, pi): no unwrapping to mirror
+    _, measurements = simulated(
+        10, seed=5, start_yaw=0.5
+    )  # yaw stays inside (-pi, pi): no unwrapping to mirror
     mhe = MovingHorizonEstimator(VehicleParams(), window=10)
     estimate = [mhe.update(m) for m in measurements][-1]
     assert estimate.status == "ok"  # first measurement is the prior, the other ten fill the window
     window = measurements[1:]
-    state, p_est = do_mpc_window_estimate(mhe, measurements[0].vector(), np.array([m.vector() for m in window]),
-                                          np.array([m.command() for m in window]))
-    np.testing.assert_allclose(estimate.state, state, rtol=0, atol=1e-6)  # both solve the same NLP to tight tolerance
-    np.testing.assert_allclose(estimate.theta[[PARAMETERS.index(name) for name in mhe.estimated]], p_est, rtol=1e-6)
+    state, p_est = do_mpc_window_estimate(
+        mhe,
+        measurements[0].vector(),
+        np.array([m.vector() for m in window]),
+        np.array([m.command() for m in window]),
+    )
+    np.testing.assert_allclose(
+        estimate.state, state, rtol=0, atol=1e-6
+    )  # both solve the same NLP to tight tolerance
+    np.testing.assert_allclose(
+        estimate.theta[[PARAMETERS.index(name) for name in mhe.estimated]], p_est, rtol=1e-6
+    )
 
 
 @pytest.mark.parametrize("field", ["t", "x", "yaw", "pitch", "throttle"])
@@ -203,15 +234,18 @@ def test_non_finite_measurement_is_refused(field):
         Measurement(**{**values, field: math.nan if field != "x" else math.inf})
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [
-    ({"estimated": ("Cm1", "friction")}, "estimated must name distinct parameters"),
-    ({"window": 1}, "window must be an integer of at least 2"),
-    ({"process_std": (0.1, 0.1, 0.1, 0.1)}, "process_std must be 5 positive"),
-    ({"bounds": {"Cm1": (20.0, 30.0)}}, "bounds.Cm1 must be finite"),
-    ({"bounds": {"Cr0": 1.0}}, r"bounds.Cr0 must be two numbers"),
-    ({"param_prior_std": {"Cr2": 0.1}}, r"param_prior_std: \['Cr2'\] are not estimated"),
-    ({"solver": "snopt"}, "solver must be one of"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"estimated": ("Cm1", "friction")}, "estimated must name distinct parameters"),
+        ({"window": 1}, "window must be an integer of at least 2"),
+        ({"process_std": (0.1, 0.1, 0.1, 0.1)}, "process_std must be 5 positive"),
+        ({"bounds": {"Cm1": (20.0, 30.0)}}, "bounds.Cm1 must be finite"),
+        ({"bounds": {"Cr0": 1.0}}, r"bounds.Cr0 must be two numbers"),
+        ({"param_prior_std": {"Cr2": 0.1}}, r"param_prior_std: \['Cr2'\] are not estimated"),
+        ({"solver": "snopt"}, "solver must be one of"),
+    ],
+)
 def test_bad_configuration_is_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         MovingHorizonEstimator(VehicleParams(), **kwargs)
@@ -224,5 +258,7 @@ def test_out_of_order_and_out_of_range_measurements_are_refused():
         mhe.update(Measurement(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="steer must be in"):
         Measurement(1.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 0.0)
-    after = mhe.update(Measurement(1.2, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # the refusals left the window usable
+    after = mhe.update(
+        Measurement(1.2, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    )  # the refusals left the window usable
     assert after.status == "warming_up" and 0.0 < after.state[0] < 0.3  # between the prior and the new fix

@@ -32,10 +32,12 @@ def speeds_of(throttles, x0, steering, theta=THETA, dt=0.2):
 
 def query_for(x0, steering, sigma_of, risk_of=lambda v, t: np.full(v.shape, 0.01), theta=THETA, dt=0.2):
     """A synthetic ensemble: sigma and risk as functions of the speed (and step) each throttle implies."""
+
     def query(throttles):
         v = speeds_of(throttles, x0, steering, theta, dt)
         steps = np.broadcast_to(np.arange(v.shape[1]), v.shape)
         return sigma_of(v, steps), risk_of(v, steps)
+
     return query
 
 
@@ -73,7 +75,8 @@ def slightly_growing(v, t):
 def test_a_fixed_reference_ignores_small_low_uncertainty_but_slows_for_a_large_one(solver):
     x0, steering = start(), np.zeros(H)
     per_tick = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, solver=solver).solve(
-        x0, THETA, steering, query_for(x0, steering, slightly_growing))
+        x0, THETA, steering, query_for(x0, steering, slightly_growing)
+    )
     fixed = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, sigma_ref=0.1, solver=solver)
     confident = fixed.solve(x0, THETA, steering, query_for(x0, steering, slightly_growing))
     fixed.reset()
@@ -90,11 +93,16 @@ def test_a_fixed_reference_ignores_small_low_uncertainty_but_slows_for_a_large_o
 def test_flat_sigma_gives_full_speed(solver):
     x0, steering = start(0.0), np.linspace(-0.3, 0.3, H)
     plan = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, v_max=2.5, solver=solver).solve(
-        x0, THETA, steering, query_for(x0, steering, flat))
+        x0, THETA, steering, query_for(x0, steering, flat)
+    )
     assert plan.status == "ok"
-    full_throttle = [rk4_step(np.array([0.0, 0.0, 0.0, v, 0.0]), np.array([s, 1.0]), THETA, 0.2, CONSTANTS)[3]
-                     for v, s in zip(plan.speed[:-1], steering)]
-    assert plan.speed[1:] == pytest.approx(np.minimum(full_throttle, 2.5), abs=1e-4)  # every step as fast as it can
+    full_throttle = [
+        rk4_step(np.array([0.0, 0.0, 0.0, v, 0.0]), np.array([s, 1.0]), THETA, 0.2, CONSTANTS)[3]
+        for v, s in zip(plan.speed[:-1], steering)
+    ]
+    assert plan.speed[1:] == pytest.approx(
+        np.minimum(full_throttle, 2.5), abs=1e-4
+    )  # every step as fast as it can
     assert plan.sigma == pytest.approx(np.full(H, 0.1), rel=1e-6)
 
 
@@ -105,7 +113,8 @@ def test_planned_speeds_follow_the_dynamics_and_obey_the_limit(solver):
     steering = np.sin(np.linspace(0.0, 3.0, H))
     dt = 0.4  # stride 2
     plan = ThrottleNMPC(CONSTANTS, H, dt=dt, beta_sigma=1.0, v_max=2.0, solver=solver).solve(
-        x0, theta, steering, query_for(x0, steering, growing, theta=theta, dt=dt))
+        x0, theta, steering, query_for(x0, steering, growing, theta=theta, dt=dt)
+    )
     assert plan.status == "ok" and plan.throttle.shape == (H,) and plan.speed.shape == (H + 1,)
     assert np.all((plan.throttle >= 0.0) & (plan.throttle <= 1.0))
     expected = rollout(x0, np.stack([steering, plan.throttle], axis=-1), theta, dt, CONSTANTS)[:, 3]
@@ -117,7 +126,8 @@ def test_planned_speeds_follow_the_dynamics_and_obey_the_limit(solver):
 def test_a_car_above_the_limit_slows_as_fast_as_it_can(solver):
     x0, steering = start(3.5), np.zeros(H)
     plan = ThrottleNMPC(CONSTANTS, H, beta_sigma=0.0, v_max=2.0, solver=solver).solve(
-        x0, THETA, steering, query_for(x0, steering, flat))
+        x0, THETA, steering, query_for(x0, steering, flat)
+    )
     coasting = speeds_of(np.zeros((1, H)), x0, steering)[0]
     assert plan.status == "ok"
     reachable = coasting < 2.0
@@ -157,8 +167,10 @@ def test_a_standstill_too_risky_for_the_limit_stays_feasible_and_slow(solver):
 def test_the_solvers_agree_on_a_least_uncertain_speed():
     x0, steering = start(1.0), np.zeros(H)
     query = query_for(x0, steering, lambda v, t: 0.1 * np.exp(2.0 * (v - 1.5) ** 2))
-    plans = {solver: ThrottleNMPC(CONSTANTS, H, solver=solver).solve(x0, THETA, steering, query)
-             for solver in ("ipopt", "sqpmethod", "cmaes")}
+    plans = {
+        solver: ThrottleNMPC(CONSTANTS, H, solver=solver).solve(x0, THETA, steering, query)
+        for solver in ("ipopt", "sqpmethod", "cmaes")
+    }
     assert all(plan.status == "ok" for plan in plans.values())
     held = {solver: plan.speed[3:].mean() for solver, plan in plans.items()}
     assert held["ipopt"] == pytest.approx(1.5, abs=0.05)
@@ -171,8 +183,10 @@ def test_cmaes_is_seeded_and_leaves_the_global_random_state_alone():
     x0, steering = start(1.0), np.zeros(H)
     query = query_for(x0, steering, growing)
     state = np.random.get_state()[1].copy()
-    first, second = (ThrottleNMPC(CONSTANTS, H, solver="cmaes", seed=3, generations=3).solve(x0, THETA, steering, query)
-                     for _ in range(2))
+    first, second = (
+        ThrottleNMPC(CONSTANTS, H, solver="cmaes", seed=3, generations=3).solve(x0, THETA, steering, query)
+        for _ in range(2)
+    )
     assert np.array_equal(first.throttle, second.throttle)
     assert np.array_equal(np.random.get_state()[1], state)
     expected = rollout(x0, np.stack([steering, first.throttle], axis=-1), THETA, 0.2, CONSTANTS)[:, 3]
@@ -214,34 +228,40 @@ def test_unusable_answers_give_zero_throttle_and_the_next_solve_recovers(solver,
     assert nmpc.solve(x0, THETA, steering, good).status == "ok"
 
 
-@pytest.mark.parametrize("settings, key", [
-    ({"solver": "osqp"}, "solver"),
-    ({"beta_sigma": -1.0}, "beta_sigma"),
-    ({"beta_v": -0.5}, "beta_v"),
-    ({"beta_sigma": 0.0, "beta_v": 0.0}, "beta_sigma"),
-    ({"throttle_levels": (0.0, 1.0)}, "throttle_levels"),
-    ({"throttle_levels": (0.0, 0.5, 1.5)}, "throttle_levels"),
-    ({"throttle_levels": (0.0, 0.5, 0.5)}, "throttle_levels"),
-    ({"risk_limit": 1.0}, "risk_limit"),
-    ({"v_max": 0.0}, "v_max"),
-    ({"dt": -0.2}, "dt"),
-    ({"horizon": 0}, "horizon"),
-    ({"max_iter": -1}, "max_iter"),
-    ({"population": 2}, "population"),
-])
+@pytest.mark.parametrize(
+    "settings, key",
+    [
+        ({"solver": "osqp"}, "solver"),
+        ({"beta_sigma": -1.0}, "beta_sigma"),
+        ({"beta_v": -0.5}, "beta_v"),
+        ({"beta_sigma": 0.0, "beta_v": 0.0}, "beta_sigma"),
+        ({"throttle_levels": (0.0, 1.0)}, "throttle_levels"),
+        ({"throttle_levels": (0.0, 0.5, 1.5)}, "throttle_levels"),
+        ({"throttle_levels": (0.0, 0.5, 0.5)}, "throttle_levels"),
+        ({"risk_limit": 1.0}, "risk_limit"),
+        ({"v_max": 0.0}, "v_max"),
+        ({"dt": -0.2}, "dt"),
+        ({"horizon": 0}, "horizon"),
+        ({"max_iter": -1}, "max_iter"),
+        ({"population": 2}, "population"),
+    ],
+)
 def test_bad_config_is_refused_by_name(settings, key):
     arguments = {"constants": CONSTANTS, "horizon": H, **settings}
     with pytest.raises(ValueError, match=rf"nmpc {key} "):
         ThrottleNMPC(**arguments)
 
 
-@pytest.mark.parametrize("name, change", [
-    ("x0", lambda a: {**a, "x0": np.array([0.0, 0.0, np.nan, 1.0, 0.0])}),
-    ("theta", lambda a: {**a, "theta": np.r_[THETA[:5], np.inf]}),
-    ("steering", lambda a: {**a, "steering": np.zeros(H + 1)}),
-    ("warm_start", lambda a: {**a, "warm_start": np.full(H, np.nan)}),
-    ("query", lambda a: {**a, "query": lambda throttles: (np.ones((1, H)), np.zeros((1, H)))}),
-])
+@pytest.mark.parametrize(
+    "name, change",
+    [
+        ("x0", lambda a: {**a, "x0": np.array([0.0, 0.0, np.nan, 1.0, 0.0])}),
+        ("theta", lambda a: {**a, "theta": np.r_[THETA[:5], np.inf]}),
+        ("steering", lambda a: {**a, "steering": np.zeros(H + 1)}),
+        ("warm_start", lambda a: {**a, "warm_start": np.full(H, np.nan)}),
+        ("query", lambda a: {**a, "query": lambda throttles: (np.ones((1, H)), np.zeros((1, H)))}),
+    ],
+)
 def test_bad_inputs_raise(name, change):
     x0, steering = start(), np.zeros(H)
     arguments = {"x0": x0, "theta": THETA, "steering": steering, "query": query_for(x0, steering, growing)}

@@ -146,31 +146,37 @@ def test_each_config_builds_its_optimizer(name):
     assert optimizer.optimize(distance_to_target, np.zeros(H)).iterations == optimizer.iterations
 
 
-@pytest.mark.parametrize("cls, kwargs, key", [
-    (CMAES, {"population": 6}, "population"),
-    (CMAES, {"arcs": 4}, "arcs"),
-    (CMAES, {"iterations": 0}, "iterations"),
-    (CMAES, {"sigma0": 0.0}, "sigma0"),
-    (CEM, {"elite_fraction": 0.0}, "elite_fraction"),
-    (CEM, {"alpha": 1.0}, "alpha"),
-    (CEM, {"initial_std": -1.0}, "initial_std"),
-    (MPPI, {"temperature": 0.0}, "temperature"),
-    (MPPI, {"smoothing": 0.0}, "smoothing"),
-    (MPPI, {"noise_std": 0.0}, "noise_std"),
-    (RandomShooting, {"steer_noise": 0.0}, "steer_noise"),
-])
+@pytest.mark.parametrize(
+    "cls, kwargs, key",
+    [
+        (CMAES, {"population": 6}, "population"),
+        (CMAES, {"arcs": 4}, "arcs"),
+        (CMAES, {"iterations": 0}, "iterations"),
+        (CMAES, {"sigma0": 0.0}, "sigma0"),
+        (CEM, {"elite_fraction": 0.0}, "elite_fraction"),
+        (CEM, {"alpha": 1.0}, "alpha"),
+        (CEM, {"initial_std": -1.0}, "initial_std"),
+        (MPPI, {"temperature": 0.0}, "temperature"),
+        (MPPI, {"smoothing": 0.0}, "smoothing"),
+        (MPPI, {"noise_std": 0.0}, "noise_std"),
+        (RandomShooting, {"steer_noise": 0.0}, "steer_noise"),
+    ],
+)
 def test_bad_settings_are_refused_by_name(cls, kwargs, key):
     with pytest.raises(ValueError, match=key):
         cls(**kwargs)
 
 
-@pytest.mark.parametrize("cost_fn, x0, budget_s, message", [
-    (lambda p: np.zeros(len(p) - 1), np.zeros(H), None, "shape"),
-    (lambda p: np.full(len(p), np.nan), np.zeros(H), None, "non-finite"),
-    (distance_to_target, np.full(H, 1.5), None, "x0"),
-    (distance_to_target, np.zeros((2, H)), None, "x0"),
-    (distance_to_target, np.zeros(H), -1.0, "budget_s"),
-])
+@pytest.mark.parametrize(
+    "cost_fn, x0, budget_s, message",
+    [
+        (lambda p: np.zeros(len(p) - 1), np.zeros(H), None, "shape"),
+        (lambda p: np.full(len(p), np.nan), np.zeros(H), None, "non-finite"),
+        (distance_to_target, np.full(H, 1.5), None, "x0"),
+        (distance_to_target, np.zeros((2, H)), None, "x0"),
+        (distance_to_target, np.zeros(H), -1.0, "budget_s"),
+    ],
+)
 def test_bad_calls_are_refused(cost_fn, x0, budget_s, message):
     with pytest.raises(ValueError, match=message):
         CEM().optimize(cost_fn, x0, budget_s)

@@ -59,7 +59,9 @@ def test_a_colliding_candidate_is_worst_whatever_its_heading():
     reward = BadgrReward()
     assert reward(colliding, GOAL).max() < reward(safe_but_bad, GOAL)[0]
     terms = reward.terms(colliding, GOAL)
-    assert np.allclose(terms["position"], reward.position_weight * H)  # a collision makes both terms their worst
+    assert np.allclose(
+        terms["position"], reward.position_weight * H
+    )  # a collision makes both terms their worst
     assert np.allclose(terms["bumpiness"], reward.bumpiness_weight * H)
 
 
@@ -109,8 +111,13 @@ def test_an_ensembles_mean_prediction_is_scored_as_numpy_would_be():
     g = torch.Generator().manual_seed(0)
     m, n = 3, 4
     logits = torch.randn(m, n, H, len(EVENT_CLASSES), generator=g)
-    prediction = Prediction(logits.softmax(-1), torch.rand(m, n, H, generator=g), torch.rand(m, n, H, generator=g),
-                            torch.randn(m, n, H, 2, generator=g).cumsum(2), torch.ones(m, n, H, 2))
+    prediction = Prediction(
+        logits.softmax(-1),
+        torch.rand(m, n, H, generator=g),
+        torch.rand(m, n, H, generator=g),
+        torch.randn(m, n, H, 2, generator=g).cumsum(2),
+        torch.ones(m, n, H, 2),
+    )
     mean = prediction.mean()
     reward = BadgrReward(discount=0.95)
     as_numpy = {k: v.numpy().astype(np.float64) for k, v in mean.items()}
@@ -119,13 +126,16 @@ def test_an_ensembles_mean_prediction_is_scored_as_numpy_would_be():
     assert np.allclose(r, reward(as_numpy, GOAL))
 
 
-@pytest.mark.parametrize("kwargs, key", [
-    ({"event_weights": {"lava": 1.0, "road": -1.0}}, "lava"),
-    ({"discount": 0.0}, "discount"),
-    ({"discount": 1.5}, "discount"),
-    ({"scored_steps": 0}, "scored_steps"),
-    ({"position_weight": math.nan}, "position_weight"),
-])
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [
+        ({"event_weights": {"lava": 1.0, "road": -1.0}}, "lava"),
+        ({"discount": 0.0}, "discount"),
+        ({"discount": 1.5}, "discount"),
+        ({"scored_steps": 0}, "scored_steps"),
+        ({"position_weight": math.nan}, "position_weight"),
+    ],
+)
 def test_bad_settings_are_refused_by_name(kwargs, key):
     with pytest.raises(ValueError, match=key):
         BadgrReward(**kwargs)

@@ -47,7 +47,9 @@ def test_risk_is_risk_averse_over_members_and_weighs_people_first():
 
 
 def test_stop_rule_looks_as_far_as_the_car_needs_to_stop():
-    rule = StopRule(threshold=0.5, creep_risk=0.35, reaction_s=0.3, brake_decel_mps2=5.0, margin_m=0.3, min_steps=2)
+    rule = StopRule(
+        threshold=0.5, creep_risk=0.35, reaction_s=0.3, brake_decel_mps2=5.0, margin_m=0.3, min_steps=2
+    )
     assert rule.stopping_distance(2.0) == pytest.approx(2.0 * 0.3 + 4.0 / 10.0 + 0.3)
     path = np.stack([0.4 * np.arange(1, H + 1), np.zeros(H)], -1)  # 0.4 m a step (2 m/s)
     risk_far = np.zeros(H)
@@ -58,16 +60,24 @@ def test_stop_rule_looks_as_far_as_the_car_needs_to_stop():
     risk_near[1] = 0.6
     standing = rule.decide(0.0, risk_near, path)
     assert standing.brake and standing.steps == 2  # a standing car still checks its first steps
-    assert rule.decide(0.0, risk_far, np.zeros((H, 2))).steps == H  # a plan that does not move: all of it is near
+    assert (
+        rule.decide(0.0, risk_far, np.zeros((H, 2))).steps == H
+    )  # a plan that does not move: all of it is near
     edging = rule.decide(0.0, np.full(H, 0.45), path)
     assert not edging.brake and edging.creep, "just under the threshold: crawl on, do not stand"
     free = rule.decide(0.0, np.full(H, 0.3), path)
     assert not free.brake and not free.creep
 
 
-@pytest.mark.parametrize("kwargs, key", [({"threshold": 0.0}, "stop_threshold"), ({"threshold": 1.0}, "stop_threshold"),
-                                         ({"brake_decel_mps2": 0.0}, "brake_decel_mps2"),
-                                         ({"brake_decel_mps2": -2.0}, "brake_decel_mps2")])
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [
+        ({"threshold": 0.0}, "stop_threshold"),
+        ({"threshold": 1.0}, "stop_threshold"),
+        ({"brake_decel_mps2": 0.0}, "brake_decel_mps2"),
+        ({"brake_decel_mps2": -2.0}, "brake_decel_mps2"),
+    ],
+)
 def test_stop_rule_refuses_bad_settings_by_name(kwargs, key):
     with pytest.raises(ValueError, match=f"planner.safety.{key}"):
         StopRule(**kwargs)
@@ -84,7 +94,9 @@ def test_person_memory_holds_then_fades_and_limits_speed_meanwhile():
     memory.update(1.0, 0.8)
     assert memory.update(2.0, 0.1) == pytest.approx(0.8)  # a lower risk does not overwrite the memory
     assert memory.speed_limit(2.9) == pytest.approx(1.2 * 0.4)  # 0.8: surer than the threshold, slower
-    assert memory.update(3.0, 0.5) == pytest.approx(0.8)  # still held: the person may still walk into the path
+    assert memory.update(3.0, 0.5) == pytest.approx(
+        0.8
+    )  # still held: the person may still walk into the path
     assert memory.remembered(4.0) == pytest.approx(0.4)  # fading over the second hold
     assert memory.speed_limit(4.0) == math.inf and memory.remembered(5.0) == 0.0
     memory.reset()
@@ -99,16 +111,22 @@ def test_backup_starts_after_a_blocked_standstill_turns_the_nose_to_the_way_out_
     assert backup.update(1.8, 0.0, True, 0.5) and backup.backing(2.5) and not backup.backing(3.0)
     assert backup.steer == -1.0  # reversing with the wheel right turns the nose left, toward +0.5
     assert backup.detour_angle(2.5) == 0.0 and backup.detour_angle(3.5) == pytest.approx(math.radians(60))
-    assert backup.detour_angle(6.1) == 0.0, "the detour (aim left of the goal) lasts detour_s after the backup"
+    assert backup.detour_angle(6.1) == 0.0, (
+        "the detour (aim left of the goal) lasts detour_s after the backup"
+    )
     assert not backup.update(3.5, 0.0, True, -0.5)  # cooldown after the backup
     assert not backup.update(4.0, 0.0, True, -0.5) and backup.update(5.0, 0.0, True, -0.5)
     assert backup.steer == 1.0 and backup.tries == 2
     assert not backup.update(8.0, 0.0, True, 0.5) and not backup.update(10.0, 0.0, True, 0.5)  # no tries left
     with pytest.raises(ValueError, match="backup_throttle"):
         BackupRecovery(throttle=0.2)
-    assert backup.throttle_at(0.0) == -0.6 and backup.throttle_at(-0.6) == 0.0  # backing slowly: it cannot see behind
+    assert (
+        backup.throttle_at(0.0) == -0.6 and backup.throttle_at(-0.6) == 0.0
+    )  # backing slowly: it cannot see behind
     waiting = BackupRecovery(stuck_s=1.0, person_wait_s=4.0)
-    assert not waiting.update(0.0, 0.0, True, 0.0, person=True) and not waiting.update(2.0, 0.0, True, 0.0, person=True)
+    assert not waiting.update(0.0, 0.0, True, 0.0, person=True) and not waiting.update(
+        2.0, 0.0, True, 0.0, person=True
+    )
     assert waiting.update(4.0, 0.0, True, 0.0, person=True), "a person walks on: wait longer before backing"
 
 

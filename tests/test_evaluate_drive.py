@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from planner_fixtures import trained_checkpoint
 from rover_peer import wait_until
+
 from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.drive_metrics import mean_uncertainty, proportion_interval, speed_stats, timing_stats
@@ -26,8 +26,20 @@ SHORT = "vehicle.sim_overrides={max_episode_steps: 12}"  # 12 ticks = 2.4 s of s
 
 def evaluate(out_dir: Path, *overrides: str) -> subprocess.Popen:
     """Start tools.evaluate_drive with its defaults (sampling planner, shipped checkpoint) into out_dir."""
-    return subprocess.Popen([sys.executable, "-m", "tools.evaluate_drive", f"hydra.run.dir={out_dir}", "progress=false",
-                             *overrides], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tools.evaluate_drive",
+            f"hydra.run.dir={out_dir}",
+            "progress=false",
+            *overrides,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float = 240) -> str:
@@ -109,9 +121,18 @@ def test_a_collision_names_what_was_hit(tmp_path):
 @pytest.mark.timeout(200)
 def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
     reference, compared = tmp_path / "reference", tmp_path / "compared"
-    out = finish(evaluate(reference, "worlds=2", "first_world=1", "planner=pursuit", "planner.throttle=0.5", SHORT))
-    proc = evaluate(compared, "worlds=2", "first_world=1", "planner=pursuit", "planner.throttle=0.3", SHORT,
-                    f"compare_to={reference / 'closed_loop.json'}")
+    out = finish(
+        evaluate(reference, "worlds=2", "first_world=1", "planner=pursuit", "planner.throttle=0.5", SHORT)
+    )
+    proc = evaluate(
+        compared,
+        "worlds=2",
+        "first_world=1",
+        "planner=pursuit",
+        "planner.throttle=0.3",
+        SHORT,
+        f"compare_to={reference / 'closed_loop.json'}",
+    )
     out = finish(proc)
     assert proc.returncode == 0, out
     mine = json.loads((compared / "closed_loop.json").read_text())
@@ -121,8 +142,11 @@ def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
     goals = [(mine["worlds"][w]["outcome"] == "goal", theirs[w]["outcome"] == "goal") for w in ("1", "2")]
     g = paired["goal"]
     assert (g["both"], g["only_a"], g["only_b"], g["neither"]) == (
-        sum(a and b for a, b in goals), sum(a and not b for a, b in goals),
-        sum(b and not a for a, b in goals), sum(not a and not b for a, b in goals))
+        sum(a and b for a, b in goals),
+        sum(a and not b for a, b in goals),
+        sum(b and not a for a, b in goals),
+        sum(not a and not b for a, b in goals),
+    )
     differences = [mine["worlds"][w]["return"] - theirs[w]["return"] for w in ("1", "2")]
     assert paired["return"]["mean_difference"] == pytest.approx(np.mean(differences), abs=1e-9)
     assert "Paired against" in (compared / "closed_loop.md").read_text()
@@ -130,10 +154,25 @@ def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
 
 @pytest.mark.timeout(200)
 def test_a_sweep_ranks_its_runs(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "tools.evaluate_drive", "-m", f"hydra.sweep.dir={tmp_path}",
-                             "progress=false", "worlds=1", "first_world=1", "planner=pursuit",
-                             "planner.throttle=0.3,0.5", SHORT], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tools.evaluate_drive",
+            "-m",
+            f"hydra.sweep.dir={tmp_path}",
+            "progress=false",
+            "worlds=1",
+            "first_world=1",
+            "planner=pursuit",
+            "planner.throttle=0.3,0.5",
+            SHORT,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     out = finish(proc)
     assert proc.returncode == 0, out
     rows = json.loads((tmp_path / "sweep.json").read_text())
@@ -146,13 +185,22 @@ def test_a_sweep_ranks_its_runs(tmp_path):
     assert (tmp_path / "sweep.md").read_text().count("planner.throttle=") == 2
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["worlds=0"], "worlds must be at least 1"),
-    (["vehicle=mavlink"], "needs vehicle=sim"),
-    (["goal=[500,0]"], "goal=[500, 0] is outside the map of world 'default'"),
-    (["vehicle.world=nope"], "vehicle.world: unknown world config 'nope'; available: default, ood, reactive"),
-    (["compare_to=/nonexistent/closed_loop.json"], "compare_to=/nonexistent/closed_loop.json: not a closed_loop.json"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["worlds=0"], "worlds must be at least 1"),
+        (["vehicle=mavlink"], "needs vehicle=sim"),
+        (["goal=[500,0]"], "goal=[500, 0] is outside the map of world 'default'"),
+        (
+            ["vehicle.world=nope"],
+            "vehicle.world: unknown world config 'nope'; available: default, ood, reactive",
+        ),
+        (
+            ["compare_to=/nonexistent/closed_loop.json"],
+            "compare_to=/nonexistent/closed_loop.json: not a closed_loop.json",
+        ),
+    ],
+)
 def test_refuses_bad_input(tmp_path, overrides, message):
     proc = evaluate(tmp_path, *overrides)
     out = finish(proc, 60)
@@ -160,61 +208,105 @@ def test_refuses_bad_input(tmp_path, overrides, message):
 
 
 def test_refuses_a_model_of_another_camera(tmp_path):
-    proc = evaluate(tmp_path, f"checkpoint={trained_checkpoint()}", "vehicle.sim_overrides={sensors: {camera: {fov_h_deg: 90.0}}}")
+    proc = evaluate(
+        tmp_path,
+        f"checkpoint={trained_checkpoint()}",
+        "vehicle.sim_overrides={sensors: {camera: {fov_h_deg: 90.0}}}",
+    )
     out = finish(proc, 120)
     assert proc.returncode == 2 and "another camera" in out and "fov_h_deg" in out
     assert not list(tmp_path.glob("world_*"))  # refused before any world was driven
 
 
-def write_run(run_dir: Path, path: list[tuple[float, float]], goal: tuple[float, float], end_reason: str,
-              reason: str | None = None) -> None:
+def write_run(
+    run_dir: Path,
+    path: list[tuple[float, float]],
+    goal: tuple[float, float],
+    end_reason: str,
+    reason: str | None = None,
+) -> None:
     run_dir.mkdir()
-    lines = [{"observation": {"x": x, "y": y}, "diagnostics": {"goal_x": goal[0], "goal_y": goal[1]}} for x, y in path]
+    lines = [
+        {"observation": {"x": x, "y": y}, "diagnostics": {"goal_x": goal[0], "goal_y": goal[1]}}
+        for x, y in path
+    ]
     (run_dir / "drive.jsonl").write_text("\n".join(json.dumps(line) for line in lines) + "\n")
-    (run_dir / "summary.json").write_text(json.dumps({"end_reason": end_reason, "ticks": len(path),
-                                                      "final_status": {"reason": reason}}))
+    (run_dir / "summary.json").write_text(
+        json.dumps({"end_reason": end_reason, "ticks": len(path), "final_status": {"reason": reason}})
+    )
 
 
 def test_trajectories_legend_names_every_mark():
     labels = [handle.get_label() for handle in legend_handles()]
-    assert labels == ["road", "tree", "other obstacle", "human's walking line", "start", "goal", "end: goal reached",
-                      "end: collision", "end: other (step limit, flip, ...)"]
+    assert labels == [
+        "road",
+        "tree",
+        "other obstacle",
+        "human's walking line",
+        "start",
+        "goal",
+        "end: goal reached",
+        "end: collision",
+        "end: other (step limit, flip, ...)",
+    ]
 
 
 def test_score_of_a_known_path(tmp_path):
-    write_run(tmp_path / "a", [(0.0, 0.0), (3.0, 0.0), (3.0, 4.0)], (10.0, 0.0), "episode_collision", "hit human")
+    write_run(
+        tmp_path / "a", [(0.0, 0.0), (3.0, 0.0), (3.0, 4.0)], (10.0, 0.0), "episode_collision", "hit human"
+    )
     write_run(tmp_path / "b", [(0.0, 0.0), (9.5, 0.0)], (10.0, 0.0), "goal")
     weights = ReturnWeights(episode_steps=10, position_weight=1.0, bumpiness_weight=0.5)
     a, b = score_run(tmp_path / "a", 0.2, weights), score_run(tmp_path / "b", 0.2, weights)
     assert a["outcome"] == "collision" and a["hit"] == "human" and b["hit"] is None
     assert a["path_length_m"] == pytest.approx(7.0)
-    assert a["start_distance_m"] == 10.0 and a["final_distance_m"] == pytest.approx(math.hypot(7, 4), abs=1e-3)
-    assert a["progress"] == pytest.approx(1 - math.hypot(7, 4) / 10, abs=1e-4) and a["sim_time_s"] == pytest.approx(0.6)
+    assert a["start_distance_m"] == 10.0 and a["final_distance_m"] == pytest.approx(
+        math.hypot(7, 4), abs=1e-3
+    )
+    assert a["progress"] == pytest.approx(1 - math.hypot(7, 4) / 10, abs=1e-4) and a[
+        "sim_time_s"
+    ] == pytest.approx(0.6)
     assert b["outcome"] == "goal" and b["progress"] == pytest.approx(0.95)
     assert outcome("episode_step_limit") == "episode_step_limit"
     # return: the first tick heads at the goal (0), the second turns 90 degrees off it (-0.5);
     # the collision then costs 1 + 1 + 0.5 for each of the 8 ticks left of the 10-tick episode
     assert a["return"] == pytest.approx(-0.5 - 8 * 2.5) and b["return"] == pytest.approx(0.0)
     totals = aggregate({0: a, 1: b})
-    assert totals == {"runs": 2, "goals": 1, "collisions": 1, "hits": {"human": 1}, "hits_in_camera_view_before": 0,
-                      "collisions_car_drove_into": 0, "collisions_obstacle_reached_car": 0,  # no contact was recorded
-                      "recoveries": 0, "unheeded_warnings": 0,
-                      "mean_progress": pytest.approx((a["progress"] + 0.95) / 2, abs=1e-4),
-                      "mean_path_length_m": pytest.approx(8.25),
-                      "goal_rate_ci95": pytest.approx([0.0945, 0.9055], abs=1e-4),
-                      "collision_rate_ci95": pytest.approx([0.0945, 0.9055], abs=1e-4),
-                      "mean_return": pytest.approx(-10.25), "mean_speed_m_s": 0.0, "std_speed_m_s": 0.0,
-                      "mean_uncertainty": None}
+    assert totals == {
+        "runs": 2,
+        "goals": 1,
+        "collisions": 1,
+        "hits": {"human": 1},
+        "hits_in_camera_view_before": 0,
+        "collisions_car_drove_into": 0,
+        "collisions_obstacle_reached_car": 0,  # no contact was recorded
+        "recoveries": 0,
+        "unheeded_warnings": 0,
+        "mean_progress": pytest.approx((a["progress"] + 0.95) / 2, abs=1e-4),
+        "mean_path_length_m": pytest.approx(8.25),
+        "goal_rate_ci95": pytest.approx([0.0945, 0.9055], abs=1e-4),
+        "collision_rate_ci95": pytest.approx([0.0945, 0.9055], abs=1e-4),
+        "mean_return": pytest.approx(-10.25),
+        "mean_speed_m_s": 0.0,
+        "std_speed_m_s": 0.0,
+        "mean_uncertainty": None,
+    }
 
 
 def test_speed_uncertainty_and_planning_time_of_a_run():
-    records = [{"observation": {"x": 0.0, "y": 0.0, "speed": s},
-                "diagnostics": {"uncertainty": u, "plan_time_s": p, "time_nmpc_s": p / 2}}
-               for s, u, p in [(1.0, 0.1, 0.010), (2.0, 0.3, 0.020), (3.0, None, 0.030)]]
+    records = [
+        {
+            "observation": {"x": 0.0, "y": 0.0, "speed": s},
+            "diagnostics": {"uncertainty": u, "plan_time_s": p, "time_nmpc_s": p / 2},
+        }
+        for s, u, p in [(1.0, 0.1, 0.010), (2.0, 0.3, 0.020), (3.0, None, 0.030)]
+    ]
     assert speed_stats(records) == {"mean_speed_m_s": 2.0, "std_speed_m_s": pytest.approx(0.8165, abs=1e-4)}
     assert mean_uncertainty(records) == pytest.approx(0.2)
     timing = timing_stats(records)
-    assert timing["plan_time"]["median_ms"] == pytest.approx(20.0) and timing["time_nmpc"]["median_ms"] == pytest.approx(10.0)
+    assert timing["plan_time"]["median_ms"] == pytest.approx(20.0) and timing["time_nmpc"][
+        "median_ms"
+    ] == pytest.approx(10.0)
     assert timing["plan_time"]["p95_ms"] == pytest.approx(29.0)
     assert proportion_interval(0, 0) is None and proportion_interval(10, 10)[1] == 1.0
 
@@ -235,18 +327,25 @@ def test_hit_approach_finds_the_hit_obstacle_a_second_before(tmp_path):
     a = hit_approach(tmp_path / "ahead", layout, "tree", 1.0, 0.2, camera)
     assert a == {"seconds_before": 1.0, "distance_m": 3.0, "bearing_deg": 0.0, "in_camera_view": True}
     # the same path heading north: the tree is off to the right, outside the 100-degree view
-    write_ticks(tmp_path / "beside", [(0.2 * i, tree.x - 3.0 + 0.5 * i, tree.y, math.pi / 2) for i in range(6)])
+    write_ticks(
+        tmp_path / "beside", [(0.2 * i, tree.x - 3.0 + 0.5 * i, tree.y, math.pi / 2) for i in range(6)]
+    )
     b = hit_approach(tmp_path / "beside", layout, "tree", 1.0, 0.2, camera)
     assert b["bearing_deg"] < -80 and not b["in_camera_view"]
     # a human is looked up where its path puts it at each tick's time
     human = layout.humans[0]
     hx, hy, _ = human.position(10.0)
-    write_ticks(tmp_path / "human", [(9.0, hx - 4.0, hy, 0.0)] + [(9.0 + 0.2 * i, hx - 0.3, hy, 0.0) for i in range(1, 6)])
+    write_ticks(
+        tmp_path / "human",
+        [(9.0, hx - 4.0, hy, 0.0)] + [(9.0 + 0.2 * i, hx - 0.3, hy, 0.0) for i in range(1, 6)],
+    )
     c = hit_approach(tmp_path / "human", layout, "human", 1.0, 0.2, camera)
     then = human.position(9.0)
     assert c["distance_m"] == pytest.approx(math.hypot(then[0] - (hx - 4.0), then[1] - hy), abs=1e-3)
-    assert hit_approach(tmp_path / "human", dataclasses.replace(layout, humans=[]), "human", 1.0, 0.2,
-                        camera) is None
+    assert (
+        hit_approach(tmp_path / "human", dataclasses.replace(layout, humans=[]), "human", 1.0, 0.2, camera)
+        is None
+    )
 
 
 def test_a_cut_summary_counts_as_not_driven(tmp_path):

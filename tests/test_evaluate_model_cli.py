@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 
 import pytest
+from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
 
 from planner.models.checkpoint import read_checkpoint
-from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
 
 
 @pytest.mark.timeout(300)
@@ -18,7 +18,9 @@ def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_pa
     warning = [line for line in everything.stderr.splitlines() if "warning:" in line]
     assert len(warning) == 1 and f"data_dir={shared_dataset()}" in warning[0], everything.stderr
     assert f"{len(train)} of its 12 evaluated episodes" in warning[0] and "not held out" in warning[0]
-    overlap = json.loads((tmp_path / "all" / "metrics.json").read_text())["models"]["transformer H4"]["training_overlap"]
+    overlap = json.loads((tmp_path / "all" / "metrics.json").read_text())["models"]["transformer H4"][
+        "training_overlap"
+    ]
     assert overlap == {"episodes": len(train), "of_episodes": 12, "worlds": len(train), "of_worlds": 12}
 
     held_out = evaluate_model_tool(tmp_path / "test", "split=test", f"ood_dir={shared_dataset('ood')}")
@@ -33,4 +35,7 @@ def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_pa
 def test_missing_ood_dir_is_named_as_ood_dir(tmp_path):
     proc = evaluate_model_tool(tmp_path / "run", f"ood_dir={tmp_path / 'missing'}")
     assert proc.returncode == 2
-    assert proc.stderr.strip() == f"tools.evaluate_model: error: ood_dir={tmp_path / 'missing'} does not exist or is not a directory"
+    assert (
+        proc.stderr.strip()
+        == f"tools.evaluate_model: error: ood_dir={tmp_path / 'missing'} does not exist or is not a directory"
+    )

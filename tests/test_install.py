@@ -12,7 +12,11 @@ from packaging.version import Version
 
 def test_cv2_is_the_headless_build():
     assert metadata.packages_distributions().get("cv2") == ["opencv-python-headless"]
-    gui = [line.split(":", 1)[1].strip() for line in cv2.getBuildInformation().splitlines() if line.strip().startswith("GUI:")]
+    gui = [
+        line.split(":", 1)[1].strip()
+        for line in cv2.getBuildInformation().splitlines()
+        if line.strip().startswith("GUI:")
+    ]
     assert gui == ["NONE"]  # no Qt/GTK highgui: nothing links libGL
 
 

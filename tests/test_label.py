@@ -11,11 +11,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from planner_fixtures import write_synthetic_dataset
+from recorded_fixtures import write_recorded_dataset
 
 from offroad_types import EVENT_CLASSES, EVENT_INDEX
 from planner.learning.shards import DataError, load_dataset
-from planner_fixtures import write_synthetic_dataset
-from recorded_fixtures import write_recorded_dataset
 from tools.label import import_labels
 from tools.label_intervals import LabelError
 
@@ -24,8 +24,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_label(*args, cwd):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "tools.label", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "tools.label", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def shard_hashes(root: Path) -> dict:
@@ -71,7 +77,9 @@ def test_default_class_and_reimport_replaces_labels(tmp_path):
     labels.write_text("start,end,class\n2,4,tree\n")
     import_labels(data, labels)
     event = read(data, 0, "event")
-    assert (event[10:20] == EVENT_INDEX["tree"]).all() and (event[:10] == -1).all() and (event[20:] == -1).all()
+    assert (
+        (event[10:20] == EVENT_INDEX["tree"]).all() and (event[:10] == -1).all() and (event[20:] == -1).all()
+    )
 
 
 def test_several_runs_need_the_episode_column(tmp_path):
@@ -82,9 +90,13 @@ def test_several_runs_need_the_episode_column(tmp_path):
         import_labels(data, labels)
     labels.write_text("start,end,class,episode\n0,1,mud,2\n0,7.9,road,0\n")
     import_labels(data, labels)
-    assert (read(data, 2, "event")[:5] == EVENT_INDEX["mud"]).all() and (read(data, 2, "event")[5:] == -1).all()
+    assert (read(data, 2, "event")[:5] == EVENT_INDEX["mud"]).all() and (
+        read(data, 2, "event")[5:] == -1
+    ).all()
     assert (read(data, 0, "event") == EVENT_INDEX["road"]).all()
-    assert (read(data, 1, "event") == -1).all() and read(data, 1, "labels")["event"] is None  # not named: untouched
+    assert (read(data, 1, "event") == -1).all() and read(data, 1, "labels")[
+        "event"
+    ] is None  # not named: untouched
     labels.write_text("start,end,class,episode\n0,1,mud,7\n")
     with pytest.raises(LabelError, match=r"line 2 .*episode 7 is not a run"):
         import_labels(data, labels)
@@ -100,7 +112,9 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("body, line, what", BAD, ids=["class", "overlap", "empty", "after_end", "before_start", "nan"])
+@pytest.mark.parametrize(
+    "body, line, what", BAD, ids=["class", "overlap", "empty", "after_end", "before_start", "nan"]
+)
 def test_bad_labels_name_the_line_and_write_nothing(tmp_path, body, line, what):
     data = write_recorded_dataset(tmp_path / "rec", episodes=1, frames=60)
     before, manifest = shard_hashes(data), (data / "manifest.json").read_text()
@@ -120,9 +134,12 @@ def test_cli_bad_labels_are_one_line_exit_2(tmp_path):
     before = shard_hashes(data)
     labels = tmp_path / "bad.csv"
     labels.write_text("start,end,class\n0,2,mud\n1.5,3,road\n")
-    proc = run_label(f"data_dir={data}", f"labels={labels}", f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path)
+    proc = run_label(
+        f"data_dir={data}", f"labels={labels}", f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path
+    )
     assert proc.returncode == 2 and proc.stderr.strip() == (
-        "tools.label: error: labels=bad.csv line 3 ('1.5,3,road'): overlaps line 2 ('0,2,mud') in episode 0")
+        "tools.label: error: labels=bad.csv line 3 ('1.5,3,road'): overlaps line 2 ('0,2,mud') in episode 0"
+    )
     assert shard_hashes(data) == before and not (data / "labels").exists()
 
 
@@ -130,13 +147,21 @@ def test_cli_imports_and_refuses_a_bad_header_and_an_unknown_default(tmp_path):
     data = write_recorded_dataset(tmp_path / "rec", episodes=1, frames=30)
     labels = tmp_path / "ok.csv"
     labels.write_text("start,end,class\n0,2,mud\n")
-    proc = run_label(f"data_dir={data}", f"labels={labels}", f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path)
+    proc = run_label(
+        f"data_dir={data}", f"labels={labels}", f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path
+    )
     assert proc.returncode == 0, proc.stderr
     assert "episode 0: 10 rows labelled" in proc.stdout and "labels/episode_000000.png" in proc.stdout
-    proc = run_label(f"data_dir={data}", f"labels={labels}", "default_class=lava", f"hydra.run.dir={tmp_path / 'o2'}",
-                     cwd=tmp_path)
+    proc = run_label(
+        f"data_dir={data}",
+        f"labels={labels}",
+        "default_class=lava",
+        f"hydra.run.dir={tmp_path / 'o2'}",
+        cwd=tmp_path,
+    )
     assert proc.returncode == 2 and proc.stderr.strip() == (
-        f"tools.label: error: default_class=lava is not an event class; one of {', '.join(EVENT_CLASSES)}")
+        f"tools.label: error: default_class=lava is not an event class; one of {', '.join(EVENT_CLASSES)}"
+    )
     labels.write_text("begin,end,class\n0,2,mud\n")
     with pytest.raises(LabelError, match=r"line 1 \('begin,end,class'\): the header must be start,end,class"):
         import_labels(data, labels)
@@ -146,5 +171,7 @@ def test_a_sim_collection_is_not_relabelled(tmp_path):
     data = write_synthetic_dataset(tmp_path / "sim", episodes=1, frames=20)
     labels = tmp_path / "a.csv"
     labels.write_text("start,end,class\n0,1,mud\n")
-    with pytest.raises(DataError, match="is a tools.collect dataset .*tools.label imports labels into recorded runs"):
+    with pytest.raises(
+        DataError, match="is a tools.collect dataset .*tools.label imports labels into recorded runs"
+    ):
         import_labels(data, labels)

@@ -8,8 +8,8 @@ import threading
 import time
 
 import pytest
-
 from rover_peer import free_port, rover_and_link
+
 from vehicle_link.errors import ArmingError, LinkError
 from vehicle_link.mavlink import MavlinkVehicle
 
@@ -35,11 +35,14 @@ def test_silent_udp_times_out_naming_the_connection():
 
 
 @pytest.mark.timeout(20)
-@pytest.mark.parametrize("url, message", [
-    ("/dev/ttyNOSUCHDEVICE", "does not exist"),
-    ("udpin:127.0.0.1", "expected SCHEME:HOST:PORT"),
-    ("flight.tlog", "log file"),
-])
+@pytest.mark.parametrize(
+    "url, message",
+    [
+        ("/dev/ttyNOSUCHDEVICE", "does not exist"),
+        ("udpin:127.0.0.1", "expected SCHEME:HOST:PORT"),
+        ("flight.tlog", "log file"),
+    ],
+)
 def test_bad_connection_strings(url, message):
     with pytest.raises(LinkError, match=message):
         MavlinkVehicle(url=url).start()
@@ -51,7 +54,9 @@ def test_wrong_baud_on_a_pty_is_diagnosed():
     stop = threading.Event()
 
     def garbage() -> None:  # what a MAVLink stream looks like at the wrong baud rate
-        pattern = bytes((i * 37 + 11) % 256 for i in range(64)).replace(b"\xfd", b"\x00").replace(b"\xfe", b"\x00")
+        pattern = (
+            bytes((i * 37 + 11) % 256 for i in range(64)).replace(b"\xfd", b"\x00").replace(b"\xfe", b"\x00")
+        )
         while not stop.is_set():
             os.write(master, pattern)
             time.sleep(0.01)
@@ -71,7 +76,10 @@ def test_wrong_baud_on_a_pty_is_diagnosed():
 
 @pytest.mark.timeout(30)
 def test_vehicle_that_never_arms_reports_its_statustext():
-    with rover_and_link(peer_kwargs={"never_arm": True}, arm=True, arm_timeout_s=2.0, arm_retry_s=0.3) as (peer, vehicle):
+    with rover_and_link(peer_kwargs={"never_arm": True}, arm=True, arm_timeout_s=2.0, arm_retry_s=0.3) as (
+        peer,
+        vehicle,
+    ):
         t0 = time.monotonic()
         with pytest.raises(ArmingError, match="FAILED.*PreArm: Hardware safety switch"):
             vehicle.start()

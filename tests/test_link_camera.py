@@ -8,9 +8,9 @@ import time
 import cv2
 import numpy as np
 import pytest
+from rover_peer import wait_until
 
 from planner.planners.pursuit import PursuitPlanner
-from rover_peer import wait_until
 from vehicle_link.camera import CameraReader
 from vehicle_link.mavlink import MavlinkVehicle
 
@@ -37,11 +37,23 @@ def test_file_camera_frames_age_and_planner_stop(tmp_path):
         assert frame.shape == (24, 32, 3) and frame.dtype == np.uint8
         assert frame[..., 0].max() > 150 and frame[..., 2].max() < 60, "frames are RGB"
         assert age < 0.5
-        assert wait_until(lambda: camera.latest()[1] > 1.6, 5.0) is not None, "file ended: the frame goes stale"
+        assert wait_until(lambda: camera.latest()[1] > 1.6, 5.0) is not None, (
+            "file ended: the frame goes stale"
+        )
         planner = PursuitPlanner(goal=[30.0, 0.0], require_camera=True)
         from offroad_types import Observation
 
-        obs = Observation(image=frame, timestamp=0.0, x=0.0, y=0.0, yaw=0.0, speed=0.0, accel=np.zeros(3), gyro=np.zeros(3), image_age=camera.latest()[1])
+        obs = Observation(
+            image=frame,
+            timestamp=0.0,
+            x=0.0,
+            y=0.0,
+            yaw=0.0,
+            speed=0.0,
+            accel=np.zeros(3),
+            gyro=np.zeros(3),
+            image_age=camera.latest()[1],
+        )
         cmd, diag = planner.plan(obs)
         assert cmd.throttle == 0.0 and diag["status"] == "camera_lost"
     finally:

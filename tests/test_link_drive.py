@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
-
 from rover_peer import FIRMWARE_47, RoverPeer, free_port, wait_until
 
 REPO = Path(__file__).resolve().parent.parent
@@ -18,21 +17,38 @@ REPO = Path(__file__).resolve().parent.parent
 
 def drive(out_dir: Path, *overrides: str) -> subprocess.Popen:
     """Start tools.drive with the pursuit planner as a user would, writing into out_dir."""
-    return subprocess.Popen([sys.executable, "-m", "tools.drive", f"hydra.run.dir={out_dir}", "planner=pursuit", *overrides],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "tools.drive", f"hydra.run.dir={out_dir}", "planner=pursuit", *overrides],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def mavlink_overrides(port: int, peer: RoverPeer) -> list[str]:
     home = peer.home
-    return ["vehicle=mavlink", f"vehicle.url=udpin:127.0.0.1:{port}", "vehicle.arm=true", "vehicle.throttle_cap=1.0",
-            f"vehicle.origin={{lat:{home.lat},lon:{home.lon},alt:{home.alt}}}", "print_every_s=0.5"]
+    return [
+        "vehicle=mavlink",
+        f"vehicle.url=udpin:127.0.0.1:{port}",
+        "vehicle.arm=true",
+        "vehicle.throttle_cap=1.0",
+        f"vehicle.origin={{lat:{home.lat},lon:{home.lon},alt:{home.alt}}}",
+        "print_every_s=0.5",
+    ]
 
 
 @pytest.mark.timeout(90)
 def test_pursuit_drives_to_a_local_goal_over_mavlink(tmp_path):
     port = free_port()
     with RoverPeer(f"udpout:127.0.0.1:{port}") as peer:
-        proc = drive(tmp_path, *mavlink_overrides(port, peer), "goal=[4.0,0.0]", "duration_s=30", "planner.throttle=0.5")
+        proc = drive(
+            tmp_path,
+            *mavlink_overrides(port, peer),
+            "goal=[4.0,0.0]",
+            "duration_s=30",
+            "planner.throttle=0.5",
+        )
         out, _ = proc.communicate(timeout=60)
         assert proc.returncode == 0, out
         assert not peer.armed
@@ -65,7 +81,13 @@ def test_ctrl_c_stops_the_car_and_releases_it(tmp_path, signum):
 
 @pytest.mark.timeout(90)
 def test_drive_on_the_sim_vehicle(tmp_path):
-    proc = drive(tmp_path, "vehicle=sim", "pace=false", "duration_s=20", "vehicle.sim_overrides={max_episode_steps: 10}")
+    proc = drive(
+        tmp_path,
+        "vehicle=sim",
+        "pace=false",
+        "duration_s=20",
+        "vehicle.sim_overrides={max_episode_steps: 10}",
+    )
     out, _ = proc.communicate(timeout=80)
     assert proc.returncode == 0, out
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -92,10 +114,14 @@ def test_a_parameter_under_neither_name_is_one_line_and_exit_2(tmp_path):
     port = free_port()
     with RoverPeer(f"udpout:127.0.0.1:{port}", firmware=FIRMWARE_47) as peer:
         del peer.params["MAV_GCS_SYSID"]
-        proc = drive(tmp_path, *mavlink_overrides(port, peer), "goal=[4.0,0.0]", "vehicle.param_timeout_s=0.6")
+        proc = drive(
+            tmp_path, *mavlink_overrides(port, peer), "goal=[4.0,0.0]", "vehicle.param_timeout_s=0.6"
+        )
         out, _ = proc.communicate(timeout=60)
         assert proc.returncode == 2, out
         assert not peer.armed
     errors = [line for line in out.splitlines() if line.startswith("tools.drive: error: ")]
-    assert len(errors) == 1 and "neither MAV_GCS_SYSID nor SYSID_MYGCS" in errors[0] and "4.7.0-dev" in errors[0], out
+    assert (
+        len(errors) == 1 and "neither MAV_GCS_SYSID nor SYSID_MYGCS" in errors[0] and "4.7.0-dev" in errors[0]
+    ), out
     assert "Traceback" not in out and "run ended before driving" in out

@@ -11,8 +11,8 @@ import time
 
 import pytest
 from pymavlink import mavutil
-
 from rover_peer import drive_for, free_port, rover_and_link, wait_until
+
 from vehicle_link import watchdog as wd
 from vehicle_link.errors import LinkError
 from vehicle_link.rover import ROVER_MODES
@@ -63,7 +63,9 @@ def test_connect_arm_drive_telemetry_in_enu_and_tlog(tmp_path):
     assert types["HEARTBEAT"] == {1, 255}  # received and sent
     assert types["RC_CHANNELS_OVERRIDE"] == {255}
     assert {"GLOBAL_POSITION_INT", "ATTITUDE", "SCALED_IMU", "COMMAND_ACK", "COMMAND_LONG"} <= set(types)
-    dump = subprocess.run(["mavlogdump.py", "--types", "COMMAND_ACK", str(tlog)], capture_output=True, text=True, timeout=30)
+    dump = subprocess.run(
+        ["mavlogdump.py", "--types", "COMMAND_ACK", str(tlog)], capture_output=True, text=True, timeout=30
+    )
     assert dump.returncode == 0 and "COMMAND_ACK" in dump.stdout
 
 
@@ -87,7 +89,9 @@ def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
         assert vehicle.status().watchdog == wd.LINK_LOST and not vehicle.status().link_healthy
         last_heartbeat = vehicle.telemetry.times["HEARTBEAT"]
         first_neutral = min(o[0] for o in peer.log.overrides if o[0] > last_heartbeat and o[3] == TRIM)
-        assert first_neutral - last_heartbeat < 1.0 + 0.3, "neutral within the 1 s heartbeat timeout (+ scheduling)"
+        assert first_neutral - last_heartbeat < 1.0 + 0.3, (
+            "neutral within the 1 s heartbeat timeout (+ scheduling)"
+        )
         assert elapsed < 1.0 + 0.25 + 0.75, f"neutral {elapsed:.2f} s after the vehicle went silent"
         assert peer.rc_input(3) == TRIM
 
@@ -104,6 +108,7 @@ def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
 def freeze_when_arming(peer, seconds: float) -> threading.Thread:
     """Mute the peer (a SITL whose physics froze) `seconds` from its first arm request; returns the thread, which
     records (mute, unmute) times in its `window`."""
+
     def run() -> None:
         if wait_until(lambda: peer.log.arm_requests, 20.0) is None:
             return
@@ -123,14 +128,19 @@ def freeze_when_arming(peer, seconds: float) -> threading.Thread:
 def test_a_link_loss_while_waiting_to_arm_is_waited_out_and_the_run_drives(caplog):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     peer_kwargs = {"prearm_s": 3.0, "prearm_text": "PreArm: Accels inconsistent"}
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arm_retry_s=0.3, resume_healthy_s=0.5) as (peer, vehicle):
+    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arm_retry_s=0.3, resume_healthy_s=0.5) as (
+        peer,
+        vehicle,
+    ):
         freeze = freeze_when_arming(peer, 1.8)
         vehicle.start()
         freeze.join()
         muted, unmuted = freeze.window
         assert peer.armed and vehicle.status().watchdog == wd.WAITING, "not latched: the run can drive"
         lost = muted + 1.0 + 0.3  # heartbeat timeout, plus scheduling
-        assert not [t for t in peer.log.arm_requests if lost < t < unmuted + 0.5 - 0.05], "no arming into a lost link"
+        assert not [t for t in peer.log.arm_requests if lost < t < unmuted + 0.5 - 0.05], (
+            "no arming into a lost link"
+        )
         drive_for(vehicle, 1.0, 0.0, 0.6)
         assert peer.rc_input(3) > TRIM and peer.truth().position[0] > 0.1
     assert "before any command was sent; waiting for it before arming" in caplog.text
@@ -139,9 +149,14 @@ def test_a_link_loss_while_waiting_to_arm_is_waited_out_and_the_run_drives(caplo
 
 @pytest.mark.timeout(60)
 def test_a_link_that_stays_lost_before_arming_ends_without_arming():
-    with rover_and_link(peer_kwargs={"prearm_s": 3.0}, arm=True, arm_retry_s=0.3, connect_timeout_s=2.0) as (peer, vehicle):
+    with rover_and_link(peer_kwargs={"prearm_s": 3.0}, arm=True, arm_retry_s=0.3, connect_timeout_s=2.0) as (
+        peer,
+        vehicle,
+    ):
         freeze_when_arming(peer, 30.0)
-        with pytest.raises(LinkError, match="lost its heartbeat during start-up .*nothing was driven or armed"):
+        with pytest.raises(
+            LinkError, match="lost its heartbeat during start-up .*nothing was driven or armed"
+        ):
             vehicle.start()
         assert not peer.armed and all(o[3] in (0, TRIM) for o in peer.log.overrides)
 
@@ -181,7 +196,9 @@ def test_planner_stall_goes_neutral_and_nan_is_refused():
     with rover_and_link(arm=True, planner_deadline_s=0.3, throttle_cap=0.5) as (peer, vehicle):
         vehicle.start()
         drive_for(vehicle, 0.5, 0.0, 0.8)
-        assert peer.rc_input(3) == 1765, "throttle capped at 0.5 -> past SITL's RC3 deadzone: 1530 + 0.5 * 470"
+        assert peer.rc_input(3) == 1765, (
+            "throttle capped at 0.5 -> past SITL's RC3 deadzone: 1530 + 0.5 * 470"
+        )
         t_stall = time.monotonic()
         took = wait_until(lambda: peer.rc_input(3) == TRIM, 1.5)
         assert took is not None and took < 0.3 + 0.4
@@ -191,21 +208,30 @@ def test_planner_stall_goes_neutral_and_nan_is_refused():
         assert vehicle.command(0.0, float("inf")) is False
         assert vehicle.status().refused_commands == 2
         time.sleep(0.2)
-        assert peer.rc_input(3) == TRIM and all(o[3] == TRIM for o in peer.log.overrides if o[0] > t_stall + 0.3)
+        assert peer.rc_input(3) == TRIM and all(
+            o[3] == TRIM for o in peer.log.overrides if o[0] > t_stall + 0.3
+        )
 
         assert vehicle.command(-3.0, 0.25) is True  # clamped: full right is steer -1 -> RC1 max
         assert vehicle.status().clamped_commands == 1
-        assert wait_until(lambda: peer.rc_input(1) == 2000 and peer.rc_input(3) == 1648, 0.5) is not None  # 1530 + ceil(117.5)
+        assert (
+            wait_until(lambda: peer.rc_input(1) == 2000 and peer.rc_input(3) == 1648, 0.5) is not None
+        )  # 1530 + ceil(117.5)
 
 
 @pytest.mark.timeout(60)
 def test_failsafe_hold_and_geofence():
-    with rover_and_link(arm=True, planner_deadline_s=0.3, failsafe_hold=True, geofence_radius_m=4.0) as (peer, vehicle):
+    with rover_and_link(arm=True, planner_deadline_s=0.3, failsafe_hold=True, geofence_radius_m=4.0) as (
+        peer,
+        vehicle,
+    ):
         vehicle.start()
         drive_for(vehicle, 0.3, 0.0, 0.5)
         assert wait_until(lambda: peer.mode == ROVER_MODES["HOLD"], 1.5) is not None, "planner stall -> HOLD"
         drive_for(vehicle, 0.3, 0.0, 0.5)
-        assert wait_until(lambda: peer.mode == ROVER_MODES["MANUAL"], 1.5) is not None, "fresh commands -> back to MANUAL"
+        assert wait_until(lambda: peer.mode == ROVER_MODES["MANUAL"], 1.5) is not None, (
+            "fresh commands -> back to MANUAL"
+        )
         end = time.monotonic() + 10.0
         while vehicle.status().watchdog != wd.GEOFENCE and time.monotonic() < end:
             vehicle.command(0.0, 0.6)
@@ -219,7 +245,10 @@ def test_failsafe_hold_and_geofence():
 def test_signing_same_key_accepted(tmp_path, monkeypatch):
     key = bytes(range(32))
     monkeypatch.setenv("TEST_MAVLINK_KEY", key.hex())
-    with rover_and_link(peer_kwargs={"signing_key": key}, arm=True, signing_key_env="TEST_MAVLINK_KEY") as (peer, vehicle):
+    with rover_and_link(peer_kwargs={"signing_key": key}, arm=True, signing_key_env="TEST_MAVLINK_KEY") as (
+        peer,
+        vehicle,
+    ):
         vehicle.start()
         drive_for(vehicle, 0.5, 0.0, 0.5)
         assert peer.armed and peer.rc_input(3) == 1765
@@ -231,7 +260,12 @@ def test_signing_same_key_accepted(tmp_path, monkeypatch):
 def test_signing_wrong_key_rejected(tmp_path):
     key_file = tmp_path / "mav.key"
     key_file.write_text("correct horse battery staple")
-    with rover_and_link(peer_kwargs={"signing_key": b"\x07" * 32}, arm=True, signing_key_file=str(key_file), connect_timeout_s=2.0) as (peer, vehicle):
+    with rover_and_link(
+        peer_kwargs={"signing_key": b"\x07" * 32},
+        arm=True,
+        signing_key_file=str(key_file),
+        connect_timeout_s=2.0,
+    ) as (peer, vehicle):
         with pytest.raises(LinkError, match="signature"):
             vehicle.start()
         assert peer.log.rejected_signature > 0
@@ -240,7 +274,9 @@ def test_signing_wrong_key_rejected(tmp_path):
 
 @pytest.mark.timeout(60)
 def test_unsigned_link_rejected_by_signing_vehicle():
-    with rover_and_link(peer_kwargs={"signing_key": b"\x05" * 32}, arm=True, connect_timeout_s=2.0, ack_timeout_s=0.5) as (peer, vehicle):
+    with rover_and_link(
+        peer_kwargs={"signing_key": b"\x05" * 32}, arm=True, connect_timeout_s=2.0, ack_timeout_s=0.5
+    ) as (peer, vehicle):
         with pytest.raises(LinkError, match="acknowledged no"):
             vehicle.start()
         assert peer.log.rejected_signature > 0
@@ -252,7 +288,9 @@ def test_messages_from_other_systems_are_ignored():
     with rover_and_link() as (peer, vehicle):
         vehicle.start()
         port = int(vehicle.url.rsplit(":", 1)[1])
-        rogue = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=7, source_component=1, dialect="ardupilotmega")
+        rogue = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=7, source_component=1, dialect="ardupilotmega"
+        )
         try:
             for _ in range(5):
                 rogue.mav.heartbeat_send(10, 3, 128 | 1, 4, 4)
@@ -274,7 +312,9 @@ def test_peer_honours_sysid_my_gcs_and_rc_override_time():
 
     with RoverPeer(f"udpin:127.0.0.1:{port}", rc_override_time_s=0.5) as peer:
         for sysid, expected in ((200, None), (255, 1600)):
-            gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190, dialect="ardupilotmega")
+            gcs = mavutil.mavlink_connection(
+                f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190, dialect="ardupilotmega"
+            )
             gcs.mav.rc_channels_override_send(1, 1, 65535, 65535, 1600, *([65535] * 15))
             time.sleep(0.1)
             gcs.close()
@@ -287,7 +327,10 @@ def test_peer_honours_sysid_my_gcs_and_rc_override_time():
 @pytest.mark.timeout(60)
 def test_a_frozen_autopilot_over_tcp_goes_neutral_within_the_heartbeat_timeout():
     port = free_port(socket.SOCK_STREAM)
-    with rover_and_link(peer_url=f"tcpin:127.0.0.1:{port}", link_url=f"tcp:127.0.0.1:{port}", arm=True) as (peer, vehicle):
+    with rover_and_link(peer_url=f"tcpin:127.0.0.1:{port}", link_url=f"tcp:127.0.0.1:{port}", arm=True) as (
+        peer,
+        vehicle,
+    ):
         vehicle.start()
         drive_for(vehicle, 1.0, 0.0, 0.6)
         assert peer.rc_input(3) > TRIM

@@ -13,7 +13,6 @@ import json
 import math
 
 import pytest
-
 from test_sitl_drive import bridge, documented, drive_documented, published_world  # noqa: F401  (bridge: a fixture)
 
 AHEAD_M = 6.0
@@ -21,7 +20,11 @@ AHEAD_M = 6.0
 
 @pytest.mark.timeout(300)
 def test_documented_default_hybrid_planner_reaches_a_goal_ahead_over_mavlink(bridge, tmp_path):  # noqa: F811
-    (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if not any(a.startswith("planner=") for a in c)]
+    (command,) = [
+        c
+        for c in documented("python -m tools.drive vehicle=sitl")
+        if not any(a.startswith("planner=") for a in c)
+    ]
     start = published_world(bridge)["start"]
     goal = (start["x"] + AHEAD_M * math.cos(start["yaw"]), start["y"] + AHEAD_M * math.sin(start["yaw"]))
     # no tick deadline: on a loaded runner every tick overran 0.15 s and the planner, as designed, held the car
@@ -34,5 +37,8 @@ def test_documented_default_hybrid_planner_reaches_a_goal_ahead_over_mavlink(bri
     estimator = [d["estimator_status"] for d in driving]
     assert len(driving) >= 10 and set(estimator) <= {"warming_up", "ok", "max_iterations"}, estimator
     assert estimator.count("ok") >= len(estimator) / 2, estimator  # the window fills and the MHE converges
-    assert all(k in driving[-1] for k in ("time_estimator_s", "time_steering_s", "time_nmpc_s", "theta", "sigma_plan"))
+    assert all(
+        k in driving[-1]
+        for k in ("time_estimator_s", "time_steering_s", "time_nmpc_s", "theta", "sigma_plan")
+    )
     assert rows[-1]["status"] == "at_goal"

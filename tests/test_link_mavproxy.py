@@ -6,24 +6,42 @@ import socket
 import subprocess
 
 import pytest
-
 from rover_peer import drive_for, free_port, rover_and_link, wait_until
+
 from vehicle_link import watchdog as wd
 
 
 def start_mavproxy(tcp_port: int, udp_port: int, tmp_path) -> subprocess.Popen:
     """MAVProxy as users run it: --master to the vehicle, --out to the ground station."""
     return subprocess.Popen(
-        ["mavproxy.py", f"--master=tcp:127.0.0.1:{tcp_port}", f"--out=udp:127.0.0.1:{udp_port}",
-         "--daemon", "--non-interactive", "--default-modules=", "--state-basedir", str(tmp_path), "--source-system=254"],
-        stdout=open(tmp_path / "mavproxy.out", "w"), stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=tmp_path,
+        [
+            "mavproxy.py",
+            f"--master=tcp:127.0.0.1:{tcp_port}",
+            f"--out=udp:127.0.0.1:{udp_port}",
+            "--daemon",
+            "--non-interactive",
+            "--default-modules=",
+            "--state-basedir",
+            str(tmp_path),
+            "--source-system=254",
+        ],
+        stdout=open(tmp_path / "mavproxy.out", "w"),
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        cwd=tmp_path,
     )
 
 
 @pytest.mark.timeout(90)
 def test_drive_through_mavproxy(tmp_path):
     tcp_port, udp_port = free_port(socket.SOCK_STREAM), free_port()
-    with rover_and_link(peer_url=f"tcpin:127.0.0.1:{tcp_port}", link_url=f"udpin:127.0.0.1:{udp_port}", arm=True, connect_timeout_s=30.0, tlog=str(tmp_path / "v.tlog")) as (peer, vehicle):
+    with rover_and_link(
+        peer_url=f"tcpin:127.0.0.1:{tcp_port}",
+        link_url=f"udpin:127.0.0.1:{udp_port}",
+        arm=True,
+        connect_timeout_s=30.0,
+        tlog=str(tmp_path / "v.tlog"),
+    ) as (peer, vehicle):
         proxy = start_mavproxy(tcp_port, udp_port, tmp_path)
         try:
             vehicle.start()
@@ -32,7 +50,9 @@ def test_drive_through_mavproxy(tmp_path):
             assert peer.truth().position[0] > 1.0
             assert abs(vehicle.observe().x - peer.truth().position[0]) < 0.6
             peer.muted = True
-            took = wait_until(lambda: vehicle.status().watchdog == wd.LINK_LOST and peer.rc_input(3) == 1500, 3.0)
+            took = wait_until(
+                lambda: vehicle.status().watchdog == wd.LINK_LOST and peer.rc_input(3) == 1500, 3.0
+            )
             assert took is not None and took < 1.0 + 0.25 + 0.75
             peer.muted = False
             vehicle.stop()

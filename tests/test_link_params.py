@@ -7,11 +7,11 @@ import socket
 import time
 
 import pytest
-
 from rover_peer import FIRMWARE_46, FIRMWARE_47, drive_for, free_port, rover_and_link
 from rover_rc import ROVER_SITL_PARAMS, STEER_HIGH, THROTTLE_HIGH, control_in
-from vehicle_link.firmware import FirmwareVersion
+
 from vehicle_link.errors import LinkError
+from vehicle_link.firmware import FirmwareVersion
 from vehicle_link.mavlink import MavlinkVehicle
 from vehicle_link.pwm import ChannelMap
 
@@ -42,7 +42,14 @@ def test_a_guessed_mapping_loses_throttle_and_small_steering():
 
 
 def test_reversed_channel_and_odd_ranges_map_both_ways():
-    params = {**ROVER_SITL_PARAMS, "RC1_MIN": 1100, "RC1_TRIM": 1520, "RC1_MAX": 1900, "RC1_REVERSED": 1, "RC1_DZ": 40}
+    params = {
+        **ROVER_SITL_PARAMS,
+        "RC1_MIN": 1100,
+        "RC1_TRIM": 1520,
+        "RC1_MAX": 1900,
+        "RC1_REVERSED": 1,
+        "RC1_DZ": 40,
+    }
     channel = ChannelMap(1, 1100, 1520, 1900, reversed=True, dz=40)
     for v in (-1.0, -0.4, -0.02, 0.02, 0.4, 1.0):
         assert arrives(channel, v, params, STEER_HIGH) == pytest.approx(v, abs=0.002)
@@ -53,8 +60,17 @@ def test_reversed_channel_and_odd_ranges_map_both_ways():
 
 @pytest.mark.timeout(60)
 def test_link_drives_with_the_vehicles_mapping_and_logs_it(caplog):
-    odd = {"RC1_MIN": 1100, "RC1_TRIM": 1520, "RC1_MAX": 1900, "RC1_REVERSED": 1, "RC1_DZ": 40,
-           "RC3_MIN": 1050, "RC3_TRIM": 1480, "RC3_MAX": 1950, "RC3_DZ": 20}
+    odd = {
+        "RC1_MIN": 1100,
+        "RC1_TRIM": 1520,
+        "RC1_MAX": 1900,
+        "RC1_REVERSED": 1,
+        "RC1_DZ": 40,
+        "RC3_MIN": 1050,
+        "RC3_TRIM": 1480,
+        "RC3_MAX": 1950,
+        "RC3_DZ": 20,
+    }
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     with rover_and_link(peer_kwargs={"params": odd}, arm=True) as (peer, vehicle):
         vehicle.start()
@@ -63,7 +79,9 @@ def test_link_drives_with_the_vehicles_mapping_and_logs_it(caplog):
         assert vehicle.throttle_map == ChannelMap(3, 1050, 1480, 1950, dz=20)
         drive_for(vehicle, 1.5, steer=0.04, throttle=0.3)  # MOT_SLEWRATE 100 %/s: 0.3 within 0.3 s
         # the project's steer is positive left, ArduPilot's positive right
-        assert control_in(peer.params, 1, peer.rc_input(1), STEER_HIGH) == pytest.approx(-0.04 * STEER_HIGH, abs=5)
+        assert control_in(peer.params, 1, peer.rc_input(1), STEER_HIGH) == pytest.approx(
+            -0.04 * STEER_HIGH, abs=5
+        )
         assert peer.manual.throttle == pytest.approx(30, abs=1)
     assert "RC mapping from the vehicle: steering RC1 1100/1520/1900 dz 40 reversed" in caplog.text
     assert "SYSID_MYGCS=255" in caplog.text and "FS_GCS_ENABLE=0" in caplog.text
@@ -71,27 +89,50 @@ def test_link_drives_with_the_vehicles_mapping_and_logs_it(caplog):
 
 def test_flight_sw_version_decodes_as_ardupilot_packs_it():
     assert str(FirmwareVersion.decode(0x04070000)) == "4.7.0-dev"
-    assert FirmwareVersion.decode(0x040602FF).as_dict() == {"version": "4.6.2", "major": 4, "minor": 6, "patch": 2, "type": "official"}
+    assert FirmwareVersion.decode(0x040602FF).as_dict() == {
+        "version": "4.6.2",
+        "major": 4,
+        "minor": 6,
+        "patch": 2,
+        "type": "official",
+    }
     assert str(FirmwareVersion.decode(0x04050380)) == "4.5.3-beta"
     assert FirmwareVersion.decode(0x04070000).mav_names and not FirmwareVersion.decode(0x040602FF).mav_names
 
 
 # (firmware, answers the version request, seconds after boot before it answers parameter reads)
-GENERATIONS = [(FIRMWARE_46, True, 0.0), (FIRMWARE_47, True, 2.5), (FIRMWARE_46, False, 0.0), (FIRMWARE_47, False, 0.0)]
+GENERATIONS = [
+    (FIRMWARE_46, True, 0.0),
+    (FIRMWARE_47, True, 2.5),
+    (FIRMWARE_46, False, 0.0),
+    (FIRMWARE_47, False, 0.0),
+]
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("firmware, answers_version, param_delay_s", GENERATIONS,
-                         ids=["4.6", "4.7-slow-boot", "4.6-no-version", "4.7-no-version"])
+@pytest.mark.parametrize(
+    "firmware, answers_version, param_delay_s",
+    GENERATIONS,
+    ids=["4.6", "4.7-slow-boot", "4.6-no-version", "4.7-no-version"],
+)
 def test_the_link_reads_each_generations_names_and_drives(caplog, firmware, answers_version, param_delay_s):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
-    peer_kwargs = {"firmware": firmware, "answer_version": answers_version, "param_delay_s": param_delay_s,
-                   "params": {"RC3_TRIM": 1520}}
+    peer_kwargs = {
+        "firmware": firmware,
+        "answer_version": answers_version,
+        "param_delay_s": param_delay_s,
+        "params": {"RC3_TRIM": 1520},
+    }
     gcs_name = "MAV_GCS_SYSID" if firmware >= (4, 7) else "SYSID_MYGCS"
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, param_timeout_s=1.0, ack_timeout_s=0.5) as (peer, vehicle):
+    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, param_timeout_s=1.0, ack_timeout_s=0.5) as (
+        peer,
+        vehicle,
+    ):
         t0 = time.monotonic()
         vehicle.start()
-        assert vehicle.settings.source == "vehicle" and vehicle.throttle_map.trim == 1520, "the vehicle's mapping"
+        assert vehicle.settings.source == "vehicle" and vehicle.throttle_map.trim == 1520, (
+            "the vehicle's mapping"
+        )
         assert time.monotonic() - t0 >= param_delay_s, "waited for the booting vehicle"
         assert vehicle.settings.values[gcs_name] == 255
         other = "SYSID_MYGCS" if gcs_name == "MAV_GCS_SYSID" else "MAV_GCS_SYSID"
@@ -99,9 +140,18 @@ def test_the_link_reads_each_generations_names_and_drives(caplog, firmware, answ
         drive_for(vehicle, 0.5, 0.0, 0.3)
         assert peer.armed and peer.rc_input(3) > 1520 + 30
         version = ".".join(map(str, firmware[:3])) + ("-dev" if firmware[3] == 0 else "")
-        assert vehicle.firmware == ({"version": version, "major": firmware[0], "minor": firmware[1], "patch": firmware[2],
-                                     "type": "dev" if firmware[3] == 0 else "official", "git": "3e5f7a9c"}
-                                    if answers_version else None)
+        assert vehicle.firmware == (
+            {
+                "version": version,
+                "major": firmware[0],
+                "minor": firmware[1],
+                "patch": firmware[2],
+                "type": "dev" if firmware[3] == 0 else "official",
+                "git": "3e5f7a9c",
+            }
+            if answers_version
+            else None
+        )
     assert f"{gcs_name}=255" in caplog.text
     if answers_version:
         assert f"runs ArduPilot {version}" in caplog.text
@@ -110,25 +160,40 @@ def test_the_link_reads_each_generations_names_and_drives(caplog, firmware, answ
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("answers_version, seen", [(True, "ArduPilot 4.7.0-dev"), (False, "an unknown firmware version")],
-                         ids=["4.7", "no-version"])
+@pytest.mark.parametrize(
+    "answers_version, seen",
+    [(True, "ArduPilot 4.7.0-dev"), (False, "an unknown firmware version")],
+    ids=["4.7", "no-version"],
+)
 def test_a_parameter_under_neither_name_is_an_error_naming_both(answers_version, seen):
     peer_kwargs = {"firmware": FIRMWARE_47, "answer_version": answers_version}
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, param_timeout_s=0.6, ack_timeout_s=0.5) as (peer, vehicle):
+    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, param_timeout_s=0.6, ack_timeout_s=0.5) as (
+        peer,
+        vehicle,
+    ):
         del peer.params["MAV_GCS_SYSID"]
         with pytest.raises(LinkError) as error:
             vehicle.start()
         message = str(error.value)
         assert seen in message and "radio" not in message
-        assert ("neither MAV_GCS_SYSID nor SYSID_MYGCS" if answers_version else "neither SYSID_MYGCS nor MAV_GCS_SYSID") in message
+        assert (
+            "neither MAV_GCS_SYSID nor SYSID_MYGCS"
+            if answers_version
+            else "neither SYSID_MYGCS nor MAV_GCS_SYSID"
+        ) in message
         assert not peer.armed
 
 
 @pytest.mark.timeout(60)
 def test_a_vehicle_that_answers_no_parameter_reads_is_driven_with_the_configured_channels(caplog):
     configured = {"channel": 3, "min": 1000, "trim": 1500, "max": 2000, "dz": 30}
-    with rover_and_link(peer_kwargs={"answer_params": False}, arm=True, param_timeout_s=0.5, connect_timeout_s=1.5,
-                        throttle_channel=configured) as (peer, vehicle):
+    with rover_and_link(
+        peer_kwargs={"answer_params": False},
+        arm=True,
+        param_timeout_s=0.5,
+        connect_timeout_s=1.5,
+        throttle_channel=configured,
+    ) as (peer, vehicle):
         vehicle.start()
         assert vehicle.settings.source == "config" and vehicle.throttle_map == ChannelMap(**configured)
         drive_for(vehicle, 0.3, 0.0, 0.5)
@@ -137,18 +202,32 @@ def test_a_vehicle_that_answers_no_parameter_reads_is_driven_with_the_configured
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("params, message, firmware", [
-    ({"SYSID_MYGCS": 200}, r"SYSID_MYGCS \(MAV_GCS_SYSID from 4.7\)=200 .*set vehicle.gcs_sysid=200 or SYSID_MYGCS=255", FIRMWARE_46),
-    ({"MAV_GCS_SYSID": 200}, r"MAV_GCS_SYSID \(SYSID_MYGCS before 4.7\)=200 .*set vehicle.gcs_sysid=200 or MAV_GCS_SYSID=255", FIRMWARE_47),
-    ({"RC_OVERRIDE_TIME": 0}, "RC_OVERRIDE_TIME=0", FIRMWARE_46),
-    ({"RCMAP_THROTTLE": 2}, "RCMAP_THROTTLE=2 .*throttle_channel.channel=2", FIRMWARE_47),
-    ({"RC3_MIN": 1600}, "unusable RC3 settings", FIRMWARE_46),
-], ids=["gcs_sysid", "gcs_sysid_4.7", "overrides_off", "rcmap_4.7", "range"])
+@pytest.mark.parametrize(
+    "params, message, firmware",
+    [
+        (
+            {"SYSID_MYGCS": 200},
+            r"SYSID_MYGCS \(MAV_GCS_SYSID from 4.7\)=200 .*set vehicle.gcs_sysid=200 or SYSID_MYGCS=255",
+            FIRMWARE_46,
+        ),
+        (
+            {"MAV_GCS_SYSID": 200},
+            r"MAV_GCS_SYSID \(SYSID_MYGCS before 4.7\)=200 .*set vehicle.gcs_sysid=200 or MAV_GCS_SYSID=255",
+            FIRMWARE_47,
+        ),
+        ({"RC_OVERRIDE_TIME": 0}, "RC_OVERRIDE_TIME=0", FIRMWARE_46),
+        ({"RCMAP_THROTTLE": 2}, "RCMAP_THROTTLE=2 .*throttle_channel.channel=2", FIRMWARE_47),
+        ({"RC3_MIN": 1600}, "unusable RC3 settings", FIRMWARE_46),
+    ],
+    ids=["gcs_sysid", "gcs_sysid_4.7", "overrides_off", "rcmap_4.7", "range"],
+)
 def test_settings_that_cannot_work_are_refused_before_any_override(params, message, firmware):
     with rover_and_link(peer_kwargs={"params": params, "firmware": firmware}, arm=True) as (peer, vehicle):
         with pytest.raises(LinkError, match=message):
             vehicle.start()
-        assert not peer.armed and all(o[3] in (0, 1500) for o in peer.log.overrides), "only the stop's neutral and release"
+        assert not peer.armed and all(o[3] in (0, 1500) for o in peer.log.overrides), (
+            "only the stop's neutral and release"
+        )
 
 
 @pytest.mark.timeout(60)
@@ -164,7 +243,10 @@ def test_parameters_that_do_not_all_arrive_are_refused():
 def test_arming_waits_out_checks_that_clear_by_themselves(caplog):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     peer_kwargs = {"prearm_s": 2.5, "prearm_text": "PreArm: Accels inconsistent"}
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arm_timeout_s=1.0, arm_retry_s=0.3) as (peer, vehicle):
+    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arm_timeout_s=1.0, arm_retry_s=0.3) as (
+        peer,
+        vehicle,
+    ):
         t0 = time.monotonic()
         vehicle.start()
         assert peer.armed and time.monotonic() - t0 >= 2.0

@@ -36,7 +36,9 @@ def test_command_gate_refuses_clamps_and_caps():
     assert gate.refused == 2
     cmd = gate.check(2.0, 0.9)
     assert (cmd.steer, cmd.throttle) == (1.0, 0.4) and gate.clamped == 0 + 1
-    assert gate.check(-0.5, -1.0).throttle == -1.0 and gate.clamped == 1, "the cap limits driving, never braking"
+    assert gate.check(-0.5, -1.0).throttle == -1.0 and gate.clamped == 1, (
+        "the cap limits driving, never braking"
+    )
     assert gate.check(0.0, -3.0).throttle == -1.0 and gate.clamped == 2
 
 
@@ -72,9 +74,23 @@ def test_rover_modes_and_frames():
     assert np.allclose(frd_to_flu([0.0, 0.0, -9.81]), [0.0, 0.0, 9.81])
 
 
-def _obs(x=0.0, y=0.0, yaw=0.0, image_age=0.0, lat=None, lon=None, goal_xy=None, speed=0.0, timestamp=0.0) -> Observation:
-    return Observation(image=np.zeros((4, 4, 3), np.uint8), timestamp=timestamp, x=x, y=y, yaw=yaw, speed=speed,
-                       accel=np.zeros(3), gyro=np.zeros(3), lat=lat, lon=lon, goal_xy=goal_xy, image_age=image_age)
+def _obs(
+    x=0.0, y=0.0, yaw=0.0, image_age=0.0, lat=None, lon=None, goal_xy=None, speed=0.0, timestamp=0.0
+) -> Observation:
+    return Observation(
+        image=np.zeros((4, 4, 3), np.uint8),
+        timestamp=timestamp,
+        x=x,
+        y=y,
+        yaw=yaw,
+        speed=speed,
+        accel=np.zeros(3),
+        gyro=np.zeros(3),
+        lat=lat,
+        lon=lon,
+        goal_xy=goal_xy,
+        image_age=image_age,
+    )
 
 
 def test_pursuit_steers_to_goal_and_stops_there():
@@ -100,9 +116,16 @@ def test_pursuit_latlon_goal_uses_the_observation_fix():
 
 
 def test_pursuit_slows_then_stops_on_stale_camera():
-    planner = PursuitPlanner(goal=[50.0, 0.0], throttle=0.5, require_camera=True, image_slow_after_s=0.5, image_stop_after_s=1.5)
+    planner = PursuitPlanner(
+        goal=[50.0, 0.0], throttle=0.5, require_camera=True, image_slow_after_s=0.5, image_stop_after_s=1.5
+    )
     throttles = [planner.plan(_obs(image_age=age))[0].throttle for age in (0.1, 1.0, 1.6, math.inf)]
-    assert throttles[0] == pytest.approx(0.5) and 0.0 < throttles[1] < 0.5 and throttles[2] == 0.0 and throttles[3] == 0.0
+    assert (
+        throttles[0] == pytest.approx(0.5)
+        and 0.0 < throttles[1] < 0.5
+        and throttles[2] == 0.0
+        and throttles[3] == 0.0
+    )
     assert planner.plan(_obs(image_age=math.inf))[1]["status"] == "camera_lost"
     assert image_age_scale(1.0, 0.5, 1.5) == pytest.approx(0.5)
 
@@ -125,4 +148,6 @@ def test_pursuit_cuts_the_throttle_in_time_to_stop_and_boosts_a_stalled_car():
     stalled = PursuitPlanner(goal=[50.0, 0.0], throttle=0.3)
     throttles = [stalled.plan(_obs(timestamp=t, speed=0.0))[0].throttle for t in (0.0, 1.0, 2.0, 3.0)]
     assert throttles == pytest.approx([0.3, 0.4, 0.5, 0.6])
-    assert stalled.plan(_obs(timestamp=4.0, speed=1.0))[0].throttle == pytest.approx(0.5), "given back once moving"
+    assert stalled.plan(_obs(timestamp=4.0, speed=1.0))[0].throttle == pytest.approx(0.5), (
+        "given back once moving"
+    )

@@ -6,9 +6,9 @@ import socket
 from dataclasses import asdict
 
 import pytest
+from rover_peer import free_port, rover_and_link
 
 from offroad_types import GeoOrigin
-from rover_peer import free_port, rover_and_link
 from sim.mjpeg_server import MjpegServer
 from vehicle_link.errors import LinkError
 
@@ -21,7 +21,13 @@ def world_server():
 
     def set_world(goal, car, origin: GeoOrigin) -> None:
         doc.clear()
-        doc.update({"goal": {"x": goal[0], "y": goal[1]}, "car": {"x": car[0], "y": car[1], "yaw": 0.0}, "origin": asdict(origin)})
+        doc.update(
+            {
+                "goal": {"x": goal[0], "y": goal[1]},
+                "car": {"x": car[0], "y": car[1], "yaw": 0.0},
+                "origin": asdict(origin),
+            }
+        )
 
     try:
         yield set_world, server.url.replace("/stream.mjpg", "/world.json")
@@ -45,7 +51,9 @@ def test_a_vehicle_far_from_the_simulated_car_means_sitl_has_another_home(world_
     set_world, url = world_server
     with rover_and_link(origin=None, world_url=url) as (peer, vehicle):
         set_world((12.5, -3.0), (-40.0, 30.0), peer.home)
-        with pytest.raises(LinkError, match=r"50 m from the simulated car.*--home 47\.397742,8\.545594,488,0"):
+        with pytest.raises(
+            LinkError, match=r"50 m from the simulated car.*--home 47\.397742,8\.545594,488,0"
+        ):
             vehicle.start()
 
 
@@ -63,5 +71,7 @@ def test_a_configured_origin_other_than_the_simulators_is_refused(world_server):
 def test_no_world_server_names_the_bridge():
     url = f"http://127.0.0.1:{free_port(socket.SOCK_STREAM)}/world.json"
     with rover_and_link(origin=None, world_url=url) as (peer, vehicle):
-        with pytest.raises(LinkError, match="cannot read the world .*python -m sim.ardupilot_json.*vehicle.world_url=null"):
+        with pytest.raises(
+            LinkError, match="cannot read the world .*python -m sim.ardupilot_json.*vehicle.world_url=null"
+        ):
             vehicle.start()

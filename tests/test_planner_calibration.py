@@ -11,11 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
 
 from planner.learning.metrics import reliability, top_label_reliability
-from planner.models.calibration import QUANTILE_LEVELS, SUM_TERM, UNCERTAINTY_TERMS, Calibration, fit_calibration, quantile_table
+from planner.models.calibration import (
+    QUANTILE_LEVELS,
+    SUM_TERM,
+    UNCERTAINTY_TERMS,
+    Calibration,
+    fit_calibration,
+    quantile_table,
+)
 from planner.models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
-from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
 
 torch.set_num_threads(1)
 
@@ -49,8 +56,12 @@ def test_fit_lowers_held_out_ece_of_an_overconfident_model():
         eces = []
         for maps in (None, calibration):
             events, collision = mean_probs(test_raw, maps)
-            eces.append((reliability(collision[:, step], test_targets["collision"][:, step])["ece"],
-                         top_label_reliability(events[:, step], test_targets["event"][:, step])["ece"]))
+            eces.append(
+                (
+                    reliability(collision[:, step], test_targets["collision"][:, step])["ece"],
+                    top_label_reliability(events[:, step], test_targets["event"][:, step])["ece"],
+                )
+            )
         (coll_before, event_before), (coll_after, event_after) = eces
         assert coll_after < 0.03 < coll_before and event_after < 0.03 < event_before
     again = fit_calibration(raw, targets)
@@ -86,12 +97,18 @@ def calibrated_copy(tmp_path: Path, horizon: int = 4) -> tuple[Path, Calibration
     """The fixture checkpoint re-saved with a non-trivial calibration record."""
     ensemble, info = load_checkpoint(trained_checkpoint())
     g = torch.Generator().manual_seed(3)
-    maps = Calibration(torch.rand(horizon, generator=g) + 1.5, torch.rand(horizon, generator=g) + 0.3,
-                       torch.randn(horizon, generator=g), torch.rand(horizon, generator=g) + 0.5,
-                       torch.randn(horizon, generator=g),
-                       quantiles={"calibrated": quantile_table({t: np.ones((5, horizon)) for t in UNCERTAINTY_TERMS}),
-                                  "uncalibrated": quantile_table({t: np.zeros((5, horizon)) for t in UNCERTAINTY_TERMS})},
-                       fitted_on={"data_dir": "data/x", "split": "val"})
+    maps = Calibration(
+        torch.rand(horizon, generator=g) + 1.5,
+        torch.rand(horizon, generator=g) + 0.3,
+        torch.randn(horizon, generator=g),
+        torch.rand(horizon, generator=g) + 0.5,
+        torch.randn(horizon, generator=g),
+        quantiles={
+            "calibrated": quantile_table({t: np.ones((5, horizon)) for t in UNCERTAINTY_TERMS}),
+            "uncalibrated": quantile_table({t: np.zeros((5, horizon)) for t in UNCERTAINTY_TERMS}),
+        },
+        fitted_on={"data_dir": "data/x", "split": "val"},
+    )
     ensemble.set_calibration(maps, apply=False)
     return save_checkpoint(tmp_path / "calibrated.pt", ensemble, info), maps
 
@@ -108,7 +125,10 @@ def test_record_round_trips_and_predictions_apply_it_per_member(tmp_path):
     assert ensemble.uncertainty_quantiles["levels"] == list(QUANTILE_LEVELS)
     assert ensemble.uncertainty_quantiles["collision_mi"] == [[1.0] * 4] * 4
     original, _ = load_checkpoint(trained_checkpoint())
-    assert all(torch.equal(a, b) for a, b in zip(ensemble.stacked_state().values(), original.stacked_state().values()))
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(ensemble.stacked_state().values(), original.stacked_state().values())
+    )
 
     image = np.random.default_rng(0).integers(0, 256, (72, 128, 3), dtype=np.uint8)
     actions = torch.rand(6, 4, 2)
@@ -116,11 +136,15 @@ def test_record_round_trips_and_predictions_apply_it_per_member(tmp_path):
     encoded = ensemble.predict_encoded(ensemble.encode(image), actions)
     uncalibrated = plain.predict(image, actions)
     assert calibrated.collision.shape == uncalibrated.collision.shape == (3, 6, 4)
-    assert torch.allclose(calibrated.collision, encoded.collision) and torch.allclose(calibrated.event_probs, encoded.event_probs)
+    assert torch.allclose(calibrated.collision, encoded.collision) and torch.allclose(
+        calibrated.event_probs, encoded.event_probs
+    )
     raw = plain(ensemble._model_input(image).unsqueeze(0), actions)
     member = torch.sigmoid(raw["collision_logit"] * maps.collision_scale + maps.collision_bias)
     assert torch.allclose(calibrated.collision, member, atol=1e-6)
-    assert torch.allclose(calibrated.event_probs, (raw["event_logits"] / maps.event_temperature[:, None]).softmax(-1), atol=1e-6)
+    assert torch.allclose(
+        calibrated.event_probs, (raw["event_logits"] / maps.event_temperature[:, None]).softmax(-1), atol=1e-6
+    )
     assert not torch.allclose(calibrated.collision, uncalibrated.collision)
     assert torch.allclose(calibrated.disp_mean, uncalibrated.disp_mean)
     ensemble.calibrated = False
@@ -146,7 +170,9 @@ def test_a_record_of_another_horizon_is_a_checkpoint_error(tmp_path):
     payload = torch.load(path, weights_only=True)
     payload["calibration"]["collision_bias"] = torch.zeros(7)
     torch.save(payload, tmp_path / "bad.pt")
-    with pytest.raises(CheckpointError, match=r"collision_bias has shape \(7,\), the model's horizon needs \(4,\)"):
+    with pytest.raises(
+        CheckpointError, match=r"collision_bias has shape \(7,\), the model's horizon needs \(4,\)"
+    ):
         load_checkpoint(tmp_path / "bad.pt")
     payload["calibration"]["collision_bias"] = torch.zeros(4)
     del payload["calibration"]["event_temperature"]
@@ -168,9 +194,19 @@ def test_tool_fits_on_the_validation_episodes_and_writes_the_calibrated_checkpoi
     assert set(ensemble.uncertainty_quantiles) == {"levels", *UNCERTAINTY_TERMS, SUM_TERM}
     report = json.loads((out / "calibration.json").read_text())["models"]["transformer H4"]
     for head in ("collision", "bumpy", "event"):
-        assert len(report["before"]["per_step"][f"{head}_ece"]) == len(report["after"]["per_step"][f"{head}_ece"]) == 4
-    assert "ECE step 0" in (out / "calibration.md").read_text() and (out / "calibration.png").stat().st_size > 1000
-    assert json.loads((out / "metrics.json").read_text())["models"]["transformer H4"]["calibration"]["fitted_on"] == fit
+        assert (
+            len(report["before"]["per_step"][f"{head}_ece"])
+            == len(report["after"]["per_step"][f"{head}_ece"])
+            == 4
+        )
+    assert (
+        "ECE step 0" in (out / "calibration.md").read_text()
+        and (out / "calibration.png").stat().st_size > 1000
+    )
+    assert (
+        json.loads((out / "metrics.json").read_text())["models"]["transformer H4"]["calibration"]["fitted_on"]
+        == fit
+    )
 
 
 @pytest.mark.timeout(300)
@@ -182,10 +218,16 @@ def test_calibration_data_without_the_validation_episodes_is_one_line_naming_the
         (partial / "shards" / f"episode_{index:06d}.h5").unlink()
     proc = evaluate_model_tool(tmp_path / "a", "calibrate=true", f"calibration_dir={partial}")
     assert proc.returncode == 2
-    assert proc.stderr.strip().startswith(f"tools.evaluate_model: error: calibration_dir={partial} lacks {len(val)} of")
+    assert proc.stderr.strip().startswith(
+        f"tools.evaluate_model: error: calibration_dir={partial} lacks {len(val)} of"
+    )
     assert len(proc.stderr.strip().splitlines()) == 1
-    other = evaluate_model_tool(tmp_path / "b", "calibrate=true", f"data_dir={shared_dataset('ood')}", "split=all")
-    assert other.returncode == 2 and "error: data_dir=" in other.stderr and "validation episodes" in other.stderr
+    other = evaluate_model_tool(
+        tmp_path / "b", "calibrate=true", f"data_dir={shared_dataset('ood')}", "split=all"
+    )
+    assert (
+        other.returncode == 2 and "error: data_dir=" in other.stderr and "validation episodes" in other.stderr
+    )
 
 
 def test_the_fit_reads_some_parts_of_the_training_collection(tmp_path):
@@ -200,11 +242,22 @@ def test_the_fit_reads_some_parts_of_the_training_collection(tmp_path):
         part = tmp_path / "parts" / f"part_{index}"
         (part / "shards").mkdir(parents=True)
         shutil.copy(source / "shards" / f"episode_{index:06d}.h5", part / "shards")
-        (part / "manifest.json").write_text(json.dumps(
-            {**manifest, "episodes": 1, "part": {"index": index, "count": count, "dataset_episodes": count}}))
-    ensemble, _, calibration = fit_checkpoint_calibration(trained_checkpoint(), tmp_path / "parts", key="calibration_dir")
+        (part / "manifest.json").write_text(
+            json.dumps(
+                {
+                    **manifest,
+                    "episodes": 1,
+                    "part": {"index": index, "count": count, "dataset_episodes": count},
+                }
+            )
+        )
+    ensemble, _, calibration = fit_checkpoint_calibration(
+        trained_checkpoint(), tmp_path / "parts", key="calibration_dir"
+    )
     assert calibration.fitted_on["episodes"] == val and not ensemble.calibrated
     assert ensemble.uncertainty_quantiles["levels"] == list(QUANTILE_LEVELS)
     shutil.rmtree(tmp_path / "parts" / f"part_{val[0]}")
-    with pytest.raises(ValueError, match=rf"calibration_dir=.* lacks 1 of the checkpoint's {len(val)} validation episodes"):
+    with pytest.raises(
+        ValueError, match=rf"calibration_dir=.* lacks 1 of the checkpoint's {len(val)} validation episodes"
+    ):
         fit_checkpoint_calibration(trained_checkpoint(), tmp_path / "parts", key="calibration_dir")

@@ -5,15 +5,23 @@ import pytest
 import torch
 
 from offroad_types import EVENT_CLASSES
-from planner.models.checkpoint import CheckpointError, camera_differences, check_camera, load_checkpoint, save_checkpoint
-from planner.models.ensemble import Ensemble, Normalization
+from planner.models.checkpoint import (
+    CheckpointError,
+    camera_differences,
+    check_camera,
+    load_checkpoint,
+    save_checkpoint,
+)
 from planner.models.config import ModelConfig
+from planner.models.ensemble import Ensemble, Normalization
 
 torch.set_num_threads(2)
 
 
 def make(horizon=6, size=3):
-    norm = Normalization((0.4, 0.5, 0.3), (0.2, 0.25, 0.2), torch.linspace(0.1, 2.0, horizon * 2).view(horizon, 2))
+    norm = Normalization(
+        (0.4, 0.5, 0.3), (0.2, 0.25, 0.2), torch.linspace(0.1, 2.0, horizon * 2).view(horizon, 2)
+    )
     return Ensemble(ModelConfig(horizon=horizon, image_size=(24, 40)), size=size, seed=4, normalization=norm)
 
 
@@ -54,7 +62,10 @@ def test_clear_errors(tmp_path):
     torch.save({**payload, "weights": weights}, tmp_path / "shape.pt")
     with pytest.raises(CheckpointError, match="weight shapes differ"):
         load_checkpoint(tmp_path / "shape.pt")
-    torch.save({**payload, "weights": {k: v for k, v in payload["weights"].items() if k != name}}, tmp_path / "names.pt")
+    torch.save(
+        {**payload, "weights": {k: v for k, v in payload["weights"].items() if k != name}},
+        tmp_path / "names.pt",
+    )
     with pytest.raises(CheckpointError, match="weight names differ"):
         load_checkpoint(tmp_path / "names.pt")
     bad_norm = {**payload["normalization"], "disp_scale": torch.ones(3, 2)}
@@ -71,13 +82,27 @@ def test_default_five_member_checkpoint_is_a_few_mb(tmp_path, kind):
 
 
 def test_camera_record_is_compared_by_geometry():
-    trained = {"width": 128, "height": 72, "fov_h_deg": 100.0, "height_m": 0.3, "forward_m": 0.3,
-               "tilt_down_deg": 12.0, "far_m": 35.0, "noise_std": 2.0}
+    trained = {
+        "width": 128,
+        "height": 72,
+        "fov_h_deg": 100.0,
+        "height_m": 0.3,
+        "forward_m": 0.3,
+        "tilt_down_deg": 12.0,
+        "far_m": 35.0,
+        "noise_std": 2.0,
+    }
     assert camera_differences(trained, dict(trained, noise_std=5.0, far_m=20.0)) == {}  # not geometry
-    assert camera_differences(None, trained) == {} and camera_differences(trained, None) == {}  # unknown: unchecked
+    assert (
+        camera_differences(None, trained) == {} and camera_differences(trained, None) == {}
+    )  # unknown: unchecked
     assert camera_differences(trained, dict(trained, fov_h_deg=120)) == {"fov_h_deg": (100.0, 120)}
     unmounted = {k: v for k, v in trained.items() if k not in ("height_m", "forward_m", "tilt_down_deg")}
-    assert camera_differences(trained, unmounted) == {}  # a recorded run's camera names no mounting: unchecked
+    assert (
+        camera_differences(trained, unmounted) == {}
+    )  # a recorded run's camera names no mounting: unchecked
     assert camera_differences(trained, dict(unmounted, width=320)) == {"width": (128, 320)}
-    with pytest.raises(CheckpointError, match=r"another camera than the robot.*sensors.camera.tilt_down_deg=12.0"):
+    with pytest.raises(
+        CheckpointError, match=r"another camera than the robot.*sensors.camera.tilt_down_deg=12.0"
+    ):
         check_camera(trained, dict(trained, tilt_down_deg=20.0), "the robot")

@@ -7,14 +7,14 @@ import h5py
 import numpy as np
 import pytest
 import torch
+from planner_fixtures import shared_dataset, write_synthetic_dataset
 from torch.utils.data import DataLoader
 
 from planner.learning.data import WindowDataset, WindowSpec
-from planner.models.images import to_model_input
 from planner.learning.shards import DataError, Episode, load_dataset
 from planner.learning.splits import bootstrap_counts, split_episodes
 from planner.learning.windows import make_window, valid_strides
-from planner_fixtures import shared_dataset, write_synthetic_dataset
+from planner.models.images import to_model_input
 
 torch.set_num_threads(2)
 
@@ -30,9 +30,17 @@ def straight_episode(rows=30, yaw=math.pi / 2, collision=False) -> Episode:
     coll = np.zeros(rows, np.uint8)
     if collision:
         coll[-1] = 1
-    return Episode(path=None, index=0, world_seed=0, actions=actions, event=(t % 9).astype(np.int64),
-                   collision=coll, bumpy=(t % 4 == 0).astype(np.uint8), pose=pose,
-                   speed=(0.1 * t).astype(np.float32))
+    return Episode(
+        path=None,
+        index=0,
+        world_seed=0,
+        actions=actions,
+        event=(t % 9).astype(np.int64),
+        collision=coll,
+        bumpy=(t % 4 == 0).astype(np.uint8),
+        pose=pose,
+        speed=(0.1 * t).astype(np.float32),
+    )
 
 
 def test_window_targets_are_rows_t_plus_jk_in_start_frame():
@@ -65,7 +73,9 @@ def test_a_stride_takes_the_event_by_the_sims_priority_over_all_its_frames():
     assert priority["event"].tolist() == [E["human"], E["jump"], E["road"], E["other_obstacle"]]
     last = make_window(ep, start=0, stride=3, horizon=4, max_stride=3, label_rule="last_frame")
     assert last["event"].tolist() == [E["tree"], E["grass"], E["road"], E["grass"]]
-    assert make_window(ep, start=0, stride=1, horizon=4, max_stride=3)["event"].tolist() == event[1:5].tolist()
+    assert (
+        make_window(ep, start=0, stride=1, horizon=4, max_stride=3)["event"].tolist() == event[1:5].tolist()
+    )
 
 
 def test_an_unknown_label_rule_is_refused():
@@ -130,7 +140,9 @@ def test_two_frames_stack_the_image_gap_strides_earlier_and_share_the_jitter(gap
         pos, start, _ = (int(v) for v in plain.index[i])
         stride = int(item["stride"])
         with h5py.File(info.episodes[pos].path) as f:
-            now, earlier = (to_model_input(f["images"][row], (48, 80)) for row in (start, max(start - gap * stride, 0)))
+            now, earlier = (
+                to_model_input(f["images"][row], (48, 80)) for row in (start, max(start - gap * stride, 0))
+            )
         assert torch.equal(item["image"], torch.cat([now, earlier]))
         assert np.isclose(float(item["speed"]), info.episodes[pos].speed[start] * stride / 3)
     # window 0 starts at row 0: its earlier frame is the image itself, and jitter keeps the two equal

@@ -39,7 +39,9 @@ def assert_same(a: Prediction, b: Prediction) -> None:
 @pytest.mark.parametrize("frames,speed_input", [(1, False), (2, False), (1, True), (2, True)])
 @pytest.mark.parametrize("state_tokens", [1, 4])
 def test_predict_through_the_encoded_image_equals_the_plain_path(kind, frames, speed_input, state_tokens):
-    cfg = ModelConfig(kind=kind, horizon=7, frames=frames, speed_input=speed_input, state_tokens=state_tokens, **SMALL)
+    cfg = ModelConfig(
+        kind=kind, horizon=7, frames=frames, speed_input=speed_input, state_tokens=state_tokens, **SMALL
+    )
     ens = Ensemble(cfg, size=3, seed=2).eval()
     image, previous = camera(0), camera(1) if frames == 2 else None
     speed = 0.6 if speed_input else None
@@ -52,7 +54,9 @@ def test_predict_through_the_encoded_image_equals_the_plain_path(kind, frames, s
 
 def test_the_shipped_checkpoint_predicts_as_the_plain_path():
     ens, _ = load_checkpoint(SHIPPED)
-    actions = torch.from_numpy(np.random.default_rng(3).uniform([-1, 0], [1, 1], (64, ens.cfg.horizon, 2))).float()
+    actions = torch.from_numpy(
+        np.random.default_rng(3).uniform([-1, 0], [1, 1], (64, ens.cfg.horizon, 2))
+    ).float()
     assert_same(ens.predict(camera(2), actions), plain(ens, camera(2), actions))
 
 
@@ -87,7 +91,9 @@ def test_one_member_with_plain_weights_decodes_the_same_way(kind):
     actions = torch.rand(6, 5, 2)
     with torch.no_grad():
         full = member.decoder(state.expand(6, -1), actions)
-        split = member.decoder.decode(member.decoder.prepare(state[None]), actions[None])  # a group of one member
+        split = member.decoder.decode(
+            member.decoder.prepare(state[None]), actions[None]
+        )  # a group of one member
     for name in full:
         torch.testing.assert_close(split[name][0], full[name], rtol=1e-5, atol=1e-5)
 
@@ -110,16 +116,29 @@ def test_predict_encoded_rejects_actions_of_another_horizon():
 
 
 def test_the_bench_suite_reports_the_fast_path_rows():
-    rows = bench_models.run({"kinds": [], "members": 2, "repeats": 1, "rounds": 1, "threads": 2,
-                             "fast_path": {"horizons": [10, 6], "candidates": [4, 8], "threads": [1], "matmul_size": 64}})
+    rows = bench_models.run(
+        {
+            "kinds": [],
+            "members": 2,
+            "repeats": 1,
+            "rounds": 1,
+            "threads": 2,
+            "fast_path": {"horizons": [10, 6], "candidates": [4, 8], "threads": [1], "matmul_size": 64},
+        }
+    )
     by_name = {r["name"]: r for r in rows}
     for h in (10, 6):
         prefix = f"fast_path/H{h}/threads1"
         for n in (4, 8):
-            plain, cached = by_name[f"{prefix}/plain_predict/N{n}"], by_name[f"{prefix}/encode_and_predict_encoded/N{n}"]
+            plain, cached = (
+                by_name[f"{prefix}/plain_predict/N{n}"],
+                by_name[f"{prefix}/encode_and_predict_encoded/N{n}"],
+            )
             assert by_name[f"{prefix}/cache_speedup/N{n}"]["value"] == plain["value"] / cached["value"]
         flops = [by_name[f"{prefix}/predict_encoded_flop_rate/N{n}"]["mflop_per_call"] for n in (4, 8)]
-        assert flops[1] == pytest.approx(2 * flops[0], rel=1e-6)  # the decoder's work is linear in the candidates
+        assert flops[1] == pytest.approx(
+            2 * flops[0], rel=1e-6
+        )  # the decoder's work is linear in the candidates
         assert f"{prefix}/encode" in by_name and f"{prefix}/attention_sdpa_vs_cached/N8" in by_name
     assert "H10 checkpoint" in by_name["fast_path/H10/threads1/encode"]["setup"]
     assert not any("compile" in name for name in by_name)

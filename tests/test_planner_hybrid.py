@@ -12,12 +12,11 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
+from planner_fixtures import drive_scene
 
 from offroad_types import Command
 from sim.layout import HumanPath, Layout, Obstacle, Road
 from sim.simulator import OffroadSim
-
-from planner_fixtures import drive_scene
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "transformer_h10.pt"
@@ -62,16 +61,22 @@ def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):
     sim = OffroadSim(empty_world_cfg, "default")
     try:
         sim.add_world(11, crossing_scene())
-        reason, hit, log = drive(sim, hybrid("deadline_s=null"), 250)  # lockstep: the machine's speed must not matter
+        reason, hit, log = drive(
+            sim, hybrid("deadline_s=null"), 250
+        )  # lockstep: the machine's speed must not matter
     finally:
         sim.close()
     assert (reason, hit) in (("goal", None),), f"ended {reason}, hit {hit}"
     assert min(d["human_m"] for d in log) < 1.5  # the person crossed the car's way as it passed
     statuses = {d["status"] for d in log[:-1]}
-    assert statuses <= {"driving", "braking", "creeping"}, statuses  # no safe stop; slowing for the person is fine
+    assert statuses <= {"driving", "braking", "creeping"}, (
+        statuses
+    )  # no safe stop; slowing for the person is fine
     driving = log[:-1]
     assert {"time_estimator_s", "time_steering_s", "time_nmpc_s", "speed_plan", "theta"} <= set(driving[0])
-    assert driving[0]["sigma_reference"] == "checkpoint", "the shipped model's own quantiles, not the fallback"
+    assert driving[0]["sigma_reference"] == "checkpoint", (
+        "the shipped model's own quantiles, not the fallback"
+    )
 
 
 def _observations(sim: OffroadSim, count: int) -> list:
@@ -120,13 +125,16 @@ def test_an_overrun_of_the_deadline_gives_the_safe_command(empty_world_cfg):
     assert "deadline" in diagnostics["reason"]
 
 
-@pytest.mark.parametrize("override, message", [
-    ("planner.horizon=20", "predicts 10 steps"),
-    ("planner.stride=4", "planner.stride must be in 1..3"),
-    ("planner.uncertainty=[entropy]", "planner.uncertainty must name"),
-    ("planner.dynamics=/nonexistent/dynamics.yaml", "not found"),
-    ("planner.optimizer._target_=planner.control.optimizers.NoSuchOptimizer", "NoSuchOptimizer"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("planner.horizon=20", "predicts 10 steps"),
+        ("planner.stride=4", "planner.stride must be in 1..3"),
+        ("planner.uncertainty=[entropy]", "planner.uncertainty must name"),
+        ("planner.dynamics=/nonexistent/dynamics.yaml", "not found"),
+        ("planner.optimizer._target_=planner.control.optimizers.NoSuchOptimizer", "NoSuchOptimizer"),
+    ],
+)
 def test_bad_planner_configs_are_refused_before_driving(override, message):
     with pytest.raises(Exception) as info:
         hybrid(override)
@@ -146,10 +154,23 @@ def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         planner = instantiate(compose("drive", ["planner=badgr"]).planner)
     assert planner.ensemble.cfg.kind == "lstm" and planner.horizon == 10 and planner.ensemble.size == 5
-    proc = subprocess.run([sys.executable, "-m", "tools.drive", "planner=badgr", "pace=false", "print_every_s=0",
-                           "deadline_s=null",  # lockstep: a loaded machine must not turn ticks into safe stops
-                           "vehicle.sim_overrides={max_episode_steps: 10}", f"hydra.run.dir={tmp_path}"],
-                          cwd=CONF.parent, capture_output=True, text=True, timeout=100)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.drive",
+            "planner=badgr",
+            "pace=false",
+            "print_every_s=0",
+            "deadline_s=null",  # lockstep: a loaded machine must not turn ticks into safe stops
+            "vehicle.sim_overrides={max_episode_steps: 10}",
+            f"hydra.run.dir={tmp_path}",
+        ],
+        cwd=CONF.parent,
+        capture_output=True,
+        text=True,
+        timeout=100,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
     driving = [r for r in rows if r["diagnostics"]["status"] == "driving"]
@@ -157,18 +178,39 @@ def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
     assert any(r["command"]["throttle"] > 0 for r in driving)
 
 
-@pytest.mark.parametrize("override, message", [
-    ("planner.horizon=20", "tools.drive: error: planner: planner.horizon is 20 but the checkpoint"),
-    ("planner.optimizer._target_=planner.control.optimizers.Nope", "tools.drive: error: planner: Error locating target"),
-    ("planner.nmpc.beta_sigma=-1", "tools.drive: error: planner: nmpc beta_sigma must be >= 0"),
-    ("planner.stop_rule.threshold=1.5", "tools.drive: error: planner: planner.safety.stop_threshold must be in (0, 1)"),
-    ("planner.risk.kappa=-1", "tools.drive: error: planner: planner.safety.kappa must be >= 0"),
-    ("planner.stop_rule.brake_decel_mps2=0", "tools.drive: error: planner: planner.safety.brake_decel_mps2 must be > 0"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("planner.horizon=20", "tools.drive: error: planner: planner.horizon is 20 but the checkpoint"),
+        (
+            "planner.optimizer._target_=planner.control.optimizers.Nope",
+            "tools.drive: error: planner: Error locating target",
+        ),
+        ("planner.nmpc.beta_sigma=-1", "tools.drive: error: planner: nmpc beta_sigma must be >= 0"),
+        (
+            "planner.stop_rule.threshold=1.5",
+            "tools.drive: error: planner: planner.safety.stop_threshold must be in (0, 1)",
+        ),
+        ("planner.risk.kappa=-1", "tools.drive: error: planner: planner.safety.kappa must be >= 0"),
+        (
+            "planner.stop_rule.brake_decel_mps2=0",
+            "tools.drive: error: planner: planner.safety.brake_decel_mps2 must be > 0",
+        ),
+    ],
+)
 def test_tools_drive_refuses_a_bad_hybrid_config_in_one_line(tmp_path, override, message):
-    proc = subprocess.run([sys.executable, "-m", "tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}"],
-                          capture_output=True, text=True, timeout=120, cwd=CONF.parent)
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=CONF.parent,
+    )
     assert proc.returncode == 2, proc.stderr[-1500:]
-    errors = [line for line in proc.stderr.splitlines() if line.strip() and not line.startswith("pybullet build time")]
+    errors = [
+        line
+        for line in proc.stderr.splitlines()
+        if line.strip() and not line.startswith("pybullet build time")
+    ]
     assert len(errors) == 1 and message in errors[0], errors  # one line, no traceback
     assert not (tmp_path / "drive.jsonl").exists()  # refused before the car moved

@@ -17,4 +17,6 @@ def test_planner_never_imports_sim_or_vehicle_link():
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
             for name in names:
-                assert name.split(".")[0] not in ("sim", "vehicle_link"), f"{path.relative_to(PLANNER)} imports {name}"
+                assert name.split(".")[0] not in ("sim", "vehicle_link"), (
+                    f"{path.relative_to(PLANNER)} imports {name}"
+                )

@@ -7,8 +7,16 @@ import numpy as np
 import pytest
 
 from planner.learning.metrics import (
-    auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
-    macro_f1_of_confusions, paired_f1_difference, per_class_f1, reliability,
+    auroc,
+    bootstrap_macro_f1,
+    classification_report,
+    confusion_matrix,
+    group_confusions,
+    grouped_bootstrap_ci,
+    macro_f1_of_confusions,
+    paired_f1_difference,
+    per_class_f1,
+    reliability,
 )
 
 
@@ -80,7 +88,9 @@ def test_group_confusions_add_up_and_give_classification_reports_macro_f1():
     assert list(ids) == sorted(set(groups)) and per_group.shape == (len(ids), 9, 9)
     assert np.array_equal(per_group.sum(0), confusion_matrix(true, pred, 9))
     assert np.array_equal(per_group[1], confusion_matrix(true[groups == ids[1]], pred[groups == ids[1]], 9))
-    assert macro_f1_of_confusions(per_group.sum(0)) == pytest.approx(classification_report(true, pred, 9)["macro_f1"])
+    assert macro_f1_of_confusions(per_group.sum(0)) == pytest.approx(
+        classification_report(true, pred, 9)["macro_f1"]
+    )
 
 
 def test_bootstrap_macro_f1_brackets_the_value_and_narrows_with_more_groups():
@@ -88,7 +98,9 @@ def test_bootstrap_macro_f1_brackets_the_value_and_narrows_with_more_groups():
     widths = []
     for groups in (10, 200):
         true = rng.integers(0, 9, groups * 50)
-        _, per_group = group_confusions(true, _noisy_predictions(true, 0.3, rng), np.arange(true.size) // 50, 9)
+        _, per_group = group_confusions(
+            true, _noisy_predictions(true, 0.3, rng), np.arange(true.size) // 50, 9
+        )
         f1, low, high = bootstrap_macro_f1(per_group)
         assert low < f1 < high
         widths.append(high - low)

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
+from planner.models.config import ModelConfig
 from planner.models.ensemble import Ensemble
 from planner.models.images import to_model_input
-from planner.models.config import ModelConfig
 
 torch.set_num_threads(2)
 SMALL = dict(image_size=(24, 40), conv_channels=(8, 16, 16))
@@ -133,8 +133,6 @@ def test_predict_rejects_wrong_action_shape():
         ens.predict(np.zeros((72, 128, 3), np.uint8), torch.rand(4, 6, 2))
 
 
-
-
 def test_lstm_initial_state_depends_on_the_embedding_direction_not_its_magnitude():
     """Image embeddings are unnormalised (about 10 in magnitude on trained sim models); an
     un-normalised tanh initial state saturated on them and the LSTM stopped seeing the image."""
@@ -170,7 +168,9 @@ def test_conv_depth_deepens_the_encoder_and_keeps_the_feature_map():
     convs = [m for m in deep.base.encoder.conv if isinstance(m, torch.nn.Conv2d)]
     assert len(convs) == 3 * len(SMALL["conv_channels"])
     assert [c.stride[0] for c in convs] == [2, 1, 1] * len(SMALL["conv_channels"])
-    assert deep.base.encoder.proj.in_features == shallow.base.encoder.proj.in_features  # same feature map size
+    assert (
+        deep.base.encoder.proj.in_features == shallow.base.encoder.proj.in_features
+    )  # same feature map size
 
 
 def test_conv_depth_blocks_are_residual_so_zeroed_ones_leave_the_shallow_encoder():

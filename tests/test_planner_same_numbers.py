@@ -19,7 +19,9 @@ def same(a, b) -> bool:
     """Exact equality of commands and diagnostics: arrays by value, dtype and shape, NaN equal to NaN."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
-        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+        return (
+            a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+        )
     if isinstance(a, dict):
         return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
     if isinstance(a, (list, tuple)):
@@ -34,7 +36,9 @@ def test_into_bounds_maps_every_row_as_cma_does():
     transform = BoxConstraintsLinQuadTransformation([[-1.0, 1.0]])
     for _ in range(300):
         rows, n = int(rng.integers(1, 70)), int(rng.integers(1, 25))
-        population = rng.standard_normal((rows, n)) * rng.choice([0.1, 1.0, 3.0, 30.0]) + rng.choice([0.0, 0.9])
+        population = rng.standard_normal((rows, n)) * rng.choice([0.1, 1.0, 3.0, 30.0]) + rng.choice(
+            [0.0, 0.9]
+        )
         expected = [np.asarray(transform(x, True)) for x in population]
         got = into_bounds(transform, population)
         assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(expected, got))
@@ -73,28 +77,45 @@ def test_hybrid_planner_commands_and_diagnostics_equal_the_plain_paths(monkeypat
     stacked Bernoulli MI."""
     from hydra.utils import instantiate
 
-    from planner.models.uncertainty import categorical_mi
     from planner.models import ensemble
+    from planner.models.uncertainty import categorical_mi
 
     observations = sim_observations(0, 40)
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
-        node = compose("drive", [f"checkpoint={ROOT / 'models/transformer_h10.pt'}", "planner=hybrid", "deadline_s=null",
-                                 f"planner.dynamics={_dynamics_file()}", "planner.threads=1"]).planner
+        node = compose(
+            "drive",
+            [
+                f"checkpoint={ROOT / 'models/transformer_h10.pt'}",
+                "planner=hybrid",
+                "deadline_s=null",
+                f"planner.dynamics={_dynamics_file()}",
+                "planner.threads=1",
+            ],
+        ).planner
 
     def drive() -> list:
         planner = instantiate(node)
         ticks = []
         for observation in observations:
             command, diagnostics = planner.plan(observation)
-            ticks.append(((command.steer, command.throttle),
-                          {k: v for k, v in diagnostics.items() if not k.startswith("time_")}))
+            ticks.append(
+                (
+                    (command.steer, command.throttle),
+                    {k: v for k, v in diagnostics.items() if not k.startswith("time_")},
+                )
+            )
         return ticks
 
     fast = drive()
-    assert {d["status"] for _, d in fast} - {"safe_stop"}, "the planner must drive for the comparison to mean anything"
+    assert {d["status"] for _, d in fast} - {"safe_stop"}, (
+        "the planner must drive for the comparison to mean anything"
+    )
     monkeypatch.setattr(optimizers, "_BatchedCMA", cma.CMAEvolutionStrategy)
-    monkeypatch.setitem(ensemble.UNCERTAINTY_TERMS, "collision_mi",
-                        lambda p: categorical_mi(torch.stack([p.collision, 1.0 - p.collision], dim=-1)))
+    monkeypatch.setitem(
+        ensemble.UNCERTAINTY_TERMS,
+        "collision_mi",
+        lambda p: categorical_mi(torch.stack([p.collision, 1.0 - p.collision], dim=-1)),
+    )
     plain = drive()
     assert [i for i, (a, b) in enumerate(zip(fast, plain)) if not same(a, b)] == []
 

@@ -9,16 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from planner_fixtures import trained_checkpoint
 
 from offroad_types import NEUTRAL, Observation
 from planner.planners.frame_history import FrameHistory
 from planner.planners.sampling import ARCS, SamplingPlanner
-from planner_fixtures import trained_checkpoint
 
 torch.set_num_threads(1)
 
 
-def observation(seed: int = 0, x: float = 0.0, yaw: float = 0.0, image_age: float = 0.0, image=True) -> Observation:
+def observation(
+    seed: int = 0, x: float = 0.0, yaw: float = 0.0, image_age: float = 0.0, image=True
+) -> Observation:
     rng = np.random.default_rng(seed)
     frame = rng.integers(0, 256, (72, 128, 3), dtype=np.uint8) if image else None
     return Observation(frame, 0.0, x, 0.0, yaw, 1.0, np.zeros(3), np.zeros(3), image_age=image_age)
@@ -74,12 +76,15 @@ def test_refuses_bad_settings(tmp_path):
 
 def test_an_event_cost_adds_the_mean_predicted_probability_of_its_class():
     plain = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3)
-    costly = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, event_costs={"road": 1.0, "grass": 0.0})
+    costly = SamplingPlanner(
+        trained_checkpoint(), goal=(20.0, 5.0), seed=3, event_costs={"road": 1.0, "grass": 0.0}
+    )
     cmd_plain, diag_plain = plain.plan(observation(0))
     cmd_costly, diag_costly = costly.plan(observation(0))
     assert diag_costly["cost"] > diag_plain["cost"]  # every candidate pays P(road) > 0
-    assert SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, event_costs={}).plan(observation(0)) == (
-        cmd_plain, diag_plain)
+    assert SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, event_costs={}).plan(
+        observation(0)
+    ) == (cmd_plain, diag_plain)
 
 
 def test_scoring_fewer_steps_uses_the_predictions_up_to_that_step():
@@ -98,9 +103,20 @@ def test_drive_defaults_run_the_shipped_model_in_closed_loop(tmp_path):
     """`python -m tools.drive planner=sampling` with no other planner arguments: the shipped checkpoint."""
     repo = Path(__file__).resolve().parents[1]
     proc = subprocess.run(
-        [sys.executable, "-m", "tools.drive", "planner=sampling", f"hydra.run.dir={tmp_path}", "pace=false", "duration_s=120",
-         "vehicle.sim_overrides={max_episode_steps: 150}"],
-        cwd=repo, capture_output=True, text=True, timeout=220,
+        [
+            sys.executable,
+            "-m",
+            "tools.drive",
+            "planner=sampling",
+            f"hydra.run.dir={tmp_path}",
+            "pace=false",
+            "duration_s=120",
+            "vehicle.sim_overrides={max_episode_steps: 150}",
+        ],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        timeout=220,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     ticks = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
@@ -147,8 +163,12 @@ def test_a_two_frame_speed_model_plans_from_the_frame_its_gap_earlier():
 
 def test_extra_throttle_levels_score_every_steering_candidate_at_each_level():
     plain = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3)
-    same_level = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3, extra_throttles=[0.4])
-    levels = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3, extra_throttles=[0.2, 0.0])
+    same_level = SamplingPlanner(
+        trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3, extra_throttles=[0.4]
+    )
+    levels = SamplingPlanner(
+        trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3, extra_throttles=[0.2, 0.0]
+    )
     plain_previous = plain.previous
     for i in range(3):
         (cmd, diag), (dup, dup_diag) = plain.plan(observation(i)), same_level.plan(observation(i))
@@ -156,8 +176,14 @@ def test_extra_throttle_levels_score_every_steering_candidate_at_each_level():
         assert dup == cmd and dup_diag["cost"] == diag["cost"] and dup_diag["candidates"] == 128
         levels.previous = plain_previous  # the same last plan, so the same steering candidates
         chosen, chosen_diag = levels.plan(observation(i))
-        assert chosen_diag["candidates"] == 192 and chosen.throttle in (pytest.approx(0.4), pytest.approx(0.2), 0.0)
-        assert chosen_diag["cost"] <= diag["cost"] + 1e-6  # the first level's candidates are among those scored
+        assert chosen_diag["candidates"] == 192 and chosen.throttle in (
+            pytest.approx(0.4),
+            pytest.approx(0.2),
+            0.0,
+        )
+        assert (
+            chosen_diag["cost"] <= diag["cost"] + 1e-6
+        )  # the first level's candidates are among those scored
         plain_previous = plain.previous
     with pytest.raises(ValueError, match="extra_throttles"):
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), extra_throttles=[1.5])
@@ -166,8 +192,12 @@ def test_extra_throttle_levels_score_every_steering_candidate_at_each_level():
 def test_collision_over_steps_max_counts_the_riskiest_step():
     # over one scored step the mean and the max are the same number, so the plans agree
     one_mean = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=1)
-    one_max = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=1, collision_over_steps="max")
-    assert [one_mean.plan(observation(i)) for i in range(3)] == [one_max.plan(observation(i)) for i in range(3)]
+    one_max = SamplingPlanner(
+        trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=1, collision_over_steps="max"
+    )
+    assert [one_mean.plan(observation(i)) for i in range(3)] == [
+        one_max.plan(observation(i)) for i in range(3)
+    ]
     # over the horizon the max is at least the mean, for the candidate each planner chose
     mean = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3)
     peak = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, collision_over_steps="max")
@@ -184,9 +214,23 @@ def test_drive_refuses_a_sim_camera_the_model_was_not_trained_with(tmp_path):
     repo = Path(__file__).resolve().parents[1]
 
     def drive(*overrides: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "tools.drive", "planner=sampling", f"hydra.run.dir={tmp_path}",
-                               "pace=false", f"checkpoint={checkpoint}", "goal=[20,0]", *overrides],
-                              cwd=repo, capture_output=True, text=True, timeout=100)
+        return subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "tools.drive",
+                "planner=sampling",
+                f"hydra.run.dir={tmp_path}",
+                "pace=false",
+                f"checkpoint={checkpoint}",
+                "goal=[20,0]",
+                *overrides,
+            ],
+            cwd=repo,
+            capture_output=True,
+            text=True,
+            timeout=100,
+        )
 
     tilted = drive("vehicle.sim_overrides={sensors: {camera: {tilt_down_deg: 31.0}}}")
     assert tilted.returncode == 2 and "another camera" in tilted.stderr and "tilt_down_deg=" in tilted.stderr

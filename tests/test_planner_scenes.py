@@ -7,11 +7,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from conftest import EMPTY_WORLD
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
-
-from conftest import EMPTY_WORLD
 from planner_fixtures import drive_scene
+
 from sim.config import load_group_config
 from sim.layout import HumanPath, Layout, Obstacle, Road
 from sim.simulator import OffroadSim
@@ -24,14 +24,18 @@ LANE_X = 12.0  # where the person crosses the car's line to the goal
 def hybrid():
     """The README's hybrid planner in lockstep (no deadline), on the shipped model."""
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
-        cfg = compose("drive", ["planner=hybrid", f"checkpoint={ROOT / 'models' / 'transformer_h10.pt'}",
-                                "deadline_s=null"])
+        cfg = compose(
+            "drive",
+            ["planner=hybrid", f"checkpoint={ROOT / 'models' / 'transformer_h10.pt'}", "deadline_s=null"],
+        )
     return instantiate(cfg.planner)
 
 
 def scene(obstacles: list[Obstacle], humans: list[HumanPath]) -> Layout:
     """Open grass to a goal GOAL_X m east (a far trail: the generator needs a road)."""
-    layout = Layout(80.0, (0.0, 0.0, 0.0), (GOAL_X, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], [])
+    layout = Layout(
+        80.0, (0.0, 0.0, 0.0), (GOAL_X, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], []
+    )
     layout.obstacles, layout.humans = obstacles, humans
     return layout
 
@@ -41,14 +45,21 @@ def drive(world: str, layout: Layout, steps: int = 150) -> tuple[str | None, str
     sim = OffroadSim(load_group_config("world", world, EMPTY_WORLD), "default")
     try:
         sim.add_world(31, layout)
-        return drive_scene(sim, hybrid(), 31, steps,
-                           lambda obs, diag: (obs.timestamp, obs.x, obs.y, obs.speed, diag["status"]))
+        return drive_scene(
+            sim,
+            hybrid(),
+            31,
+            steps,
+            lambda obs, diag: (obs.timestamp, obs.x, obs.y, obs.speed, diag["status"]),
+        )
     finally:
         sim.close()
 
 
 def test_a_person_stepping_into_the_path_two_metres_ahead_is_not_hit():
-    _, _, clear = drive("default", scene([], []))  # when does the car pass 2 m before the crossing on its own?
+    _, _, clear = drive(
+        "default", scene([], [])
+    )  # when does the car pass 2 m before the crossing on its own?
     t_near = next(t for t, x, *_ in clear if x >= LANE_X - 2.0)
     speed = 1.0
     # the person leaves y = -2 walking north and reaches the lane's edge (y = -0.4) as the car would be 2 m away

@@ -8,27 +8,38 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from planner_fixtures import SMALL_MODEL, shared_dataset, trained_checkpoint, write_synthetic_dataset
 
-from planner.models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
 from planner.learning.evaluation import evaluate_checkpoint
-from planner.models.config import ModelConfig
 from planner.learning.shards import DataError
 from planner.learning.training import TrainSettings, train
-from planner_fixtures import SMALL_MODEL, shared_dataset, trained_checkpoint, write_synthetic_dataset
+from planner.models.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
+from planner.models.config import ModelConfig
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def tiny(data_dir, **kw) -> TrainSettings:
-    base = dict(data_dir=str(data_dir), model=ModelConfig(horizon=4, **SMALL_MODEL), ensemble_size=2, epochs=2,
-                batch_size=8, samples_per_epoch=32, num_workers=0, threads=1, progress=False)
+    base = dict(
+        data_dir=str(data_dir),
+        model=ModelConfig(horizon=4, **SMALL_MODEL),
+        ensemble_size=2,
+        epochs=2,
+        batch_size=8,
+        samples_per_epoch=32,
+        num_workers=0,
+        threads=1,
+        progress=False,
+    )
     return TrainSettings(**{**base, **kw})
 
 
 def run_tool(*args, cwd):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300
+    )
 
 
 @pytest.mark.parametrize("motion", [False, True], ids=["one_frame", "two_frames_and_speed"])
@@ -88,8 +99,12 @@ def test_refuses_other_config_other_data_and_empty_data(tmp_path):
 @pytest.mark.parametrize("kind", ["transformer", "lstm"])
 @pytest.mark.parametrize("horizon", [10, 20, 40])
 def test_every_horizon_trains(tmp_path, kind, horizon):
-    settings = tiny(shared_dataset(), model=ModelConfig(kind=kind, horizon=horizon, **SMALL_MODEL), epochs=1,
-                    samples_per_epoch=8)
+    settings = tiny(
+        shared_dataset(),
+        model=ModelConfig(kind=kind, horizon=horizon, **SMALL_MODEL),
+        epochs=1,
+        samples_per_epoch=8,
+    )
     run = train(settings, tmp_path)
     assert np.isfinite(run.history[-1]["train/total"])
     assert load_checkpoint(run.checkpoint)[0].cfg.horizon == horizon
@@ -97,9 +112,19 @@ def test_every_horizon_trains(tmp_path, kind, horizon):
 
 def test_cli_trains_resumes_and_refuses(tmp_path):
     data = shared_dataset()
-    args = ["tools.train", f"data_dir={data}", "model=lstm", "horizon=5", "ensemble.size=2", "batch_size=8",
-            "samples_per_epoch=16", "model.image_size=[24,40]", "threads=1", "num_workers=2",
-            f"hydra.run.dir={tmp_path / 'run'}"]
+    args = [
+        "tools.train",
+        f"data_dir={data}",
+        "model=lstm",
+        "horizon=5",
+        "ensemble.size=2",
+        "batch_size=8",
+        "samples_per_epoch=16",
+        "model.image_size=[24,40]",
+        "threads=1",
+        "num_workers=2",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    ]
     first = run_tool(*args, "epochs=1", cwd=tmp_path)
     assert first.returncode == 0, first.stderr
     assert f"checkpoint written to {tmp_path / 'run' / 'ensemble.pt'}" in first.stdout
@@ -113,5 +138,7 @@ def test_cli_trains_resumes_and_refuses(tmp_path):
     clash = run_tool(*args, "epochs=3", "model.embed_dim=16", cwd=tmp_path)
     assert clash.returncode == 2 and "another config" in clash.stderr
     (tmp_path / "empty").mkdir()
-    empty = run_tool("tools.train", f"data_dir={tmp_path / 'empty'}", f"hydra.run.dir={tmp_path / 'x'}", cwd=tmp_path)
+    empty = run_tool(
+        "tools.train", f"data_dir={tmp_path / 'empty'}", f"hydra.run.dir={tmp_path / 'x'}", cwd=tmp_path
+    )
     assert empty.returncode == 2 and "no manifest.json" in empty.stderr

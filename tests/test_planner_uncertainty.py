@@ -8,7 +8,12 @@ import torch
 from torch.distributions import Independent, Normal, kl_divergence
 
 from planner.models.uncertainty import (
-    bernoulli_mi, bhattacharyya_diag_gaussian, bhattacharyya_paide, categorical_mi, kl_diag_gaussian, kl_paide,
+    bernoulli_mi,
+    bhattacharyya_diag_gaussian,
+    bhattacharyya_paide,
+    categorical_mi,
+    kl_diag_gaussian,
+    kl_paide,
 )
 
 torch.set_num_threads(2)
@@ -26,7 +31,9 @@ def brute_force_mi(probs: np.ndarray) -> float:
     return total
 
 
-def mc_mixture_mi(mu: np.ndarray, var: np.ndarray, samples: int, rng: np.random.Generator) -> tuple[float, float]:
+def mc_mixture_mi(
+    mu: np.ndarray, var: np.ndarray, samples: int, rng: np.random.Generator
+) -> tuple[float, float]:
     """Monte-Carlo MI of an equal-weight diagonal Gaussian mixture, and its standard error."""
     members, dim = mu.shape
     comp = rng.integers(0, members, samples)
@@ -56,15 +63,25 @@ def test_bernoulli_mi_is_two_class_categorical_and_batched():
 
 def test_closed_form_divergences():
     g = torch.Generator().manual_seed(1)
-    mu_a, mu_b = torch.randn(3, generator=g, dtype=torch.float64), torch.randn(3, generator=g, dtype=torch.float64)
-    var_a, var_b = torch.rand(3, generator=g, dtype=torch.float64) + 0.1, torch.rand(3, generator=g, dtype=torch.float64) + 0.1
-    ref = kl_divergence(Independent(Normal(mu_a, var_a.sqrt()), 1), Independent(Normal(mu_b, var_b.sqrt()), 1))
+    mu_a, mu_b = (
+        torch.randn(3, generator=g, dtype=torch.float64),
+        torch.randn(3, generator=g, dtype=torch.float64),
+    )
+    var_a, var_b = (
+        torch.rand(3, generator=g, dtype=torch.float64) + 0.1,
+        torch.rand(3, generator=g, dtype=torch.float64) + 0.1,
+    )
+    ref = kl_divergence(
+        Independent(Normal(mu_a, var_a.sqrt()), 1), Independent(Normal(mu_b, var_b.sqrt()), 1)
+    )
     assert kl_diag_gaussian(mu_a, var_a, mu_b, var_b).item() == pytest.approx(ref.item(), rel=1e-9)
     # Bhattacharyya distance = -log of the integral of sqrt(p q), here on a 1-D grid
     x = np.linspace(-15, 15, 200001)
     pdf = lambda m, v: np.exp(-0.5 * (x - m) ** 2 / v) / np.sqrt(2 * np.pi * v)
     numeric = -np.log(np.trapezoid(np.sqrt(pdf(0.3, 0.5) * pdf(-1.0, 2.0)), x))
-    got = bhattacharyya_diag_gaussian(*(torch.tensor([v], dtype=torch.float64) for v in (0.3, 0.5, -1.0, 2.0)))
+    got = bhattacharyya_diag_gaussian(
+        *(torch.tensor([v], dtype=torch.float64) for v in (0.3, 0.5, -1.0, 2.0))
+    )
     assert got.item() == pytest.approx(numeric, rel=1e-6)
 
 
@@ -84,8 +101,13 @@ def test_estimators_grow_with_spread_and_saturate_at_log_m():
     bd = [bhattacharyya_paide(base * s * ones, ones).item() for s in spreads]
     # member m puts weight `mix` on class m and spreads the rest uniformly
     mixes = [0.0, 0.1, 0.3, 0.6, 0.9, 1.0]
-    mi = [categorical_mi((1 - w) * torch.full((5, 9), 1 / 9, dtype=torch.float64) + w * torch.eye(5, 9, dtype=torch.float64)).item()
-          for w in mixes]
+    mi = [
+        categorical_mi(
+            (1 - w) * torch.full((5, 9), 1 / 9, dtype=torch.float64)
+            + w * torch.eye(5, 9, dtype=torch.float64)
+        ).item()
+        for w in mixes
+    ]
     for curve in (kl, bd, mi):
         assert curve[0] == pytest.approx(0.0, abs=1e-9)
         assert all(b > a for a, b in zip(curve, curve[1:]))

@@ -13,8 +13,13 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 README = (REPO / "README.md").read_text()
-QUICK_PLANNERS = ("sampling", "pursuit")  # the other examples take minutes of CPU each; the main job runs anyway
-DEFAULT_PLANNER = re.search(r"^  - planner: (\w+)$", (REPO / "conf" / "drive.yaml").read_text(), flags=re.M).group(1)
+QUICK_PLANNERS = (
+    "sampling",
+    "pursuit",
+)  # the other examples take minutes of CPU each; the main job runs anyway
+DEFAULT_PLANNER = re.search(
+    r"^  - planner: (\w+)$", (REPO / "conf" / "drive.yaml").read_text(), flags=re.M
+).group(1)
 
 
 def sim_drive_examples() -> list[list[str]]:
@@ -40,10 +45,19 @@ def test_the_readme_has_the_examples_this_test_drives():
 def test_readme_sim_example_reaches_its_goal(tmp_path, args):
     # pace=false: the lockstep sim gives the same run, faster than real time; without a planning deadline a tick
     # that a loaded machine makes slow cannot change it either
-    overrides = [a for a in args if not a.startswith("pace=")] + ["pace=false", "deadline_s=null", "print_every_s=0",
-                                                                  f"hydra.run.dir={tmp_path}"]
-    proc = subprocess.run([sys.executable, "-m", "tools.drive", *overrides], cwd=REPO, capture_output=True, text=True,
-                          timeout=280)
+    overrides = [a for a in args if not a.startswith("pace=")] + [
+        "pace=false",
+        "deadline_s=null",
+        "print_every_s=0",
+        f"hydra.run.dir={tmp_path}",
+    ]
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.drive", *overrides],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=280,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["reached_goal"] and not summary["collision"], summary

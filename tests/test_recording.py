@@ -16,16 +16,32 @@ import h5py
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
+from rover_peer import RoverPeer, free_port, wait_until
 
 from planner.learning.shards import load_dataset
-from rover_peer import RoverPeer, free_port, wait_until
 from tools import recording
 from tools.camera_info import camera_geometry
 from tools.record_journal import JournalWriter, is_live, row_dtype
 
 REPO = Path(__file__).resolve().parent.parent
-CONTRACT_FIELDS = ("images", "actions", "timestamps", "event", "collision", "bumpiness", "bumpy", "pose", "speed", "gps",
-                   "imu_accel", "imu_gyro", "image_time", "telemetry_time", "imu_vertical_rms", "imu_samples")
+CONTRACT_FIELDS = (
+    "images",
+    "actions",
+    "timestamps",
+    "event",
+    "collision",
+    "bumpiness",
+    "bumpy",
+    "pose",
+    "speed",
+    "gps",
+    "imu_accel",
+    "imu_gyro",
+    "image_time",
+    "telemetry_time",
+    "imu_vertical_rms",
+    "imu_samples",
+)
 SIM_STEPS = ["vehicle=sim", "pace=false", "duration_s=20", "vehicle.sim_overrides={max_episode_steps: 8}"]
 
 
@@ -35,9 +51,22 @@ def drive(out_dir: Path, *overrides: str) -> subprocess.Popen:
     Its temporary files go into out_dir/tmp, so that a killed run's (the sim's assets) are removed with tmp_path.
     """
     (out_dir / "tmp").mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", "tools.drive", f"hydra.run.dir={out_dir}", "planner=pursuit",
-                             "record=true", *overrides], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "TMPDIR": str(out_dir / "tmp")})
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tools.drive",
+            f"hydra.run.dir={out_dir}",
+            "planner=pursuit",
+            "record=true",
+            *overrides,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "TMPDIR": str(out_dir / "tmp")},
+    )
 
 
 def finished(proc: subprocess.Popen, timeout: float = 120) -> str:
@@ -62,26 +91,41 @@ def test_sim_drives_append_to_one_dataset(tmp_path):
     assert "rec=1 frames" in out and f"recorded 8 frames to {data / 'shards' / 'episode_000000.h5'}" in out
     arrays, attrs = shard(data / "shards" / "episode_000000.h5")
     rows = jsonl(tmp_path / "run0")
-    assert {name: arrays[name].shape[0] for name in CONTRACT_FIELDS} == {name: len(rows) for name in CONTRACT_FIELDS}
+    assert {name: arrays[name].shape[0] for name in CONTRACT_FIELDS} == {
+        name: len(rows) for name in CONTRACT_FIELDS
+    }
     assert arrays["images"].shape[1:] == (72, 128, 3) and arrays["images"].dtype == np.uint8
     sent = np.array([[r["command"]["steer"], r["command"]["throttle"]] for r in rows], np.float32)
     np.testing.assert_array_equal(arrays["actions"], sent)
     np.testing.assert_allclose(arrays["timestamps"], [r["t"] for r in rows], atol=1e-4)
-    assert np.all(arrays["image_time"] <= arrays["timestamps"]) and np.all(arrays["telemetry_time"] <= arrays["timestamps"])
+    assert np.all(arrays["image_time"] <= arrays["timestamps"]) and np.all(
+        arrays["telemetry_time"] <= arrays["timestamps"]
+    )
     assert (arrays["event"] == -1).all() and set(np.unique(arrays["collision"])) <= {0, 1}
-    assert arrays["imu_samples"][0] == 0 and (arrays["imu_samples"][1:] == 48).all()  # 240 Hz physics, 5 Hz control
+    assert (
+        arrays["imu_samples"][0] == 0 and (arrays["imu_samples"][1:] == 48).all()
+    )  # 240 Hz physics, 5 Hz control
     assert np.isfinite(arrays["imu_vertical_rms"][1:]).all() and np.isfinite(arrays["bumpiness"]).all()
-    np.testing.assert_allclose(arrays["gps"], [[r["observation"]["lat"], r["observation"]["lon"]] for r in rows])
+    np.testing.assert_allclose(
+        arrays["gps"], [[r["observation"]["lat"], r["observation"]["lon"]] for r in rows]
+    )
     assert attrs["source"] == "recorded" and attrs["vehicle"] == "sim" and attrs["episode_index"] == 0
     assert json.loads(attrs["camera"]) == {"width": 128, "height": 72, "fov_h_deg": 100.0, "intrinsics": None}
-    assert json.loads(attrs["labels"]) == {"collision": "sensors", "bumpiness": "sensors", "bumpy": "sensors",
-                                           "pose": "sim", "event": None}
+    assert json.loads(attrs["labels"]) == {
+        "collision": "sensors",
+        "bumpiness": "sensors",
+        "bumpy": "sensors",
+        "pose": "sim",
+        "event": None,
+    }
     assert attrs["end_reason"] == "step_limit" and attrs["dt"] == pytest.approx(0.2) and "started_at" in attrs
 
     finished(drive(tmp_path / "run1", *SIM_STEPS, f"record_dir={data}", "vehicle.episode_seed=1"))
     manifest = json.loads((data / "manifest.json").read_text())
     assert manifest["source"] == "recorded" and manifest["episodes"] == 2 and manifest["samples"] == 16
-    assert manifest["unlabelled"] == 16 and sum(manifest["class_counts"].values()) == 0 and manifest["complete"]
+    assert (
+        manifest["unlabelled"] == 16 and sum(manifest["class_counts"].values()) == 0 and manifest["complete"]
+    )
     assert manifest["camera"]["fov_h_deg"] == 100.0 and manifest["image_shape"] == [72, 128, 3]
     info = load_dataset(data)
     assert [ep.index for ep in info.episodes] == [0, 1] and [ep.length for ep in info.episodes] == [8, 8]
@@ -92,7 +136,10 @@ def test_sim_drives_append_to_one_dataset(tmp_path):
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
 def test_interrupted_run_keeps_every_frame(tmp_path, signum):
     proc = drive(tmp_path, "vehicle=sim", "duration_s=60")  # paced at 5 Hz
-    assert wait_until(lambda: (tmp_path / "drive.jsonl").exists() and len(jsonl(tmp_path)) >= 4, 90.0) is not None
+    assert (
+        wait_until(lambda: (tmp_path / "drive.jsonl").exists() and len(jsonl(tmp_path)) >= 4, 90.0)
+        is not None
+    )
     proc.send_signal(signum)
     finished(proc)
     arrays, attrs = shard(tmp_path / "dataset" / "shards" / "episode_000000.h5")
@@ -104,11 +151,18 @@ def test_interrupted_run_keeps_every_frame(tmp_path, signum):
 def test_killed_run_is_finalised_by_the_next_recording(tmp_path):
     data = tmp_path / "data"
     proc = drive(tmp_path / "killed", "vehicle=sim", "duration_s=60", f"record_dir={data}")
-    assert wait_until(lambda: (tmp_path / "killed" / "drive.jsonl").exists() and len(jsonl(tmp_path / "killed")) >= 4,
-                      90.0) is not None
+    assert (
+        wait_until(
+            lambda: (tmp_path / "killed" / "drive.jsonl").exists() and len(jsonl(tmp_path / "killed")) >= 4,
+            90.0,
+        )
+        is not None
+    )
     proc.kill()
     proc.communicate(timeout=30)
-    assert list((tmp_path / "killed" / "tmp").glob("offroad_*"))  # what SIGKILL leaves behind stays in tmp_path
+    assert list(
+        (tmp_path / "killed" / "tmp").glob("offroad_*")
+    )  # what SIGKILL leaves behind stays in tmp_path
     journal = data / "shards" / "episode_000000.journal"
     assert journal.is_dir() and not is_live(journal) and not (data / "shards" / "episode_000000.h5").exists()
     lines = len(jsonl(tmp_path / "killed"))
@@ -123,14 +177,28 @@ def test_killed_run_is_finalised_by_the_next_recording(tmp_path):
 
 def test_finalize_cli_drops_a_torn_record(tmp_path, capsys):
     shape = (4, 6, 3)
-    meta = {"vehicle": "mavlink", "camera": {"width": 6, "height": 4, "fov_h_deg": None, "intrinsics": None}, "dt": 0.2,
-            "started_at": "2026-01-01T00:00:00", "labels": {"event": None}, "episode_index": 0}
+    meta = {
+        "vehicle": "mavlink",
+        "camera": {"width": 6, "height": 4, "fov_h_deg": None, "intrinsics": None},
+        "dt": 0.2,
+        "started_at": "2026-01-01T00:00:00",
+        "labels": {"event": None},
+        "episode_index": 0,
+    }
     (tmp_path / "shards").mkdir()
     writer = JournalWriter(tmp_path / "shards" / "episode_000000.journal", meta, shape)
     for t in range(3):
-        writer.append({"images": np.full(shape, t, np.uint8), "actions": (0.1 * t, 0.5), "timestamps": 0.2 * t,
-                       "speed": 1.0, "imu_vertical_rms": math.nan, "goal_xy": (math.nan, math.nan),
-                       "goal_latlon": (math.nan, math.nan)})
+        writer.append(
+            {
+                "images": np.full(shape, t, np.uint8),
+                "actions": (0.1 * t, 0.5),
+                "timestamps": 0.2 * t,
+                "speed": 1.0,
+                "imu_vertical_rms": math.nan,
+                "goal_xy": (math.nan, math.nan),
+                "goal_latlon": (math.nan, math.nan),
+            }
+        )
     writer.close()
     with open(tmp_path / "shards" / "episode_000000.journal" / "frames.bin", "ab") as f:
         f.write(b"\x01" * (row_dtype(shape).itemsize // 2))  # the write a power cut interrupted
@@ -147,22 +215,39 @@ def test_mavlink_drive_records_imu_windows(tmp_path):
     port = free_port()
     with RoverPeer(f"udpout:127.0.0.1:{port}") as peer:
         home = peer.home
-        proc = drive(tmp_path, "vehicle=mavlink", f"vehicle.url=udpin:127.0.0.1:{port}", "vehicle.arm=true",
-                     "vehicle.throttle_cap=1.0", f"vehicle.origin={{lat:{home.lat},lon:{home.lon},alt:{home.alt}}}",
-                     "goal=[40.0,0.0]", "duration_s=4", "planner.throttle=0.5")
+        proc = drive(
+            tmp_path,
+            "vehicle=mavlink",
+            f"vehicle.url=udpin:127.0.0.1:{port}",
+            "vehicle.arm=true",
+            "vehicle.throttle_cap=1.0",
+            f"vehicle.origin={{lat:{home.lat},lon:{home.lon},alt:{home.alt}}}",
+            "goal=[40.0,0.0]",
+            "duration_s=4",
+            "planner.throttle=0.5",
+        )
         finished(proc, timeout=90)
     arrays, attrs = shard(tmp_path / "dataset" / "shards" / "episode_000000.h5")
     rows = jsonl(tmp_path)
     assert len(arrays["images"]) == len(rows) >= 10 and attrs["vehicle"] == "mavlink"
     assert json.loads(attrs["camera"]) == {"width": 160, "height": 120, "fov_h_deg": None, "intrinsics": None}
     assert json.loads(attrs["labels"])["pose"] == "gps" and attrs["end_reason"] == "duration"
-    assert arrays["imu_samples"][0] == 0 and np.mean(arrays["imu_samples"] >= 1) >= 0.8  # 20 Hz SCALED_IMU, 5 Hz control
+    assert (
+        arrays["imu_samples"][0] == 0 and np.mean(arrays["imu_samples"] >= 1) >= 0.8
+    )  # 20 Hz SCALED_IMU, 5 Hz control
     several = arrays["imu_samples"] >= 2
-    assert np.isfinite(arrays["imu_vertical_rms"][several]).all() and np.isnan(arrays["imu_vertical_rms"][~several]).all()
-    assert np.isnan(arrays["image_time"]).all()  # no camera configured: the frames are blank, their time unknown
+    assert (
+        np.isfinite(arrays["imu_vertical_rms"][several]).all()
+        and np.isnan(arrays["imu_vertical_rms"][~several]).all()
+    )
+    assert np.isnan(
+        arrays["image_time"]
+    ).all()  # no camera configured: the frames are blank, their time unknown
     assert np.all(arrays["telemetry_time"] <= arrays["timestamps"]) and np.isfinite(arrays["gps"]).all()
     assert arrays["pose"][-1, 0] > arrays["pose"][0, 0] + 0.5  # the car drove east, toward the goal
-    np.testing.assert_array_equal(arrays["actions"][:, 1], np.float32([r["command"]["throttle"] for r in rows]))
+    np.testing.assert_array_equal(
+        arrays["actions"][:, 1], np.float32([r["command"]["throttle"] for r in rows])
+    )
 
 
 def fake_recorded_shard(root: Path, camera: dict) -> None:
@@ -204,10 +289,17 @@ def test_calibration_file_gives_intrinsics_and_fov(tmp_path):
     storage.write("camera_matrix", np.array([[160.0, 0, 159.5], [0, 160.0, 119.5], [0, 0, 1]]))
     storage.write("distortion_coefficients", np.array([[-0.1, 0.01, 0.0, 0.0, 0.0]]))
     storage.release()
-    vehicle = OmegaConf.create({"image_width": 160, "image_height": 120, "camera_fov_h_deg": None,
-                                "camera_calibration": str(path)})
+    vehicle = OmegaConf.create(
+        {"image_width": 160, "image_height": 120, "camera_fov_h_deg": None, "camera_calibration": str(path)}
+    )
     camera = camera_geometry(vehicle)
-    assert camera["intrinsics"] == {"fx": 80.0, "fy": 80.0, "cx": 79.5, "cy": 59.5, "dist": [-0.1, 0.01, 0.0, 0.0, 0.0]}
+    assert camera["intrinsics"] == {
+        "fx": 80.0,
+        "fy": 80.0,
+        "cx": 79.5,
+        "cy": 59.5,
+        "dist": [-0.1, 0.01, 0.0, 0.0, 0.0],
+    }
     assert camera["fov_h_deg"] == pytest.approx(90.0)
     vehicle.camera_calibration = str(tmp_path / "missing.yaml")
     with pytest.raises(ValueError, match="vehicle.camera_calibration=.*missing.yaml: no such file"):

@@ -14,11 +14,11 @@ import h5py
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from rover_peer import rover_and_link
 
 from offroad_types import Command
 from planner.learning.sensor_labels import sensor_labels
 from planner.planners.base import Planner
-from rover_peer import rover_and_link
 from tools.drive import drive_once
 from tools.recording import NO_BUMPER, open_recorder
 from vehicle_link.mavlink import MavlinkVehicle
@@ -32,8 +32,18 @@ PRESS_TICK = 6  # the planner presses the switch right after the observation of 
 def drive_config(out_dir: Path, vehicle: str, *overrides: str):
     """conf/drive.yaml as a user's `record=true` run gets it, with the vehicle's bumper overrides."""
     with initialize_config_dir(str(ROOT / "conf"), version_base=None):
-        return compose("drive", ["planner=pursuit", f"vehicle={vehicle}", "record=true", f"record_dir={out_dir / 'dataset'}",
-                                 "print_every_s=0", "stop_at_goal=false", *overrides])
+        return compose(
+            "drive",
+            [
+                "planner=pursuit",
+                f"vehicle={vehicle}",
+                "record=true",
+                f"record_dir={out_dir / 'dataset'}",
+                "print_every_s=0",
+                "stop_at_goal=false",
+                *overrides,
+            ],
+        )
 
 
 def recorded(out_dir: Path) -> tuple[dict, dict]:
@@ -44,7 +54,10 @@ def recorded(out_dir: Path) -> tuple[dict, dict]:
 
 
 def jsonl_extras(out_dir: Path) -> list[dict]:
-    return [json.loads(line)["observation"]["extras"] for line in (out_dir / "drive.jsonl").read_text().splitlines()]
+    return [
+        json.loads(line)["observation"]["extras"]
+        for line in (out_dir / "drive.jsonl").read_text().splitlines()
+    ]
 
 
 class Switch:
@@ -81,11 +94,16 @@ class PressingPlanner(Planner):
 @pytest.mark.timeout(120)
 def test_a_short_press_over_mavlink_is_the_collision_of_its_tick(tmp_path):
     switch = Switch()
-    cfg = drive_config(tmp_path, "mavlink", "vehicle.tlog=null", f"vehicle.bumper_channel={CHANNEL}", "duration_s=3")
+    cfg = drive_config(
+        tmp_path, "mavlink", "vehicle.tlog=null", f"vehicle.bumper_channel={CHANNEL}", "duration_s=3"
+    )
     with rover_and_link({"rc_inputs": switch}, arm=True, bumper_channel=CHANNEL) as (peer, vehicle):
         recorder = open_recorder(cfg, tmp_path, "mavlink")
         drive_once(vehicle, PressingPlanner(switch), cfg, tmp_path, interactive=False, recorder=recorder)
-        assert vehicle.interval_results["RC_CHANNELS"] == "ACCEPTED" and vehicle.telemetry_rates_hz["RC_CHANNELS"] == 20.0
+        assert (
+            vehicle.interval_results["RC_CHANNELS"] == "ACCEPTED"
+            and vehicle.telemetry_rates_hz["RC_CHANNELS"] == 20.0
+        )
         sent = [values[CHANNEL - 1] for _t, values in peer.log.rc_channels]
     arrays, attrs = recorded(tmp_path)
     assert switch.closed_messages == 1 and sent.count(CLOSED_PWM) == 1  # one 50 ms sample of a 200 ms tick
@@ -110,8 +128,10 @@ class RammingPlanner(Planner):
 
     def plan(self, observation):
         if self.target is None:
-            self.target = min(((o.x, o.y) for o in self.vehicle.sim.world.layout.obstacles),
-                              key=lambda p: math.hypot(p[0] - observation.x, p[1] - observation.y))
+            self.target = min(
+                ((o.x, o.y) for o in self.vehicle.sim.world.layout.obstacles),
+                key=lambda p: math.hypot(p[0] - observation.x, p[1] - observation.y),
+            )
         bearing = math.atan2(self.target[1] - observation.y, self.target[0] - observation.x) - observation.yaw
         return Command(max(-1.0, min(1.0, 2.0 * math.remainder(bearing, 2 * math.pi))), 0.45), {}
 
@@ -129,14 +149,24 @@ def test_the_sim_vehicle_with_a_bumper_labels_its_contact_rows(tmp_path):
     assert set(np.unique(bumper)) <= {0, 1} and NO_BUMPER not in bumper
     contact = np.flatnonzero(bumper)
     assert len(contact) >= 3, "the car reached the obstacle and pushed on against it"
-    assert summary["end_reason"] != "episode_collision" and not summary["collision"]  # contact does not end the run
+    assert (
+        summary["end_reason"] != "episode_collision" and not summary["collision"]
+    )  # contact does not end the run
     assert (arrays["collision"][contact] == 1).all()
-    sensors_only = sensor_labels(arrays["timestamps"], arrays["actions"][:, 1], arrays["speed"], arrays["imu_accel"],
-                                 arrays["imu_vertical_rms"], arrays["pose"][:, :2])["collision"]
+    sensors_only = sensor_labels(
+        arrays["timestamps"],
+        arrays["actions"][:, 1],
+        arrays["speed"],
+        arrays["imu_accel"],
+        arrays["imu_vertical_rms"],
+        arrays["pose"][:, :2],
+    )["collision"]
     assert sensors_only[contact].mean() < 0.5, "without the switch most contact rows go unlabelled"
-    assert not bumper[:contact[0]].any() and len(bumper) > contact[0] + 2
+    assert not bumper[: contact[0]].any() and len(bumper) > contact[0] + 2
     position = arrays["pose"][contact[0], :2]
-    assert math.hypot(position[0] - target[0], position[1] - target[1]) < 3.0  # touching the obstacle driven at
+    assert (
+        math.hypot(position[0] - target[0], position[1] - target[1]) < 3.0
+    )  # touching the obstacle driven at
     assert [bool(e["bumper"]) for e in jsonl_extras(tmp_path)] == bumper.astype(bool).tolist()
     assert json.loads(attrs["labels"])["collision"] == "sensors+bumper"
 
@@ -144,19 +174,39 @@ def test_the_sim_vehicle_with_a_bumper_labels_its_contact_rows(tmp_path):
 def test_without_a_switch_nothing_changes():
     vehicle = MavlinkVehicle()
     assert "RC_CHANNELS" not in vehicle.telemetry_rates_hz and vehicle.bumper_channel is None
-    assert MavlinkVehicle(bumper_channel=9, telemetry_rates_hz={"RC_CHANNELS": 50.0}).telemetry_rates_hz == {"RC_CHANNELS": 50.0}
+    assert MavlinkVehicle(bumper_channel=9, telemetry_rates_hz={"RC_CHANNELS": 50.0}).telemetry_rates_hz == {
+        "RC_CHANNELS": 50.0
+    }
 
 
-@pytest.mark.parametrize("override, message", [
-    ("vehicle.bumper_channel=19", "bumper_channel=19: must be an RC input channel 1-18"),
-    ("vehicle.bumper_channel=0", "bumper_channel=0: must be an RC input channel 1-18"),
-    ("vehicle.bumper_pwm=high", "bumper_pwm='high': must be a PWM in microseconds"),
-    ("vehicle.bumper_channel=3", "bumper_channel=3: is the configured throttle channel"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("vehicle.bumper_channel=19", "bumper_channel=19: must be an RC input channel 1-18"),
+        ("vehicle.bumper_channel=0", "bumper_channel=0: must be an RC input channel 1-18"),
+        ("vehicle.bumper_pwm=high", "bumper_pwm='high': must be a PWM in microseconds"),
+        ("vehicle.bumper_channel=3", "bumper_channel=3: is the configured throttle channel"),
+    ],
+)
 def test_a_bad_bumper_setting_is_one_line_before_the_vehicle_starts(tmp_path, override, message):
-    proc = subprocess.run([sys.executable, "-m", "tools.drive", f"hydra.run.dir={tmp_path}", "planner=pursuit",
-                           "vehicle=mavlink", "vehicle.url=udpin:127.0.0.1:9", "vehicle.tlog=null", "record=true",
-                           override], cwd=ROOT, capture_output=True, text=True, timeout=90)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.drive",
+            f"hydra.run.dir={tmp_path}",
+            "planner=pursuit",
+            "vehicle=mavlink",
+            "vehicle.url=udpin:127.0.0.1:9",
+            "vehicle.tlog=null",
+            "record=true",
+            override,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert proc.stderr.startswith("tools.drive: error: vehicle: ") and message in proc.stderr, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "vehicle ready" not in proc.stdout

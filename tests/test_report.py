@@ -24,10 +24,12 @@ from test_study import PURSUIT, ROOT, TINY, job_logs, study
 from tools.report import main
 
 NAME = 'tiny <model> & "lstm"'  # the page must escape it
-CHECK = ('<script>addEventListener("load", () => document.body.setAttribute("data-check", JSON.stringify({'
-         'images: [...document.images].map(i => [i.alt, i.complete, i.naturalWidth]), '
-         'links: [...document.links].map(a => a.href), ids: [...document.querySelectorAll("[id]")].map(e => e.id), '
-         'width: document.documentElement.scrollWidth, view: window.innerWidth})));</script>')
+CHECK = (
+    '<script>addEventListener("load", () => document.body.setAttribute("data-check", JSON.stringify({'
+    "images: [...document.images].map(i => [i.alt, i.complete, i.naturalWidth]), "
+    'links: [...document.links].map(a => a.href), ids: [...document.querySelectorAll("[id]")].map(e => e.id), '
+    "width: document.documentElement.scrollWidth, view: window.innerWidth})));</script>"
+)
 
 
 class Page(HTMLParser):
@@ -72,11 +74,28 @@ def studies(tmp_path_factory) -> tuple[Path, Path, Path]:
     """A model study (+experiment=model, two models, with per_step.png) and a drive study with a failing job."""
     tmp = tmp_path_factory.mktemp("report")
     store, model, drive = tmp / "store", tmp / "model", tmp / "drive"
-    made = study(tmp, "-m", "+experiment=model", *TINY, "ood.episodes=0", f"name='{NAME}'", f"store={store}",
-                 f"hydra.sweep.dir={model}", "hydra/launcher=joblib")
+    made = study(
+        tmp,
+        "-m",
+        "+experiment=model",
+        *TINY,
+        "ood.episodes=0",
+        f"name='{NAME}'",
+        f"store={store}",
+        f"hydra.sweep.dir={model}",
+        "hydra/launcher=joblib",
+    )
     assert made.returncode == 0, made.stderr[-3000:]
-    made = study(tmp, "-m", *PURSUIT, "drive.worlds=2,0", "planner.throttle=0.3,0.6", f"store={store}",
-                 f"hydra.sweep.dir={drive}", "hydra/launcher=joblib")
+    made = study(
+        tmp,
+        "-m",
+        *PURSUIT,
+        "drive.worlds=2,0",
+        "planner.throttle=0.3,0.6",
+        f"store={store}",
+        f"hydra.sweep.dir={drive}",
+        "hydra/launcher=joblib",
+    )
     assert made.returncode == 1, made.stderr[-3000:]  # the drive.worlds=0 jobs fail, as they should
     for name in ("aggregate.csv", "aggregate.md"):
         (drive / name).unlink()  # the report aggregates a dir without its table
@@ -93,7 +112,9 @@ def page(studies) -> tuple[Path, str]:
 
 def md_rows(path: Path) -> list[str]:
     """aggregate.md's table rows, without the |---| lines."""
-    return [line for line in path.read_text().splitlines() if line.startswith("|") and not line.startswith("|---")]
+    return [
+        line for line in path.read_text().splitlines() if line.startswith("|") and not line.startswith("|---")
+    ]
 
 
 def test_the_page_has_every_study_table_and_figure_escaped_and_linked(studies, page):
@@ -102,18 +123,26 @@ def test_the_page_has_every_study_table_and_figure_escaped_and_linked(studies, p
     parsed = Page(html)
     assert parsed.h2[0] == "Contents" and len(parsed.h2) == 3
     assert parsed.h2[1].startswith(NAME + ": model = transformer, lstm")
-    assert parsed.h2[2] == ("custom on default worlds: drive.worlds = 2, 0; planner.throttle = 0.3, 0.6; "
-                            "2 worlds x 1 seed")  # what the section holds
+    assert parsed.h2[2] == (
+        "custom on default worlds: drive.worlds = 2, 0; planner.throttle = 0.3, 0.6; 2 worlds x 1 seed"
+    )  # what the section holds
     assert "<model>" not in html and "tiny &lt;model&gt; &amp; &quot;lstm&quot;" in html
     assert "Does the transformer beat the LSTM, and at which horizon?" in html  # the experiment's question
-    assert "Fixed: stages=[evaluate_drive], planner=pursuit" in html and "4 runs: 2 settings x 2 worlds x 1 seed." in html
+    assert (
+        "Fixed: stages=[evaluate_drive], planner=pursuit" in html
+        and "4 runs: 2 settings x 2 worlds x 1 seed." in html
+    )
     assert "2 of 4 jobs did not finish" in html and html.count("drive.worlds must be at least 1, got 0") >= 2
     assert (drive / "aggregate.csv").is_file() and (drive / "aggregate.md").is_file()  # aggregated again
 
     rows = [row for table in parsed.tables for row in table]
     expected = md_rows(model / "aggregate.md") + md_rows(drive / "aggregate.md")
-    assert len(parsed.tables) == 2 + 4 and len(rows) == len(expected)  # model: jobs, means; drive: + rates, pairs, seeds
-    assert sorted("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows) == sorted(expected)
+    assert len(parsed.tables) == 2 + 4 and len(rows) == len(
+        expected
+    )  # model: jobs, means; drive: + rates, pairs, seeds
+    assert sorted("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows) == sorted(
+        expected
+    )
     assert any(row[:3] == ["0", "transformer", "ok"] for row in rows)
     assert any("failed: drive.worlds must be at least 1, got 0" in cell for row in rows for cell in row)
     paired = next(row for row in rows if row[:2] == ["planner.throttle=0.6", "planner.throttle=0.3"])
@@ -124,7 +153,9 @@ def test_the_page_has_every_study_table_and_figure_escaped_and_linked(studies, p
         info = json.loads((folder / "study.json").read_text())
         figures += [(folder / f["file"], f["caption"]) for f in info["figures"]]
     names = [f.name for f, _ in figures]
-    assert names[:1] == ["per_step.png"] and {"rates.png", "hits.png", "outcomes.png", "paired.png"} <= set(names)
+    assert names[:1] == ["per_step.png"] and {"rates.png", "hits.png", "outcomes.png", "paired.png"} <= set(
+        names
+    )
     assert len(parsed.images) == len(figures)
     for src, (figure, caption) in zip(parsed.images, figures):
         kind, _, data = src.partition(",")
@@ -132,8 +163,16 @@ def test_the_page_has_every_study_table_and_figure_escaped_and_linked(studies, p
         assert len(caption) > 40 and caption in html.replace("&#x27;", "'")
     links = [out.parent / href for href in parsed.links if not href.startswith("#")]
     assert all(link.resolve().is_file() for link in links)
-    assert {link.name for link in links} >= {"aggregate.csv", "aggregate.md", "study.json", "runs.csv", "paired.csv",
-                                             "settings.csv", "seeds.csv", "trajectories.png"}
+    assert {link.name for link in links} >= {
+        "aggregate.csv",
+        "aggregate.md",
+        "study.json",
+        "runs.csv",
+        "paired.csv",
+        "settings.csv",
+        "seeds.csv",
+        "trajectories.png",
+    }
     assert sum(link.name == "trajectories.png" for link in links) == 2  # a sheet per setting (one seed)
 
 
@@ -141,12 +180,19 @@ def test_aggregate_writes_the_numbers_the_page_shows(studies, page):
     _, _, drive = studies
     with open(drive / "paired.csv", newline="") as handle:
         (row,) = list(csv.DictReader(handle))
-    assert (row["setting"], row["reference"], row["pairs"]) == ("planner.throttle=0.6", "planner.throttle=0.3", "2")
+    assert (row["setting"], row["reference"], row["pairs"]) == (
+        "planner.throttle=0.6",
+        "planner.throttle=0.3",
+        "2",
+    )
     md = (drive / "aggregate.md").read_text()
     assert f"| {row['goal_only_setting']} / {row['goal_only_reference']} |" in md
     with open(drive / "settings.csv", newline="") as handle:
         settings = list(csv.DictReader(handle))
-    assert [(s["setting"], s["runs"]) for s in settings] == [("planner.throttle=0.3", "2"), ("planner.throttle=0.6", "2")]
+    assert [(s["setting"], s["runs"]) for s in settings] == [
+        ("planner.throttle=0.3", "2"),
+        ("planner.throttle=0.6", "2"),
+    ]
     for s in settings:
         assert f"| {s['setting']} | 2 | {float(s['goal_rate']):.2f} [{float(s['goal_low']):.2f}, " in md
 
@@ -154,7 +200,9 @@ def test_aggregate_writes_the_numbers_the_page_shows(studies, page):
 def test_the_reproduce_command_reruns_the_study_into_its_dir_reusing_every_stage(studies, page):
     tmp, model, _ = studies
     command = shlex.split(Page(page[1]).pre[0])
-    assert command[:4] == ["python", "-m", "tools.study", "--multirun"] and f"hydra.sweep.dir={model}" in command
+    assert (
+        command[:4] == ["python", "-m", "tools.study", "--multirun"] and f"hydra.sweep.dir={model}" in command
+    )
     before = {n: json.loads((model / n / "metrics.json").read_text())["scalars"] for n in job_logs(model)}
     again = study(tmp, *command[3:])
     assert again.returncode == 0, again.stderr[-3000:]
@@ -165,19 +213,39 @@ def test_the_reproduce_command_reruns_the_study_into_its_dir_reusing_every_stage
 
 def scratch_env(folder: Path) -> dict[str, str]:
     """The environment with home, config, cache and temporary files in folder: Chromium writes to all four."""
-    return {**os.environ, "TMPDIR": str(folder), "HOME": str(folder), "XDG_CONFIG_HOME": str(folder / "config"),
-            "XDG_CACHE_HOME": str(folder / "cache")}
+    return {
+        **os.environ,
+        "TMPDIR": str(folder),
+        "HOME": str(folder),
+        "XDG_CONFIG_HOME": str(folder / "config"),
+        "XDG_CACHE_HOME": str(folder / "cache"),
+    }
 
 
-@pytest.mark.skipif(shutil.which("chromium") is None, reason="no chromium binary on PATH (apt-get install chromium)")
+@pytest.mark.skipif(
+    shutil.which("chromium") is None, reason="no chromium binary on PATH (apt-get install chromium)"
+)
 def test_headless_chromium_draws_every_figure_resolves_every_link_and_fits_1280_px(page, tmp_path):
     out, html = page
     check = out.parent / "check.html"  # beside the page, so it resolves everything as the page does
     check.write_text(html.replace("</body>", CHECK + "</body>"))
     try:
-        result = subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--window-size=1280,900",
-                                 f"--user-data-dir={tmp_path / 'profile'}", "--dump-dom", check.as_uri()],
-                                capture_output=True, text=True, timeout=120, env=scratch_env(tmp_path))
+        result = subprocess.run(
+            [
+                "chromium",
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--window-size=1280,900",
+                f"--user-data-dir={tmp_path / 'profile'}",
+                "--dump-dom",
+                check.as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=scratch_env(tmp_path),
+        )
     finally:
         check.unlink()
     assert result.returncode == 0, result.stderr[-2000:]
@@ -197,32 +265,54 @@ def test_headless_chromium_draws_every_figure_resolves_every_link_and_fits_1280_
 
 def test_bad_input_is_one_line_exit_2(studies, tmp_path, monkeypatch, capsys):
     _, model, _ = studies
-    cases = [([str(tmp_path / "nope")], f"DIR={tmp_path / 'nope'} does not exist or is not a directory"),
-             ([str(model / "0")], f"DIR={model / '0'} is not a multirun dir (no multirun.yaml in it)"),
-             ([str(model), "--out", str(tmp_path)], f"--out={tmp_path} is a directory; give the page's file name"),
-             ([], "no studies: no DIR given and no multirun/study/<name>/<time>/multirun.yaml; run tools.study first")]
+    cases = [
+        ([str(tmp_path / "nope")], f"DIR={tmp_path / 'nope'} does not exist or is not a directory"),
+        ([str(model / "0")], f"DIR={model / '0'} is not a multirun dir (no multirun.yaml in it)"),
+        ([str(model), "--out", str(tmp_path)], f"--out={tmp_path} is a directory; give the page's file name"),
+        (
+            [],
+            "no studies: no DIR given and no multirun/study/<name>/<time>/multirun.yaml; run tools.study first",
+        ),
+    ]
     broken = tmp_path / "broken"
     (broken / "0" / ".hydra").mkdir(parents=True)
     (broken / "0" / ".hydra" / "overrides.yaml").write_text("[]\n")
     (broken / "multirun.yaml").write_text("hydra: {job: {name: study}}\n")
-    cases.append(([str(broken)], f"DIR={broken}: its multirun.yaml is not Hydra's multirun config "
-                                 "(no runtime, overrides section)"))
+    cases.append(
+        (
+            [str(broken)],
+            f"DIR={broken}: its multirun.yaml is not Hydra's multirun config (no runtime, overrides section)",
+        )
+    )
     _, _, drive = studies
-    cases.append(([str(drive), "--reference", "sampling", "--out", str(tmp_path / "r.html")],
-                  f"DIR={drive}: reference setting sampling (given) is not in the study; it holds "
-                  "planner.throttle=0.3, planner.throttle=0.6"))
+    cases.append(
+        (
+            [str(drive), "--reference", "sampling", "--out", str(tmp_path / "r.html")],
+            f"DIR={drive}: reference setting sampling (given) is not in the study; it holds "
+            "planner.throttle=0.3, planner.throttle=0.6",
+        )
+    )
     monkeypatch.chdir(tmp_path)
     for argv, message in cases:
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 2
         assert capsys.readouterr().err.splitlines() == [f"tools.report: error: {message}"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken"] and not (broken / "aggregate.csv").exists()
+    assert (
+        sorted(p.name for p in tmp_path.iterdir()) == ["broken"] and not (broken / "aggregate.csv").exists()
+    )
     assert (drive / "paired.csv").is_file()  # the refused reference left the tables as they were
 
 
 def test_the_module_runs_as_a_command(studies, tmp_path):
     _, model, _ = studies
-    result = subprocess.run([sys.executable, "-m", "tools.report", str(model), "--out", str(tmp_path / "r.html")],
-                            cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0 and result.stdout.strip() == f"1 study: {tmp_path / 'r.html'}", result.stderr
+    result = subprocess.run(
+        [sys.executable, "-m", "tools.report", str(model), "--out", str(tmp_path / "r.html")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0 and result.stdout.strip() == f"1 study: {tmp_path / 'r.html'}", (
+        result.stderr
+    )

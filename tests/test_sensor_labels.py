@@ -10,7 +10,16 @@ from planner.learning.sensor_labels import GRAVITY, SensorLabelSettings, sensor_
 DT = 0.2
 
 
-def trace(speed, throttle, accel_x=None, accel_z=None, rms=None, positions=None, bumper=None, settings=SensorLabelSettings()):
+def trace(
+    speed,
+    throttle,
+    accel_x=None,
+    accel_z=None,
+    rms=None,
+    positions=None,
+    bumper=None,
+    settings=SensorLabelSettings(),
+):
     """Labels of a drive given per-row speed and throttle (level car, quiet IMU unless given)."""
     n = len(speed)
     accel = np.zeros((n, 3))
@@ -66,9 +75,21 @@ def test_bumpiness_from_the_imu_window_where_known_else_from_the_row_samples():
     accel_z = [GRAVITY, GRAVITY + 4.0, GRAVITY, GRAVITY]
     labels = trace([1.0] * 4, [0.5] * 4, accel_z=accel_z, rms=[np.nan, np.nan, 8.0, np.nan])
     sample = settings.sample_offset + settings.sample_scale * np.sqrt(16.0 / 2)
-    assert labels["bumpiness"] == pytest.approx([settings.sample_offset, sample, settings.rms_offset + 8.0 * settings.rms_scale, settings.sample_offset], abs=1e-5)
+    assert labels["bumpiness"] == pytest.approx(
+        [
+            settings.sample_offset,
+            sample,
+            settings.rms_offset + 8.0 * settings.rms_scale,
+            settings.sample_offset,
+        ],
+        abs=1e-5,
+    )
     assert labels["bumpy"].tolist() == [0, 0, 1, 0]
-    assert labels["bumpiness"].dtype == np.float32 and labels["bumpy"].dtype == np.uint8 and labels["collision"].dtype == np.uint8
+    assert (
+        labels["bumpiness"].dtype == np.float32
+        and labels["bumpy"].dtype == np.uint8
+        and labels["collision"].dtype == np.uint8
+    )
 
 
 def test_settings_refuse_a_stuck_run_of_no_rows():

@@ -65,18 +65,36 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.timeout(180)
-@pytest.mark.parametrize("command", [
-    ["-c", CLOSE_SCRIPT],
-    ["-m", "tools.collect", "out_dir=data", "episodes=2", "workers=2", "episodes_per_world=1", "sim.max_episode_steps=3",
-     "progress=false", "hydra.run.dir=run"],
-], ids=["env_close", "collect_two_workers"])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["-c", CLOSE_SCRIPT],
+        [
+            "-m",
+            "tools.collect",
+            "out_dir=data",
+            "episodes=2",
+            "workers=2",
+            "episodes_per_world=1",
+            "sim.max_episode_steps=3",
+            "progress=false",
+            "hydra.run.dir=run",
+        ],
+    ],
+    ids=["env_close", "collect_two_workers"],
+)
 def test_nothing_left_in_the_temp_dir_and_no_resource_warning(tmp_path, command):
     """The per-process asset folder (offroad_*) goes with its process, workers of a collection included."""
     temp = tmp_path / "tmp"
     temp.mkdir()
-    proc = subprocess.run([sys.executable, "-W", "always::ResourceWarning", *command], cwd=tmp_path,
-                          env={**os.environ, "TMPDIR": str(temp), "PYTHONPATH": str(REPO)}, capture_output=True,
-                          text=True, timeout=150)
+    proc = subprocess.run(
+        [sys.executable, "-W", "always::ResourceWarning", *command],
+        cwd=tmp_path,
+        env={**os.environ, "TMPDIR": str(temp), "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=150,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "ResourceWarning" not in proc.stderr, proc.stderr
     assert list(temp.iterdir()) == []

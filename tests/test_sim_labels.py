@@ -16,7 +16,9 @@ FAR_ROAD = Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)
 
 def scene(**features) -> Layout:
     """A layout with the start far from everything and only the given features."""
-    layout = Layout(80.0, (0.0, 0.0, 0.0), (35.0, 0.0), [features.pop("road", FAR_ROAD)], features.pop("patches", []))
+    layout = Layout(
+        80.0, (0.0, 0.0, 0.0), (35.0, 0.0), [features.pop("road", FAR_ROAD)], features.pop("patches", [])
+    )
     layout.obstacles = features.pop("obstacles", [])
     layout.humans = features.pop("humans", [])
     layout.ramps = features.pop("ramps", [])

@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from conftest import EMPTY_WORLD
 
 from offroad_types import Command
 from sim.config import load_group_config
 from sim.layout import HumanPath, Layout, Obstacle, Patch, Road
 from sim.simulator import OffroadSim
-
-from conftest import EMPTY_WORLD
 
 
 def surface_world(surface: str | None) -> Layout:
@@ -64,8 +63,11 @@ def test_same_seed_same_bytes_and_other_seed_other_world(fast_sim_cfg):
         steps = [sim.reset(world_seed, 5)]
         steps += [sim.step(Command(0.3, 0.7)) for _ in range(6)]
         sim.close()
-        return np.stack([s.observation.image for s in steps]), np.stack([s.pose for s in steps]), \
-            [s.labels for s in steps]
+        return (
+            np.stack([s.observation.image for s in steps]),
+            np.stack([s.pose for s in steps]),
+            [s.labels for s in steps],
+        )
 
     a, b, c = rollout(11), rollout(11), rollout(12)
     assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes() and a[2] == b[2]
@@ -139,7 +141,6 @@ def test_car_starts_upright_on_slopes_at_any_physics_rate():
         sim.close()
 
 
-
 def _on_slope(empty_world_cfg, slope_deg: float, sim_cfg=None) -> OffroadSim:
     """Flat road with gravity tilted by slope_deg about y: the same forces as a slope, nose uphill (+x)."""
     sim = OffroadSim(empty_world_cfg, sim_cfg or "default")
@@ -162,7 +163,9 @@ def test_at_neutral_the_drag_brake_holds_the_car_on_a_12_degree_slope(empty_worl
 
 
 def test_without_the_drag_brake_the_car_rolls_back_down(empty_world_cfg):
-    sim = _on_slope(empty_world_cfg, 12.0, load_group_config("sim", "default", {"car": {"drag_brake_decel": 0.0}}))
+    sim = _on_slope(
+        empty_world_cfg, 12.0, load_group_config("sim", "default", {"car": {"drag_brake_decel": 0.0}})
+    )
     start = sim.car_state().position.copy()
     for _ in range(25):  # 5 s
         sim.step(Command(0.0, 0.0))
@@ -222,12 +225,18 @@ def test_humans_never_walk_through_obstacles_or_near_the_start():
                 x, y, _ = path.position(float(t))
                 assert math.hypot(x - start[0], y - start[1]) > 5.0, (world_seed, t)
                 touching = [s for s in solids if sim.client.getClosestPoints(body, s, 0.05)]
-                assert not touching, (world_seed, t, [world.bodies.obstacle_event.get(s, "ramp") for s in touching])
+                assert not touching, (
+                    world_seed,
+                    t,
+                    [world.bodies.obstacle_event.get(s, "ramp") for s in touching],
+                )
     sim.close()
 
 
 def _scene(obstacles: list, humans: list) -> Layout:
-    layout = Layout(80.0, (0.0, 0.0, 0.0), (30.0, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], [])
+    layout = Layout(
+        80.0, (0.0, 0.0, 0.0), (30.0, 0.0), [Road(np.array([[-30.0, -30.0], [-30.0, -20.0]]), 2.0)], []
+    )
     layout.obstacles, layout.humans = obstacles, humans
     return layout
 
@@ -263,8 +272,10 @@ def test_a_walker_reaching_the_side_of_a_standing_car_struck_it(empty_world_cfg)
     contact = step.contact
     assert contact["struck_by"] == "obstacle" and contact["bearing_deg"] < -45  # on the car's right side
     assert contact["obstacle_closing_mps"] > 0.5 and abs(contact["car_closing_mps"]) < 0.2
-    seeing = OffroadSim(load_group_config("world", "default", {**EMPTY_WORLD, "walker_reaction": {"enabled": True}}),
-                        "default")
+    seeing = OffroadSim(
+        load_group_config("world", "default", {**EMPTY_WORLD, "walker_reaction": {"enabled": True}}),
+        "default",
+    )
     seeing.add_world(22, _scene([], [walker]))
     seeing.reset(22, 0, start=(0.0, 0.0, 0.0))
     step = _drive_until_hit(seeing, 0.0, 40)
@@ -273,7 +284,9 @@ def test_a_walker_reaching_the_side_of_a_standing_car_struck_it(empty_world_cfg)
 
 
 def test_walkers_who_see_the_car_coming_wait_for_it_only_when_the_world_says_so():
-    walker = HumanPath((8.0, -3.0), (8.0, 3.0), 1.0, 0.25, 1.75, 4)  # 1.5 m from the car's lane, walking into it
+    walker = HumanPath(
+        (8.0, -3.0), (8.0, 3.0), 1.0, 0.25, 1.75, 4
+    )  # 1.5 m from the car's lane, walking into it
 
     def run(reaction: bool) -> tuple[list[float], list[float], str | None]:
         cfg = load_group_config("world", "default", {**EMPTY_WORLD, "walker_reaction": {"enabled": reaction}})
@@ -294,8 +307,12 @@ def test_walkers_who_see_the_car_coming_wait_for_it_only_when_the_world_says_so(
 
     blind, blind_plan, _ = run(False)
     careful, careful_plan, careful_hit = run(True)
-    assert blind == pytest.approx(blind_plan, abs=1e-6), "off: people walk blind to the car, on the sim's clock"
-    assert careful_hit is None, "a person who waits for the car is not run into by a car driving straight past"
+    assert blind == pytest.approx(blind_plan, abs=1e-6), (
+        "off: people walk blind to the car, on the sim's clock"
+    )
+    assert careful_hit is None, (
+        "a person who waits for the car is not run into by a car driving straight past"
+    )
     waiting = [abs(b - a) < 1e-9 for a, b in zip(careful, careful[1:])]
     assert any(waiting) and not all(waiting), "the person waited while the car came, then walked on"
     assert min(abs(y) for y in careful[: waiting.index(True) + 1]) > 0.5, "they stopped before the car's lane"

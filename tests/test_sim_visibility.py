@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 from omegaconf import OmegaConf
+from recorded_fixtures import write_recorded_dataset
 
 from offroad_types import EVENT_INDEX
 from sim.config import load_group_config
 from sim.layout import HumanPath, Layout, Obstacle
-from recorded_fixtures import write_recorded_dataset
 from sim.visibility import CameraFootprint, step0_obstacle_places
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,7 +51,9 @@ def test_an_obstacle_ahead_is_in_view_and_one_passed_beside_is_not():
     event = np.full(rows, EVENT_INDEX["road"])
     event[10:] = EVENT_INDEX["tree"]  # near the tree at the end
     event[6] = EVENT_INDEX["other_obstacle"]  # x = 3.0: level with the rock
-    counts = step0_obstacle_places(layout_with([tree_ahead, rock_beside]), event, pose, 0.2, [1, 2], CameraFootprint.from_config(CAMERA))
+    counts = step0_obstacle_places(
+        layout_with([tree_ahead, rock_beside]), event, pose, 0.2, [1, 2], CameraFootprint.from_config(CAMERA)
+    )
     assert counts["tree"] == {"in_view": 4}  # targets 10 and 11, each reached with stride 1 and 2
     # from x = 2.5 (stride 1) the rock is 0.5 m ahead and 0.8 m aside: outside the 100-degree view
     # from x = 2.0 (stride 2) it is 1 m ahead, 0.8 m aside: 47 degrees off the camera axis, in view
@@ -68,15 +70,29 @@ def test_a_walking_human_is_located_where_it_was_at_the_window_start():
     event[5] = EVENT_INDEX["human"]  # row 5, t = 1.0 s
     footprint = CameraFootprint.from_config(CAMERA)
     # stride 1: start row 4 (t = 0.8 s, camera at x = 1.9): human at (4, -1.2), 30 degrees off the axis
-    assert step0_obstacle_places(layout_with([], [walker]), event, pose, 0.2, [1], footprint)["human"] == {"in_view": 1}
+    assert step0_obstacle_places(layout_with([], [walker]), event, pose, 0.2, [1], footprint)["human"] == {
+        "in_view": 1
+    }
     # stride 3: start row 2 (t = 0.4 s, camera at x = 1.1): human at (4, -3.6), 51 degrees off the axis
-    assert step0_obstacle_places(layout_with([], [walker]), event, pose, 0.2, [3], footprint)["human"] == {"outside_fov": 1}
+    assert step0_obstacle_places(layout_with([], [walker]), event, pose, 0.2, [3], footprint)["human"] == {
+        "outside_fov": 1
+    }
 
 
 def test_cli_reports_a_collection_and_refuses_a_missing_dir(tmp_path):
     data = tmp_path / "data"
-    collect = [sys.executable, "-m", "tools.collect", f"out_dir={data}", f"hydra.run.dir={tmp_path / 'c'}",
-               "episodes=2", "workers=1", "seed=5", "sim.max_episode_steps=30", "progress=false"]
+    collect = [
+        sys.executable,
+        "-m",
+        "tools.collect",
+        f"out_dir={data}",
+        f"hydra.run.dir={tmp_path / 'c'}",
+        "episodes=2",
+        "workers=1",
+        "seed=5",
+        "sim.max_episode_steps=30",
+        "progress=false",
+    ]
     assert subprocess.run(collect, cwd=ROOT, capture_output=True, timeout=300).returncode == 0
     run = [sys.executable, "-m", "tools.label_visibility", f"hydra.run.dir={tmp_path / 'v'}"]
     ok = subprocess.run([*run, f"data_dir={data}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -88,10 +104,15 @@ def test_cli_reports_a_collection_and_refuses_a_missing_dir(tmp_path):
     obstacle_rows = sum(manifest["class_counts"][k] for k in ("tree", "other_obstacle", "human"))
     counted = sum(sum(c.values()) for c in report["counts"].values())
     assert counted <= 3 * obstacle_rows  # each labelled row is step 0 of at most one window per stride
-    bad = subprocess.run([*run, f"data_dir={tmp_path / 'nope'}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    bad = subprocess.run(
+        [*run, f"data_dir={tmp_path / 'nope'}"], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert bad.returncode == 2 and "does not exist" in bad.stderr
     runs = write_recorded_dataset(tmp_path / "runs", episodes=1, frames=20)
-    recorded = subprocess.run([*run, f"data_dir={runs}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    recorded = subprocess.run(
+        [*run, f"data_dir={runs}"], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert recorded.returncode == 2 and recorded.stderr.strip().splitlines() == [
         f"tools.label_visibility: error: data_dir: {runs} holds recorded runs; label_visibility rebuilds "
-        "each episode's world and needs a tools.collect dataset"]
+        "each episode's world and needs a tools.collect dataset"
+    ]

@@ -33,7 +33,9 @@ class FakeSitl:
         self.sock.settimeout(5.0)
         self.frame_count = 0
 
-    def frame(self, steer: int = 1500, throttle: int = 1500, rate: int = 1200, count: int | None = None) -> dict:
+    def frame(
+        self, steer: int = 1500, throttle: int = 1500, rate: int = 1200, count: int | None = None
+    ) -> dict:
         """Send one frame (the next count unless given) and return the parsed reply."""
         pwm = [1500] * 16
         pwm[0], pwm[2] = steer, throttle
@@ -77,10 +79,13 @@ def bridge_at(empty_world_cfg):
     made = []
 
     def make(yaw: float, camera_port: int | None = None, camera_hz: float = 10.0):
-        sim = OffroadSim(empty_world_cfg, load_group_config("sim", "default", {"physics_hz": 1200, "control_dt": 1 / 1200}))
+        sim = OffroadSim(
+            empty_world_cfg, load_group_config("sim", "default", {"physics_hz": 1200, "control_dt": 1 / 1200})
+        )
         sim.add_world(3, flat_world())
-        bridge = JsonBridge(sim, world_seed=3, start=(0.0, 0.0, yaw), port=0, camera_port=camera_port,
-                            camera_hz=camera_hz).start()
+        bridge = JsonBridge(
+            sim, world_seed=3, start=(0.0, 0.0, yaw), port=0, camera_port=camera_port, camera_hz=camera_hz
+        ).start()
         sitl = FakeSitl(bridge.port)
         made.append((bridge, sitl))
         return bridge, sitl
@@ -154,8 +159,12 @@ def test_malformed_packets_are_logged_and_dropped_and_the_next_good_one_is_answe
     bridge, sitl = bridge_at(NORTH)
     before = sitl.run(10)["timestamp"]
     caplog.set_level(logging.WARNING, logger="sim.ardupilot_json")
-    for junk in (b"\x00\x01", struct.pack("<HHI16H", 4242, 1200, 10, *[1500] * 16),
-                 struct.pack("<HHI16H", MAGIC_16, 1200, 10, *[1500] * 16)[:-2], b"hello SITL"):
+    for junk in (
+        b"\x00\x01",
+        struct.pack("<HHI16H", 4242, 1200, 10, *[1500] * 16),
+        struct.pack("<HHI16H", MAGIC_16, 1200, 10, *[1500] * 16)[:-2],
+        b"hello SITL",
+    ):
         sitl.sock.sendto(junk, sitl.address)
     assert sitl.silent_for(0.3)
     assert bridge.stats.dropped == 4

@@ -38,13 +38,37 @@ def read_line_matching(stream, pattern: str, timeout_s: float) -> re.Match:
 
 
 def test_bridge_process_answers_sitl_and_exits_cleanly_on_sigint():
-    proc = subprocess.Popen([sys.executable, "-m", "sim.ardupilot_json", "--port", "0", "--camera-port", "0",
-                             "--start", "0", "0", "1.57", "--log-level", "WARNING"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim.ardupilot_json",
+            "--port",
+            "0",
+            "--camera-port",
+            "0",
+            "--start",
+            "0",
+            "0",
+            "1.57",
+            "--log-level",
+            "WARNING",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
-        ready = read_line_matching(proc.stdout, r"ready: udp 127\.0\.0\.1:(\d+), camera (http://\S+), physics 240 Hz", 60)
+        ready = read_line_matching(
+            proc.stdout, r"ready: udp 127\.0\.0\.1:(\d+), camera (http://\S+), physics 240 Hz", 60
+        )
         assert ready.group(2).endswith("/stream.mjpg")
-        world = read_line_matching(proc.stdout, r"goal at \(.*\) m, served at (http://\S+/world\.json); start SITL with --home (\S+)", 5)
+        world = read_line_matching(
+            proc.stdout,
+            r"goal at \(.*\) m, served at (http://\S+/world\.json); start SITL with --home (\S+)",
+            5,
+        )
         assert world.group(1) == ready.group(2).replace("stream.mjpg", "world.json")
         assert world.group(2) == "47.397742,8.545594,488,0"
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sitl:
@@ -63,7 +87,12 @@ def test_bridge_process_answers_sitl_and_exits_cleanly_on_sigint():
 
 
 def test_bad_pwm_range_is_a_clear_usage_error():
-    result = subprocess.run([sys.executable, "-m", "sim.ardupilot_json", "--steering", "2000,1500,1000"],
-                            cwd=ROOT, capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-m", "sim.ardupilot_json", "--steering", "2000,1500,1000"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 2
     assert "min < trim < max" in result.stderr

@@ -12,14 +12,28 @@ import pytest
 
 from sim.sitl_frames import attitude_ned, enu_to_ned, flu_to_frd
 from sim.sitl_lockstep import Lockstep
-from sim.sitl_protocol import (MAGIC_16, MAGIC_32, ProtocolError, SensorFrame, build_reply, build_servo_packet,
-                               drive_from_pwm, parse_servo_packet)
+from sim.sitl_protocol import (
+    MAGIC_16,
+    MAGIC_32,
+    ProtocolError,
+    SensorFrame,
+    build_reply,
+    build_servo_packet,
+    drive_from_pwm,
+    parse_servo_packet,
+)
 
 # The rows of ArduPilot's keytable (libraries/SITL/SIM_JSON.h) this bridge must satisfy:
 # (section, key, number of values, required)
-AP_KEYS = [("", "timestamp", 1, True), ("imu", "gyro", 3, True), ("imu", "accel_body", 3, True),
-           ("", "position", 3, False), ("", "attitude", 3, False), ("", "quaternion", 4, False),
-           ("", "velocity", 3, True)]
+AP_KEYS = [
+    ("", "timestamp", 1, True),
+    ("imu", "gyro", 3, True),
+    ("imu", "accel_body", 3, True),
+    ("", "position", 3, False),
+    ("", "attitude", 3, False),
+    ("", "quaternion", 4, False),
+    ("", "velocity", 3, True),
+]
 
 
 def ardupilot_parse(datagram: bytes) -> dict[str, list[float]]:
@@ -28,7 +42,7 @@ def ardupilot_parse(datagram: bytes) -> dict[str, list[float]]:
     last = text.rfind("\0")
     first = text.rfind("\0", 0, last) if last > 0 else -1
     assert last > 0 and first >= 0, "SITL needs the JSON between two newlines"
-    json_text = text[first + 1:last]
+    json_text = text[first + 1 : last]
     out = {}
     for section, key, count, required in AP_KEYS:
         p = json_text.find(section)
@@ -36,12 +50,12 @@ def ardupilot_parse(datagram: bytes) -> dict[str, list[float]]:
         if q < 0:
             assert not required, f"ArduPilot would reject the frame: no {section}/{key}"
             continue
-        value = json_text[q + len(key) + 2:]  # SITL skips `key":` and reads right after the colon
+        value = json_text[q + len(key) + 2 :]  # SITL skips `key":` and reads right after the colon
         if count == 1:
             out[key] = [float(re.match(r"[-+0-9.eE]+", value).group())]
         else:
             assert value.startswith("["), f"{key}: SITL expects '[' right after the colon"
-            out[key] = [float(x) for x in value[1:value.index("]")].split(",")][:count]
+            out[key] = [float(x) for x in value[1 : value.index("]")].split(",")][:count]
             assert len(out[key]) == count
     assert "attitude" in out or "quaternion" in out, "ArduPilot needs attitude or quaternion"
     return out
@@ -58,15 +72,18 @@ def test_16_and_32_channel_packets_parse_as_sitl_sends_them():
     assert (packet.frame_rate, packet.frame_count, packet.pwm) == (400, 2**32 - 1, tuple(pwm32))
 
 
-@pytest.mark.parametrize("data", [
-    b"",
-    b"\x1aH\xb0\x04",  # a header fragment
-    struct.pack("<HHI16H", 12345, 1200, 1, *[1500] * 16),  # bad magic
-    struct.pack("<HHI32H", MAGIC_16, 1200, 1, *[1500] * 32),  # 16-channel magic, 32-channel length
-    struct.pack("<HHI16H", MAGIC_16, 1200, 1, *[1500] * 16) + b"\0",  # trailing byte
-    struct.pack("<HHI16H", MAGIC_16, 0, 1, *[1500] * 16),  # frame_rate 0: no time step
-    b'{"not": "a servo packet"}',
-])
+@pytest.mark.parametrize(
+    "data",
+    [
+        b"",
+        b"\x1aH\xb0\x04",  # a header fragment
+        struct.pack("<HHI16H", 12345, 1200, 1, *[1500] * 16),  # bad magic
+        struct.pack("<HHI32H", MAGIC_16, 1200, 1, *[1500] * 32),  # 16-channel magic, 32-channel length
+        struct.pack("<HHI16H", MAGIC_16, 1200, 1, *[1500] * 16) + b"\0",  # trailing byte
+        struct.pack("<HHI16H", MAGIC_16, 0, 1, *[1500] * 16),  # frame_rate 0: no time step
+        b'{"not": "a servo packet"}',
+    ],
+)
 def test_malformed_datagrams_are_protocol_errors(data):
     with pytest.raises(ProtocolError):
         parse_servo_packet(data)
@@ -81,15 +98,23 @@ def test_rover_pwm_maps_to_steer_left_positive_and_throttle_below_trim_to_a_nega
     assert cmd(1500, 1500) == cmd(0, 0) == cmd(1500, 0)  # trim and undriven channels are neutral
     assert cmd(1500, 1500).steer == 0.0 and cmd(1500, 1500).throttle == 0.0
     assert cmd(2000, 2000).steer == -1.0 and cmd(2000, 2000).throttle == 1.0  # above trim: right turn, full
-    assert cmd(1000, 1000).steer == 1.0 and cmd(1000, 1000).throttle == -1.0  # below trim: left; brake/reverse
+    assert (
+        cmd(1000, 1000).steer == 1.0 and cmd(1000, 1000).throttle == -1.0
+    )  # below trim: left; brake/reverse
     assert cmd(1750, 1750).steer == pytest.approx(-0.5) and cmd(1750, 1750).throttle == pytest.approx(0.5)
     assert cmd(1500, 1250).throttle == pytest.approx(-0.5)
     assert cmd(2100, 2150).steer == -1.0 and cmd(2100, 2150).throttle == 1.0  # clamped
 
 
 def test_reply_is_one_compact_newline_framed_json_line_that_ardupilot_parses():
-    frame = SensorFrame(1.25, np.array([0.1, -0.2, 0.3]), np.array([0.0, 0.0, -9.81]), np.array([3.0, -4.0, 0.5]),
-                        (0.01, -0.02, 1.5), np.array([1.0, 2.0, -0.1]))
+    frame = SensorFrame(
+        1.25,
+        np.array([0.1, -0.2, 0.3]),
+        np.array([0.0, 0.0, -9.81]),
+        np.array([3.0, -4.0, 0.5]),
+        (0.01, -0.02, 1.5),
+        np.array([1.0, 2.0, -0.1]),
+    )
     reply = build_reply(frame)
     assert reply.startswith(b"\n") and reply.endswith(b"\n") and reply.count(b"\n") == 2
     assert b" " not in reply  # SITL reads the value right after ':' and sscanf's '[' right after it
@@ -107,7 +132,9 @@ def test_reply_is_one_compact_newline_framed_json_line_that_ardupilot_parses():
 
 def test_non_finite_state_is_never_sent():
     with pytest.raises(ValueError):
-        build_reply(SensorFrame(0.1, np.array([math.nan, 0, 0]), np.zeros(3), np.zeros(3), (0, 0, 0), np.zeros(3)))
+        build_reply(
+            SensorFrame(0.1, np.array([math.nan, 0, 0]), np.zeros(3), np.zeros(3), (0, 0, 0), np.zeros(3))
+        )
 
 
 def test_frame_conversions_enu_flu_to_ned_frd():
@@ -121,12 +148,26 @@ def _quat(roll: float, pitch_nose_down: float, yaw: float) -> np.ndarray:
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch_nose_down / 2), math.sin(pitch_nose_down / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])
+    return np.array(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ]
+    )
 
 
-@pytest.mark.parametrize("enu_yaw, ned_yaw", [(math.pi / 2, 0.0), (0.0, math.pi / 2), (math.pi, -math.pi / 2),
-                                              (-math.pi / 2, math.pi), (math.pi / 4, math.pi / 4)])
+@pytest.mark.parametrize(
+    "enu_yaw, ned_yaw",
+    [
+        (math.pi / 2, 0.0),
+        (0.0, math.pi / 2),
+        (math.pi, -math.pi / 2),
+        (-math.pi / 2, math.pi),
+        (math.pi / 4, math.pi / 4),
+    ],
+)
 def test_heading_north_is_ned_yaw_zero_and_east_is_plus_90(enu_yaw, ned_yaw):
     roll, pitch, yaw = attitude_ned(_quat(0.0, 0.0, enu_yaw))
     assert roll == pytest.approx(0.0, abs=1e-9) and pitch == pytest.approx(0.0, abs=1e-9)

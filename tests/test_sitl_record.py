@@ -22,11 +22,11 @@ import h5py
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from rover_cars import SimCar
+from rover_peer import rover_and_link
 
 from offroad_types import Command
 from planner.planners.base import Planner
-from rover_cars import SimCar
-from rover_peer import rover_and_link
 from sim.labels import bumpiness
 from tools.drive import drive_once
 from tools.recording import open_recorder
@@ -56,9 +56,19 @@ class ScriptedPlanner(Planner):
 def drive_config(out_dir: Path):
     """conf/drive.yaml as a user's `vehicle=mavlink record=true` run gets it (no tlog: the test builds the link)."""
     with initialize_config_dir(str(ROOT / "conf"), version_base=None):
-        return compose("drive", ["planner=pursuit", "vehicle=mavlink", "vehicle.tlog=null", "record=true",
-                                 f"record_dir={out_dir / 'dataset'}", f"duration_s={SCRIPT[-1][0]}", "print_every_s=0",
-                                 "stop_at_goal=false"])
+        return compose(
+            "drive",
+            [
+                "planner=pursuit",
+                "vehicle=mavlink",
+                "vehicle.tlog=null",
+                "record=true",
+                f"record_dir={out_dir / 'dataset'}",
+                f"duration_s={SCRIPT[-1][0]}",
+                "print_every_s=0",
+                "stop_at_goal=false",
+            ],
+        )
 
 
 def truth_rows(log, row_times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -89,20 +99,29 @@ def test_a_recorded_mavlink_drive_matches_the_sims_truth(tmp_path):
         log = list(car.truth_log)
     (shard,) = (tmp_path / "dataset" / "shards").glob("*.h5")
     with h5py.File(shard) as f:
-        rec = {name: f[name][:] for name in ("timestamps", "telemetry_time", "pose", "collision", "bumpiness")}
+        rec = {
+            name: f[name][:] for name in ("timestamps", "telemetry_time", "pose", "collision", "bumpiness")
+        }
         assert json.loads(f.attrs["labels"])["collision"] == "sensors"
     first = json.loads((tmp_path / "drive.jsonl").read_text().splitlines()[0])
-    origin = first["observation"]["timestamp"] - rec["timestamps"][0]  # the run's start on the monotonic clock
+    origin = (
+        first["observation"]["timestamp"] - rec["timestamps"][0]
+    )  # the run's start on the monotonic clock
     telemetry = rec["telemetry_time"] + origin
     collision, bump = truth_rows(log, telemetry)
     predicted, known = rec["collision"].astype(bool), np.isfinite(bump)
-    assert collision.sum() >= 10 and (~collision).sum() >= 20 and bump[known].max() > 3.0, "the drive hits the tree and crosses mud"
+    assert collision.sum() >= 10 and (~collision).sum() >= 20 and bump[known].max() > 3.0, (
+        "the drive hits the tree and crosses mud"
+    )
     assert f1(collision, predicted) >= 0.9, (collision.astype(int), predicted.astype(int))
     assert np.corrcoef(bump[known], rec["bumpiness"][known])[0, 1] >= 0.8
     truth_t = np.array([tick.time for tick in log])
     truth_xy = np.array([tick.position for tick in log])
     true_xy = np.stack([np.interp(telemetry, truth_t, truth_xy[:, k]) for k in range(2)], axis=1)
     error = np.hypot(*(rec["pose"][:, :2] - true_xy).T)
-    assert np.percentile(error, 95) < GPS_NOISE_M, f"recorded positions off the sim's by {np.percentile(error, 95):.2f} m (95th percentile)"
-    assert np.all(np.abs(rec["telemetry_time"] - rec["timestamps"]) < 1.0 / float(cfg.rate_hz)), \
+    assert np.percentile(error, 95) < GPS_NOISE_M, (
+        f"recorded positions off the sim's by {np.percentile(error, 95):.2f} m (95th percentile)"
+    )
+    assert np.all(np.abs(rec["telemetry_time"] - rec["timestamps"]) < 1.0 / float(cfg.rate_hz)), (
         "telemetry within one control period of its row"
+    )

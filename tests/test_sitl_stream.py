@@ -20,8 +20,9 @@ pytestmark = pytest.mark.timeout(120)
 
 def open_capture(url: str) -> cv2.VideoCapture:
     """VideoCapture of an HTTP stream with open and read timeouts (never a silent hang)."""
-    return cv2.VideoCapture(url, cv2.CAP_FFMPEG, [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, 5000,
-                                                  cv2.CAP_PROP_READ_TIMEOUT_MSEC, 5000])
+    return cv2.VideoCapture(
+        url, cv2.CAP_FFMPEG, [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, 5000, cv2.CAP_PROP_READ_TIMEOUT_MSEC, 5000]
+    )
 
 
 def test_opencv_reads_the_camera_stream_while_sitl_drives(bridge_at):  # noqa: F811
@@ -71,7 +72,9 @@ def test_stream_serves_published_frames_and_closes_with_a_client_attached():
         capture = open_capture(server.url)
         ok, frame = capture.read()
         assert ok and frame.shape == (48, 64, 3)
-        assert frame[:, :32, 2].mean() > 200 and frame[:, :32, 0].mean() < 50  # OpenCV's BGR: red in channel 2
+        assert (
+            frame[:, :32, 2].mean() > 200 and frame[:, :32, 0].mean() < 50
+        )  # OpenCV's BGR: red in channel 2
     finally:
         stop.set()
         publisher.join(timeout=5)
@@ -94,6 +97,8 @@ def test_the_http_server_names_its_endpoints_and_publishes_the_world(bridge_at):
     assert (world["goal"]["lat"], world["goal"]["lon"]) == pytest.approx(origin.to_latlon(*bridge.sim.goal))
     sitl.run(1800, throttle=1900)
     moved = json.loads(urllib.request.urlopen(base + "/world.json", timeout=5).read())
-    assert moved["car"]["y"] > 0.5 and moved["start"] == world["start"], "the car's pose is live, the start is not"
+    assert moved["car"]["y"] > 0.5 and moved["start"] == world["start"], (
+        "the car's pose is live, the start is not"
+    )
     with pytest.raises(urllib.error.HTTPError, match="404"):
         urllib.request.urlopen(base + "/nothing", timeout=5)

@@ -13,9 +13,18 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["sim.max_episode_steps=10", "collect.episodes=4", "train.samples_per_epoch=16", "train.batch_size=8",
-        "model.image_size=[24,40]", "model.conv_channels=[8,16,16]", "horizon=4", "strides=[1]",
-        "train.split.val_fraction=0.25", "train.split.test_fraction=0.25"]  # 4 episodes of 10 steps, 1 epoch
+TINY = [
+    "sim.max_episode_steps=10",
+    "collect.episodes=4",
+    "train.samples_per_epoch=16",
+    "train.batch_size=8",
+    "model.image_size=[24,40]",
+    "model.conv_channels=[8,16,16]",
+    "horizon=4",
+    "strides=[1]",
+    "train.split.val_fraction=0.25",
+    "train.split.test_fraction=0.25",
+]  # 4 episodes of 10 steps, 1 epoch
 PURSUIT = ["stages=[evaluate_drive]", "planner=pursuit", "vehicle.sim_overrides={max_episode_steps: 12}"]
 
 
@@ -29,8 +38,14 @@ def study(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
     """Run python -m tools.study with its scratch files kept in tmp_path."""
     scratch = tmp_path / "tmp"
     scratch.mkdir(exist_ok=True)
-    return subprocess.run([sys.executable, "-m", "tools.study", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=400, env={**os.environ, "TMPDIR": str(scratch), "PYTHONPATH": str(ROOT)})
+    return subprocess.run(
+        [sys.executable, "-m", "tools.study", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=400,
+        env={**os.environ, "TMPDIR": str(scratch), "PYTHONPATH": str(ROOT)},
+    )
 
 
 def rows(sweep: Path) -> list[dict]:
@@ -39,12 +54,21 @@ def rows(sweep: Path) -> list[dict]:
 
 
 def job_logs(sweep: Path) -> dict[str, str]:
-    return {d.name: (d / "study.log").read_text() for d in sorted(sweep.iterdir()) if (d / "study.log").is_file()}
+    return {
+        d.name: (d / "study.log").read_text() for d in sorted(sweep.iterdir()) if (d / "study.log").is_file()
+    }
 
 
 def test_joblib_runs_a_job_per_model_sharing_one_collection_and_a_rerun_reuses_every_stage(tmp_path, store):
     sweep = tmp_path / "mr"
-    args = ["-m", *TINY, f"store={store}", f"hydra.sweep.dir={sweep}", "model=transformer,lstm", "hydra/launcher=joblib"]
+    args = [
+        "-m",
+        *TINY,
+        f"store={store}",
+        f"hydra.sweep.dir={sweep}",
+        "model=transformer,lstm",
+        "hydra/launcher=joblib",
+    ]
     result = study(tmp_path, *args)
     assert result.returncode == 0, result.stderr[-3000:]
     assert f"n_jobs={len(os.sched_getaffinity(0))}" in result.stdout + result.stderr  # one job per core
@@ -71,8 +95,15 @@ def test_joblib_runs_a_job_per_model_sharing_one_collection_and_a_rerun_reuses_e
 
 def test_submitit_local_runs_seed_replicates_and_aggregates_their_interval(tmp_path, store):
     sweep = tmp_path / "mr"
-    result = study(tmp_path, "-m", *TINY, f"store={store}", f"hydra.sweep.dir={sweep}", "seed=0,1",
-                   "hydra/launcher=submitit_local")
+    result = study(
+        tmp_path,
+        "-m",
+        *TINY,
+        f"store={store}",
+        f"hydra.sweep.dir={sweep}",
+        "seed=0,1",
+        "hydra/launcher=submitit_local",
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert list((sweep / ".submitit").iterdir())  # submitit ran the jobs
     table = rows(sweep)
@@ -85,23 +116,42 @@ def test_submitit_local_runs_seed_replicates_and_aggregates_their_interval(tmp_p
 
 def test_a_failing_sweep_point_leaves_the_other_finished_and_is_named_with_its_error(tmp_path, store):
     sweep = tmp_path / "mr"
-    result = study(tmp_path, "-m", *PURSUIT, "drive.worlds=1,0", f"store={store}", f"hydra.sweep.dir={sweep}",
-                   "hydra/launcher=joblib")
+    result = study(
+        tmp_path,
+        "-m",
+        *PURSUIT,
+        "drive.worlds=1,0",
+        f"store={store}",
+        f"hydra.sweep.dir={sweep}",
+        "hydra/launcher=joblib",
+    )
     assert result.returncode == 1
     assert "tools.study: error: job 1 failed: drive.worlds must be at least 1, got 0" in result.stderr
     assert "Traceback" not in result.stderr
     table = {r["drive.worlds"]: r for r in rows(sweep)}
     assert table["1"]["status"] == "ok" and float(table["1"]["runs"]) == 1
-    assert table["0"]["status"] == "failed" and table["0"]["error"] == "drive.worlds must be at least 1, got 0"
+    assert (
+        table["0"]["status"] == "failed" and table["0"]["error"] == "drive.worlds must be at least 1, got 0"
+    )
     assert (sweep / "0" / "evaluate_drive" / "closed_loop.json").is_file()
     assert "failed: drive.worlds must be at least 1, got 0" in (sweep / "aggregate.md").read_text()
 
 
-@pytest.mark.parametrize("args, message", [
-    (["+experiment=nope"], "experiment=nope: no such experiment; available: model, planner, sensitivity, speed"),
-    (["+experiment=model", "nope=1,2"], "nope=1: Could not override 'nope'"),
-    (["+experiment=sensitivity", "planner/optimizer=cmaes,nope"], "planner/optimizer=nope: In 'planner/hybrid': Could not find"),
-], ids=["experiment", "key", "group_option"])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (
+            ["+experiment=nope"],
+            "experiment=nope: no such experiment; available: model, planner, sensitivity, speed",
+        ),
+        (["+experiment=model", "nope=1,2"], "nope=1: Could not override 'nope'"),
+        (
+            ["+experiment=sensitivity", "planner/optimizer=cmaes,nope"],
+            "planner/optimizer=nope: In 'planner/hybrid': Could not find",
+        ),
+    ],
+    ids=["experiment", "key", "group_option"],
+)
 def test_a_bad_experiment_or_swept_key_is_one_line_before_any_job(tmp_path, args, message):
     sweep = tmp_path / "mr"
     result = study(tmp_path, "-m", *args, f"hydra.sweep.dir={sweep}")
@@ -122,21 +172,32 @@ def test_the_cluster_launcher_file_is_submitit_slurm_with_its_user_keys():
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
-        cfg = compose("study", overrides=["+experiment=model", "hydra/launcher=cluster", "hydra.launcher.partition=cpu"],
-                      return_hydra_config=True)
+        cfg = compose(
+            "study",
+            overrides=["+experiment=model", "hydra/launcher=cluster", "hydra.launcher.partition=cpu"],
+            return_hydra_config=True,
+        )
     launcher = cfg.hydra.launcher
     assert launcher._target_ == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"
-    assert (launcher.partition, launcher.timeout_min, launcher.cpus_per_task, launcher.gpus_per_node, launcher.mem_gb) == \
-        ("cpu", 240, 4, 0, 16)
+    assert (
+        launcher.partition,
+        launcher.timeout_min,
+        launcher.cpus_per_task,
+        launcher.gpus_per_node,
+        launcher.mem_gb,
+    ) == ("cpu", 240, 4, 0, 16)
     assert launcher.submitit_folder == f"{cfg.hydra.sweep.dir}/.submitit/%j"
 
 
-@pytest.mark.parametrize("planner, checkpoint, expected", [
-    ("badgr", None, "models/lstm_h10.pt"),
-    ("sampling", None, "models/transformer_h10.pt"),
-    ("badgr", "/data/trained.pt", "/data/trained.pt"),
-    ("hybrid", "/data/trained.pt", "/data/trained.pt"),
-])
+@pytest.mark.parametrize(
+    "planner, checkpoint, expected",
+    [
+        ("badgr", None, "models/lstm_h10.pt"),
+        ("sampling", None, "models/transformer_h10.pt"),
+        ("badgr", "/data/trained.pt", "/data/trained.pt"),
+        ("hybrid", "/data/trained.pt", "/data/trained.pt"),
+    ],
+)
 def test_each_planner_drives_its_own_model_unless_the_study_names_one(planner, checkpoint, expected):
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf

@@ -9,15 +9,19 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from rover_peer import free_port
 
 REPO = Path(__file__).resolve().parent.parent
 
 
 def run_tool(tool: str, *overrides: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", f"tools.{tool}", *overrides], cwd=REPO, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", f"tools.{tool}", *overrides],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def assert_refused(proc: subprocess.CompletedProcess, tool: str, *fragments: str) -> None:
@@ -30,14 +34,28 @@ def assert_refused(proc: subprocess.CompletedProcess, tool: str, *fragments: str
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize(("overrides", "fragments"), [
-    (["goal=[1,2,3]"], ["goal=[1, 2, 3]", "two numbers", "3 values"]),
-    (["goal=[500,0]"], ["goal=[500, 0]", "outside the map", "[-39, 39] m", "80 m square"]),
-    (["goal_latlon=[47.5,8.5]"], ["goal_latlon=[47.5, 8.5]", "outside the map"]),
-    (["vehicle.world=nope"], ["vehicle.world", "'nope'", "available: default, ood, reactive"]),
-    (["vehicle=mavlink", "goal=[80,0]"], ["goal is 80.0 m from the origin", "vehicle.geofence_radius_m=50"]),
-    (["vehicle=mavlink", "+vehicle.bogus=1"], ["vehicle: ", "unexpected keyword argument 'bogus'"]),
-], ids=["goal_shape", "goal_off_map", "goal_latlon_off_map", "unknown_world", "goal_outside_geofence", "vehicle_key"])
+@pytest.mark.parametrize(
+    ("overrides", "fragments"),
+    [
+        (["goal=[1,2,3]"], ["goal=[1, 2, 3]", "two numbers", "3 values"]),
+        (["goal=[500,0]"], ["goal=[500, 0]", "outside the map", "[-39, 39] m", "80 m square"]),
+        (["goal_latlon=[47.5,8.5]"], ["goal_latlon=[47.5, 8.5]", "outside the map"]),
+        (["vehicle.world=nope"], ["vehicle.world", "'nope'", "available: default, ood, reactive"]),
+        (
+            ["vehicle=mavlink", "goal=[80,0]"],
+            ["goal is 80.0 m from the origin", "vehicle.geofence_radius_m=50"],
+        ),
+        (["vehicle=mavlink", "+vehicle.bogus=1"], ["vehicle: ", "unexpected keyword argument 'bogus'"]),
+    ],
+    ids=[
+        "goal_shape",
+        "goal_off_map",
+        "goal_latlon_off_map",
+        "unknown_world",
+        "goal_outside_geofence",
+        "vehicle_key",
+    ],
+)
 def test_bad_goal_or_world_is_refused_before_the_car_moves(tmp_path, overrides, fragments):
     proc = run_tool("drive", "planner=pursuit", f"hydra.run.dir={tmp_path}", *overrides)
     assert_refused(proc, "drive", *fragments)
@@ -45,8 +63,11 @@ def test_bad_goal_or_world_is_refused_before_the_car_moves(tmp_path, overrides, 
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize(("content", "fragment"), [(b"", "is empty (0 bytes)"), (b"hello world\n", "not a file torch.save wrote")],
-                         ids=["empty", "text"])
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [(b"", "is empty (0 bytes)"), (b"hello world\n", "not a file torch.save wrote")],
+    ids=["empty", "text"],
+)
 def test_unreadable_checkpoint_says_why(tmp_path, content, fragment):
     path = tmp_path / "model.pt"
     path.write_bytes(content)
@@ -60,7 +81,9 @@ def test_output_dir_that_is_a_file_is_refused(tmp_path, tool):
     file = tmp_path / "taken"
     file.write_text("a file")
     assert_refused(run_tool(tool, f"hydra.run.dir={file}"), tool, f"hydra.run.dir={file}", "is a file")
-    assert_refused(run_tool(tool, f"hydra.run.dir={file / 'run'}"), tool, f"is inside {file}, which is a file")
+    assert_refused(
+        run_tool(tool, f"hydra.run.dir={file / 'run'}"), tool, f"is inside {file}, which is a file"
+    )
 
 
 @pytest.mark.timeout(120)
@@ -74,8 +97,14 @@ def test_collect_out_dir_that_is_a_file_is_refused(tmp_path):
 @pytest.mark.timeout(120)
 def test_no_vehicle_answering_is_one_line_and_nothing_claims_it_stopped(tmp_path):
     port = free_port()
-    proc = run_tool("drive", "vehicle=mavlink", "planner=pursuit", f"vehicle.url=udpin:127.0.0.1:{port}",
-                    "vehicle.connect_timeout_s=1", f"hydra.run.dir={tmp_path}")
+    proc = run_tool(
+        "drive",
+        "vehicle=mavlink",
+        "planner=pursuit",
+        f"vehicle.url=udpin:127.0.0.1:{port}",
+        "vehicle.connect_timeout_s=1",
+        f"hydra.run.dir={tmp_path}",
+    )
     assert_refused(proc, "drive", f"no heartbeat from the vehicle on udpin:127.0.0.1:{port}")
     assert "stopped safely" not in proc.stdout and "run ended before driving" in proc.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -84,7 +113,14 @@ def test_no_vehicle_answering_is_one_line_and_nothing_claims_it_stopped(tmp_path
 
 @pytest.mark.timeout(120)
 def test_lockstep_sim_limits_and_prints_simulated_time(tmp_path):
-    proc = run_tool("drive", "planner=pursuit", "pace=false", "duration_s=3", "print_every_s=1", f"hydra.run.dir={tmp_path}")
+    proc = run_tool(
+        "drive",
+        "planner=pursuit",
+        "pace=false",
+        "duration_s=3",
+        "print_every_s=1",
+        f"hydra.run.dir={tmp_path}",
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["end_reason"] == "duration" and summary["clock"] == "sim"

@@ -12,12 +12,12 @@ import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
+from planner_fixtures import shared_dataset
+from test_planner_training import tiny
 
 from planner.learning.distributed import RankBatches, Ranks
 from planner.learning.training import train
 from planner.models.checkpoint import read_checkpoint
-from planner_fixtures import shared_dataset
-from test_planner_training import tiny
 
 ROOT = Path(__file__).resolve().parents[1]
 # Summing a batch's loss in two halves rounds differently from one sum. Over these 10 AdamW steps
@@ -33,7 +33,9 @@ SETTINGS = {"epochs": 2, "samples_per_epoch": 36, "batch_size": 8, "lr": LR}
 
 def _rank(rank: int, store: str, data: str, out: str) -> None:
     """One training process: a fresh run into its own folder, then the resumption of a one-process run."""
-    os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(Path(out) / f"torch_cache_{rank}")  # a spawned rank skips atexit
+    os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(
+        Path(out) / f"torch_cache_{rank}"
+    )  # a spawned rank skips atexit
     dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=2)
     torch.set_num_threads(1)
     try:
@@ -68,8 +70,10 @@ def test_two_processes_train_the_one_process_model_and_resume_a_one_process_run(
             assert mine.keys() == one.keys()  # validation too, on rank 0
             assert mine == pytest.approx(one, rel=LOSS_RTOL)
     one_process_weights = read_checkpoint(single.checkpoint)["weights"]
-    assert any(not torch.equal(v, read_checkpoint(fresh / "ensemble.pt")["weights"][k])
-               for k, v in one_process_weights.items())  # the ranks really summed partial batches
+    assert any(
+        not torch.equal(v, read_checkpoint(fresh / "ensemble.pt")["weights"][k])
+        for k, v in one_process_weights.items()
+    )  # the ranks really summed partial batches
 
 
 def test_rank_batches_split_each_global_batch_and_drop_a_tail_shorter_than_the_ranks():
@@ -78,24 +82,55 @@ def test_rank_batches_split_each_global_batch_and_drop_a_tail_shorter_than_the_r
     assert shares == [[[0, 2], [4, 6], [8, 10]], [[1, 3], [5, 7], [9]]]
     assert list(RankBatches(order, 4, Ranks())) == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10]]
     assert list(RankBatches(list(range(9)), 4, Ranks(1, 2))) == [[1, 3], [5, 7]]  # tail [8] is one index
-    assert len(RankBatches(list(range(9)), 4, Ranks(0, 2))) == 2 and len(RankBatches(order, 4, Ranks(1, 2))) == 3
+    assert (
+        len(RankBatches(list(range(9)), 4, Ranks(0, 2))) == 2 and len(RankBatches(order, 4, Ranks(1, 2))) == 3
+    )
 
 
 def test_torchrun_trains_with_tools_train_and_refuses_a_batch_it_cannot_split(tmp_path):
     data = shared_dataset()
-    args = ["torchrun", "--standalone", "--nproc_per_node=2", "-m", "tools.train", f"data_dir={data}", "model=lstm",
-            "horizon=4", "ensemble.size=2", "samples_per_epoch=16", "model.image_size=[24,40]", "threads=1",
-            "num_workers=0", "epochs=1", "progress=false"]
+    args = [
+        "torchrun",
+        "--standalone",
+        "--nproc_per_node=2",
+        "-m",
+        "tools.train",
+        f"data_dir={data}",
+        "model=lstm",
+        "horizon=4",
+        "ensemble.size=2",
+        "samples_per_epoch=16",
+        "model.image_size=[24,40]",
+        "threads=1",
+        "num_workers=0",
+        "epochs=1",
+        "progress=false",
+    ]
     (tmp_path / "tmp").mkdir()  # torchrun leaves its torchelastic_* log folder in the temp dir
     env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp_path / "tmp")}
-    ok = subprocess.run([*args, "batch_size=8", f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path, env=env,
-                        capture_output=True, text=True, timeout=300)
+    ok = subprocess.run(
+        [*args, "batch_size=8", f"hydra.run.dir={tmp_path / 'run'}"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert ok.returncode == 0, ok.stderr[-2000:]
     assert ok.stdout.count("checkpoint written to") == 1  # rank 0 reports
     assert (tmp_path / "run" / "train.log").read_text().count("epoch 1/1: train/total=") == 1
     assert read_checkpoint(tmp_path / "run" / "ensemble.pt")["info"]["epoch"] == 1
-    odd = subprocess.run([*args, "batch_size=7", f"hydra.run.dir={tmp_path / 'odd'}"], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=300)
+    odd = subprocess.run(
+        [*args, "batch_size=7", f"hydra.run.dir={tmp_path / 'odd'}"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert odd.returncode != 0
-    assert "tools.train: error: batch_size must be a multiple of the number of processes (2), got 7" in odd.stderr
+    assert (
+        "tools.train: error: batch_size must be a multiple of the number of processes (2), got 7"
+        in odd.stderr
+    )
     assert not (tmp_path / "odd" / "ensemble.pt").exists()

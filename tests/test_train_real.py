@@ -1,7 +1,6 @@
 """Training on sim + recorded data: several data dirs, loss masking of missing labels, init= fine-tuning,
 mixed camera geometries refused, evaluation of a recorded dir with missing events."""
 
-import json
 import math
 import os
 import subprocess
@@ -9,9 +8,10 @@ import sys
 from pathlib import Path
 
 import h5py
-import numpy as np
 import pytest
 import torch
+from planner_fixtures import SMALL_MODEL, write_synthetic_dataset
+from recorded_fixtures import write_recorded_dataset
 from torch.utils.data import DataLoader
 
 from offroad_types import EVENT_CLASSES
@@ -23,8 +23,6 @@ from planner.learning.training import TrainSettings, file_fingerprint, train
 from planner.models.checkpoint import CheckpointError, read_checkpoint
 from planner.models.config import ModelConfig
 from planner.models.ensemble import Ensemble
-from planner_fixtures import SMALL_MODEL, write_synthetic_dataset
-from recorded_fixtures import write_recorded_dataset
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,8 +30,17 @@ MODEL = ModelConfig(horizon=4, **SMALL_MODEL)
 
 
 def tiny(data_dir, **kw) -> TrainSettings:
-    base = dict(data_dir=data_dir, model=MODEL, ensemble_size=2, epochs=1, batch_size=8, samples_per_epoch=32,
-                num_workers=0, threads=1, progress=False)
+    base = dict(
+        data_dir=data_dir,
+        model=MODEL,
+        ensemble_size=2,
+        epochs=1,
+        batch_size=8,
+        samples_per_epoch=32,
+        num_workers=0,
+        threads=1,
+        progress=False,
+    )
     return TrainSettings(**{**base, **kw})
 
 
@@ -46,12 +53,18 @@ def dirs(tmp_path_factory):
 
 
 def loss_args():
-    return {"event_weight": torch.ones(len(EVENT_CLASSES)), "collision_pos_weight": 2.0, "bumpy_pos_weight": 1.0,
-            "weights": LossWeights()}
+    return {
+        "event_weight": torch.ones(len(EVENT_CLASSES)),
+        "collision_pos_weight": 2.0,
+        "bumpy_pos_weight": 1.0,
+        "weights": LossWeights(),
+    }
 
 
 def batch_of(data_dir, size=16):
-    dataset = WindowDataset(list(load_dataset(data_dir).episodes), WindowSpec(horizon=4, image_size=MODEL.image_size))
+    dataset = WindowDataset(
+        list(load_dataset(data_dir).episodes), WindowSpec(horizon=4, image_size=MODEL.image_size)
+    )
     return next(iter(DataLoader(dataset, batch_size=size)))
 
 
@@ -91,7 +104,9 @@ def test_the_mean_is_over_labelled_terms_only(dirs):
     masked_batch["collision"][::2] = float("nan")  # every other sample has no collision label
     masked = per_sample_loss(raw, masked_batch, ensemble.disp_scale, **loss_args())
     _, parts = ensemble_loss(masked, weights, LossWeights())
-    ce = torch.nn.functional.cross_entropy(raw["event_logits"][0, :, 0], batch["event"][:, 0], reduction="none")
+    ce = torch.nn.functional.cross_entropy(
+        raw["event_logits"][0, :, 0], batch["event"][:, 0], reduction="none"
+    )
     assert parts["event"] == pytest.approx(float(ce.detach().mean()), rel=1e-5)
     assert parts["collision"] == pytest.approx(float(full["collision"][0, 1::2].detach().mean()), rel=1e-5)
     _, unmasked = ensemble_loss(full, weights, LossWeights())
@@ -151,13 +166,24 @@ def test_init_fine_tunes_from_a_checkpoint_and_records_it(dirs, tmp_path):
     base = train(tiny(str(sim)), tmp_path / "base").checkpoint
     still = train(tiny((str(sim), str(recorded)), init=str(base), lr=0.0), tmp_path / "still")
     a, b = read_checkpoint(base), read_checkpoint(still.checkpoint)
-    assert all(torch.equal(a["weights"][n], b["weights"][n]) for n in a["weights"])  # lr 0: the init's weights
-    assert b["normalization"]["image_mean"] == a["normalization"]["image_mean"]  # the checkpoint's normalisation
-    assert b["info"]["init"] == {"path": str(base.resolve()), "sha256": file_fingerprint(base),
-                                 "normalization": "checkpoint"}
-    tuned = read_checkpoint(train(tiny((str(sim), str(recorded)), init=str(base), lr=1e-3), tmp_path / "tuned").checkpoint)
+    assert all(
+        torch.equal(a["weights"][n], b["weights"][n]) for n in a["weights"]
+    )  # lr 0: the init's weights
+    assert (
+        b["normalization"]["image_mean"] == a["normalization"]["image_mean"]
+    )  # the checkpoint's normalisation
+    assert b["info"]["init"] == {
+        "path": str(base.resolve()),
+        "sha256": file_fingerprint(base),
+        "normalization": "checkpoint",
+    }
+    tuned = read_checkpoint(
+        train(tiny((str(sim), str(recorded)), init=str(base), lr=1e-3), tmp_path / "tuned").checkpoint
+    )
     assert any(not torch.equal(a["weights"][n], tuned["weights"][n]) for n in a["weights"])
-    fresh = read_checkpoint(train(tiny(str(recorded), init=str(base), init_normalization="data"), tmp_path / "norm").checkpoint)
+    fresh = read_checkpoint(
+        train(tiny(str(recorded), init=str(base), init_normalization="data"), tmp_path / "norm").checkpoint
+    )
     assert fresh["normalization"]["image_mean"] != a["normalization"]["image_mean"]
     with pytest.raises(CheckpointError, match=r"has 2 members, the config asks for ensemble.size=3"):
         train(tiny(str(sim), init=str(base), ensemble_size=3), tmp_path / "m3")
@@ -176,7 +202,9 @@ def test_mixed_camera_geometry_is_refused_unless_resizing(dirs, tmp_path):
     run = train(tiny((str(sim), str(small)), resize_images=True), tmp_path / "b")
     assert [e["geometry"]["width"] for e in read_checkpoint(run.checkpoint)["info"]["data_dirs"]] == [128, 96]
     wide = write_recorded_dataset(tmp_path / "wide", episodes=3, frames=30, seed=4, fov_h_deg=120.0)
-    with pytest.raises(DataError, match=r"mixes camera fields of view .*fov_h_deg 120.0.*resize_images does not"):
+    with pytest.raises(
+        DataError, match=r"mixes camera fields of view .*fov_h_deg 120.0.*resize_images does not"
+    ):
         train(tiny((str(sim), str(wide)), resize_images=True), tmp_path / "c")
 
 
@@ -184,8 +212,20 @@ def test_cli_takes_a_list_of_data_dirs_and_refuses_mixed_geometry(dirs, tmp_path
     sim, _ = dirs
     small = write_recorded_dataset(tmp_path / "small", episodes=3, frames=30, seed=3, image_shape=(60, 96, 3))
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-m", "tools.train", f"data_dir=[{sim},{small}]", "data_weights=[1,2,3]",
-                           f"hydra.run.dir={tmp_path / 'out'}"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.train",
+            f"data_dir=[{sim},{small}]",
+            "data_weights=[1,2,3]",
+            f"hydra.run.dir={tmp_path / 'out'}",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 2 and proc.stderr.startswith("tools.train: error: data_dir mixes image sizes (")
     assert len(proc.stderr.strip().splitlines()) == 1

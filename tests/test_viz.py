@@ -24,7 +24,9 @@ MISSING = 'viz=rerun needs rerun-sdk: pip install -e ".[viz]"'
 def run(module: str, *args: str, prelude: str = "pass") -> subprocess.CompletedProcess:
     """`python -m module args` from the repo, with `prelude` run first in the same interpreter."""
     code = f"import runpy, sys; {prelude}; sys.argv = ['{module}', *sys.argv[1:]]; runpy.run_module('{module}', run_name='__main__')"
-    return subprocess.run([sys.executable, "-c", code, *args], cwd=REPO, capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=REPO, capture_output=True, text=True, timeout=300
+    )
 
 
 def recorded(path: Path) -> tuple[dict[str, list[float]], dict[str, list[int]], set[str]]:
@@ -55,8 +57,12 @@ def check_recording(run_dir: Path) -> dict[str, list[int]]:
 
     Returns the line strips per row of each line entity.
     """
-    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(run_dir / "drive.rrd")],
-                            capture_output=True, text=True, timeout=60)
+    verify = subprocess.run(
+        [sys.executable, "-m", "rerun", "rrd", "verify", str(run_dir / "drive.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert verify.returncode == 0, verify.stderr
     times, strips, timelines = recorded(run_dir / "drive.rrd")
     ticks = json.loads((run_dir / "summary.json").read_text())["ticks"]
@@ -70,11 +76,21 @@ def check_recording(run_dir: Path) -> dict[str, list[int]]:
 
 
 def test_viz_none_does_not_import_rerun():
-    proc = subprocess.run([sys.executable, "-c", (
-        "import sys; from omegaconf import OmegaConf; import tools.drive; from tools.viz import open_viz; "
-        "cfg = OmegaConf.create({'viz': 'none'}); assert open_viz(cfg, None, None) is None; "
-        "assert not any(m.split('.')[0] in ('rerun', 'rerun_bindings') for m in sys.modules), 'rerun imported'")],
-        cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            (
+                "import sys; from omegaconf import OmegaConf; import tools.drive; from tools.viz import open_viz; "
+                "cfg = OmegaConf.create({'viz': 'none'}); assert open_viz(cfg, None, None) is None; "
+                "assert not any(m.split('.')[0] in ('rerun', 'rerun_bindings') for m in sys.modules), 'rerun imported'"
+            ),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
 
 
@@ -94,8 +110,16 @@ def test_missing_rerun_sdk_is_one_line(tmp_path, module):
 
 def test_sim_drive_records_every_tick(tmp_path):
     pytest.importorskip("rerun", reason=f"rerun-sdk is not installed ({MISSING})")
-    proc = run("tools.drive", f"hydra.run.dir={tmp_path}", "vehicle=sim", "planner=sampling", "pace=false",
-               "print_every_s=0", SHORT, "viz=rerun")
+    proc = run(
+        "tools.drive",
+        f"hydra.run.dir={tmp_path}",
+        "vehicle=sim",
+        "planner=sampling",
+        "pace=false",
+        "print_every_s=0",
+        SHORT,
+        "viz=rerun",
+    )
     assert proc.returncode == 0, proc.stderr
     strips = check_recording(tmp_path)
     assert set(strips["/world/candidates"]) == {64}  # the sampling planner's candidates of every tick
@@ -104,8 +128,15 @@ def test_sim_drive_records_every_tick(tmp_path):
 
 def test_evaluate_drive_records_each_world_under_the_hybrid_planner(tmp_path):
     pytest.importorskip("rerun", reason=f"rerun-sdk is not installed ({MISSING})")
-    proc = run("tools.evaluate_drive", f"hydra.run.dir={tmp_path}", "progress=false", "worlds=2", "planner=hybrid",
-               SHORT, "viz=rerun")
+    proc = run(
+        "tools.evaluate_drive",
+        f"hydra.run.dir={tmp_path}",
+        "progress=false",
+        "worlds=2",
+        "planner=hybrid",
+        SHORT,
+        "viz=rerun",
+    )
     assert proc.returncode == 0, proc.stderr
     for seed in (0, 1):
         strips = check_recording(tmp_path / f"world_{seed}")

@@ -28,16 +28,39 @@ import numpy as np
 import yaml
 
 from tools.cli import check_folder, fail
-from tools.study_compare import (Run, by_setting, closed_loop_file, comparisons, reference_plan, runs_of, seed_rows,
-                                 setting_rows, short_names)
+from tools.study_compare import (
+    Run,
+    by_setting,
+    closed_loop_file,
+    comparisons,
+    reference_plan,
+    runs_of,
+    seed_rows,
+    setting_rows,
+    short_names,
+)
 from tools.study_metrics import drive_scalars, model_per_step, model_scalars, t_interval, train_scalars
 from tools.study_tables import drive_markdown, write_drive_csvs
 
 TOOL = "tools.aggregate"
-SEED_KEY = re.compile(r"(^|[._/])(planner_)?seed$")  # seed, planner_seed, collect.seed, planner.seed: replicates
-MAIN_METRICS = ("goal_rate", "collision_rate", "mean_return", "mean_progress", "mean_speed_m_s", "mean_uncertainty",
-                "macro_f1@0", "macro_f1@last", "collision_auroc@0", "displacement_error_m@last", "uncertainty/event_mi",
-                "ood_auroc/event_mi", "val/total")  # the columns of aggregate.md when present (the csv has all)
+SEED_KEY = re.compile(
+    r"(^|[._/])(planner_)?seed$"
+)  # seed, planner_seed, collect.seed, planner.seed: replicates
+MAIN_METRICS = (
+    "goal_rate",
+    "collision_rate",
+    "mean_return",
+    "mean_progress",
+    "mean_speed_m_s",
+    "mean_uncertainty",
+    "macro_f1@0",
+    "macro_f1@last",
+    "collision_auroc@0",
+    "displacement_error_m@last",
+    "uncertainty/event_mi",
+    "ood_auroc/event_mi",
+    "val/total",
+)  # the columns of aggregate.md when present (the csv has all)
 LOG_ERROR = re.compile(r"\]\[ERROR\] - (.*)$")
 
 
@@ -131,8 +154,11 @@ def find_jobs(root: Path) -> list[Job]:
         job.scalars, job.per_step = read_metrics(job_dir)
         if not job.scalars:
             job.status = "failed"
-            job.error = (log_error(job_dir) or submitit_error(job_dir, root)
-                         or "no metrics and no error recorded (still running, killed, or see the launcher's output)")
+            job.error = (
+                log_error(job_dir)
+                or submitit_error(job_dir, root)
+                or "no metrics and no error recorded (still running, killed, or see the launcher's output)"
+            )
         jobs.append(job)
     return sorted(jobs, key=lambda j: _natural(str(j.path.relative_to(root))))
 
@@ -150,7 +176,10 @@ def varying_keys(jobs: list[Job]) -> list[str]:
 
 def group_label(job: Job, keys: list[str]) -> str:
     """The job's varying overrides other than seeds: jobs with the same label are replicates."""
-    return " ".join(f"{k}={job.overrides[k]}" for k in keys if k in job.overrides and not SEED_KEY.search(k)) or "all"
+    return (
+        " ".join(f"{k}={job.overrides[k]}" for k in keys if k in job.overrides and not SEED_KEY.search(k))
+        or "all"
+    )
 
 
 def groups(jobs: list[Job], keys: list[str]) -> dict[str, list[Job]]:
@@ -182,8 +211,15 @@ def write_csv(jobs: list[Job], root: Path, path: Path) -> None:
         writer = csv.writer(handle)
         writer.writerow(["job", "status", "error", *keys, *metrics])
         for job in jobs:
-            writer.writerow([str(job.path.relative_to(root)) or ".", job.status, job.error,
-                             *(job.overrides.get(k, "") for k in keys), *(job.scalars.get(m, "") for m in metrics)])
+            writer.writerow(
+                [
+                    str(job.path.relative_to(root)) or ".",
+                    job.status,
+                    job.error,
+                    *(job.overrides.get(k, "") for k in keys),
+                    *(job.scalars.get(m, "") for m in metrics),
+                ]
+            )
 
 
 def seed_of(job: Job) -> str:
@@ -207,8 +243,9 @@ class Drive:
     world_kinds: list[str]
 
 
-def drive_study(jobs: list[Job], keys: list[str], reference: str | None = None,
-                pairs: dict[str, str] | None = None) -> Drive | None:
+def drive_study(
+    jobs: list[Job], keys: list[str], reference: str | None = None, pairs: dict[str, str] | None = None
+) -> Drive | None:
     """The runs of every finished closed-loop job, compared with the reference; None for a study without any.
 
     ValueError naming the settings the study holds when the reference (given, or named by the experiment) is not one.
@@ -247,10 +284,22 @@ def drive_study(jobs: list[Job], keys: list[str], reference: str | None = None,
     if per_tick:
         points = {s: (np.asarray(u, float), np.asarray(v, float)) for s, (v, u) in ticks.items()}
     else:
-        points = {s: (np.array([r.uncertainty for r in members]), np.array([r.speed for r in members]))
-                  for s, members in by_setting(runs).items()}
-    return Drive(runs, setting_rows(runs), comparisons(runs, ref, extra), seed_rows(runs), ref, extra, points,
-                 per_tick, trajectories, sorted(set(kinds) - {""}))
+        points = {
+            s: (np.array([r.uncertainty for r in members]), np.array([r.speed for r in members]))
+            for s, members in by_setting(runs).items()
+        }
+    return Drive(
+        runs,
+        setting_rows(runs),
+        comparisons(runs, ref, extra),
+        seed_rows(runs),
+        ref,
+        extra,
+        points,
+        per_tick,
+        trajectories,
+        sorted(set(kinds) - {""}),
+    )
 
 
 def markdown(jobs: list[Job], root: Path, drive: Drive | None = None) -> str:
@@ -261,21 +310,37 @@ def markdown(jobs: list[Job], root: Path, drive: Drive | None = None) -> str:
     unfinished = [j for j in jobs if j.status != "ok"]
     lines = [f"# {root}", "", f"{len(jobs) - len(unfinished)} of {len(jobs)} jobs finished."]
     if unfinished:
-        lines += ["", f"Not finished ({len(unfinished)} of {len(jobs)}; the tables are built from the rest): "
-                  + "; ".join(f"job `{j.path.relative_to(root)}` {j.error}" for j in unfinished)]
+        lines += [
+            "",
+            f"Not finished ({len(unfinished)} of {len(jobs)}; the tables are built from the rest): "
+            + "; ".join(f"job `{j.path.relative_to(root)}` {j.error}" for j in unfinished),
+        ]
     if common:
         lines += ["", "Every job: " + " ".join(f"`{k}={v}`" for k, v in common.items())]
-    lines += ["", "| job | " + " | ".join(keys) + " | status | " + " | ".join(metrics) + " |",
-              "|---|" + "---|" * len(keys) + "---|" + "---:|" * len(metrics)]
+    lines += [
+        "",
+        "| job | " + " | ".join(keys) + " | status | " + " | ".join(metrics) + " |",
+        "|---|" + "---|" * len(keys) + "---|" + "---:|" * len(metrics),
+    ]
     for job in jobs:
         status = job.status if job.status == "ok" else f"failed: {job.error}".replace("|", "\\|")
-        lines.append(f"| {job.path.relative_to(root) or '.'} | " + " | ".join(job.overrides.get(k, "") for k in keys)
-                     + f" | {status} | " + " | ".join(_fmt(job.scalars.get(m, "")) for m in metrics) + " |")
+        lines.append(
+            f"| {job.path.relative_to(root) or '.'} | "
+            + " | ".join(job.overrides.get(k, "") for k in keys)
+            + f" | {status} | "
+            + " | ".join(_fmt(job.scalars.get(m, "")) for m in metrics)
+            + " |"
+        )
     if drive is not None:
         lines += drive_markdown(drive.rows, drive.compared, drive.seeds, drive.reference, drive.extra)
         return "\n".join(lines) + "\n"
-    lines += ["", "Means over seed replicates, with 95% t-intervals (none for a single replicate):", "",
-              "| group | n | " + " | ".join(metrics) + " |", "|---|---:|" + "---:|" * len(metrics)]
+    lines += [
+        "",
+        "Means over seed replicates, with 95% t-intervals (none for a single replicate):",
+        "",
+        "| group | n | " + " | ".join(metrics) + " |",
+        "|---|---:|" + "---:|" * len(metrics),
+    ]
     for label, members in groups(jobs, keys).items():
         cells = []
         for m in metrics:
@@ -289,29 +354,45 @@ def markdown(jobs: list[Job], root: Path, drive: Drive | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def summary(jobs: list[Job], root: Path, drive: Drive | None, figures: list[tuple[Path, str]],
-            sources: list[Path]) -> dict:
+def summary(
+    jobs: list[Job], root: Path, drive: Drive | None, figures: list[tuple[Path, str]], sources: list[Path]
+) -> dict:
     """study.json: what the study swept and fixed, its worlds and seeds, unfinished jobs, figures and sources."""
     keys = varying_keys(jobs)
     swept = {k: list(dict.fromkeys(j.overrides[k] for j in jobs if k in j.overrides)) for k in keys}
     fixed = {k: v for k, v in jobs[0].overrides.items() if k not in keys} if jobs else {}
-    out = {"jobs": len(jobs), "finished": sum(j.status == "ok" for j in jobs),
-           "experiment": next((j.overrides["experiment"] for j in jobs if "experiment" in j.overrides), ""),
-           "swept": swept, "fixed": fixed,
-           "unfinished": [{"job": str(j.path.relative_to(root)), "error": j.error} for j in jobs if j.status != "ok"],
-           "figures": [{"file": p.name, "caption": c} for p, c in figures], "sources": [p.name for p in sources]}
+    out = {
+        "jobs": len(jobs),
+        "finished": sum(j.status == "ok" for j in jobs),
+        "experiment": next((j.overrides["experiment"] for j in jobs if "experiment" in j.overrides), ""),
+        "swept": swept,
+        "fixed": fixed,
+        "unfinished": [
+            {"job": str(j.path.relative_to(root)), "error": j.error} for j in jobs if j.status != "ok"
+        ],
+        "figures": [{"file": p.name, "caption": c} for p, c in figures],
+        "sources": [p.name for p in sources],
+    }
     if drive is not None:
-        out.update({"settings": list(dict.fromkeys(r.setting for r in drive.runs)),
-                    "worlds": len({r.world for r in drive.runs}),
-                    "seeds": sorted({r.seed for r in drive.runs}, key=lambda v: (len(v), v)),
-                    "world_kinds": drive.world_kinds, "runs": len(drive.runs), "reference": drive.reference,
-                    "pairs": drive.extra, "per_tick": drive.per_tick,
-                    "trajectories": [{**t, "file": str(t["file"].relative_to(root))} for t in drive.trajectories]})
+        out.update(
+            {
+                "settings": list(dict.fromkeys(r.setting for r in drive.runs)),
+                "worlds": len({r.world for r in drive.runs}),
+                "seeds": sorted({r.seed for r in drive.runs}, key=lambda v: (len(v), v)),
+                "world_kinds": drive.world_kinds,
+                "runs": len(drive.runs),
+                "reference": drive.reference,
+                "pairs": drive.extra,
+                "per_tick": drive.per_tick,
+                "trajectories": [{**t, "file": str(t["file"].relative_to(root))} for t in drive.trajectories],
+            }
+        )
     return out
 
 
-def aggregate(root: Path, out: Path, reference: str | None = None,
-              pairs: dict[str, str] | None = None) -> tuple[list[Job], str, list[Path]]:
+def aggregate(
+    root: Path, out: Path, reference: str | None = None, pairs: dict[str, str] | None = None
+) -> tuple[list[Job], str, list[Path]]:
     """Read every job under root; write aggregate.csv, aggregate.md, the closed-loop tables, figures and study.json.
 
     ValueError (before anything is written) when the reference is not a setting of the study.
@@ -331,9 +412,12 @@ def aggregate(root: Path, out: Path, reference: str | None = None,
         from tools.study_plots import plot_drive
 
         sources += write_drive_csvs(drive.runs, drive.rows, drive.compared, drive.seeds, out)
-        figures = plot_drive(drive.rows, drive.runs, drive.compared, drive.points, drive.per_tick, out) + figures
-    (out / "study.json").write_text(json.dumps(summary(jobs, root, drive, figures, sources), indent=1,
-                                               default=_json_default) + "\n")
+        figures = (
+            plot_drive(drive.rows, drive.runs, drive.compared, drive.points, drive.per_tick, out) + figures
+        )
+    (out / "study.json").write_text(
+        json.dumps(summary(jobs, root, drive, figures, sources), indent=1, default=_json_default) + "\n"
+    )
     return jobs, table, [f for f, _ in figures]
 
 
@@ -345,25 +429,39 @@ def pair_option(text: str) -> tuple[str, str]:
     """--pair SETTING:REFERENCE as a tuple."""
     setting, sep, ref = text.partition(":")
     if not sep or not setting or not ref:
-        raise argparse.ArgumentTypeError(f"--pair={text}: give SETTING:REFERENCE, e.g. hybrid:hybrid_no_uncertainty")
+        raise argparse.ArgumentTypeError(
+            f"--pair={text}: give SETTING:REFERENCE, e.g. hybrid:hybrid_no_uncertainty"
+        )
     return setting, ref
 
 
 def add_reference_options(parser: argparse.ArgumentParser) -> None:
     """--reference and --pair, shared with tools.report."""
-    parser.add_argument("--reference", default=None, metavar="SETTING",
-                        help="the setting every other is compared with, paired by world and seed "
-                             "(default: the one the experiment names, e.g. sampling for planner)")
-    parser.add_argument("--pair", type=pair_option, action="append", default=None, metavar="SETTING:REFERENCE",
-                        help="also compare SETTING with its own REFERENCE (default: the experiment's, e.g. "
-                             "hybrid:hybrid_no_uncertainty for planner)")
+    parser.add_argument(
+        "--reference",
+        default=None,
+        metavar="SETTING",
+        help="the setting every other is compared with, paired by world and seed "
+        "(default: the one the experiment names, e.g. sampling for planner)",
+    )
+    parser.add_argument(
+        "--pair",
+        type=pair_option,
+        action="append",
+        default=None,
+        metavar="SETTING:REFERENCE",
+        help="also compare SETTING with its own REFERENCE (default: the experiment's, e.g. "
+        "hybrid:hybrid_no_uncertainty for planner)",
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
     """Aggregate DIR into aggregate.csv, aggregate.md and figures (in DIR, or --out)."""
     parser = argparse.ArgumentParser(prog="python -m tools.aggregate", description=__doc__.splitlines()[0])
     parser.add_argument("dir", type=Path, help="a multirun dir (or any dir holding Hydra job dirs)")
-    parser.add_argument("--out", type=Path, default=None, help="where to write the table and figures (default: DIR)")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="where to write the table and figures (default: DIR)"
+    )
     add_reference_options(parser)
     args = parser.parse_args(argv)
     if not args.dir.is_dir():

@@ -24,13 +24,13 @@ BETA_METRICS = ("goal_rate", "mean_return")
 SPEED_PAIRS = (("mean_speed_m_s", "mean_uncertainty"), ("stride_mean", "uncertainty/event_mi"))
 CAPTIONS = {
     "per_step.png": "Model metrics per prediction step (macro F1, collision AUROC, displacement error, epistemic "
-                    "uncertainty): a line per setting, the mean over its seed replicates.",
+    "uncertainty): a line per setting, the mean over its seed replicates.",
     "calibration.png": "Reliability of the collision head at the last prediction step: observed collision frequency "
-                       "against the predicted probability in 10 equal-width bins, a line per job (seed replicate).",
+    "against the predicted probability in 10 equal-width bins, a line per job (seed replicate).",
     "beta_sigma.png": "Goal rate and return against the swept beta_sigma: means over seed replicates, bars 95% "
-                      "t-intervals over the replicates.",
+    "t-intervals over the replicates.",
     "speed_uncertainty.png": "Mean uncertainty against speed (or training stride), a point per setting: means over "
-                             "seed replicates, bars 95% t-intervals over the replicates.",
+    "seed replicates, bars 95% t-intervals over the replicates.",
 }
 
 
@@ -42,8 +42,11 @@ def _mean_ci(values: list[float]) -> tuple[float, float]:
 
 def plot_per_step(groups: dict, out: Path) -> Path | None:
     """Each per-step metric against the prediction step, a line per group."""
-    metrics = [m for m in STEP_METRICS if any(not math.isnan(v) for jobs in groups.values() for j in jobs
-                                              for v in j.per_step.get(m, []))]  # a curve of only NaN says nothing
+    metrics = [
+        m
+        for m in STEP_METRICS
+        if any(not math.isnan(v) for jobs in groups.values() for j in jobs for v in j.per_step.get(m, []))
+    ]  # a curve of only NaN says nothing
     if not metrics:
         return None
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.4), squeeze=False)
@@ -85,9 +88,17 @@ def plot_beta_sigma(groups: dict, keys: list[str], out: Path) -> Path | None:
 
 def plot_speed_uncertainty(groups: dict, out: Path) -> Path | None:
     """Mean uncertainty against speed (or training stride), a point per group with its intervals."""
-    pair = next(((x, y) for x, y in SPEED_PAIRS  # the figure needs at least two speeds
-                 if len({j.scalars[x] for jobs in groups.values() for j in jobs if x in j.scalars and y in j.scalars}) > 1),
-                None)
+    pair = next(
+        (
+            (x, y)
+            for x, y in SPEED_PAIRS  # the figure needs at least two speeds
+            if len(
+                {j.scalars[x] for jobs in groups.values() for j in jobs if x in j.scalars and y in j.scalars}
+            )
+            > 1
+        ),
+        None,
+    )
     if pair is None:
         return None
     x_key, y_key = pair
@@ -115,7 +126,10 @@ def calibration_of(job) -> dict | None:
 
 def plot_calibration(groups: dict, out: Path) -> Path | None:
     """Reliability diagram of the collision head, a line per job coloured by its group."""
-    curves = {label: [c for c in map(calibration_of, jobs) if c and c.get("mean_prob")] for label, jobs in groups.items()}
+    curves = {
+        label: [c for c in map(calibration_of, jobs) if c and c.get("mean_prob")]
+        for label, jobs in groups.items()
+    }
     if not any(curves.values()):
         return None
     fig, ax = plt.subplots(figsize=(5.0, 4.0))
@@ -123,8 +137,13 @@ def plot_calibration(groups: dict, out: Path) -> Path | None:
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (label, found) in enumerate(curves.items()):
         for k, cal in enumerate(found):
-            ax.plot(cal["mean_prob"], cal["frequency"], marker="o", color=cycle[i % len(cycle)],
-                    label=f"{label} (ECE {cal['ece']:.2g})" if k == 0 else None)
+            ax.plot(
+                cal["mean_prob"],
+                cal["frequency"],
+                marker="o",
+                color=cycle[i % len(cycle)],
+                label=f"{label} (ECE {cal['ece']:.2g})" if k == 0 else None,
+            )
     ax.set_xlim(0, 1), ax.set_ylim(0, 1)
     ax.set_xlabel("predicted collision probability (bin mean)")
     ax.set_ylabel("observed frequency")
@@ -142,6 +161,10 @@ def _save(fig, legend_axes, path: Path) -> Path:
 
 def plot_all(groups: dict, keys: list[str], out: Path, speed: bool = True) -> list[Path]:
     """Every figure that applies to these groups of finished jobs (speed=False: a closed-loop study draws its own)."""
-    figures = [plot_per_step(groups, out), plot_calibration(groups, out), plot_beta_sigma(groups, keys, out),
-               plot_speed_uncertainty(groups, out) if speed else None]
+    figures = [
+        plot_per_step(groups, out),
+        plot_calibration(groups, out),
+        plot_beta_sigma(groups, keys, out),
+        plot_speed_uncertainty(groups, out) if speed else None,
+    ]
     return [f for f in figures if f is not None]

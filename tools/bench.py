@@ -24,7 +24,15 @@ from omegaconf import DictConfig, OmegaConf
 from tools.bench_conditions import busy_warning, conditions_record, measure, merge_runs
 from tools.cli import fail
 
-SUITES = ("sim", "link", "sitl", "models", "planning", "sweep", "record")  # the modules of tools/bench_suites with a run(cfg)
+SUITES = (
+    "sim",
+    "link",
+    "sitl",
+    "models",
+    "planning",
+    "sweep",
+    "record",
+)  # the modules of tools/bench_suites with a run(cfg)
 
 
 def machine_info() -> dict:
@@ -44,7 +52,9 @@ def format_table(rows: list[dict]) -> str:
     for row in rows:
         columns += [key for key in row if key not in columns]
     cells = [[_fmt(row.get(col, "")) for col in columns] for row in rows]
-    widths = [max(len(col), *(len(c[i]) for c in cells)) if cells else len(col) for i, col in enumerate(columns)]
+    widths = [
+        max(len(col), *(len(c[i]) for c in cells)) if cells else len(col) for i, col in enumerate(columns)
+    ]
 
     def line(values: list[str]) -> str:
         return "| " + " | ".join(v.ljust(w) for v, w in zip(values, widths)) + " |"
@@ -64,8 +74,14 @@ def main(cfg: DictConfig) -> None:
     repeats, busy_cores = int(cfg.get("repeats", 3)), float(cfg.get("busy_cores", 0.25))
     if repeats < 1:
         fail("tools.bench", f"repeats must be at least 1, got {repeats}")
-    results = {"machine": machine_info(), "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "repeats": repeats,
-               "suites": {}, "conditions": {}, "warnings": []}
+    results = {
+        "machine": machine_info(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "repeats": repeats,
+        "suites": {},
+        "conditions": {},
+        "warnings": [],
+    }
     unknown = [str(s) for s in cfg.suites if str(s) not in SUITES]
     if unknown:
         fail("tools.bench", f"suites: unknown {', '.join(unknown)}; available: {', '.join(SUITES)}")

@@ -55,7 +55,9 @@ def measure(run: Callable[[], list[dict]]) -> tuple[list[dict], RunConditions]:
     rows = run()
     wall, cpu = time.perf_counter() - wall, own_cpu_seconds() - cpu
     after = machine_cpu_seconds()
-    others = None if machine is None or after is None or wall <= 0 else max(0.0, (after - machine - cpu) / wall)
+    others = (
+        None if machine is None or after is None or wall <= 0 else max(0.0, (after - machine - cpu) / wall)
+    )
     return rows, RunConditions(load, wall, cpu, others)
 
 
@@ -74,15 +76,20 @@ def merge_runs(runs: list[tuple[list[dict], RunConditions]]) -> list[dict]:
             conditions.setdefault(name, []).append(cond)
     for name, row in merged.items():
         numbers = floats.get(name, {})
-        row.update({key: statistics.median(values) for key, values in numbers.items()})  # p95 >= median holds per run and so for medians
+        row.update(
+            {key: statistics.median(values) for key, values in numbers.items()}
+        )  # p95 >= median holds per run and so for medians
         key = next((k for k in MAIN_KEYS if k in numbers), None)
         if key is not None:
             row.update(min=min(numbers[key]), median=statistics.median(numbers[key]))
         conds = conditions[name]
         others = [c.others_cores for c in conds if c.others_cores is not None]
-        row.update(runs=len(conds), load_1m=max(c.load_1m for c in conds),
-                   cpu_per_wall=statistics.median(c.cpu_per_wall for c in conds),
-                   others_cores=max(others) if others else None)
+        row.update(
+            runs=len(conds),
+            load_1m=max(c.load_1m for c in conds),
+            cpu_per_wall=statistics.median(c.cpu_per_wall for c in conds),
+            others_cores=max(others) if others else None,
+        )
     return list(merged.values())
 
 
@@ -92,9 +99,11 @@ def busy_warning(suite: str, runs: list[RunConditions], busy_cores: float) -> st
     if not busy:
         return None
     worst = max(busy, key=lambda c: c.others_cores)
-    return (f"warning: {suite}: the machine was busy during {len(busy)} of {len(runs)} runs (other processes used up "
-            f"to {worst.others_cores:.1f} of {os.cpu_count()} cores, load average {worst.load_1m:.1f}); "
-            "its figures may read slow")
+    return (
+        f"warning: {suite}: the machine was busy during {len(busy)} of {len(runs)} runs (other processes used up "
+        f"to {worst.others_cores:.1f} of {os.cpu_count()} cores, load average {worst.load_1m:.1f}); "
+        "its figures may read slow"
+    )
 
 
 def conditions_record(runs: list[RunConditions]) -> list[dict]:

@@ -24,12 +24,23 @@ def camera_geometry(vehicle_cfg: DictConfig) -> dict:
     width, height = int(vehicle_cfg.image_width), int(vehicle_cfg.image_height)
     fov = vehicle_cfg.get("camera_fov_h_deg")
     if fov is not None and not (isinstance(fov, (int, float)) and 0 < float(fov) < 180):
-        raise ValueError(f"vehicle.camera_fov_h_deg must be null or a number of degrees in (0, 180), got {fov!r}")
+        raise ValueError(
+            f"vehicle.camera_fov_h_deg must be null or a number of degrees in (0, 180), got {fov!r}"
+        )
     if not vehicle_cfg.get("camera_calibration"):
-        return {"width": width, "height": height, "fov_h_deg": None if fov is None else float(fov), "intrinsics": None}
+        return {
+            "width": width,
+            "height": height,
+            "fov_h_deg": None if fov is None else float(fov),
+            "intrinsics": None,
+        }
     intrinsics = read_calibration(str(vehicle_cfg.camera_calibration), width, height)
-    return {"width": width, "height": height, "fov_h_deg": float(fov) if fov is not None else intrinsics.fov_h_deg,
-            "intrinsics": intrinsics.record()}
+    return {
+        "width": width,
+        "height": height,
+        "fov_h_deg": float(fov) if fov is not None else intrinsics.fov_h_deg,
+        "intrinsics": intrinsics.record(),
+    }
 
 
 def read_calibration(path: str, width: int, height: int) -> Intrinsics:
@@ -44,5 +55,12 @@ def read_calibration(path: str, width: int, height: int) -> Intrinsics:
     except ValueError as exc:
         raise ValueError(str(exc).replace(CALIBRATION_KEY, "vehicle.camera_calibration", 1)) from None
     sx, sy = width / calib.width, height / calib.height
-    return Intrinsics(width, height, calib.fx * sx, calib.fy * sy, (calib.cx + 0.5) * sx - 0.5, (calib.cy + 0.5) * sy - 0.5,
-                      calib.dist)
+    return Intrinsics(
+        width,
+        height,
+        calib.fx * sx,
+        calib.fy * sy,
+        (calib.cx + 0.5) * sx - 0.5,
+        (calib.cy + 0.5) * sy - 0.5,
+        calib.dist,
+    )

@@ -33,16 +33,22 @@ def main(cfg: DictConfig) -> None:
                 check_folder("out_dir", cfg.out_dir)
             manifest = collect(cfg)
     except KeyboardInterrupt:
-        print(f"\ninterrupted: complete shards are kept in {cfg.out_dir}; rerun the same command to resume",
-              file=sys.stderr)
+        print(
+            f"\ninterrupted: complete shards are kept in {cfg.out_dir}; rerun the same command to resume",
+            file=sys.stderr,
+        )
         sys.exit(130)
     print(f"\n{class_table(manifest)}\n")
     root = dataset_root(cfg)
     part = f" (part {cfg.shard} of {cfg.shards})" if cfg.shards > 1 else ""
-    print(f"{manifest['samples']} samples in {manifest['episodes']} episodes, "
-          f"{manifest['frames_per_second']:.1f} labelled frames/s; dataset at {root}{part}")
+    print(
+        f"{manifest['samples']} samples in {manifest['episodes']} episodes, "
+        f"{manifest['frames_per_second']:.1f} labelled frames/s; dataset at {root}{part}"
+    )
     if cfg.preview:
-        out = write_preview(sorted((root / SHARD_DIR).glob("*.h5")), root / "preview.png", cfg.preview_frames, cfg.seed)
+        out = write_preview(
+            sorted((root / SHARD_DIR).glob("*.h5")), root / "preview.png", cfg.preview_frames, cfg.seed
+        )
         print(f"preview written to {out}")
 
 

@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tools.outcome_stats import mcnemar_exact, paired_bootstrap, pair_runs  # noqa: E402
+from tools.outcome_stats import mcnemar_exact, pair_runs, paired_bootstrap  # noqa: E402
 
 RISK_KEYS = ("stop_risk",)
 PLAN_KEYS = ("steering_risk_plan", "risk_plan")
@@ -52,7 +52,7 @@ def sigma_of(record: dict) -> float | None:
 
 def lookback(records: list[dict], seconds: float, control_dt: float) -> dict | None:
     """The riskiest tick of the last `seconds` of a run: when, its risk, sigma, throttle and speed."""
-    window = records[-max(1, round(seconds / control_dt)):]
+    window = records[-max(1, round(seconds / control_dt)) :]
     scored = [(warning_of(r), r) for r in window]
     scored = [(risk, r) for risk, r in scored if risk is not None]
     if not scored:
@@ -60,31 +60,42 @@ def lookback(records: list[dict], seconds: float, control_dt: float) -> dict | N
     risk, record = max(scored, key=lambda item: item[0])
     end = records[-1]["observation"]["timestamp"]
     sigma = sigma_of(record)
-    return {"seconds_before": round(end - record["observation"]["timestamp"], 2), "risk": round(risk, 3),
-            "sigma": None if sigma is None else round(sigma, 4),
-            "throttle": round(float(record["command"]["throttle"]), 3),
-            "speed_m_s": round(float(record["observation"]["speed"]), 3),
-            "status": record["diagnostics"].get("status")}
+    return {
+        "seconds_before": round(end - record["observation"]["timestamp"], 2),
+        "risk": round(risk, 3),
+        "sigma": None if sigma is None else round(sigma, 4),
+        "throttle": round(float(record["command"]["throttle"]), 3),
+        "speed_m_s": round(float(record["observation"]["speed"]), 3),
+        "status": record["diagnostics"].get("status"),
+    }
 
 
 def unheeded(records: list[dict], threshold: float) -> int:
     """Ticks that predicted a risk of at least `threshold` and still drove on (throttle > 0)."""
-    return sum(1 for r in records if (warning_of(r) or 0.0) >= threshold and float(r["command"]["throttle"]) > 0.0)
+    return sum(
+        1 for r in records if (warning_of(r) or 0.0) >= threshold and float(r["command"]["throttle"]) > 0.0
+    )
 
 
 def risk_by_throttle(records_by_world: dict[int, list[dict]]) -> dict | None:
     """How the ensemble's predicted risk grows with speed: over every tick's NMPC query at constant
     throttles, the median risk per throttle and the share of ticks whose risk at full throttle exceeds
     that at zero (None for planners that log no such query)."""
-    rows = [np.asarray(r["diagnostics"]["risk_by_throttle"], dtype=np.float64)
-            for records in records_by_world.values() for r in records
-            if r["diagnostics"].get("risk_by_throttle") is not None]
+    rows = [
+        np.asarray(r["diagnostics"]["risk_by_throttle"], dtype=np.float64)
+        for records in records_by_world.values()
+        for r in records
+        if r["diagnostics"].get("risk_by_throttle") is not None
+    ]
     if not rows:
         return None
     throttles, risks = rows[0][0], np.stack([row[1] for row in rows])
-    return {"throttles": [round(float(t), 3) for t in throttles],
-            "median_risk": [round(float(v), 4) for v in np.median(risks, axis=0)],
-            "share_growing": round(float(np.mean(risks[:, -1] > risks[:, 0])), 3), "ticks": len(rows)}
+    return {
+        "throttles": [round(float(t), 3) for t in throttles],
+        "median_risk": [round(float(v), 4) for v in np.median(risks, axis=0)],
+        "share_growing": round(float(np.mean(risks[:, -1] > risks[:, 0])), 3),
+        "ticks": len(rows),
+    }
 
 
 def paired_comparison(scores: dict[int, dict], reference: dict[int, dict], seed: int = 0) -> dict:
@@ -92,17 +103,26 @@ def paired_comparison(scores: dict[int, dict], reference: dict[int, dict], seed:
     pairs = pair_runs(scores, reference)
     if not pairs:
         return {"worlds": 0}
-    goal = mcnemar_exact([a["outcome"] == "goal" for _, a, _ in pairs], [b["outcome"] == "goal" for _, _, b in pairs])
-    collision = mcnemar_exact([a["outcome"] == "collision" for _, a, _ in pairs],
-                              [b["outcome"] == "collision" for _, _, b in pairs])
+    goal = mcnemar_exact(
+        [a["outcome"] == "goal" for _, a, _ in pairs], [b["outcome"] == "goal" for _, _, b in pairs]
+    )
+    collision = mcnemar_exact(
+        [a["outcome"] == "collision" for _, a, _ in pairs], [b["outcome"] == "collision" for _, _, b in pairs]
+    )
     ret = paired_bootstrap([a["return"] for _, a, _ in pairs], [b["return"] for _, _, b in pairs], seed=seed)
     both = [(a["sim_time_s"], b["sim_time_s"]) for _, a, b in pairs if a["outcome"] == b["outcome"] == "goal"]
-    return {"worlds": len(pairs), "goal": goal, "collision": collision, "return": ret,
-            "time_to_goal_both_reached": {
-                "worlds": len(both),
-                "mean_s": round(float(np.mean([a for a, _ in both])), 2) if both else None,
-                "reference_mean_s": round(float(np.mean([b for _, b in both])), 2) if both else None},
-            "outcomes": {str(world): [a["outcome"], b["outcome"]] for world, a, b in pairs}}
+    return {
+        "worlds": len(pairs),
+        "goal": goal,
+        "collision": collision,
+        "return": ret,
+        "time_to_goal_both_reached": {
+            "worlds": len(both),
+            "mean_s": round(float(np.mean([a for a, _ in both])), 2) if both else None,
+            "reference_mean_s": round(float(np.mean([b for _, b in both])), 2) if both else None,
+        },
+        "outcomes": {str(world): [a["outcome"], b["outcome"]] for world, a, b in pairs},
+    }
 
 
 def paired_markdown(paired: dict, reference: str) -> str:
@@ -110,15 +130,22 @@ def paired_markdown(paired: dict, reference: str) -> str:
     if not paired.get("worlds"):
         return f"No world in common with {reference}."
     g, c, r, t = paired["goal"], paired["collision"], paired["return"], paired["time_to_goal_both_reached"]
-    lines = [f"Paired against {reference} on {paired['worlds']} worlds (this / reference):", "",
-             "| | both | only this | only reference | neither | McNemar p |", "|---|---:|---:|---:|---:|---:|",
-             f"| goal | {g['both']} | {g['only_a']} | {g['only_b']} | {g['neither']} | {g['p_value']:.3g} |",
-             f"| collision | {c['both']} | {c['only_a']} | {c['only_b']} | {c['neither']} | {c['p_value']:.3g} |", "",
-             f"Return, this minus reference: {r['mean_difference']:+.1f} (95% paired bootstrap "
-             f"{r['low']:+.1f} to {r['high']:+.1f}).", ]
+    lines = [
+        f"Paired against {reference} on {paired['worlds']} worlds (this / reference):",
+        "",
+        "| | both | only this | only reference | neither | McNemar p |",
+        "|---|---:|---:|---:|---:|---:|",
+        f"| goal | {g['both']} | {g['only_a']} | {g['only_b']} | {g['neither']} | {g['p_value']:.3g} |",
+        f"| collision | {c['both']} | {c['only_a']} | {c['only_b']} | {c['neither']} | {c['p_value']:.3g} |",
+        "",
+        f"Return, this minus reference: {r['mean_difference']:+.1f} (95% paired bootstrap "
+        f"{r['low']:+.1f} to {r['high']:+.1f}).",
+    ]
     if t["worlds"]:
-        lines.append(f"Time to goal on the {t['worlds']} worlds both reached: {t['mean_s']:.1f} s against "
-                     f"{t['reference_mean_s']:.1f} s.")
+        lines.append(
+            f"Time to goal on the {t['worlds']} worlds both reached: {t['mean_s']:.1f} s against "
+            f"{t['reference_mean_s']:.1f} s."
+        )
     return "\n".join(lines)
 
 

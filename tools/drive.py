@@ -17,7 +17,6 @@ import logging
 import math
 import os
 import signal
-import sys
 import time
 from pathlib import Path
 
@@ -28,8 +27,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from offroad_types import Command, Observation
-from planner.planners.base import Planner
 from planner.models.checkpoint import check_camera
+from planner.planners.base import Planner
 from sim import randomization
 from sim.config import load_group_config
 from sim.sensors import camera_record
@@ -58,15 +57,33 @@ def _json_value(value):
 
 def observation_record(obs: Observation) -> dict:
     """Everything of an observation but the pixels (shape and mean brightness stand in for them)."""
-    return _json_value({
-        "timestamp": obs.timestamp, "x": obs.x, "y": obs.y, "yaw": obs.yaw, "speed": obs.speed,
-        "accel": obs.accel, "gyro": obs.gyro, "pitch": obs.pitch, "lat": obs.lat, "lon": obs.lon,
-        "goal_xy": obs.goal_xy, "image_age": obs.image_age, "image_shape": list(obs.image.shape),
-        "image_mean": float(obs.image.mean()), "extras": obs.extras,
-    })
+    return _json_value(
+        {
+            "timestamp": obs.timestamp,
+            "x": obs.x,
+            "y": obs.y,
+            "yaw": obs.yaw,
+            "speed": obs.speed,
+            "accel": obs.accel,
+            "gyro": obs.gyro,
+            "pitch": obs.pitch,
+            "lat": obs.lat,
+            "lon": obs.lon,
+            "goal_xy": obs.goal_xy,
+            "image_age": obs.image_age,
+            "image_shape": list(obs.image.shape),
+            "image_mean": float(obs.image.mean()),
+            "extras": obs.extras,
+        }
+    )
 
 
-VEHICLE_ERRORS = (LinkError, ArmingError, ValueError, FileNotFoundError)  # a bad URL, key, world, ...: one line
+VEHICLE_ERRORS = (
+    LinkError,
+    ArmingError,
+    ValueError,
+    FileNotFoundError,
+)  # a bad URL, key, world, ...: one line
 GOAL_REASONS = ("goal", "episode_goal")
 
 
@@ -78,7 +95,9 @@ def clock_of(vehicle) -> str:
 class DriveLoop:
     """The control loop: fixed rate, safe on every way out, logging as it goes."""
 
-    def __init__(self, vehicle, planner, cfg: DictConfig, out_dir: Path, recorder: Recorder | None = None) -> None:
+    def __init__(
+        self, vehicle, planner, cfg: DictConfig, out_dir: Path, recorder: Recorder | None = None
+    ) -> None:
         self.vehicle, self.planner, self.cfg, self.out_dir = vehicle, planner, cfg, out_dir
         self.recorder = recorder  # record=true: every tick journalled (tools/recording.py)
         self.clock = clock_of(vehicle)
@@ -100,7 +119,9 @@ class DriveLoop:
         """Drive until the time limit, the goal, the end of the episode or a link loss; returns the end reason."""
         period = 1.0 / float(self.cfg.rate_hz)
         next_print = 0.0 if float(self.cfg.print_every_s) > 0 else math.inf  # 0 = no per-tick lines
-        with open(self.out_dir / "drive.jsonl", "w", buffering=1) as log_file:  # line by line: a killed run keeps its ticks
+        with open(
+            self.out_dir / "drive.jsonl", "w", buffering=1
+        ) as log_file:  # line by line: a killed run keeps its ticks
             self.started = next_tick = time.monotonic()
             if self.clock == "sim":
                 self.sim_start = self.vehicle.observe().timestamp
@@ -156,8 +177,10 @@ class DriveLoop:
         link = "ok" if status.link_healthy else "LOST"
         dist = diag.get("distance_to_goal")
         dist_text = f"{dist:6.1f} m" if isinstance(dist, (int, float)) else "   n/a"
-        return (f"{clock}_t={elapsed:6.1f}s link={link:4s} mode={status.mode:7s} armed={'yes' if status.armed else 'no ':3s} "
-                f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}")
+        return (
+            f"{clock}_t={elapsed:6.1f}s link={link:4s} mode={status.mode:7s} armed={'yes' if status.armed else 'no ':3s} "
+            f"watchdog={status.watchdog:15s} goal_dist={dist_text} steer={cmd.steer:+.2f} throttle={cmd.throttle:.2f}"
+        )
 
 
 def build_planner(cfg: DictConfig) -> Planner:
@@ -172,7 +195,9 @@ def build_planner(cfg: DictConfig) -> Planner:
         cause = exc.__cause__
         if isinstance(cause, (ValueError, FileNotFoundError)):
             raise ValueError(f"planner: {cause}") from None
-        if isinstance(cause, (ImportError, AttributeError)) or cause is None:  # a _target_ that does not exist
+        if (
+            isinstance(cause, (ImportError, AttributeError)) or cause is None
+        ):  # a _target_ that does not exist
             raise ValueError(f"planner: {str(exc).splitlines()[0].split(', set env var')[0]}") from None
         raise
 
@@ -199,8 +224,14 @@ def check_model_camera(cfg: DictConfig, planner: Planner) -> None:
     check_camera(planner.trained_camera, camera, "the sim vehicle")
 
 
-def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bool = True,
-               recorder: Recorder | None = None) -> dict:
+def drive_once(
+    vehicle,
+    planner,
+    cfg: DictConfig,
+    out_dir: Path,
+    interactive: bool = True,
+    recorder: Recorder | None = None,
+) -> dict:
     """Start the vehicle, run the loop, always stop and close it; write and return summary.json's content.
 
     An error inside the loop is re-raised after the vehicle is safe and the summary written.
@@ -223,8 +254,11 @@ def drive_once(vehicle, planner, cfg: DictConfig, out_dir: Path, interactive: bo
         vehicle.start()
         if interactive:
             clock = "simulated" if loop.clock == "sim" else "wall-clock"
-            print(f"vehicle ready: {vehicle.status().mode}, armed={vehicle.status().armed}; "
-                  f"driving for up to {float(cfg.duration_s):g} s of {clock} time", flush=True)
+            print(
+                f"vehicle ready: {vehicle.status().mode}, armed={vehicle.status().armed}; "
+                f"driving for up to {float(cfg.duration_s):g} s of {clock} time",
+                flush=True,
+            )
         reason = loop.run()
     except KeyboardInterrupt:
         reason = "interrupted"
@@ -253,7 +287,11 @@ def run_summary(loop: DriveLoop, reason: str, error: Exception | None, run_time:
     """summary.json: how the run ended in plain fields (reached_goal, collision and what was hit), the clocks, the last state."""
     reached = reason in GOAL_REASONS
     collision = bool(final.done and final.end_reason == "collision")
-    hit = (final.reason or "").removeprefix("hit ") if collision and (final.reason or "").startswith("hit ") else None
+    hit = (
+        (final.reason or "").removeprefix("hit ")
+        if collision and (final.reason or "").startswith("hit ")
+        else None
+    )
     diagnostics = {**loop.last_diag, "status": "at_goal"} if reached else loop.last_diag
     return {
         "end_reason": reason,
@@ -267,7 +305,9 @@ def run_summary(loop: DriveLoop, reason: str, error: Exception | None, run_time:
         "elapsed_s": round(time.monotonic() - loop.started, 3),
         "final_diagnostics": _json_value(diagnostics),
         "final_status": _json_value(final.as_dict()),
-        "firmware": getattr(loop.vehicle, "firmware", None),  # the autopilot's version, as the vehicle read it
+        "firmware": getattr(
+            loop.vehicle, "firmware", None
+        ),  # the autopilot's version, as the vehicle read it
     }
 
 
@@ -293,7 +333,9 @@ def main(cfg: DictConfig) -> None:
     with user_errors("tools.drive", ValueError):
         vehicle = build_vehicle(cfg)
     with user_errors("tools.drive", ValueError):  # record=true: record_dir checked before the vehicle starts
-        recorder = open_recorder(cfg, out_dir, HydraConfig.get().runtime.choices.get("vehicle") or cfg.vehicle._target_)
+        recorder = open_recorder(
+            cfg, out_dir, HydraConfig.get().runtime.choices.get("vehicle") or cfg.vehicle._target_
+        )
     try:
         summary = drive_once(vehicle, planner, cfg, out_dir, recorder=recorder)
     except VEHICLE_ERRORS as exc:
@@ -311,8 +353,11 @@ def main(cfg: DictConfig) -> None:
     if summary["collision"]:
         outcome += f" (collision{' with ' + summary['hit'] if summary['hit'] else ''})"
     clock = "simulated" if summary["clock"] == "sim" else "wall-clock"
-    print(f"run ended: {outcome} after {summary['run_time_s']:.1f} s of {clock} time; vehicle stopped safely. "
-          f"results written to {out_dir}", flush=True)
+    print(
+        f"run ended: {outcome} after {summary['run_time_s']:.1f} s of {clock} time; vehicle stopped safely. "
+        f"results written to {out_dir}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

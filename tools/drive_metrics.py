@@ -23,12 +23,16 @@ FAILURES = ("collision", "episode_flip")  # outcomes whose remaining ticks cost 
 STILL_M = 1e-3  # a tick moving less than this is scored by the car's heading instead
 
 
-def run_return(records: list[dict], outcome: str, episode_steps: int, position_weight: float,
-               bumpiness_weight: float) -> float:
+def run_return(
+    records: list[dict], outcome: str, episode_steps: int, position_weight: float, bumpiness_weight: float
+) -> float:
     """The run's return (module doc) over `episode_steps` ticks."""
     obs = [r["observation"] for r in records]
-    goal = next((r["diagnostics"]["goal_x"], r["diagnostics"]["goal_y"]) for r in records
-                if "goal_x" in r.get("diagnostics", {}))
+    goal = next(
+        (r["diagnostics"]["goal_x"], r["diagnostics"]["goal_y"])
+        for r in records
+        if "goal_x" in r.get("diagnostics", {})
+    )
     total = 0.0
     for t in range(len(obs) - 1):
         here, there = obs[t], obs[t + 1]
@@ -51,8 +55,11 @@ def speed_stats(records: list[dict]) -> dict:
 
 def mean_uncertainty(records: list[dict]) -> float | None:
     """Mean of the planner's logged `uncertainty` (nats) over the ticks that logged one; None for none."""
-    values = [r["diagnostics"]["uncertainty"] for r in records
-              if isinstance(r.get("diagnostics", {}).get("uncertainty"), (int, float))]
+    values = [
+        r["diagnostics"]["uncertainty"]
+        for r in records
+        if isinstance(r.get("diagnostics", {}).get("uncertainty"), (int, float))
+    ]
     return round(float(np.mean(values)), 5) if values else None
 
 
@@ -62,10 +69,14 @@ def timing_stats(records: list[dict]) -> dict:
     for record in records:
         diag = record.get("diagnostics", {})
         for key, value in diag.items():
-            if (key == "plan_time_s" or (key.startswith("time_") and key.endswith("_s"))) and isinstance(value, (int, float)):
+            if (key == "plan_time_s" or (key.startswith("time_") and key.endswith("_s"))) and isinstance(
+                value, (int, float)
+            ):
                 stages.setdefault(key.removesuffix("_s"), []).append(1000.0 * value)
-    return {name: {"median_ms": round(float(np.median(v)), 3), "p95_ms": round(float(np.percentile(v, 95)), 3)}
-            for name, v in sorted(stages.items())}
+    return {
+        name: {"median_ms": round(float(np.median(v)), 3), "p95_ms": round(float(np.percentile(v, 95)), 3)}
+        for name, v in sorted(stages.items())
+    }
 
 
 def proportion_interval(successes: int, trials: int, z: float = 1.96) -> list[float] | None:

@@ -21,9 +21,9 @@ from omegaconf import DictConfig, OmegaConf
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-import numpy as np  # noqa: E402
 
 from offroad_types import wrap_angle  # noqa: E402
 from sim.layout import Layout  # noqa: E402
@@ -96,16 +96,21 @@ def score_run(run_dir: Path, control_dt: float, weights: ReturnWeights) -> dict:
         "final_distance_m": round(end, 3),
         "progress": round((start - end) / start, 4) if start > 0 else 1.0,
         "path_length_m": round(float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()), 3),
-        "return": round(run_return(records, result, weights.episode_steps, weights.position_weight,
-                                   weights.bumpiness_weight), 3),
+        "return": round(
+            run_return(
+                records, result, weights.episode_steps, weights.position_weight, weights.bumpiness_weight
+            ),
+            3,
+        ),
         **speed_stats(records),
         "mean_uncertainty": mean_uncertainty(records),
         "planning_ms": timing_stats(records),
     }
 
 
-def hit_approach(run_dir: Path, layout: Layout, hit: str, seconds_before: float, control_dt: float,
-                 camera: DictConfig) -> dict | None:
+def hit_approach(
+    run_dir: Path, layout: Layout, hit: str, seconds_before: float, control_dt: float, camera: DictConfig
+) -> dict | None:
     """Range and bearing of the obstacle a run hit, `seconds_before` its last tick, seen from the camera.
 
     The hit obstacle is the one of class `hit` nearest the car at the last tick (a human where
@@ -130,9 +135,12 @@ def hit_approach(run_dir: Path, layout: Layout, hit: str, seconds_before: float,
     cam_x = then["x"] + camera.forward_m * math.cos(then["yaw"])
     cam_y = then["y"] + camera.forward_m * math.sin(then["yaw"])
     bearing = math.degrees(wrap_angle(math.atan2(oy - cam_y, ox - cam_x) - then["yaw"]))
-    return {"seconds_before": round(last["timestamp"] - then["timestamp"], 3),
-            "distance_m": round(math.hypot(ox - then["x"], oy - then["y"]), 3), "bearing_deg": round(bearing, 1),
-            "in_camera_view": abs(bearing) <= camera.fov_h_deg / 2}
+    return {
+        "seconds_before": round(last["timestamp"] - then["timestamp"], 3),
+        "distance_m": round(math.hypot(ox - then["x"], oy - then["y"]), 3),
+        "bearing_deg": round(bearing, 1),
+        "in_camera_view": abs(bearing) <= camera.fov_h_deg / 2,
+    }
 
 
 def aggregate(scores: dict[int, dict]) -> dict:
@@ -145,9 +153,13 @@ def aggregate(scores: dict[int, dict]) -> dict:
         "goals": sum(r["outcome"] == "goal" for r in runs),
         "collisions": sum(r["outcome"] == "collision" for r in runs),
         "hits": dict(sorted(hits.items(), key=lambda kv: str(kv[0]))),
-        "hits_in_camera_view_before": sum(bool((r.get("hit_approach") or {}).get("in_camera_view")) for r in runs),
+        "hits_in_camera_view_before": sum(
+            bool((r.get("hit_approach") or {}).get("in_camera_view")) for r in runs
+        ),
         "collisions_car_drove_into": sum((r.get("contact") or {}).get("struck_by") == "car" for r in runs),
-        "collisions_obstacle_reached_car": sum((r.get("contact") or {}).get("struck_by") == "obstacle" for r in runs),
+        "collisions_obstacle_reached_car": sum(
+            (r.get("contact") or {}).get("struck_by") == "obstacle" for r in runs
+        ),
         "recoveries": sum(r.get("recoveries", 0) for r in runs),
         "unheeded_warnings": sum(r.get("unheeded_warnings", 0) for r in runs),
         "mean_progress": round(float(np.mean([r["progress"] for r in runs])), 4) if n else None,
@@ -168,9 +180,11 @@ def _mean(runs: list[dict], key: str) -> float | None:
 
 def markdown(scores: dict[int, dict], totals: dict) -> str:
     """One row per world and a total row."""
-    lines = ["| world | outcome | start dist. (m) | final dist. (m) | progress | path (m) | sim time (s) | return | "
-             "speed mean / std (m/s) | plan median / p95 (ms) |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| world | outcome | start dist. (m) | final dist. (m) | progress | path (m) | sim time (s) | return | "
+        "speed mean / std (m/s) | plan median / p95 (ms) |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for seed, r in sorted(scores.items()):
         what = f"{r['outcome']} ({r['hit']})" if r["hit"] else r["outcome"]
         if r.get("contact"):
@@ -181,39 +195,60 @@ def markdown(scores: dict[int, dict], totals: dict) -> str:
             what += f"; risk {w['risk']:.2f} {w['seconds_before']:g} s before at throttle {w['throttle']:.2f}, {w['speed_m_s']:.1f} m/s"
         if r.get("hit_approach"):
             a = r["hit_approach"]
-            what += f", {a['seconds_before']:g} s before at {a['distance_m']:.1f} m, {a['bearing_deg']:+.0f} deg"
+            what += (
+                f", {a['seconds_before']:g} s before at {a['distance_m']:.1f} m, {a['bearing_deg']:+.0f} deg"
+            )
         plan = r["planning_ms"].get("plan_time", {})
-        lines.append(f"| {seed} | {what} | {r['start_distance_m']:.1f} | {r['final_distance_m']:.1f} | "
-                     f"{r['progress']:.0%} | {r['path_length_m']:.1f} | {r['sim_time_s']:.1f} | {r['return']:.1f} | "
-                     f"{r['mean_speed_m_s']:.2f} / {r['std_speed_m_s']:.2f} | "
-                     f"{plan.get('median_ms', float('nan')):.1f} / {plan.get('p95_ms', float('nan')):.1f} |")
+        lines.append(
+            f"| {seed} | {what} | {r['start_distance_m']:.1f} | {r['final_distance_m']:.1f} | "
+            f"{r['progress']:.0%} | {r['path_length_m']:.1f} | {r['sim_time_s']:.1f} | {r['return']:.1f} | "
+            f"{r['mean_speed_m_s']:.2f} / {r['std_speed_m_s']:.2f} | "
+            f"{plan.get('median_ms', float('nan')):.1f} / {plan.get('p95_ms', float('nan')):.1f} |"
+        )
     plan = totals.get("planning_ms", {}).get("plan_time", {})
-    lines.append(f"| all {totals['runs']} | {totals['goals']} goals, {totals['collisions']} collisions "
-                 f"({totals['hits_in_camera_view_before']} in view before) | | | "
-                 f"{totals['mean_progress']:.0%} | {totals['mean_path_length_m']:.1f} | | {totals['mean_return']:.1f} | "
-                 f"{totals['mean_speed_m_s']:.2f} / {totals['std_speed_m_s']:.2f} | "
-                 f"{plan.get('median_ms', float('nan')):.1f} / {plan.get('p95_ms', float('nan')):.1f} |")
+    lines.append(
+        f"| all {totals['runs']} | {totals['goals']} goals, {totals['collisions']} collisions "
+        f"({totals['hits_in_camera_view_before']} in view before) | | | "
+        f"{totals['mean_progress']:.0%} | {totals['mean_path_length_m']:.1f} | | {totals['mean_return']:.1f} | "
+        f"{totals['mean_speed_m_s']:.2f} / {totals['std_speed_m_s']:.2f} | "
+        f"{plan.get('median_ms', float('nan')):.1f} / {plan.get('p95_ms', float('nan')):.1f} |"
+    )
     return "\n".join(lines)
 
 
 def legend_handles() -> list[Line2D]:
     """What every mark of the trajectories figure means: map features, start, goal and the three kinds of end."""
+
     def mark(marker: str, colour: str, label: str, size: float = 7) -> Line2D:
-        return Line2D([], [], ls="none", marker=marker, color=colour, markersize=size, label=label,
-                      markeredgecolor="k" if marker == "*" else colour)
+        return Line2D(
+            [],
+            [],
+            ls="none",
+            marker=marker,
+            color=colour,
+            markersize=size,
+            label=label,
+            markeredgecolor="k" if marker == "*" else colour,
+        )
 
     return [
         Line2D([], [], color="0.8", lw=4, label="road"),
-        mark("o", "forestgreen", "tree", 4), mark("o", "saddlebrown", "other obstacle", 4),
+        mark("o", "forestgreen", "tree", 4),
+        mark("o", "saddlebrown", "other obstacle", 4),
         Line2D([], [], color="orchid", lw=1, label="human's walking line"),
-        mark("o", "tab:blue", "start"), mark("*", "gold", "goal", 11),
-        mark("o", "tab:green", "end: goal reached"), mark("X", "tab:red", "end: collision"),
+        mark("o", "tab:blue", "start"),
+        mark("*", "gold", "goal", 11),
+        mark("o", "tab:green", "end: goal reached"),
+        mark("X", "tab:red", "end: collision"),
         mark("s", "tab:orange", "end: other (step limit, flip, ...)"),
     ]
 
 
-def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layout, np.ndarray]], out: Path,
-              top_speed: float = 3.0) -> Path:
+def plot_runs(
+    runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layout, np.ndarray]],
+    out: Path,
+    top_speed: float = 3.0,
+) -> Path:
     """Top-down view per world: roads, obstacles, humans' paths, the car's path coloured by speed
     (0 to `top_speed` m/s), start, goal and where it ended."""
     n = len(runs)
@@ -230,13 +265,19 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
             pts = np.array([(o.x, o.y) for o in layout.obstacles if o.event == kind]).reshape(-1, 2)
             ax.scatter(pts[:, 0], pts[:, 1], s=6, color=colour, zorder=1)
         for human in layout.humans:
-            ax.plot([human.start[0], human.end[0]], [human.start[1], human.end[1]], color="orchid", lw=1, zorder=1)
-        segments = LineCollection(np.stack([xy[:-1], xy[1:]], axis=1), cmap="viridis", norm=speed_colours, lw=1.8, zorder=2)
+            ax.plot(
+                [human.start[0], human.end[0]], [human.start[1], human.end[1]], color="orchid", lw=1, zorder=1
+            )
+        segments = LineCollection(
+            np.stack([xy[:-1], xy[1:]], axis=1), cmap="viridis", norm=speed_colours, lw=1.8, zorder=2
+        )
         segments.set_array(speeds[:-1])
         ax.add_collection(segments)
         ax.plot(*xy[0], "o", color="tab:blue", zorder=3)
         ax.plot(*goal, "*", color="gold", markersize=12, markeredgecolor="k", zorder=3)
-        end_marker = {"goal": ("o", "tab:green"), "collision": ("X", "tab:red")}.get(score["outcome"], ("s", "tab:orange"))
+        end_marker = {"goal": ("o", "tab:green"), "collision": ("X", "tab:red")}.get(
+            score["outcome"], ("s", "tab:orange")
+        )
         ax.plot(*xy[-1], end_marker[0], color=end_marker[1], markersize=8, zorder=4)
         margin = 6.0
         lo = np.minimum(xy.min(0), goal) - margin
@@ -251,7 +292,9 @@ def plot_runs(runs: dict[int, tuple[np.ndarray, tuple[float, float], dict, Layou
     fig.legend(handles=legend_handles(), loc="lower center", ncol=5, fontsize=7, frameon=False)
     fig.tight_layout(rect=(0.0, 0.55 / fig.get_figheight(), 0.92, 1.0 - 0.3 / fig.get_figheight()))
     colour_bar = fig.add_axes((0.94, 0.25, 0.012, 0.5))
-    fig.colorbar(plt.cm.ScalarMappable(norm=speed_colours, cmap="viridis"), cax=colour_bar, label="speed (m/s)")
+    fig.colorbar(
+        plt.cm.ScalarMappable(norm=speed_colours, cmap="viridis"), cax=colour_bar, label="speed (m/s)"
+    )
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
@@ -263,7 +306,9 @@ def sweep_rows(sweep_dir: Path) -> list[dict]:
     for result in sorted(sweep_dir.glob("*/closed_loop.json")):
         overrides_file = result.parent / ".hydra" / "overrides.yaml"
         overrides = OmegaConf.to_container(OmegaConf.load(overrides_file)) if overrides_file.is_file() else []
-        rows.append({"run": result.parent.name, "overrides": overrides, **json.loads(result.read_text())["totals"]})
+        rows.append(
+            {"run": result.parent.name, "overrides": overrides, **json.loads(result.read_text())["totals"]}
+        )
     return sorted(rows, key=lambda r: (-r["goals"], r["collisions"], -(r["mean_progress"] or 0.0)))
 
 
@@ -278,8 +323,10 @@ class SweepSummary(Callback):
         lines = ["| overrides | goals | collisions | mean progress | hits |", "|---|---:|---:|---:|---|"]
         for r in rows:
             hits = ", ".join(f"{k} {v}" for k, v in r["hits"].items())
-            lines.append(f"| {' '.join(r['overrides'])} | {r['goals']}/{r['runs']} | {r['collisions']} | "
-                         f"{r['mean_progress']:.0%} | {hits} |")
+            lines.append(
+                f"| {' '.join(r['overrides'])} | {r['goals']}/{r['runs']} | {r['collisions']} | "
+                f"{r['mean_progress']:.0%} | {hits} |"
+            )
         (sweep_dir / "sweep.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
         print(f"sweep summary: {sweep_dir / 'sweep.md'}")

@@ -27,12 +27,27 @@ from tqdm import tqdm
 from sim.config import load_group_config
 from sim.layout import generate_layout
 from tools.cli import user_errors
+from tools.collision_review import (
+    lookback,
+    paired_comparison,
+    paired_markdown,
+    plot_speed_against_sigma,
+    risk_by_throttle,
+    unheeded,
+)
 from tools.drive import build_planner, check_inputs, drive_once
-from tools.collision_review import (lookback, paired_comparison, paired_markdown, plot_speed_against_sigma,
-                                    risk_by_throttle, unheeded)
 from tools.drive_metrics import timing_stats
-from tools.drive_report import (ReturnWeights, aggregate, hit_approach, markdown, path_of, plot_runs, read_records,
-                                score_run, speeds_of)
+from tools.drive_report import (
+    ReturnWeights,
+    aggregate,
+    hit_approach,
+    markdown,
+    path_of,
+    plot_runs,
+    read_records,
+    score_run,
+    speeds_of,
+)
 
 FINISHED = "summary.json"
 CUT_SHORT = ("interrupted", "error")  # end reasons of a run that has to be driven again
@@ -69,7 +84,16 @@ def is_finished(run_dir: Path) -> bool:
 
 def driving_settings(cfg: DictConfig) -> dict:
     """The part of the config that changes how a world is driven (not which worlds or how they are reported)."""
-    keys = ("vehicle", "planner", "checkpoint", "goal", "goal_latlon", "duration_s", "rate_hz", "stop_at_goal")
+    keys = (
+        "vehicle",
+        "planner",
+        "checkpoint",
+        "goal",
+        "goal_latlon",
+        "duration_s",
+        "rate_hz",
+        "stop_at_goal",
+    )
     plain = OmegaConf.to_container(cfg, resolve=True)
     return json.loads(json.dumps({k: plain[k] for k in keys}))  # as it reads back from the JSON file
 
@@ -83,8 +107,10 @@ def check_settings(out_dir: Path, settings: dict) -> None:
     before = json.loads(path.read_text())
     changed = sorted(k for k in settings if settings[k] != before.get(k))
     if changed:
-        raise ValueError(f"{out_dir} holds worlds driven with other settings ({', '.join(changed)} differ); "
-                         "use a new hydra.run.dir")
+        raise ValueError(
+            f"{out_dir} holds worlds driven with other settings ({', '.join(changed)} differ); "
+            "use a new hydra.run.dir"
+        )
 
 
 def check_reference(cfg: DictConfig) -> None:
@@ -95,7 +121,9 @@ def check_reference(cfg: DictConfig) -> None:
     try:
         worlds = json.loads(Path(path).read_text())["worlds"]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise ValueError(f"compare_to={path}: not a closed_loop.json of tools.evaluate_drive ({exc})") from None
+        raise ValueError(
+            f"compare_to={path}: not a closed_loop.json of tools.evaluate_drive ({exc})"
+        ) from None
     if not isinstance(worlds, dict):
         raise ValueError(f"compare_to={path}: its worlds are not a mapping of world seed to score")
 
@@ -119,13 +147,22 @@ def score_worlds(cfg: DictConfig, out_dir: Path) -> tuple[dict, str, Path]:
     sim_cfg = load_group_config("sim", "default", cfg.vehicle.sim_overrides)
     world_cfg = load_group_config("world", cfg.vehicle.world)
     layouts = {seed: generate_layout(world_cfg, seed) for seed in seeds}
-    weights = ReturnWeights(int(sim_cfg.max_episode_steps), float(cfg.score.position_weight),
-                            float(cfg.score.bumpiness_weight))
-    scores = {seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt), weights) for seed in seeds}
+    weights = ReturnWeights(
+        int(sim_cfg.max_episode_steps), float(cfg.score.position_weight), float(cfg.score.bumpiness_weight)
+    )
+    scores = {
+        seed: score_run(out_dir / f"world_{seed}", float(sim_cfg.control_dt), weights) for seed in seeds
+    }
     for seed, score in scores.items():
         if score["hit"]:
-            score["hit_approach"] = hit_approach(out_dir / f"world_{seed}", layouts[seed], score["hit"], HIT_LOOKBACK_S,
-                                                 float(sim_cfg.control_dt), sim_cfg.sensors.camera)
+            score["hit_approach"] = hit_approach(
+                out_dir / f"world_{seed}",
+                layouts[seed],
+                score["hit"],
+                HIT_LOOKBACK_S,
+                float(sim_cfg.control_dt),
+                sim_cfg.sensors.camera,
+            )
     records = {seed: read_records(out_dir / f"world_{seed}" / "drive.jsonl") for seed in seeds}
     control_dt = float(sim_cfg.control_dt)
     for seed, score in scores.items():
@@ -136,8 +173,13 @@ def score_worlds(cfg: DictConfig, out_dir: Path) -> tuple[dict, str, Path]:
     totals["planning_ms"] = timing_stats([record for seed in seeds for record in records[seed]])
     totals["risk_by_throttle"] = risk_by_throttle(records)
     # the model the planner drove (planner=badgr names its own; pursuit has none), not the top-level default
-    result = {"planner": cfg.planner._target_, "checkpoint": cfg.planner.get("checkpoint"), "world": cfg.vehicle.world,
-              "totals": totals, "worlds": {str(s): r for s, r in scores.items()}}
+    result = {
+        "planner": cfg.planner._target_,
+        "checkpoint": cfg.planner.get("checkpoint"),
+        "world": cfg.vehicle.world,
+        "totals": totals,
+        "worlds": {str(s): r for s, r in scores.items()},
+    }
     table = markdown(scores, totals)
     if cfg.get("compare_to"):
         reference = json.loads(Path(cfg.compare_to).read_text())["worlds"]
@@ -147,7 +189,10 @@ def score_worlds(cfg: DictConfig, out_dir: Path) -> tuple[dict, str, Path]:
     (out_dir / "closed_loop.json").write_text(json.dumps(result, indent=2))
     (out_dir / "closed_loop.md").write_text(table + "\n")
     plot_speed_against_sigma(records, out_dir / "speed_sigma.png")
-    runs = {seed: (*path_of(records[seed]), scores[seed], layouts[seed], speeds_of(records[seed])) for seed in seeds}
+    runs = {
+        seed: (*path_of(records[seed]), scores[seed], layouts[seed], speeds_of(records[seed]))
+        for seed in seeds
+    }
     return result, table, plot_runs(runs, out_dir / "trajectories.png")
 
 
@@ -157,8 +202,10 @@ def main(cfg: DictConfig) -> None:
         print(f"tools.evaluate_drive: error: worlds must be at least 1, got {cfg.worlds}", file=sys.stderr)
         sys.exit(2)
     if cfg.vehicle._target_ != "vehicle_link.sim.SimVehicle":
-        print("tools.evaluate_drive: error: closed-loop evaluation drives world seeds and needs vehicle=sim",
-              file=sys.stderr)
+        print(
+            "tools.evaluate_drive: error: closed-loop evaluation drives world seeds and needs vehicle=sim",
+            file=sys.stderr,
+        )
         sys.exit(2)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
@@ -170,19 +217,23 @@ def main(cfg: DictConfig) -> None:
     try:
         drive_worlds(cfg, out_dir)
     except KeyboardInterrupt:
-        print(f"\ninterrupted: finished worlds are kept in {out_dir}; rerun with hydra.run.dir={out_dir} to resume",
-              file=sys.stderr)
+        print(
+            f"\ninterrupted: finished worlds are kept in {out_dir}; rerun with hydra.run.dir={out_dir} to resume",
+            file=sys.stderr,
+        )
         sys.exit(130)
     result, table, figure = score_worlds(cfg, out_dir)
     totals = result["totals"]
     print(table)
     plan = totals["planning_ms"].get("plan_time", {})
-    print(f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions "
-          f"({totals['collisions_car_drove_into']} the car drove into, {totals['collisions_obstacle_reached_car']} "
-          f"reached the car; {totals['hits_in_camera_view_before']} in the camera's view {HIT_LOOKBACK_S:g} s before), "
-          f"{totals['recoveries']} recoveries, {totals['unheeded_warnings']} warnings not acted on, "
-          f"mean progress {totals['mean_progress']:.0%}, mean return {totals['mean_return']:.1f}, "
-          f"speed {totals['mean_speed_m_s']:.2f} m/s, planning {plan.get('median_ms', float('nan')):.1f} ms median")
+    print(
+        f"{totals['goals']} of {totals['runs']} goals, {totals['collisions']} collisions "
+        f"({totals['collisions_car_drove_into']} the car drove into, {totals['collisions_obstacle_reached_car']} "
+        f"reached the car; {totals['hits_in_camera_view_before']} in the camera's view {HIT_LOOKBACK_S:g} s before), "
+        f"{totals['recoveries']} recoveries, {totals['unheeded_warnings']} warnings not acted on, "
+        f"mean progress {totals['mean_progress']:.0%}, mean return {totals['mean_return']:.1f}, "
+        f"speed {totals['mean_speed_m_s']:.2f} m/s, planning {plan.get('median_ms', float('nan')):.1f} ms median"
+    )
     print(f"results: {out_dir / 'closed_loop.json'}, {out_dir / 'closed_loop.md'}, {figure}")
 
 

@@ -18,13 +18,19 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from planner.models.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
-from planner.learning.plots import (
-    calibration_table, markdown_table, plot_calibration, plot_confusions, plot_metrics, plot_reliability, plot_uncertainty,
-)
 from planner.learning.evaluation import compare_step0_f1, evaluate_checkpoint, fit_checkpoint_calibration
+from planner.learning.plots import (
+    calibration_table,
+    markdown_table,
+    plot_calibration,
+    plot_confusions,
+    plot_metrics,
+    plot_reliability,
+    plot_uncertainty,
+)
 from planner.learning.shards import DataError
 from planner.learning.training import compute_threads
+from planner.models.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
 from tools.cli import fail, user_errors
 from tools.overlap import overlap_warning, read_manifest, training_overlap
 
@@ -32,7 +38,10 @@ from tools.overlap import overlap_warning, read_manifest, training_overlap
 def model_labels(paths: list[str], results: list[dict]) -> list[str]:
     """Short unique labels: '<kind> H<horizon>', with the file's parent dir appended if they clash."""
     base = [f"{r['model']['kind']} H{r['model']['horizon']}" for r in results]
-    return [b if base.count(b) == 1 else f"{b} ({Path(p).parent.name}/{Path(p).stem})" for b, p in zip(base, paths)]
+    return [
+        b if base.count(b) == 1 else f"{b} ({Path(p).parent.name}/{Path(p).stem})"
+        for b, p in zip(base, paths)
+    ]
 
 
 def check_data_dirs(cfg: DictConfig) -> None:
@@ -61,19 +70,34 @@ def calibrate_checkpoints(cfg: DictConfig, paths: list[str], out_dir: Path) -> l
     if not Path(data).is_dir():
         raise ValueError(f"{key}={data} does not exist or is not a directory")
     if cfg.calibrated_checkpoint is not None and len(paths) != 1:
-        raise ValueError(f"calibrated_checkpoint={cfg.calibrated_checkpoint} names one file, but {len(paths)} "
-                         "checkpoints were given; calibrate them one at a time")
+        raise ValueError(
+            f"calibrated_checkpoint={cfg.calibrated_checkpoint} names one file, but {len(paths)} "
+            "checkpoints were given; calibrate them one at a time"
+        )
     written = []
     for path in paths:
         ensemble, saved, calibration = fit_checkpoint_calibration(
-            path, data, cfg.calibration_split, key, cfg.batch_size, cfg.num_workers, cfg.seed, command_line())
-        target = Path(cfg.calibrated_checkpoint) if cfg.calibrated_checkpoint is not None else out_dir / Path(path).name
+            path, data, cfg.calibration_split, key, cfg.batch_size, cfg.num_workers, cfg.seed, command_line()
+        )
+        target = (
+            Path(cfg.calibrated_checkpoint)
+            if cfg.calibrated_checkpoint is not None
+            else out_dir / Path(path).name
+        )
         save_checkpoint(target, ensemble, saved)
-        warning = overlap_warning(path, key, data, training_overlap(saved, data, calibration.fitted_on["episodes"]))
+        warning = overlap_warning(
+            path, key, data, training_overlap(saved, data, calibration.fitted_on["episodes"])
+        )
         if warning:
-            print(f"tools.evaluate_model: {warning} (the calibration was fitted on them)", file=sys.stderr, flush=True)
-        print(f"calibration of {path} fitted on {calibration.fitted_on['samples']} windows of "
-              f"{calibration.fitted_on['data_dir']} ({cfg.calibration_split}); calibrated checkpoint written to {target}")
+            print(
+                f"tools.evaluate_model: {warning} (the calibration was fitted on them)",
+                file=sys.stderr,
+                flush=True,
+            )
+        print(
+            f"calibration of {path} fitted on {calibration.fitted_on['samples']} windows of "
+            f"{calibration.fitted_on['data_dir']} ({cfg.calibration_split}); calibrated checkpoint written to {target}"
+        )
         written.append(str(target))
     return written
 
@@ -85,7 +109,9 @@ def warn_training_overlap(path: str, run: dict, cfg: DictConfig) -> None:
     warnings = [overlap_warning(path, "data_dir", cfg.data_dir, run["training_overlap"])]
     if cfg.ood_dir is not None:
         ood = read_manifest(cfg.ood_dir) or {}
-        run["ood"]["training_overlap"] = training_overlap(saved, cfg.ood_dir, [int(i) for i in ood.get("world_seeds", {})])
+        run["ood"]["training_overlap"] = training_overlap(
+            saved, cfg.ood_dir, [int(i) for i in ood.get("world_seeds", {})]
+        )
         warnings.append(overlap_warning(path, "ood_dir", cfg.ood_dir, run["ood"]["training_overlap"]))
     for warning in filter(None, warnings):
         print(f"tools.evaluate_model: {warning}", file=sys.stderr, flush=True)
@@ -98,8 +124,16 @@ def evaluate_models(cfg: DictConfig, paths: list[str], out_dir: Path) -> tuple[d
     """
     check_data_dirs(cfg)
     runs = [
-        evaluate_checkpoint(p, cfg.data_dir, cfg.split, cfg.ood_dir, cfg.batch_size, cfg.num_workers, cfg.seed,
-                            episode_every=cfg.episode_every)
+        evaluate_checkpoint(
+            p,
+            cfg.data_dir,
+            cfg.split,
+            cfg.ood_dir,
+            cfg.batch_size,
+            cfg.num_workers,
+            cfg.seed,
+            episode_every=cfg.episode_every,
+        )
         for p in paths
     ]
     for path, run in zip(paths, runs):
@@ -113,8 +147,11 @@ def evaluate_models(cfg: DictConfig, paths: list[str], out_dir: Path) -> tuple[d
     if uncalibrated:
         table += "\nNo calibration record (probabilities uncalibrated): " + ", ".join(uncalibrated) + "\n"
     (out_dir / "metrics.md").write_text(table)
-    figures = [plot_metrics(results, out_dir / "metrics_vs_step.png"), plot_uncertainty(results, out_dir / "uncertainty_vs_step.png"),
-               plot_reliability(results, out_dir / "reliability.png")]
+    figures = [
+        plot_metrics(results, out_dir / "metrics_vs_step.png"),
+        plot_uncertainty(results, out_dir / "uncertainty_vs_step.png"),
+        plot_reliability(results, out_dir / "reliability.png"),
+    ]
     calibrated = {label: res["calibration"] for label, res in results.items() if res.get("calibration")}
     if calibrated:
         (out_dir / "calibration.json").write_text(json.dumps({"models": calibrated}, indent=2))

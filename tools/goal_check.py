@@ -40,21 +40,34 @@ def check_goal(cfg: DictConfig) -> None:
     goal = goal_pair("goal", cfg.get("goal"))
     latlon = goal_pair("goal_latlon", cfg.get("goal_latlon"))
     if latlon is not None and not (-90.0 <= latlon[0] <= 90.0 and -180.0 <= latlon[1] <= 180.0):
-        raise ValueError(f"goal_latlon={list(latlon)}: latitude must be in [-90, 90] and longitude in [-180, 180]")
+        raise ValueError(
+            f"goal_latlon={list(latlon)}: latitude must be in [-90, 90] and longitude in [-180, 180]"
+        )
     vehicle = cfg.vehicle
     if "world" in vehicle:  # the sim: the map's bounds
         check_in_map(goal, latlon, vehicle)
     elif vehicle.get("geofence_radius_m") is not None:
         origin = vehicle.get("origin")
-        local = goal if goal is not None else (None if latlon is None or origin is None else
-                                               GeoOrigin(**OmegaConf.to_container(origin)).to_local(*latlon))
+        local = (
+            goal
+            if goal is not None
+            else (
+                None
+                if latlon is None or origin is None
+                else GeoOrigin(**OmegaConf.to_container(origin)).to_local(*latlon)
+            )
+        )
         if local is not None and math.hypot(*local) > float(vehicle.geofence_radius_m):
             key = "goal" if goal is not None else "goal_latlon"
-            raise ValueError(f"{key} is {math.hypot(*local):.1f} m from the origin, outside the geofence "
-                             f"(vehicle.geofence_radius_m={float(vehicle.geofence_radius_m):g})")
+            raise ValueError(
+                f"{key} is {math.hypot(*local):.1f} m from the origin, outside the geofence "
+                f"(vehicle.geofence_radius_m={float(vehicle.geofence_radius_m):g})"
+            )
 
 
-def check_in_map(goal: tuple[float, float] | None, latlon: tuple[float, float] | None, vehicle: DictConfig) -> None:
+def check_in_map(
+    goal: tuple[float, float] | None, latlon: tuple[float, float] | None, vehicle: DictConfig
+) -> None:
     """A sim goal must lie where an episode can reach it: |x| and |y| at most size_m / 2 - MAP_EDGE_MARGIN_M."""
     if goal is None and latlon is None:
         return
@@ -70,6 +83,8 @@ def check_in_map(goal: tuple[float, float] | None, latlon: tuple[float, float] |
         local = GeoOrigin(**OmegaConf.to_container(sim_cfg.sensors.gps.origin)).to_local(*latlon)
         given = f"goal_latlon=[{latlon[0]:g}, {latlon[1]:g}] (x {local[0]:.1f} m, y {local[1]:.1f} m)"
     if max(abs(local[0]), abs(local[1])) > limit:
-        raise ValueError(f"{given} is outside the map of world '{vehicle.world}': "
-                         f"x and y must be within [{-limit:g}, {limit:g}] m ({float(world.size_m):g} m square, "
-                         f"{MAP_EDGE_MARGIN_M:g} m edge margin)")
+        raise ValueError(
+            f"{given} is outside the map of world '{vehicle.world}': "
+            f"x and y must be within [{-limit:g}, {limit:g}] m ({float(world.size_m):g} m square, "
+            f"{MAP_EDGE_MARGIN_M:g} m edge margin)"
+        )

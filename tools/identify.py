@@ -19,8 +19,16 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from planner.control.dynamics import PARAMETERS
-from planner.control.identification import (GROUPS, MODELS, Identification, IdentifySettings, ResidualScales,
-                                            SURFACES, identify, predict)
+from planner.control.identification import (
+    GROUPS,
+    MODELS,
+    SURFACES,
+    Identification,
+    IdentifySettings,
+    ResidualScales,
+    identify,
+    predict,
+)
 from tools.cli import user_errors
 
 matplotlib.use("Agg")
@@ -35,38 +43,68 @@ def settings_from_cfg(cfg: DictConfig) -> IdentifySettings:
     scale = c["residual_scale"]
     if not isinstance(scale, dict) or set(scale) - set(ResidualScales.__dataclass_fields__):
         raise ValueError(f"residual_scale: must map speed_mps, position_m, yaw_rad to numbers, got {scale!r}")
-    listed = {k: tuple(c[k]) if isinstance(c[k], list) else c[k] for k in ("surfaces", "per_surface", "horizons_s")}
-    return IdentifySettings(data_dir=c["data_dir"], episodes=c["episodes"], seed=c["seed"],
-                            check_fraction=c["check_fraction"], segment_steps=c["segment_steps"], **listed,
-                            scales=ResidualScales(**scale), loss=c["loss"], max_nfev=c["max_nfev"])
+    listed = {
+        k: tuple(c[k]) if isinstance(c[k], list) else c[k] for k in ("surfaces", "per_surface", "horizons_s")
+    }
+    return IdentifySettings(
+        data_dir=c["data_dir"],
+        episodes=c["episodes"],
+        seed=c["seed"],
+        check_fraction=c["check_fraction"],
+        segment_steps=c["segment_steps"],
+        **listed,
+        scales=ResidualScales(**scale),
+        loss=c["loss"],
+        max_nfev=c["max_nfev"],
+    )
 
 
 def headline(metrics: dict) -> dict:
     """The metrics without the per-step curves, rounded (for dynamics.yaml)."""
-    return {model: {h: {g: {k: round(m[k], 4) if isinstance(m[k], float) else m[k] for k in HEADLINE}
-                        for g, m in groups.items()} for h, groups in horizons.items()}
-            for model, horizons in metrics.items()}
+    return {
+        model: {
+            h: {
+                g: {k: round(m[k], 4) if isinstance(m[k], float) else m[k] for k in HEADLINE}
+                for g, m in groups.items()
+            }
+            for h, groups in horizons.items()
+        }
+        for model, horizons in metrics.items()
+    }
 
 
-def dynamics_document(result: Identification, settings: IdentifySettings, overrides: list[str],
-                      runtime_s: float) -> dict:
+def dynamics_document(
+    result: Identification, settings: IdentifySettings, overrides: list[str], runtime_s: float
+) -> dict:
     """The dynamics.yaml content: params, per-surface overrides, and how the fit was made and scores."""
     fit = result.fit
     return {
         "params": {k: round(v, 4) for k, v in fit.params.to_dict().items()},
-        "surfaces": {name: {k: round(v, 4) for k, v in values.items()} for name, values in fit.overrides().items()},
+        "surfaces": {
+            name: {k: round(v, 4) for k, v in values.items()} for name, values in fit.overrides().items()
+        },
         "fit": {
-            "command": " ".join(["python -m tools.identify", *overrides]), "data_dir": settings.data_dir, "dataset": result.dataset, "episodes": settings.episodes,
-            "seed": settings.seed, "check_fraction": settings.check_fraction,
-            "fit_episodes": len(result.fit_episodes), "check_episodes": len(result.check_episodes),
-            "fit_segments": result.fit_segments, "segment_steps": settings.segment_steps, "dt": result.dt,
-            "surfaces": list(settings.surfaces), "per_surface": list(settings.per_surface),
-            "too_little_data": list(fit.too_little_data), "loss": settings.loss,
-            "residual_scale": vars(settings.scales), "max_nfev": settings.max_nfev,
+            "command": " ".join(["python -m tools.identify", *overrides]),
+            "data_dir": settings.data_dir,
+            "dataset": result.dataset,
+            "episodes": settings.episodes,
+            "seed": settings.seed,
+            "check_fraction": settings.check_fraction,
+            "fit_episodes": len(result.fit_episodes),
+            "check_episodes": len(result.check_episodes),
+            "fit_segments": result.fit_segments,
+            "segment_steps": settings.segment_steps,
+            "dt": result.dt,
+            "surfaces": list(settings.surfaces),
+            "per_surface": list(settings.per_surface),
+            "too_little_data": list(fit.too_little_data),
+            "loss": settings.loss,
+            "residual_scale": vars(settings.scales),
+            "max_nfev": settings.max_nfev,
             "solver": {"cost": round(fit.cost, 2), "evaluations": fit.evaluations, "message": fit.message},
             "runtime_s": round(runtime_s, 1),
             "metrics_note": "open loop from measured starts on held-out episodes; speed_rel = mean|dV| / mean V "
-                            "over the horizon's steps, position_m at its end; groups by the start row's surface",
+            "over the horizon's steps, position_m at its end; groups by the start row's surface",
             "metrics": headline(result.metrics),
         },
     }
@@ -75,26 +113,49 @@ def dynamics_document(result: Identification, settings: IdentifySettings, overri
 def markdown(result: Identification, doc: dict) -> str:
     """Parameter table and one error table per horizon (initial / fitted_global / fitted)."""
     surfaces = doc["surfaces"]
-    lines = ["# Vehicle model fit", "",
-             f"{len(result.fit_episodes)} episodes fitted ({result.fit_segments} segments of "
-             f"{doc['fit']['segment_steps']} steps), {len(result.check_episodes)} held out; "
-             f"data {doc['fit']['data_dir']}.",
-             *([f"Too little data for their own values (global set used): {', '.join(result.fit.too_little_data)}."]
-               if result.fit.too_little_data else []),
-             "", "| parameter | initial | fitted | " + " | ".join(surfaces) + " |",
-             "|---" * (3 + len(surfaces)) + "|"]
+    lines = [
+        "# Vehicle model fit",
+        "",
+        f"{len(result.fit_episodes)} episodes fitted ({result.fit_segments} segments of "
+        f"{doc['fit']['segment_steps']} steps), {len(result.check_episodes)} held out; "
+        f"data {doc['fit']['data_dir']}.",
+        *(
+            [
+                f"Too little data for their own values (global set used): {', '.join(result.fit.too_little_data)}."
+            ]
+            if result.fit.too_little_data
+            else []
+        ),
+        "",
+        "| parameter | initial | fitted | " + " | ".join(surfaces) + " |",
+        "|---" * (3 + len(surfaces)) + "|",
+    ]
     for k in PARAMETERS:
-        lines.append(f"| {k} | {getattr(result.initial, k):g} | {doc['params'][k]:g} | "
-                     + " | ".join(f"{surfaces[s][k]:g}" if k in surfaces[s] else "" for s in surfaces) + " |")
+        lines.append(
+            f"| {k} | {getattr(result.initial, k):g} | {doc['params'][k]:g} | "
+            + " | ".join(f"{surfaces[s][k]:g}" if k in surfaces[s] else "" for s in surfaces)
+            + " |"
+        )
     for horizon in next(iter(result.metrics.values())):
-        lines += ["", f"## {horizon} open loop (held-out; initial / fitted_global / fitted)", "",
-                  "| surface | segments | speed error % | speed RMS m/s | position error m |", "|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"## {horizon} open loop (held-out; initial / fitted_global / fitted)",
+            "",
+            "| surface | segments | speed error % | speed RMS m/s | position error m |",
+            "|---|---|---|---|---|",
+        ]
         for group in ("overall", *GROUPS):
             rows = [result.metrics[m][horizon].get(group) for m in MODELS]
             if rows[0] is None:
                 continue
-            cells = [" / ".join(f"{r[key] * scale:.{digits}f}" for r in rows)
-                     for key, scale, digits in (("speed_rel", 100, 1), ("speed_rms_mps", 1, 3), ("position_m", 1, 2))]
+            cells = [
+                " / ".join(f"{r[key] * scale:.{digits}f}" for r in rows)
+                for key, scale, digits in (
+                    ("speed_rel", 100, 1),
+                    ("speed_rms_mps", 1, 3),
+                    ("position_m", 1, 2),
+                )
+            ]
             lines.append(f"| {group} | {rows[0]['segments']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -116,10 +177,15 @@ def plot(result: Identification, count: int, seed: int, path: Path) -> Path:
             ax.plot(t, shown.states[i, :, 3], "k.-", label="sim")
             ax.plot(t, initial[i, :, 3], "--", label="initial model")
             ax.plot(t, fitted[i, :, 3], "-", label="fitted model")
-            ax.step(t[:-1], shown.controls[i, :, 1], where="post", color="0.6", lw=0.8, label="throttle (0-1)")
+            ax.step(
+                t[:-1], shown.controls[i, :, 1], where="post", color="0.6", lw=0.8, label="throttle (0-1)"
+            )
             surface = shown.surface[i, 0]
-            ax.set_title(f"held-out episode {shown.episode[i]}, starts on "
-                         f"{SURFACES[surface] if surface >= 0 else 'near obstacle'}", fontsize=9)
+            ax.set_title(
+                f"held-out episode {shown.episode[i]}, starts on "
+                f"{SURFACES[surface] if surface >= 0 else 'near obstacle'}",
+                fontsize=9,
+            )
             ax.set_xlabel("s")
             ax.set_ylabel("speed m/s")
             ax.grid(alpha=0.3)
@@ -128,7 +194,12 @@ def plot(result: Identification, count: int, seed: int, path: Path) -> Path:
         ax = fig.add_subplot(grid[1, j])
         for group, m in result.metrics[model][horizon].items():
             curve = np.array(m["speed_rel_by_step"]) * 100
-            ax.plot(np.arange(1, curve.size + 1) * result.dt, curve, marker=".", label=f"{group} ({m['segments']})")
+            ax.plot(
+                np.arange(1, curve.size + 1) * result.dt,
+                curve,
+                marker=".",
+                label=f"{group} ({m['segments']})",
+            )
         ax.axhline(10, color="r", lw=0.8)
         ax.set_title(f"{model} parameters: speed error by horizon")
         ax.set_xlabel("horizon s")
@@ -171,7 +242,10 @@ def main(cfg: DictConfig) -> None:
         settings = settings_from_cfg(cfg)
         if not isinstance(cfg.plot_segments, int) or cfg.plot_segments < 0:
             raise ValueError(f"plot_segments: must be a non-negative integer, got {cfg.plot_segments!r}")
-        with tqdm(desc="fit", unit="iter", disable=not cfg.progress, delay=1.0) as bar:  # no bar before the data is read
+        with tqdm(
+            desc="fit", unit="iter", disable=not cfg.progress, delay=1.0
+        ) as bar:  # no bar before the data is read
+
             def on_iteration(cost: float) -> None:
                 bar.update(1)
                 bar.set_postfix(cost=f"{cost:.4g}")
@@ -180,15 +254,21 @@ def main(cfg: DictConfig) -> None:
     runtime = time.perf_counter() - started
     doc = dynamics_document(result, settings, list(HydraConfig.get().overrides.task), runtime)
     (out_dir / "dynamics.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
-    report = {"dynamics": {k: doc[k] for k in ("params", "surfaces")}, "fit": {**doc["fit"], "metrics": result.metrics},
-              "fit_episodes": list(result.fit_episodes), "check_episodes": list(result.check_episodes)}
+    report = {
+        "dynamics": {k: doc[k] for k in ("params", "surfaces")},
+        "fit": {**doc["fit"], "metrics": result.metrics},
+        "fit_episodes": list(result.fit_episodes),
+        "check_episodes": list(result.check_episodes),
+    }
     (out_dir / "fit.json").write_text(json.dumps(report, indent=2))
     table = markdown(result, doc)
     (out_dir / "fit.md").write_text(table)
     figure = plot(result, cfg.plot_segments, settings.seed, out_dir / "fit.png")
     print(table)
-    print(f"fitted in {runtime:.0f} s; dynamics written to {out_dir / 'dynamics.yaml'}; "
-          f"report in {out_dir / 'fit.json'}, {out_dir / 'fit.md'}, {figure}")
+    print(
+        f"fitted in {runtime:.0f} s; dynamics written to {out_dir / 'dynamics.yaml'}; "
+        f"report in {out_dir / 'fit.json'}, {out_dir / 'fit.md'}, {figure}"
+    )
 
 
 if __name__ == "__main__":

@@ -30,7 +30,9 @@ from tools.label_intervals import NO_LABEL, Run, event_labels, read_intervals
 from tools.recording import write_manifest
 
 _TAB10_WITHOUT_GREY = (0, 1, 2, 3, 4, 5, 6, 8, 9)  # tab10's grey (7) is the no-label colour
-CLASS_COLOURS = {name: matplotlib.colormaps["tab10"](i) for i, name in zip(_TAB10_WITHOUT_GREY, EVENT_CLASSES)}
+CLASS_COLOURS = {
+    name: matplotlib.colormaps["tab10"](i) for i, name in zip(_TAB10_WITHOUT_GREY, EVENT_CLASSES)
+}
 NO_LABEL_COLOUR = matplotlib.colormaps["tab10"](7)
 
 
@@ -38,8 +40,10 @@ def runs_of(data_dir: Path) -> dict[int, tuple[Path, Run]]:
     """Episode index -> (shard path, Run) of every shard in a recorded dataset dir; DataError for a sim collection."""
     info = load_dataset(data_dir)
     if info.manifest.get("source") != "recorded":
-        raise DataError(f"data_dir {data_dir} is a tools.collect dataset (its labels come from the sim); "
-                        "tools.label imports labels into recorded runs (tools.drive record=true)")
+        raise DataError(
+            f"data_dir {data_dir} is a tools.collect dataset (its labels come from the sim); "
+            "tools.label imports labels into recorded runs (tools.drive record=true)"
+        )
     runs = {}
     for episode in info.episodes:
         with h5py.File(episode.path, "r") as f:
@@ -81,17 +85,26 @@ def contact_sheet(shard: Path, out: Path, frames: int, columns: int) -> Path:
         tiles = []
         for t in rows:
             name = EVENT_CLASSES[events[t]] if events[t] >= 0 else "no label"
-            tiles.append((f["images"][t], f"{times[t]:.1f} s\n{name}", CLASS_COLOURS.get(name, NO_LABEL_COLOUR)))
+            tiles.append(
+                (f["images"][t], f"{times[t]:.1f} s\n{name}", CLASS_COLOURS.get(name, NO_LABEL_COLOUR))
+            )
     out.parent.mkdir(parents=True, exist_ok=True)
     return draw_contact_sheet(tiles, out, columns, legend={**CLASS_COLOURS, "no label": NO_LABEL_COLOUR})
 
 
-def import_labels(data_dir: str | Path, labels: str | Path, default_class: str | None = None,
-                  sheet_frames: int = 24, sheet_columns: int = 6) -> dict:
+def import_labels(
+    data_dir: str | Path,
+    labels: str | Path,
+    default_class: str | None = None,
+    sheet_frames: int = 24,
+    sheet_columns: int = 6,
+) -> dict:
     """Import a labels CSV into a dataset dir; returns {episode: rows labelled}, the new class_counts and the sheets."""
     data_dir, labels = Path(data_dir), Path(labels)
     if sheet_frames < 1 or sheet_columns < 1:
-        raise ValueError(f"sheet_frames and sheet_columns must be positive, got {sheet_frames} and {sheet_columns}")
+        raise ValueError(
+            f"sheet_frames and sheet_columns must be positive, got {sheet_frames} and {sheet_columns}"
+        )
     default = default_event(default_class)
     runs = runs_of(data_dir)
     new = event_labels(labels, read_intervals(labels), [run for _, run in runs.values()], default)
@@ -107,17 +120,24 @@ def import_labels(data_dir: str | Path, labels: str | Path, default_class: str |
     for shard, tmp in ready:
         os.replace(tmp, shard)
     counts = write_manifest(data_dir)["class_counts"]
-    sheets = [contact_sheet(shard, data_dir / "labels" / f"{shard.stem}.png", sheet_frames, sheet_columns)
-              for shard, _ in ready]
-    return {"labelled": {episode: int((event >= 0).sum()) for episode, event in new.items()},
-            "class_counts": counts, "sheets": sheets}
+    sheets = [
+        contact_sheet(shard, data_dir / "labels" / f"{shard.stem}.png", sheet_frames, sheet_columns)
+        for shard, _ in ready
+    ]
+    return {
+        "labelled": {episode: int((event >= 0).sum()) for episode, event in new.items()},
+        "class_counts": counts,
+        "sheets": sheets,
+    }
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="label")
 def main(cfg: DictConfig) -> None:
     """Import the labels and print per run how many rows got a label and where the contact sheets are."""
     with user_errors("tools.label", DataError, ValueError):
-        result = import_labels(cfg.data_dir, cfg.labels, cfg.default_class, cfg.sheet_frames, cfg.sheet_columns)
+        result = import_labels(
+            cfg.data_dir, cfg.labels, cfg.default_class, cfg.sheet_frames, cfg.sheet_columns
+        )
     for episode, count in sorted(result["labelled"].items()):
         print(f"episode {episode}: {count} rows labelled")
     print("class_counts: " + ", ".join(f"{k}={v}" for k, v in result["class_counts"].items()))

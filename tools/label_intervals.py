@@ -45,8 +45,11 @@ class Run:
 
 
 def _bad(path: Path, interval_or_line: Interval | tuple[int, str], what: str) -> LabelError:
-    line, text = ((interval_or_line.line, interval_or_line.text) if isinstance(interval_or_line, Interval)
-                  else interval_or_line)
+    line, text = (
+        (interval_or_line.line, interval_or_line.text)
+        if isinstance(interval_or_line, Interval)
+        else interval_or_line
+    )
     return LabelError(f"labels={path.name} line {line} ({text!r}): {what}")
 
 
@@ -58,11 +61,15 @@ def read_intervals(path: str | Path) -> list[Interval]:
     lines = [(i, line.strip()) for i, line in enumerate(path.read_text().splitlines(), 1)]
     lines = [(i, line) for i, line in lines if line and not line.startswith("#")]
     if not lines:
-        raise LabelError(f"labels={path.name} is empty; expected a header {','.join(COLUMNS)}[,{EPISODE_COLUMN}]")
+        raise LabelError(
+            f"labels={path.name} is empty; expected a header {','.join(COLUMNS)}[,{EPISODE_COLUMN}]"
+        )
     header_line, header = lines[0]
     columns = [c.strip().lower() for c in next(csv.reader([header]))]
     if columns not in (list(COLUMNS), [*COLUMNS, EPISODE_COLUMN]):
-        raise _bad(path, lines[0], f"the header must be {','.join(COLUMNS)} or {','.join(COLUMNS)},{EPISODE_COLUMN}")
+        raise _bad(
+            path, lines[0], f"the header must be {','.join(COLUMNS)} or {','.join(COLUMNS)},{EPISODE_COLUMN}"
+        )
     intervals = []
     for i, text in lines[1:]:
         fields = [f.strip() for f in next(csv.reader([text]))]
@@ -71,7 +78,9 @@ def read_intervals(path: str | Path) -> list[Interval]:
         try:
             start, end = float(fields[0]), float(fields[1])
         except ValueError:
-            raise _bad(path, (i, text), "start and end must be numbers (seconds since the run start)") from None
+            raise _bad(
+                path, (i, text), "start and end must be numbers (seconds since the run start)"
+            ) from None
         if not (np.isfinite(start) and np.isfinite(end)):
             raise _bad(path, (i, text), "start and end must be finite numbers")
         if fields[2] not in EVENT_INDEX:
@@ -87,7 +96,9 @@ def read_intervals(path: str | Path) -> list[Interval]:
     return intervals
 
 
-def event_labels(path: str | Path, intervals: list[Interval], runs: list[Run], default: int = NO_LABEL) -> dict[int, np.ndarray]:
+def event_labels(
+    path: str | Path, intervals: list[Interval], runs: list[Run], default: int = NO_LABEL
+) -> dict[int, np.ndarray]:
     """Per run an interval names: int8 event labels (`default` outside every interval); LabelError for an interval
     of an unknown run, outside its run, or overlapping another."""
     path = Path(path)
@@ -97,17 +108,29 @@ def event_labels(path: str | Path, intervals: list[Interval], runs: list[Run], d
         episode = interval.episode
         if episode is None:
             if len(runs) != 1:
-                raise _bad(path, interval, f"the data dir holds {len(runs)} runs (episodes "
-                                           f"{', '.join(str(r.episode) for r in runs)}); add an {EPISODE_COLUMN} column "
-                                           "naming each interval's run")
+                raise _bad(
+                    path,
+                    interval,
+                    f"the data dir holds {len(runs)} runs (episodes "
+                    f"{', '.join(str(r.episode) for r in runs)}); add an {EPISODE_COLUMN} column "
+                    "naming each interval's run",
+                )
             episode = runs[0].episode
         run = by_episode.get(episode)
         if run is None:
-            raise _bad(path, interval, f"episode {episode} is not a run of the data dir "
-                                       f"(episodes {', '.join(str(r.episode) for r in runs)})")
+            raise _bad(
+                path,
+                interval,
+                f"episode {episode} is not a run of the data dir "
+                f"(episodes {', '.join(str(r.episode) for r in runs)})",
+            )
         if interval.start < 0 or interval.end > run.duration + 1e-6:
-            raise _bad(path, interval, f"[{interval.start:g}, {interval.end:g}) s is outside episode {episode}'s run "
-                                       f"(0 to {run.duration:g} s)")
+            raise _bad(
+                path,
+                interval,
+                f"[{interval.start:g}, {interval.end:g}) s is outside episode {episode}'s run "
+                f"(0 to {run.duration:g} s)",
+            )
         grouped.setdefault(episode, []).append(interval)
     labels = {}
     for episode, group in grouped.items():

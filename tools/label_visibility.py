@@ -36,7 +36,9 @@ def dataset_visibility(info: DatasetInfo, strides: list[int]) -> dict[str, Count
         if episode.world_seed not in layouts:
             layouts[episode.world_seed] = generate_layout(config.world, episode.world_seed)
         layout = layouts[episode.world_seed]
-        places = step0_obstacle_places(layout, episode.event, episode.pose, float(info.manifest["dt"]), strides, footprint)
+        places = step0_obstacle_places(
+            layout, episode.event, episode.pose, float(info.manifest["dt"]), strides, footprint
+        )
         for name, c in places.items():
             total[name].update(c)
     return total
@@ -56,12 +58,23 @@ def main(cfg: DictConfig) -> None:
     with user_errors(TOOL, DataError):
         info = load_dataset(cfg.data_dir)
     if "world" not in info.manifest.get("config", {}):
-        fail(TOOL, f"data_dir: {cfg.data_dir} holds recorded runs; label_visibility rebuilds each episode's "
-                   "world and needs a tools.collect dataset")
+        fail(
+            TOOL,
+            f"data_dir: {cfg.data_dir} holds recorded runs; label_visibility rebuilds each episode's "
+            "world and needs a tools.collect dataset",
+        )
     counts = dataset_visibility(info, list(cfg.strides))
     out = Path(HydraConfig.get().runtime.output_dir) / "visibility.json"
-    out.write_text(json.dumps({"data_dir": str(cfg.data_dir), "strides": list(cfg.strides),
-                               "counts": {k: dict(v) for k, v in counts.items()}}, indent=2))
+    out.write_text(
+        json.dumps(
+            {
+                "data_dir": str(cfg.data_dir),
+                "strides": list(cfg.strides),
+                "counts": {k: dict(v) for k, v in counts.items()},
+            },
+            indent=2,
+        )
+    )
     print(table(counts))
     print(f"written to {out}")
 

@@ -43,11 +43,18 @@ def mcnemar_exact(a: Sequence[bool], b: Sequence[bool]) -> dict:
     neither = int(np.sum(~xa & ~xb))
     discordant = only_a + only_b
     p_value = 1.0 if discordant == 0 else float(stats.binomtest(only_a, discordant, 0.5).pvalue)
-    return {"both": both, "only_a": only_a, "only_b": only_b, "neither": neither, "p_value": min(1.0, p_value)}
+    return {
+        "both": both,
+        "only_a": only_a,
+        "only_b": only_b,
+        "neither": neither,
+        "p_value": min(1.0, p_value),
+    }
 
 
-def paired_bootstrap(a: Sequence[float], b: Sequence[float], n_resamples: int = 10000, seed: int = 0,
-                     level: float = 0.95) -> dict:
+def paired_bootstrap(
+    a: Sequence[float], b: Sequence[float], n_resamples: int = 10000, seed: int = 0, level: float = 0.95
+) -> dict:
     """Mean of a - b over pairs with its percentile bootstrap interval (pairs resampled together, seeded)."""
     if len(a) != len(b):
         raise ValueError(f"paired values differ in length: {len(a)} and {len(b)}")

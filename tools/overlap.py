@@ -28,23 +28,36 @@ def training_overlap(saved: dict, data_dir: str | Path, evaluated: list[int]) ->
     """
     manifest = read_manifest(data_dir)
     data, train = saved.get("data") or {}, (saved.get("split") or {}).get("train")
-    if manifest is None or not train or (manifest.get("seed"), manifest.get("world")) != (data.get("seed"), data.get("world")):
+    if (
+        manifest is None
+        or not train
+        or (manifest.get("seed"), manifest.get("world")) != (data.get("seed"), data.get("world"))
+    ):
         return None
     train = {int(i) for i in train}
     training = read_manifest(saved["data_dir"]) if saved.get("data_dir") else None
-    if training is None or (training.get("seed"), training.get("world")) != (data.get("seed"), data.get("world")):
+    if training is None or (training.get("seed"), training.get("world")) != (
+        data.get("seed"),
+        data.get("world"),
+    ):
         training = manifest
     train_worlds = {int(w) for i, w in (training.get("world_seeds") or {}).items() if int(i) in train}
     worlds_of = {int(i): int(w) for i, w in (manifest.get("world_seeds") or {}).items()}
     worlds = {worlds_of[i] for i in evaluated if i in worlds_of}
-    return {"episodes": len(train & set(evaluated)), "of_episodes": len(set(evaluated)),
-            "worlds": len(worlds & train_worlds), "of_worlds": len(worlds)}
+    return {
+        "episodes": len(train & set(evaluated)),
+        "of_episodes": len(set(evaluated)),
+        "worlds": len(worlds & train_worlds),
+        "of_worlds": len(worlds),
+    }
 
 
 def overlap_warning(checkpoint: str, key: str, data_dir: str, overlap: dict | None) -> str | None:
     """One warning line when the overlap is not empty, else None."""
     if not overlap or not (overlap["episodes"] or overlap["worlds"]):
         return None
-    return (f"warning: {key}={data_dir}: {overlap['episodes']} of its {overlap['of_episodes']} evaluated episodes and "
-            f"{overlap['worlds']} of their {overlap['of_worlds']} worlds are ones {checkpoint} trained on; "
-            "these scores are not held out")
+    return (
+        f"warning: {key}={data_dir}: {overlap['episodes']} of its {overlap['of_episodes']} evaluated episodes and "
+        f"{overlap['worlds']} of their {overlap['of_worlds']} worlds are ones {checkpoint} trained on; "
+        "these scores are not held out"
+    )

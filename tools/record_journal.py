@@ -27,24 +27,27 @@ FORMAT_VERSION = 2  # 2: the bumper switch byte
 def row_dtype(image_shape: tuple[int, int, int], version: int = FORMAT_VERSION) -> np.dtype:
     """One record of a journal of format `version`: the frame and everything the shard's row holds, then a CRC-32 of the bytes before it."""
     bumper = [("bumper", np.uint8)] if version >= 2 else []
-    return np.dtype([
-        ("images", np.uint8, tuple(image_shape)),
-        ("actions", np.float32, (2,)),
-        ("timestamps", np.float64),
-        ("image_time", np.float64),
-        ("telemetry_time", np.float64),
-        ("pose", np.float32, (5,)),
-        ("speed", np.float32),
-        ("gps", np.float64, (2,)),
-        ("imu_accel", np.float32, (3,)),
-        ("imu_gyro", np.float32, (3,)),
-        ("imu_vertical_rms", np.float32),
-        ("imu_samples", np.uint16),
-        ("goal_xy", np.float64, (2,)),
-        ("goal_latlon", np.float64, (2,)),
-        *bumper,
-        ("crc", np.uint32),
-    ], align=False)
+    return np.dtype(
+        [
+            ("images", np.uint8, tuple(image_shape)),
+            ("actions", np.float32, (2,)),
+            ("timestamps", np.float64),
+            ("image_time", np.float64),
+            ("telemetry_time", np.float64),
+            ("pose", np.float32, (5,)),
+            ("speed", np.float32),
+            ("gps", np.float64, (2,)),
+            ("imu_accel", np.float32, (3,)),
+            ("imu_gyro", np.float32, (3,)),
+            ("imu_vertical_rms", np.float32),
+            ("imu_samples", np.uint16),
+            ("goal_xy", np.float64, (2,)),
+            ("goal_latlon", np.float64, (2,)),
+            *bumper,
+            ("crc", np.uint32),
+        ],
+        align=False,
+    )
 
 
 class JournalWriter:

@@ -49,8 +49,11 @@ class Recorder:
         self.root, self.index = root, index
         camera = meta["camera"]
         self.image_shape = (camera["height"], camera["width"], 3)
-        self.journal = JournalWriter(root / SHARD_DIR / (shard_name(index) + JOURNAL_SUFFIX),
-                                     {**meta, "episode_index": index}, self.image_shape)
+        self.journal = JournalWriter(
+            root / SHARD_DIR / (shard_name(index) + JOURNAL_SUFFIX),
+            {**meta, "episode_index": index},
+            self.image_shape,
+        )
         self.nan2 = np.full(2, np.nan)
 
     @property
@@ -61,31 +64,39 @@ class Recorder:
     def add(self, obs: Observation, cmd: Command, origin: float) -> None:
         """Journal one tick: its observation and the command sent; `origin` is the run's start on the observation's clock."""
         if obs.image.shape != self.image_shape:
-            raise ValueError(f"record: a frame of {obs.image.shape[1]}x{obs.image.shape[0]} px, not the camera's "
-                             f"{self.image_shape[1]}x{self.image_shape[0]} the recording was opened for")
+            raise ValueError(
+                f"record: a frame of {obs.image.shape[1]}x{obs.image.shape[0]} px, not the camera's "
+                f"{self.image_shape[1]}x{self.image_shape[0]} the recording was opened for"
+            )
         extras = obs.extras
-        age = obs.image_age if math.isfinite(obs.image_age) else math.nan  # no frame yet: capture time unknown
+        age = (
+            obs.image_age if math.isfinite(obs.image_age) else math.nan
+        )  # no frame yet: capture time unknown
         telemetry = extras.get("telemetry_time")
         z = extras.get("z")
-        first = self.journal.frames == 0  # no step ends at row 0: its IMU window is empty (whatever came before the drive)
+        first = (
+            self.journal.frames == 0
+        )  # no step ends at row 0: its IMU window is empty (whatever came before the drive)
         rms = None if first else extras.get("imu_vertical_rms")
-        self.journal.append({
-            "images": obs.image,
-            "actions": (cmd.steer, cmd.throttle),
-            "timestamps": obs.timestamp - origin,
-            "image_time": obs.timestamp - age - origin,
-            "telemetry_time": math.nan if telemetry is None else telemetry - origin,
-            "pose": (obs.x, obs.y, obs.yaw, math.nan if z is None else z, obs.pitch),
-            "speed": obs.speed,
-            "gps": self.nan2 if obs.lat is None else (obs.lat, obs.lon),
-            "imu_accel": obs.accel,
-            "imu_gyro": obs.gyro,
-            "imu_vertical_rms": math.nan if rms is None else rms,
-            "imu_samples": 0 if first else int(extras.get("imu_samples", 0)),
-            "goal_xy": self.nan2 if obs.goal_xy is None else obs.goal_xy,
-            "goal_latlon": extras.get("goal_latlon") or self.nan2,
-            "bumper": bumper_byte(extras.get("bumper")),
-        })
+        self.journal.append(
+            {
+                "images": obs.image,
+                "actions": (cmd.steer, cmd.throttle),
+                "timestamps": obs.timestamp - origin,
+                "image_time": obs.timestamp - age - origin,
+                "telemetry_time": math.nan if telemetry is None else telemetry - origin,
+                "pose": (obs.x, obs.y, obs.yaw, math.nan if z is None else z, obs.pitch),
+                "speed": obs.speed,
+                "gps": self.nan2 if obs.lat is None else (obs.lat, obs.lon),
+                "imu_accel": obs.accel,
+                "imu_gyro": obs.gyro,
+                "imu_vertical_rms": math.nan if rms is None else rms,
+                "imu_samples": 0 if first else int(extras.get("imu_samples", 0)),
+                "goal_xy": self.nan2 if obs.goal_xy is None else obs.goal_xy,
+                "goal_latlon": extras.get("goal_latlon") or self.nan2,
+                "bumper": bumper_byte(extras.get("bumper")),
+            }
+        )
 
     def close(self, end_reason: str) -> Path | None:
         """Close the journal, finalise it into the shard and rewrite the manifest; the shard's path (None: no frames)."""
@@ -142,8 +153,13 @@ def open_recorder(cfg: DictConfig, out_dir: Path, vehicle_name: str) -> Recorder
         "dt": dt,
         "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "bumper": bumper,
-        "labels": {"collision": "sensors+bumper" if bumper else "sensors", "bumpiness": "sensors", "bumpy": "sensors",
-                   "pose": "sim" if vehicle_name == "sim" else "gps", "event": None},
+        "labels": {
+            "collision": "sensors+bumper" if bumper else "sensors",
+            "bumpiness": "sensors",
+            "bumpy": "sensors",
+            "pose": "sim" if vehicle_name == "sim" else "gps",
+            "event": None,
+        },
         "config": OmegaConf.to_container(cfg, resolve=True),
         **sim_attrs(cfg.vehicle),
     }
@@ -158,8 +174,11 @@ def sim_attrs(vehicle_cfg: DictConfig) -> dict:
     """World name and seeds of a sim vehicle (shard attributes a sim collection also has); {} for a real one."""
     if "sim_overrides" not in vehicle_cfg:
         return {}
-    return {"world": str(vehicle_cfg.world), "world_seed": int(vehicle_cfg.world_seed),
-            "episode_seed": int(vehicle_cfg.episode_seed)}
+    return {
+        "world": str(vehicle_cfg.world),
+        "world_seed": int(vehicle_cfg.world_seed),
+        "episode_seed": int(vehicle_cfg.episode_seed),
+    }
 
 
 def check_not_collection(root: Path) -> None:
@@ -171,14 +190,20 @@ def check_not_collection(root: Path) -> None:
         except json.JSONDecodeError:
             source = None
         if source != "recorded":
-            raise ValueError(f"record_dir={root} holds a dataset that is not a recording (its manifest.json has no "
-                             "source: recorded); record into another folder")
+            raise ValueError(
+                f"record_dir={root} holds a dataset that is not a recording (its manifest.json has no "
+                "source: recorded); record into another folder"
+            )
     if any(root.glob("part_*")):
-        raise ValueError(f"record_dir={root} holds the parts of a tools.collect dataset; record into another folder")
+        raise ValueError(
+            f"record_dir={root} holds the parts of a tools.collect dataset; record into another folder"
+        )
     for path in sorted((root / SHARD_DIR).glob("episode_*.h5")):
         if shard_attrs(path).get("source") != "recorded":
-            raise ValueError(f"record_dir={root} holds {path.name}, which is not a recorded run (no source: recorded); "
-                             "record into another folder")
+            raise ValueError(
+                f"record_dir={root} holds {path.name}, which is not a recorded run (no source: recorded); "
+                "record into another folder"
+            )
 
 
 def check_compatible(root: Path, camera: dict, dt: float) -> None:
@@ -187,12 +212,16 @@ def check_compatible(root: Path, camera: dict, dt: float) -> None:
         attrs = shard_attrs(path)
         theirs = json.loads(attrs.get("camera", "null"))
         if theirs != camera:
-            raise ValueError(f"record_dir={root}: its runs were recorded with camera {json.dumps(theirs)} ({path.name}), "
-                             f"this vehicle's camera is {json.dumps(camera)}; one dataset holds one camera, record into "
-                             "another folder")
+            raise ValueError(
+                f"record_dir={root}: its runs were recorded with camera {json.dumps(theirs)} ({path.name}), "
+                f"this vehicle's camera is {json.dumps(camera)}; one dataset holds one camera, record into "
+                "another folder"
+            )
         if not math.isclose(float(attrs.get("dt", dt)), dt, rel_tol=1e-6):
-            raise ValueError(f"record_dir={root}: its runs were recorded at rate_hz={1 / float(attrs['dt']):g} "
-                             f"({path.name}), this run's rate_hz is {1 / dt:g}; record into another folder")
+            raise ValueError(
+                f"record_dir={root}: its runs were recorded at rate_hz={1 / float(attrs['dt']):g} "
+                f"({path.name}), this run's rate_hz is {1 / dt:g}; record into another folder"
+            )
 
 
 def shard_attrs(path: Path) -> dict:
@@ -208,8 +237,11 @@ def plain_attrs(f: h5py.File) -> dict:
 
 def next_index(root: Path) -> int:
     """One past the highest episode index among the folder's shards and journals (0 for an empty folder)."""
-    indices = [int(p.name[len("episode_"):len("episode_") + 6]) for p in (root / SHARD_DIR).glob("episode_*")
-               if p.name[len("episode_"):len("episode_") + 6].isdigit()]
+    indices = [
+        int(p.name[len("episode_") : len("episode_") + 6])
+        for p in (root / SHARD_DIR).glob("episode_*")
+        if p.name[len("episode_") : len("episode_") + 6].isdigit()
+    ]
     return max(indices, default=-1) + 1
 
 
@@ -239,10 +271,15 @@ def finalize_journal(journal: Path, end_reason: str) -> Path | None:
     with h5py.File(tmp, "w") as f:
         for name, data in shard_arrays(rows, bool(meta.get("bumper"))).items():
             f.create_dataset(name, data=data)
-        images = f.create_dataset("images", shape=rows["images"].shape, dtype=np.uint8,
-                                  chunks=(1, *rows["images"].shape[1:]), compression="lzf")
+        images = f.create_dataset(
+            "images",
+            shape=rows["images"].shape,
+            dtype=np.uint8,
+            chunks=(1, *rows["images"].shape[1:]),
+            compression="lzf",
+        )
         for start in range(0, len(rows), WRITE_CHUNK):
-            images[start:start + WRITE_CHUNK] = rows["images"][start:start + WRITE_CHUNK]
+            images[start : start + WRITE_CHUNK] = rows["images"][start : start + WRITE_CHUNK]
         for key, value in shard_metadata(meta, rows, end_reason, dropped).items():
             f.attrs[key] = value
     with open(tmp, "rb") as f:
@@ -256,14 +293,38 @@ def shard_arrays(rows: np.ndarray, bumper: bool = False) -> dict[str, np.ndarray
     """Every per-row dataset of the shard but the images: the journal's columns (`bumper` too when the vehicle has
     a switch), labels from the car's sensors (a closed switch is a collision; a row without a reading is not)."""
     n = len(rows)
-    names = ("actions", "timestamps", "image_time", "telemetry_time", "pose", "speed", "gps", "imu_accel",
-             "imu_gyro", "imu_vertical_rms", "imu_samples") + (("bumper",) if bumper else ())
+    names = (
+        "actions",
+        "timestamps",
+        "image_time",
+        "telemetry_time",
+        "pose",
+        "speed",
+        "gps",
+        "imu_accel",
+        "imu_gyro",
+        "imu_vertical_rms",
+        "imu_samples",
+    ) + (("bumper",) if bumper else ())
     arrays = {name: np.ascontiguousarray(rows[name]) for name in names}
     closed = arrays["bumper"] == 1 if bumper else None
-    labels = sensor_labels(arrays["timestamps"], arrays["actions"][:, 1], arrays["speed"], arrays["imu_accel"],
-                           arrays["imu_vertical_rms"], arrays["pose"][:, :2], SensorLabelSettings(), bumper=closed)
-    return {**arrays, "event": np.full(n, -1, np.int8), "collision": labels["collision"].astype(np.uint8),
-            "bumpiness": labels["bumpiness"].astype(np.float32), "bumpy": labels["bumpy"].astype(np.uint8)}
+    labels = sensor_labels(
+        arrays["timestamps"],
+        arrays["actions"][:, 1],
+        arrays["speed"],
+        arrays["imu_accel"],
+        arrays["imu_vertical_rms"],
+        arrays["pose"][:, :2],
+        SensorLabelSettings(),
+        bumper=closed,
+    )
+    return {
+        **arrays,
+        "event": np.full(n, -1, np.int8),
+        "collision": labels["collision"].astype(np.uint8),
+        "bumpiness": labels["bumpiness"].astype(np.float32),
+        "bumpy": labels["bumpy"].astype(np.uint8),
+    }
 
 
 def shard_metadata(meta: dict, rows: np.ndarray, end_reason: str, dropped: int) -> dict:
@@ -321,9 +382,19 @@ def write_manifest(root: Path) -> dict:
         "camera": json.loads(last["camera"]) if summaries else None,
         "world": worlds[0] if len(worlds) == 1 else None,
         "seed": None,
-        "world_seeds": {str(a["episode_index"]): int(a["world_seed"]) for a, _e, _s in summaries if "world_seed" in a},
-        "runs": [{"index": int(a["episode_index"]), "vehicle": a["vehicle"], "started_at": a["started_at"],
-                  "samples": len(e), "end_reason": a["end_reason"]} for a, e, _s in summaries],
+        "world_seeds": {
+            str(a["episode_index"]): int(a["world_seed"]) for a, _e, _s in summaries if "world_seed" in a
+        },
+        "runs": [
+            {
+                "index": int(a["episode_index"]),
+                "vehicle": a["vehicle"],
+                "started_at": a["started_at"],
+                "samples": len(e),
+                "end_reason": a["end_reason"],
+            }
+            for a, e, _s in summaries
+        ],
         "code_version": ",".join(sorted({str(a["code_version"]) for a, _e, _s in summaries})),
         "config": json.loads(last.get("config", "{}")),
     }
@@ -352,8 +423,10 @@ def main(argv: list[str] | None = None) -> int:
     written = finalize_leftovers(root)
     manifest = write_manifest(root)
     live = [p.name for p in (root / SHARD_DIR).glob(f"episode_*{JOURNAL_SUFFIX}")]
-    print(f"finalised {len(written)} journal(s); {manifest['episodes']} episodes, {manifest['samples']} frames in {root}"
-          + (f"; still recording: {', '.join(sorted(live))}" if live else ""))
+    print(
+        f"finalised {len(written)} journal(s); {manifest['episodes']} episodes, {manifest['samples']} frames in {root}"
+        + (f"; still recording: {', '.join(sorted(live))}" if live else "")
+    )
     return 0
 
 

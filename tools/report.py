@@ -29,7 +29,10 @@ def study_dirs(given: list[Path]) -> list[Path]:
     """The dirs to report, each checked: those given (duplicates dropped), else every study under multirun/study."""
     dirs = list(dict.fromkeys(given)) or sorted(p.parent for p in STUDIES.glob(f"*/*/{MULTIRUN_FILE}"))
     if not dirs:
-        fail(TOOL, f"no studies: no DIR given and no {STUDIES}/<name>/<time>/{MULTIRUN_FILE}; run tools.study first")
+        fail(
+            TOOL,
+            f"no studies: no DIR given and no {STUDIES}/<name>/<time>/{MULTIRUN_FILE}; run tools.study first",
+        )
     for path in dirs:
         problem = is_multirun_dir(path)
         if problem:
@@ -37,8 +40,13 @@ def study_dirs(given: list[Path]) -> list[Path]:
     return dirs
 
 
-def build(dirs: list[Path], out: Path, command: str, reference: str | None = None,
-          pairs: dict[str, str] | None = None) -> Path:
+def build(
+    dirs: list[Path],
+    out: Path,
+    command: str,
+    reference: str | None = None,
+    pairs: dict[str, str] | None = None,
+) -> Path:
     """Aggregate every dir (refused in one line when the reference is not one of its settings), then write the page."""
     from tools.aggregate import aggregate
 
@@ -57,9 +65,12 @@ def build(dirs: list[Path], out: Path, command: str, reference: str | None = Non
 def main(argv: list[str] | None = None) -> None:
     """Write the page of the given studies (or of every study under multirun/study)."""
     parser = argparse.ArgumentParser(prog=f"python -m {TOOL}", description=__doc__.splitlines()[0])
-    parser.add_argument("dirs", type=Path, nargs="*", metavar="DIR",
-                        help="a multirun dir (default: multirun/study/*/*)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"the page to write (default: {DEFAULT_OUT})")
+    parser.add_argument(
+        "dirs", type=Path, nargs="*", metavar="DIR", help="a multirun dir (default: multirun/study/*/*)"
+    )
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help=f"the page to write (default: {DEFAULT_OUT})"
+    )
     add_reference_options(parser)
     args = parser.parse_args(argv)
     if args.out.is_dir():
@@ -69,7 +80,9 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as exc:
         fail(TOOL, str(exc))
     dirs = study_dirs(args.dirs)
-    given = ([f"--reference={args.reference}"] if args.reference else []) + [f"--pair={a}:{b}" for a, b in args.pair or []]
+    given = ([f"--reference={args.reference}"] if args.reference else []) + [
+        f"--pair={a}:{b}" for a, b in args.pair or []
+    ]
     command = shlex.join(["python", "-m", TOOL, *map(str, args.dirs), "--out", str(args.out), *given])
     out = build(dirs, args.out, command, args.reference, dict(args.pair) if args.pair else None)
     print(f"{len(dirs)} {'study' if len(dirs) == 1 else 'studies'}: {out}")

@@ -60,8 +60,11 @@ def table_html(table: Table) -> str:
             css = "num" if NUMBER.match(cell) else "failed" if cell.startswith("failed") else ""
             cells.append(f'<td class="{css}">{escape(cell)}</td>' if css else f"<td>{escape(cell)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
-    return (f'<div class="wide"><table><thead><tr>{head}</tr></thead><tbody>\n' + "\n".join(body)
-            + "\n</tbody></table></div>")
+    return (
+        f'<div class="wide"><table><thead><tr>{head}</tr></thead><tbody>\n'
+        + "\n".join(body)
+        + "\n</tbody></table></div>"
+    )
 
 
 def rel(path: Path, page_dir: Path) -> str:
@@ -69,8 +72,12 @@ def rel(path: Path, page_dir: Path) -> str:
     return escape(Path(os.path.relpath(path, page_dir)).as_posix())
 
 
-HEADINGS = (("Rates", "Rates"), ("Paired", "Paired against the reference"), ("Seed-to-seed", "Seed-to-seed spread"),
-            ("Means over seed", "Means over seeds"))  # aggregate.md's table captions start with these
+HEADINGS = (
+    ("Rates", "Rates"),
+    ("Paired", "Paired against the reference"),
+    ("Seed-to-seed", "Seed-to-seed spread"),
+    ("Means over seed", "Means over seeds"),
+)  # aggregate.md's table captions start with these
 
 
 def heading_of(caption: str) -> str:
@@ -91,16 +98,26 @@ def trajectories_html(study: Study, page_dir: Path) -> str:
     if not study.drive:
         return ""
     if not study.trajectories:
-        return ('<p class="note">No trajectory sheets: no job folder holds tools.evaluate_drive\'s trajectories.png '
-                "(the per-world drive logs and sheets were not kept with this study).</p>")
+        return (
+            '<p class="note">No trajectory sheets: no job folder holds tools.evaluate_drive\'s trajectories.png '
+            "(the per-world drive logs and sheets were not kept with this study).</p>"
+        )
     by: dict[str, list[dict]] = {}
     for sheet in study.trajectories:
         by.setdefault(sheet["setting"], []).append(sheet)
-    items = "".join(f"<li>{escape(setting)}: " + ", ".join(
-        f'<a href="{rel(study.path / s["file"], page_dir)}">seed {escape(s["seed"] or "-")}</a>' for s in sheets)
-        + "</li>" for setting, sheets in by.items())
-    return ("<h4>Trajectory sheets</h4><p>The car's path on every world, coloured by speed, a sheet per setting "
-            f"and seed (PNG, opens on its own):</p><ul>{items}</ul>")
+    items = "".join(
+        f"<li>{escape(setting)}: "
+        + ", ".join(
+            f'<a href="{rel(study.path / s["file"], page_dir)}">seed {escape(s["seed"] or "-")}</a>'
+            for s in sheets
+        )
+        + "</li>"
+        for setting, sheets in by.items()
+    )
+    return (
+        "<h4>Trajectory sheets</h4><p>The car's path on every world, coloured by speed, a sheet per setting "
+        f"and seed (PNG, opens on its own):</p><ul>{items}</ul>"
+    )
 
 
 def study_html(study: Study, anchor: str, page_dir: Path) -> str:
@@ -108,7 +125,10 @@ def study_html(study: Study, anchor: str, page_dir: Path) -> str:
     parts = [f'<section id="{anchor}">', f"<h2>{escape(study.title or study.name)}</h2>"]
     if study.lede:
         parts.append(f'<p class="lede">{escape(study.lede)}</p>')
-    parts += [f'<p class="question">{text(study.question)}</p>', f'<p class="dir">{escape(str(study.path))}</p>']
+    parts += [
+        f'<p class="question">{text(study.question)}</p>',
+        f'<p class="dir">{escape(str(study.path))}</p>',
+    ]
     parts += [f"<p>{text(note)}</p>" for note in study.notes]
     for number, table in enumerate(study.tables[1:], 1):
         parts.append(f'<h3 id="{anchor}-table-{number}">{text(subsections(study)[number - 1][1])}</h3>')
@@ -116,8 +136,10 @@ def study_html(study: Study, anchor: str, page_dir: Path) -> str:
         parts.append(table_html(table))
     parts.append(f'<h3 id="{anchor}-figures">Figures</h3>')
     for figure, caption in study.figures:
-        parts.append(f'<figure><img src="{data_uri(figure)}" alt="{escape(figure.name)}">'
-                     f"<figcaption><b>{escape(figure.name)}</b>: {escape(caption)}</figcaption></figure>")
+        parts.append(
+            f'<figure><img src="{data_uri(figure)}" alt="{escape(figure.name)}">'
+            f"<figcaption><b>{escape(figure.name)}</b>: {escape(caption)}</figcaption></figure>"
+        )
     parts.append(trajectories_html(study, page_dir))
     if study.tables:
         parts.append(f'<h3 id="{anchor}-jobs">Jobs</h3>')
@@ -132,17 +154,23 @@ def contents_html(studies: list[Study]) -> str:
     """The table of contents: a line per study with links to its parts."""
     items = []
     for i, study in enumerate(studies, 1):
-        subs = " &middot; ".join(f'<a href="#study-{i}-{key}">{text(heading)}</a>' for key, heading in subsections(study))
-        items.append(f'<li><a href="#study-{i}">{escape(study.title or study.name)}</a><br><small>{subs}</small></li>')
+        subs = " &middot; ".join(
+            f'<a href="#study-{i}-{key}">{text(heading)}</a>' for key, heading in subsections(study)
+        )
+        items.append(
+            f'<li><a href="#study-{i}">{escape(study.title or study.name)}</a><br><small>{subs}</small></li>'
+        )
     return f'<nav><h2 class="toc">Contents</h2><ol>{"".join(items)}</ol></nav>'
 
 
 def page(studies: list[Study], page_dir: Path, command: str) -> str:
     """The whole page: a title, a contents list, then one section per study."""
     sections = "\n".join(study_html(s, f"study-{i}", page_dir) for i, s in enumerate(studies, 1))
-    return ("<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>Studies</title>\n"
-            f"<style>{CSS}</style>\n</head>\n<body>\n<h1>Studies</h1>\n"
-            f"<p>{len(studies)} {'study' if len(studies) == 1 else 'studies'}; page built by "
-            f"<code>{escape(command)}</code> from each study's tables (tools.aggregate).</p>\n"
-            f"{contents_html(studies)}\n{sections}\n</body>\n</html>\n")
+    return (
+        '<!doctype html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n<title>Studies</title>\n'
+        f"<style>{CSS}</style>\n</head>\n<body>\n<h1>Studies</h1>\n"
+        f"<p>{len(studies)} {'study' if len(studies) == 1 else 'studies'}; page built by "
+        f"<code>{escape(command)}</code> from each study's tables (tools.aggregate).</p>\n"
+        f"{contents_html(studies)}\n{sections}\n</body>\n</html>\n"
+    )

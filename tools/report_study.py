@@ -18,7 +18,11 @@ import yaml
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
 MULTIRUN_FILE = "multirun.yaml"
-SOURCES = ("aggregate.csv", "aggregate.md", "study.json")  # what tools.aggregate writes and the page is built from
+SOURCES = (
+    "aggregate.csv",
+    "aggregate.md",
+    "study.json",
+)  # what tools.aggregate writes and the page is built from
 HYDRA_ADDED = ("hydra.mode=",)  # overrides Hydra adds itself: `-m` stands for them
 UNESCAPED_BAR = re.compile(r"(?<!\\)\|")
 SENTENCE_END = re.compile(r"(?<=[.?!])\s+")
@@ -76,16 +80,24 @@ def describe(name: str, info: dict) -> tuple[str, str]:
         settings = info.get("settings") or []
         seeds = info.get("seeds") or []
         named = f" ({_values(seeds)})" if any(seeds) else ""
-        parts.append(f"{info['runs']} runs: {len(settings)} settings x {info['worlds']} worlds x {len(seeds)} "
-                     f"seed{'s' if len(seeds) != 1 else ''}{named}.")
+        parts.append(
+            f"{info['runs']} runs: {len(settings)} settings x {info['worlds']} worlds x {len(seeds)} "
+            f"seed{'s' if len(seeds) != 1 else ''}{named}."
+        )
         ref = info.get("reference")
         pairs = info.get("pairs") or {}
         if ref or pairs:
-            parts.append("Reference: " + (ref or "none") + "".join(f"; {a} against {b}" for a, b in pairs.items())
-                         + ".")
+            parts.append(
+                "Reference: "
+                + (ref or "none")
+                + "".join(f"; {a} against {b}" for a, b in pairs.items())
+                + "."
+            )
     if info.get("unfinished"):
-        parts.append(f"{len(info['unfinished'])} of {info['jobs']} jobs did not finish (listed below); the numbers are "
-                     "from the rest.")
+        parts.append(
+            f"{len(info['unfinished'])} of {info['jobs']} jobs did not finish (listed below); the numbers are "
+            "from the rest."
+        )
     return title, " ".join(parts)
 
 
@@ -145,7 +157,9 @@ def experiment_question(conf_dir: Path, experiment: str) -> str:
 def sweep_of(config: dict) -> dict[str, list[str]]:
     """Every swept key with its values: the experiment's sweeper params, replaced or joined by the command line's."""
     params = (config["hydra"].get("sweeper") or {}).get("params") or {}
-    texts = [f"{k}={v}" for k, v in params.items()] + [str(o) for o in config["hydra"]["overrides"].get("task") or []]
+    texts = [f"{k}={v}" for k, v in params.items()] + [
+        str(o) for o in config["hydra"]["overrides"].get("task") or []
+    ]
     sweep: dict[str, list[str]] = {}
     for override in OverridesParser.create().parse_overrides(texts):
         key = override.key_or_group
@@ -173,7 +187,9 @@ def load_study(path: Path) -> Study:
     config = yaml.safe_load((path / MULTIRUN_FILE).read_text())
     hydra = config["hydra"]
     experiment = str((hydra["runtime"].get("choices") or {}).get("experiment") or "")
-    conf_dirs = [Path(s["path"]) for s in hydra["runtime"].get("config_sources") or [] if s.get("provider") == "main"]
+    conf_dirs = [
+        Path(s["path"]) for s in hydra["runtime"].get("config_sources") or [] if s.get("provider") == "main"
+    ]
     sweep = sweep_of(config)
     question = experiment_question(conf_dirs[0], experiment) if experiment and conf_dirs else ""
     if not question:
@@ -184,11 +200,26 @@ def load_study(path: Path) -> Study:
     name = str(config.get("name") or experiment or hydra["job"]["name"])
     info = json.loads((path / "study.json").read_text()) if (path / "study.json").is_file() else {}
     if info:
-        figures = [(path / f["file"], f["caption"]) for f in info.get("figures", []) if (path / f["file"]).is_file()]
+        figures = [
+            (path / f["file"], f["caption"]) for f in info.get("figures", []) if (path / f["file"]).is_file()
+        ]
         sources = [path / s for s in info.get("sources", []) if (path / s).is_file()] + [path / "study.json"]
     else:
         figures = [(f, f.name) for f in sorted(path.glob("*.png"))]
         sources = [path / s for s in SOURCES if (path / s).is_file()]
     title, lede = describe(name, info)
-    return Study(path, name, question, sweep, notes, tables, reproduce_command(config, path), figures, title, lede,
-                 sources, info.get("trajectories", []), "runs" in info)
+    return Study(
+        path,
+        name,
+        question,
+        sweep,
+        notes,
+        tables,
+        reproduce_command(config, path),
+        figures,
+        title,
+        lede,
+        sources,
+        info.get("trajectories", []),
+        "runs" in info,
+    )

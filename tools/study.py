@@ -45,9 +45,16 @@ class StudyReport(Callback):
         root = Path(config.hydra.sweep.dir)
         jobs, _, _ = aggregate(root, root)
         failed = [job for job in jobs if job.status != "ok"]
-        print(f"{len(jobs) - len(failed)} of {len(jobs)} jobs finished; table: {root / 'aggregate.md'}", flush=True)
+        print(
+            f"{len(jobs) - len(failed)} of {len(jobs)} jobs finished; table: {root / 'aggregate.md'}",
+            flush=True,
+        )
         for job in failed:
-            print(f"{TOOL}: error: job {job.path.relative_to(root)} failed: {job.error}", file=sys.stderr, flush=True)
+            print(
+                f"{TOOL}: error: job {job.path.relative_to(root)} failed: {job.error}",
+                file=sys.stderr,
+                flush=True,
+            )
         if failed:
             sys.exit(1)
 
@@ -56,7 +63,9 @@ def check_stages(stages: list[str]) -> list[str]:
     """The stages in the order they run; ValueError for an unknown stage or one whose input no stage makes."""
     unknown = [s for s in stages if s not in STAGES]
     if unknown or not stages:
-        raise ValueError(f"stages: unknown {', '.join(unknown) or 'empty list'}; available: {', '.join(STAGES)}")
+        raise ValueError(
+            f"stages: unknown {', '.join(unknown) or 'empty list'}; available: {', '.join(STAGES)}"
+        )
     for stage, needed in NEEDS.items():
         if stage in stages and needed not in stages:
             raise ValueError(f"stages: {stage} needs {needed}")
@@ -73,11 +82,14 @@ def run_stages(cfg: DictConfig, out_dir: Path) -> dict:
     done, paths, scalars, per_step = {}, {}, {}, {}
     log.info("study %s: stages %s", cfg.name, ", ".join(stages))
     if "collect" in stages:
-        data_dir, done["collect"] = collect_stage(cfg, store, None, int(cfg.collect.episodes), int(cfg.collect.seed))
+        data_dir, done["collect"] = collect_stage(
+            cfg, store, None, int(cfg.collect.episodes), int(cfg.collect.seed)
+        )
         paths["data_dir"], ood_dir = str(data_dir), None
         if int(cfg.ood.episodes) > 0:
-            ood_dir, done["collect_ood"] = collect_stage(cfg, store, str(cfg.ood.world), int(cfg.ood.episodes),
-                                                         int(cfg.ood.seed))
+            ood_dir, done["collect_ood"] = collect_stage(
+                cfg, store, str(cfg.ood.world), int(cfg.ood.episodes), int(cfg.ood.seed)
+            )
             paths["ood_dir"] = str(ood_dir)
     if "train" in stages:
         (trained, history), done["train"] = train_stage(cfg, store, data_dir)
@@ -85,15 +97,22 @@ def run_stages(cfg: DictConfig, out_dir: Path) -> dict:
         scalars.update(train_scalars(history))
         scalars["stride_mean"] = sum(cfg.strides) / len(cfg.strides)
     if "evaluate_model" in stages:
-        run, done["evaluate_model"] = evaluate_model_stage(cfg, Path(checkpoint), data_dir, ood_dir,
-                                                           out_dir / "evaluate_model")
+        run, done["evaluate_model"] = evaluate_model_stage(
+            cfg, Path(checkpoint), data_dir, ood_dir, out_dir / "evaluate_model"
+        )
         scalars.update(model_scalars(run))
         per_step.update(model_per_step(run))
     if "evaluate_drive" in stages:
         result, done["evaluate_drive"] = evaluate_drive_stage(cfg, checkpoint, out_dir / "evaluate_drive")
         scalars.update(drive_scalars(result))
-    metrics = {"study": str(cfg.name), "overrides": list(HydraConfig.get().overrides.task), "stages": done,
-               "paths": paths, "scalars": scalars, "per_step": per_step}
+    metrics = {
+        "study": str(cfg.name),
+        "overrides": list(HydraConfig.get().overrides.task),
+        "stages": done,
+        "paths": paths,
+        "scalars": scalars,
+        "per_step": per_step,
+    }
     partial = out_dir / (METRICS + ".tmp")
     partial.write_text(json.dumps(metrics, indent=2))
     partial.replace(out_dir / METRICS)

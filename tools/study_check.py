@@ -18,11 +18,26 @@ from omegaconf.errors import OmegaConfBaseException
 
 from tools.cli import fail
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"  # tools.study's config_path; not sim.config's, whose import
+CONF_DIR = (
+    Path(__file__).resolve().parents[1] / "conf"
+)  # tools.study's config_path; not sim.config's, whose import
 # loads PyBullet and Gymnasium into the launching process and into every joblib worker
 
-SKIP_FLAGS = ("-h", "--help", "--hydra-help", "-i", "--info", "-cp", "--config-path", "-cn", "--config-name",
-              "-cd", "--config-dir", "--shell-completion", "-sc")  # Hydra answers these itself
+SKIP_FLAGS = (
+    "-h",
+    "--help",
+    "--hydra-help",
+    "-i",
+    "--info",
+    "-cp",
+    "--config-path",
+    "-cn",
+    "--config-name",
+    "-cd",
+    "--config-dir",
+    "--shell-completion",
+    "-sc",
+)  # Hydra answers these itself
 MULTIRUN_FLAGS = ("-m", "--multirun")
 
 
@@ -53,7 +68,9 @@ def preflight(tool: str, args: list[str]) -> list[str]:
     """
     if any(arg in SKIP_FLAGS or arg.split("=")[0] in SKIP_FLAGS for arg in args):
         return args
-    texts = [arg for arg in args if not arg.startswith("-") and ("=" in arg or arg.startswith("~"))]  # not a flag's value
+    texts = [
+        arg for arg in args if not arg.startswith("-") and ("=" in arg or arg.startswith("~"))
+    ]  # not a flag's value
     parser = OverridesParser.create()
     try:
         overrides = parser.parse_overrides(texts)
@@ -83,8 +100,11 @@ def preflight(tool: str, args: list[str]) -> list[str]:
     multirun = any(arg in MULTIRUN_FLAGS for arg in args)
     if multirun:  # argparse takes the overrides as one block: -m between them would split it
         args = ["--multirun", *(arg for arg in args if arg not in MULTIRUN_FLAGS)]
-    if multirun and "joblib" in str(base.hydra.launcher.get("_target_", "")) and \
-            not any(o.get_key_element() == "hydra.launcher.n_jobs" for o in overrides):
+    if (
+        multirun
+        and "joblib" in str(base.hydra.launcher.get("_target_", ""))
+        and not any(o.get_key_element() == "hydra.launcher.n_jobs" for o in overrides)
+    ):
         at = args.index(texts[-1]) + 1  # beside the other overrides: argparse takes them as one block
         args = [*args[:at], f"hydra.launcher.n_jobs={len(os.sched_getaffinity(0))}", *args[at:]]
     return args

@@ -20,7 +20,9 @@ from tools.outcome_stats import mcnemar_exact, pair_runs, paired_bootstrap, wils
 
 CLOSED_LOOP = ("closed_loop.json", "evaluate_drive/closed_loop.json")  # tools.evaluate_drive's, tools.study's
 BOOTSTRAP = {"n_resamples": 10000, "seed": 0}
-REFERENCES = {"planner": ("sampling", {"hybrid": "hybrid_no_uncertainty"})}  # the reference each experiment names
+REFERENCES = {
+    "planner": ("sampling", {"hybrid": "hybrid_no_uncertainty"})
+}  # the reference each experiment names
 
 
 @dataclass(frozen=True)
@@ -60,10 +62,20 @@ def runs_of(result: dict, setting: str, seed: str) -> list[Run]:
     runs = []
     for world, score in (result.get("worlds") or {}).items():
         outcome = str(score.get("outcome") or score.get("end_reason") or "unknown")
-        runs.append(Run(setting, seed, str(world), outcome, str(score.get("hit") or "") if outcome == "collision" else "",
-                        _num(score.get("return")), _num(score.get("sim_time_s")) if outcome == "goal" else math.nan,
-                        _num(score.get("mean_speed_m_s")), _num(score.get("mean_uncertainty")),
-                        _num(score.get("progress"))))
+        runs.append(
+            Run(
+                setting,
+                seed,
+                str(world),
+                outcome,
+                str(score.get("hit") or "") if outcome == "collision" else "",
+                _num(score.get("return")),
+                _num(score.get("sim_time_s")) if outcome == "goal" else math.nan,
+                _num(score.get("mean_speed_m_s")),
+                _num(score.get("mean_uncertainty")),
+                _num(score.get("progress")),
+            )
+        )
     return runs
 
 
@@ -89,8 +101,9 @@ def short_names(labels: list[str]) -> dict[str, str]:
     return dict(zip(labels, names)) if len(set(names)) == len(labels) else {label: label for label in labels}
 
 
-def reference_plan(settings: list[str], experiment: str, reference: str | None,
-                   pairs: dict[str, str] | None) -> tuple[str | None, dict[str, str], str]:
+def reference_plan(
+    settings: list[str], experiment: str, reference: str | None, pairs: dict[str, str] | None
+) -> tuple[str | None, dict[str, str], str]:
     """(reference, extra pairs {setting: its own reference}, problem): the given reference, else the experiment's."""
     default_ref, default_pairs = REFERENCES.get(experiment, (None, {}))
     ref = reference if reference is not None else default_ref
@@ -99,9 +112,17 @@ def reference_plan(settings: list[str], experiment: str, reference: str | None,
     wanted += [name for pair in extra.items() for name in pair]
     missing = [name for name in wanted if name not in settings]
     if missing:
-        source = "given" if reference is not None or pairs is not None else f"named by experiment {experiment}"
-        return None, {}, (f"reference setting {missing[0]} ({source}) is not in the study; it holds "
-                          + ", ".join(settings))
+        source = (
+            "given" if reference is not None or pairs is not None else f"named by experiment {experiment}"
+        )
+        return (
+            None,
+            {},
+            (
+                f"reference setting {missing[0]} ({source}) is not in the study; it holds "
+                + ", ".join(settings)
+            ),
+        )
     return ref, extra, ""
 
 
@@ -126,18 +147,28 @@ def setting_rows(runs: list[Run]) -> list[dict]:
         goals = sum(r.outcome == "goal" for r in members)
         collisions = sum(r.outcome == "collision" for r in members)
         times = [r.time_to_goal for r in members if not math.isnan(r.time_to_goal)]
-        rows.append({"setting": setting, "runs": n, "worlds": len({r.world for r in members}),
-                     "seeds": len({r.seed for r in members}), "goals": goals,
-                     "goal_rate": goals / n, "goal_low": wilson_interval(goals, n)[0],
-                     "goal_high": wilson_interval(goals, n)[1], "collisions": collisions,
-                     "collision_rate": collisions / n, "collision_low": wilson_interval(collisions, n)[0],
-                     "collision_high": wilson_interval(collisions, n)[1],
-                     "hits": dict(sorted(Counter(r.hit for r in members if r.outcome == "collision").items())),
-                     "other": n - goals - collisions,
-                     "mean_return": _nanmean([r.ret for r in members]),
-                     "median_time_to_goal_s": float(np.median(times)) if times else math.nan,
-                     "mean_speed_m_s": _nanmean([r.speed for r in members]),
-                     "mean_uncertainty": _nanmean([r.uncertainty for r in members])})
+        rows.append(
+            {
+                "setting": setting,
+                "runs": n,
+                "worlds": len({r.world for r in members}),
+                "seeds": len({r.seed for r in members}),
+                "goals": goals,
+                "goal_rate": goals / n,
+                "goal_low": wilson_interval(goals, n)[0],
+                "goal_high": wilson_interval(goals, n)[1],
+                "collisions": collisions,
+                "collision_rate": collisions / n,
+                "collision_low": wilson_interval(collisions, n)[0],
+                "collision_high": wilson_interval(collisions, n)[1],
+                "hits": dict(sorted(Counter(r.hit for r in members if r.outcome == "collision").items())),
+                "other": n - goals - collisions,
+                "mean_return": _nanmean([r.ret for r in members]),
+                "median_time_to_goal_s": float(np.median(times)) if times else math.nan,
+                "mean_speed_m_s": _nanmean([r.speed for r in members]),
+                "mean_uncertainty": _nanmean([r.uncertainty for r in members]),
+            }
+        )
     return rows
 
 
@@ -145,15 +176,24 @@ def compare(runs: list[Run], setting: str, reference: str) -> dict:
     """setting against reference on the (world, seed) pairs both drove: McNemar on goal and collision, bootstrap on
     the difference of return and of time to goal (setting minus reference; pairs that both reached the goal)."""
     table = by_setting(runs)
-    pairs = pair_runs({(r.world, r.seed): r for r in table[setting]}, {(r.world, r.seed): r for r in table[reference]})
+    pairs = pair_runs(
+        {(r.world, r.seed): r for r in table[setting]}, {(r.world, r.seed): r for r in table[reference]}
+    )
     a = [p[1] for p in pairs]
     b = [p[2] for p in pairs]
     goal = mcnemar_exact([r.outcome == "goal" for r in a], [r.outcome == "goal" for r in b])
     collision = mcnemar_exact([r.outcome == "collision" for r in a], [r.outcome == "collision" for r in b])
     ret = paired_bootstrap([r.ret for r in a], [r.ret for r in b], **BOOTSTRAP)
     time = paired_bootstrap([r.time_to_goal for r in a], [r.time_to_goal for r in b], **BOOTSTRAP)
-    return {"setting": setting, "reference": reference, "pairs": len(pairs), "goal": goal, "collision": collision,
-            "return": ret, "time_to_goal": time}
+    return {
+        "setting": setting,
+        "reference": reference,
+        "pairs": len(pairs),
+        "goal": goal,
+        "collision": collision,
+        "return": ret,
+        "time_to_goal": time,
+    }
 
 
 def comparisons(runs: list[Run], reference: str | None, extra: dict[str, str]) -> list[dict]:
@@ -170,10 +210,16 @@ def seed_rows(runs: list[Run]) -> list[dict]:
     for setting, members in by_setting(runs).items():
         for seed in sorted({r.seed for r in members}, key=lambda s: (len(s), s)):
             mine = [r for r in members if r.seed == seed]
-            rows.append({"setting": setting, "seed": seed, "runs": len(mine),
-                         "goal_rate": sum(r.outcome == "goal" for r in mine) / len(mine),
-                         "collision_rate": sum(r.outcome == "collision" for r in mine) / len(mine),
-                         "mean_return": _nanmean([r.ret for r in mine])})
+            rows.append(
+                {
+                    "setting": setting,
+                    "seed": seed,
+                    "runs": len(mine),
+                    "goal_rate": sum(r.outcome == "goal" for r in mine) / len(mine),
+                    "collision_rate": sum(r.outcome == "collision" for r in mine) / len(mine),
+                    "mean_return": _nanmean([r.ret for r in mine]),
+                }
+            )
     return rows
 
 

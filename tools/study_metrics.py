@@ -10,9 +10,27 @@ from __future__ import annotations
 
 import math
 
-MODEL_CURVES = ("macro_f1", "accuracy", "collision_auroc", "collision_ece", "bumpy_auroc", "displacement_error_m")
-MODEL_UNCERTAINTY = ("event_mi", "collision_mi")  # epistemic terms (planner.learning.evaluation.UNCERTAINTY_MEASURES)
-DRIVE_TOTALS = ("runs", "goals", "collisions", "mean_progress", "mean_return", "mean_speed_m_s", "mean_uncertainty")
+MODEL_CURVES = (
+    "macro_f1",
+    "accuracy",
+    "collision_auroc",
+    "collision_ece",
+    "bumpy_auroc",
+    "displacement_error_m",
+)
+MODEL_UNCERTAINTY = (
+    "event_mi",
+    "collision_mi",
+)  # epistemic terms (planner.learning.evaluation.UNCERTAINTY_MEASURES)
+DRIVE_TOTALS = (
+    "runs",
+    "goals",
+    "collisions",
+    "mean_progress",
+    "mean_return",
+    "mean_speed_m_s",
+    "mean_uncertainty",
+)
 
 
 def _finite(value) -> float | None:

@@ -47,7 +47,9 @@ def plot_rates(rows: list[dict], out: Path) -> tuple[Path, str]:
     fig, ax = plt.subplots(figsize=(max(5.0, 1.1 * len(rows) + 2), 3.4), constrained_layout=True)
     for offset, key, colour in ((-0.2, "goal", GOAL), (0.2, "collision", HIT_COLOURS["human"])):
         rate = np.array([r[f"{key}_rate"] for r in rows])
-        err = np.array([[r[f"{key}_rate"] - r[f"{key}_low"], r[f"{key}_high"] - r[f"{key}_rate"]] for r in rows]).T
+        err = np.array(
+            [[r[f"{key}_rate"] - r[f"{key}_low"], r[f"{key}_high"] - r[f"{key}_rate"]] for r in rows]
+        ).T
         ax.bar(x + offset, rate, 0.38, yerr=err, capsize=3, color=colour, label=f"{key} rate")
     ax.set_xticks(x, names, rotation=15, ha="right")
     ax.set_ylim(0, 1)
@@ -55,8 +57,10 @@ def plot_rates(rows: list[dict], out: Path) -> tuple[Path, str]:
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     runs = ", ".join(sorted({str(r["runs"]) for r in rows}))
-    return _save(fig, out / "rates.png"), (f"Goal and collision rate per setting over all its runs ({runs} runs: "
-                                           "worlds x seeds), bars 95% Wilson intervals.")
+    return _save(fig, out / "rates.png"), (
+        f"Goal and collision rate per setting over all its runs ({runs} runs: "
+        "worlds x seeds), bars 95% Wilson intervals."
+    )
 
 
 def plot_hits(rows: list[dict], out: Path) -> tuple[Path, str]:
@@ -76,8 +80,10 @@ def plot_hits(rows: list[dict], out: Path) -> tuple[Path, str]:
     if classes:
         ax.legend(fontsize=8, title="hit", title_fontsize=8)
     ax.grid(axis="y", alpha=0.3)
-    return _save(fig, out / "hits.png"), ("What was hit: the share of each setting's runs that ended in a collision, "
-                                          "stacked by the class of what the car hit.")
+    return _save(fig, out / "hits.png"), (
+        "What was hit: the share of each setting's runs that ended in a collision, "
+        "stacked by the class of what the car hit."
+    )
 
 
 def _world_key(world: str):
@@ -90,16 +96,27 @@ def plot_outcome_grid(runs: list[Run], out: Path) -> tuple[Path, str]:
     classes = sorted({r.hit or "unknown" for r in runs if r.outcome == "collision"})
     ends = ["goal", *(f"collision: {c}" for c in classes), "other"]
     colours = [GOAL, *hit_colours(classes).values(), OTHER]
-    rows = [(s, seed) for s, members in by_setting(runs).items()
-            for seed in sorted({r.seed for r in members}, key=lambda v: (len(v), v))]
+    rows = [
+        (s, seed)
+        for s, members in by_setting(runs).items()
+        for seed in sorted({r.seed for r in members}, key=lambda v: (len(v), v))
+    ]
     grid = np.full((len(rows), len(worlds)), np.nan)
     index = {w: i for i, w in enumerate(worlds)}
     where = {row: i for i, row in enumerate(rows)}
     for r in runs:
         grid[where[(r.setting, r.seed)], index[r.world]] = ends.index(r.end)
-    fig, ax = plt.subplots(figsize=(min(14.0, 4.0 + 0.11 * len(worlds)), 1.8 + 0.28 * len(rows)), constrained_layout=True)
-    ax.imshow(np.ma.masked_invalid(grid), cmap=ListedColormap(colours), vmin=-0.5, vmax=len(ends) - 0.5,
-              aspect="auto", interpolation="nearest")
+    fig, ax = plt.subplots(
+        figsize=(min(14.0, 4.0 + 0.11 * len(worlds)), 1.8 + 0.28 * len(rows)), constrained_layout=True
+    )
+    ax.imshow(
+        np.ma.masked_invalid(grid),
+        cmap=ListedColormap(colours),
+        vmin=-0.5,
+        vmax=len(ends) - 0.5,
+        aspect="auto",
+        interpolation="nearest",
+    )
     ax.set_yticks(range(len(rows)), [f"{s} seed {seed}" for s, seed in rows], fontsize=8)
     step = max(1, len(worlds) // 20)
     ax.set_xticks(range(0, len(worlds), step), [worlds[i] for i in range(0, len(worlds), step)], fontsize=7)
@@ -107,10 +124,18 @@ def plot_outcome_grid(runs: list[Run], out: Path) -> tuple[Path, str]:
     ax.set_yticks(np.arange(len(rows) + 1) - 0.5, minor=True)
     ax.grid(which="minor", axis="y", color="white", lw=1.5)
     ax.tick_params(which="minor", length=0)
-    ax.legend(handles=[Patch(color=c, label=e) for e, c in zip(ends, colours)], fontsize=7, ncol=len(ends),
-              loc="lower left", bbox_to_anchor=(0, 1.0), frameon=False)
-    return _save(fig, out / "outcomes.png"), ("How every run ended: a row per setting and seed, a column per world "
-                                              "(goal, collision by the class hit, or other ends such as the step limit).")
+    ax.legend(
+        handles=[Patch(color=c, label=e) for e, c in zip(ends, colours)],
+        fontsize=7,
+        ncol=len(ends),
+        loc="lower left",
+        bbox_to_anchor=(0, 1.0),
+        frameon=False,
+    )
+    return _save(fig, out / "outcomes.png"), (
+        "How every run ended: a row per setting and seed, a column per world "
+        "(goal, collision by the class hit, or other ends such as the step limit)."
+    )
 
 
 def plot_paired(compared: list[dict], out: Path) -> tuple[Path, str] | None:
@@ -125,7 +150,14 @@ def plot_paired(compared: list[dict], out: Path) -> tuple[Path, str] | None:
         low = np.array([c[key]["low"] for c in compared])
         high = np.array([c[key]["high"] for c in compared])
         ok = ~np.isnan(mean)
-        ax.errorbar(mean[ok], y[ok], xerr=[mean[ok] - low[ok], high[ok] - mean[ok]], fmt="o", capsize=3, color="#1f77b4")
+        ax.errorbar(
+            mean[ok],
+            y[ok],
+            xerr=[mean[ok] - low[ok], high[ok] - mean[ok]],
+            fmt="o",
+            capsize=3,
+            color="#1f77b4",
+        )
         ax.axvline(0.0, color="grey", ls=":")
         ax.set_yticks(y, labels if ax is axes[0] else [f"n={c[key]['n']}" for c in compared], fontsize=8)
         ax.set_xlabel(f"paired difference of {title}")
@@ -133,7 +165,8 @@ def plot_paired(compared: list[dict], out: Path) -> tuple[Path, str] | None:
     return _save(fig, out / "paired.png"), (
         "Paired difference (setting minus reference) on the same worlds and seeds: mean and 95% bootstrap interval "
         f"({BOOTSTRAP['n_resamples']} resamples, seed {BOOTSTRAP['seed']}); time to goal over the pairs where both "
-        "reached the goal (n on the right).")
+        "reached the goal (n on the right)."
+    )
 
 
 def binned(x: np.ndarray, y: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -149,8 +182,9 @@ def binned(x: np.ndarray, y: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray,
     return np.array(centres), np.array(means), np.array(counts)
 
 
-def plot_speed_uncertainty(points: dict[str, tuple[np.ndarray, np.ndarray]], per_tick: bool,
-                           out: Path) -> tuple[Path, str] | None:
+def plot_speed_uncertainty(
+    points: dict[str, tuple[np.ndarray, np.ndarray]], per_tick: bool, out: Path
+) -> tuple[Path, str] | None:
     """Speed against uncertainty per setting: the mean speed in quantile bins of the pooled uncertainty."""
     points = {s: (u, v) for s, (u, v) in points.items() if np.isfinite(u).any()}
     if not points:
@@ -176,18 +210,36 @@ def plot_speed_uncertainty(points: dict[str, tuple[np.ndarray, np.ndarray]], per
     ax.set_ylabel("speed (m/s)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    what = "every control tick" if per_tick else "per-run means (the study keeps no per-tick drive logs), dots the runs"
+    what = (
+        "every control tick"
+        if per_tick
+        else "per-run means (the study keeps no per-tick drive logs), dots the runs"
+    )
     return _save(fig, out / "speed_uncertainty.png"), (
         f"Speed against the planner's uncertainty, {what}: lines the mean speed at the median uncertainty of {len(edges) - 1} quantile bins of the "
         f"pooled uncertainty (bins of at least {MIN_PER_BIN} points); settings that log no uncertainty are left out"
-        + (f"; {beyond} point{'s' if beyond != 1 else ''} beyond {1.5 * top:.2g} nats off the axis (in the bins)."
-           if beyond else "."))
+        + (
+            f"; {beyond} point{'s' if beyond != 1 else ''} beyond {1.5 * top:.2g} nats off the axis (in the bins)."
+            if beyond
+            else "."
+        )
+    )
 
 
-def plot_drive(rows: list[dict], runs: list[Run], compared: list[dict],
-               points: dict[str, tuple[np.ndarray, np.ndarray]], per_tick: bool, out: Path) -> list[tuple[Path, str]]:
+def plot_drive(
+    rows: list[dict],
+    runs: list[Run],
+    compared: list[dict],
+    points: dict[str, tuple[np.ndarray, np.ndarray]],
+    per_tick: bool,
+    out: Path,
+) -> list[tuple[Path, str]]:
     """Every closed-loop figure that applies, with its caption."""
-    figures = [plot_rates(rows, out), plot_hits(rows, out), plot_outcome_grid(runs, out), plot_paired(compared, out),
-               plot_speed_uncertainty(points, per_tick, out)]
+    figures = [
+        plot_rates(rows, out),
+        plot_hits(rows, out),
+        plot_outcome_grid(runs, out),
+        plot_paired(compared, out),
+        plot_speed_uncertainty(points, per_tick, out),
+    ]
     return [f for f in figures if f is not None]
-

@@ -57,13 +57,24 @@ def locked(folder: Path) -> Iterator[None]:
 def collect_config(cfg: DictConfig, world: str | None, episodes: int, seed: int) -> DictConfig:
     """tools.collect's config for the study: its world and sim, conf/collect.yaml under the study's collect keys."""
     plain = tool_defaults("collect")
-    plain = OmegaConf.merge(plain, cfg.collect, {"episodes": episodes, "seed": seed, "overwrite": False,
-                                                  "progress": bool(cfg.progress), "preview": False})
+    plain = OmegaConf.merge(
+        plain,
+        cfg.collect,
+        {
+            "episodes": episodes,
+            "seed": seed,
+            "overwrite": False,
+            "progress": bool(cfg.progress),
+            "preview": False,
+        },
+    )
     world_cfg = cfg.world if world is None else load_group_config("world", world)
     return OmegaConf.merge(plain, {"world": world_cfg, "sim": cfg.sim, "out_dir": None})
 
 
-def collect_stage(cfg: DictConfig, store: Path, world: str | None, episodes: int, seed: int) -> tuple[Path, str]:
+def collect_stage(
+    cfg: DictConfig, store: Path, world: str | None, episodes: int, seed: int
+) -> tuple[Path, str]:
     """The dataset folder for these collection settings, collected (or resumed) unless complete."""
     settings = collect_config(cfg, world, episodes, seed)
     folder = store / "data" / f"{settings.world.name}_e{episodes}_s{seed}_{config_fingerprint(settings)[:12]}"
@@ -75,18 +86,33 @@ def collect_stage(cfg: DictConfig, store: Path, world: str | None, episodes: int
             if done.get("complete") and done.get("episodes_requested") == episodes:
                 log.info("collect: reusing the complete collection %s (%d samples)", folder, done["samples"])
                 return folder, "reused"
-        log.info("collect: %d episodes of world=%s seed=%d into %s", episodes, settings.world.name, seed, folder)
+        log.info(
+            "collect: %d episodes of world=%s seed=%d into %s", episodes, settings.world.name, seed, folder
+        )
         done = collect(settings)
-    log.info("collect: %d samples in %d episodes, %.1f frames/s", done["samples"], done["episodes"],
-             done["frames_per_second"])
+    log.info(
+        "collect: %d samples in %d episodes, %.1f frames/s",
+        done["samples"],
+        done["episodes"],
+        done["frames_per_second"],
+    )
     return folder, "ran"
 
 
 def train_config(cfg: DictConfig, data_dir: Path) -> DictConfig:
     """tools.train's config for the study: conf/train.yaml under the study's model, horizon, seed, strides and train keys."""
-    return OmegaConf.merge(tool_defaults("train"), cfg.train, {
-        "data_dir": str(data_dir), "model": cfg.model, "horizon": cfg.horizon, "seed": cfg.seed,
-        "strides": list(cfg.strides), "progress": bool(cfg.progress)})
+    return OmegaConf.merge(
+        tool_defaults("train"),
+        cfg.train,
+        {
+            "data_dir": str(data_dir),
+            "model": cfg.model,
+            "horizon": cfg.horizon,
+            "seed": cfg.seed,
+            "strides": list(cfg.strides),
+            "progress": bool(cfg.progress),
+        },
+    )
 
 
 def train_stage(cfg: DictConfig, store: Path, data_dir: Path) -> tuple[tuple[Path, list[dict]], str]:
@@ -96,9 +122,17 @@ def train_stage(cfg: DictConfig, store: Path, data_dir: Path) -> tuple[tuple[Pat
     from tools.train import settings_from_cfg
 
     settings = settings_from_cfg(train_config(cfg, data_dir))
-    keyed = {k: v for k, v in dataclasses.asdict(settings).items() if k not in ("num_workers", "threads", "progress")}
+    keyed = {
+        k: v
+        for k, v in dataclasses.asdict(settings).items()
+        if k not in ("num_workers", "threads", "progress")
+    }
     m = settings.model
-    folder = store / "train" / f"{m.kind}_h{m.horizon}_m{settings.ensemble_size}_s{settings.seed}_{short_hash(keyed)}"
+    folder = (
+        store
+        / "train"
+        / f"{m.kind}_h{m.horizon}_m{settings.ensemble_size}_s{settings.seed}_{short_hash(keyed)}"
+    )
     checkpoint = folder / CHECKPOINT
     with locked(folder):
         if checkpoint.is_file():
@@ -106,14 +140,21 @@ def train_stage(cfg: DictConfig, store: Path, data_dir: Path) -> tuple[tuple[Pat
             if info.get("epoch", 0) >= settings.epochs:
                 log.info("train: reusing the finished run %s (%d epochs)", folder, info["epoch"])
                 return (checkpoint, info.get("history", [])), "reused"
-        log.info("train: %s H%d, %d members, %d epochs into %s", m.kind, m.horizon, settings.ensemble_size,
-                 settings.epochs, folder)
+        log.info(
+            "train: %s H%d, %d members, %d epochs into %s",
+            m.kind,
+            m.horizon,
+            settings.ensemble_size,
+            settings.epochs,
+            folder,
+        )
         result = train(settings, folder)
     return (result.checkpoint, result.history), "ran"
 
 
-def evaluate_model_stage(cfg: DictConfig, checkpoint: Path, data_dir: Path, ood_dir: Path | None,
-                         out_dir: Path) -> tuple[dict, str]:
+def evaluate_model_stage(
+    cfg: DictConfig, checkpoint: Path, data_dir: Path, ood_dir: Path | None, out_dir: Path
+) -> tuple[dict, str]:
     """tools.evaluate_model's result for the checkpoint (its metrics.json's one model) into out_dir."""
     from planner.learning.training import compute_threads
     from tools.evaluate_model import evaluate_models
@@ -121,13 +162,25 @@ def evaluate_model_stage(cfg: DictConfig, checkpoint: Path, data_dir: Path, ood_
     path = out_dir / "metrics.json"
     if path.is_file():
         done = next(iter(json.loads(path.read_text())["models"].values()))
-        if (done["checkpoint"], done["data_dir"], (done.get("ood") or {}).get("data_dir")) != \
-                (str(checkpoint), str(data_dir), None if ood_dir is None else str(ood_dir)):
-            raise ValueError(f"{out_dir} holds an evaluation of another checkpoint or data; use a new hydra.sweep.dir")
+        if (done["checkpoint"], done["data_dir"], (done.get("ood") or {}).get("data_dir")) != (
+            str(checkpoint),
+            str(data_dir),
+            None if ood_dir is None else str(ood_dir),
+        ):
+            raise ValueError(
+                f"{out_dir} holds an evaluation of another checkpoint or data; use a new hydra.sweep.dir"
+            )
         log.info("evaluate_model: reusing %s", path)
         return done, "reused"
-    settings = OmegaConf.merge(tool_defaults("evaluate_model"), cfg.evaluate_model, {
-        "checkpoint": str(checkpoint), "data_dir": str(data_dir), "ood_dir": None if ood_dir is None else str(ood_dir)})
+    settings = OmegaConf.merge(
+        tool_defaults("evaluate_model"),
+        cfg.evaluate_model,
+        {
+            "checkpoint": str(checkpoint),
+            "data_dir": str(data_dir),
+            "ood_dir": None if ood_dir is None else str(ood_dir),
+        },
+    )
     torch.set_num_threads(compute_threads(settings.threads, settings.num_workers))
     out_dir.mkdir(parents=True, exist_ok=True)
     results, table, _ = evaluate_models(settings, [str(checkpoint)], out_dir)
@@ -147,10 +200,19 @@ def drive_config(cfg: DictConfig, checkpoint: str | None) -> DictConfig:
         planner["checkpoint"] = "${checkpoint}"
     if "seed" in planner:
         planner["seed"] = int(cfg.planner_seed)
-    return OmegaConf.merge(defaults, cfg.drive, {
-        "vehicle": OmegaConf.to_container(cfg.vehicle, resolve=False), "planner": planner,
-        "checkpoint": defaults.checkpoint if checkpoint is None else checkpoint,
-        "goal": cfg.goal, "goal_latlon": cfg.goal_latlon, "deadline_s": cfg.deadline_s, "progress": bool(cfg.progress)})
+    return OmegaConf.merge(
+        defaults,
+        cfg.drive,
+        {
+            "vehicle": OmegaConf.to_container(cfg.vehicle, resolve=False),
+            "planner": planner,
+            "checkpoint": defaults.checkpoint if checkpoint is None else checkpoint,
+            "goal": cfg.goal,
+            "goal_latlon": cfg.goal_latlon,
+            "deadline_s": cfg.deadline_s,
+            "progress": bool(cfg.progress),
+        },
+    )
 
 
 def evaluate_drive_stage(cfg: DictConfig, checkpoint: str, out_dir: Path) -> tuple[dict, str]:
@@ -172,8 +234,13 @@ def evaluate_drive_stage(cfg: DictConfig, checkpoint: str, out_dir: Path) -> tup
         if sorted(done["worlds"]) == sorted(str(s) for s in world_seeds(settings)):
             log.info("evaluate_drive: reusing %s", path)
             return done, "reused"
-    log.info("evaluate_drive: %s on %d %s worlds from %d", settings.planner._target_, settings.worlds,
-             settings.vehicle.world, settings.first_world)
+    log.info(
+        "evaluate_drive: %s on %d %s worlds from %d",
+        settings.planner._target_,
+        settings.worlds,
+        settings.vehicle.world,
+        settings.first_world,
+    )
     drive_worlds(settings, out_dir)
     result, table, _ = score_worlds(settings, out_dir)
     log.info("evaluate_drive:\n%s", table)

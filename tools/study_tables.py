@@ -38,41 +38,64 @@ def hits_text(hits: dict[str, int]) -> str:
     return ", ".join(f"{cls} {n}" for cls, n in hits.items()) or "none"
 
 
-def drive_markdown(rows: list[dict], compared: list[dict], seeds: list[dict], reference: str | None,
-                   extra: dict[str, str]) -> list[str]:
+def drive_markdown(
+    rows: list[dict], compared: list[dict], seeds: list[dict], reference: str | None, extra: dict[str, str]
+) -> list[str]:
     """The rates table, the paired comparisons and the seed-to-seed spread as Markdown lines."""
-    lines = ["", "Rates over all runs of a setting (worlds x seeds), with 95% Wilson intervals; means over its runs:", "",
-             "| setting | runs | goal rate | collision rate | hits | other ends | mean return "
-             "| median time to goal (s) | mean speed (m/s) | mean uncertainty |",
-             "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "",
+        "Rates over all runs of a setting (worlds x seeds), with 95% Wilson intervals; means over its runs:",
+        "",
+        "| setting | runs | goal rate | collision rate | hits | other ends | mean return "
+        "| median time to goal (s) | mean speed (m/s) | mean uncertainty |",
+        "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r['setting']} | {r['runs']} | {rate(r['goal_rate'], r['goal_low'], r['goal_high'])} | "
-                     f"{rate(r['collision_rate'], r['collision_low'], r['collision_high'])} | {hits_text(r['hits'])} | "
-                     f"{r['other']} | {sig(r['mean_return'])} | {sig(r['median_time_to_goal_s'])} | "
-                     f"{sig(r['mean_speed_m_s'])} | {sig(r['mean_uncertainty'])} |")
+        lines.append(
+            f"| {r['setting']} | {r['runs']} | {rate(r['goal_rate'], r['goal_low'], r['goal_high'])} | "
+            f"{rate(r['collision_rate'], r['collision_low'], r['collision_high'])} | {hits_text(r['hits'])} | "
+            f"{r['other']} | {sig(r['mean_return'])} | {sig(r['median_time_to_goal_s'])} | "
+            f"{sig(r['mean_speed_m_s'])} | {sig(r['mean_uncertainty'])} |"
+        )
     if compared:
         also = "".join(f"; {s} against {r}" for s, r in extra.items())
-        lines += ["", f"Paired by (world, seed) against the reference {reference}{also}, setting minus reference: "
-                      "goal and collision counted on the pairs where only one of the two had it, McNemar's exact "
-                      f"p; 95% paired bootstrap intervals ({BOOTSTRAP['n_resamples']} resamples, seed "
-                      f"{BOOTSTRAP['seed']}); time to goal over the pairs where both reached it:", "",
-                  "| setting | reference | pairs | goal only setting / only reference | goal p "
-                  "| collision only setting / only reference | collision p | return difference "
-                  "| time to goal difference (s) |",
-                  "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            f"Paired by (world, seed) against the reference {reference}{also}, setting minus reference: "
+            "goal and collision counted on the pairs where only one of the two had it, McNemar's exact "
+            f"p; 95% paired bootstrap intervals ({BOOTSTRAP['n_resamples']} resamples, seed "
+            f"{BOOTSTRAP['seed']}); time to goal over the pairs where both reached it:",
+            "",
+            "| setting | reference | pairs | goal only setting / only reference | goal p "
+            "| collision only setting / only reference | collision p | return difference "
+            "| time to goal difference (s) |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        ]
         for c in compared:
             g, k = c["goal"], c["collision"]
-            lines.append(f"| {c['setting']} | {c['reference']} | {c['pairs']} | {g['only_a']} / {g['only_b']} | "
-                         f"{sig(g['p_value'], 2)} | {k['only_a']} / {k['only_b']} | {sig(k['p_value'], 2)} | "
-                         f"{interval(c['return'])} | {interval(c['time_to_goal'])} |")
+            lines.append(
+                f"| {c['setting']} | {c['reference']} | {c['pairs']} | {g['only_a']} / {g['only_b']} | "
+                f"{sig(g['p_value'], 2)} | {k['only_a']} / {k['only_b']} | {sig(k['p_value'], 2)} | "
+                f"{interval(c['return'])} | {interval(c['time_to_goal'])} |"
+            )
     else:
-        lines += ["", "No reference setting: give one (`--reference SETTING`) to compare the settings paired by "
-                      "world and seed."]
-    lines += ["", "Seed-to-seed spread: each seed over all worlds:", "",
-              "| setting | seed | runs | goal rate | collision rate | mean return |", "|---|---|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            "No reference setting: give one (`--reference SETTING`) to compare the settings paired by "
+            "world and seed.",
+        ]
+    lines += [
+        "",
+        "Seed-to-seed spread: each seed over all worlds:",
+        "",
+        "| setting | seed | runs | goal rate | collision rate | mean return |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
     for s in seeds:
-        lines.append(f"| {s['setting']} | {s['seed']} | {s['runs']} | {s['goal_rate']:.2f} | "
-                     f"{s['collision_rate']:.2f} | {sig(s['mean_return'])} |")
+        lines.append(
+            f"| {s['setting']} | {s['seed']} | {s['runs']} | {s['goal_rate']:.2f} | "
+            f"{s['collision_rate']:.2f} | {sig(s['mean_return'])} |"
+        )
     return lines
 
 
@@ -84,19 +107,68 @@ def _write(path: Path, header: list[str], rows: list[list]) -> Path:
     return path
 
 
-def write_drive_csvs(runs: list[Run], rows: list[dict], compared: list[dict], seeds: list[dict],
-                     out: Path) -> list[Path]:
+def write_drive_csvs(
+    runs: list[Run], rows: list[dict], compared: list[dict], seeds: list[dict], out: Path
+) -> list[Path]:
     """runs.csv (every run), settings.csv, paired.csv and seeds.csv: the page's numbers, unrounded."""
     classes = sorted({c for r in rows for c in r["hits"]})
-    written = [_write(out / "runs.csv", ["setting", "seed", "world", "outcome", "hit", "return", "time_to_goal_s",
-                                         "mean_speed_m_s", "mean_uncertainty", "progress"],
-                      [[r.setting, r.seed, r.world, r.outcome, r.hit, r.ret, r.time_to_goal, r.speed, r.uncertainty,
-                        r.progress] for r in runs])]
-    keys = ["runs", "worlds", "seeds", "goals", "goal_rate", "goal_low", "goal_high", "collisions", "collision_rate",
-            "collision_low", "collision_high", "other", "mean_return", "median_time_to_goal_s", "mean_speed_m_s",
-            "mean_uncertainty"]
-    written.append(_write(out / "settings.csv", ["setting", *keys, *(f"hit_{c}" for c in classes)],
-                          [[r["setting"], *(r[k] for k in keys), *(r["hits"].get(c, 0) for c in classes)] for r in rows]))
+    written = [
+        _write(
+            out / "runs.csv",
+            [
+                "setting",
+                "seed",
+                "world",
+                "outcome",
+                "hit",
+                "return",
+                "time_to_goal_s",
+                "mean_speed_m_s",
+                "mean_uncertainty",
+                "progress",
+            ],
+            [
+                [
+                    r.setting,
+                    r.seed,
+                    r.world,
+                    r.outcome,
+                    r.hit,
+                    r.ret,
+                    r.time_to_goal,
+                    r.speed,
+                    r.uncertainty,
+                    r.progress,
+                ]
+                for r in runs
+            ],
+        )
+    ]
+    keys = [
+        "runs",
+        "worlds",
+        "seeds",
+        "goals",
+        "goal_rate",
+        "goal_low",
+        "goal_high",
+        "collisions",
+        "collision_rate",
+        "collision_low",
+        "collision_high",
+        "other",
+        "mean_return",
+        "median_time_to_goal_s",
+        "mean_speed_m_s",
+        "mean_uncertainty",
+    ]
+    written.append(
+        _write(
+            out / "settings.csv",
+            ["setting", *keys, *(f"hit_{c}" for c in classes)],
+            [[r["setting"], *(r[k] for k in keys), *(r["hits"].get(c, 0) for c in classes)] for r in rows],
+        )
+    )
     paired = []
     for c in compared:
         row = [c["setting"], c["reference"], c["pairs"]]
@@ -106,11 +178,21 @@ def write_drive_csvs(runs: list[Run], rows: list[dict], compared: list[dict], se
             row += [c[diff][k] for k in ("mean_difference", "low", "high", "n")]
         paired.append(row)
     header = ["setting", "reference", "pairs"]
-    header += [f"{t}_{k}" for t in ("goal", "collision") for k in ("both", "only_setting", "only_reference", "neither",
-                                                                   "p_value")]
+    header += [
+        f"{t}_{k}"
+        for t in ("goal", "collision")
+        for k in ("both", "only_setting", "only_reference", "neither", "p_value")
+    ]
     header += [f"{d}_{k}" for d in ("return", "time_to_goal") for k in ("difference", "low", "high", "pairs")]
     written.append(_write(out / "paired.csv", header, paired))
-    written.append(_write(out / "seeds.csv", ["setting", "seed", "runs", "goal_rate", "collision_rate", "mean_return"],
-                          [[s[k] for k in ("setting", "seed", "runs", "goal_rate", "collision_rate", "mean_return")]
-                           for s in seeds]))
+    written.append(
+        _write(
+            out / "seeds.csv",
+            ["setting", "seed", "runs", "goal_rate", "collision_rate", "mean_return"],
+            [
+                [s[k] for k in ("setting", "seed", "runs", "goal_rate", "collision_rate", "mean_return")]
+                for s in seeds
+            ],
+        )
+    )
     return written

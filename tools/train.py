@@ -15,11 +15,11 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from planner.learning.distributed import process_group_from_env
-from planner.models.checkpoint import CheckpointError
 from planner.learning.losses import LossWeights
-from planner.models.config import ModelConfig
 from planner.learning.shards import DataError
 from planner.learning.training import SplitSpec, TrainSettings, train
+from planner.models.checkpoint import CheckpointError
+from planner.models.config import ModelConfig
 from tools.cli import user_errors
 
 
@@ -27,7 +27,12 @@ def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
     """Map the Hydra config onto TrainSettings."""
     c = OmegaConf.to_container(cfg, resolve=True)
     data_dir = c["data_dir"]
-    if not (isinstance(data_dir, str) or isinstance(data_dir, list) and data_dir and all(isinstance(d, str) for d in data_dir)):
+    if not (
+        isinstance(data_dir, str)
+        or isinstance(data_dir, list)
+        and data_dir
+        and all(isinstance(d, str) for d in data_dir)
+    ):
         raise ValueError(f"data_dir must be a dir or a non-empty list of dirs, got {data_dir!r}")
     weights = c["data_weights"]
     return TrainSettings(
@@ -63,7 +68,9 @@ def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
 def main(cfg: DictConfig) -> None:
     """Train (in every torchrun process), then print where the checkpoint and logs went (rank 0)."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    with user_errors("tools.train", DataError, CheckpointError, ValueError, TypeError):  # TypeError: an unknown key
+    with user_errors(
+        "tools.train", DataError, CheckpointError, ValueError, TypeError
+    ):  # TypeError: an unknown key
         with process_group_from_env() as ranks:
             result = train(settings_from_cfg(cfg), out_dir)
     if not ranks.main:
@@ -71,7 +78,10 @@ def main(cfg: DictConfig) -> None:
     if result.resumed_from_epoch:
         print(f"resumed from epoch {result.resumed_from_epoch}")
     last = result.history[-1] if result.history else {}
-    print(f"trained {len(result.history)} epochs; last: " + ", ".join(f"{k}={v:.4g}" for k, v in last.items() if k != "epoch"))
+    print(
+        f"trained {len(result.history)} epochs; last: "
+        + ", ".join(f"{k}={v:.4g}" for k, v in last.items() if k != "epoch")
+    )
     print(f"checkpoint written to {result.checkpoint} (best by validation loss: {result.best_checkpoint})")
     print(f"TensorBoard logs in {result.tensorboard_dir}")
 

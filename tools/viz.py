@@ -84,7 +84,9 @@ class RerunView:
         found = getattr(self.planner, "last_candidates", None)
         if found is None:
             return
-        paths = to_world(np.concatenate([np.zeros((len(found.paths), 1, 2)), found.paths], axis=1), obs)  # from the car
+        paths = to_world(
+            np.concatenate([np.zeros((len(found.paths), 1, 2)), found.paths], axis=1), obs
+        )  # from the car
         chosen = to_world(np.r_[np.zeros((1, 2)), found.chosen], obs)
         rec.log("world/candidates", rr.LineStrips2D(paths, colors=CANDIDATE_COLOR, radii=0.02))
         rec.log("world/chosen", rr.LineStrips2D(chosen[None], colors=CHOSEN_COLOR, radii=0.05))

@@ -27,7 +27,9 @@ class VehicleStatus:
     watchdog_trips: int = 0
     done: bool = False
     end_reason: str | None = None
-    contact: dict | None = None  # how a collision happened, where the vehicle can tell (the sim: sim.simulator.contact_record)
+    contact: dict | None = (
+        None  # how a collision happened, where the vehicle can tell (the sim: sim.simulator.contact_record)
+    )
 
     def as_dict(self) -> dict:
         """JSON-ready dict (infinite ages become None)."""
@@ -79,7 +81,7 @@ class Vehicle(ABC):
         """Ask to drive again after a latched watchdog trip; True when allowed."""
         return True
 
-    def __enter__(self) -> "Vehicle":
+    def __enter__(self) -> Vehicle:
         self.start()
         return self
 

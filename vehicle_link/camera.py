@@ -23,7 +23,14 @@ def parse_source(source: int | str) -> int | str:
 class CameraReader:
     """Reads frames continuously so `latest()` is always the newest; reopens a lost source after `reopen_s`."""
 
-    def __init__(self, source: int | str, width: int | None = None, height: int | None = None, reopen_s: float = 1.0, file_realtime: bool = True) -> None:
+    def __init__(
+        self,
+        source: int | str,
+        width: int | None = None,
+        height: int | None = None,
+        reopen_s: float = 1.0,
+        file_realtime: bool = True,
+    ) -> None:
         self.source = parse_source(source)
         self.width, self.height = width, height
         self.reopen_s = float(reopen_s)
@@ -36,7 +43,7 @@ class CameraReader:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"camera:{self.source}", daemon=True)
 
-    def start(self) -> "CameraReader":
+    def start(self) -> CameraReader:
         """Start the reader thread."""
         self._thread.start()
         return self

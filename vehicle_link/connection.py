@@ -23,7 +23,9 @@ def _check_network(url: str) -> None:
     address = url.split(":", 1)[1]
     host, sep, port = address.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise LinkError(f"bad MAVLink connection string {url!r}: expected SCHEME:HOST:PORT, e.g. udpin:0.0.0.0:14550")
+        raise LinkError(
+            f"bad MAVLink connection string {url!r}: expected SCHEME:HOST:PORT, e.g. udpin:0.0.0.0:14550"
+        )
 
 
 def _check_serial(url: str) -> None:
@@ -31,12 +33,18 @@ def _check_serial(url: str) -> None:
     if device.lower().endswith(LOG_SUFFIXES):
         raise LinkError(f"{url!r} looks like a log file, not a live MAVLink link")
     if not os.path.exists(device):
-        raise LinkError(f"serial device {device} does not exist (connection string {url!r}); is the telemetry radio/USB plugged in?")
+        raise LinkError(
+            f"serial device {device} does not exist (connection string {url!r}); is the telemetry radio/USB plugged in?"
+        )
     if not stat.S_ISCHR(os.stat(device).st_mode):
-        raise LinkError(f"{device} is not a character device (connection string {url!r}); expected a serial port")
+        raise LinkError(
+            f"{device} is not a character device (connection string {url!r}); expected a serial port"
+        )
 
 
-def open_connection(url: str, baud: int = 115200, source_system: int = 255, source_component: int = 190) -> mavutil.mavfile:
+def open_connection(
+    url: str, baud: int = 115200, source_system: int = 255, source_component: int = 190
+) -> mavutil.mavfile:
     """A live pymavlink connection speaking MAVLink 2 as a ground station; LinkError with the reason otherwise."""
     if url.startswith(NETWORK_SCHEMES):
         _check_network(url)
@@ -59,12 +67,16 @@ def open_connection(url: str, baud: int = 115200, source_system: int = 255, sour
             autoreconnect=False,
         )
     except ConnectionRefusedError:
-        raise LinkError(f"nothing accepts connections on {url} (connection refused): start the vehicle first; SITL "
-                        f"(ardurover) serves MAVLink on tcp:127.0.0.1:5760, MAVProxy forwards to udpin:0.0.0.0:14550; "
-                        f"set vehicle.url to match") from None
+        raise LinkError(
+            f"nothing accepts connections on {url} (connection refused): start the vehicle first; SITL "
+            f"(ardurover) serves MAVLink on tcp:127.0.0.1:5760, MAVProxy forwards to udpin:0.0.0.0:14550; "
+            f"set vehicle.url to match"
+        ) from None
     except Exception as exc:  # socket, serial and value errors all mean "could not open"
         raise LinkError(f"cannot open MAVLink connection {describe(url, baud)}: {exc}") from exc
     if conn.WIRE_PROTOCOL_VERSION != "2.0":
         conn.close()
-        raise LinkError("pymavlink was loaded for MAVLink 1 before vehicle_link; set MAVLINK20=1 in the environment")
+        raise LinkError(
+            "pymavlink was loaded for MAVLink 1 before vehicle_link; set MAVLINK20=1 in the environment"
+        )
     return conn

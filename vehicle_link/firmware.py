@@ -32,7 +32,7 @@ class FirmwareVersion:
     type: str
 
     @classmethod
-    def decode(cls, flight_sw_version: int) -> "FirmwareVersion":
+    def decode(cls, flight_sw_version: int) -> FirmwareVersion:
         """Unpack flight_sw_version (major << 24 | minor << 16 | patch << 8 | type)."""
         v = int(flight_sw_version) & 0xFFFFFFFF
         kind = v & 0xFF
@@ -49,7 +49,13 @@ class FirmwareVersion:
 
     def as_dict(self) -> dict:
         """JSON-ready: the version text and its parts."""
-        return {"version": str(self), "major": self.major, "minor": self.minor, "patch": self.patch, "type": self.type}
+        return {
+            "version": str(self),
+            "major": self.major,
+            "minor": self.minor,
+            "patch": self.patch,
+            "type": self.type,
+        }
 
 
 def param_candidates(key: str, firmware: FirmwareVersion | None) -> tuple[str, ...]:

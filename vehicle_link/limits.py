@@ -33,4 +33,6 @@ class CommandGate:
         if cmd.steer != steer_f or cmd.throttle != throttle_f:
             with self._lock:
                 self.clamped += 1
-        return Command(cmd.steer, min(cmd.throttle, self.throttle_cap))  # the cap limits driving, never braking
+        return Command(
+            cmd.steer, min(cmd.throttle, self.throttle_cap)
+        )  # the cap limits driving, never braking

@@ -28,7 +28,13 @@ from vehicle_link.limits import CommandGate
 from vehicle_link.params import DriveSettings, advisories, lookup, settings_from_vehicle, wanted_params
 from vehicle_link.prearm import is_transient
 from vehicle_link.pwm import ChannelMap, override_fields, release_fields
-from vehicle_link.rover import DEFAULT_GCS_SYSID, MAV_COMP_ID_AUTOPILOT1, MAV_COMP_ID_MISSIONPLANNER, mode_name, mode_number
+from vehicle_link.rover import (
+    DEFAULT_GCS_SYSID,
+    MAV_COMP_ID_AUTOPILOT1,
+    MAV_COMP_ID_MISSIONPLANNER,
+    mode_name,
+    mode_number,
+)
 from vehicle_link.signing import allow_unsigned, load_key
 from vehicle_link.telemetry import DEFAULT_RATES_HZ, Telemetry, bumper_settings
 from vehicle_link.threads import PeriodicThread
@@ -112,9 +118,15 @@ class MavlinkVehicle(Vehicle):
         self.telemetry_rates_hz = dict(DEFAULT_RATES_HZ if rates is None else rates)
         if self.bumper_channel is not None and "RC_CHANNELS" not in self.telemetry_rates_hz:
             # the fastest telemetry rate (the IMU's 20 Hz by default): a press shorter than a control period is seen
-            self.telemetry_rates_hz["RC_CHANNELS"] = max(self.telemetry_rates_hz.values(), default=DEFAULT_RATES_HZ["ATTITUDE"])
+            self.telemetry_rates_hz["RC_CHANNELS"] = max(
+                self.telemetry_rates_hz.values(), default=DEFAULT_RATES_HZ["ATTITUDE"]
+            )
         self.drive_mode = None if mode is None else mode_number(mode)
-        self.arm_requested, self.arm_timeout_s, self.arm_retry_s = bool(arm), float(arm_timeout_s), float(arm_retry_s)
+        self.arm_requested, self.arm_timeout_s, self.arm_retry_s = (
+            bool(arm),
+            float(arm_timeout_s),
+            float(arm_retry_s),
+        )
         self.arm_settle_timeout_s = max(float(arm_settle_timeout_s), self.arm_timeout_s)
         self.steer_map = ChannelMap(**(plain(steer_channel) or {"channel": 1}))
         self.throttle_map = ChannelMap(**(plain(throttle_channel) or {"channel": 3}))
@@ -147,7 +159,9 @@ class MavlinkVehicle(Vehicle):
         self._ack_cond = threading.Condition(self._lock)
         self._acks: dict[int, tuple[int, float]] = {}
         self._params: dict[str, float] = {}
-        self.firmware_version: FirmwareVersion | None = None  # from AUTOPILOT_VERSION; None until (unless) it arrives
+        self.firmware_version: FirmwareVersion | None = (
+            None  # from AUTOPILOT_VERSION; None until (unless) it arrives
+        )
         self._firmware_git: str | None = None
         self._send_lock = threading.Lock()
         self._heartbeat_seen = threading.Event()
@@ -181,7 +195,9 @@ class MavlinkVehicle(Vehicle):
             self._request_telemetry()
             if self.drive_mode is not None:
                 self.set_mode(self.drive_mode)
-            self._streamer = PeriodicThread("rc-override", 0.5 / self.stream_hz, self._stream_tick, self._thread_error)
+            self._streamer = PeriodicThread(
+                "rc-override", 0.5 / self.stream_hz, self._stream_tick, self._thread_error
+            )
             self._streamer.start()
             if self.require_fix:
                 self._wait_fix()
@@ -191,7 +207,9 @@ class MavlinkVehicle(Vehicle):
                 self._arm()
             self._settle_link("before driving")
             if self.camera_source is not None:
-                self._camera = CameraReader(self.camera_source, self.image_shape[1], self.image_shape[0]).start()
+                self._camera = CameraReader(
+                    self.camera_source, self.image_shape[1], self.image_shape[0]
+                ).start()
         except BaseException:
             self.close()
             raise
@@ -201,11 +219,15 @@ class MavlinkVehicle(Vehicle):
             self._tlog = TlogWriter(self.tlog_path)
         self._conn = open_connection(self.url, self.baud, self.gcs_sysid, self.gcs_compid)
         if self.signing_key is not None:
-            self._conn.setup_signing(self.signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
+            self._conn.setup_signing(
+                self.signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned
+            )
         self._conn.mav.set_send_callback(self._on_sent)
         self._rx_thread = threading.Thread(target=self._receive_loop, name="mavlink-rx", daemon=True)
         self._rx_thread.start()
-        self._heartbeat_thread = PeriodicThread("gcs-heartbeat", 1.0, self._send_heartbeat, self._thread_error)
+        self._heartbeat_thread = PeriodicThread(
+            "gcs-heartbeat", 1.0, self._send_heartbeat, self._thread_error
+        )
         self._heartbeat_thread.start()
 
     def stop(self) -> None:
@@ -221,7 +243,12 @@ class MavlinkVehicle(Vehicle):
                 self._send_override(NEUTRAL)
                 time.sleep(0.02)
             for _ in range(3):
-                self._send("rc_channels_override_send", self._tsys(), self.target_compid, *release_fields([self.steer_map.channel, self.throttle_map.channel]))
+                self._send(
+                    "rc_channels_override_send",
+                    self._tsys(),
+                    self.target_compid,
+                    *release_fields([self.steer_map.channel, self.throttle_map.channel]),
+                )
                 time.sleep(0.02)
             if self.failsafe_hold:
                 self._send_set_mode(mode_number("HOLD"))
@@ -298,7 +325,9 @@ class MavlinkVehicle(Vehicle):
         x, y = self.origin.to_local(self.telemetry.lat, self.telemetry.lon)
         distance = math.hypot(x, y)
         if distance > self.geofence_radius_m:
-            self.watchdog.fault(wd.GEOFENCE, f"{distance:.1f} m from origin > geofence {self.geofence_radius_m:.1f} m")
+            self.watchdog.fault(
+                wd.GEOFENCE, f"{distance:.1f} m from origin > geofence {self.geofence_radius_m:.1f} m"
+            )
 
     def _stream_tick(self) -> None:
         now = time.monotonic()
@@ -361,8 +390,16 @@ class MavlinkVehicle(Vehicle):
         if image is None:
             image = np.zeros(self.image_shape, dtype=np.uint8)
         goal = self.world.goal if self.world is not None else None
-        return Observation(image=image, timestamp=time.monotonic(), lat=lat, lon=lon, goal_xy=goal, image_age=age,
-                           extras=extras, **state)
+        return Observation(
+            image=image,
+            timestamp=time.monotonic(),
+            lat=lat,
+            lon=lon,
+            goal_xy=goal,
+            image_age=age,
+            extras=extras,
+            **state,
+        )
 
     def status(self) -> VehicleStatus:
         """Link, mode, arming and watchdog state with message ages."""
@@ -390,8 +427,10 @@ class MavlinkVehicle(Vehicle):
         """ValueError when the bumper switch shares a channel this link overrides (RC_CHANNELS would report the override)."""
         for role, channel_map in (("steer", self.steer_map), ("throttle", self.throttle_map)):
             if self.bumper_channel == channel_map.channel:
-                raise ValueError(f"bumper_channel={self.bumper_channel}: is {whose} {role} channel; the link "
-                                 "overrides it, so RC_CHANNELS reports the override, not the switch")
+                raise ValueError(
+                    f"bumper_channel={self.bumper_channel}: is {whose} {role} channel; the link "
+                    "overrides it, so RC_CHANNELS reports the override, not the switch"
+                )
 
     def _mode_name(self) -> str:
         return "UNKNOWN" if self.telemetry.custom_mode is None else mode_name(self.telemetry.custom_mode)
@@ -417,7 +456,12 @@ class MavlinkVehicle(Vehicle):
         if self._tlog is not None:
             self._tlog.write(msg.get_msgbuf())
         src = msg.get_srcSystem()
-        if self.target_sysid is None and kind == "HEARTBEAT" and msg.type != mav.MAV_TYPE_GCS and msg.autopilot != mav.MAV_AUTOPILOT_INVALID:
+        if (
+            self.target_sysid is None
+            and kind == "HEARTBEAT"
+            and msg.type != mav.MAV_TYPE_GCS
+            and msg.autopilot != mav.MAV_AUTOPILOT_INVALID
+        ):
             self.target_sysid = src
         if src != self.target_sysid:
             self.counters["ignored_other_system"] += 1
@@ -440,7 +484,9 @@ class MavlinkVehicle(Vehicle):
                 self.firmware_version = FirmwareVersion.decode(msg.flight_sw_version)
                 self._firmware_git = _git_hash(msg.flight_custom_version)
             elif kind == "PARAM_VALUE":
-                name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode("ascii", "replace")
+                name = (
+                    msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode("ascii", "replace")
+                )
                 self._params[name.rstrip("\x00")] = float(msg.param_value)
 
     # ----------------------------------------------------------------- send
@@ -469,8 +515,20 @@ class MavlinkVehicle(Vehicle):
         self.counters["overrides_sent"] += 1
 
     def _send_set_mode(self, number: int) -> None:
-        self._send("command_long_send", self._tsys(), self.target_compid, mav.MAV_CMD_DO_SET_MODE, 0,
-                   mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0)
+        self._send(
+            "command_long_send",
+            self._tsys(),
+            self.target_compid,
+            mav.MAV_CMD_DO_SET_MODE,
+            0,
+            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            number,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
 
     def command_long(self, command: int, params: list[float], timeout: float | None = None) -> int | None:
         """Send COMMAND_LONG and wait for its COMMAND_ACK; the MAV_RESULT, or None on timeout."""
@@ -505,14 +563,25 @@ class MavlinkVehicle(Vehicle):
             return
         hints = []
         if self.counters["bad_signature"]:
-            hints.append(f"{self.counters['bad_signature']} packets failed the signature check (signing key mismatch, or the vehicle does not sign)")
+            hints.append(
+                f"{self.counters['bad_signature']} packets failed the signature check (signing key mismatch, or the vehicle does not sign)"
+            )
         if self.other_systems:
-            hints.append(f"heard MAVLink systems {sorted(self.other_systems)} but not the configured vehicle_sysid={self.target_sysid}")
+            hints.append(
+                f"heard MAVLink systems {sorted(self.other_systems)} but not the configured vehicle_sysid={self.target_sysid}"
+            )
         if self.counters["bad_data"] and not self.counters["received"]:
-            hints.append(f"{self._conn.mav.total_bytes_received} bytes arrived but no valid MAVLink packet: wrong baud rate ({self.baud}) or not a MAVLink port")
+            hints.append(
+                f"{self._conn.mav.total_bytes_received} bytes arrived but no valid MAVLink packet: wrong baud rate ({self.baud}) or not a MAVLink port"
+            )
         if not hints:
-            hints.append("nothing received: check the connection string, that the vehicle or router is running and sends MAVLink 2 (SERIALn_PROTOCOL=2)")
-        raise LinkError(f"no heartbeat from the vehicle on {self.describe()} within {self.connect_timeout_s:.1f} s; " + "; ".join(hints))
+            hints.append(
+                "nothing received: check the connection string, that the vehicle or router is running and sends MAVLink 2 (SERIALn_PROTOCOL=2)"
+            )
+        raise LinkError(
+            f"no heartbeat from the vehicle on {self.describe()} within {self.connect_timeout_s:.1f} s; "
+            + "; ".join(hints)
+        )
 
     def _request_telemetry(self) -> None:
         for name, rate in self.telemetry_rates_hz.items():
@@ -527,8 +596,14 @@ class MavlinkVehicle(Vehicle):
             if result != mav.MAV_RESULT_ACCEPTED:
                 log.warning("SET_MESSAGE_INTERVAL %s at %.1f Hz: %s", name, rate, result_name(result))
         if self.interval_results and all(r == "NO_ACK" for r in self.interval_results.values()):
-            hint = " (is signing configured the same on both ends?)" if self.signing_key is None else " (does the vehicle have the same signing key?)"
-            raise LinkError(f"vehicle on {self.describe()} sends heartbeats but acknowledged no MAV_CMD_SET_MESSAGE_INTERVAL{hint}")
+            hint = (
+                " (is signing configured the same on both ends?)"
+                if self.signing_key is None
+                else " (does the vehicle have the same signing key?)"
+            )
+            raise LinkError(
+                f"vehicle on {self.describe()} sends heartbeats but acknowledged no MAV_CMD_SET_MESSAGE_INTERVAL{hint}"
+            )
 
     def set_mode(self, mode: str | int, timeout: float = 5.0) -> None:
         """Set a Rover mode by name or number; waits for COMMAND_ACK and the HEARTBEAT showing it."""
@@ -536,13 +611,19 @@ class MavlinkVehicle(Vehicle):
         t0 = time.monotonic()
         result = None
         while time.monotonic() - t0 < timeout:
-            result = self.command_long(mav.MAV_CMD_DO_SET_MODE, [mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number])
-            if result == mav.MAV_RESULT_ACCEPTED and self._wait_for(lambda: self.telemetry.custom_mode == number, 2.0):
+            result = self.command_long(
+                mav.MAV_CMD_DO_SET_MODE, [mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number]
+            )
+            if result == mav.MAV_RESULT_ACCEPTED and self._wait_for(
+                lambda: self.telemetry.custom_mode == number, 2.0
+            ):
                 return
             if result is not None and result != mav.MAV_RESULT_ACCEPTED:
                 break
         texts = self.telemetry.texts_since(t0)
-        raise ArmingError(f"vehicle on {self.describe()} did not enter {mode_name(number)}: ack {result_name(result)}; vehicle said: {texts or 'nothing'}")
+        raise ArmingError(
+            f"vehicle on {self.describe()} did not enter {mode_name(number)}: ack {result_name(result)}; vehicle said: {texts or 'nothing'}"
+        )
 
     def _read_firmware(self) -> None:
         """Ask for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE, as ArduPilot answers: COMMAND_ACK, then the message)."""
@@ -550,10 +631,15 @@ class MavlinkVehicle(Vehicle):
             self.command_long(mav.MAV_CMD_REQUEST_MESSAGE, [mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION])
             if self._wait_for(lambda: self.firmware_version is not None, self.ack_timeout_s):
                 git = f" (git {self._firmware_git})" if self._firmware_git else ""
-                log.info("vehicle on %s runs %s%s", self.describe(), describe_firmware(self.firmware_version), git)
+                log.info(
+                    "vehicle on %s runs %s%s", self.describe(), describe_firmware(self.firmware_version), git
+                )
                 return
-        log.warning("the vehicle on %s sent no AUTOPILOT_VERSION for MAV_CMD_REQUEST_MESSAGE: firmware unknown, reading "
-                    "each renamed parameter under both names (SYSID_MYGCS or MAV_GCS_SYSID, whichever it has)", self.describe())
+        log.warning(
+            "the vehicle on %s sent no AUTOPILOT_VERSION for MAV_CMD_REQUEST_MESSAGE: firmware unknown, reading "
+            "each renamed parameter under both names (SYSID_MYGCS or MAV_GCS_SYSID, whichever it has)",
+            self.describe(),
+        )
 
     def _request_params(self, names: list[str], done, timeout: float, attempts: int = 2) -> None:
         """PARAM_REQUEST_READ for the names not answered yet, `attempts` times within `timeout`, until done() holds."""
@@ -562,7 +648,9 @@ class MavlinkVehicle(Vehicle):
             with self._lock:
                 unanswered = [n for n in names if n not in self._params]
             for name in unanswered:
-                self._send("param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1)
+                self._send(
+                    "param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1
+                )
             if self._wait_for(done, (deadline - time.monotonic()) / (attempts - attempt)):
                 return
 
@@ -586,26 +674,39 @@ class MavlinkVehicle(Vehicle):
         # a booting vehicle (SITL while it starts) sends heartbeats seconds before it answers parameter reads
         boot_wait = max(self.param_timeout_s, self.connect_timeout_s)
         if not self._wait_first_param(names, boot_wait):
-            log.warning("the vehicle on %s answered no PARAM_REQUEST_READ within %.1f s; driving with the configured "
-                        "channels (vehicle.steer_channel / throttle_channel)", self.describe(), boot_wait)
+            log.warning(
+                "the vehicle on %s answered no PARAM_REQUEST_READ within %.1f s; driving with the configured "
+                "channels (vehicle.steer_channel / throttle_channel)",
+                self.describe(),
+                boot_wait,
+            )
             log.info("%s", self.settings.describe())
             return
         self._request_params(names, lambda: all(answered(k) for k in awaited), self.param_timeout_s)
-        others = [param_candidates(key, firmware)[1] for key in keys if firmware is not None
-                  and len(param_candidates(key, firmware)) > 1 and not answered(key)]
+        others = [
+            param_candidates(key, firmware)[1]
+            for key in keys
+            if firmware is not None and len(param_candidates(key, firmware)) > 1 and not answered(key)
+        ]
         if others:  # a build whose names are not its version's (a development build from before the rename)
             self._request_params(others, lambda: all(answered(k) for k in awaited), self.param_timeout_s)
         with self._lock:
             values = dict(self._params)
-        self.settings = settings_from_vehicle(values, self.steer_map, self.throttle_map, self.gcs_sysid, self.describe(), firmware)
+        self.settings = settings_from_vehicle(
+            values, self.steer_map, self.throttle_map, self.gcs_sysid, self.describe(), firmware
+        )
         self.steer_map, self.throttle_map = self.settings.steer, self.settings.throttle
         self._check_bumper_channel(f"the vehicle's (RCMAP_*, {self.describe()})")
         for note in advisories(values):
             log.warning("vehicle on %s: %s", self.describe(), note)
         found = lookup(values, "GCS_SYSID")
         if firmware is None and found is not None:
-            log.info("vehicle on %s names its parameters as ArduPilot %s does (%s)", self.describe(),
-                     "4.7" if found[0].startswith("MAV_") else "4.5/4.6", found[0])
+            log.info(
+                "vehicle on %s names its parameters as ArduPilot %s does (%s)",
+                self.describe(),
+                "4.7" if found[0].startswith("MAV_") else "4.5/4.6",
+                found[0],
+            )
         log.info("%s", self.settings.describe())
 
     def _wait_first_param(self, names: list[str], timeout: float) -> bool:
@@ -613,7 +714,9 @@ class MavlinkVehicle(Vehicle):
         deadline = time.monotonic() + timeout
         while True:
             for name in names:
-                self._send("param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1)
+                self._send(
+                    "param_request_read_send", self._tsys(), self.target_compid, name.encode("ascii"), -1
+                )
             remaining = deadline - time.monotonic()
             if self._wait_for(lambda: bool(self._params), min(1.0, max(0.0, remaining))):
                 return True
@@ -627,8 +730,10 @@ class MavlinkVehicle(Vehicle):
             self.origin = self.world.origin
         elif origin_offset_m(self.origin, self.world.origin) > 1.0:
             o = self.world.origin
-            raise LinkError(f"vehicle.origin {self.origin} is {origin_offset_m(self.origin, o):.0f} m from the simulator's GPS "
-                            f"origin ({self.world_url}): set vehicle.origin={{lat: {o.lat}, lon: {o.lon}, alt: {o.alt}}}")
+            raise LinkError(
+                f"vehicle.origin {self.origin} is {origin_offset_m(self.origin, o):.0f} m from the simulator's GPS "
+                f"origin ({self.world_url}): set vehicle.origin={{lat: {o.lat}, lon: {o.lon}, alt: {o.alt}}}"
+            )
         log.info("goal (%.1f, %.1f) m from %s", *self.world.goal, self.world_url)
 
     def _check_home(self) -> None:
@@ -637,12 +742,16 @@ class MavlinkVehicle(Vehicle):
         off = math.hypot(x - self.world.car[0], y - self.world.car[1])
         if off > self.home_tolerance_m:
             o = self.origin
-            raise LinkError(f"the vehicle reports a position {off:.0f} m from the simulated car: SITL's home is not the sim's "
-                            f"GPS origin; restart ardurover with --home {o.lat},{o.lon},{o.alt:g},0")
+            raise LinkError(
+                f"the vehicle reports a position {off:.0f} m from the simulated car: SITL's home is not the sim's "
+                f"GPS origin; restart ardurover with --home {o.lat},{o.lon},{o.alt:g},0"
+            )
 
     def _wait_fix(self) -> None:
         if not self._wait_for(self.telemetry.has_fix, self.fix_timeout_s):
-            raise LinkError(f"no position (GLOBAL_POSITION_INT with a fix) from the vehicle on {self.describe()} within {self.fix_timeout_s:.1f} s")
+            raise LinkError(
+                f"no position (GLOBAL_POSITION_INT with a fix) from the vehicle on {self.describe()} within {self.fix_timeout_s:.1f} s"
+            )
         with self._lock:
             if self.origin is None:
                 self.origin = GeoOrigin(self.telemetry.lat, self.telemetry.lon, self.telemetry.alt or 0.0)
@@ -674,8 +783,11 @@ class MavlinkVehicle(Vehicle):
         limit = self.arm_settle_timeout_s if settling else self.arm_timeout_s
         raise ArmingError(
             f"vehicle on {self.describe()} did not arm within {limit:.0f} s (last ack {result_name(result)}): "
-            + (f"it says {reason!r}; fix that on the vehicle, or arm from the transmitter without vehicle.arm=true"
-               if reason else "it gave no reason; check the vehicle's pre-arm messages in a ground station")
+            + (
+                f"it says {reason!r}; fix that on the vehicle, or arm from the transmitter without vehicle.arm=true"
+                if reason
+                else "it gave no reason; check the vehicle's pre-arm messages in a ground station"
+            )
         )
 
     def _settle_link(self, when: str) -> None:
@@ -687,15 +799,27 @@ class MavlinkVehicle(Vehicle):
         if reason is None:  # nothing latched, or a fault the run reports as it always does
             return
         t0 = time.monotonic()
-        log.warning("vehicle on %s: %s during start-up, before any command was sent; waiting for it %s",
-                    self.describe(), reason, when)
+        log.warning(
+            "vehicle on %s: %s during start-up, before any command was sent; waiting for it %s",
+            self.describe(),
+            reason,
+            when,
+        )
         limit = self.connect_timeout_s + self.watchdog.resume_healthy_s
         if not self._wait_for(lambda: self.watchdog.clear_before_driving(time.monotonic()), limit):
-            raise LinkError(f"the vehicle on {self.describe()} lost its heartbeat during start-up ({reason}) and the link was "
-                            f"not healthy again within {limit:.1f} s; nothing was driven{' or armed' if not self._armed_by_us else ''}: "
-                            f"check the vehicle and the radio, then start again")
-        log.info("vehicle on %s: heartbeat back and healthy for %.1f s after %.1f s; the loss came before any command was "
-                 "sent, so the run goes on %s", self.describe(), self.watchdog.resume_healthy_s, time.monotonic() - t0, when)
+            raise LinkError(
+                f"the vehicle on {self.describe()} lost its heartbeat during start-up ({reason}) and the link was "
+                f"not healthy again within {limit:.1f} s; nothing was driven{' or armed' if not self._armed_by_us else ''}: "
+                f"check the vehicle and the radio, then start again"
+            )
+        log.info(
+            "vehicle on %s: heartbeat back and healthy for %.1f s after %.1f s; the loss came before any command was "
+            "sent, so the run goes on %s",
+            self.describe(),
+            self.watchdog.resume_healthy_s,
+            time.monotonic() - t0,
+            when,
+        )
 
     def _disarm(self) -> None:
         result = self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0], timeout=2.0)
@@ -703,4 +827,8 @@ class MavlinkVehicle(Vehicle):
             self._armed_by_us = False
             log.info("disarmed %s", self.describe())
         else:
-            log.error("disarm on %s not confirmed (ack %s): disarm the vehicle by hand", self.describe(), result_name(result))
+            log.error(
+                "disarm on %s not confirmed (ack %s): disarm the vehicle by hand",
+                self.describe(),
+                result_name(result),
+            )

@@ -18,7 +18,16 @@ from vehicle_link.pwm import ChannelMap
 
 CHANNEL_FIELDS = {"MIN": "min", "TRIM": "trim", "MAX": "max", "REVERSED": "reversed", "DZ": "dz"}
 LINK_PARAMS = ("GCS_SYSID", "RC_OVERRIDE_TIME")
-INFO_PARAMS = ("SYSID", "RCMAP_ROLL", "RCMAP_THROTTLE", "FS_GCS_ENABLE", "FS_ACTION", "FS_TIMEOUT", "FS_GCS_TIMEOUT", "FS_THR_ENABLE")
+INFO_PARAMS = (
+    "SYSID",
+    "RCMAP_ROLL",
+    "RCMAP_THROTTLE",
+    "FS_GCS_ENABLE",
+    "FS_ACTION",
+    "FS_TIMEOUT",
+    "FS_GCS_TIMEOUT",
+    "FS_THR_ENABLE",
+)
 
 
 def channel_param_names(channel: int) -> list[str]:
@@ -59,20 +68,31 @@ class DriveSettings:
 
     def describe(self) -> str:
         """One log line: the mapping and the link-relevant parameters (under the vehicle's names)."""
+
         def channel(name: str, c: ChannelMap) -> str:
-            return f"{name} RC{c.channel} {c.min}/{c.trim}/{c.max} dz {c.dz}{' reversed' if c.reversed else ''}"
+            return (
+                f"{name} RC{c.channel} {c.min}/{c.trim}/{c.max} dz {c.dz}{' reversed' if c.reversed else ''}"
+            )
+
         found = [lookup(self.values, key) for key in LINK_PARAMS + INFO_PARAMS]
         others = ", ".join(f"{name}={_number(value)}" for name, value in filter(None, found))
-        return f"RC mapping from the {self.source}: {channel('steering', self.steer)}, {channel('throttle', self.throttle)}" + (f"; {others}" if others else "")
+        return (
+            f"RC mapping from the {self.source}: {channel('steering', self.steer)}, {channel('throttle', self.throttle)}"
+            + (f"; {others}" if others else "")
+        )
 
 
 def advisories(values: dict[str, float]) -> list[str]:
     """Settings that let the car drive but weaken its own failsafes, one warning each."""
     notes = []
     if values.get("RC_OVERRIDE_TIME", 0) < 0:
-        notes.append("RC_OVERRIDE_TIME < 0: overrides never time out, the car keeps the last command if this computer dies; set 3")
+        notes.append(
+            "RC_OVERRIDE_TIME < 0: overrides never time out, the car keeps the last command if this computer dies; set 3"
+        )
     if values.get("FS_GCS_ENABLE") == 0:
-        notes.append("FS_GCS_ENABLE=0: the vehicle does not act on losing this ground station; set 1 (with FS_ACTION 2, Hold)")
+        notes.append(
+            "FS_GCS_ENABLE=0: the vehicle does not act on losing this ground station; set 1 (with FS_ACTION 2, Hold)"
+        )
     return notes
 
 
@@ -82,10 +102,14 @@ def missing_error(missing: list[str], firmware: FirmwareVersion | None, where: s
     fix = "set vehicle.read_params=false to drive with the configured channels (vehicle.steer_channel / throttle_channel, vehicle.gcs_sysid)"
     if renamed:
         names = "; ".join(" nor ".join(param_candidates(key, firmware)) for key in renamed)
-        return LinkError(f"the vehicle on {where} ({describe_firmware(firmware)}) answered other parameter reads but has neither "
-                         f"{names}: the link knows ArduPilot Rover 4.5-4.6 (SYSID_*) and 4.7 (MAV_*) names; {fix}")
-    return LinkError(f"could not read {', '.join(missing)} from the vehicle on {where} ({describe_firmware(firmware)}) within "
-                     f"vehicle.param_timeout_s, asked twice: lost replies (radio losses: retry) or a firmware without them; {fix}")
+        return LinkError(
+            f"the vehicle on {where} ({describe_firmware(firmware)}) answered other parameter reads but has neither "
+            f"{names}: the link knows ArduPilot Rover 4.5-4.6 (SYSID_*) and 4.7 (MAV_*) names; {fix}"
+        )
+    return LinkError(
+        f"could not read {', '.join(missing)} from the vehicle on {where} ({describe_firmware(firmware)}) within "
+        f"vehicle.param_timeout_s, asked twice: lost replies (radio losses: retry) or a firmware without them; {fix}"
+    )
 
 
 def _number(value: float) -> str:
@@ -93,17 +117,28 @@ def _number(value: float) -> str:
 
 
 def _channel_from(values: dict[str, float], configured: ChannelMap, where: str) -> ChannelMap:
-    fields = {attr: int(round(values[f"RC{configured.channel}_{suffix}"])) for suffix, attr in CHANNEL_FIELDS.items()}
+    fields = {
+        attr: int(round(values[f"RC{configured.channel}_{suffix}"]))
+        for suffix, attr in CHANNEL_FIELDS.items()
+    }
     fields["reversed"] = bool(fields["reversed"])
     try:
         return replace(configured, **fields)
     except ValueError as err:
-        raise LinkError(f"the vehicle on {where} has unusable RC{configured.channel} settings ({err}): "
-                        f"calibrate the radio or set RC{configured.channel}_MIN/TRIM/MAX/DZ on the vehicle") from None
+        raise LinkError(
+            f"the vehicle on {where} has unusable RC{configured.channel} settings ({err}): "
+            f"calibrate the radio or set RC{configured.channel}_MIN/TRIM/MAX/DZ on the vehicle"
+        ) from None
 
 
-def settings_from_vehicle(values: dict[str, float], steer: ChannelMap, throttle: ChannelMap, gcs_sysid: int, where: str,
-                          firmware: FirmwareVersion | None = None) -> DriveSettings:
+def settings_from_vehicle(
+    values: dict[str, float],
+    steer: ChannelMap,
+    throttle: ChannelMap,
+    gcs_sysid: int,
+    where: str,
+    firmware: FirmwareVersion | None = None,
+) -> DriveSettings:
     """The mapping from the parameters read (under the vehicle's names); LinkError for anything that would make the car
     not drive as commanded."""
     required, _ = wanted_params(steer, throttle)
@@ -112,12 +147,20 @@ def settings_from_vehicle(values: dict[str, float], steer: ChannelMap, throttle:
         raise missing_error(missing, firmware, where)
     for name, channel in (("RCMAP_ROLL", steer.channel), ("RCMAP_THROTTLE", throttle.channel)):
         if name in values and int(values[name]) != channel:
-            raise LinkError(f"the vehicle on {where} has {name}={int(values[name])} but the link drives channel {channel}: "
-                            f"set vehicle.{'steer' if name == 'RCMAP_ROLL' else 'throttle'}_channel.channel={int(values[name])}")
+            raise LinkError(
+                f"the vehicle on {where} has {name}={int(values[name])} but the link drives channel {channel}: "
+                f"set vehicle.{'steer' if name == 'RCMAP_ROLL' else 'throttle'}_channel.channel={int(values[name])}"
+            )
     name, value = lookup(values, "GCS_SYSID")
     if int(value) != gcs_sysid:
-        raise LinkError(f"the vehicle on {where} has {shown('GCS_SYSID', name)}={int(value)} and ignores RC overrides from "
-                        f"system {gcs_sysid}: set vehicle.gcs_sysid={int(value)} or {name}={gcs_sysid} on the vehicle")
+        raise LinkError(
+            f"the vehicle on {where} has {shown('GCS_SYSID', name)}={int(value)} and ignores RC overrides from "
+            f"system {gcs_sysid}: set vehicle.gcs_sysid={int(value)} or {name}={gcs_sysid} on the vehicle"
+        )
     if values["RC_OVERRIDE_TIME"] == 0:
-        raise LinkError(f"the vehicle on {where} has RC_OVERRIDE_TIME=0, which disables RC overrides: set it to 3 (seconds)")
-    return DriveSettings(_channel_from(values, steer, where), _channel_from(values, throttle, where), "vehicle", dict(values))
+        raise LinkError(
+            f"the vehicle on {where} has RC_OVERRIDE_TIME=0, which disables RC overrides: set it to 3 (seconds)"
+        )
+    return DriveSettings(
+        _channel_from(values, steer, where), _channel_from(values, throttle, where), "vehicle", dict(values)
+    )

@@ -7,7 +7,17 @@ an uncalibrated radio or a fence do not, and waiting longer would not help.
 
 from __future__ import annotations
 
-TRANSIENT_MARKERS = ("waiting", "inconsistent", "settling", "ahrs", "ekf", "gps", "not healthy", "initialising", "variance")
+TRANSIENT_MARKERS = (
+    "waiting",
+    "inconsistent",
+    "settling",
+    "ahrs",
+    "ekf",
+    "gps",
+    "not healthy",
+    "initialising",
+    "variance",
+)
 
 
 def is_transient(text: str) -> bool:

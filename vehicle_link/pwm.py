@@ -30,10 +30,14 @@ class ChannelMap:
         if not 1 <= self.channel <= OVERRIDE_CHANNELS:
             raise ValueError(f"RC channel {self.channel} outside 1..{OVERRIDE_CHANNELS}")
         if not 800 <= self.min < self.trim < self.max <= 2200:
-            raise ValueError(f"channel {self.channel}: need 800 <= min < trim < max <= 2200, got {self.min}/{self.trim}/{self.max}")
+            raise ValueError(
+                f"channel {self.channel}: need 800 <= min < trim < max <= 2200, got {self.min}/{self.trim}/{self.max}"
+            )
         if not 0 <= self.dz < min(self.max - self.trim, self.trim - self.min) // 2:
-            raise ValueError(f"channel {self.channel}: deadzone {self.dz} must be >= 0 and under half of "
-                             f"each side of trim ({self.min}/{self.trim}/{self.max})")
+            raise ValueError(
+                f"channel {self.channel}: deadzone {self.dz} must be >= 0 and under half of "
+                f"each side of trim ({self.min}/{self.trim}/{self.max})"
+            )
 
     def to_pwm(self, value: float) -> int:
         """Map value in [-1, 1] (0 = trim) to PWM past the deadzone; out-of-range values are clamped, NaN is refused."""

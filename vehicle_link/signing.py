@@ -36,7 +36,9 @@ def load_key(key_file: str | None = None, key_env: str | None = None) -> bytes |
     if key_file:
         path = Path(key_file).expanduser().resolve()
         if path == REPO_ROOT or REPO_ROOT in path.parents:
-            raise SigningKeyError(f"signing key file {path} is inside the repository {REPO_ROOT}; keep keys outside it")
+            raise SigningKeyError(
+                f"signing key file {path} is inside the repository {REPO_ROOT}; keep keys outside it"
+            )
         if not path.is_file():
             raise SigningKeyError(f"signing key file {path} does not exist")
         return key_from_text(path.read_text())

@@ -18,8 +18,15 @@ from vehicle_link.limits import CommandGate
 class SimVehicle(Vehicle):
     """OffroadSim episode driven through the Vehicle interface; refused commands step it at neutral."""
 
-    def __init__(self, world: str = "default", world_seed: int = 0, episode_seed: int = 0, throttle_cap: float = 1.0,
-                 sim_overrides: dict[str, Any] | None = None, bumper: bool = False) -> None:
+    def __init__(
+        self,
+        world: str = "default",
+        world_seed: int = 0,
+        episode_seed: int = 0,
+        throttle_cap: float = 1.0,
+        sim_overrides: dict[str, Any] | None = None,
+        bumper: bool = False,
+    ) -> None:
         if not isinstance(bumper, bool):
             raise ValueError(f"bumper={bumper!r}: must be true or false")
         self.world, self.world_seed, self.episode_seed = world, int(world_seed), int(episode_seed)
@@ -36,7 +43,9 @@ class SimVehicle(Vehicle):
         from sim import make_sim
 
         self.sim = make_sim(world=self.world, **self.sim_overrides)
-        self._step = self._with_window(self.sim.reset(world_seed=self.world_seed, episode_seed=self.episode_seed), 0)
+        self._step = self._with_window(
+            self.sim.reset(world_seed=self.world_seed, episode_seed=self.episode_seed), 0
+        )
         self.origin = GeoOrigin(**plain(self.sim.cfg.sensors.gps.origin))
 
     def observe(self) -> Observation:
@@ -53,11 +62,17 @@ class SimVehicle(Vehicle):
     def _with_window(self, step, samples: int):
         """The step with its IMU-window extras and, with a bumper, the switch (see observe)."""
         obs = step.observation
-        obs.extras.update(imu_vertical_rms=float(step.labels.bumpiness) if samples else float("nan"),
-                          imu_samples=samples, telemetry_time=obs.timestamp, z=float(step.pose[3]))
+        obs.extras.update(
+            imu_vertical_rms=float(step.labels.bumpiness) if samples else float("nan"),
+            imu_samples=samples,
+            telemetry_time=obs.timestamp,
+            z=float(step.pose[3]),
+        )
         if self.bumper:
             obs.extras["bumper"] = bool(step.labels.collision)
-            if step.end_reason == "collision":  # the sim's other ends still apply while the car touches the obstacle
+            if (
+                step.end_reason == "collision"
+            ):  # the sim's other ends still apply while the car touches the obstacle
                 reason = self.sim.end_reason(self.sim.car_state(), step.labels, collision_ends=False)
                 step = replace(step, done=reason is not None, end_reason=reason)
         return step

@@ -27,8 +27,16 @@ DEFAULT_RATES_HZ: dict[str, float] = {
 }
 
 
-IMU_WINDOW_MAX = 1024  # body-z samples kept between observations (50 s at 20 Hz): bounded if nobody reads them
-POSE_MESSAGES = ("GLOBAL_POSITION_INT", "ATTITUDE", "SCALED_IMU", "RAW_IMU", "VFR_HUD")  # what an observation's pose/speed/IMU come from
+IMU_WINDOW_MAX = (
+    1024  # body-z samples kept between observations (50 s at 20 Hz): bounded if nobody reads them
+)
+POSE_MESSAGES = (
+    "GLOBAL_POSITION_INT",
+    "ATTITUDE",
+    "SCALED_IMU",
+    "RAW_IMU",
+    "VFR_HUD",
+)  # what an observation's pose/speed/IMU come from
 PWM_RANGE = (800.0, 2200.0)  # microseconds: anything an RC input reads
 
 
@@ -37,16 +45,20 @@ def bumper_settings(channel, pwm) -> tuple[int | None, float]:
     if channel is not None:
         text = str(channel).strip()
         if isinstance(channel, bool) or not text.isdigit() or not 1 <= int(text) <= OVERRIDE_CHANNELS:
-            raise ValueError(f"bumper_channel={channel!r}: must be an RC input channel 1-{OVERRIDE_CHANNELS} "
-                             "(or null: no bumper switch)")
+            raise ValueError(
+                f"bumper_channel={channel!r}: must be an RC input channel 1-{OVERRIDE_CHANNELS} "
+                "(or null: no bumper switch)"
+            )
         channel = int(text)
     try:
         threshold = float(pwm)
     except (TypeError, ValueError):
         threshold = math.nan
     if isinstance(pwm, bool) or not PWM_RANGE[0] <= threshold <= PWM_RANGE[1]:
-        raise ValueError(f"bumper_pwm={pwm!r}: must be a PWM in microseconds, {PWM_RANGE[0]:g}-{PWM_RANGE[1]:g} "
-                         "(the switch reads closed above it)")
+        raise ValueError(
+            f"bumper_pwm={pwm!r}: must be a PWM in microseconds, {PWM_RANGE[0]:g}-{PWM_RANGE[1]:g} "
+            "(the switch reads closed above it)"
+        )
     return channel, threshold
 
 
@@ -90,10 +102,14 @@ class Telemetry:
     custom_mode: int | None = None
     times: dict[str, float] = field(default_factory=dict)
     statustext: deque = field(default_factory=lambda: deque(maxlen=32))
-    imu_z_window: deque = field(default_factory=lambda: deque(maxlen=IMU_WINDOW_MAX))  # body-z FLU since take_imu_window()
+    imu_z_window: deque = field(
+        default_factory=lambda: deque(maxlen=IMU_WINDOW_MAX)
+    )  # body-z FLU since take_imu_window()
     bumper_channel: int | None = None  # RC input channel wired to a bumper switch (None: no switch)
     bumper_pwm: float = 1700.0  # the switch reads closed above this PWM
-    bumper_window: bool | None = None  # closed at any RC_CHANNELS since take_bumper() (None: no reading since)
+    bumper_window: bool | None = (
+        None  # closed at any RC_CHANNELS since take_bumper() (None: no reading since)
+    )
 
     def update(self, msg, now: float) -> None:
         """Fold one message from the vehicle into the state."""

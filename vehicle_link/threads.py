@@ -13,7 +13,9 @@ log = logging.getLogger(__name__)
 class PeriodicThread:
     """Calls `body()` every `period_s` until stopped; an exception goes to `on_error` and the loop goes on."""
 
-    def __init__(self, name: str, period_s: float, body: Callable[[], None], on_error: Callable[[BaseException], None]) -> None:
+    def __init__(
+        self, name: str, period_s: float, body: Callable[[], None], on_error: Callable[[BaseException], None]
+    ) -> None:
         self.period_s = float(period_s)
         self._body = body
         self._on_error = on_error

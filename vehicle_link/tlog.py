@@ -20,7 +20,9 @@ class TlogWriter:
 
     def write(self, packet: bytes, stamp: float | None = None) -> None:
         """Log one raw packet with its wall-clock time (s since the epoch)."""
-        usec = int((time.time() if stamp is None else stamp) * 1e6) & ~3  # low bits clear, as mavutil writes them
+        usec = (
+            int((time.time() if stamp is None else stamp) * 1e6) & ~3
+        )  # low bits clear, as mavutil writes them
         with self._lock:
             if self._file.closed:
                 return

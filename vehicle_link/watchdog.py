@@ -36,7 +36,9 @@ class WatchdogState:
 class Watchdog:
     """Tracks planner and heartbeat deadlines plus latched faults; times are monotonic seconds."""
 
-    def __init__(self, planner_deadline_s: float = 0.5, heartbeat_timeout_s: float = 1.0, resume_healthy_s: float = 2.0) -> None:
+    def __init__(
+        self, planner_deadline_s: float = 0.5, heartbeat_timeout_s: float = 1.0, resume_healthy_s: float = 2.0
+    ) -> None:
         self.planner_deadline_s = float(planner_deadline_s)
         self.heartbeat_timeout_s = float(heartbeat_timeout_s)
         self.resume_healthy_s = float(resume_healthy_s)
@@ -50,7 +52,9 @@ class Watchdog:
 
     def heartbeat(self, now: float) -> None:
         """Record a vehicle heartbeat."""
-        if self.healthy_since is None or (self.last_heartbeat is not None and now - self.last_heartbeat > self.heartbeat_timeout_s):
+        if self.healthy_since is None or (
+            self.last_heartbeat is not None and now - self.last_heartbeat > self.heartbeat_timeout_s
+        ):
             self.healthy_since = now
         self.last_heartbeat = now
 
@@ -91,7 +95,13 @@ class Watchdog:
         if self.last_command is None:
             return WatchdogState(WAITING, False, False, "no command yet", healthy)
         if now - self.last_command > self.planner_deadline_s:
-            return WatchdogState(PLANNER_STALE, False, False, f"no planner command for {now - self.last_command:.2f} s", healthy)
+            return WatchdogState(
+                PLANNER_STALE,
+                False,
+                False,
+                f"no planner command for {now - self.last_command:.2f} s",
+                healthy,
+            )
         return WatchdogState(OK, True, False, None, healthy)
 
     def resume(self, now: float) -> bool:
@@ -120,4 +130,8 @@ class Watchdog:
         if self.last_heartbeat is None:
             return "no vehicle heartbeat"
         age = now - self.last_heartbeat
-        return f"vehicle heartbeat lost ({age:.2f} s > {self.heartbeat_timeout_s:.2f} s)" if math.isfinite(age) else "heartbeat lost"
+        return (
+            f"vehicle heartbeat lost ({age:.2f} s > {self.heartbeat_timeout_s:.2f} s)"
+            if math.isfinite(age)
+            else "heartbeat lost"
+        )

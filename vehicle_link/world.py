@@ -33,14 +33,20 @@ def fetch_world(url: str, timeout_s: float = 3.0) -> WorldInfo:
             doc = json.loads(reply.read().decode("utf-8"))
     except (urllib.error.URLError, OSError, ValueError) as err:
         reason = getattr(err, "reason", err)
-        raise LinkError(f"cannot read the world from {url} ({reason}): start python -m sim.ardupilot_json "
-                        f"(its HTTP server, --camera-port, serves it), or set goal=[x,y] and vehicle.world_url=null") from None
+        raise LinkError(
+            f"cannot read the world from {url} ({reason}): start python -m sim.ardupilot_json "
+            f"(its HTTP server, --camera-port, serves it), or set goal=[x,y] and vehicle.world_url=null"
+        ) from None
     try:
         goal = (float(doc["goal"]["x"]), float(doc["goal"]["y"]))
         car = (float(doc["car"]["x"]), float(doc["car"]["y"]))
-        origin = GeoOrigin(float(doc["origin"]["lat"]), float(doc["origin"]["lon"]), float(doc["origin"]["alt"]))
+        origin = GeoOrigin(
+            float(doc["origin"]["lat"]), float(doc["origin"]["lon"]), float(doc["origin"]["alt"])
+        )
     except (KeyError, TypeError, ValueError) as err:
-        raise LinkError(f"{url} is not a world document (missing or bad {err}): is that port the bridge's?") from None
+        raise LinkError(
+            f"{url} is not a world document (missing or bad {err}): is that port the bridge's?"
+        ) from None
     if not all(math.isfinite(v) for v in (*goal, *car)):
         raise LinkError(f"{url} has a non-finite goal or car position: restart the bridge")
     return WorldInfo(goal, car, origin, url)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -21,28 +21,55 @@ from planner.control.nmpc import NMPCResult
 class FixedThrottle:
     """The same throttle at every step, as BADGR drives; `solve` reports its speeds, sigma and risk."""
 
-    def __init__(self, constants: VehicleParams, horizon: int, dt: float = 0.2, throttle: float = 0.5,
-                 seed: int = 0) -> None:
+    def __init__(
+        self, constants: VehicleParams, horizon: int, dt: float = 0.2, throttle: float = 0.5, seed: int = 0
+    ) -> None:
         """`seed` is accepted for the planner's uniform wiring; nothing here is random."""
         if not 0.0 <= float(throttle) <= 1.0:
             raise ValueError(f"throttle must be in [0, 1], got {throttle}")
-        self.constants, self.horizon, self.dt, self.throttle = constants, int(horizon), float(dt), float(throttle)
+        self.constants, self.horizon, self.dt, self.throttle = (
+            constants,
+            int(horizon),
+            float(dt),
+            float(throttle),
+        )
 
     def reset(self) -> None:
         """Nothing to forget."""
 
-    def solve(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray,
-              query: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-              warm_start: np.ndarray | None = None, speed_limit: float = math.inf) -> NMPCResult:
+    def solve(
+        self,
+        x0: np.ndarray,
+        theta: np.ndarray,
+        steering: np.ndarray,
+        query: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+        warm_start: np.ndarray | None = None,
+        speed_limit: float = math.inf,
+    ) -> NMPCResult:
         """The constant plan, with the ensemble's sigma and risk along it (one query of one sequence);
         a fixed throttle knows no speed limit."""
         start = time.perf_counter()
         throttle = np.full(self.horizon, self.throttle)
         controls = np.stack([np.asarray(steering, dtype=float), throttle], axis=-1)
-        speed = rollout(np.asarray(x0, dtype=float), controls, np.asarray(theta, dtype=float), self.dt, self.constants)[:, 3]
+        speed = rollout(
+            np.asarray(x0, dtype=float), controls, np.asarray(theta, dtype=float), self.dt, self.constants
+        )[:, 3]
         sigma, risk = query(throttle[None])
-        return NMPCResult(throttle, speed, sigma[0], risk[0], 0.0, 0.0, 0.0, 0.0, 0.0, "ok",
-                          time.perf_counter() - start, 0, 1)
+        return NMPCResult(
+            throttle,
+            speed,
+            sigma[0],
+            risk[0],
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            "ok",
+            time.perf_counter() - start,
+            0,
+            1,
+        )
 
 
 class MeasuredState:

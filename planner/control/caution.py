@@ -25,9 +25,18 @@ log = logging.getLogger(__name__)
 class UncertaintyCaution:
     """Steering cost and speed limit from sigma relative to the checkpoint's in-distribution quantile."""
 
-    def __init__(self, weight: float = 0.3, level: float = 0.95, cap: float = 10.0, speed_limit: bool = True,
-                 v_max: float = 2.0, v_min: float = 1.0, high_ratio: float = 8.0, steps: int = 3,
-                 fallback_sigma: float = 0.1) -> None:
+    def __init__(
+        self,
+        weight: float = 0.3,
+        level: float = 0.95,
+        cap: float = 10.0,
+        speed_limit: bool = True,
+        v_max: float = 2.0,
+        v_min: float = 1.0,
+        high_ratio: float = 8.0,
+        steps: int = 3,
+        fallback_sigma: float = 0.1,
+    ) -> None:
         """`weight` >= 0 of the steering cost; `speed_limit` turns the sigma speed limit on; `level` in (0, 1)."""
         for key, value in (("weight", weight), ("cap", cap)):
             if not (math.isfinite(value) and value >= 0):
@@ -42,8 +51,18 @@ class UncertaintyCaution:
             raise ValueError(f"planner.caution.steps must be an integer >= 1, got {steps!r}")
         if not fallback_sigma > 0:
             raise ValueError(f"planner.caution.fallback_sigma must be > 0, got {fallback_sigma!r}")
-        self.weight, self.level, self.cap, self.limit_speed = float(weight), float(level), float(cap), bool(speed_limit)
-        self.v_max, self.v_min, self.high_ratio, self.steps = float(v_max), float(v_min), float(high_ratio), steps
+        self.weight, self.level, self.cap, self.limit_speed = (
+            float(weight),
+            float(level),
+            float(cap),
+            bool(speed_limit),
+        )
+        self.v_max, self.v_min, self.high_ratio, self.steps = (
+            float(v_max),
+            float(v_min),
+            float(high_ratio),
+            steps,
+        )
         self.fallback_sigma = float(fallback_sigma)
         self.sigma_ref: np.ndarray | None = None
         self.calibrated = False
@@ -63,8 +82,12 @@ class UncertaintyCaution:
                 self.sigma_ref, self.calibrated = ref, True
                 return
         if self.active:
-            log.warning("the checkpoint holds no in-distribution quantile %s of %s: the uncertainty rule uses %g nats",
-                        self.level, key, self.fallback_sigma)
+            log.warning(
+                "the checkpoint holds no in-distribution quantile %s of %s: the uncertainty rule uses %g nats",
+                self.level,
+                key,
+                self.fallback_sigma,
+            )
         self.sigma_ref, self.calibrated = np.full(horizon, self.fallback_sigma), False
 
     def ratio(self, sigma: np.ndarray) -> np.ndarray:

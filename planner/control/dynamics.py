@@ -65,8 +65,10 @@ class VehicleParams:
             if not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"vehicle parameter {f.name} must be a finite number, got {value!r}")
         if min(self.max_steer_rad, self.g, self.Cm1, self.C2, self.brake_decel, self.reverse_fraction) <= 0:
-            raise ValueError("vehicle parameters Cm1, C2, g, max_steer_rad, brake_decel and reverse_fraction "
-                             "must be positive")
+            raise ValueError(
+                "vehicle parameters Cm1, C2, g, max_steer_rad, brake_decel and reverse_fraction "
+                "must be positive"
+            )
         if min(self.Cm2, self.Cr2, self.Cr0, self.C1) < 0:
             raise ValueError("vehicle parameters C1, Cm2, Cr2 and Cr0 must not be negative")
 
@@ -74,7 +76,7 @@ class VehicleParams:
         """The identified parameters in PARAMETERS order, float64 (6,)."""
         return np.array([getattr(self, name) for name in PARAMETERS], dtype=np.float64)
 
-    def with_vector(self, values) -> "VehicleParams":
+    def with_vector(self, values) -> VehicleParams:
         """A copy with the PARAMETERS replaced by `values` (6,)."""
         return VehicleParams(**{**asdict(self), **{n: float(v) for n, v in zip(PARAMETERS, values)}})
 
@@ -83,7 +85,7 @@ class VehicleParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict, where: str = "vehicle parameters") -> "VehicleParams":
+    def from_dict(cls, data: dict, where: str = "vehicle parameters") -> VehicleParams:
         """Build from a mapping; unknown or missing identified parameters are named in the error."""
         unknown = sorted(set(data) - {f.name for f in fields(cls)})
         if unknown:
@@ -106,30 +108,53 @@ def load_dynamics(path: str | Path) -> tuple[VehicleParams, dict[str, VehiclePar
     if not isinstance(data, dict) or not isinstance(data.get("params"), dict):
         raise ValueError(f"dynamics file {path}: needs a 'params:' mapping of {list(PARAMETERS)}")
     params = VehicleParams.from_dict(data["params"], f"{path} params")
-    surfaces = {name: VehicleParams.from_dict({**params.to_dict(), **values}, f"{path} surfaces.{name}")
-                for name, values in (data.get("surfaces") or {}).items()}
+    surfaces = {
+        name: VehicleParams.from_dict({**params.to_dict(), **values}, f"{path} surfaces.{name}")
+        for name, values in (data.get("surfaces") or {}).items()
+    }
     return params, surfaces
 
 
 def _namespace(x):
     """Array operations for numpy arrays, torch tensors or casadi symbols."""
     if isinstance(x, torch.Tensor):
-        return SimpleNamespace(cos=torch.cos, sin=torch.sin, tanh=torch.tanh, abs=torch.abs,
-                               split=lambda a: a.unbind(-1), stack=lambda parts: torch.stack(parts, -1))
+        return SimpleNamespace(
+            cos=torch.cos,
+            sin=torch.sin,
+            tanh=torch.tanh,
+            abs=torch.abs,
+            split=lambda a: a.unbind(-1),
+            stack=lambda parts: torch.stack(parts, -1),
+        )
     if isinstance(x, (casadi.SX, casadi.MX, casadi.DM)):
-        return SimpleNamespace(cos=casadi.cos, sin=casadi.sin, tanh=casadi.tanh, abs=casadi.fabs,
-                               split=lambda a: [a[i] for i in range(a.shape[0])], stack=lambda parts: casadi.vertcat(*parts))
-    return SimpleNamespace(cos=np.cos, sin=np.sin, tanh=np.tanh, abs=np.abs,
-                           split=lambda a: [a[..., i] for i in range(a.shape[-1])], stack=lambda parts: np.stack(parts, -1))
+        return SimpleNamespace(
+            cos=casadi.cos,
+            sin=casadi.sin,
+            tanh=casadi.tanh,
+            abs=casadi.fabs,
+            split=lambda a: [a[i] for i in range(a.shape[0])],
+            stack=lambda parts: casadi.vertcat(*parts),
+        )
+    return SimpleNamespace(
+        cos=np.cos,
+        sin=np.sin,
+        tanh=np.tanh,
+        abs=np.abs,
+        split=lambda a: [a[..., i] for i in range(a.shape[-1])],
+        stack=lambda parts: np.stack(parts, -1),
+    )
 
 
 def motor(v, duty, cm1, cm2, constants: VehicleParams, ops):
     """Acceleration from the ESC at a signed throttle: drive, brake while rolling forward, reverse standing."""
     forward, backward = 0.5 * (duty + ops.abs(duty)), 0.5 * (duty - ops.abs(duty))  # D >= 0 and D <= 0 parts
-    rolling = 0.5 * (1.0 + ops.tanh((v - V_REVERSE) / (0.5 * V_STOP)))  # 1 rolling forward, 0 standing or backing
+    rolling = 0.5 * (
+        1.0 + ops.tanh((v - V_REVERSE) / (0.5 * V_STOP))
+    )  # 1 rolling forward, 0 standing or backing
     rf = constants.reverse_fraction
-    return ((cm1 - cm2 * v) * forward
-            + backward * (rolling * constants.brake_decel + (1.0 - rolling) * rf * (cm1 + cm2 * v / rf)))
+    return (cm1 - cm2 * v) * forward + backward * (
+        rolling * constants.brake_decel + (1.0 - rolling) * rf * (cm1 + cm2 * v / rf)
+    )
 
 
 def derivative(state, control, theta, constants: VehicleParams):
@@ -144,8 +169,13 @@ def derivative(state, control, theta, constants: VehicleParams):
     delta = steer * constants.max_steer_rad
     heading = psi + c1 * delta
     v_abs_v = v * ops.abs(v)
-    dv = (motor(v, duty, cm1, cm2, constants, ops) - cr2 * v_abs_v - cr0 * ops.tanh(v / V_STOP)
-          - v_abs_v * delta**2 * c2 * c1**2 - constants.g * ops.sin(phi))
+    dv = (
+        motor(v, duty, cm1, cm2, constants, ops)
+        - cr2 * v_abs_v
+        - cr0 * ops.tanh(v / V_STOP)
+        - v_abs_v * delta**2 * c2 * c1**2
+        - constants.g * ops.sin(phi)
+    )
     return ops.stack([v * ops.cos(heading), v * ops.sin(heading), v * delta * c2, dv, 0.0 * phi])
 
 
@@ -181,5 +211,6 @@ def rollout(state, controls, theta, dt: float, constants: VehicleParams):
 def casadi_step(dt: float, constants: VehicleParams) -> casadi.Function:
     """casadi Function f(x[5], u[2], theta[6]) -> x after one planned step of dt seconds."""
     x, u, theta = casadi.SX.sym("x", 5), casadi.SX.sym("u", 2), casadi.SX.sym("theta", 6)
-    return casadi.Function("vehicle_step", [x, u, theta], [rk4_step(x, u, theta, dt, constants)],
-                           ["x", "u", "theta"], ["x_next"])
+    return casadi.Function(
+        "vehicle_step", [x, u, theta], [rk4_step(x, u, theta, dt, constants)], ["x", "u", "theta"], ["x_next"]
+    )

@@ -22,8 +22,8 @@ import math
 import numbers
 import time
 from collections import deque
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Mapping, Sequence
 
 import casadi
 import numpy as np
@@ -34,9 +34,22 @@ from planner.control.dynamics import PARAMETERS, STATE, VehicleParams, casadi_st
 MEASUREMENT_STD = (0.3, 0.3, 0.02, 0.05, 0.03)  # x, y (GPS m), yaw (rad), speed (m/s), pitch (rad)
 PROCESS_STD = (0.05, 0.05, 0.03, 0.1, 0.01)  # per step: X, Y (m), psi (rad), V (m/s), phi (rad)
 STATE_PRIOR_STD = (0.1, 0.1, 0.02, 0.1, 0.02)  # arrival cost on the window's first state
-PARAM_PRIOR_STD = {"C1": 0.05, "C2": 0.1, "Cm1": 0.5, "Cm2": 0.2, "Cr2": 0.05, "Cr0": 0.1}  # per step: drift allowed
-PARAM_BOUNDS = {"C1": (0.0, 1.0), "C2": (0.5, 5.0), "Cm1": (1.0, 40.0), "Cm2": (0.0, 10.0),
-                "Cr2": (0.0, 2.0), "Cr0": (0.0, 5.0)}
+PARAM_PRIOR_STD = {
+    "C1": 0.05,
+    "C2": 0.1,
+    "Cm1": 0.5,
+    "Cm2": 0.2,
+    "Cr2": 0.05,
+    "Cr0": 0.1,
+}  # per step: drift allowed
+PARAM_BOUNDS = {
+    "C1": (0.0, 1.0),
+    "C2": (0.5, 5.0),
+    "Cm1": (1.0, 40.0),
+    "Cm2": (0.0, 10.0),
+    "Cr2": (0.0, 2.0),
+    "Cr0": (0.0, 5.0),
+}
 SOLVERS = ("gauss_newton", "ipopt")
 GAP_STEPS = 1.5  # a measurement later than this many steps after the previous one restarts the window
 
@@ -68,10 +81,12 @@ class Measurement:
         if not -1.0 <= self.steer <= 1.0:
             raise ValueError(f"measurement steer must be in [-1, 1], got {self.steer}")
         if not -1.0 <= self.throttle <= 1.0:
-            raise ValueError(f"measurement throttle must be in [-1, 1] (negative: brake or reverse), got {self.throttle}")
+            raise ValueError(
+                f"measurement throttle must be in [-1, 1] (negative: brake or reverse), got {self.throttle}"
+            )
 
     @classmethod
-    def from_observation(cls, observation: Observation, steer: float, throttle: float) -> "Measurement":
+    def from_observation(cls, observation: Observation, steer: float, throttle: float) -> Measurement:
         """From an Observation and the command applied before it.
 
         The position is the GPS fix in the local frame where the vehicle gives one
@@ -79,8 +94,16 @@ class Measurement:
         vehicle's come from GPS already).
         """
         x, y = observation.extras.get("gps_xy") or (observation.x, observation.y)
-        return cls(float(observation.timestamp), float(x), float(y), float(observation.yaw),
-                   float(observation.speed), float(observation.pitch), float(steer), float(throttle))
+        return cls(
+            float(observation.timestamp),
+            float(x),
+            float(y),
+            float(observation.yaw),
+            float(observation.speed),
+            float(observation.pitch),
+            float(steer),
+            float(throttle),
+        )
 
     def vector(self) -> np.ndarray:
         """Measured state [x, y, yaw, speed, pitch], float64 (5,)."""
@@ -113,7 +136,9 @@ def _positive_vector(values: Sequence[float], name: str) -> np.ndarray:
     """A (5,) vector of positive finite stds, or ValueError naming the key."""
     array = np.asarray(list(values), dtype=np.float64)
     if array.shape != (len(STATE),) or not np.all(np.isfinite(array)) or np.any(array <= 0):
-        raise ValueError(f"{name} must be {len(STATE)} positive finite numbers ({', '.join(STATE)}), got {list(values)}")
+        raise ValueError(
+            f"{name} must be {len(STATE)} positive finite numbers ({', '.join(STATE)}), got {list(values)}"
+        )
     return array
 
 
@@ -127,14 +152,20 @@ class MovingHorizonEstimator:
     until `window` of them are in. `process_std` and `param_prior_std` are per step.
     """
 
-    def __init__(self, params: VehicleParams, window: int = 10, dt: float = 0.2,
-                 estimated: Sequence[str] = ("Cm1", "Cr0"),
-                 measurement_std: Sequence[float] = MEASUREMENT_STD,
-                 process_std: Sequence[float] = PROCESS_STD,
-                 state_prior_std: Sequence[float] = STATE_PRIOR_STD,
-                 param_prior_std: Mapping[str, float] | None = None,
-                 bounds: Mapping[str, Sequence[float]] | None = None,
-                 solver: str = "gauss_newton", max_iterations: int = 20) -> None:
+    def __init__(
+        self,
+        params: VehicleParams,
+        window: int = 10,
+        dt: float = 0.2,
+        estimated: Sequence[str] = ("Cm1", "Cr0"),
+        measurement_std: Sequence[float] = MEASUREMENT_STD,
+        process_std: Sequence[float] = PROCESS_STD,
+        state_prior_std: Sequence[float] = STATE_PRIOR_STD,
+        param_prior_std: Mapping[str, float] | None = None,
+        bounds: Mapping[str, Sequence[float]] | None = None,
+        solver: str = "gauss_newton",
+        max_iterations: int = 20,
+    ) -> None:
         if not isinstance(window, int) or window < 2:
             raise ValueError(f"window must be an integer of at least 2 measurements, got {window!r}")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -142,7 +173,9 @@ class MovingHorizonEstimator:
         estimated = tuple(estimated)
         unknown = [name for name in estimated if name not in PARAMETERS]
         if unknown or len(set(estimated)) != len(estimated):
-            raise ValueError(f"estimated must name distinct parameters of {list(PARAMETERS)}, got {list(estimated)}")
+            raise ValueError(
+                f"estimated must name distinct parameters of {list(PARAMETERS)}, got {list(estimated)}"
+            )
         if solver not in SOLVERS:
             raise ValueError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
         if not isinstance(max_iterations, int) or max_iterations < 1:
@@ -159,15 +192,21 @@ class MovingHorizonEstimator:
         self._solver = self._build_solver()
         self.reset()
 
-    def _per_parameter(self, given: Mapping[str, float] | None, default: Mapping[str, float], key: str) -> np.ndarray:
+    def _per_parameter(
+        self, given: Mapping[str, float] | None, default: Mapping[str, float], key: str
+    ) -> np.ndarray:
         """Positive finite value per estimated parameter (given ones override the defaults)."""
         given = dict(given or {})
         extra = sorted(set(given) - set(self.estimated))
         if extra:
             raise ValueError(f"{key}: {extra} are not estimated parameters {list(self.estimated)}")
-        values = np.array([float(given.get(name, default[name])) for name in self.estimated], dtype=np.float64)
+        values = np.array(
+            [float(given.get(name, default[name])) for name in self.estimated], dtype=np.float64
+        )
         if not np.all(np.isfinite(values)) or np.any(values <= 0):
-            raise ValueError(f"{key} must be positive finite numbers, got {dict(zip(self.estimated, values.tolist()))}")
+            raise ValueError(
+                f"{key} must be positive finite numbers, got {dict(zip(self.estimated, values.tolist()))}"
+            )
         return values
 
     def _bounds(self, given: Mapping[str, Sequence[float]] | None) -> np.ndarray:
@@ -181,10 +220,14 @@ class MovingHorizonEstimator:
             try:
                 low, high = (float(v) for v in given.get(name, PARAM_BOUNDS[name]))
             except (TypeError, ValueError):
-                raise ValueError(f"bounds.{name} must be two numbers [low, high], got {given[name]!r}") from None
+                raise ValueError(
+                    f"bounds.{name} must be two numbers [low, high], got {given[name]!r}"
+                ) from None
             initial = getattr(self.params, name)
             if not (math.isfinite(low) and math.isfinite(high) and low <= initial <= high and low < high):
-                raise ValueError(f"bounds.{name} must be finite [low, high] around its initial value {initial}, got [{low}, {high}]")
+                raise ValueError(
+                    f"bounds.{name} must be finite [low, high] around its initial value {initial}, got [{low}, {high}]"
+                )
             rows.append((low, high))
         return np.array(rows, dtype=np.float64).reshape(len(self.estimated), 2)
 
@@ -199,8 +242,9 @@ class MovingHorizonEstimator:
         x_prior, prior_std = casadi.SX.sym("x_prior", len(STATE)), casadi.SX.sym("prior_std", len(STATE))
         p_prior = casadi.SX.sym("p_prior", n_p)
         nominal = self.params.vector()
-        theta = casadi.vertcat(*[p_est[self._index.index(i)] if i in self._index else nominal[i]
-                                 for i in range(len(PARAMETERS))])
+        theta = casadi.vertcat(
+            *[p_est[self._index.index(i)] if i in self._index else nominal[i] for i in range(len(PARAMETERS))]
+        )
         residuals = [(states[:, 0] - x_prior) / prior_std, (p_est - p_prior) / self.param_prior_std]
         for k in range(n):
             previous = states[:, k]
@@ -212,21 +256,60 @@ class MovingHorizonEstimator:
         data = casadi.vertcat(casadi.vec(measured), casadi.vec(commands), active, x_prior, prior_std, p_prior)
         nlp = {"x": z, "p": data, "f": 0.5 * casadi.dot(r, r)}
         if self.solver_name == "ipopt":
-            return casadi.nlpsol("mhe", "ipopt", nlp, {
-                "print_time": False, "error_on_fail": False, "show_eval_warnings": False, "calc_lam_p": False,
-                "ipopt": {"print_level": 0, "sb": "yes", "max_iter": self.max_iterations, "tol": 1e-6,
-                          "warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-9,
-                          "warm_start_mult_bound_push": 1e-9}})
+            return casadi.nlpsol(
+                "mhe",
+                "ipopt",
+                nlp,
+                {
+                    "print_time": False,
+                    "error_on_fail": False,
+                    "show_eval_warnings": False,
+                    "calc_lam_p": False,
+                    "ipopt": {
+                        "print_level": 0,
+                        "sb": "yes",
+                        "max_iter": self.max_iterations,
+                        "tol": 1e-6,
+                        "warm_start_init_point": "yes",
+                        "mu_init": 1e-5,
+                        "warm_start_bound_push": 1e-9,
+                        "warm_start_mult_bound_push": 1e-9,
+                    },
+                },
+            )
         # Gauss-Newton: the Hessian of 0.5 |r|^2 without the residuals' curvature, J'J (always PSD)
         jac = casadi.jacobian(r, z)
         lam_f = casadi.SX.sym("lam_f")
-        hess = casadi.Function("nlp_hess_l", [z, data, lam_f, casadi.SX.sym("lam_g", 0)],
-                               [lam_f * casadi.mtimes(jac.T, jac)], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-        return casadi.nlpsol("mhe", "sqpmethod", nlp, {
-            "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
-            "error_on_fail": False, "show_eval_warnings": False, "calc_lam_p": False,
-            "max_iter": self.max_iterations, "hess_lag": hess, "qpsol": "qrqp",
-            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}})
+        hess = casadi.Function(
+            "nlp_hess_l",
+            [z, data, lam_f, casadi.SX.sym("lam_g", 0)],
+            [lam_f * casadi.mtimes(jac.T, jac)],
+            ["x", "p", "lam_f", "lam_g"],
+            ["hess_gamma_x_x"],
+        )
+        return casadi.nlpsol(
+            "mhe",
+            "sqpmethod",
+            nlp,
+            {
+                "print_time": False,
+                "print_header": False,
+                "print_iteration": False,
+                "print_status": False,
+                "error_on_fail": False,
+                "show_eval_warnings": False,
+                "calc_lam_p": False,
+                "max_iter": self.max_iterations,
+                "hess_lag": hess,
+                "qpsol": "qrqp",
+                "qpsol_options": {
+                    "print_iter": False,
+                    "print_header": False,
+                    "print_info": False,
+                    "error_on_fail": False,
+                },
+            },
+        )
 
     def reset(self) -> None:
         """Forget the window, the estimates and the parameter prior (back to `params`)."""
@@ -261,7 +344,11 @@ class MovingHorizonEstimator:
         y = measurement.vector()
         y[2] = predicted[2] + wrap_angle(y[2] - predicted[2])
         if len(self._measured) == self.window:  # the oldest leaves: the arrival cost moves to the next state
-            self._x_prior, self._prior_std, self._p_prior = self._states[1].copy(), self.state_prior_std, self._p.copy()
+            self._x_prior, self._prior_std, self._p_prior = (
+                self._states[1].copy(),
+                self.state_prior_std,
+                self._p.copy(),
+            )
         self._measured.append(y)
         self._commands.append(command)
         guess = np.vstack([self._states[1:], predicted])
@@ -275,7 +362,11 @@ class MovingHorizonEstimator:
         """Start a window at this measurement: it becomes the prior of the first state; parameters keep their estimate."""
         self._measured.clear()
         self._commands.clear()
-        self._x_prior, self._prior_std, self._p_prior = measurement.vector(), self.measurement_std, self._p.copy()
+        self._x_prior, self._prior_std, self._p_prior = (
+            measurement.vector(),
+            self.measurement_std,
+            self._p.copy(),
+        )
         self._states = np.tile(self._x_prior, (self.window + 1, 1))
         self._lam_x = None
         return self._estimate("warming_up", 0, 0.0)
@@ -288,12 +379,17 @@ class MovingHorizonEstimator:
         """Solve the window from `guess`; store the solution and return (status, iterations, seconds)."""
         n, k = self.window, len(self._measured)
         measured, commands = np.zeros((n, len(STATE))), np.zeros((n, 2))
-        measured[n - k:], commands[n - k:] = np.array(self._measured), np.array(self._commands)
+        measured[n - k :], commands[n - k :] = np.array(self._measured), np.array(self._commands)
         active = np.r_[np.zeros(n - k), np.ones(k)]
-        data = np.concatenate([measured.ravel(), commands.ravel(), active, self._x_prior, self._prior_std, self._p_prior])
+        data = np.concatenate(
+            [measured.ravel(), commands.ravel(), active, self._x_prior, self._prior_std, self._p_prior]
+        )
         n_z = (n + 1) * len(STATE) + len(self.estimated)
         lbx, ubx = np.full(n_z, -np.inf), np.full(n_z, np.inf)
-        lbx[n_z - len(self.estimated):], ubx[n_z - len(self.estimated):] = self.bounds[:, 0], self.bounds[:, 1]
+        lbx[n_z - len(self.estimated) :], ubx[n_z - len(self.estimated) :] = (
+            self.bounds[:, 0],
+            self.bounds[:, 1],
+        )
         x0 = np.concatenate([guess.ravel(), np.clip(self._p, self.bounds[:, 0], self.bounds[:, 1])])
         args = {"x0": x0, "p": data, "lbx": lbx, "ubx": ubx}
         if self._lam_x is not None:
@@ -316,7 +412,7 @@ class MovingHorizonEstimator:
         else:
             return "solver_failed", iterations, elapsed
         self._states = z[: n_z - len(self.estimated)].reshape(n + 1, len(STATE))
-        self._p = z[n_z - len(self.estimated):]
+        self._p = z[n_z - len(self.estimated) :]
         self._lam_x = solution["lam_x"].full().ravel()
         return status, iterations, elapsed
 

@@ -62,7 +62,7 @@ class Segments:
         """Steps per segment."""
         return int(self.controls.shape[1])
 
-    def take(self, index: np.ndarray) -> "Segments":
+    def take(self, index: np.ndarray) -> Segments:
         """The segments at `index` (an index array or boolean mask)."""
         return Segments(self.states[index], self.controls[index], self.surface[index], self.episode[index])
 
@@ -111,16 +111,23 @@ class IdentifySettings:
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ValueError(f"seed: must be an integer, got {self.seed!r}")
         if not isinstance(self.check_fraction, (int, float)) or not 0 < self.check_fraction < 1:
-            raise ValueError(f"check_fraction: must be between 0 and 1 (exclusive), got {self.check_fraction!r}")
+            raise ValueError(
+                f"check_fraction: must be between 0 and 1 (exclusive), got {self.check_fraction!r}"
+            )
         for key in ("segment_steps", "max_nfev"):
             if not _positive_int(getattr(self, key)):
                 raise ValueError(f"{key}: must be a positive integer, got {getattr(self, key)!r}")
         check_choice("surfaces", self.surfaces, SURFACES)
         check_choice("per_surface", self.per_surface, PARAMETERS)
         horizons = self.horizons_s
-        if not isinstance(horizons, (tuple, list)) or not horizons or not all(
-                isinstance(h, (int, float)) and h > 0 for h in horizons):
-            raise ValueError(f"horizons_s: must be a non-empty list of positive seconds, got {self.horizons_s!r}")
+        if (
+            not isinstance(horizons, (tuple, list))
+            or not horizons
+            or not all(isinstance(h, (int, float)) and h > 0 for h in horizons)
+        ):
+            raise ValueError(
+                f"horizons_s: must be a non-empty list of positive seconds, got {self.horizons_s!r}"
+            )
         if self.loss not in LOSSES:
             raise ValueError(f"loss: must be one of {list(LOSSES)}, got {self.loss!r}")
 
@@ -137,7 +144,9 @@ class Fit:
     params: VehicleParams
     surfaces: dict[str, VehicleParams]
     per_surface: tuple[str, ...]
-    too_little_data: tuple[str, ...]  # listed surfaces left to the global set: under MIN_SURFACE_STEPS in the data
+    too_little_data: tuple[
+        str, ...
+    ]  # listed surfaces left to the global set: under MIN_SURFACE_STEPS in the data
     cost: float  # final solver cost, 0.5 * sum of robust-loss residuals
     evaluations: int  # residual evaluations over all stages
     message: str
@@ -157,15 +166,22 @@ def track_from_episode(episode: Episode) -> Track:
     a row without a collision label is not a collision.
     """
     pose = episode.pose.astype(np.float64)
-    states = np.stack([pose[:, 0], pose[:, 1], np.unwrap(pose[:, 2]), episode.speed.astype(np.float64), pose[:, 4]], 1)
+    states = np.stack(
+        [pose[:, 0], pose[:, 1], np.unwrap(pose[:, 2]), episode.speed.astype(np.float64), pose[:, 4]], 1
+    )
     usable = (episode.event != _JUMP) & ~_stalled(states[:, 3], episode.actions[:, 1])
     hits = np.flatnonzero(episode.collision == 1)
     if hits.size:
-        usable[hits[0]:] = False
+        usable[hits[0] :] = False
     labelled = episode.event != MISSING_EVENT
     surface = np.where(labelled, _SURFACE_OF_EVENT[np.where(labelled, episode.event, 0)], -1)
-    return Track(states=states, controls=episode.actions.astype(np.float64), surface=surface,
-                 usable=usable, episode=episode.index)
+    return Track(
+        states=states,
+        controls=episode.actions.astype(np.float64),
+        surface=surface,
+        usable=usable,
+        episode=episode.index,
+    )
 
 
 def _stalled(speed: np.ndarray, throttle: np.ndarray) -> np.ndarray:
@@ -186,15 +202,24 @@ def cut_segments(tracks: Sequence[Track], steps: int) -> Segments:
         rows = len(track.usable)
         if rows <= steps:
             continue
-        run = np.convolve(track.usable.astype(int), np.ones(steps + 1, dtype=int), "valid")  # usable rows per window
+        run = np.convolve(
+            track.usable.astype(int), np.ones(steps + 1, dtype=int), "valid"
+        )  # usable rows per window
         starts = np.flatnonzero(run == steps + 1)
         if starts.size:
             window = starts[:, None] + np.arange(steps + 1)
-            parts.append((track.states[window], track.controls[window[:, :-1]], track.surface[window[:, :-1]],
-                          np.full(starts.size, track.episode)))
+            parts.append(
+                (
+                    track.states[window],
+                    track.controls[window[:, :-1]],
+                    track.surface[window[:, :-1]],
+                    np.full(starts.size, track.episode),
+                )
+            )
     if not parts:
-        return Segments(np.zeros((0, steps + 1, 5)), np.zeros((0, steps, 2)), np.zeros((0, steps), int),
-                        np.zeros(0, int))
+        return Segments(
+            np.zeros((0, steps + 1, 5)), np.zeros((0, steps, 2)), np.zeros((0, steps), int), np.zeros(0, int)
+        )
     return Segments(*(np.concatenate(p) for p in zip(*parts)))
 
 
@@ -206,7 +231,9 @@ def parameter_table(params: VehicleParams, surfaces: dict[str, VehicleParams]) -
     return table
 
 
-def predict(segments: Segments, params: VehicleParams, surfaces: dict[str, VehicleParams], dt: float) -> np.ndarray:
+def predict(
+    segments: Segments, params: VehicleParams, surfaces: dict[str, VehicleParams], dt: float
+) -> np.ndarray:
     """Open-loop model states (N, steps + 1, 5) from each segment's measured start, measured pitch per step."""
     return _integrate(segments, parameter_table(params, surfaces)[segments.surface], params, dt)
 
@@ -229,15 +256,28 @@ def residuals(segments: Segments, prediction: np.ndarray, scales: ResidualScales
     diff = prediction[:, 1:] - segments.states[:, 1:]
     with np.errstate(invalid="ignore"):
         yaw = (diff[..., 2] + math.pi) % (2 * math.pi) - math.pi
-    r = np.concatenate([(diff[..., 3] / scales.speed_mps).ravel(), (diff[..., 0] / scales.position_m).ravel(),
-                        (diff[..., 1] / scales.position_m).ravel(), (yaw / scales.yaw_rad).ravel()])
+    r = np.concatenate(
+        [
+            (diff[..., 3] / scales.speed_mps).ravel(),
+            (diff[..., 0] / scales.position_m).ravel(),
+            (diff[..., 1] / scales.position_m).ravel(),
+            (yaw / scales.yaw_rad).ravel(),
+        ]
+    )
     return np.clip(np.nan_to_num(r, nan=DIVERGED), -DIVERGED, DIVERGED)
 
 
-def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfaces: Sequence[str] = (),
-                   per_surface: Sequence[str] = ("Cr0", "Cr2"), scales: ResidualScales = ResidualScales(),
-                   loss: str = "soft_l1", max_nfev: int = 200,
-                   on_iteration: Callable[[float], None] | None = None) -> Fit:
+def fit_parameters(
+    segments: Segments,
+    initial: VehicleParams,
+    dt: float,
+    surfaces: Sequence[str] = (),
+    per_surface: Sequence[str] = ("Cr0", "Cr2"),
+    scales: ResidualScales = ResidualScales(),
+    loss: str = "soft_l1",
+    max_nfev: int = 200,
+    on_iteration: Callable[[float], None] | None = None,
+) -> Fit:
     """Least-squares fit of the global set and, for each of `surfaces`, its own `per_surface` values.
 
     A listed surface with under MIN_SURFACE_STEPS segment steps gets no values of its own (they
@@ -255,8 +295,10 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
     if loss not in LOSSES:
         raise ValueError(f"loss: must be one of {list(LOSSES)}, got {loss!r}")
     if len(segments) == 0:
-        raise ValueError("no usable segments to fit (every row is after a collision, a jump or a stall, "
-                         "or the episodes are too short)")
+        raise ValueError(
+            "no usable segments to fit (every row is after a collision, a jump or a stall, "
+            "or the episodes are too short)"
+        )
     steps = {name: int((segments.surface == i).sum()) for i, name in enumerate(SURFACES)}
     sparse = tuple(name for name in surfaces if steps[name] < MIN_SURFACE_STEPS)
     surfaces = tuple(name for name in surfaces if name not in sparse)
@@ -277,21 +319,35 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
     def fun(x: np.ndarray) -> np.ndarray:
         return residuals(segments, _integrate(segments, table_of(x)[segments.surface], initial, dt), scales)
 
-    callback = (lambda intermediate_result: on_iteration(float(intermediate_result.cost))) if on_iteration else None
+    callback = (
+        (lambda intermediate_result: on_iteration(float(intermediate_result.cost))) if on_iteration else None
+    )
     lower = np.array([1e-3 if k in _POSITIVE else 0.0 for k in PARAMETERS])
     lower = np.concatenate([lower, np.tile(lower[columns], len(rows))])
-    everywhere = lambda x: np.concatenate([x[:size], np.tile(x[columns], len(rows))])  # the global set on every row
+    everywhere = lambda x: np.concatenate(
+        [x[:size], np.tile(x[columns], len(rows))]
+    )  # the global set on every row
     results = []
 
     def solve(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, free: np.ndarray) -> np.ndarray:
         """x with its `free` entries fitted (the rest held)."""
+
         def with_free(y: np.ndarray) -> np.ndarray:
             z = x.copy()
             z[free] = y
             return z
 
-        results.append(least_squares(lambda y: f(with_free(y)), x[free], bounds=(lower[free], np.inf), loss=loss,
-                                     x_scale="jac", max_nfev=max_nfev, callback=callback))
+        results.append(
+            least_squares(
+                lambda y: f(with_free(y)),
+                x[free],
+                bounds=(lower[free], np.inf),
+                loss=loss,
+                x_scale="jac",
+                max_nfev=max_nfev,
+                callback=callback,
+            )
+        )
         return with_free(results[-1].x)
 
     blind_fun = lambda x: fun(everywhere(x))
@@ -302,10 +358,15 @@ def fit_parameters(segments: Segments, initial: VehicleParams, dt: float, surfac
         if blind_global:
             x = solve(blind_fun, x, blind_columns)
     table = table_of(x)
-    return Fit(params=initial.with_vector(table[-1]),
-               surfaces={name: initial.with_vector(table[row]) for name, row in zip(surfaces, rows)},
-               per_surface=per_surface, too_little_data=sparse, cost=float(results[-1].cost),
-               evaluations=sum(int(r.nfev) for r in results), message=" / ".join(str(r.message) for r in results))
+    return Fit(
+        params=initial.with_vector(table[-1]),
+        surfaces={name: initial.with_vector(table[row]) for name, row in zip(surfaces, rows)},
+        per_surface=per_surface,
+        too_little_data=sparse,
+        cost=float(results[-1].cost),
+        evaluations=sum(int(r.nfev) for r in results),
+        message=" / ".join(str(r.message) for r in results),
+    )
 
 
 def check_choice(key: str, values: Sequence[str], known: Sequence[str]) -> None:
@@ -367,13 +428,18 @@ class Identification:
 MODELS = ("initial", "fitted_global", "fitted")  # paper parameters; fit without and with surface overrides
 
 
-def identify(settings: IdentifySettings, initial: VehicleParams = VehicleParams(),
-             on_iteration: Callable[[float], None] | None = None) -> Identification:
+def identify(
+    settings: IdentifySettings,
+    initial: VehicleParams = VehicleParams(),
+    on_iteration: Callable[[float], None] | None = None,
+) -> Identification:
     """Load the data, split episodes into fit and check sets, fit, and score every model on the check set."""
     data = load_dataset(settings.data_dir)
     dt = data.manifest.get("dt")
     if not isinstance(dt, (int, float)) or not dt > 0:
-        raise ValueError(f"data_dir: {data.root / 'manifest.json'} has no positive 'dt' (row period), got {dt!r}")
+        raise ValueError(
+            f"data_dir: {data.root / 'manifest.json'} has no positive 'dt' (row period), got {dt!r}"
+        )
     steps = {}
     for h in settings.horizons_s:
         if abs(h / dt - round(h / dt)) > 1e-6:
@@ -381,22 +447,54 @@ def identify(settings: IdentifySettings, initial: VehicleParams = VehicleParams(
         steps[f"{h:g}s"] = int(round(h / dt))
     episodes = data.episodes
     if settings.episodes is not None and settings.episodes < len(episodes):
-        pick = np.sort(np.random.default_rng(settings.seed).choice(len(episodes), settings.episodes, replace=False))
+        pick = np.sort(
+            np.random.default_rng(settings.seed).choice(len(episodes), settings.episodes, replace=False)
+        )
         episodes = tuple(episodes[i] for i in pick)
     split = split_episodes(episodes, "episode", 0.0, settings.check_fraction, settings.seed)
     if not split["test"] or not split["train"]:
-        raise ValueError(f"check_fraction: {settings.check_fraction} of {len(episodes)} episodes leaves "
-                         f"{len(split['train'])} to fit and {len(split['test'])} to check; both need one")
+        raise ValueError(
+            f"check_fraction: {settings.check_fraction} of {len(episodes)} episodes leaves "
+            f"{len(split['train'])} to fit and {len(split['test'])} to check; both need one"
+        )
     tracks = {ep.index: track_from_episode(ep) for ep in episodes}
     fit_segments = cut_segments([tracks[i] for i in split["train"]], settings.segment_steps)
-    fit = fit_parameters(fit_segments, initial, dt, settings.surfaces, settings.per_surface, settings.scales,
-                         settings.loss, settings.max_nfev, on_iteration)
-    dataset = {"episodes": len(data.episodes),
-               **{k: data.manifest.get(k) for k in ("seed", "world", "fingerprint", "complete")}}
-    models = {"initial": (initial, {}), "fitted_global": (fit.params, {}), "fitted": (fit.params, fit.surfaces)}
+    fit = fit_parameters(
+        fit_segments,
+        initial,
+        dt,
+        settings.surfaces,
+        settings.per_surface,
+        settings.scales,
+        settings.loss,
+        settings.max_nfev,
+        on_iteration,
+    )
+    dataset = {
+        "episodes": len(data.episodes),
+        **{k: data.manifest.get(k) for k in ("seed", "world", "fingerprint", "complete")},
+    }
+    models = {
+        "initial": (initial, {}),
+        "fitted_global": (fit.params, {}),
+        "fitted": (fit.params, fit.surfaces),
+    }
     check = {label: cut_segments([tracks[i] for i in split["test"]], n) for label, n in steps.items()}
-    metrics = {name: {label: open_loop_errors(seg, predict(seg, *models[name], dt)) if len(seg) else {}
-                      for label, seg in check.items()} for name in MODELS}
-    return Identification(fit=fit, initial=initial, dt=float(dt), fit_episodes=tuple(split["train"]),
-                          check_episodes=tuple(split["test"]), fit_segments=len(fit_segments),
-                          dataset=dataset, metrics=metrics, check=check)
+    metrics = {
+        name: {
+            label: open_loop_errors(seg, predict(seg, *models[name], dt)) if len(seg) else {}
+            for label, seg in check.items()
+        }
+        for name in MODELS
+    }
+    return Identification(
+        fit=fit,
+        initial=initial,
+        dt=float(dt),
+        fit_episodes=tuple(split["train"]),
+        check_episodes=tuple(split["test"]),
+        fit_segments=len(fit_segments),
+        dataset=dataset,
+        metrics=metrics,
+        check=check,
+    )

@@ -108,10 +108,16 @@ class _TimedQuery:
         self.count += len(throttles)
         sigma, risk = np.asarray(sigma, dtype=np.float64), np.asarray(risk, dtype=np.float64)
         if sigma.shape != throttles.shape or risk.shape != throttles.shape:
-            raise ValueError(f"query must return sigma and risk of shape {throttles.shape}, "
-                             f"got {sigma.shape} and {risk.shape}")
-        usable = (np.all(np.isfinite(sigma)) and np.all(np.isfinite(risk)) and np.all(sigma > 0)
-                  and np.all((risk >= 0) & (risk <= 1)))
+            raise ValueError(
+                f"query must return sigma and risk of shape {throttles.shape}, "
+                f"got {sigma.shape} and {risk.shape}"
+            )
+        usable = (
+            np.all(np.isfinite(sigma))
+            and np.all(np.isfinite(risk))
+            and np.all(sigma > 0)
+            and np.all((risk >= 0) & (risk <= 1))
+        )
         return (sigma, risk) if usable else None
 
 
@@ -125,9 +131,23 @@ class _SurrogateNLP:
     Each step couples only neighbours, so the Hessian is banded and cheap at any horizon.
     """
 
-    def __init__(self, constants: VehicleParams, horizon: int, dt: float, beta_sigma: float, beta_v: float,
-                 v_max: float, risk_weight: float, risk_limit: float | None, constraint_penalty: float, plugin: str,
-                 max_iter: int, tol: float, solver_options: Mapping, saturating: bool) -> None:
+    def __init__(
+        self,
+        constants: VehicleParams,
+        horizon: int,
+        dt: float,
+        beta_sigma: float,
+        beta_v: float,
+        v_max: float,
+        risk_weight: float,
+        risk_limit: float | None,
+        constraint_penalty: float,
+        plugin: str,
+        max_iter: int,
+        tol: float,
+        solver_options: Mapping,
+        saturating: bool,
+    ) -> None:
         """Build the casadi rollout of the planned speeds and the NLP solver."""
         h = horizon
         step = casadi_step(dt, constants)
@@ -159,15 +179,28 @@ class _SurrogateNLP:
             variables.append(slack)
             constraints.append(_quadratic(risk_logit, u) - slack)
             objective += constraint_penalty * casadi.sum1(slack) / h
-        nlp = {"x": casadi.vertcat(*variables), "p": casadi.vertcat(*params),
-               "f": objective, "g": casadi.vertcat(*constraints)}
+        nlp = {
+            "x": casadi.vertcat(*variables),
+            "p": casadi.vertcat(*params),
+            "f": objective,
+            "g": casadi.vertcat(*constraints),
+        }
         options = {**_solver_options(plugin, max_iter, tol), **_plain(solver_options)}
         self.solver = casadi.nlpsol("throttle_nmpc", plugin, nlp, options)
         self.horizon, self.risk_limit = horizon, risk_limit
 
-    def solve(self, guess: np.ndarray, guess_speed: np.ndarray, x0: np.ndarray, theta: np.ndarray,
-              steering: np.ndarray, surrogate: SpeedSurrogate, log_sigma_ref: float, speed_bound: np.ndarray,
-              slack_guess: np.ndarray) -> tuple[np.ndarray | None, int]:
+    def solve(
+        self,
+        guess: np.ndarray,
+        guess_speed: np.ndarray,
+        x0: np.ndarray,
+        theta: np.ndarray,
+        steering: np.ndarray,
+        surrogate: SpeedSurrogate,
+        log_sigma_ref: float,
+        speed_bound: np.ndarray,
+        slack_guess: np.ndarray,
+    ) -> tuple[np.ndarray | None, int]:
         """(throttle (H,) or None when the solver did not succeed, iterations) from D, V_1..V_H guesses."""
         h = self.horizon
         log_sigma = surrogate.log_sigma - np.array([log_sigma_ref, 0.0, 0.0])
@@ -182,8 +215,14 @@ class _SurrogateNLP:
             lbg.append(np.full(h, -np.inf))
             ubg.append(np.full(h, float(logit(np.array(self.risk_limit)))))
         try:
-            solution = self.solver(x0=np.concatenate(start), p=np.concatenate(params), lbx=np.concatenate(lbx),
-                                   ubx=np.concatenate(ubx), lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+            solution = self.solver(
+                x0=np.concatenate(start),
+                p=np.concatenate(params),
+                lbx=np.concatenate(lbx),
+                ubx=np.concatenate(ubx),
+                lbg=np.concatenate(lbg),
+                ubg=np.concatenate(ubg),
+            )
         except RuntimeError:
             return None, 0
         stats = self.solver.stats()
@@ -221,27 +260,65 @@ def _solver_options(plugin: str, max_iter: int, tol: float) -> dict:
     qrqp on the Hessian with its negative eigenvalues clipped (J is not concave).
     """
     if plugin == "ipopt":
-        return {"print_time": False, "error_on_fail": False, "calc_lam_p": False, "show_eval_warnings": False,
-                "ipopt.print_level": 0, "ipopt.sb": "yes",
-                "ipopt.max_iter": max_iter, "ipopt.tol": tol, "ipopt.mu_init": 1e-2}
-    return {"print_time": False, "error_on_fail": False, "calc_lam_p": False, "show_eval_warnings": False,
-            "print_header": False, "print_iteration": False,
-            "print_status": False, "max_iter": max_iter, "tol_pr": tol, "tol_du": tol,
-            "convexify_strategy": "eigen-clip", "qpsol": "qrqp",
-            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
-                              "error_on_fail": False}}
+        return {
+            "print_time": False,
+            "error_on_fail": False,
+            "calc_lam_p": False,
+            "show_eval_warnings": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": max_iter,
+            "ipopt.tol": tol,
+            "ipopt.mu_init": 1e-2,
+        }
+    return {
+        "print_time": False,
+        "error_on_fail": False,
+        "calc_lam_p": False,
+        "show_eval_warnings": False,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "max_iter": max_iter,
+        "tol_pr": tol,
+        "tol_du": tol,
+        "convexify_strategy": "eigen-clip",
+        "qpsol": "qrqp",
+        "qpsol_options": {
+            "print_iter": False,
+            "print_header": False,
+            "print_info": False,
+            "error_on_fail": False,
+        },
+    }
 
 
 class ThrottleNMPC:
     """The throttle sequence along a fixed steering plan that maximises J (module docstring)."""
 
-    def __init__(self, constants: VehicleParams, horizon: int, dt: float = 0.2, beta_sigma: float = 10.0,
-                 beta_v: float = 1.0, v_max: float = 3.0, risk_weight: float = 0.0,
-                 throttle_levels: tuple[float, ...] | list[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-                 solver: str = "ipopt", risk_limit: float | None = None, constraint_penalty: float = 1000.0,
-                 ridge: float = 1e-3, max_iter: int = 100, tol: float = 1e-6, population: int = 24,
-                 generations: int = 10, cma_sigma0: float = 0.1, seed: int = 0,
-                 solver_options: Mapping | None = None, sigma_ref: float | None = None) -> None:
+    def __init__(
+        self,
+        constants: VehicleParams,
+        horizon: int,
+        dt: float = 0.2,
+        beta_sigma: float = 10.0,
+        beta_v: float = 1.0,
+        v_max: float = 3.0,
+        risk_weight: float = 0.0,
+        throttle_levels: tuple[float, ...] | list[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
+        solver: str = "ipopt",
+        risk_limit: float | None = None,
+        constraint_penalty: float = 1000.0,
+        ridge: float = 1e-3,
+        max_iter: int = 100,
+        tol: float = 1e-6,
+        population: int = 24,
+        generations: int = 10,
+        cma_sigma0: float = 0.1,
+        seed: int = 0,
+        solver_options: Mapping | None = None,
+        sigma_ref: float | None = None,
+    ) -> None:
         """Check the configuration (ValueError naming the key) and, for ipopt/sqpmethod, build the NLP.
 
         `constraint_penalty` weighs the mean slack of the risk limit (logit units) and, for
@@ -255,19 +332,34 @@ class ThrottleNMPC:
         """
         levels = tuple(float(level) for level in throttle_levels)
         _require(_integer(horizon, 1), "horizon", f"must be an integer >= 1, got {horizon!r}")
-        for key, value in (("dt", dt), ("v_max", v_max), ("tol", tol), ("ridge", ridge),
-                           ("constraint_penalty", constraint_penalty), ("cma_sigma0", cma_sigma0)):
+        for key, value in (
+            ("dt", dt),
+            ("v_max", v_max),
+            ("tol", tol),
+            ("ridge", ridge),
+            ("constraint_penalty", constraint_penalty),
+            ("cma_sigma0", cma_sigma0),
+        ):
             _require(math.isfinite(value) and value > 0, key, f"must be a positive number, got {value!r}")
         for key, value in (("beta_sigma", beta_sigma), ("beta_v", beta_v), ("risk_weight", risk_weight)):
             _require(math.isfinite(value) and value >= 0, key, f"must be >= 0, got {value!r}")
         _require(beta_sigma + beta_v > 0, "beta_sigma", "and beta_v are both 0: nothing to optimise")
-        _require(sigma_ref is None or (math.isfinite(sigma_ref) and sigma_ref > 0), "sigma_ref",
-                 f"must be null or a positive number of nats, got {sigma_ref!r}")
-        _require(len(set(levels)) == len(levels) >= 3 and all(0.0 <= level <= 1.0 for level in levels),
-                 "throttle_levels", f"must be at least 3 distinct values in [0, 1], got {list(levels)}")
+        _require(
+            sigma_ref is None or (math.isfinite(sigma_ref) and sigma_ref > 0),
+            "sigma_ref",
+            f"must be null or a positive number of nats, got {sigma_ref!r}",
+        )
+        _require(
+            len(set(levels)) == len(levels) >= 3 and all(0.0 <= level <= 1.0 for level in levels),
+            "throttle_levels",
+            f"must be at least 3 distinct values in [0, 1], got {list(levels)}",
+        )
         _require(solver in SOLVERS, "solver", f"must be one of {list(SOLVERS)}, got {solver!r}")
-        _require(risk_limit is None or 0.0 < risk_limit < 1.0, "risk_limit",
-                 f"must be null or in (0, 1), got {risk_limit!r}")
+        _require(
+            risk_limit is None or 0.0 < risk_limit < 1.0,
+            "risk_limit",
+            f"must be null or in (0, 1), got {risk_limit!r}",
+        )
         _require(_integer(max_iter, 0), "max_iter", f"must be an integer >= 0, got {max_iter!r}")
         _require(_integer(population, 4), "population", f"must be an integer >= 4, got {population!r}")
         _require(_integer(generations, 1), "generations", f"must be an integer >= 1, got {generations!r}")
@@ -278,11 +370,32 @@ class ThrottleNMPC:
         self.solver, self.risk_limit = solver, risk_limit
         self.sigma_ref = None if sigma_ref is None else float(sigma_ref)
         self.constraint_penalty, self.ridge = float(constraint_penalty), float(ridge)
-        self.population, self.generations, self.cma_sigma0 = int(population), int(generations), float(cma_sigma0)
+        self.population, self.generations, self.cma_sigma0 = (
+            int(population),
+            int(generations),
+            float(cma_sigma0),
+        )
         self.seed = seed
-        self._nlp = None if solver == "cmaes" else _SurrogateNLP(
-            constants, horizon, self.dt, self.beta_sigma, self.beta_v, self.v_max, self.risk_weight, risk_limit,
-            self.constraint_penalty, solver, int(max_iter), float(tol), solver_options or {}, sigma_ref is not None)
+        self._nlp = (
+            None
+            if solver == "cmaes"
+            else _SurrogateNLP(
+                constants,
+                horizon,
+                self.dt,
+                self.beta_sigma,
+                self.beta_v,
+                self.v_max,
+                self.risk_weight,
+                risk_limit,
+                self.constraint_penalty,
+                solver,
+                int(max_iter),
+                float(tol),
+                solver_options or {},
+                sigma_ref is not None,
+            )
+        )
         self._candidate_speeds = None if self._nlp is None else self._nlp.speeds.map(len(levels) + 2)
         self.reset()
 
@@ -291,8 +404,15 @@ class ThrottleNMPC:
         self._previous: np.ndarray | None = None
         self.rng = np.random.default_rng(self.seed)
 
-    def solve(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray, query: Query,
-              warm_start: np.ndarray | None = None, speed_limit: float = math.inf) -> NMPCResult:
+    def solve(
+        self,
+        x0: np.ndarray,
+        theta: np.ndarray,
+        steering: np.ndarray,
+        query: Query,
+        warm_start: np.ndarray | None = None,
+        speed_limit: float = math.inf,
+    ) -> NMPCResult:
         """Plan the throttle along `steering` (H,) from state x0 (5,) with parameters theta (6,).
 
         `speed_limit` (m/s) lowers v_max for this tick.
@@ -302,8 +422,14 @@ class ThrottleNMPC:
         and the zero-throttle plan; non-finite or misshapen inputs raise ValueError.
         """
         start = time.perf_counter()
-        x0, theta, steering = (_finite(name, value, shape) for name, value, shape in
-                               (("x0", x0, (5,)), ("theta", theta, (6,)), ("steering", steering, (self.horizon,))))
+        x0, theta, steering = (
+            _finite(name, value, shape)
+            for name, value, shape in (
+                ("x0", x0, (5,)),
+                ("theta", theta, (6,)),
+                ("steering", steering, (self.horizon,)),
+            )
+        )
         if warm_start is not None:
             guess = np.clip(_finite("warm_start", warm_start, (self.horizon,)), 0.0, 1.0)
         elif self._previous is not None:
@@ -323,8 +449,15 @@ class ThrottleNMPC:
         result.queried = timed.count
         return result
 
-    def _solve_nlp(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray, timed: _TimedQuery,
-                   guess: np.ndarray | None, v_limit: float) -> NMPCResult:
+    def _solve_nlp(
+        self,
+        x0: np.ndarray,
+        theta: np.ndarray,
+        steering: np.ndarray,
+        timed: _TimedQuery,
+        guess: np.ndarray | None,
+        v_limit: float,
+    ) -> NMPCResult:
         """Query the levels, fit the surrogate, solve the NLP from the best candidate start."""
         h = self.horizon
         levels = np.repeat(self.levels[:, None], h, axis=1)
@@ -337,16 +470,30 @@ class ThrottleNMPC:
         if answers is None:
             return self._failed(zero_speed, 0)
         sigma, risk = answers
-        surrogate = SpeedSurrogate.fit(speeds[1:len(levels) + 1, 1:], sigma, risk, self.v_max, self.ridge)
+        surrogate = SpeedSurrogate.fit(speeds[1 : len(levels) + 1, 1:], sigma, risk, self.v_max, self.ridge)
         sigma_ref = self._sigma_ref(sigma)
         end = len(rows) - (guess is None)
         rows, speeds = rows[1:end], speeds[1:end]
-        terms = self._terms(speeds[:, 1:], surrogate.sigma(speeds[:, 1:]), surrogate.logit_risk(speeds[:, 1:]),
-                            sigma_ref, speed_bound)
+        terms = self._terms(
+            speeds[:, 1:],
+            surrogate.sigma(speeds[:, 1:]),
+            surrogate.logit_risk(speeds[:, 1:]),
+            sigma_ref,
+            speed_bound,
+        )
         best = int(np.argmax(_objective(terms)))
         slack_guess = self._excess_risk(surrogate.logit_risk(speeds[best, 1:]))
-        throttle, iterations = self._nlp.solve(rows[best], speeds[best, 1:], x0, theta, steering,
-                                               surrogate, math.log(sigma_ref), speed_bound, slack_guess)
+        throttle, iterations = self._nlp.solve(
+            rows[best],
+            speeds[best, 1:],
+            x0,
+            theta,
+            steering,
+            surrogate,
+            math.log(sigma_ref),
+            speed_bound,
+            slack_guess,
+        )
         if throttle is None:
             return self._failed(zero_speed, iterations)
         speed = np.asarray(self._nlp.speeds(x0, theta, steering, throttle), dtype=np.float64).ravel()
@@ -354,8 +501,15 @@ class ThrottleNMPC:
         terms = self._terms(speed[None, 1:], plan_sigma[None], plan_logit[None], sigma_ref, speed_bound)
         return _result(throttle, speed, plan_sigma, surrogate.risk(speed[1:]), terms, iterations)
 
-    def _solve_cmaes(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray, timed: _TimedQuery,
-                     guess: np.ndarray | None, v_limit: float) -> NMPCResult:
+    def _solve_cmaes(
+        self,
+        x0: np.ndarray,
+        theta: np.ndarray,
+        steering: np.ndarray,
+        timed: _TimedQuery,
+        guess: np.ndarray | None,
+        v_limit: float,
+    ) -> NMPCResult:
         """CMA-ES over throttle sequences, scored on the exact answers of `query`."""
         h = self.horizon
         candidates = np.repeat(self.levels[:, None], h, axis=1)
@@ -381,18 +535,39 @@ class ThrottleNMPC:
             scores = _objective(terms)
             i = int(np.argmax(scores))
             if best is None or scores[i] > best[0]:
-                best = (scores[i], candidates[i], speeds[i], sigma[i], risk[i], tuple(term[i] for term in terms))
+                best = (
+                    scores[i],
+                    candidates[i],
+                    speeds[i],
+                    sigma[i],
+                    risk[i],
+                    tuple(term[i] for term in terms),
+                )
             if generation == 0:
-                strategy = cma.CMAEvolutionStrategy(candidates[i], self.cma_sigma0, {
-                    "popsize": self.population, "bounds": [0.0, 1.0], "verbose": -9, "seed": np.nan,
-                    "randn": lambda *shape: self.rng.standard_normal(shape)})
+                strategy = cma.CMAEvolutionStrategy(
+                    candidates[i],
+                    self.cma_sigma0,
+                    {
+                        "popsize": self.population,
+                        "bounds": [0.0, 1.0],
+                        "verbose": -9,
+                        "seed": np.nan,
+                        "randn": lambda *shape: self.rng.standard_normal(shape),
+                    },
+                )
             else:
                 strategy.tell(solutions, list(-scores))
         _, throttle, speed, plan_sigma, plan_risk, best_terms = best
         return _result(throttle, speed, plan_sigma, plan_risk, best_terms, self.generations)
 
-    def _terms(self, speed: np.ndarray, sigma: np.ndarray, logit_risk: np.ndarray, sigma_ref: float,
-               speed_bound: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _terms(
+        self,
+        speed: np.ndarray,
+        sigma: np.ndarray,
+        logit_risk: np.ndarray,
+        sigma_ref: float,
+        speed_bound: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(uncertainty, speed, risk, penalty) terms (P,) of J for speeds V_1..V_H, sigma and logit risk (P, H)."""
         ratio = (sigma / sigma_ref) ** 2
         confidence = 1.0 / (1.0 + ratio) if self.sigma_ref is not None else 1.0 / ratio
@@ -412,17 +587,33 @@ class ThrottleNMPC:
             return np.zeros_like(logit_risk)
         return np.maximum(logit_risk - float(logit(np.array(self.risk_limit))), 0.0)
 
-    def _rollout(self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray,
-                 throttles: np.ndarray) -> np.ndarray:
+    def _rollout(
+        self, x0: np.ndarray, theta: np.ndarray, steering: np.ndarray, throttles: np.ndarray
+    ) -> np.ndarray:
         """V_0..V_H (P, H + 1) for throttles (P, H) by the batched numpy rollout."""
         controls = np.stack([np.broadcast_to(steering, throttles.shape), throttles], axis=-1)
-        return rollout(np.broadcast_to(x0, (len(throttles), 5)), controls, theta, self.dt, self.constants)[..., 3]
+        return rollout(np.broadcast_to(x0, (len(throttles), 5)), controls, theta, self.dt, self.constants)[
+            ..., 3
+        ]
 
     def _failed(self, zero_speed: np.ndarray, iterations: int) -> NMPCResult:
         """The safe plan: zero throttle, the speeds it implies, nothing known of sigma or risk."""
         unknown = np.full(self.horizon, np.nan)
-        return NMPCResult(np.zeros(self.horizon), zero_speed, unknown, unknown.copy(), math.nan, math.nan,
-                          math.nan, math.nan, math.nan, "solver_failed", 0.0, iterations, 0)
+        return NMPCResult(
+            np.zeros(self.horizon),
+            zero_speed,
+            unknown,
+            unknown.copy(),
+            math.nan,
+            math.nan,
+            math.nan,
+            math.nan,
+            math.nan,
+            "solver_failed",
+            0.0,
+            iterations,
+            0,
+        )
 
 
 def _objective(terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
@@ -431,12 +622,31 @@ def _objective(terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> 
     return uncertainty + speed - risk - penalty
 
 
-def _result(throttle: np.ndarray, speed: np.ndarray, sigma: np.ndarray, risk: np.ndarray,
-            terms: tuple, iterations: int) -> NMPCResult:
+def _result(
+    throttle: np.ndarray,
+    speed: np.ndarray,
+    sigma: np.ndarray,
+    risk: np.ndarray,
+    terms: tuple,
+    iterations: int,
+) -> NMPCResult:
     """A successful plan; solve time and query count are filled in by `solve`."""
     uncertainty, speed_term, risk_term, penalty = (float(np.squeeze(term)) for term in terms)
-    return NMPCResult(throttle, speed, sigma, risk, uncertainty + speed_term - risk_term - penalty, uncertainty,
-                      speed_term, risk_term, penalty, "ok", 0.0, iterations, 0)
+    return NMPCResult(
+        throttle,
+        speed,
+        sigma,
+        risk,
+        uncertainty + speed_term - risk_term - penalty,
+        uncertainty,
+        speed_term,
+        risk_term,
+        penalty,
+        "ok",
+        0.0,
+        iterations,
+        0,
+    )
 
 
 def _require(condition: bool, key: str, message: str) -> None:

@@ -63,7 +63,9 @@ def _evaluate(cost_fn: CostFn, population: np.ndarray) -> np.ndarray:
     if costs.shape != (len(population),):
         raise ValueError(f"cost_fn must return costs of shape ({len(population)},), got shape {costs.shape}")
     if not np.all(np.isfinite(costs)):
-        raise ValueError(f"cost_fn returned non-finite costs at rows {np.flatnonzero(~np.isfinite(costs)).tolist()}")
+        raise ValueError(
+            f"cost_fn returned non-finite costs at rows {np.flatnonzero(~np.isfinite(costs)).tolist()}"
+        )
     return costs
 
 
@@ -77,7 +79,9 @@ class TrajectoryOptimizer(ABC):
     def __init__(self, population: int, iterations: int, arcs: int, seed: int) -> None:
         """`arcs` odd and >= 3 (so -1, 0 and +1 are among them); `population` leaves room for sampled rows."""
         if not (isinstance(arcs, int) and arcs >= 3 and arcs % 2 == 1):
-            raise ValueError(f"arcs must be an odd integer >= 3 (so -1, 0 and +1 are among them), got {arcs!r}")
+            raise ValueError(
+                f"arcs must be an odd integer >= 3 (so -1, 0 and +1 are among them), got {arcs!r}"
+            )
         if not (isinstance(population, int) and population >= arcs + 2):
             raise ValueError(f"population must be an integer >= arcs + 2 = {arcs + 2}, got {population!r}")
         if not (isinstance(iterations, int) and iterations >= 1):
@@ -119,8 +123,17 @@ class TrajectoryOptimizer(ABC):
                 break
             population = search.send(costs)
         search.close()
-        return OptimizerResult(best, best_cost, len(per_iteration), evaluations, time.perf_counter() - start,
-                               stopped_by, per_iteration, population, costs)
+        return OptimizerResult(
+            best,
+            best_cost,
+            len(per_iteration),
+            evaluations,
+            time.perf_counter() - start,
+            stopped_by,
+            per_iteration,
+            population,
+            costs,
+        )
 
     @abstractmethod
     def _search(self, x0: np.ndarray) -> Search:
@@ -146,8 +159,13 @@ def into_bounds(transform: BoxConstraintsLinQuadTransformation, population: np.n
         changed |= mask.any(axis=1)
         return np.where(mask, value(y), y)
 
-    period, start = 2 * (ub - lb + al + au), lb - 2 * al - (ub - lb) / 2.0  # far outside: shifted by whole periods
-    y = step((y < start) | (y > ub + 2 * au + (ub - lb) / 2.0), lambda y: y - period * ((y - start) // period))
+    period, start = (
+        2 * (ub - lb + al + au),
+        lb - 2 * al - (ub - lb) / 2.0,
+    )  # far outside: shifted by whole periods
+    y = step(
+        (y < start) | (y > ub + 2 * au + (ub - lb) / 2.0), lambda y: y - period * ((y - start) // period)
+    )
     y = step(y > ub + au, lambda y: y - 2 * (y - ub - au))
     y = step(y < lb - al, lambda y: y + 2 * (lb - al - y))
     y = step(y < lb + al, lambda y: lb + (y - (lb - al)) ** 2 / 4 / al)
@@ -165,10 +183,15 @@ class _BatchedCMA(cma.CMAEvolutionStrategy):
     def ask(self, number=None, xmean=None, sigma_fac=1, gradf=None, args=(), **kwargs):
         """cma's `ask`, the bound transform batched; the same solutions, archived as cma archives them."""
         handler = self.boundary_handler
-        if not (gradf is None and self.gp.isidentity and self.gp.fixed_values is None
-                and type(handler) is BoundTransform and handler.bounds is not None
-                and not (handler.bounds[0] is None and handler.bounds[1] is None)
-                and type(handler.bounds_tf) is BoxConstraintsLinQuadTransformation):
+        if not (
+            gradf is None
+            and self.gp.isidentity
+            and self.gp.fixed_values is None
+            and type(handler) is BoundTransform
+            and handler.bounds is not None
+            and not (handler.bounds[0] is None and handler.bounds[1] is None)
+            and type(handler.bounds_tf) is BoxConstraintsLinQuadTransformation
+        ):
             return super().ask(number, xmean, sigma_fac, gradf, args, **kwargs)
         assert self.countiter >= 0
         if self.countiter == 0:
@@ -177,7 +200,9 @@ class _BatchedCMA(cma.CMAEvolutionStrategy):
             self.timer.tic
         pop_geno = self.ask_geno(number, xmean, sigma_fac, **kwargs)
         if not (isinstance(pop_geno, np.ndarray) and pop_geno.ndim == 2 and pop_geno.dtype == np.float64):
-            pop_pheno = [self.gp.pheno(x, copy=True, into_bounds=self.boundary_handler.repair) for x in pop_geno]
+            pop_pheno = [
+                self.gp.pheno(x, copy=True, into_bounds=self.boundary_handler.repair) for x in pop_geno
+            ]
         else:
             pop_pheno = into_bounds(self.boundary_handler.bounds_tf, pop_geno)
         for i in range(len(pop_geno)):
@@ -194,8 +219,9 @@ class CMAES(TrajectoryOptimizer):
     a seed fixes the search and numpy's global random state is never touched.
     """
 
-    def __init__(self, population: int = 32, iterations: int = 3, sigma0: float = 0.4, arcs: int = 5,
-                 seed: int = 0) -> None:
+    def __init__(
+        self, population: int = 32, iterations: int = 3, sigma0: float = 0.4, arcs: int = 5, seed: int = 0
+    ) -> None:
         """`sigma0`: initial step size in steering units (the bounds span 2)."""
         if not sigma0 > 0:
             raise ValueError(f"sigma0 must be positive, got {sigma0}")
@@ -210,11 +236,17 @@ class CMAES(TrajectoryOptimizer):
     def _cma_options(self, horizon: int) -> dict:
         """cma's options for a horizon, evaluated once (cma would re-evaluate its string defaults per construction)."""
         if horizon not in self._options:
-            options = cma.CMAOptions({
-                "bounds": [-1.0, 1.0], "popsize": self.population,
-                "seed": math.nan, "randn": self._randn,  # nan: cma must not seed numpy's global generator
-                "verbose": -9, "verb_log": 0, "verb_disp": 0,  # no output, no outcmaes/ files
-            }).complement()
+            options = cma.CMAOptions(
+                {
+                    "bounds": [-1.0, 1.0],
+                    "popsize": self.population,
+                    "seed": math.nan,
+                    "randn": self._randn,  # nan: cma must not seed numpy's global generator
+                    "verbose": -9,
+                    "verb_log": 0,
+                    "verb_disp": 0,  # no output, no outcmaes/ files
+                }
+            ).complement()
             options.evalall({"N": horizon})
             self._options[horizon] = dict(options)
         return dict(self._options[horizon])
@@ -236,16 +268,26 @@ class CEM(TrajectoryOptimizer):
     so the distribution's centre is itself a candidate.
     """
 
-    def __init__(self, population: int = 32, iterations: int = 3, elite_fraction: float = 0.125,
-                 alpha: float = 0.1, initial_std: float = 0.5, min_std: float = 0.05, arcs: int = 5,
-                 seed: int = 0) -> None:
+    def __init__(
+        self,
+        population: int = 32,
+        iterations: int = 3,
+        elite_fraction: float = 0.125,
+        alpha: float = 0.1,
+        initial_std: float = 0.5,
+        min_std: float = 0.05,
+        arcs: int = 5,
+        seed: int = 0,
+    ) -> None:
         """`alpha` is the weight kept on the old mean and std at each refit; `min_std` floors the std."""
         if not 0.0 < elite_fraction <= 1.0:
             raise ValueError(f"elite_fraction must be in (0, 1], got {elite_fraction}")
         if not 0.0 <= alpha < 1.0:
             raise ValueError(f"alpha must be in [0, 1), got {alpha}")
         if not (initial_std > 0 and min_std >= 0):
-            raise ValueError(f"initial_std must be positive and min_std non-negative, got {initial_std}, {min_std}")
+            raise ValueError(
+                f"initial_std must be positive and min_std non-negative, got {initial_std}, {min_std}"
+            )
         self.elites = max(1, round(elite_fraction * population))
         self.alpha, self.initial_std, self.min_std = float(alpha), float(initial_std), float(min_std)
         super().__init__(population, iterations, arcs, seed)
@@ -274,8 +316,16 @@ class MPPI(TrajectoryOptimizer):
     BADGR weights by exp(50 x reward) on per-step mean costs: temperature 0.02 x H on summed costs.
     """
 
-    def __init__(self, population: int = 32, iterations: int = 3, temperature: float = 0.2,
-                 noise_std: float = 0.5, smoothing: float = 0.6, arcs: int = 5, seed: int = 0) -> None:
+    def __init__(
+        self,
+        population: int = 32,
+        iterations: int = 3,
+        temperature: float = 0.2,
+        noise_std: float = 0.5,
+        smoothing: float = 0.6,
+        arcs: int = 5,
+        seed: int = 0,
+    ) -> None:
         """`temperature` lambda in cost units; `noise_std` per-step std before smoothing; `smoothing` beta in (0, 1]."""
         if not temperature > 0:
             raise ValueError(f"temperature must be positive, got {temperature}")
@@ -283,7 +333,11 @@ class MPPI(TrajectoryOptimizer):
             raise ValueError(f"noise_std must be positive, got {noise_std}")
         if not 0.0 < smoothing <= 1.0:
             raise ValueError(f"smoothing must be in (0, 1] (1: unfiltered noise), got {smoothing}")
-        self.temperature, self.noise_std, self.smoothing = float(temperature), float(noise_std), float(smoothing)
+        self.temperature, self.noise_std, self.smoothing = (
+            float(temperature),
+            float(noise_std),
+            float(smoothing),
+        )
         super().__init__(population, iterations, arcs, seed)
 
     def _noise(self, horizon: int) -> np.ndarray:
@@ -328,8 +382,9 @@ class RandomShooting(TrajectoryOptimizer):
         yield shooting_population(x0, self.arcs, self.population, self.steer_noise, self.rng)
 
 
-def shooting_population(x0: np.ndarray, arcs: int, population: int, steer_noise: float,
-                        rng: np.random.Generator) -> np.ndarray:
+def shooting_population(
+    x0: np.ndarray, arcs: int, population: int, steer_noise: float, rng: np.random.Generator
+) -> np.ndarray:
     """(population, H): `anchor_sequences(x0, arcs)`, then random walks x0 + cumsum(N(0, steer_noise)), clipped."""
     anchors = anchor_sequences(x0, arcs)
     steps = rng.normal(0.0, steer_noise, (population - len(anchors), len(x0)))

@@ -23,7 +23,9 @@ import torch
 
 from offroad_types import EVENT_CLASSES, EVENT_INDEX
 
-STANDING_M = 0.05  # a predicted displacement shorter than this has no direction: the car's heading (+x) stands in
+STANDING_M = (
+    0.05  # a predicted displacement shorter than this has no direction: the car's heading (+x) stands in
+)
 
 # Preferences per event class, added to the per-step cost as w_c p_c. The obstacle classes are
 # labelled up to 1 m ahead of a contact, so they warn of collisions before the collision head
@@ -69,14 +71,22 @@ def goal_angle(displacement: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
 class BadgrReward:
     """BADGR's reward of candidate action sequences from the ensemble's mean prediction."""
 
-    def __init__(self, position_weight: float = 1.0, bumpiness_weight: float = 0.5, discount: float = 1.0,
-                 event_weights: dict[str, float] | None = None, scored_steps: int | None = None) -> None:
+    def __init__(
+        self,
+        position_weight: float = 1.0,
+        bumpiness_weight: float = 0.5,
+        discount: float = 1.0,
+        event_weights: dict[str, float] | None = None,
+        scored_steps: int | None = None,
+    ) -> None:
         """a_pos, a_bum, gamma in (0, 1] (1: the paper's undiscounted sum); `event_weights` replaces
         DEFAULT_EVENT_WEIGHTS (classes left out weigh 0); `scored_steps` K counts only the first K steps.
         """
         if not (math.isfinite(position_weight) and math.isfinite(bumpiness_weight)):
-            raise ValueError(f"position_weight and bumpiness_weight must be finite, "
-                             f"got {position_weight}, {bumpiness_weight}")
+            raise ValueError(
+                f"position_weight and bumpiness_weight must be finite, "
+                f"got {position_weight}, {bumpiness_weight}"
+            )
         if not 0.0 < discount <= 1.0:
             raise ValueError(f"discount must be in (0, 1], got {discount}")
         if scored_steps is not None and not (isinstance(scored_steps, int) and scored_steps >= 1):
@@ -95,7 +105,9 @@ class BadgrReward:
         """(N,) reward per candidate, higher is better; `mean` as `Prediction.mean()` returns it."""
         return self.terms(mean, goal_xy)["reward"]
 
-    def terms(self, mean: Mapping[str, torch.Tensor | np.ndarray], goal_xy: np.ndarray) -> dict[str, np.ndarray]:
+    def terms(
+        self, mean: Mapping[str, torch.Tensor | np.ndarray], goal_xy: np.ndarray
+    ) -> dict[str, np.ndarray]:
         """Per-candidate (N,) discounted sums of each weighted cost term, and `reward` = -(their sum)."""
         collision = _array(mean["collision"], "collision", "(N, H)", 2)
         bumpy = _array(mean["bumpy"], "bumpy", "(N, H)", 2)
@@ -105,11 +117,15 @@ class BadgrReward:
         if goal_xy.shape != (2,):
             raise ValueError(f"goal_xy must be the goal (2,) in the car's frame, got shape {goal_xy.shape}")
         if events.shape[-1] != len(EVENT_CLASSES) or displacement.shape[-1] != 2:
-            raise ValueError(f"event_probs must have {len(EVENT_CLASSES)} classes and displacement 2 coordinates, "
-                             f"got shapes {events.shape} and {displacement.shape}")
+            raise ValueError(
+                f"event_probs must have {len(EVENT_CLASSES)} classes and displacement 2 coordinates, "
+                f"got shapes {events.shape} and {displacement.shape}"
+            )
         if not collision.shape == bumpy.shape == displacement.shape[:2] == events.shape[:2]:
-            raise ValueError(f"predictions disagree on (N, H): collision {collision.shape}, bumpy {bumpy.shape}, "
-                             f"displacement {displacement.shape}, event_probs {events.shape}")
+            raise ValueError(
+                f"predictions disagree on (N, H): collision {collision.shape}, bumpy {bumpy.shape}, "
+                f"displacement {displacement.shape}, event_probs {events.shape}"
+            )
         horizon = collision.shape[1]
         k = horizon if self.scored_steps is None else self.scored_steps
         if k > horizon:

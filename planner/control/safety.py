@@ -44,7 +44,9 @@ class Risk:
 
     obstacle: np.ndarray
     person: np.ndarray
-    collision: np.ndarray  # the members' mean of the larger of collision and a person: the stop rule's, always
+    collision: (
+        np.ndarray
+    )  # the members' mean of the larger of collision and a person: the stop rule's, always
     obstacle_mean: np.ndarray  # the members' mean obstacle risk: the stop rule's too while the car moves
 
 
@@ -54,8 +56,11 @@ class RiskModel:
     def __init__(self, kappa: float = 1.0, person_weight: float = 1.5) -> None:
         """`kappa` >= 0 (0: the ensemble mean); `person_weight` >= 1 scales a predicted person's probability."""
         _require(math.isfinite(kappa) and kappa >= 0, "kappa", f"must be >= 0, got {kappa!r}")
-        _require(math.isfinite(person_weight) and person_weight >= 1, "person_weight",
-                 f"must be >= 1, got {person_weight!r}")
+        _require(
+            math.isfinite(person_weight) and person_weight >= 1,
+            "person_weight",
+            f"must be >= 1, got {person_weight!r}",
+        )
         self.kappa, self.person_weight = float(kappa), float(person_weight)
 
     def __call__(self, prediction) -> Risk:
@@ -66,8 +71,12 @@ class RiskModel:
         obstacle = torch.maximum(prediction.collision, weighted)
         obstacle_mean = obstacle.mean(0)
         collision = torch.maximum(prediction.collision, person).mean(0)
-        return Risk(self._averse(obstacle, obstacle_mean), self._averse(person, person.mean(0)), _probability(collision),
-                    _probability(obstacle_mean))
+        return Risk(
+            self._averse(obstacle, obstacle_mean),
+            self._averse(person, person.mean(0)),
+            _probability(collision),
+            _probability(obstacle_mean),
+        )
 
     def _averse(self, per_member: torch.Tensor, mean: torch.Tensor) -> np.ndarray:
         """(M, P, H) -> (P, H): the members' mean plus kappa x their population std, as a probability."""
@@ -98,19 +107,43 @@ class StopRule:
     at least `creep_risk`, so a car stopped by a risk just under the threshold edges on instead of
     standing (and brakes again if the risk rises)."""
 
-    def __init__(self, threshold: float = 0.5, creep_risk: float = 0.35, creep_mps: float = 0.5,
-                 reaction_s: float = 0.3, brake_decel_mps2: float = 5.0, margin_m: float = 0.3,
-                 min_steps: int = 2) -> None:
+    def __init__(
+        self,
+        threshold: float = 0.5,
+        creep_risk: float = 0.35,
+        creep_mps: float = 0.5,
+        reaction_s: float = 0.3,
+        brake_decel_mps2: float = 5.0,
+        margin_m: float = 0.3,
+        min_steps: int = 2,
+    ) -> None:
         """`threshold` in (0, 1), `creep_risk` in (0, threshold]; the stopping distance is v reaction_s +
         v^2 / (2 brake_decel) + margin_m, and at least the first `min_steps` predicted steps are always checked."""
         _require(0.0 < threshold < 1.0, "stop_threshold", f"must be in (0, 1), got {threshold!r}")
-        _require(0.0 < creep_risk <= threshold, "creep_risk", f"must be in (0, threshold], got {creep_risk!r}")
+        _require(
+            0.0 < creep_risk <= threshold, "creep_risk", f"must be in (0, threshold], got {creep_risk!r}"
+        )
         _require(creep_mps > 0, "creep_mps", f"must be > 0, got {creep_mps!r}")
-        _require(math.isfinite(brake_decel_mps2) and brake_decel_mps2 > 0, "brake_decel_mps2",
-                 f"must be > 0, got {brake_decel_mps2!r}")
-        _require(reaction_s >= 0 and margin_m >= 0, "reaction_s", f"and margin_m must be >= 0, got {reaction_s}, {margin_m}")
-        _require(isinstance(min_steps, int) and min_steps >= 1, "min_steps", f"must be an integer >= 1, got {min_steps!r}")
-        self.threshold, self.creep_risk, self.creep_mps = float(threshold), float(creep_risk), float(creep_mps)
+        _require(
+            math.isfinite(brake_decel_mps2) and brake_decel_mps2 > 0,
+            "brake_decel_mps2",
+            f"must be > 0, got {brake_decel_mps2!r}",
+        )
+        _require(
+            reaction_s >= 0 and margin_m >= 0,
+            "reaction_s",
+            f"and margin_m must be >= 0, got {reaction_s}, {margin_m}",
+        )
+        _require(
+            isinstance(min_steps, int) and min_steps >= 1,
+            "min_steps",
+            f"must be an integer >= 1, got {min_steps!r}",
+        )
+        self.threshold, self.creep_risk, self.creep_mps = (
+            float(threshold),
+            float(creep_risk),
+            float(creep_mps),
+        )
         self.braking = StoppingModel(decel_mps2=float(brake_decel_mps2), reaction_s=float(reaction_s))
         self.margin_m, self.min_steps = float(margin_m), min_steps
 
@@ -125,7 +158,9 @@ class StopRule:
         within = max(self.min_steps, int(np.searchsorted(travelled, distance, side="right")) + 1)
         within = min(within, len(risk))
         worst = float(np.max(risk[:within]))
-        return StopDecision(worst >= self.threshold, self.creep_risk <= worst < self.threshold, worst, within, distance)
+        return StopDecision(
+            worst >= self.threshold, self.creep_risk <= worst < self.threshold, worst, within, distance
+        )
 
 
 class PersonMemory:
@@ -171,22 +206,46 @@ class BackupRecovery:
     """After `stuck_s` standing with the stop rule on (`person_wait_s` when a person blocks the way: they walk
     on), back off for `backup_s` at `throttle`, no faster than `speed_mps`, at most `max_tries` a run."""
 
-    def __init__(self, stuck_s: float = 1.0, person_wait_s: float = 4.0, backup_s: float = 1.5,
-                 throttle: float = -0.6, speed_mps: float = 0.5, standing_mps: float = 0.15, max_tries: int = 4,
-                 cooldown_s: float = 1.0, detour_s: float = 3.0, detour_deg: float = 60.0) -> None:
+    def __init__(
+        self,
+        stuck_s: float = 1.0,
+        person_wait_s: float = 4.0,
+        backup_s: float = 1.5,
+        throttle: float = -0.6,
+        speed_mps: float = 0.5,
+        standing_mps: float = 0.15,
+        max_tries: int = 4,
+        cooldown_s: float = 1.0,
+        detour_s: float = 3.0,
+        detour_deg: float = 60.0,
+    ) -> None:
         """`throttle` < 0 (reverse); after a backup the stop rule gets `cooldown_s` before another may start,
         and for `detour_s` the planner aims `detour_deg` off the goal toward the way out, so it drives
         past what blocked it instead of turning straight back at it."""
         _require(-1.0 <= throttle < 0.0, "backup_throttle", f"must be in [-1, 0), got {throttle!r}")
-        _require(stuck_s > 0 and backup_s > 0 and person_wait_s > 0 and speed_mps > 0, "backup_s",
-                 f", stuck_s, person_wait_s and speed_mps must be > 0, got {backup_s}, {stuck_s}, {person_wait_s}, "
-                 f"{speed_mps}")
-        _require(isinstance(max_tries, int) and max_tries >= 0, "max_tries", f"must be an integer >= 0, got {max_tries!r}")
-        self.stuck_s, self.person_wait_s, self.backup_s = float(stuck_s), float(person_wait_s), float(backup_s)
+        _require(
+            stuck_s > 0 and backup_s > 0 and person_wait_s > 0 and speed_mps > 0,
+            "backup_s",
+            f", stuck_s, person_wait_s and speed_mps must be > 0, got {backup_s}, {stuck_s}, {person_wait_s}, "
+            f"{speed_mps}",
+        )
+        _require(
+            isinstance(max_tries, int) and max_tries >= 0,
+            "max_tries",
+            f"must be an integer >= 0, got {max_tries!r}",
+        )
+        self.stuck_s, self.person_wait_s, self.backup_s = (
+            float(stuck_s),
+            float(person_wait_s),
+            float(backup_s),
+        )
         self.throttle, self.speed_mps = float(throttle), float(speed_mps)
         self.standing_mps, self.max_tries, self.cooldown_s = float(standing_mps), max_tries, float(cooldown_s)
-        _require(detour_s >= 0 and 0 <= detour_deg <= 90, "detour_deg", f"must be in [0, 90] and detour_s >= 0, "
-                 f"got {detour_deg}, {detour_s}")
+        _require(
+            detour_s >= 0 and 0 <= detour_deg <= 90,
+            "detour_deg",
+            f"must be in [0, 90] and detour_s >= 0, got {detour_deg}, {detour_s}",
+        )
         self.detour_s, self.detour = float(detour_s), math.radians(detour_deg)
         self.reset()
 
@@ -209,7 +268,9 @@ class BackupRecovery:
         """Whether a backup is under way at `now`."""
         return now < self.backing_until
 
-    def update(self, now: float, speed: float, blocked: bool, safest_steer: float, person: bool = False) -> bool:
+    def update(
+        self, now: float, speed: float, blocked: bool, safest_steer: float, person: bool = False
+    ) -> bool:
         """Track a blocked standstill; start a backup (True) once it lasted stuck_s (person_wait_s with
         `person`) and tries are left.
 
@@ -221,7 +282,10 @@ class BackupRecovery:
             return False
         if self.stuck_since is None:
             self.stuck_since = now
-        if now - self.stuck_since < (self.person_wait_s if person else self.stuck_s) or self.tries >= self.max_tries:
+        if (
+            now - self.stuck_since < (self.person_wait_s if person else self.stuck_s)
+            or self.tries >= self.max_tries
+        ):
             return False
         self.tries += 1
         self.stuck_since = None

@@ -42,7 +42,9 @@ def fit_quadratic(u: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
     normal = np.einsum("hli,hlj->hij", basis, basis) + ridge * np.diag([0.0, 1.0, 1.0])
     a, b, c = np.moveaxis(np.linalg.solve(normal, np.einsum("hli,klh->hik", basis, y)), 1, 0)  # each (H, K)
     m, r = centre[:, None], spread[:, None]
-    return np.stack([a - b * m / r + c * m * m / r**2, b / r - 2.0 * c * m / r**2, c / r**2], -1).transpose(1, 0, 2)
+    return np.stack([a - b * m / r + c * m * m / r**2, b / r - 2.0 * c * m / r**2, c / r**2], -1).transpose(
+        1, 0, 2
+    )
 
 
 @dataclass(frozen=True)
@@ -54,8 +56,9 @@ class SpeedSurrogate:
     v_scale: float
 
     @classmethod
-    def fit(cls, speed: np.ndarray, sigma: np.ndarray, risk: np.ndarray, v_scale: float,
-            ridge: float = 1e-3) -> "SpeedSurrogate":
+    def fit(
+        cls, speed: np.ndarray, sigma: np.ndarray, risk: np.ndarray, v_scale: float, ridge: float = 1e-3
+    ) -> SpeedSurrogate:
         """Fit from L queried sequences: speed, sigma (> 0) and risk, each (L, H) at the same steps."""
         log_sigma, risk_logit = fit_quadratic(speed / v_scale, np.stack([np.log(sigma), logit(risk)]), ridge)
         return cls(log_sigma, risk_logit, v_scale)

@@ -23,7 +23,9 @@ class StoppingModel:
 
     def __post_init__(self) -> None:
         if self.decel_mps2 <= 0 or self.reaction_s < 0 or self.speed_band_mps <= 0:
-            raise ValueError(f"stopping model needs decel_mps2 > 0, reaction_s >= 0, speed_band_mps > 0; got {self}")
+            raise ValueError(
+                f"stopping model needs decel_mps2 > 0, reaction_s >= 0, speed_band_mps > 0; got {self}"
+            )
 
     def stopping_distance(self, speed: float) -> float:
         """Metres the car covers from `speed` until it rests, throttle cut now."""

@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from planner.models.images import colour_jitter, flip_sample, to_model_input
 from planner.learning.shards import DataError, Episode
 from planner.learning.windows import LABEL_RULES, make_window, valid_strides
+from planner.models.images import colour_jitter, flip_sample, to_model_input
 
 _MAX_OPEN_FILES = 32
 
@@ -92,10 +92,14 @@ class WindowDataset(Dataset):
         episode = self.episodes[pos]
         rng = self._rng(item, self.epoch)
         stride = self.spec.strides[rng.integers(count)]
-        window = make_window(episode, start, stride, self.spec.horizon, self.spec.strides[-1], self.spec.label_rule)
+        window = make_window(
+            episode, start, stride, self.spec.horizon, self.spec.strides[-1], self.spec.label_rule
+        )
         sample = {name: torch.from_numpy(value) for name, value in window.items()}
         rows = [start, max(start - self.spec.frame_gap * stride, 0)][: self.spec.frames]
-        sample["image"] = torch.cat([to_model_input(self._image(episode, row), self.spec.image_size) for row in rows])
+        sample["image"] = torch.cat(
+            [to_model_input(self._image(episode, row), self.spec.image_size) for row in rows]
+        )
         sample["episode"] = torch.tensor(pos)
         sample["stride"] = torch.tensor(stride)
         if self.spec.flip and rng.random() < 0.5:

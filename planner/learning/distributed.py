@@ -84,14 +84,18 @@ class RankBatches(Sampler[list[int]]):
         return full + int(rest >= self.ranks.world)
 
 
-def global_ensemble_loss(terms: dict, sample_weights: torch.Tensor, weights: LossWeights) -> tuple[torch.Tensor, dict]:
+def global_ensemble_loss(
+    terms: dict, sample_weights: torch.Tensor, weights: LossWeights
+) -> tuple[torch.Tensor, dict]:
     """This rank's share of the global batch's loss (losses.ensemble_loss over all ranks' samples):
     each member's weighted sum over this rank's samples divided by its weight (and label) sums over every rank."""
     member = member_losses(terms, sample_weights, weights, all_reduce=dist.all_reduce)
     return member["total"].sum(), member
 
 
-def sum_gradients(parameters: list[torch.nn.Parameter], member_terms: dict[str, torch.Tensor]) -> dict[str, float]:
+def sum_gradients(
+    parameters: list[torch.nn.Parameter], member_terms: dict[str, torch.Tensor]
+) -> dict[str, float]:
     """Sum the gradients and the per-member loss terms over the ranks (one all-reduce); returns the
     global batch's mean loss terms, as losses.ensemble_loss reports them."""
     grads = [p.grad for p in parameters if p.grad is not None]

@@ -29,18 +29,31 @@ import torch
 from torch.utils.data import DataLoader
 
 from offroad_types import EVENT_CLASSES
-from planner.models.checkpoint import check_camera, load_checkpoint
 from planner.learning.data import WindowDataset, WindowSpec
-from planner.models.calibration import Calibration, fit_calibration, quantile_table
-from planner.models.ensemble import Ensemble
 from planner.learning.metrics import (
-    auroc, bootstrap_macro_f1, classification_report, confusion_matrix, group_confusions, grouped_bootstrap_ci,
-    paired_f1_difference, per_class_f1, reliability, top_label_reliability,
+    auroc,
+    bootstrap_macro_f1,
+    classification_report,
+    confusion_matrix,
+    group_confusions,
+    grouped_bootstrap_ci,
+    paired_f1_difference,
+    per_class_f1,
+    reliability,
+    top_label_reliability,
 )
 from planner.learning.shards import (
-    PARTS_AGREE_ON, DataError, DatasetInfo, load_dataset, merge_manifests, part_dirs,
+    PARTS_AGREE_ON,
+    DataError,
+    DatasetInfo,
+    load_dataset,
+    merge_manifests,
+    part_dirs,
 )
 from planner.learning.training import episodes_of, trained_data
+from planner.models.calibration import Calibration, fit_calibration, quantile_table
+from planner.models.checkpoint import check_camera, load_checkpoint
+from planner.models.ensemble import Ensemble
 
 UNCERTAINTY_MEASURES = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
 CALIBRATED_HEADS = ("collision", "bumpy", "event")  # the heads the calibration maps change
@@ -89,44 +102,78 @@ def checkpoint_label_rule(saved: dict) -> str:
     return str(saved.get("label_rule", "last_frame"))
 
 
-def window_dataset(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int,
-                   label_rule: str) -> WindowDataset:
+def window_dataset(
+    ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int, label_rule: str
+) -> WindowDataset:
     """The evaluation windows of `episodes`: no augmentation, each window's stride drawn from `seed`."""
-    spec = WindowSpec(horizon=ensemble.cfg.horizon, strides=strides, image_size=ensemble.cfg.image_size,
-                      frames=ensemble.cfg.frames, frame_gap=ensemble.cfg.frame_gap_steps, seed=seed,
-                      label_rule=label_rule)
+    spec = WindowSpec(
+        horizon=ensemble.cfg.horizon,
+        strides=strides,
+        image_size=ensemble.cfg.image_size,
+        frames=ensemble.cfg.frames,
+        frame_gap=ensemble.cfg.frame_gap_steps,
+        seed=seed,
+        label_rule=label_rule,
+    )
     return WindowDataset(episodes, spec)
 
 
 @torch.inference_mode()
-def predict_split(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int, batch_size: int = 64,
-                  num_workers: int = 0, label_rule: str = "stride_priority") -> Predictions:
+def predict_split(
+    ensemble: Ensemble,
+    episodes: list,
+    strides: tuple[int, ...],
+    seed: int,
+    batch_size: int = 64,
+    num_workers: int = 0,
+    label_rule: str = "stride_priority",
+) -> Predictions:
     """Run the ensemble (calibrated or not, as it is set) over every window of `episodes`."""
-    return predict_split_modes(ensemble, episodes, strides, seed, batch_size, num_workers, label_rule,
-                               (ensemble.calibrated,))[0]
+    return predict_split_modes(
+        ensemble, episodes, strides, seed, batch_size, num_workers, label_rule, (ensemble.calibrated,)
+    )[0]
 
 
 @torch.inference_mode()
-def predict_split_modes(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int, batch_size: int,
-                        num_workers: int, label_rule: str, modes: tuple[bool, ...]) -> list[Predictions]:
+def predict_split_modes(
+    ensemble: Ensemble,
+    episodes: list,
+    strides: tuple[int, ...],
+    seed: int,
+    batch_size: int,
+    num_workers: int,
+    label_rule: str,
+    modes: tuple[bool, ...],
+) -> list[Predictions]:
     """One pass of the ensemble over every window of `episodes`, turned into Predictions once per mode
     (False: uncalibrated, True: through the calibration maps)."""
     parts: list[dict[str, list]] = [{} for _ in modes]
-    for batch in DataLoader(window_dataset(ensemble, episodes, strides, seed, label_rule), batch_size=batch_size,
-                            num_workers=num_workers):
+    for batch in DataLoader(
+        window_dataset(ensemble, episodes, strides, seed, label_rule),
+        batch_size=batch_size,
+        num_workers=num_workers,
+    ):
         raw = ensemble(batch["image"], batch["actions"], batch["speed"])
         common = {
-            "event_true": batch["event"], "collision_true": batch["collision"], "bumpy_true": batch["bumpy"],
+            "event_true": batch["event"],
+            "collision_true": batch["collision"],
+            "bumpy_true": batch["bumpy"],
             "disp_true": batch["displacement"],
             "episode": torch.tensor([episodes[int(p)].index for p in batch["episode"]]),
-            "stride": batch["stride"], "event_now": batch["event_now"],
+            "stride": batch["stride"],
+            "event_now": batch["event_now"],
             "world": torch.tensor([episodes[int(p)].world_seed for p in batch["episode"]]),
         }
         for mode, part in zip(modes, parts):
             pred = ensemble.to_prediction(raw, calibrated=mode)
             mean = pred.mean()
-            values = {**common, "event_probs": mean["event_probs"], "collision_prob": mean["collision"],
-                      "bumpy_prob": mean["bumpy"], "disp_pred": mean["displacement"]}
+            values = {
+                **common,
+                "event_probs": mean["event_probs"],
+                "collision_prob": mean["collision"],
+                "bumpy_prob": mean["bumpy"],
+                "disp_pred": mean["displacement"],
+            }
             values.update({f"u:{k}": v for k, v in pred.uncertainty().items()})
             for k, v in values.items():
                 part.setdefault(k, []).append(v.numpy())
@@ -139,13 +186,23 @@ def predict_split_modes(ensemble: Ensemble, episodes: list, strides: tuple[int, 
 
 
 @torch.inference_mode()
-def raw_outputs(ensemble: Ensemble, episodes: list, strides: tuple[int, ...], seed: int, batch_size: int,
-                num_workers: int, label_rule: str) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+def raw_outputs(
+    ensemble: Ensemble,
+    episodes: list,
+    strides: tuple[int, ...],
+    seed: int,
+    batch_size: int,
+    num_workers: int,
+    label_rule: str,
+) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
     """Every member's raw outputs (M, N, H, ...) on the windows of `episodes`, and the targets (N, H)."""
     raws: dict[str, list] = {}
     targets: dict[str, list] = {}
-    for batch in DataLoader(window_dataset(ensemble, episodes, strides, seed, label_rule), batch_size=batch_size,
-                            num_workers=num_workers):
+    for batch in DataLoader(
+        window_dataset(ensemble, episodes, strides, seed, label_rule),
+        batch_size=batch_size,
+        num_workers=num_workers,
+    ):
         for k, v in ensemble(batch["image"], batch["actions"], batch["speed"]).items():
             raws.setdefault(k, []).append(v)
         for k in ("event", "collision", "bumpy"):
@@ -176,7 +233,9 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         true_b = np.arctan2(p.disp_true[far, t, 1], p.disp_true[far, t, 0])
         pred_b = np.arctan2(p.disp_pred[far, t, 1], p.disp_pred[far, t, 0])
         diff = np.abs((pred_b - true_b + np.pi) % (2 * np.pi) - np.pi)
-        curves.setdefault("bearing_error_deg", []).append(float(np.degrees(diff).mean()) if far.any() else float("nan"))
+        curves.setdefault("bearing_error_deg", []).append(
+            float(np.degrees(diff).mean()) if far.any() else float("nan")
+        )
         now = ev & (p.event_now >= 0)
         for k in np.unique(p.stride):
             rows = ev & (p.stride == k)
@@ -188,24 +247,40 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
         persistence = classification_report(p.event_true[now, t], p.event_now[now], len(EVENT_CLASSES))
         curves.setdefault("persistence_macro_f1", []).append(persistence["macro_f1"])
     confusion = {
-        str(t): confusion_matrix(p.event_true[events[:, t], t], pred_class[events[:, t], t], len(EVENT_CLASSES)).tolist()
+        str(t): confusion_matrix(
+            p.event_true[events[:, t], t], pred_class[events[:, t], t], len(EVENT_CLASSES)
+        ).tolist()
         for t in confusion_steps
         if t < horizon
     }
-    class_f1 = {t: dict(zip(EVENT_CLASSES, per_class_f1(np.asarray(cm)).round(4).tolist()))
-                for t, cm in confusion.items() if np.asarray(cm).sum() > 0}  # none without event labels
+    class_f1 = {
+        t: dict(zip(EVENT_CLASSES, per_class_f1(np.asarray(cm)).round(4).tolist()))
+        for t, cm in confusion.items()
+        if np.asarray(cm).sum() > 0
+    }  # none without event labels
     ev = events[:, 0]
-    worlds, by_world = group_confusions(p.event_true[ev, 0], pred_class[ev, 0], p.world[ev], len(EVENT_CLASSES))
+    worlds, by_world = group_confusions(
+        p.event_true[ev, 0], pred_class[ev, 0], p.world[ev], len(EVENT_CLASSES)
+    )
     f1, low, high = bootstrap_macro_f1(by_world) if ev.any() else (float("nan"),) * 3
     uncertainty = {}
     for name, values in p.uncertainty.items():
         cis = [grouped_bootstrap_ci(values[:, t], p.episode) for t in range(horizon)]
         uncertainty[name] = {key: [c[i] for c in cis] for i, key in enumerate(("mean", "low", "high"))}
     calibration = reliability_at(p, "collision", sorted({0, horizon - 1}))
-    return {"per_step": curves, "event_labelled": float(events.mean()) if events.size else 0.0,
-            "confusion": confusion, "collision_calibration": calibration, "per_class_f1": class_f1, "uncertainty": uncertainty,
-            "f1_step0_ci": {"f1": f1, "low": low, "high": high},
-            "step0_confusion_by_world": {"worlds": worlds.tolist(), "counts": by_world.reshape(len(worlds), len(EVENT_CLASSES) ** 2).tolist()}}
+    return {
+        "per_step": curves,
+        "event_labelled": float(events.mean()) if events.size else 0.0,
+        "confusion": confusion,
+        "collision_calibration": calibration,
+        "per_class_f1": class_f1,
+        "uncertainty": uncertainty,
+        "f1_step0_ci": {"f1": f1, "low": low, "high": high},
+        "step0_confusion_by_world": {
+            "worlds": worlds.tolist(),
+            "counts": by_world.reshape(len(worlds), len(EVENT_CLASSES) ** 2).tolist(),
+        },
+    }
 
 
 def head_eces(p: Predictions, t: int) -> dict[str, float]:
@@ -250,7 +325,10 @@ def calibration_metrics(p: Predictions) -> dict:
         per_step.setdefault("accuracy", []).append(report["accuracy"])
         per_step.setdefault("macro_f1", []).append(report["macro_f1"])
     steps = sorted({0, horizon - 1})
-    return {"per_step": per_step, "reliability": {head: reliability_at(p, head, steps) for head in CALIBRATED_HEADS}}
+    return {
+        "per_step": per_step,
+        "reliability": {head: reliability_at(p, head, steps) for head in CALIBRATED_HEADS},
+    }
 
 
 def compare_step0_f1(reference: dict, other: dict) -> dict | None:
@@ -273,7 +351,11 @@ def ood_separation(in_dist: Predictions, ood: Predictions) -> dict:
         a = in_dist.uncertainty[name].mean(1)
         b = ood.uncertainty[name].mean(1)
         labels = np.r_[np.zeros(a.size), np.ones(b.size)]
-        out[name] = {"in_mean": float(a.mean()), "ood_mean": float(b.mean()), "auroc": auroc(np.r_[a, b], labels)}
+        out[name] = {
+            "in_mean": float(a.mean()),
+            "ood_mean": float(b.mean()),
+            "auroc": auroc(np.r_[a, b], labels),
+        }
     return out
 
 
@@ -289,19 +371,28 @@ def load_collection(root: str | Path) -> DatasetInfo:
     for info in loaded[1:]:
         for key in PARTS_AGREE_ON:
             if info.manifest.get(key) != first.manifest.get(key):
-                raise DataError(f"{info.root} differs from {first.root} in {key}: the parts come from different collections")
+                raise DataError(
+                    f"{info.root} differs from {first.root} in {key}: the parts come from different collections"
+                )
         if info.manifest.get("part", {}).get("count") != first.manifest.get("part", {}).get("count"):
-            raise DataError(f"{info.root} is a part of a collection in another number of parts than {first.root}")
+            raise DataError(
+                f"{info.root} is a part of a collection in another number of parts than {first.root}"
+            )
     episodes = sorted((ep for info in loaded for ep in info.episodes), key=lambda ep: ep.index)
-    return DatasetInfo(root=root, manifest=merge_manifests([info.manifest for info in loaded]), episodes=tuple(episodes),
-                       image_shape=first.image_shape)
+    return DatasetInfo(
+        root=root,
+        manifest=merge_manifests([info.manifest for info in loaded]),
+        episodes=tuple(episodes),
+        image_shape=first.image_shape,
+    )
 
 
 def same_collection(fingerprint: dict, info: DatasetInfo) -> bool:
     """Whether `info` holds episodes of the collection `fingerprint` (a checkpoint's data record) names:
     the same seed, world and image shape, and no episode index it lacks."""
-    return (all(fingerprint.get(k) == info.fingerprint()[k] for k in ("seed", "world", "image_shape"))
-            and {ep.index for ep in info.episodes} <= set(fingerprint.get("episodes", ())))
+    return all(fingerprint.get(k) == info.fingerprint()[k] for k in ("seed", "world", "image_shape")) and {
+        ep.index for ep in info.episodes
+    } <= set(fingerprint.get("episodes", ()))
 
 
 def calibration_episodes(info: DatasetInfo, saved: dict, split: str, key: str) -> list:
@@ -311,21 +402,31 @@ def calibration_episodes(info: DatasetInfo, saved: dict, split: str, key: str) -
         return list(info.episodes)
     if split != "val":
         raise ValueError(f"calibration_split must be val or all, got {split!r}")
-    entry = next((e for e in trained_data(saved) if e.get("fingerprint") and e.get("split")
-                  and same_collection(e["fingerprint"], info)), None)
+    entry = next(
+        (
+            e
+            for e in trained_data(saved)
+            if e.get("fingerprint") and e.get("split") and same_collection(e["fingerprint"], info)
+        ),
+        None,
+    )
     if entry is None:
-        raise ValueError(f"{key}={info.root} lacks the checkpoint's validation episodes: it is not (part of) the "
-                         "collection the checkpoint was trained on; collect them (docs/models.md, Calibration) or "
-                         "give a held-out collection with calibration_split=all")
+        raise ValueError(
+            f"{key}={info.root} lacks the checkpoint's validation episodes: it is not (part of) the "
+            "collection the checkpoint was trained on; collect them (docs/models.md, Calibration) or "
+            "give a held-out collection with calibration_split=all"
+        )
     wanted = list(entry["split"]["val"])
     have = {ep.index for ep in info.episodes}
     missing = [i for i in wanted if i not in have]
     if missing or not wanted:
         fp = entry["fingerprint"]
-        raise ValueError(f"{key}={info.root} lacks {len(missing)} of the checkpoint's {len(wanted)} validation "
-                         f"episodes (e.g. {missing[:4]}); collect them with python -m tools.collect -m out_dir={info.root} "
-                         f"episodes={len(fp['episodes'])} seed={fp['seed']} world={fp['world']} "
-                         f"shards={len(fp['episodes'])} shard={','.join(map(str, missing[:3]))},...")
+        raise ValueError(
+            f"{key}={info.root} lacks {len(missing)} of the checkpoint's {len(wanted)} validation "
+            f"episodes (e.g. {missing[:4]}); collect them with python -m tools.collect -m out_dir={info.root} "
+            f"episodes={len(fp['episodes'])} seed={fp['seed']} world={fp['world']} "
+            f"shards={len(fp['episodes'])} shard={','.join(map(str, missing[:3]))},..."
+        )
     return episodes_of(info, wanted)
 
 
@@ -344,14 +445,33 @@ def labelled_means(pred, targets: dict[str, torch.Tensor]) -> Predictions:
     """The classification heads' ensemble means beside their targets, as Predictions (no displacement or
     uncertainty): what the ECE functions read."""
     mean, none = pred.mean(), np.zeros(0)
-    return Predictions(targets["event"].numpy(), mean["event_probs"].numpy(), targets["collision"].numpy(),
-                       mean["collision"].numpy(), targets["bumpy"].numpy(), mean["bumpy"].numpy(),
-                       none, none, {}, none, none, none, none)
+    return Predictions(
+        targets["event"].numpy(),
+        mean["event_probs"].numpy(),
+        targets["collision"].numpy(),
+        mean["collision"].numpy(),
+        targets["bumpy"].numpy(),
+        mean["bumpy"].numpy(),
+        none,
+        none,
+        {},
+        none,
+        none,
+        none,
+        none,
+    )
 
 
-def fit_checkpoint_calibration(checkpoint: str | Path, data_dir: str | Path, split: str = "val", key: str = "data_dir",
-                               batch_size: int = 64, num_workers: int = 0, seed: int = 0,
-                               command: str | None = None) -> tuple[Ensemble, dict, Calibration]:
+def fit_checkpoint_calibration(
+    checkpoint: str | Path,
+    data_dir: str | Path,
+    split: str = "val",
+    key: str = "data_dir",
+    batch_size: int = 64,
+    num_workers: int = 0,
+    seed: int = 0,
+    command: str | None = None,
+) -> tuple[Ensemble, dict, Calibration]:
     """Fit the calibration of `checkpoint` on its validation episodes in `data_dir` (or all of a held-out one) and
     the in-distribution uncertainty quantiles there, with and without the maps.
 
@@ -370,16 +490,27 @@ def fit_checkpoint_calibration(checkpoint: str | Path, data_dir: str | Path, spl
         pred = ensemble.to_prediction(calibration.apply(raw), calibrated=False)
         quantiles[mode] = quantile_table({k: v.numpy() for k, v in pred.uncertainty().items()})
         p = labelled_means(pred, targets)
-        fit_ece[mode] = {head: [round(head_eces(p, t)[f"{head}_ece"], 5) for t in range(ensemble.cfg.horizon)]
-                         for head in CALIBRATED_HEADS}
+        fit_ece[mode] = {
+            head: [round(head_eces(p, t)[f"{head}_ece"], 5) for t in range(ensemble.cfg.horizon)]
+            for head in CALIBRATED_HEADS
+        }
     fingerprint = info.fingerprint()
     fitted_on = {
         "data_dir": portable_path(data_dir),
-        "fingerprint": {**fingerprint, "collection": info.manifest.get("fingerprint"),
-                        "code_version": info.manifest.get("code_version")},
-        "split": split, "episodes": [ep.index for ep in episodes], "worlds": len({ep.world_seed for ep in episodes}),
-        "samples": int(targets["event"].shape[0]), "strides": list(strides), "stride_seed": int(seed),
-        "label_rule": label_rule, "checkpoint": portable_path(checkpoint), "command": command,
+        "fingerprint": {
+            **fingerprint,
+            "collection": info.manifest.get("fingerprint"),
+            "code_version": info.manifest.get("code_version"),
+        },
+        "split": split,
+        "episodes": [ep.index for ep in episodes],
+        "worlds": len({ep.world_seed for ep in episodes}),
+        "samples": int(targets["event"].shape[0]),
+        "strides": list(strides),
+        "stride_seed": int(seed),
+        "label_rule": label_rule,
+        "checkpoint": portable_path(checkpoint),
+        "command": command,
         "ece_on_fit_data": fit_ece,
     }
     calibration = replace(maps, quantiles=quantiles, fitted_on=fitted_on)
@@ -387,8 +518,16 @@ def fit_checkpoint_calibration(checkpoint: str | Path, data_dir: str | Path, spl
     return ensemble, saved, calibration
 
 
-def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str = "test", ood_dir: str | Path | None = None,
-                        batch_size: int = 64, num_workers: int = 0, seed: int = 0, episode_every: int = 1) -> dict:
+def evaluate_checkpoint(
+    checkpoint: str | Path,
+    data_dir: str | Path,
+    split: str = "test",
+    ood_dir: str | Path | None = None,
+    batch_size: int = 64,
+    num_workers: int = 0,
+    seed: int = 0,
+    episode_every: int = 1,
+) -> dict:
     """Metrics of one checkpoint on `split` of `data_dir` (and the OOD check when `ood_dir` is given).
 
     `seed` draws each window's stride; the same seed gives every model the same samples.
@@ -401,9 +540,11 @@ def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str
     check_camera(saved.get("camera"), info.camera(), f"the data of {data_dir}")
     strides = tuple(saved.get("strides", (1, 2, 3)))
     label_rule = checkpoint_label_rule(saved)
-    episodes = select_episodes(info, saved, split)[::int(episode_every)]
+    episodes = select_episodes(info, saved, split)[:: int(episode_every)]
     modes = (False, True) if ensemble.calibration is not None else (False,)
-    preds, *calibrated = predict_split_modes(ensemble, episodes, strides, seed, batch_size, num_workers, label_rule, modes)
+    preds, *calibrated = predict_split_modes(
+        ensemble, episodes, strides, seed, batch_size, num_workers, label_rule, modes
+    )
     result = {
         "checkpoint": str(checkpoint),
         "model": ensemble.cfg.to_dict(),
@@ -418,12 +559,20 @@ def evaluate_checkpoint(checkpoint: str | Path, data_dir: str | Path, split: str
         "calibration": None,
     }
     if calibrated:
-        result["calibration"] = {"fitted_on": ensemble.calibration.fitted_on, "before": calibration_metrics(preds),
-                                 "after": calibration_metrics(calibrated[0])}
+        result["calibration"] = {
+            "fitted_on": ensemble.calibration.fitted_on,
+            "before": calibration_metrics(preds),
+            "after": calibration_metrics(calibrated[0]),
+        }
     if ood_dir is not None:
         ood_info = load_dataset(ood_dir)
         check_camera(saved.get("camera"), ood_info.camera(), f"the data of {ood_dir}")
-        ood_preds = predict_split(ensemble, list(ood_info.episodes), strides, seed, batch_size, num_workers, label_rule)
-        result["ood"] = {"data_dir": str(ood_dir), "samples": int(ood_preds.event_true.shape[0]),
-                         **ood_separation(preds, ood_preds)}
+        ood_preds = predict_split(
+            ensemble, list(ood_info.episodes), strides, seed, batch_size, num_workers, label_rule
+        )
+        result["ood"] = {
+            "data_dir": str(ood_dir),
+            "samples": int(ood_preds.event_true.shape[0]),
+            **ood_separation(preds, ood_preds),
+        }
     return result

@@ -78,11 +78,19 @@ def per_sample_loss(
     (B,): the fraction of the sample's H steps that are labelled (the terms' share of a full sample)."""
     logits = raw["event_logits"]  # (M, B, H, C)
     m, b, h, c = logits.shape
-    known = {"event": batch["event"] >= 0, "collision": ~batch["collision"].isnan(), "bumpy": ~batch["bumpy"].isnan()}
+    known = {
+        "event": batch["event"] >= 0,
+        "collision": ~batch["collision"].isnan(),
+        "bumpy": ~batch["bumpy"].isnan(),
+    }
     target = batch["event"].expand(m, b, h)
-    ce = F.cross_entropy(logits.reshape(-1, c), target.reshape(-1), weight=event_weight, reduction="none", ignore_index=-1)
+    ce = F.cross_entropy(
+        logits.reshape(-1, c), target.reshape(-1), weight=event_weight, reduction="none", ignore_index=-1
+    )
     event = ce.view(m, b, h).mean(-1)  # ignored steps are 0
-    collision = _masked_bce(raw["collision_logit"], batch["collision"], known["collision"], collision_pos_weight)
+    collision = _masked_bce(
+        raw["collision_logit"], batch["collision"], known["collision"], collision_pos_weight
+    )
     bumpy = _masked_bce(raw["bumpy_logit"], batch["bumpy"], known["bumpy"], bumpy_pos_weight)
     y = batch["displacement"] / disp_scale
     logvar = raw["disp_logvar"]
@@ -93,37 +101,64 @@ def per_sample_loss(
     displacement = nll.sum(-1).mean(-1)
     labelled = {k: v.sum(-1) / h for k, v in known.items()}
     labelled["displacement"] = torch.ones(b)
-    return {"event": event, "collision": collision, "bumpy": bumpy, "displacement": displacement, "labelled": labelled}
+    return {
+        "event": event,
+        "collision": collision,
+        "bumpy": bumpy,
+        "displacement": displacement,
+        "labelled": labelled,
+    }
 
 
-def _masked_bce(logit: torch.Tensor, target: torch.Tensor, known: torch.Tensor, pos_weight: float) -> torch.Tensor:
+def _masked_bce(
+    logit: torch.Tensor, target: torch.Tensor, known: torch.Tensor, pos_weight: float
+) -> torch.Tensor:
     """Binary cross-entropy (M, B, H) of the labelled steps (unlabelled ones 0), averaged over the H steps."""
     m, b, h = logit.shape
-    loss = F.binary_cross_entropy_with_logits(logit, torch.where(known, target, 0.0).expand(m, b, h), reduction="none",
-                                              pos_weight=torch.tensor(pos_weight))
+    loss = F.binary_cross_entropy_with_logits(
+        logit,
+        torch.where(known, target, 0.0).expand(m, b, h),
+        reduction="none",
+        pos_weight=torch.tensor(pos_weight),
+    )
     return (loss * known).mean(-1)
 
 
-def member_losses(terms: dict, sample_weights: torch.Tensor, weights: LossWeights,
-                  all_reduce: Callable[[torch.Tensor], object] | None = None) -> dict[str, torch.Tensor]:
+def member_losses(
+    terms: dict,
+    sample_weights: torch.Tensor,
+    weights: LossWeights,
+    all_reduce: Callable[[torch.Tensor], object] | None = None,
+) -> dict[str, torch.Tensor]:
     """Each member's loss per head (mean over its labelled terms, bootstrap-weighted) and their weighted sum "total", (M,) each.
 
     `all_reduce` (torch.distributed's, under torchrun) sums the weight and label counts over every
     rank first, so each rank returns its share of the global batch's loss.
     """
-    sums = torch.stack([sample_weights.sum(1)] + [(sample_weights * terms["labelled"][k]).sum(1) for k in HEADS])
+    sums = torch.stack(
+        [sample_weights.sum(1)] + [(sample_weights * terms["labelled"][k]).sum(1) for k in HEADS]
+    )
     if all_reduce is not None:
         all_reduce(sums)
     norm = sums[0].clamp_min(1.0)
     # norm / labelled weight: exactly 1 when every step is labelled, 0 for a head without labels in the batch
-    share = {k: torch.where(den > 0, norm / den.clamp_min(1e-12), torch.zeros_like(den)) for k, den in zip(HEADS, sums[1:])}
+    share = {
+        k: torch.where(den > 0, norm / den.clamp_min(1e-12), torch.zeros_like(den))
+        for k, den in zip(HEADS, sums[1:])
+    }
     scaled = {k: terms[k] * share[k][:, None] for k in HEADS}
-    total = (weights.event * scaled["event"] + weights.collision * scaled["collision"]
-             + weights.bumpy * scaled["bumpy"] + weights.displacement * scaled["displacement"])
+    total = (
+        weights.event * scaled["event"]
+        + weights.collision * scaled["collision"]
+        + weights.bumpy * scaled["bumpy"]
+        + weights.displacement * scaled["displacement"]
+    )
     return {k: (v * sample_weights).sum(1) / norm for k, v in {"total": total, **scaled}.items()}
 
 
-def ensemble_loss(terms: dict, sample_weights: torch.Tensor, weights: LossWeights) -> tuple[torch.Tensor, dict[str, float]]:
+def ensemble_loss(
+    terms: dict, sample_weights: torch.Tensor, weights: LossWeights
+) -> tuple[torch.Tensor, dict[str, float]]:
     """Sum over members of each member's loss (member_losses); also the per-term means over members."""
     member = member_losses(terms, sample_weights, weights)
     return member["total"].sum(), {k: float(v.detach().mean()) for k, v in member.items()}

@@ -40,8 +40,12 @@ def reliability(prob: np.ndarray, true: np.ndarray, bins: int = 10) -> dict:
     mean_prob = np.bincount(which, prob, bins)[filled] / count[filled]
     frequency = np.bincount(which, true, bins)[filled] / count[filled]
     ece = float(np.sum(count[filled] * np.abs(mean_prob - frequency)) / max(len(prob), 1))
-    return {"mean_prob": mean_prob.tolist(), "frequency": frequency.tolist(), "count": count[filled].tolist(),
-            "ece": ece}
+    return {
+        "mean_prob": mean_prob.tolist(),
+        "frequency": frequency.tolist(),
+        "count": count[filled].tolist(),
+        "ece": ece,
+    }
 
 
 def top_label_reliability(probs: np.ndarray, true: np.ndarray, bins: int = 10) -> dict:
@@ -106,7 +110,9 @@ def grouped_bootstrap_ci(
     return float(values.mean()), low, high
 
 
-def group_confusions(true: np.ndarray, pred: np.ndarray, groups: np.ndarray, num_classes: int) -> tuple[np.ndarray, np.ndarray]:
+def group_confusions(
+    true: np.ndarray, pred: np.ndarray, groups: np.ndarray, num_classes: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Sorted group ids (G,) and one confusion matrix per group (G, C, C): what a grouped bootstrap resamples."""
     ids, inverse = np.unique(np.asarray(groups).ravel(), return_inverse=True)
     cell = np.asarray(true, dtype=np.int64).ravel() * num_classes + np.asarray(pred, dtype=np.int64).ravel()
@@ -121,8 +127,9 @@ def macro_f1_of_confusions(cm: np.ndarray) -> np.ndarray:
     return per_class_f1(cm).sum(-1) / np.maximum(used.sum(-1), 1)
 
 
-def bootstrap_macro_f1(confusions: np.ndarray, reps: int = 1000, level: float = 0.95,
-                       seed: int = 0) -> tuple[float, float, float]:
+def bootstrap_macro_f1(
+    confusions: np.ndarray, reps: int = 1000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
     """Macro F1 of per-group confusions (G, C, C) with a percentile CI that resamples whole groups.
 
     Returns (F1 on all groups, low, high).
@@ -132,13 +139,16 @@ def bootstrap_macro_f1(confusions: np.ndarray, reps: int = 1000, level: float = 
     return float(macro_f1_of_confusions(confusions.sum(0))), low, high
 
 
-def paired_f1_difference(a: np.ndarray, b: np.ndarray, reps: int = 1000, level: float = 0.95,
-                         seed: int = 0) -> tuple[float, float, float]:
+def paired_f1_difference(
+    a: np.ndarray, b: np.ndarray, reps: int = 1000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
     """Macro F1 of b minus that of a on the same groups, with a paired grouped-bootstrap CI."""
     if a.shape != b.shape:
         raise ValueError(f"the two models were scored on different groups ({a.shape[0]} vs {b.shape[0]})")
     pick = _group_resample_counts(a.shape[0], reps, seed)
-    boot = macro_f1_of_confusions(np.tensordot(pick, b, axes=1)) - macro_f1_of_confusions(np.tensordot(pick, a, axes=1))
+    boot = macro_f1_of_confusions(np.tensordot(pick, b, axes=1)) - macro_f1_of_confusions(
+        np.tensordot(pick, a, axes=1)
+    )
     low, high = _interval(boot, level)
     return float(macro_f1_of_confusions(b.sum(0)) - macro_f1_of_confusions(a.sum(0))), low, high
 

@@ -37,7 +37,9 @@ class SensorLabelSettings:
     stuck_speed: float = 0.1  # m/s: |speed| below this is no progress
     stuck_distance_m: float = 0.0  # metres per step: less than this is no progress (0 = position not used)
     stuck_steps: int = 3  # rows in a row of pushing without progress that make "stuck"
-    climb_specific_force: float = 0.7  # m/s^2 (g sin 4 deg): a stall without impact nose-up beyond this is a climb
+    climb_specific_force: float = (
+        0.7  # m/s^2 (g sin 4 deg): a stall without impact nose-up beyond this is a climb
+    )
     rms_offset: float = 0.15  # bumpiness from imu_vertical_rms: offset, m/s^2 ...
     rms_scale: float = 1.1  # ... and scale (fitted to the sim on a 20 Hz IMU drive)
     sample_offset: float = 0.94  # bumpiness from the single per-row samples: offset, m/s^2 ...
@@ -55,9 +57,15 @@ def _runs(mask: np.ndarray, length: int) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2]) if b - a >= length]
 
 
-def collision_labels(timestamps: np.ndarray, throttle: np.ndarray, speed: np.ndarray, imu_accel: np.ndarray,
-                     positions: np.ndarray | None, settings: SensorLabelSettings,
-                     bumper: np.ndarray | None = None) -> np.ndarray:
+def collision_labels(
+    timestamps: np.ndarray,
+    throttle: np.ndarray,
+    speed: np.ndarray,
+    imu_accel: np.ndarray,
+    positions: np.ndarray | None,
+    settings: SensorLabelSettings,
+    bumper: np.ndarray | None = None,
+) -> np.ndarray:
     """Per-row collision flags (bool (T,)) from impact, stuck and bumper rules."""
     n = len(timestamps)
     hit = np.zeros(n, bool)
@@ -78,16 +86,19 @@ def collision_labels(timestamps: np.ndarray, throttle: np.ndarray, speed: np.nda
     pushing = np.zeros(n, bool)
     pushing[1:] = throttle[:-1] >= settings.stuck_throttle
     for start, stop in _runs(pushing & no_progress, settings.stuck_steps):
-        struck = impact[max(start - 1, 0):start + 2].any()
+        struck = impact[max(start - 1, 0) : start + 2].any()
         level = np.median(imu_accel[start:stop, 0]) <= settings.climb_specific_force
-        hit[start:stop] |= bool(struck or level)  # nose up with no impact: stalled on a slope, not on an obstacle
+        hit[start:stop] |= bool(
+            struck or level
+        )  # nose up with no impact: stalled on a slope, not on an obstacle
     if bumper is not None:
         hit |= np.asarray(bumper, bool)
     return hit
 
 
-def bumpiness_labels(imu_accel: np.ndarray, imu_vertical_rms: np.ndarray | None,
-                     settings: SensorLabelSettings) -> np.ndarray:
+def bumpiness_labels(
+    imu_accel: np.ndarray, imu_vertical_rms: np.ndarray | None, settings: SensorLabelSettings
+) -> np.ndarray:
     """Per-row bumpiness (float32 (T,), m/s^2): from the step's IMU window where known, else from the row samples."""
     dev = np.square(imu_accel[:, 2].astype(np.float64) - GRAVITY)
     pair = np.sqrt((dev + np.concatenate([dev[:1], dev[:-1]])) / 2.0)
@@ -98,8 +109,16 @@ def bumpiness_labels(imu_accel: np.ndarray, imu_vertical_rms: np.ndarray | None,
     return np.maximum(estimate, 0.0).astype(np.float32)
 
 
-def sensor_labels(timestamps, throttle, speed, imu_accel, imu_vertical_rms, positions,
-                  settings: SensorLabelSettings = SensorLabelSettings(), bumper=None) -> dict[str, np.ndarray]:
+def sensor_labels(
+    timestamps,
+    throttle,
+    speed,
+    imu_accel,
+    imu_vertical_rms,
+    positions,
+    settings: SensorLabelSettings = SensorLabelSettings(),
+    bumper=None,
+) -> dict[str, np.ndarray]:
     """collision uint8, bumpiness float32 and bumpy uint8 (T,) per row from the car's own sensors.
 
     timestamps (T,) s; throttle (T,) the command sent at each row; speed (T,) forward m/s;

@@ -20,7 +20,13 @@ MISSING_EVENT = -1  # contract sentinels of a row without that label (docs/datas
 MISSING_FLAG = 255  # collision, bumpy
 REQUIRED_DATASETS = ("images", "actions", "event", "collision", "bumpy", "pose", "speed")
 PART_PREFIX = "part_"
-PARTS_AGREE_ON = ("fingerprint", "seed", "world", "image_shape", "dt")  # what every part of one dataset shares
+PARTS_AGREE_ON = (
+    "fingerprint",
+    "seed",
+    "world",
+    "image_shape",
+    "dt",
+)  # what every part of one dataset shares
 
 
 class DataError(ValueError):
@@ -87,8 +93,11 @@ class DatasetInfo:
     def geometry(self) -> dict:
         """Image height and width (pixels) and horizontal field of view (deg, None if unknown) of this data."""
         fov = (self.camera() or {}).get("fov_h_deg")
-        return {"height": self.image_shape[0], "width": self.image_shape[1],
-                "fov_h_deg": None if fov is None else float(fov)}
+        return {
+            "height": self.image_shape[0],
+            "width": self.image_shape[1],
+            "fov_h_deg": None if fov is None else float(fov),
+        }
 
 
 def load_dataset(root: str | Path) -> DatasetInfo:
@@ -101,8 +110,10 @@ def load_dataset(root: str | Path) -> DatasetInfo:
     if not parts:
         return _load_one(root)
     if (root / "manifest.json").exists():
-        raise DataError(f"data_dir {root} holds both a manifest.json and parts ({parts[0][1].name}, ...); "
-                        "a dataset is one or the other")
+        raise DataError(
+            f"data_dir {root} holds both a manifest.json and parts ({parts[0][1].name}, ...); "
+            "a dataset is one or the other"
+        )
     return _load_parts(root, parts)
 
 
@@ -110,10 +121,12 @@ def part_dirs(root: Path) -> list[tuple[int, Path]]:
     """The part_<i> folders of `root` as (i, path), sorted by i; DataError for a part_ name without a number."""
     parts = []
     for path in root.glob(f"{PART_PREFIX}*"):
-        suffix = path.name[len(PART_PREFIX):]
+        suffix = path.name[len(PART_PREFIX) :]
         if not path.is_dir() or not suffix.isdigit():
-            raise DataError(f"{path} is not a part folder "
-                            f"(expected {PART_PREFIX}<index>/ as tools.collect shards=K writes)")
+            raise DataError(
+                f"{path} is not a part folder "
+                f"(expected {PART_PREFIX}<index>/ as tools.collect shards=K writes)"
+            )
         parts.append((int(suffix), path))
     return sorted(parts)
 
@@ -143,8 +156,10 @@ def _load_one(root: Path) -> DatasetInfo:
             raise DataError(f"{path}: images are {shape}, manifest.json says image_shape {list(image_shape)}")
         image_shape = image_shape or shape
         if episodes and _fov(episode.camera) != _fov(episodes[0].camera):
-            raise DataError(f"{path}: camera field of view {_fov(episode.camera)} deg differs from {episodes[0].path.name}'s "
-                            f"({_fov(episodes[0].camera)} deg); one data dir holds one camera")
+            raise DataError(
+                f"{path}: camera field of view {_fov(episode.camera)} deg differs from {episodes[0].path.name}'s "
+                f"({_fov(episodes[0].camera)} deg); one data dir holds one camera"
+            )
         episodes.append(episode)
     episodes.sort(key=lambda ep: ep.index)
     return DatasetInfo(root=root, manifest=manifest, episodes=tuple(episodes), image_shape=image_shape)
@@ -154,8 +169,10 @@ def _load_parts(root: Path, parts: list[tuple[int, Path]]) -> DatasetInfo:
     """The parts of one collection as one dataset: each complete, all agreeing, every episode once."""
     for i, path in parts:
         if not (path / "manifest.json").is_file() or not any((path / "shards").glob("episode_*.h5")):
-            raise DataError(f"{path} is incomplete: no manifest.json or no episodes yet; run or rerun its job "
-                            f"(tools.collect shard={i} shards=K) to finish it")
+            raise DataError(
+                f"{path} is incomplete: no manifest.json or no episodes yet; run or rerun its job "
+                f"(tools.collect shard={i} shards=K) to finish it"
+            )
     loaded = [(i, _load_one(path)) for i, path in parts]
     first = loaded[0][1]
     count = first.manifest.get("part", {}).get("count")
@@ -163,30 +180,44 @@ def _load_parts(root: Path, parts: list[tuple[int, Path]]) -> DatasetInfo:
     for i, info in loaded:
         part = info.manifest.get("part", {})
         if part.get("index") != i or part.get("count") != count or part.get("dataset_episodes") != total:
-            raise DataError(f"{info.root}: its manifest's part {part} does not match the folder name or "
-                            f"{first.root.name}'s (part {first.manifest.get('part')}); every part must come from "
-                            "one tools.collect shards=K")
+            raise DataError(
+                f"{info.root}: its manifest's part {part} does not match the folder name or "
+                f"{first.root.name}'s (part {first.manifest.get('part')}); every part must come from "
+                "one tools.collect shards=K"
+            )
         for key in PARTS_AGREE_ON:
             if info.manifest.get(key) != first.manifest.get(key):
-                raise DataError(f"{info.root} differs from {first.root} in {key} ({info.manifest.get(key)!r} vs "
-                                f"{first.manifest.get(key)!r}): the parts were collected with different configs "
-                                "or seeds")
+                raise DataError(
+                    f"{info.root} differs from {first.root} in {key} ({info.manifest.get(key)!r} vs "
+                    f"{first.manifest.get(key)!r}): the parts were collected with different configs "
+                    "or seeds"
+                )
         for ep in info.episodes:
             if ep.index % count != i:
-                raise DataError(f"{ep.path} holds episode {ep.index}, which belongs to {PART_PREFIX}{ep.index % count}")
+                raise DataError(
+                    f"{ep.path} holds episode {ep.index}, which belongs to {PART_PREFIX}{ep.index % count}"
+                )
         expected = len(range(i, total, count))
         if len(info.episodes) != expected or not info.manifest.get("complete"):
-            raise DataError(f"{info.root} is incomplete: {len(info.episodes)} of its {expected} episodes; rerun its "
-                            f"job (shard={i} shards={count}) to finish it, or use that part alone as data_dir")
+            raise DataError(
+                f"{info.root} is incomplete: {len(info.episodes)} of its {expected} episodes; rerun its "
+                f"job (shard={i} shards={count}) to finish it, or use that part alone as data_dir"
+            )
     missing = sorted(set(range(count)) - {i for i, _ in loaded})
     if missing:
-        raise DataError(f"data_dir {root}: {', '.join(f'{PART_PREFIX}{i}' for i in missing)} of {count} parts missing; "
-                        f"run their jobs (shard={missing[0]} shards={count} ...)")
+        raise DataError(
+            f"data_dir {root}: {', '.join(f'{PART_PREFIX}{i}' for i in missing)} of {count} parts missing; "
+            f"run their jobs (shard={missing[0]} shards={count} ...)"
+        )
     episodes = sorted((ep for _, info in loaded for ep in info.episodes), key=lambda ep: ep.index)
     if [ep.index for ep in episodes] != list(range(total)):
         raise DataError(f"data_dir {root}: the parts' episode indices are not 0..{total - 1} once each")
-    return DatasetInfo(root=root, manifest=merge_manifests([info.manifest for _, info in loaded]),
-                       episodes=tuple(episodes), image_shape=first.image_shape)
+    return DatasetInfo(
+        root=root,
+        manifest=merge_manifests([info.manifest for _, info in loaded]),
+        episodes=tuple(episodes),
+        image_shape=first.image_shape,
+    )
 
 
 def merge_manifests(manifests: list[dict]) -> dict:
@@ -197,8 +228,11 @@ def merge_manifests(manifests: list[dict]) -> dict:
         out: dict = {}
         for m in manifests:
             for name, value in m.get(key, {}).items():
-                out[name] = ({k: out.get(name, {}).get(k, 0) + v for k, v in value.items()} if isinstance(value, dict)
-                             else out.get(name, 0) + value)
+                out[name] = (
+                    {k: out.get(name, {}).get(k, 0) + v for k, v in value.items()}
+                    if isinstance(value, dict)
+                    else out.get(name, 0) + value
+                )
         return out
 
     versions = sorted({m.get("code_version", "") for m in manifests})
@@ -212,13 +246,24 @@ def merge_manifests(manifests: list[dict]) -> dict:
         "encounters": summed("encounters"),
         "frames_per_second": round(sum(m.get("frames_per_second", 0.0) for m in manifests), 2),
         **{key: first.get(key) for key in PARTS_AGREE_ON},
-        "world_seeds": dict(sorted(((k, v) for m in manifests for k, v in m.get("world_seeds", {}).items()),
-                                   key=lambda kv: int(kv[0]))),
+        "world_seeds": dict(
+            sorted(
+                ((k, v) for m in manifests for k, v in m.get("world_seeds", {}).items()),
+                key=lambda kv: int(kv[0]),
+            )
+        ),
         "code_version": ",".join(versions),
         "config": first.get("config", {}),
-        "parts": [{"index": m["part"]["index"], "episodes": m["episodes"], "samples": m["samples"],
-                   "frames_per_second": m.get("frames_per_second"), "code_version": m.get("code_version")}
-                  for m in manifests],
+        "parts": [
+            {
+                "index": m["part"]["index"],
+                "episodes": m["episodes"],
+                "samples": m["samples"],
+                "frames_per_second": m.get("frames_per_second"),
+                "code_version": m.get("code_version"),
+            }
+            for m in manifests
+        ],
     }
 
 
@@ -237,7 +282,9 @@ def _read_episode(path: Path) -> tuple[Episode, tuple[int, int, int]]:
             rows = f["images"].shape[0]
             shape = tuple(int(v) for v in f["images"].shape[1:])
             if len(shape) != 3 or shape[2] != 3 or f["images"].dtype != np.uint8:
-                raise DataError(f"{path}: images must be uint8 (T, H, W, 3), got {f['images'].dtype} {f['images'].shape}")
+                raise DataError(
+                    f"{path}: images must be uint8 (T, H, W, 3), got {f['images'].dtype} {f['images'].shape}"
+                )
             arrays = {name: f[name][()] for name in REQUIRED_DATASETS if name != "images"}
             index = int(f.attrs.get("episode_index", int(path.stem.split("_")[-1])))
             world_seed = int(f.attrs.get("world_seed", -1))
@@ -254,7 +301,9 @@ def _read_episode(path: Path) -> tuple[Episode, tuple[int, int, int]]:
         raise DataError(f"{path}: actions must be (T, 2) and pose (T, 5)")
     event = arrays["event"].astype(np.int64)
     if rows and (event.min() < MISSING_EVENT or event.max() >= len(EVENT_CLASSES)):
-        raise DataError(f"{path}: event labels outside 0..{len(EVENT_CLASSES) - 1} (or {MISSING_EVENT}: no label)")
+        raise DataError(
+            f"{path}: event labels outside 0..{len(EVENT_CLASSES) - 1} (or {MISSING_EVENT}: no label)"
+        )
     for name in ("collision", "bumpy"):
         if not np.isin(arrays[name], (0, 1, MISSING_FLAG)).all():
             raise DataError(f"{path}: {name} labels must be 0, 1 or {MISSING_FLAG} (no label)")

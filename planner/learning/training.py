@@ -31,16 +31,23 @@ from tqdm import tqdm
 
 from offroad_types import EVENT_CLASSES
 from planner.learning import distributed
-from planner.learning.distributed import RankBatches, Ranks
-from planner.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from planner.learning.data import WindowDataset, WindowSpec
-from planner.models.ensemble import Ensemble, Normalization
-from planner.learning.losses import HEADS, LossWeights, class_weights, ensemble_loss, per_sample_loss, positive_weight
+from planner.learning.distributed import RankBatches, Ranks
+from planner.learning.losses import (
+    HEADS,
+    LossWeights,
+    class_weights,
+    ensemble_loss,
+    per_sample_loss,
+    positive_weight,
+)
 from planner.learning.metrics import classification_report
-from planner.models.config import ModelConfig
 from planner.learning.shards import DataError, DatasetInfo, Episode, load_dataset
 from planner.learning.splits import bootstrap_counts, split_episodes
 from planner.learning.windows import make_window
+from planner.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from planner.models.config import ModelConfig
+from planner.models.ensemble import Ensemble, Normalization
 
 log = logging.getLogger(__name__)
 
@@ -86,8 +93,12 @@ class TrainSettings:
     progress: bool = True
     data_weights: tuple[float, ...] | None = None  # per data dir: a window's relative chance to be drawn
     init: str | None = None  # checkpoint to start from (fine-tuning)
-    init_normalization: str = "checkpoint"  # with init: keep the checkpoint's normalisation, or "data": this data's
-    resize_images: bool = False  # allow data dirs of different image sizes (all are resized to model.image_size)
+    init_normalization: str = (
+        "checkpoint"  # with init: keep the checkpoint's normalisation, or "data": this data's
+    )
+    resize_images: bool = (
+        False  # allow data dirs of different image sizes (all are resized to model.image_size)
+    )
 
     @property
     def data_dirs(self) -> tuple[str, ...]:
@@ -114,8 +125,10 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     out_dir = Path(out_dir)
     ranks = distributed.current()
     if settings.batch_size % ranks.world:
-        raise ValueError(f"batch_size must be a multiple of the number of processes ({ranks.world}), "
-                         f"got {settings.batch_size}")
+        raise ValueError(
+            f"batch_size must be a multiple of the number of processes ({ranks.world}), "
+            f"got {settings.batch_size}"
+        )
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(compute_threads(settings.threads, settings.num_workers, ranks.local_world))
     cfg = settings.model
@@ -128,11 +141,22 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     val_eps = [ep for info, split in zip(infos, splits) for ep in episodes_of(info, split["val"])]
     if not train_eps:
         raise DataError(f"{', '.join(map(str, dirs))}: the split leaves no training episodes")
-    base_spec = WindowSpec(horizon=cfg.horizon, strides=settings.strides, image_size=cfg.image_size, frames=cfg.frames,
-                           frame_gap=cfg.frame_gap_steps, seed=settings.seed, label_rule=settings.label_rule)
-    train_ds = WindowDataset(train_eps, WindowSpec(**{**base_spec.__dict__, "flip": settings.flip, "jitter": settings.jitter}))
+    base_spec = WindowSpec(
+        horizon=cfg.horizon,
+        strides=settings.strides,
+        image_size=cfg.image_size,
+        frames=cfg.frames,
+        frame_gap=cfg.frame_gap_steps,
+        seed=settings.seed,
+        label_rule=settings.label_rule,
+    )
+    train_ds = WindowDataset(
+        train_eps, WindowSpec(**{**base_spec.__dict__, "flip": settings.flip, "jitter": settings.jitter})
+    )
     val_ds = WindowDataset(val_eps, base_spec) if val_eps else None
-    dir_of = np.repeat(np.arange(len(dirs)), [len(split["train"]) for split in splits])  # training episode -> dir
+    dir_of = np.repeat(
+        np.arange(len(dirs)), [len(split["train"]) for split in splits]
+    )  # training episode -> dir
     window_weights = None if len(set(weights)) == 1 else np.asarray(weights)[dir_of[train_ds.index[:, 0]]]
 
     ckpt_path, state_path = out_dir / CHECKPOINT_NAME, out_dir / STATE_NAME
@@ -144,14 +168,18 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
         ensemble = initial_ensemble(settings, train_ds, stats)
         history, opt_state = [], None
     else:
-        ensemble = Ensemble(cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, stats))
+        ensemble = Ensemble(
+            cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, stats)
+        )
         history, opt_state = [], None
     optimizer = make_optimizer(ensemble, settings.lr, settings.weight_decay)
     if opt_state is not None:
         optimizer.load_state_dict(opt_state)
     start_epoch = len(history)
 
-    counts = torch.from_numpy(bootstrap_counts(len(train_eps), settings.ensemble_size, settings.seed, settings.bootstrap))
+    counts = torch.from_numpy(
+        bootstrap_counts(len(train_eps), settings.ensemble_size, settings.seed, settings.bootstrap)
+    )
     loss_args = {
         "event_weight": torch.from_numpy(class_weights(stats["event_counts"], settings.class_weighting)),
         "collision_pos_weight": positive_weight(stats["collision_rate"]),
@@ -165,8 +193,9 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     try:
         for epoch in range(start_epoch, settings.epochs):
             _set_lr(optimizer, settings.lr * 0.5 * (1 + math.cos(math.pi * epoch / settings.epochs)))
-            train_stats = _train_epoch(ensemble, optimizer, train_ds, counts, loss_args, settings, epoch, ranks,
-                                       window_weights)
+            train_stats = _train_epoch(
+                ensemble, optimizer, train_ds, counts, loss_args, settings, epoch, ranks, window_weights
+            )
             record = {"epoch": epoch + 1, **{f"train/{k}": v for k, v in train_stats.items()}}
             history.append(record)
             if not ranks.main:
@@ -177,9 +206,15 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
                 if key != "epoch":
                     writer.add_scalar(key, value, epoch + 1)
             writer.flush()
-            log.info("epoch %d/%d: %s", epoch + 1, settings.epochs,
-                     ", ".join(f"{k}={v:.4g}" for k, v in record.items() if k != "epoch"))
-            torch.save({"epoch": epoch + 1, "optimizer": optimizer.state_dict()}, state_path.with_suffix(".tmp"))
+            log.info(
+                "epoch %d/%d: %s",
+                epoch + 1,
+                settings.epochs,
+                ", ".join(f"{k}={v:.4g}" for k, v in record.items() if k != "epoch"),
+            )
+            torch.save(
+                {"epoch": epoch + 1, "optimizer": optimizer.state_dict()}, state_path.with_suffix(".tmp")
+            )
             os.replace(state_path.with_suffix(".tmp"), state_path)
             save_checkpoint(ckpt_path, ensemble, {**provenance, "epoch": epoch + 1, "history": history})
             score = [h.get("val/total", h["train/total"]) for h in history]
@@ -223,13 +258,19 @@ def dir_weights(data_weights: tuple[float, ...] | None, count: int) -> list[floa
 def check_geometry(dirs: tuple[str, ...], infos: list[DatasetInfo], resize_images: bool) -> None:
     """Refuse data dirs of different fields of view (always) or image sizes (unless resize_images), naming each."""
     geometry = [info.geometry() for info in infos]
-    listed = "; ".join(f"{d}: {g['width']}x{g['height']} px, fov_h_deg {g['fov_h_deg']}" for d, g in zip(dirs, geometry))
+    listed = "; ".join(
+        f"{d}: {g['width']}x{g['height']} px, fov_h_deg {g['fov_h_deg']}" for d, g in zip(dirs, geometry)
+    )
     if len({g["fov_h_deg"] for g in geometry if g["fov_h_deg"] is not None}) > 1:
-        raise DataError(f"data_dir mixes camera fields of view ({listed}); a model learns one camera's view, "
-                        "so train on data of one field of view (resize_images does not change it)")
+        raise DataError(
+            f"data_dir mixes camera fields of view ({listed}); a model learns one camera's view, "
+            "so train on data of one field of view (resize_images does not change it)"
+        )
     if len({(g["height"], g["width"]) for g in geometry}) > 1 and not resize_images:
-        raise DataError(f"data_dir mixes image sizes ({listed}); pass resize_images=true to resize every image "
-                        "to the model's image_size")
+        raise DataError(
+            f"data_dir mixes image sizes ({listed}); pass resize_images=true to resize every image "
+            "to the model's image_size"
+        )
 
 
 def file_fingerprint(path: str | Path) -> str:
@@ -242,21 +283,44 @@ def trained_data(saved: dict) -> list[dict]:
     `data_dirs` was recorded)."""
     if "data_dirs" in saved:
         return list(saved["data_dirs"])
-    return [{"path": saved.get("data_dir"), "fingerprint": saved.get("data"), "split": saved.get("split"), "weight": 1.0}]
+    return [
+        {
+            "path": saved.get("data_dir"),
+            "fingerprint": saved.get("data"),
+            "split": saved.get("split"),
+            "weight": 1.0,
+        }
+    ]
 
 
-def _provenance(settings: TrainSettings, dirs: tuple[str, ...], infos: list[DatasetInfo], splits: list[dict],
-                weights: list[float]) -> dict:
+def _provenance(
+    settings: TrainSettings,
+    dirs: tuple[str, ...],
+    infos: list[DatasetInfo],
+    splits: list[dict],
+    weights: list[float],
+) -> dict:
     """What a checkpoint records about its data and training, checked again on resume.
 
     `data_dirs` lists every dir; `data_dir`, `data` and `split` are the first dir's (what readers of one dir use).
     """
-    entries = [{"path": str(Path(d).resolve()), "fingerprint": info.fingerprint(), "geometry": info.geometry(),
-                "split": split, "weight": weight} for d, info, split, weight in zip(dirs, infos, splits, weights)]
+    entries = [
+        {
+            "path": str(Path(d).resolve()),
+            "fingerprint": info.fingerprint(),
+            "geometry": info.geometry(),
+            "split": split,
+            "weight": weight,
+        }
+        for d, info, split, weight in zip(dirs, infos, splits, weights)
+    ]
     init = None
     if settings.init:
-        init = {"path": str(Path(settings.init).resolve()), "sha256": file_fingerprint(settings.init),
-                "normalization": settings.init_normalization}
+        init = {
+            "path": str(Path(settings.init).resolve()),
+            "sha256": file_fingerprint(settings.init),
+            "normalization": settings.init_normalization,
+        }
     return {
         "data_dir": entries[0]["path"],
         "data": entries[0]["fingerprint"],
@@ -275,33 +339,45 @@ def _provenance(settings: TrainSettings, dirs: tuple[str, ...], infos: list[Data
 
 def _same_run_keys(info: dict) -> dict:
     """The parts of a checkpoint's info that must match for a resume: each dir's data, split and weight, and the rest."""
-    data = [{k: entry.get(k, 1.0 if k == "weight" else None) for k in ("fingerprint", "split", "weight")}
-            for entry in trained_data(info)]
+    data = [
+        {k: entry.get(k, 1.0 if k == "weight" else None) for k in ("fingerprint", "split", "weight")}
+        for entry in trained_data(info)
+    ]
     return {"data": data, **{k: info.get(k) for k in ("strides", "label_rule", "seed", "bootstrap", "init")}}
 
 
 def initial_ensemble(settings: TrainSettings, dataset: WindowDataset, stats: dict) -> Ensemble:
     """The ensemble of `settings.init` to fine-tune: same model config, ensemble size and horizon, or CheckpointError."""
     if settings.init_normalization not in INIT_NORMALIZATIONS:
-        raise ValueError(f"init_normalization must be one of {list(INIT_NORMALIZATIONS)}, got {settings.init_normalization!r}")
+        raise ValueError(
+            f"init_normalization must be one of {list(INIT_NORMALIZATIONS)}, got {settings.init_normalization!r}"
+        )
     if not Path(settings.init).is_file():
         raise CheckpointError(f"init={settings.init} does not exist or is not a file")
     loaded, _ = load_checkpoint(settings.init, expect_config=settings.model)
     if loaded.size != settings.ensemble_size:
-        raise CheckpointError(f"init={settings.init} has {loaded.size} members, the config asks for "
-                              f"ensemble.size={settings.ensemble_size}")
+        raise CheckpointError(
+            f"init={settings.init} has {loaded.size} members, the config asks for "
+            f"ensemble.size={settings.ensemble_size}"
+        )
     if settings.init_normalization == "checkpoint":
         return loaded
-    ensemble = Ensemble(settings.model, settings.ensemble_size, settings.seed, compute_normalization(dataset, stats))
+    ensemble = Ensemble(
+        settings.model, settings.ensemble_size, settings.seed, compute_normalization(dataset, stats)
+    )
     ensemble.load_stacked_state(loaded.stacked_state())
     return ensemble
 
 
-def _resume(ckpt_path: Path, state_path: Path, settings: TrainSettings, provenance: dict) -> tuple[Ensemble, list, dict]:
+def _resume(
+    ckpt_path: Path, state_path: Path, settings: TrainSettings, provenance: dict
+) -> tuple[Ensemble, list, dict]:
     """Load the last checkpoint and optimizer state; refuse if they belong to another run."""
     ensemble, saved = load_checkpoint(ckpt_path, expect_config=settings.model)
     if ensemble.size != settings.ensemble_size:
-        raise CheckpointError(f"{ckpt_path} has {ensemble.size} members, the config asks for {settings.ensemble_size}")
+        raise CheckpointError(
+            f"{ckpt_path} has {ensemble.size} members, the config asks for {settings.ensemble_size}"
+        )
     ours, theirs = _same_run_keys(provenance), _same_run_keys(saved)
     for key, value in ours.items():
         if theirs[key] != value:
@@ -310,7 +386,9 @@ def _resume(ckpt_path: Path, state_path: Path, settings: TrainSettings, provenan
                 "use a new output dir (hydra.run.dir=...) to start a fresh run"
             )
     if not state_path.exists():
-        raise CheckpointError(f"{ckpt_path} exists but {state_path} (optimizer state) is missing; cannot resume")
+        raise CheckpointError(
+            f"{ckpt_path} exists but {state_path} (optimizer state) is missing; cannot resume"
+        )
     state = torch.load(state_path, map_location="cpu", weights_only=True)
     if state.get("epoch") != saved.get("epoch"):
         raise CheckpointError(
@@ -332,7 +410,9 @@ def window_statistics(dataset: WindowDataset, max_windows: int = 4000) -> dict:
     for i in picks:
         pos, start, count = (int(v) for v in dataset.index[i])
         for k in spec.strides[:count]:
-            windows.append(make_window(dataset.episodes[pos], start, k, spec.horizon, spec.strides[-1], spec.label_rule))
+            windows.append(
+                make_window(dataset.episodes[pos], start, k, spec.horizon, spec.strides[-1], spec.label_rule)
+            )
     disp = np.stack([w["displacement"] for w in windows])
     events = np.concatenate([w["event"] for w in windows])
     return {
@@ -352,17 +432,23 @@ def _labelled_rate(targets: list[np.ndarray]) -> float:
 def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int = 256) -> Normalization:
     """Image channel mean/std from evenly spaced unaugmented frames; displacement scale = per-step RMS (floor 5 cm)."""
     spec = dataset.spec
-    plain = WindowDataset(dataset.episodes, WindowSpec(spec.horizon, spec.strides, spec.image_size, seed=spec.seed,
-                                                       label_rule=spec.label_rule))
+    plain = WindowDataset(
+        dataset.episodes,
+        WindowSpec(spec.horizon, spec.strides, spec.image_size, seed=spec.seed, label_rule=spec.label_rule),
+    )
     picks = np.linspace(0, len(plain) - 1, min(max_images, len(plain))).astype(int)
-    images = torch.stack([plain[int(i)]["image"] for i in picks])  # current frames only: stats are per colour channel
+    images = torch.stack(
+        [plain[int(i)]["image"] for i in picks]
+    )  # current frames only: stats are per colour channel
     mean = images.mean((0, 2, 3))
     std = images.std((0, 2, 3)).clamp_min(0.02)
     scale = torch.from_numpy(stats["disp_rms"].clip(min=0.05).astype(np.float32))
     return Normalization(tuple(mean.tolist()), tuple(std.tolist()), scale)
 
 
-_TORCH_CACHE: list[tempfile.TemporaryDirectory] = []  # torch's inductor cache of this process, removed at exit
+_TORCH_CACHE: list[
+    tempfile.TemporaryDirectory
+] = []  # torch's inductor cache of this process, removed at exit
 
 
 def use_private_inductor_cache() -> None:
@@ -387,8 +473,13 @@ def _set_lr(optimizer: torch.optim.Optimizer, lr: float) -> None:
         group["lr"] = lr
 
 
-def _loader(dataset: WindowDataset, settings: TrainSettings, generator: torch.Generator | None,
-            ranks: Ranks = Ranks(), window_weights: np.ndarray | None = None) -> DataLoader:
+def _loader(
+    dataset: WindowDataset,
+    settings: TrainSettings,
+    generator: torch.Generator | None,
+    ranks: Ranks = Ranks(),
+    window_weights: np.ndarray | None = None,
+) -> DataLoader:
     """In order (validation), or shuffled by `generator` with each batch cut to this rank's share (training);
     with `window_weights`, windows are drawn with replacement in proportion to them."""
     if generator is None:
@@ -396,10 +487,14 @@ def _loader(dataset: WindowDataset, settings: TrainSettings, generator: torch.Ge
     if window_weights is None:
         sampler = RandomSampler(dataset, num_samples=settings.samples_per_epoch, generator=generator)
     else:
-        sampler = WeightedRandomSampler(window_weights.tolist(), settings.samples_per_epoch or len(dataset),
-                                        generator=generator)
-    return DataLoader(dataset, batch_sampler=RankBatches(sampler, settings.batch_size, ranks),
-                      num_workers=settings.num_workers)
+        sampler = WeightedRandomSampler(
+            window_weights.tolist(), settings.samples_per_epoch or len(dataset), generator=generator
+        )
+    return DataLoader(
+        dataset,
+        batch_sampler=RankBatches(sampler, settings.batch_size, ranks),
+        num_workers=settings.num_workers,
+    )
 
 
 def clip_per_member(ensemble: Ensemble, max_norm: float) -> None:
@@ -412,8 +507,13 @@ def clip_per_member(ensemble: Ensemble, max_norm: float) -> None:
 
 
 def train_step(
-    ensemble: Ensemble, optimizer: torch.optim.Optimizer, batch: dict, sample_weights: torch.Tensor, loss_args: dict,
-    grad_clip: float, ranks: Ranks = Ranks(),
+    ensemble: Ensemble,
+    optimizer: torch.optim.Optimizer,
+    batch: dict,
+    sample_weights: torch.Tensor,
+    loss_args: dict,
+    grad_clip: float,
+    ranks: Ranks = Ranks(),
 ) -> dict[str, float]:
     """One optimisation step of all members on a shared batch (this rank's share of it); returns the mean loss terms."""
     raw = ensemble(batch["image"], batch["actions"], batch["speed"])
@@ -433,8 +533,15 @@ def train_step(
 
 
 def _train_epoch(
-    ensemble: Ensemble, optimizer: torch.optim.Optimizer, dataset: WindowDataset, counts: torch.Tensor, loss_args: dict,
-    settings: TrainSettings, epoch: int, ranks: Ranks, window_weights: np.ndarray | None = None,
+    ensemble: Ensemble,
+    optimizer: torch.optim.Optimizer,
+    dataset: WindowDataset,
+    counts: torch.Tensor,
+    loss_args: dict,
+    settings: TrainSettings,
+    epoch: int,
+    ranks: Ranks,
+    window_weights: np.ndarray | None = None,
 ) -> dict[str, float]:
     """One pass over the training windows (or `samples_per_epoch` of them), this rank's share of each batch."""
     ensemble.train()
@@ -443,10 +550,16 @@ def _train_epoch(
     generator = torch.Generator().manual_seed(settings.seed * 104729 + epoch)
     sums: dict[str, float] = {}
     batches = 0
-    bar = tqdm(_loader(dataset, settings, generator, ranks, window_weights), desc=f"epoch {epoch + 1}/{settings.epochs}",
-               disable=not settings.progress or not ranks.main, leave=False)
+    bar = tqdm(
+        _loader(dataset, settings, generator, ranks, window_weights),
+        desc=f"epoch {epoch + 1}/{settings.epochs}",
+        disable=not settings.progress or not ranks.main,
+        leave=False,
+    )
     for batch in bar:
-        parts = train_step(ensemble, optimizer, batch, counts[:, batch["episode"]], loss_args, settings.grad_clip, ranks)
+        parts = train_step(
+            ensemble, optimizer, batch, counts[:, batch["episode"]], loss_args, settings.grad_clip, ranks
+        )
         for k, v in parts.items():
             sums[k] = sums.get(k, 0.0) + v
         batches += 1
@@ -455,7 +568,9 @@ def _train_epoch(
 
 
 @torch.no_grad()
-def evaluate_loss(ensemble: Ensemble, dataset: WindowDataset, loss_args: dict, settings: TrainSettings) -> dict[str, float]:
+def evaluate_loss(
+    ensemble: Ensemble, dataset: WindowDataset, loss_args: dict, settings: TrainSettings
+) -> dict[str, float]:
     """Validation: mean loss terms over members and labelled steps (no bootstrap weights) and step-0 event metrics
     (over the windows whose step 0 has an event label; left out when none has)."""
     ensemble.eval()

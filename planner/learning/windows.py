@@ -57,8 +57,14 @@ def valid_strides(episode: Episode, horizon: int, strides: tuple[int, ...]) -> t
     return starts[keep], np.asarray(count)[keep]
 
 
-def make_window(episode: Episode, start: int, stride: int, horizon: int, max_stride: int,
-                label_rule: str = "stride_priority") -> dict[str, np.ndarray]:
+def make_window(
+    episode: Episode,
+    start: int,
+    stride: int,
+    horizon: int,
+    max_stride: int,
+    label_rule: str = "stride_priority",
+) -> dict[str, np.ndarray]:
     """Actions (H, 2) and targets of the window at `start` with `stride` (see module doc).
 
     The throttle feature is the mean throttle times stride / max_stride, so throttle 1 at
@@ -81,9 +87,11 @@ def make_window(episode: Episode, start: int, stride: int, horizon: int, max_str
         "actions": actions.astype(np.float32),
         "speed": np.asarray(episode.speed[start] * stride / max_stride, dtype=np.float32),
         "event_now": np.asarray(episode.event[start], dtype=np.int64),  # label-persistence reference only
-        "event": np.where((episode.event[rows] == MISSING_EVENT).any(axis=1), MISSING_EVENT,
-                          stride_events(episode.event[rows]) if label_rule == "stride_priority"
-                          else episode.event[target]).astype(np.int64),
+        "event": np.where(
+            (episode.event[rows] == MISSING_EVENT).any(axis=1),
+            MISSING_EVENT,
+            stride_events(episode.event[rows]) if label_rule == "stride_priority" else episode.event[target],
+        ).astype(np.int64),
         "collision": _flag_target(episode.collision[rows]),
         "bumpy": _flag_target(episode.bumpy[rows]),
         "displacement": displacement.astype(np.float32),

@@ -41,7 +41,9 @@ class Calibration:
     bumpy_scale: torch.Tensor  # (H,) > 0
     bumpy_bias: torch.Tensor  # (H,)
     quantiles: dict = field(default_factory=dict)  # mode -> {"levels": [...], term: [[q per level] per step]}
-    fitted_on: dict = field(default_factory=dict)  # data (relative path, fingerprint, split, episodes), command, metrics
+    fitted_on: dict = field(
+        default_factory=dict
+    )  # data (relative path, fingerprint, split, episodes), command, metrics
 
     def __post_init__(self) -> None:
         """Keep 1 / T as a (H, 1) column: the per-call work is then three fused ops."""
@@ -53,7 +55,7 @@ class Calibration:
         return int(self.event_temperature.shape[0])
 
     @classmethod
-    def identity(cls, horizon: int) -> "Calibration":
+    def identity(cls, horizon: int) -> Calibration:
         """The map that changes nothing (T = 1, a = 1, b = 0 at every step)."""
         one, zero = torch.ones(horizon), torch.zeros(horizon)
         return cls(one.clone(), one.clone(), zero.clone(), one.clone(), zero.clone())
@@ -61,7 +63,13 @@ class Calibration:
     def apply(self, raw: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Raw member outputs (M, N, H, ...) with calibrated event, collision and bumpiness logits."""
         z = raw["collision_logit"]
-        params = (self._inverse_temperature, self.collision_scale, self.collision_bias, self.bumpy_scale, self.bumpy_bias)
+        params = (
+            self._inverse_temperature,
+            self.collision_scale,
+            self.collision_bias,
+            self.bumpy_scale,
+            self.bumpy_bias,
+        )
         if z.device != params[0].device or z.dtype != params[0].dtype:
             params = tuple(p.to(device=z.device, dtype=z.dtype) for p in params)
         inverse_t, c_scale, c_bias, b_scale, b_bias = params
@@ -79,12 +87,16 @@ class Calibration:
 
     def to_dict(self) -> dict:
         """Plain tensors, lists and strings: what the checkpoint stores (torch.load(weights_only=True) reads it)."""
-        return {"format": FORMAT, "version": VERSION,
-                **{name: getattr(self, name).detach().float().cpu().clone() for name in PARAMETERS},
-                "quantiles": copy.deepcopy(self.quantiles), "fitted_on": copy.deepcopy(self.fitted_on)}
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            **{name: getattr(self, name).detach().float().cpu().clone() for name in PARAMETERS},
+            "quantiles": copy.deepcopy(self.quantiles),
+            "fitted_on": copy.deepcopy(self.fitted_on),
+        }
 
     @classmethod
-    def from_dict(cls, record: dict, horizon: int) -> "Calibration":
+    def from_dict(cls, record: dict, horizon: int) -> Calibration:
         """Read a stored record; CalibrationError naming what differs from a model of `horizon` steps."""
         if not isinstance(record, dict) or record.get("format") != FORMAT:
             raise CalibrationError(f"the calibration record is not an {FORMAT} record")
@@ -92,12 +104,16 @@ class Calibration:
             raise CalibrationError(f"calibration version {record.get('version')}, this code reads {VERSION}")
         missing = [name for name in PARAMETERS if name not in record]
         if missing:
-            raise CalibrationError(f"the calibration lacks {missing} (it calibrates the event, collision and bumpiness heads)")
+            raise CalibrationError(
+                f"the calibration lacks {missing} (it calibrates the event, collision and bumpiness heads)"
+            )
         for name in PARAMETERS:
             value = record[name]
             if not isinstance(value, torch.Tensor) or tuple(value.shape) != (horizon,):
                 shape = tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__
-                raise CalibrationError(f"calibration {name} has shape {shape}, the model's horizon needs ({horizon},)")
+                raise CalibrationError(
+                    f"calibration {name} has shape {shape}, the model's horizon needs ({horizon},)"
+                )
             if not torch.isfinite(value).all():
                 raise CalibrationError(f"calibration {name} holds non-finite values")
         for name in ("event_temperature", "collision_scale", "bumpy_scale"):
@@ -106,8 +122,11 @@ class Calibration:
         quantiles = record.get("quantiles", {})
         for mode, table in quantiles.items():
             check_quantiles(table, horizon, mode)
-        return cls(*(record[name].float().clone() for name in PARAMETERS), quantiles=copy.deepcopy(quantiles),
-                   fitted_on=copy.deepcopy(record.get("fitted_on", {})))
+        return cls(
+            *(record[name].float().clone() for name in PARAMETERS),
+            quantiles=copy.deepcopy(quantiles),
+            fitted_on=copy.deepcopy(record.get("fitted_on", {})),
+        )
 
 
 def check_quantiles(table: dict, horizon: int, mode: str) -> None:
@@ -118,8 +137,10 @@ def check_quantiles(table: dict, horizon: int, mode: str) -> None:
     for term in (*UNCERTAINTY_TERMS, SUM_TERM):
         rows = table.get(term)
         if not isinstance(rows, list) or len(rows) != horizon or any(len(r) != len(levels) for r in rows):
-            raise CalibrationError(f"calibration quantiles ({mode}) of {term} must be {horizon} steps x "
-                                   f"{len(levels)} levels, the model's horizon")
+            raise CalibrationError(
+                f"calibration quantiles ({mode}) of {term} must be {horizon} steps x "
+                f"{len(levels)} levels, the model's horizon"
+            )
 
 
 def quantile_table(uncertainty: dict[str, np.ndarray], levels: tuple[float, ...] = QUANTILE_LEVELS) -> dict:
@@ -137,7 +158,9 @@ def _logmeanexp(x: torch.Tensor, dim: int = 0) -> torch.Tensor:
     return torch.logsumexp(x, dim) - np.log(x.shape[dim])
 
 
-def binary_nll(logits: torch.Tensor, target: torch.Tensor, log_scale: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+def binary_nll(
+    logits: torch.Tensor, target: torch.Tensor, log_scale: torch.Tensor, bias: torch.Tensor
+) -> torch.Tensor:
     """Sum over steps of the mean NLL of the ensemble-mean probability sigmoid(a z + b) (labelled terms only).
 
     logits (M, N, H); target (N, H) in {0, 1} or NaN (no label).
@@ -166,8 +189,14 @@ def event_nll(logits: torch.Tensor, target: torch.Tensor, log_temperature: torch
 
 def _minimise(loss_fn, params: list[torch.Tensor], max_iter: int) -> None:
     """L-BFGS (strong Wolfe) on `params` in place, with a small pull toward 0 (the identity map)."""
-    optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=max_iter, line_search_fn="strong_wolfe",
-                                  tolerance_grad=1e-9, tolerance_change=1e-12)
+    optimizer = torch.optim.LBFGS(
+        params,
+        lr=1.0,
+        max_iter=max_iter,
+        line_search_fn="strong_wolfe",
+        tolerance_grad=1e-9,
+        tolerance_change=1e-12,
+    )
 
     def closure() -> torch.Tensor:
         optimizer.zero_grad()
@@ -178,7 +207,9 @@ def _minimise(loss_fn, params: list[torch.Tensor], max_iter: int) -> None:
     optimizer.step(closure)
 
 
-def fit_calibration(raw: dict[str, torch.Tensor], targets: dict[str, torch.Tensor], max_iter: int = 200) -> Calibration:
+def fit_calibration(
+    raw: dict[str, torch.Tensor], targets: dict[str, torch.Tensor], max_iter: int = 200
+) -> Calibration:
     """Fit the per-step maps to member logits `raw` (event_logits (M,N,H,C), collision_logit and bumpy_logit
     (M,N,H)) and `targets` (event (N,H) int, -1 unlabelled; collision and bumpy (N,H) float, NaN unlabelled).
 

@@ -19,8 +19,8 @@ import torch
 
 from offroad_types import EVENT_CLASSES
 from planner.models.calibration import Calibration, CalibrationError
-from planner.models.ensemble import Ensemble, Normalization
 from planner.models.config import ModelConfig
+from planner.models.ensemble import Ensemble, Normalization
 
 FORMAT = "offroad-ensemble"
 VERSION = 1
@@ -63,28 +63,43 @@ def read_checkpoint(path: str | Path) -> dict:
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
     if path.stat().st_size == 0:
-        raise CheckpointError(f"checkpoint {path} cannot be read safely: it is empty (0 bytes); was it copied or written completely?")
+        raise CheckpointError(
+            f"checkpoint {path} cannot be read safely: it is empty (0 bytes); was it copied or written completely?"
+        )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt or foreign files
         if not zipfile.is_zipfile(path):
-            raise CheckpointError(f"checkpoint {path} cannot be read safely: it is not a file torch.save wrote "
-                                  "(no zip archive inside); give a tools.train ensemble.pt") from exc
-        raise CheckpointError(f"checkpoint {path} cannot be read safely: {type(exc).__name__}: {exc}") from exc
+            raise CheckpointError(
+                f"checkpoint {path} cannot be read safely: it is not a file torch.save wrote "
+                "(no zip archive inside); give a tools.train ensemble.pt"
+            ) from exc
+        raise CheckpointError(
+            f"checkpoint {path} cannot be read safely: {type(exc).__name__}: {exc}"
+        ) from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an {FORMAT} checkpoint")
     if payload.get("version") != VERSION:
-        raise CheckpointError(f"{path} has checkpoint version {payload.get('version')}, this code reads {VERSION}")
-    missing = [k for k in ("model_config", "ensemble_size", "classes", "normalization", "weights", "info") if k not in payload]
+        raise CheckpointError(
+            f"{path} has checkpoint version {payload.get('version')}, this code reads {VERSION}"
+        )
+    missing = [
+        k
+        for k in ("model_config", "ensemble_size", "classes", "normalization", "weights", "info")
+        if k not in payload
+    ]
     if missing:
         raise CheckpointError(f"{path} lacks {missing}")
     if list(payload["classes"]) != list(EVENT_CLASSES):
-        raise CheckpointError(f"{path} was trained for classes {payload['classes']}, this code uses {list(EVENT_CLASSES)}")
+        raise CheckpointError(
+            f"{path} was trained for classes {payload['classes']}, this code uses {list(EVENT_CLASSES)}"
+        )
     return payload
 
 
-def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None,
-                    calibrated: bool = False) -> tuple[Ensemble, dict]:
+def load_checkpoint(
+    path: str | Path, expect_config: ModelConfig | None = None, calibrated: bool = False
+) -> tuple[Ensemble, dict]:
     """Rebuild the ensemble from `path`; with `expect_config`, refuse a checkpoint of another config.
 
     The checkpoint's calibration record (if any) is attached as `ensemble.calibration` (with its
@@ -98,7 +113,9 @@ def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None,
         raise CheckpointError(f"{path}: invalid model config: {exc}") from exc
     if expect_config is not None and cfg != expect_config:
         diff = {
-            k: (v, expect_config.to_dict()[k]) for k, v in cfg.to_dict().items() if expect_config.to_dict()[k] != v
+            k: (v, expect_config.to_dict()[k])
+            for k, v in cfg.to_dict().items()
+            if expect_config.to_dict()[k] != v
         }
         raise CheckpointError(f"{path} holds a model of another config (checkpoint vs requested: {diff})")
     norm = payload["normalization"]
@@ -121,13 +138,18 @@ def load_checkpoint(path: str | Path, expect_config: ModelConfig | None = None,
         )
     bad = [n for n in expected if expected[n] != got[n]]
     if bad:
-        raise CheckpointError(f"{path}: weight shapes differ from the model config, e.g. {bad[0]}: {got[bad[0]]} vs {expected[bad[0]]}")
+        raise CheckpointError(
+            f"{path}: weight shapes differ from the model config, e.g. {bad[0]}: {got[bad[0]]} vs {expected[bad[0]]}"
+        )
     ensemble.load_stacked_state(payload["weights"])
     ensemble.set_calibration(read_calibration(path, payload, cfg.horizon), apply=calibrated)
     if calibrated and ensemble.calibration is None and str(path) not in _WARNED_UNCALIBRATED:
         _WARNED_UNCALIBRATED.add(str(path))
-        warnings.warn(f"{path} has no calibration record: its probabilities are uncalibrated "
-                      "(fit one: python -m tools.evaluate_model checkpoint=... calibrate=true)", stacklevel=2)
+        warnings.warn(
+            f"{path} has no calibration record: its probabilities are uncalibrated "
+            "(fit one: python -m tools.evaluate_model checkpoint=... calibrate=true)",
+            stacklevel=2,
+        )
     return ensemble.eval(), payload["info"]
 
 
@@ -151,9 +173,13 @@ def camera_differences(trained: Mapping | None, camera: Mapping | None) -> dict[
     """
     if not trained or not camera:
         return {}
-    return {key: (trained[key], camera[key]) for key in CAMERA_GEOMETRY
-            if trained.get(key) is not None and camera.get(key) is not None
-            and not math.isclose(float(trained[key]), float(camera[key]), abs_tol=1e-9)}
+    return {
+        key: (trained[key], camera[key])
+        for key in CAMERA_GEOMETRY
+        if trained.get(key) is not None
+        and camera.get(key) is not None
+        and not math.isclose(float(trained[key]), float(camera[key]), abs_tol=1e-9)
+    }
 
 
 def check_camera(trained: Mapping | None, camera: Mapping | None, source: str) -> None:
@@ -161,5 +187,7 @@ def check_camera(trained: Mapping | None, camera: Mapping | None, source: str) -
     diff = camera_differences(trained, camera)
     if diff:
         hint = " ".join(f"sensors.camera.{k}={v[0]}" for k, v in diff.items())
-        raise CheckpointError(f"the checkpoint was trained on images of another camera than {source} "
-                              f"(trained vs given: {diff}); use the same camera ({hint})")
+        raise CheckpointError(
+            f"the checkpoint was trained on images of another camera than {source} "
+            f"(trained vs given: {diff}); use the same camera ({hint})"
+        )

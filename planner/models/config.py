@@ -15,7 +15,9 @@ class ModelConfig:
     horizon: int = 20
     image_size: tuple[int, int] = (48, 80)
     conv_channels: tuple[int, ...] = (16, 32, 48, 64)
-    conv_depth: int = 0  # residual 3x3 stride-1 convs after each strided one: a deeper image path, few weights
+    conv_depth: int = (
+        0  # residual 3x3 stride-1 convs after each strided one: a deeper image path, few weights
+    )
     embed_dim: int = 32
     state_tokens: int = 1  # the image enters the transformer as this many tokens of embed_dim
     frames: int = 1  # 2 = the encoder also sees an earlier frame: motion, and the ground now under the car
@@ -41,7 +43,9 @@ class ModelConfig:
         if self.kind == "transformer" and self.embed_dim % self.num_heads:
             raise ValueError(f"embed_dim {self.embed_dim} is not divisible by num_heads {self.num_heads}")
         if self.frames not in (1, 2):
-            raise ValueError(f"frames must be 1 (current image) or 2 (plus the previous step's), got {self.frames}")
+            raise ValueError(
+                f"frames must be 1 (current image) or 2 (plus the previous step's), got {self.frames}"
+            )
         if self.frame_gap_steps < 1:
             raise ValueError(f"frame_gap_steps must be >= 1, got {self.frame_gap_steps}")
         if self.speed_scale <= 0:
@@ -61,7 +65,7 @@ class ModelConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ModelConfig":
+    def from_dict(cls, data: dict) -> ModelConfig:
         """Build from a dict such as `to_dict()` output or a Hydra `model` node plus `horizon`."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)

@@ -22,11 +22,10 @@ import torch.nn as nn
 from torch.func import stack_module_state
 
 from planner.models.calibration import Calibration
-from planner.models.images import to_model_input
 from planner.models.config import ModelConfig
+from planner.models.images import to_model_input
 from planner.models.members import Member
 from planner.models.uncertainty import bernoulli_mi, bhattacharyya_paide, categorical_mi, kl_paide
-
 
 # glibc mallopt parameters: serve allocations up to 32 MiB (glibc's largest) from the heap, and keep
 # up to 256 MiB of freed heap instead of handing it back to the kernel
@@ -48,8 +47,10 @@ def keep_freed_memory() -> bool:
         if sys.platform.startswith("linux"):
             try:
                 libc = ctypes.CDLL("libc.so.6")
-                _memory_kept = bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
-                                    and libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+                _memory_kept = bool(
+                    libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+                    and libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+                )
             except (OSError, AttributeError):  # not glibc (musl, another libc): its allocator as it is
                 pass
     return _memory_kept
@@ -72,7 +73,11 @@ class Normalization:
     def to_dict(self, horizon: int) -> dict:
         """Plain dict for the checkpoint."""
         scale = self.disp_scale if self.disp_scale is not None else torch.ones(horizon, 2)
-        return {"image_mean": list(self.image_mean), "image_std": list(self.image_std), "disp_scale": scale.float()}
+        return {
+            "image_mean": list(self.image_mean),
+            "image_std": list(self.image_std),
+            "disp_scale": scale.float(),
+        }
 
 
 @dataclass
@@ -99,7 +104,9 @@ class Prediction:
     def uncertainty(self, terms: tuple[str, ...] | list[str] | None = None) -> dict[str, torch.Tensor]:
         """Epistemic uncertainty per sequence and step (N, H), in nats: every term of UNCERTAINTY_TERMS,
         or only the named `terms` (a planner computes just those it weighs)."""
-        return {name: UNCERTAINTY_TERMS[name](self) for name in (UNCERTAINTY_TERMS if terms is None else terms)}
+        return {
+            name: UNCERTAINTY_TERMS[name](self) for name in (UNCERTAINTY_TERMS if terms is None else terms)
+        }
 
 
 # The terms of Prediction.uncertainty(), each a function of the prediction
@@ -132,7 +139,9 @@ def with_parameters(module: nn.Module, parameters: dict[str, nn.Parameter]) -> n
 class Ensemble(nn.Module):
     """M members of one ModelConfig with stacked weights; `forward` trains, `predict` plans."""
 
-    def __init__(self, cfg: ModelConfig, size: int, seed: int = 0, normalization: Normalization | None = None) -> None:
+    def __init__(
+        self, cfg: ModelConfig, size: int, seed: int = 0, normalization: Normalization | None = None
+    ) -> None:
         """Initialise each member from its own seed (seed * 1009 + member) without touching global RNG."""
         super().__init__()
         if size < 1:
@@ -167,13 +176,17 @@ class Ensemble(nn.Module):
     def calibrated(self, value: bool) -> None:
         """Turn the calibration on or off; on needs a calibration record."""
         if value and self.calibration is None:
-            raise ValueError("this ensemble has no calibration record to apply (fit one: tools.evaluate_model calibrate=true)")
+            raise ValueError(
+                "this ensemble has no calibration record to apply (fit one: tools.evaluate_model calibrate=true)"
+            )
         self._calibrated = bool(value)
 
     def set_calibration(self, calibration: Calibration | None, apply: bool = True) -> None:
         """Attach (or, with None, remove) a calibration record, applied by predictions when `apply`."""
         if calibration is not None and calibration.horizon != self.cfg.horizon:
-            raise ValueError(f"the calibration covers {calibration.horizon} steps, the model predicts {self.cfg.horizon}")
+            raise ValueError(
+                f"the calibration covers {calibration.horizon} steps, the model predicts {self.cfg.horizon}"
+            )
         self.calibration = calibration
         self._calibrated = bool(apply and calibration is not None)
 
@@ -194,7 +207,7 @@ class Ensemble(nn.Module):
         """The member module whose parameters are the stacked weights (M, ...): runs all members at once."""
         return self._stacked[0]
 
-    def train(self, mode: bool = True) -> "Ensemble":
+    def train(self, mode: bool = True) -> Ensemble:
         """Switch train/eval mode, including the hidden member modules (dropout)."""
         super().train(mode)
         self.base.train(mode)
@@ -204,7 +217,9 @@ class Ensemble(nn.Module):
     def normalization(self) -> Normalization:
         """The normalisation this ensemble applies."""
         return Normalization(
-            tuple(self.image_mean.flatten().tolist()), tuple(self.image_std.flatten().tolist()), self.disp_scale.clone()
+            tuple(self.image_mean.flatten().tolist()),
+            tuple(self.image_std.flatten().tolist()),
+            self.disp_scale.clone(),
         )
 
     def stacked_state(self) -> dict[str, torch.Tensor]:
@@ -217,7 +232,9 @@ class Ensemble(nn.Module):
             for n, p in zip(self.names, self.weights):
                 p.copy_(state[n])
 
-    def forward(self, images: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def forward(
+        self, images: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
         """Raw outputs (M, B, H, ...) of every member for images (B or 1, 3 x frames, h, w) in [0, 1],
         actions (B, H, 2) and, for a speed_input model, speeds (B or 1,) in m/s scaled like the throttle.
 
@@ -229,14 +246,18 @@ class Ensemble(nn.Module):
 
     def _embed(self, images: torch.Tensor, speed: torch.Tensor | None) -> torch.Tensor:
         """(B, 3 x frames, h, w) in [0, 1] -> every member's image state (M, B, state_tokens * embed_dim)."""
-        params = {n[len("encoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("encoder.")}
+        params = {
+            n[len("encoder.") :]: p for n, p in zip(self.names, self.weights) if n.startswith("encoder.")
+        }
         return self.base.encoder.stacked_forward(params, self.normalize(images), speed)
 
     def normalize(self, images: torch.Tensor) -> torch.Tensor:
         """(..., 3 x frames, h, w) in [0, 1] -> what the encoder takes: every frame by the stored channel stats."""
         frames = self.cfg.frames
         if images.shape[-3] != 3 * frames:
-            raise ValueError(f"this model takes {frames} frame(s) stacked as {3 * frames} channels, got {images.shape[-3]}")
+            raise ValueError(
+                f"this model takes {frames} frame(s) stacked as {3 * frames} channels, got {images.shape[-3]}"
+            )
         return (images - self.image_mean.repeat(frames, 1, 1)) / self.image_std.repeat(frames, 1, 1)
 
     def to_prediction(self, raw: dict[str, torch.Tensor], calibrated: bool | None = None) -> Prediction:
@@ -253,13 +274,20 @@ class Ensemble(nn.Module):
         )
 
     @torch.inference_mode()
-    def predict_batch(self, images: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None) -> Prediction:
+    def predict_batch(
+        self, images: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None
+    ) -> Prediction:
         """Evaluation: B inputs (B, 3 x frames, h, w) in [0, 1], each with its own actions (B, H, 2) and speed (B,)."""
         return self.to_prediction(self(images, actions, speed))
 
     @torch.inference_mode()
-    def predict(self, image: np.ndarray | torch.Tensor, actions: torch.Tensor,
-                previous_image: np.ndarray | torch.Tensor | None = None, speed: float | None = None) -> Prediction:
+    def predict(
+        self,
+        image: np.ndarray | torch.Tensor,
+        actions: torch.Tensor,
+        previous_image: np.ndarray | torch.Tensor | None = None,
+        speed: float | None = None,
+    ) -> Prediction:
         """Planning: one camera image (uint8 HxWx3) and N candidate action sequences (N, H, 2).
 
         The same as `predict_encoded(encode(image, previous_image, speed), actions)`.
@@ -267,8 +295,12 @@ class Ensemble(nn.Module):
         return self.predict_encoded(self.encode(image, previous_image, speed), actions)
 
     @torch.inference_mode()
-    def encode(self, image: np.ndarray | torch.Tensor, previous_image: np.ndarray | torch.Tensor | None = None,
-               speed: float | None = None) -> EncodedImage:
+    def encode(
+        self,
+        image: np.ndarray | torch.Tensor,
+        previous_image: np.ndarray | torch.Tensor | None = None,
+        speed: float | None = None,
+    ) -> EncodedImage:
         """Run the image-only part of every member once, for any number of `predict_encoded` calls.
 
         The image is resized as in training. A two-frame model also needs the image of one
@@ -293,8 +325,12 @@ class Ensemble(nn.Module):
         """
         actions = torch.as_tensor(actions, dtype=torch.float32)
         if actions.ndim != 3 or actions.shape[1:] != (self.cfg.horizon, self.cfg.action_dim):
-            raise ValueError(f"actions must be (N, {self.cfg.horizon}, {self.cfg.action_dim}), got {tuple(actions.shape)}")
-        return self.to_prediction(self.stacked.decoder.decode(encoded.prepared, actions.expand(self.size, *actions.shape)))
+            raise ValueError(
+                f"actions must be (N, {self.cfg.horizon}, {self.cfg.action_dim}), got {tuple(actions.shape)}"
+            )
+        return self.to_prediction(
+            self.stacked.decoder.decode(encoded.prepared, actions.expand(self.size, *actions.shape))
+        )
 
     def _model_input(self, image: np.ndarray | torch.Tensor) -> torch.Tensor:
         """(3, h, w) float in [0, 1] from a uint8 camera image (or an already converted one)."""
@@ -307,6 +343,8 @@ class Ensemble(nn.Module):
         members = []
         for m in range(self.size):
             member = copy.deepcopy(self.base)
-            member.load_state_dict({n: p[m].detach().clone() for n, p in zip(self.names, self.weights)}, strict=True)
+            member.load_state_dict(
+                {n: p[m].detach().clone() for n, p in zip(self.names, self.weights)}, strict=True
+            )
             members.append(member.train(self.training))
         return members

@@ -21,7 +21,6 @@ import torch.nn.functional as F
 
 from planner.models.config import ModelConfig
 
-
 # ATen's CPU softmax along the last axis falls back to a scalar loop for rows shorter than its
 # vector width (16 floats with AVX-512), several times slower per row
 SOFTMAX_MIN_ROW = 16
@@ -67,7 +66,11 @@ class ImageEncoder(nn.Module):
         for i, out in enumerate(cfg.conv_channels):
             kernel = 5 if i == 0 else 3
             layers += [nn.Conv2d(channels, out, kernel, stride=2, padding=kernel // 2), nn.ReLU()]
-            layers += [module for _ in range(cfg.conv_depth) for module in (nn.Conv2d(out, out, 3, padding=1), nn.ReLU())]
+            layers += [
+                module
+                for _ in range(cfg.conv_depth)
+                for module in (nn.Conv2d(out, out, 3, padding=1), nn.ReLU())
+            ]
             channels = out
         self.conv = nn.Sequential(*layers)
         h, w = cfg.image_size
@@ -93,10 +96,13 @@ class ImageEncoder(nn.Module):
         """(B, 1) scaled speed; a model built with speed_input refuses to run without it."""
         if speed is None:
             raise ValueError("this model takes the car's speed as input (speed_input=true); none was given")
-        return (torch.as_tensor(speed, dtype=torch.float32).reshape(-1, 1) / self.speed_scale).expand(batch, 1)
+        return (torch.as_tensor(speed, dtype=torch.float32).reshape(-1, 1) / self.speed_scale).expand(
+            batch, 1
+        )
 
-    def stacked_forward(self, params: dict[str, torch.Tensor], image: torch.Tensor,
-                        speed: torch.Tensor | None = None) -> torch.Tensor:
+    def stacked_forward(
+        self, params: dict[str, torch.Tensor], image: torch.Tensor, speed: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """All members at once from weights stacked to (M, ...): (B, 3 x frames, h, w) -> (M, B, state_tokens * embed_dim).
 
         The image is shared, so the first conv is one conv with M x C output channels and the
@@ -108,13 +114,23 @@ class ImageEncoder(nn.Module):
         convs = [(index, layer) for index, layer in enumerate(self.conv) if isinstance(layer, nn.Conv2d)]
         for n, (index, layer) in enumerate(convs):
             weight, bias = params[f"conv.{index}.weight"], params[f"conv.{index}.bias"]
-            y = F.relu(F.conv2d(x, weight.flatten(0, 1), bias.flatten(), stride=layer.stride, padding=layer.padding,
-                                groups=1 if n == 0 else members))
+            y = F.relu(
+                F.conv2d(
+                    x,
+                    weight.flatten(0, 1),
+                    bias.flatten(),
+                    stride=layer.stride,
+                    padding=layer.padding,
+                    groups=1 if n == 0 else members,
+                )
+            )
             x = x + y if layer.stride == (1, 1) else y
         x = x.reshape(x.shape[0], members, -1).transpose(0, 1)  # member m's channels are contiguous
         x = torch.baddbmm(params["proj.bias"].unsqueeze(1), x, params["proj.weight"].transpose(1, 2))
         if self.speed is not None:
-            x = x + self._speed_feature(speed, x.shape[1]) * params["speed.weight"].transpose(1, 2)  # (M, B, 1) * (M, 1, D)
+            x = x + self._speed_feature(speed, x.shape[1]) * params["speed.weight"].transpose(
+                1, 2
+            )  # (M, B, 1) * (M, 1, D)
         return F.relu(x)
 
 
@@ -133,7 +149,12 @@ class SelfAttention(nn.Module):
         *lead, length, dim = x.shape
         b = math.prod(lead)
         dh = dim // self.heads
-        q, k, v = self.qkv(x).view(b, length, 3, self.heads, dh).permute(2, 0, 3, 1, 4).reshape(3, b * self.heads, length, dh)
+        q, k, v = (
+            self.qkv(x)
+            .view(b, length, 3, self.heads, dh)
+            .permute(2, 0, 3, 1, 4)
+            .reshape(3, b * self.heads, length, dh)
+        )
         scores = torch.baddbmm(mask, q, k.transpose(-1, -2), alpha=1.0 / math.sqrt(dh))
         out = torch.bmm(scores.softmax(-1), v).view(b, self.heads, length, dh)
         return self.out(out.transpose(1, 2).reshape(*lead, length, dim))
@@ -146,7 +167,9 @@ class SelfAttention(nn.Module):
         _, k, v = self.qkv(x).view(groups, length, 3, self.heads, dh).unbind(2)
         return k.transpose(1, 2) / math.sqrt(dh), v.transpose(1, 2).contiguous()
 
-    def attend_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
+    def attend_cached(
+        self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor
+    ) -> torch.Tensor:
         """N sequences of L tokens (G, N, L, D) attending to P cached tokens that all of them see, and to themselves.
 
         `past` is `keys_values` of the shared tokens, `mask` (L, L) the additive mask among
@@ -183,7 +206,9 @@ class TransformerBlock(nn.Module):
         self.norm1 = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
         self.attn = SelfAttention(cfg.embed_dim, cfg.num_heads)
         self.norm2 = nn.LayerNorm(cfg.embed_dim, elementwise_affine=False)
-        self.ff = nn.Sequential(Linear(cfg.embed_dim, cfg.ff_dim), nn.GELU(), Linear(cfg.ff_dim, cfg.embed_dim))
+        self.ff = nn.Sequential(
+            Linear(cfg.embed_dim, cfg.ff_dim), nn.GELU(), Linear(cfg.ff_dim, cfg.embed_dim)
+        )
         self.drop = nn.Dropout(cfg.dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -191,7 +216,9 @@ class TransformerBlock(nn.Module):
         x = x + self.drop(self.attn(self.norm1(x), mask))
         return x + self.drop(self.ff(self.norm2(x)))
 
-    def forward_cached(self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
+    def forward_cached(
+        self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor
+    ) -> torch.Tensor:
         """`forward` for the later tokens (G, N, L, D) only, the shared earlier ones (seen by all) given by their keys and values."""
         x = x + self.drop(self.attn.attend_cached(layer_norm(x, self.norm1.eps), past, mask))
         return x + self.drop(self.ff(layer_norm(x, self.norm2.eps)))
@@ -344,6 +371,8 @@ class Member(nn.Module):
         self.encoder = ImageEncoder(cfg)
         self.decoder = ActionDecoder(cfg)
 
-    def forward(self, image: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def forward(
+        self, image: torch.Tensor, actions: torch.Tensor, speed: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
         """image (B, 3 x frames, h, w) normalised, actions (B, H, 2), speed (B,) -> per-step outputs (B, H, ...)."""
         return self.decoder(self.encoder(image, speed), actions)

@@ -35,7 +35,9 @@ def bernoulli_mi(p: torch.Tensor) -> torch.Tensor:
     return (entropy(torch.stack([p, q], dim=-1).mean(0)) + per_member.mean(0)).clamp_min(0.0)
 
 
-def kl_diag_gaussian(mu_a: torch.Tensor, var_a: torch.Tensor, mu_b: torch.Tensor, var_b: torch.Tensor) -> torch.Tensor:
+def kl_diag_gaussian(
+    mu_a: torch.Tensor, var_a: torch.Tensor, mu_b: torch.Tensor, var_b: torch.Tensor
+) -> torch.Tensor:
     """KL(a || b) for diagonal Gaussians; the last axis is the dimension and is summed."""
     return 0.5 * (torch.log(var_b / var_a) + (var_a + (mu_a - mu_b) ** 2) / var_b - 1.0).sum(-1)
 

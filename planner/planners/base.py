@@ -15,7 +15,9 @@ from offroad_types import Command, GeoOrigin, Observation
 class Planner(ABC):
     """plan(observation) -> (command, diagnostics); diagnostics are JSON-ready scalars for the run log."""
 
-    trained_camera: dict | None = None  # camera settings its learned model's images came from; None: no such model
+    trained_camera: dict | None = (
+        None  # camera settings its learned model's images came from; None: no such model
+    )
 
     @abstractmethod
     def plan(self, observation: Observation) -> tuple[Command, dict]:
@@ -44,7 +46,9 @@ def camera_status(scale: float) -> str:
 def goal_arguments(goal, goal_latlon) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
     """A planner's goal as (x, y) metres or (lat, lon) degrees, floats; refuses both at once."""
     if goal is not None and goal_latlon is not None:
-        raise ValueError("give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both")
+        raise ValueError(
+            "give the goal either in local metres (goal) or as latitude/longitude (goal_latlon), not both"
+        )
     return _pair(goal), _pair(goal_latlon)
 
 
@@ -52,13 +56,17 @@ def _pair(value) -> tuple[float, float] | None:
     return None if value is None else (float(value[0]), float(value[1]))
 
 
-def goal_in_local(observation: Observation, goal_xy: tuple[float, float] | None, goal_latlon: tuple[float, float] | None) -> tuple[float, float] | None:
+def goal_in_local(
+    observation: Observation, goal_xy: tuple[float, float] | None, goal_latlon: tuple[float, float] | None
+) -> tuple[float, float] | None:
     """Goal in the observation's local ENU frame: explicit x/y, else lat/lon via the observation's own fix, else the vehicle's goal."""
     if goal_xy is not None:
         return float(goal_xy[0]), float(goal_xy[1])
     if goal_latlon is not None:
         if observation.lat is None or observation.lon is None:
             return None
-        dx, dy = GeoOrigin(observation.lat, observation.lon).to_local(float(goal_latlon[0]), float(goal_latlon[1]))
+        dx, dy = GeoOrigin(observation.lat, observation.lon).to_local(
+            float(goal_latlon[0]), float(goal_latlon[1])
+        )
         return observation.x + dx, observation.y + dy
     return observation.goal_xy

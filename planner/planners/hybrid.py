@@ -21,8 +21,8 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -93,34 +93,61 @@ class HybridPlanner(EnsemblePlanner):
         `risk_weight` weighs the summed risk in the steering cost; a candidate whose predicted path
         passes within `berth_m` of the chosen one lends it its person risk.
         """
-        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, slow_radius_m, image_slow_after_s,
-                         image_stop_after_s, threads)
+        super().__init__(
+            checkpoint,
+            goal,
+            goal_latlon,
+            goal_tolerance_m,
+            slow_radius_m,
+            image_slow_after_s,
+            image_stop_after_s,
+            threads,
+        )
         if horizon is not None and int(horizon) != self.horizon:
-            raise ValueError(f"planner.horizon is {horizon} but the checkpoint {checkpoint} predicts {self.horizon} steps")
+            raise ValueError(
+                f"planner.horizon is {horizon} but the checkpoint {checkpoint} predicts {self.horizon} steps"
+            )
         if int(stride) not in range(1, self.max_stride + 1):
-            raise ValueError(f"planner.stride must be in 1..{self.max_stride} (the checkpoint's strides), got {stride}")
+            raise ValueError(
+                f"planner.stride must be in 1..{self.max_stride} (the checkpoint's strides), got {stride}"
+            )
         unknown = sorted(set(uncertainty) - set(UNCERTAINTY_TERMS))
         if unknown or not uncertainty:
-            raise ValueError(f"planner.uncertainty must name some of {list(UNCERTAINTY_TERMS)}, got {list(uncertainty)}")
+            raise ValueError(
+                f"planner.uncertainty must name some of {list(UNCERTAINTY_TERMS)}, got {list(uncertainty)}"
+            )
         if not 0.0 <= float(steering_throttle) <= 1.0:
             raise ValueError(f"planner.steering_throttle must be in [0, 1], got {steering_throttle}")
         if deadline_s is not None and not 0.0 < float(nmpc_reserve_s) < float(deadline_s):
-            raise ValueError(f"planner needs 0 < nmpc_reserve_s < deadline_s, got {nmpc_reserve_s} and {deadline_s}")
+            raise ValueError(
+                f"planner needs 0 < nmpc_reserve_s < deadline_s, got {nmpc_reserve_s} and {deadline_s}"
+            )
         self.params = load_dynamics(dynamics)[0] if dynamics is not None else VehicleParams()
         self.stride, self.dt = int(stride), FRAME_STEP_S * int(stride)
         self.optimizer, self.reward = optimizer(seed=int(seed)), reward
         if not isinstance(self.optimizer, TrajectoryOptimizer):
-            raise ValueError(f"planner.optimizer must make a TrajectoryOptimizer, got {type(self.optimizer).__name__}")
+            raise ValueError(
+                f"planner.optimizer must make a TrajectoryOptimizer, got {type(self.optimizer).__name__}"
+            )
         self.nmpc = nmpc(constants=self.params, horizon=self.horizon, dt=self.dt, seed=int(seed))
         self.estimator = estimator(params=self.params, dt=FRAME_STEP_S)
         self.uncertainty = tuple(uncertainty)
         if not (math.isfinite(risk_weight) and risk_weight >= 0 and berth_m >= 0):
-            raise ValueError(f"planner.risk_weight and planner.berth_m must be >= 0, got {risk_weight}, {berth_m}")
+            raise ValueError(
+                f"planner.risk_weight and planner.berth_m must be >= 0, got {risk_weight}, {berth_m}"
+            )
         self.risk_model = risk if risk is not None else RiskModel(kappa=0.0, person_weight=1.0)
         self.risk_weight, self.berth_m = float(risk_weight), float(berth_m)
-        self.caution, self.stop_rule, self.person_memory, self.recovery = caution, stop_rule, person_memory, recovery
+        self.caution, self.stop_rule, self.person_memory, self.recovery = (
+            caution,
+            stop_rule,
+            person_memory,
+            recovery,
+        )
         if self.caution is not None:
-            self.caution.bind(getattr(self.ensemble, "uncertainty_quantiles", None), self.uncertainty, self.horizon)
+            self.caution.bind(
+                getattr(self.ensemble, "uncertainty_quantiles", None), self.uncertainty, self.horizon
+            )
         self.steering_throttle = float(steering_throttle)
         self.deadline_s = None if deadline_s is None else float(deadline_s)
         self.nmpc_reserve_s = float(nmpc_reserve_s)
@@ -158,14 +185,20 @@ class HybridPlanner(EnsemblePlanner):
     def _safe(self, reason: str, here: Situation, started: float, **extra) -> tuple[Command, dict]:
         """Zero throttle and the last steering (a sudden straight wheel is a manoeuvre too)."""
         return Command(self.last_command.steer, 0.0), {
-            "status": "safe_stop", "reason": reason, **here.diagnostics(), **extra,
-            "time_total_s": time.perf_counter() - started}
+            "status": "safe_stop",
+            "reason": reason,
+            **here.diagnostics(),
+            **extra,
+            "time_total_s": time.perf_counter() - started,
+        }
 
     def _tick(self, observation: Observation, here: Situation, started: float) -> tuple[Command, dict]:
         times: dict[str, float] = {}
         clock = time.perf_counter()
         command, now = self.last_command, float(observation.timestamp)
-        estimate = self.estimator.update(Measurement.from_observation(observation, command.steer, command.throttle))
+        estimate = self.estimator.update(
+            Measurement.from_observation(observation, command.steer, command.throttle)
+        )
         times["time_estimator_s"] = time.perf_counter() - clock
         state, theta = np.asarray(estimate.state, dtype=float), np.asarray(estimate.theta, dtype=float)
         if not (np.isfinite(state).all() and np.isfinite(theta).all()):
@@ -173,21 +206,31 @@ class HybridPlanner(EnsemblePlanner):
         if self.recovery is not None and self.recovery.backing(now):
             self.steering = np.full(self.horizon, -self.recovery.steer)  # plan on from the way out
             return Command(self.recovery.steer, self.recovery.throttle_at(observation.speed)), {
-                "status": "recovering", **here.diagnostics(), **times, "recoveries": self.recovery.tries,
-                "time_total_s": time.perf_counter() - started}
+                "status": "recovering",
+                **here.diagnostics(),
+                **times,
+                "recoveries": self.recovery.tries,
+                "time_total_s": time.perf_counter() - started,
+            }
 
         clock = time.perf_counter()
-        encoded = self.ensemble.encode(observation.image, self.earlier_image(observation),
-                                       observation.speed * self.stride / self.max_stride)
+        encoded = self.ensemble.encode(
+            observation.image,
+            self.earlier_image(observation),
+            observation.speed * self.stride / self.max_stride,
+        )
         times["time_encode_s"] = time.perf_counter() - clock
         goal_local = self._goal_in_car_frame(here.goal, state)
         detour = 0.0 if self.recovery is None else self.recovery.detour_angle(now)
         if detour:
             cos_d, sin_d = math.cos(detour), math.sin(detour)
-            goal_local = np.array([cos_d * goal_local[0] - sin_d * goal_local[1],
-                                   sin_d * goal_local[0] + cos_d * goal_local[1]])
+            goal_local = np.array(
+                [cos_d * goal_local[0] - sin_d * goal_local[1], sin_d * goal_local[0] + cos_d * goal_local[1]]
+            )
         throttle_plan = np.r_[self.throttle[1:], self.throttle[-1:]]
-        scored: list[tuple[np.ndarray, np.ndarray]] = []  # (paths, costs) of every generation, for keep_candidates
+        scored: list[
+            tuple[np.ndarray, np.ndarray]
+        ] = []  # (paths, costs) of every generation, for keep_candidates
         best: dict = {"cost": math.inf}  # what the cheapest candidate so far predicts
         last: dict = {}  # the last generation's paths and risks, for the berth and the way out
         careful = self.caution is not None and self.caution.active
@@ -203,17 +246,30 @@ class HybridPlanner(EnsemblePlanner):
             paths = mean["displacement"].numpy()
             i = int(np.argmin(cost))
             if cost[i] < best["cost"]:
-                best.update(cost=float(cost[i]), steer=population[i].copy(), risk=risk.obstacle[i],
-                            collision=risk.collision[i], obstacle_mean=risk.obstacle_mean[i],
-                            person=risk.person[i], displacement=paths[i], sigma=None if sigma is None else sigma[i])
+                best.update(
+                    cost=float(cost[i]),
+                    steer=population[i].copy(),
+                    risk=risk.obstacle[i],
+                    collision=risk.collision[i],
+                    obstacle_mean=risk.obstacle_mean[i],
+                    person=risk.person[i],
+                    displacement=paths[i],
+                    sigma=None if sigma is None else sigma[i],
+                )
             last.update(population=population, paths=paths, person=risk.person, obstacle=risk.obstacle)
             if self.keep_candidates:
                 scored.append((paths, cost))
             return cost
 
         clock = time.perf_counter()
-        budget = None if self.deadline_s is None else max(self.deadline_s - self.nmpc_reserve_s - (clock - started), 0.0)
-        result = self.optimizer.optimize(steering_cost, np.r_[self.steering[1:], self.steering[-1:]], budget_s=budget)
+        budget = (
+            None
+            if self.deadline_s is None
+            else max(self.deadline_s - self.nmpc_reserve_s - (clock - started), 0.0)
+        )
+        result = self.optimizer.optimize(
+            steering_cost, np.r_[self.steering[1:], self.steering[-1:]], budget_s=budget
+        )
         times["time_steering_s"] = time.perf_counter() - clock
         steering = np.clip(np.asarray(result.best, dtype=float), -1.0, 1.0)
         person = self._person_near_path(best, last)
@@ -235,24 +291,41 @@ class HybridPlanner(EnsemblePlanner):
 
         clock = time.perf_counter()
         speed_limit = min(limits.values())
-        speed_plan = self.nmpc.solve(state, theta, steering, query, warm_start=throttle_plan, speed_limit=speed_limit)
+        speed_plan = self.nmpc.solve(
+            state, theta, steering, query, warm_start=throttle_plan, speed_limit=speed_limit
+        )
         times["time_nmpc_s"] = time.perf_counter() - clock
         times["time_total_s"] = time.perf_counter() - started
         diagnostics = {
-            **here.diagnostics(), **times,
-            "estimator_status": estimate.status, "state": state, "theta": theta,
-            "steering_iterations": result.iterations, "steering_evaluations": result.evaluations,
-            "steering_stopped_by": result.stopped_by, "reward": -float(result.best_cost),
-            "steering_plan": steering, "nmpc_status": speed_plan.status, "throttle_plan": speed_plan.throttle,
-            "speed_plan": speed_plan.speed, "sigma_plan": speed_plan.sigma, "risk_plan": speed_plan.risk,
-            "uncertainty": float(np.mean(speed_plan.sigma)), "steering_risk_plan": best["risk"],
-            "person_risk": person, "speed_limit": speed_limit if math.isfinite(speed_limit) else None,
-            "risk_by_throttle": np.stack(asked[0]) if asked else None,  # (2, L): constant throttles, mean risk
+            **here.diagnostics(),
+            **times,
+            "estimator_status": estimate.status,
+            "state": state,
+            "theta": theta,
+            "steering_iterations": result.iterations,
+            "steering_evaluations": result.evaluations,
+            "steering_stopped_by": result.stopped_by,
+            "reward": -float(result.best_cost),
+            "steering_plan": steering,
+            "nmpc_status": speed_plan.status,
+            "throttle_plan": speed_plan.throttle,
+            "speed_plan": speed_plan.speed,
+            "sigma_plan": speed_plan.sigma,
+            "risk_plan": speed_plan.risk,
+            "uncertainty": float(np.mean(speed_plan.sigma)),
+            "steering_risk_plan": best["risk"],
+            "person_risk": person,
+            "speed_limit": speed_limit if math.isfinite(speed_limit) else None,
+            "risk_by_throttle": np.stack(asked[0])
+            if asked
+            else None,  # (2, L): constant throttles, mean risk
             "detour_deg": math.degrees(detour),
             "speed_limited_by": min(limits, key=limits.get) if math.isfinite(speed_limit) else None,
         }
         if careful:
-            diagnostics["sigma_ratio"] = float(np.max(self.caution.ratio(best["sigma"])[: self.caution.steps]))
+            diagnostics["sigma_ratio"] = float(
+                np.max(self.caution.ratio(best["sigma"])[: self.caution.steps])
+            )
             # an old checkpoint without quantiles: the fallback reference, named in every tick and the summary
             diagnostics["sigma_reference"] = "checkpoint" if self.caution.calibrated else "fallback"
         if speed_plan.status != "ok":
@@ -264,17 +337,29 @@ class HybridPlanner(EnsemblePlanner):
             self.last_candidates = self._candidates(encoded, scored)
         return self._last_layers(observation, here, now, best, last, speed_plan, diagnostics)
 
-    def _last_layers(self, observation: Observation, here: Situation, now: float, best: dict, last: dict,
-                     speed_plan, diagnostics: dict) -> tuple[Command, dict]:
+    def _last_layers(
+        self,
+        observation: Observation,
+        here: Situation,
+        now: float,
+        best: dict,
+        last: dict,
+        speed_plan,
+        diagnostics: dict,
+    ) -> tuple[Command, dict]:
         """The stop rule over the chosen plan, then the backup recovery; else the planned command, shaped."""
         steer = float(self.steering[0])
         blocked, creep = False, False
         if self.stop_rule is not None:
-            moving = observation.speed > self.stop_rule.creep_mps  # obstacle events warn early, but also of a tree beside
+            moving = (
+                observation.speed > self.stop_rule.creep_mps
+            )  # obstacle events warn early, but also of a tree beside
             risk = np.maximum(best["collision"], best["obstacle_mean"]) if moving else best["collision"]
             decision = self.stop_rule.decide(observation.speed, risk, best["displacement"])
             blocked, creep = decision.brake, decision.creep
-            diagnostics.update(stop_risk=decision.risk, stop_steps=decision.steps, stop_distance_m=decision.distance_m)
+            diagnostics.update(
+                stop_risk=decision.risk, stop_steps=decision.steps, stop_distance_m=decision.distance_m
+            )
         if self.recovery is not None:
             way_out = self._way_out(last)
             person = self.person_memory is not None and self.person_memory.speed_limit(now) < math.inf
@@ -285,14 +370,19 @@ class HybridPlanner(EnsemblePlanner):
             diagnostics["recoveries"] = self.recovery.tries
         if blocked:
             brake = -1.0 if observation.speed > STANDING_MPS else 0.0
-            return Command(steer, brake), {"status": "braking", "reason": "predicted obstacle within stopping distance",
-                                           **diagnostics}
+            return Command(steer, brake), {
+                "status": "braking",
+                "reason": "predicted obstacle within stopping distance",
+                **diagnostics,
+            }
         planned = float(self.throttle[0]) if self.throttle[0] >= THROTTLE_DEADBAND else 0.0
         if creep and observation.speed >= self.stop_rule.creep_mps:
             planned = 0.0  # a risk just under the brake's: no faster than a crawl
         throttle, status = self.shaped_throttle(planned, observation, here)
-        return Command(steer, throttle), {"status": "creeping" if creep and status == "driving" else status,
-                                          **diagnostics}
+        return Command(steer, throttle), {
+            "status": "creeping" if creep and status == "driving" else status,
+            **diagnostics,
+        }
 
     def _person_near_path(self, best: dict, last: dict) -> float:
         """The largest person risk of the chosen plan or of any last-generation path within berth_m of it."""
@@ -314,9 +404,14 @@ class HybridPlanner(EnsemblePlanner):
         """The tick's scored generations and one more ensemble call for what the driven plan predicts."""
         prediction = self._predict(encoded, self.steering[None], self.throttle[None])
         mean = prediction.mean()
-        return Candidates(np.concatenate([paths for paths, _ in scored]), np.concatenate([costs for _, costs in scored]),
-                          mean["displacement"][0].numpy(), mean["event_probs"][0].numpy(), mean["collision"][0].numpy(),
-                          self._sigma(prediction)[0])
+        return Candidates(
+            np.concatenate([paths for paths, _ in scored]),
+            np.concatenate([costs for _, costs in scored]),
+            mean["displacement"][0].numpy(),
+            mean["event_probs"][0].numpy(),
+            mean["collision"][0].numpy(),
+            self._sigma(prediction)[0],
+        )
 
     def _predict(self, encoded, steering: np.ndarray, throttles: np.ndarray):
         """Ensemble prediction of (P, H) steering and throttle sequences at this planner's stride."""

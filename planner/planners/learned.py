@@ -15,10 +15,10 @@ import numpy as np
 import torch
 
 from offroad_types import NEUTRAL, Command, Observation
+from planner.control.stopping import CAR_STOPPING
 from planner.models.checkpoint import load_checkpoint
 from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 from planner.planners.frame_history import FrameHistory
-from planner.control.stopping import CAR_STOPPING
 
 FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
 
@@ -60,8 +60,17 @@ class EnsemblePlanner(Planner):
     keep_candidates: bool = False
     last_candidates: Candidates | None = None
 
-    def __init__(self, checkpoint: str | Path, goal, goal_latlon, goal_tolerance_m: float, slow_radius_m: float,
-                 image_slow_after_s: float, image_stop_after_s: float, threads: int | None) -> None:
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        goal,
+        goal_latlon,
+        goal_tolerance_m: float,
+        slow_radius_m: float,
+        image_slow_after_s: float,
+        image_stop_after_s: float,
+        threads: int | None,
+    ) -> None:
         """Load the ensemble (eval mode); `threads` sets torch's intra-op threads (None leaves them).
 
         One thread is fastest for these small calls next to the sim or a MAVLink link. The
@@ -70,19 +79,26 @@ class EnsemblePlanner(Planner):
         """
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         if not Path(checkpoint).is_file():
-            raise FileNotFoundError(f"checkpoint {checkpoint} not found (train one with python -m tools.train)")
+            raise FileNotFoundError(
+                f"checkpoint {checkpoint} not found (train one with python -m tools.train)"
+            )
         if threads is not None:
             torch.set_num_threads(int(threads))
         self.ensemble, info = load_checkpoint(checkpoint)
         self.ensemble.eval()
-        self.trained_camera = info.get("camera")  # the camera settings of its training data, None if not recorded
+        self.trained_camera = info.get(
+            "camera"
+        )  # the camera settings of its training data, None if not recorded
         self.horizon = self.ensemble.cfg.horizon
         # the model's throttle and speed features are scaled by stride / max stride; driving at 0.2 s steps is stride 1
         self.max_stride = max(info.get("strides", [1]))
         gap_s = FRAME_STEP_S * self.ensemble.cfg.frame_gap_steps  # the planner drives stride-1 steps
         self.frames = FrameHistory(gap_s, keep_s=gap_s + 0.8) if self.ensemble.cfg.frames == 2 else None
         self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
-        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
+        self.image_slow_after_s, self.image_stop_after_s = (
+            float(image_slow_after_s),
+            float(image_stop_after_s),
+        )
 
     def reset(self) -> None:
         """Forget the kept camera frames."""
@@ -107,7 +123,9 @@ class EnsemblePlanner(Planner):
             return None
         return self.frames.previous(observation.image, observation.timestamp - observation.image_age)
 
-    def shaped_throttle(self, throttle: float, observation: Observation, here: Situation) -> tuple[float, str]:
+    def shaped_throttle(
+        self, throttle: float, observation: Observation, here: Situation
+    ) -> tuple[float, str]:
         """The planned throttle tapered near the goal, cut in time to stop at it (planner/control/stopping.py),
         and tapered for a stale camera frame; the status says which camera case it is."""
         scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)

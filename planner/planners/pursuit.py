@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 from offroad_types import NEUTRAL, Command, Observation, wrap_angle
-from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 from planner.control.stopping import CAR_STOPPING, StoppingModel
+from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
 
 
 class PursuitPlanner(Planner):
@@ -47,7 +47,10 @@ class PursuitPlanner(Planner):
         self.stopping = StoppingModel(float(brake_decel_mps2), float(reaction_s))
         self.stall_speed_mps, self.stall_boost_per_s = float(stall_speed_mps), float(stall_boost_per_s)
         self.require_camera = bool(require_camera)
-        self.image_slow_after_s, self.image_stop_after_s = float(image_slow_after_s), float(image_stop_after_s)
+        self.image_slow_after_s, self.image_stop_after_s = (
+            float(image_slow_after_s),
+            float(image_stop_after_s),
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -74,11 +77,17 @@ class PursuitPlanner(Planner):
         lookahead = max(min(self.lookahead_m, distance), 1e-3)
         delta = math.atan2(2.0 * self.wheelbase_m * math.sin(alpha), lookahead)
         steer = max(-1.0, min(1.0, delta / self.max_steer_rad))
-        camera_scale = image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s) if self.require_camera else 1.0
+        camera_scale = (
+            image_age_scale(observation.image_age, self.image_slow_after_s, self.image_stop_after_s)
+            if self.require_camera
+            else 1.0
+        )
         status = camera_status(camera_scale)
         taper = min(1.0, distance / self.slow_radius_m) if self.slow_radius_m > 0 else 1.0
         throttle = self.throttle * taper * camera_scale if distance > self.goal_tolerance_m else 0.0
-        throttle = (throttle + self._stall_boost(observation, throttle)) * self.stopping.throttle_scale(observation.speed, distance)
+        throttle = (throttle + self._stall_boost(observation, throttle)) * self.stopping.throttle_scale(
+            observation.speed, distance
+        )
         if distance <= self.goal_tolerance_m:
             steer, throttle, status = 0.0, 0.0, "at_goal"
         diagnostics = {

@@ -78,11 +78,21 @@ class SamplingPlanner(EnsemblePlanner):
         levels = [float(throttle), *(float(t) for t in extra_throttles)]
         if not all(0.0 <= t <= 1.0 for t in levels):
             raise ValueError(f"throttle and extra_throttles must be in [0, 1], got {levels}")
-        super().__init__(checkpoint, goal, goal_latlon, goal_tolerance_m, slow_radius_m, image_slow_after_s,
-                         image_stop_after_s, threads)
+        super().__init__(
+            checkpoint,
+            goal,
+            goal_latlon,
+            goal_tolerance_m,
+            slow_radius_m,
+            image_slow_after_s,
+            image_stop_after_s,
+            threads,
+        )
         self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)
         if not 1 <= self.scored_steps <= self.horizon:
-            raise ValueError(f"scored_steps must be in [1, {self.horizon}] (the model's horizon), got {scored_steps}")
+            raise ValueError(
+                f"scored_steps must be in [1, {self.horizon}] (the model's horizon), got {scored_steps}"
+            )
         self.throttles = np.asarray(levels)
         self.candidates, self.steer_noise = int(candidates), float(steer_noise)
         self.weights = (float(goal_weight), float(collision_weight), float(uncertainty_weight))
@@ -108,10 +118,18 @@ class SamplingPlanner(EnsemblePlanner):
             return here
         goal, distance = here.goal, here.distance
         steering = np.tile(self.candidate_steering(), (len(self.throttles), 1))
-        throttles = np.repeat(self.throttles, self.candidates)  # candidate i drives throttles[i // candidates]
-        actions = np.stack([steering, np.broadcast_to(throttles[:, None] / self.max_stride, steering.shape)], axis=-1)
-        pred = self.ensemble.predict(observation.image, torch.from_numpy(actions).float(), self.earlier_image(observation),
-                                     observation.speed / self.max_stride)  # inference mode
+        throttles = np.repeat(
+            self.throttles, self.candidates
+        )  # candidate i drives throttles[i // candidates]
+        actions = np.stack(
+            [steering, np.broadcast_to(throttles[:, None] / self.max_stride, steering.shape)], axis=-1
+        )
+        pred = self.ensemble.predict(
+            observation.image,
+            torch.from_numpy(actions).float(),
+            self.earlier_image(observation),
+            observation.speed / self.max_stride,
+        )  # inference mode
         mean, unc = pred.mean(), pred.uncertainty()
         k = self.scored_steps
         final = mean["displacement"][:, k - 1].numpy()  # (N, 2) in the car's frame at planning time
@@ -129,13 +147,21 @@ class SamplingPlanner(EnsemblePlanner):
         self.previous = steering[best]
         if self.keep_candidates:
             paths = mean["displacement"].numpy()
-            self.last_candidates = Candidates(paths, cost, paths[best], mean["event_probs"][best].numpy(),
-                                              mean["collision"][best].numpy(),
-                                              (unc["collision_mi"] + unc["event_mi"])[best].numpy())
+            self.last_candidates = Candidates(
+                paths,
+                cost,
+                paths[best],
+                mean["event_probs"][best].numpy(),
+                mean["collision"][best].numpy(),
+                (unc["collision_mi"] + unc["event_mi"])[best].numpy(),
+            )
         throttle, status = self.shaped_throttle(throttles[best], observation, here)
         diagnostics = {
-            "status": status, **here.diagnostics(),
-            "cost": float(cost[best]), "p_collision": float(collision[best]), "uncertainty": float(uncertainty[best]),
+            "status": status,
+            **here.diagnostics(),
+            "cost": float(cost[best]),
+            "p_collision": float(collision[best]),
+            "uncertainty": float(uncertainty[best]),
             "candidates": int(len(cost)),
         }
         return Command(float(steering[best, 0]), throttle), diagnostics

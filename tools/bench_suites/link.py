@@ -43,7 +43,9 @@ class FakeVehicle:
         self._sender = threading.Thread(target=self._send_loop, daemon=True)
         self._reader: threading.Thread | None = None
         self._telemetry = [
-            self.mav.global_position_int_encode(0, 473977420, 85455940, 488000, 0, 10, 20, 0, 9000).pack(self.mav),
+            self.mav.global_position_int_encode(0, 473977420, 85455940, 488000, 0, 10, 20, 0, 9000).pack(
+                self.mav
+            ),
             self.mav.attitude_encode(0, 0.01, 0.02, 1.57, 0.0, 0.0, 0.1).pack(self.mav),
             self.mav.scaled_imu_encode(0, 10, 0, -1000, 0, 0, 100, 0, 0, 0).pack(self.mav),
             self.mav.vfr_hud_encode(0.0, 1.0, 90, 30, 0.0, 0.0).pack(self.mav),
@@ -75,7 +77,7 @@ class FakeVehicle:
         while time.perf_counter() < end:
             try:
                 data, _ = self.sock.recvfrom(4096)
-            except socket.timeout:
+            except TimeoutError:
                 return None
             arrived = time.perf_counter()
             for msg in self.parser.parse_buffer(data) or []:
@@ -119,7 +121,7 @@ class FakeVehicle:
         while not self._stop.is_set():
             try:
                 data, _ = self.sock.recvfrom(4096)
-            except (socket.timeout, OSError):
+            except (TimeoutError, OSError):
                 continue
             for msg in self.parser.parse_buffer(data) or []:
                 if msg.get_type() == "RC_CHANNELS_OVERRIDE":
@@ -127,8 +129,15 @@ class FakeVehicle:
 
 
 def _vehicle(port: int) -> MavlinkVehicle:
-    return MavlinkVehicle(url=f"udpin:127.0.0.1:{port}", mode=None, telemetry_rates_hz={}, require_fix=False,
-                          planner_deadline_s=5.0, throttle_cap=1.0, connect_timeout_s=5.0)
+    return MavlinkVehicle(
+        url=f"udpin:127.0.0.1:{port}",
+        mode=None,
+        telemetry_rates_hz={},
+        require_fix=False,
+        planner_deadline_s=5.0,
+        throttle_cap=1.0,
+        connect_timeout_s=5.0,
+    )
 
 
 @contextmanager
@@ -161,7 +170,12 @@ def _latency_rows(samples: int) -> list[dict]:
     ms = sorted(latencies)
     return [
         {"name": "command_latency_p50", "value": statistics.median(ms), "unit": "ms", "samples": len(ms)},
-        {"name": "command_latency_p95", "value": ms[int(0.95 * (len(ms) - 1))], "unit": "ms", "samples": len(ms)},
+        {
+            "name": "command_latency_p95",
+            "value": ms[int(0.95 * (len(ms) - 1))],
+            "unit": "ms",
+            "samples": len(ms),
+        },
         {"name": "command_latency_max", "value": ms[-1], "unit": "ms", "samples": len(ms)},
     ]
 
@@ -190,11 +204,22 @@ def _throughput_rows(rate_hz: float, duration_s: float, command_hz: float) -> li
     slope = float(np.polyfit(times, lags, 1)[0]) if len(times) > 2 else 0.0
     tag = f"{rate_hz:g}Hz"
     return [
-        {"name": f"telemetry_rx_rate@{tag}", "value": received / elapsed, "unit": "msg/s", "sent": sent, "received": received},
+        {
+            "name": f"telemetry_rx_rate@{tag}",
+            "value": received / elapsed,
+            "unit": "msg/s",
+            "sent": sent,
+            "received": received,
+        },
         {"name": f"telemetry_lost@{tag}", "value": max(0, sent - received), "unit": "msgs", "sent": sent},
         {"name": f"telemetry_backlog_max@{tag}", "value": max(lags), "unit": "msgs"},
         {"name": f"telemetry_backlog_growth@{tag}", "value": slope, "unit": "msg/s"},
-        {"name": f"override_rate_under_load@{tag}", "value": overrides / elapsed, "unit": "Hz", "command_hz": command_hz},
+        {
+            "name": f"override_rate_under_load@{tag}",
+            "value": overrides / elapsed,
+            "unit": "Hz",
+            "command_hz": command_hz,
+        },
     ]
 
 

@@ -29,8 +29,15 @@ from tools.bench_suites.flops import count_flops
 from vehicle_link.sim import SimVehicle
 
 ROOT = Path(__file__).resolve().parents[2]
-DEFAULTS = {"world_seed": 0, "ticks": 60, "warmup_ticks": 12, "horizons": [10, 20], "populations": [32, 64],
-            "threads": 1, "checkpoint": "models/transformer_h10.pt"}
+DEFAULTS = {
+    "world_seed": 0,
+    "ticks": 60,
+    "warmup_ticks": 12,
+    "horizons": [10, 20],
+    "populations": [32, 64],
+    "threads": 1,
+    "checkpoint": "models/transformer_h10.pt",
+}
 STAGES = ("time_estimator_s", "time_encode_s", "time_steering_s", "time_nmpc_s", "time_total_s")
 
 
@@ -64,7 +71,9 @@ def _checkpoint_for(horizon: int, shipped: Path, folder: Path) -> Path:
     ensemble, info = load_checkpoint(shipped)
     if ensemble.cfg.horizon == horizon:
         return shipped
-    longer = Ensemble(type(ensemble.cfg).from_dict({**ensemble.cfg.to_dict(), "horizon": horizon}), ensemble.size)
+    longer = Ensemble(
+        type(ensemble.cfg).from_dict({**ensemble.cfg.to_dict(), "horizon": horizon}), ensemble.size
+    )
     state = ensemble.stacked_state()
     position = state["decoder.core.position"]  # (M, K + H, D)
     rows = ensemble.cfg.state_tokens + horizon
@@ -116,9 +125,17 @@ class _CountingEnsemble:
 def tick_rows(horizon: int, population: int, checkpoint: Path, observations: list, cfg: dict) -> list[dict]:
     """Rows for the hybrid planner at this horizon and CMA-ES population."""
     # tools.bench is a Hydra app on the same conf/ folder: compose tools.drive's config within it
-    node = compose("drive", [f"checkpoint={checkpoint}", "planner=hybrid", "deadline_s=null",
-                             f"planner.dynamics={_dynamics_file()}", f"planner.optimizer.population={population}",
-                             f"planner.threads={cfg['threads']}"]).planner
+    node = compose(
+        "drive",
+        [
+            f"checkpoint={checkpoint}",
+            "planner=hybrid",
+            "deadline_s=null",
+            f"planner.dynamics={_dynamics_file()}",
+            f"planner.optimizer.population={population}",
+            f"planner.threads={cfg['threads']}",
+        ],
+    ).planner
     planner = instantiate(node)
     flop_source = planner.ensemble.predict_encoded
     counter = _CountingEnsemble(planner.ensemble)
@@ -134,16 +151,36 @@ def tick_rows(horizon: int, population: int, checkpoint: Path, observations: lis
         ensemble_share.append(counter.seconds / diagnostics["time_total_s"])
         sequences.append(counter.sequences)
     label = f"H{horizon}, CMA-ES population {population} x {planner.optimizer.iterations}"
-    rows = [{"name": f"{label}: {stage.removeprefix('time_').removesuffix('_s')}",
-             "median_ms": float(np.median(v)), "p95_ms": float(np.percentile(v, 95)), "ticks": len(v)}
-            for stage, v in times.items() if v]
-    seconds_per_call = float(np.median([s * t / 1000.0 for s, t in zip(ensemble_share, times["time_total_s"])]))
+    rows = [
+        {
+            "name": f"{label}: {stage.removeprefix('time_').removesuffix('_s')}",
+            "median_ms": float(np.median(v)),
+            "p95_ms": float(np.percentile(v, 95)),
+            "ticks": len(v),
+        }
+        for stage, v in times.items()
+        if v
+    ]
+    seconds_per_call = float(
+        np.median([s * t / 1000.0 for s, t in zip(ensemble_share, times["time_total_s"])])
+    )
     planner.ensemble.predict_encoded = flop_source
     flops = flops_per_sequence(planner, observations[-1]) * float(np.median(sequences))
-    rows.append({"name": f"{label}: share of the tick in ensemble calls", "value": float(np.median(ensemble_share)),
-                 "unit": "ratio", "sequences_per_tick": float(np.median(sequences))})
-    rows.append({"name": f"{label}: ensemble calls' FLOP rate", "value": flops / seconds_per_call / 1e9,
-                 "unit": "GFLOP/s"})
+    rows.append(
+        {
+            "name": f"{label}: share of the tick in ensemble calls",
+            "value": float(np.median(ensemble_share)),
+            "unit": "ratio",
+            "sequences_per_tick": float(np.median(sequences)),
+        }
+    )
+    rows.append(
+        {
+            "name": f"{label}: ensemble calls' FLOP rate",
+            "value": flops / seconds_per_call / 1e9,
+            "unit": "GFLOP/s",
+        }
+    )
     return rows
 
 
@@ -152,8 +189,15 @@ def run(cfg: DictConfig) -> list[dict]:
     cfg = {**DEFAULTS, **dict(cfg)}
     torch.set_num_threads(int(cfg["threads"]))
     observations = sim_observations(int(cfg["world_seed"]), int(cfg["ticks"]))
-    rows = [{"name": "large matmul (1024 x 1024 fp32), same process", "value": matmul_gflops(1024),
-             "unit": "GFLOP/s", "threads": int(cfg["threads"]), "load": os.getloadavg()[0]}]
+    rows = [
+        {
+            "name": "large matmul (1024 x 1024 fp32), same process",
+            "value": matmul_gflops(1024),
+            "unit": "GFLOP/s",
+            "threads": int(cfg["threads"]),
+            "load": os.getloadavg()[0],
+        }
+    ]
     with tempfile.TemporaryDirectory() as folder:
         for horizon in cfg["horizons"]:
             checkpoint = _checkpoint_for(int(horizon), ROOT / cfg["checkpoint"], Path(folder))

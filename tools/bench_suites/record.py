@@ -50,11 +50,29 @@ def run(cfg: DictConfig) -> list[dict]:
         finalize = time.perf_counter() - started
     ms = 1e3
     return [
-        {"name": "sim tick (observe + command)", "value": float(np.median(plain)) * ms, "unit": "ms", "samples": ticks},
-        {"name": "sim tick + record", "value": float(np.median(recorded)) * ms, "unit": "ms", "samples": ticks},
-        {"name": "record per tick (journal write), median", "value": float(np.median(adds)) * ms, "unit": "ms",
-         "samples": ticks},
-        {"name": "record per tick (journal write), p95", "value": float(np.percentile(adds, 95)) * ms, "unit": "ms",
-         "samples": ticks},
+        {
+            "name": "sim tick (observe + command)",
+            "value": float(np.median(plain)) * ms,
+            "unit": "ms",
+            "samples": ticks,
+        },
+        {
+            "name": "sim tick + record",
+            "value": float(np.median(recorded)) * ms,
+            "unit": "ms",
+            "samples": ticks,
+        },
+        {
+            "name": "record per tick (journal write), median",
+            "value": float(np.median(adds)) * ms,
+            "unit": "ms",
+            "samples": ticks,
+        },
+        {
+            "name": "record per tick (journal write), p95",
+            "value": float(np.percentile(adds, 95)) * ms,
+            "unit": "ms",
+            "samples": ticks,
+        },
         {"name": f"finalise {ticks} frames into a shard", "value": finalize * ms, "unit": "ms"},
     ]

@@ -31,12 +31,22 @@ def bare_loop_fps(world: str, control_steps: int) -> float:
 def collection_fps(world: str, episodes: int, workers: int) -> tuple[float, int]:
     """Labelled frames per second of a fresh collection (and its sample count)."""
     with tempfile.TemporaryDirectory() as out:
-        cfg = OmegaConf.create({
-            "world": load_group_config("world", world), "sim": load_group_config("sim", "default"),
-            "out_dir": out, "episodes": episodes, "workers": workers, "seed": 0, "episodes_per_world": 4,
-            "overwrite": False, "progress": False,
-            "exploration": OmegaConf.load(CONF_DIR / "collect.yaml").exploration,  # tools.collect's own policy settings
-        })
+        cfg = OmegaConf.create(
+            {
+                "world": load_group_config("world", world),
+                "sim": load_group_config("sim", "default"),
+                "out_dir": out,
+                "episodes": episodes,
+                "workers": workers,
+                "seed": 0,
+                "episodes_per_world": 4,
+                "overwrite": False,
+                "progress": False,
+                "exploration": OmegaConf.load(
+                    CONF_DIR / "collect.yaml"
+                ).exploration,  # tools.collect's own policy settings
+            }
+        )
         manifest = collect(cfg)
     return manifest["frames_per_second"], manifest["samples"]
 
@@ -48,7 +58,12 @@ def run(cfg: DictConfig) -> list[dict]:
     one, n1 = collection_fps(world, episodes, 1)
     two, n2 = collection_fps(world, episodes, 2)
     return [
-        {"name": "bare loop (physics + 1 render per step)", "value": floor, "unit": "steps/s", "samples": steps},
+        {
+            "name": "bare loop (physics + 1 render per step)",
+            "value": floor,
+            "unit": "steps/s",
+            "samples": steps,
+        },
         {"name": "collect, 1 worker", "value": one, "unit": "frames/s", "samples": n1},
         {"name": "collect, 2 workers", "value": two, "unit": "frames/s", "samples": n2},
         {"name": "collect 1 worker / bare loop", "value": one / floor, "unit": "ratio"},

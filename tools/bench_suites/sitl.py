@@ -48,8 +48,11 @@ class _StreamReader:
         self._thread.start()
 
     def _read(self) -> None:
-        capture = cv2.VideoCapture(self.url, cv2.CAP_FFMPEG, [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, 10000,
-                                                              cv2.CAP_PROP_READ_TIMEOUT_MSEC, 3000])
+        capture = cv2.VideoCapture(
+            self.url,
+            cv2.CAP_FFMPEG,
+            [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, 10000, cv2.CAP_PROP_READ_TIMEOUT_MSEC, 3000],
+        )
         while not self._stop.is_set() and capture.isOpened():
             ok, _ = capture.read()
             if not ok:
@@ -63,11 +66,31 @@ class _StreamReader:
         return self.frames
 
 
-def bridge_rate(world: str, seed: int, episode_seed: int, frames: int, camera_hz: float | None) -> tuple[float, int]:
+def bridge_rate(
+    world: str, seed: int, episode_seed: int, frames: int, camera_hz: float | None
+) -> tuple[float, int]:
     """Lockstep frames per second through a bridge process, and camera frames OpenCV received."""
-    cmd = [sys.executable, "-m", "sim.ardupilot_json", "--port", "0", "--world", world, "--seed", str(seed),
-           "--episode-seed", str(episode_seed), "--physics-hz", str(SITL_RATE_HZ), "--log-level", "WARNING",
-           "--camera-port", "0" if camera_hz else "-1", "--camera-hz", str(camera_hz or 1)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sim.ardupilot_json",
+        "--port",
+        "0",
+        "--world",
+        world,
+        "--seed",
+        str(seed),
+        "--episode-seed",
+        str(episode_seed),
+        "--physics-hz",
+        str(SITL_RATE_HZ),
+        "--log-level",
+        "WARNING",
+        "--camera-port",
+        "0" if camera_hz else "-1",
+        "--camera-hz",
+        str(camera_hz or 1),
+    ]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     reader = None
     try:
@@ -118,20 +141,40 @@ def _ready_line(proc: subprocess.Popen, timeout_s: float) -> re.Match:
 
 
 def run(cfg: DictConfig) -> list[dict]:
-    world, seed, episode_seed = cfg.get("world", "default"), int(cfg.get("seed", 0)), int(cfg.get("episode_seed", 0))
+    world, seed, episode_seed = (
+        cfg.get("world", "default"),
+        int(cfg.get("seed", 0)),
+        int(cfg.get("episode_seed", 0)),
+    )
     frames, camera_hz = int(cfg.get("frames", 6000)), float(cfg.get("camera_hz", 10.0))
     floor = physics_floor_hz(world, seed, episode_seed, frames)
     bare, _ = bridge_rate(world, seed, episode_seed, frames, None)
     streamed, camera_frames = bridge_rate(world, seed, episode_seed, frames, camera_hz)
     sim_seconds = frames / SITL_RATE_HZ
     return [
-        {"name": "physics-only floor (step_physics at 1/1200 s)", "value": floor, "unit": "steps/s", "samples": frames},
+        {
+            "name": "physics-only floor (step_physics at 1/1200 s)",
+            "value": floor,
+            "unit": "steps/s",
+            "samples": frames,
+        },
         {"name": "bridge lockstep, no camera", "value": bare, "unit": "frames/s", "samples": frames},
-        {"name": f"bridge lockstep, camera {camera_hz:g} Hz to OpenCV", "value": streamed, "unit": "frames/s",
-         "samples": frames},
+        {
+            "name": f"bridge lockstep, camera {camera_hz:g} Hz to OpenCV",
+            "value": streamed,
+            "unit": "frames/s",
+            "samples": frames,
+        },
         {"name": "bridge with camera / physics floor", "value": streamed / floor, "unit": "ratio"},
-        {"name": "bridge with camera / SITL 1200 Hz (>= 1 keeps real time)", "value": streamed / SITL_RATE_HZ,
-         "unit": "ratio"},
-        {"name": "camera frames read by OpenCV per sim second", "value": camera_frames / sim_seconds, "unit": "Hz",
-         "samples": camera_frames},
+        {
+            "name": "bridge with camera / SITL 1200 Hz (>= 1 keeps real time)",
+            "value": streamed / SITL_RATE_HZ,
+            "unit": "ratio",
+        },
+        {
+            "name": "camera frames read by OpenCV per sim second",
+            "value": camera_frames / sim_seconds,
+            "unit": "Hz",
+            "samples": camera_frames,
+        },
     ]

@@ -38,7 +38,9 @@ def iterations_for(seconds: float) -> int:
 def _timed(args: list[str], cwd: str) -> tuple[float, float, float]:
     """(wall time, epoch start, epoch end) of one command (run in cwd, its own Hydra dirs there); raises if it fails."""
     started, clock = time.perf_counter(), time.time()
-    subprocess.run(args, cwd=cwd, check=True, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    subprocess.run(
+        args, cwd=cwd, check=True, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}
+    )
     return time.perf_counter() - started, clock, time.time()
 
 
@@ -51,15 +53,30 @@ def timeline(records: list[dict], started: float, ended: float) -> list[dict]:
     gaps = [b["started"] - a["ended"] for jobs in workers.values() for a, b in zip(jobs, jobs[1:])]
     rows = []
     if all(r["process_started"] is not None for r in firsts):
-        rows += [{"name": "launching process: start to first worker", "value":
-                  min(r["process_started"] for r in firsts) - started, "unit": "s"},
-                 {"name": "worker: start to its first job (mean)", "value":
-                  sum(r["started"] - r["process_started"] for r in firsts) / len(firsts), "unit": "s",
-                  "workers": len(workers)}]
+        rows += [
+            {
+                "name": "launching process: start to first worker",
+                "value": min(r["process_started"] for r in firsts) - started,
+                "unit": "s",
+            },
+            {
+                "name": "worker: start to its first job (mean)",
+                "value": sum(r["started"] - r["process_started"] for r in firsts) / len(firsts),
+                "unit": "s",
+                "workers": len(workers),
+            },
+        ]
     if gaps:
-        rows.append({"name": "between two jobs in one worker (mean)", "value": sum(gaps) / len(gaps), "unit": "s"})
-    rows.append({"name": "last job's end to the multirun's exit", "value": ended - max(r["ended"] for r in records),
-                 "unit": "s"})
+        rows.append(
+            {"name": "between two jobs in one worker (mean)", "value": sum(gaps) / len(gaps), "unit": "s"}
+        )
+    rows.append(
+        {
+            "name": "last job's end to the multirun's exit",
+            "value": ended - max(r["ended"] for r in records),
+            "unit": "s",
+        }
+    )
     return rows
 
 
@@ -68,15 +85,29 @@ def run(cfg: DictConfig) -> list[dict]:
     iterations = iterations_for(work_s)
     with tempfile.TemporaryDirectory() as tmp:
         sweep = Path(tmp) / "multirun"
-        wall, started, ended = _timed([*JOB, "-m", f"+iterations={iterations}",
-                                       f"+job={','.join(map(str, range(jobs)))}", "hydra/launcher=joblib",
-                                       f"hydra.launcher.n_jobs={n_jobs}", f"hydra.sweep.dir={sweep}"], tmp)
+        wall, started, ended = _timed(
+            [
+                *JOB,
+                "-m",
+                f"+iterations={iterations}",
+                f"+job={','.join(map(str, range(jobs)))}",
+                "hydra/launcher=joblib",
+                f"hydra.launcher.n_jobs={n_jobs}",
+                f"hydra.sweep.dir={sweep}",
+            ],
+            tmp,
+        )
         records = [json.loads((sweep / str(i) / "work.json").read_text()) for i in range(jobs)]
         single, _, _ = _timed([*JOB, "+iterations=0", f"hydra.run.dir={Path(tmp) / 'single'}"], tmp)
     inside = [r["work_s"] for r in records]
     ideal = sum(inside) / min(n_jobs, jobs)
     return [
-        {"name": "job work, measured inside the job (mean)", "value": sum(inside) / jobs, "unit": "s", "jobs": jobs},
+        {
+            "name": "job work, measured inside the job (mean)",
+            "value": sum(inside) / jobs,
+            "unit": "s",
+            "jobs": jobs,
+        },
         {"name": f"ideal wall: all jobs' work over {n_jobs} workers", "value": ideal, "unit": "s"},
         {"name": f"joblib multirun wall ({jobs} jobs, n_jobs={n_jobs})", "value": wall, "unit": "s"},
         {"name": "multirun overhead (wall - ideal)", "value": wall - ideal, "unit": "s"},

@@ -30,7 +30,9 @@ def process_started() -> float | None:
     """When this process started, in epoch seconds (/proc: its start in 10 ms ticks since boot); None without /proc."""
     try:
         with open("/proc/self/stat") as stat:
-            ticks = int(stat.read().rsplit(")", 1)[1].split()[19])  # field 22, starttime, after the command name
+            ticks = int(
+                stat.read().rsplit(")", 1)[1].split()[19]
+            )  # field 22, starttime, after the command name
         with open("/proc/uptime") as uptime:
             age = float(uptime.read().split()[0]) - ticks / os.sysconf("SC_CLK_TCK")
     except (OSError, ValueError, IndexError):
@@ -43,8 +45,13 @@ def main(cfg: DictConfig) -> None:
     """Do the work; write how long it took inside the job, when it ran, and in which process."""
     started = time.time()
     seconds = work(int(cfg.iterations))
-    record = {"work_s": seconds, "started": started, "ended": time.time(), "pid": os.getpid(),
-              "process_started": process_started()}
+    record = {
+        "work_s": seconds,
+        "started": started,
+        "ended": time.time(),
+        "pid": os.getpid(),
+        "process_started": process_started(),
+    }
     (Path(HydraConfig.get().runtime.output_dir) / "work.json").write_text(json.dumps(record))
 
 
