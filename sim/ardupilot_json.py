@@ -331,8 +331,8 @@ def main(argv: list[str] | None = None) -> None:
     except OSError as err:  # a port in use: another bridge is running
         sim.close()
         print(
-            f"python -m sim.ardupilot_json: error: cannot listen on udp {args.port} / http {args.camera_port} ({err.strerror}): "
-            f"stop the other bridge or pass --port / --camera-port",
+            f"python -m sim.ardupilot_json: error: cannot listen on udp {args.port} / http {args.camera_port} "
+            f"({err.strerror}): stop the other bridge or pass --port / --camera-port",
             file=sys.stderr,
         )
         sys.exit(2)

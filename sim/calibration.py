@@ -6,9 +6,9 @@ The file is what OpenCV's calibration tools write: `image_width`, `image_height`
 the same keys (matrices as nested lists, a flat list or `{rows, cols, data}`).
 
 Distortion is rendered exactly rather than approximated: every pixel centre of the distorted image
-is undistorted (cv2.undistortPoints iterated to convergence, checked by re-projecting with cv2.projectPoints), the pinhole
-image is rendered on a canvas with the same focal lengths that covers all those points, and
-cv2.remap samples it there (bilinear). So a world point lands where cv2.projectPoints puts it.
+is undistorted (cv2.undistortPoints iterated to convergence, checked by re-projecting with
+cv2.projectPoints), the pinhole image is rendered on a canvas with the same focal lengths that covers
+all those points, and cv2.remap samples it there (bilinear). So a world point lands where cv2.projectPoints puts it.
 """
 
 from __future__ import annotations

@@ -40,7 +40,8 @@ def load_group_config(group: str, name: str, overrides: Mapping[str, Any] | None
 
 
 def _default_config(group: str, entry: Any) -> DictConfig:
-    """One `defaults:` entry: another config of the group, or `{subgroup: name}` placed under its key (as Hydra does)."""
+    """One `defaults:` entry: another config of the group, or `{subgroup: name}` placed under its key (as
+    Hydra does)."""
     if isinstance(entry, str):
         return load_group_config(group, entry)
     ((subgroup, name),) = entry.items()

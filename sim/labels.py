@@ -62,7 +62,8 @@ def event_label(
     airborne_fraction: float,
     surface: int,
 ) -> int:
-    """Apply the event rule above; `nearest` is (obstacle class, distance m) of an obstacle within its near distance, or None."""
+    """Apply the event rule above; `nearest` is (obstacle class, distance m) of an obstacle within its near
+    distance, or None."""
     if nearest is not None:
         return EVENT_INDEX[nearest[0]]
     if touched_ramp or airborne_share >= airborne_fraction:

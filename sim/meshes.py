@@ -94,14 +94,14 @@ def blob(
 
 def mound(length: float, width: float, height: float) -> tuple[np.ndarray, np.ndarray]:
     """Jump mound centred on its footprint: a frustum the car can climb from any side and fly off."""
-    l, w = length / 2, width / 2
-    tl, tw = 0.25 * l, 0.25 * w
+    half_l, half_w = length / 2, width / 2
+    tl, tw = 0.25 * half_l, 0.25 * half_w
     v = np.array(
         [
-            [-l, -w, 0],
-            [l, -w, 0],
-            [l, w, 0],
-            [-l, w, 0],
+            [-half_l, -half_w, 0],
+            [half_l, -half_w, 0],
+            [half_l, half_w, 0],
+            [-half_l, half_w, 0],
             [-tl, -tw, height],
             [tl, -tw, height],
             [tl, tw, height],

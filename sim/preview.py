@@ -33,7 +33,8 @@ def write_preview(
     for path, t in sorted(picks, key=lambda p: (str(p[0]), p[1])):
         with h5py.File(path, "r") as f:
             action = f["actions"][t]
-            caption = f"{EVENT_CLASSES[f['event'][t]]}{' COLL' if f['collision'][t] else ''}{' bumpy' if f['bumpy'][t] else ''}"
+            flags = (" COLL" if f["collision"][t] else "") + (" bumpy" if f["bumpy"][t] else "")
+            caption = f"{EVENT_CLASSES[f['event'][t]]}{flags}"
             tiles.append(
                 (
                     f["images"][t],

@@ -181,7 +181,8 @@ class OffroadSim:
                 if hit_bodies:
                     body = min(hit_bodies)
                     hit = obstacles[body]
-                    # a person moves a control period at a time: their centre, not the overlap, says where they came from
+                    # a person moves a control period at a time: their centre, not the overlap, says where
+                    # they came from
                     at = (
                         self.client.getBasePositionAndOrientation(body)[0]
                         if hit == "human"

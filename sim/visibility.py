@@ -35,7 +35,8 @@ class CameraFootprint:
         return cls(half_h, float(cam.forward_m), ground)
 
     def where(self, point: tuple[float, float], pose: tuple[float, float, float]) -> str:
-        """'in_view', 'outside_fov' (beside or behind the camera) or 'under_view' (ahead, before the ground view starts)."""
+        """'in_view', 'outside_fov' (beside or behind the camera) or 'under_view' (ahead, before the ground
+        view starts)."""
         x, y, yaw = pose
         dx, dy = point[0] - x, point[1] - y
         ahead = math.cos(yaw) * dx + math.sin(yaw) * dy

@@ -1,4 +1,5 @@
-"""Command gate at the vehicle boundary: refuse non-finite commands, clamp ranges, cap the forward throttle, count both."""
+"""Command gate at the vehicle boundary: refuse non-finite commands, clamp ranges, cap the forward throttle,
+count both."""
 
 from __future__ import annotations
 

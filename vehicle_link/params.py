@@ -36,7 +36,8 @@ def channel_param_names(channel: int) -> list[str]:
 
 
 def wanted_params(steer: ChannelMap, throttle: ChannelMap) -> tuple[list[str], list[str]]:
-    """(required, informational) parameter keys for these two channels (a renamed one by the link's key, e.g. GCS_SYSID)."""
+    """(required, informational) parameter keys for these two channels (a renamed one by the link's key, e.g.
+    GCS_SYSID)."""
     required = channel_param_names(steer.channel) + channel_param_names(throttle.channel) + list(LINK_PARAMS)
     return required, list(INFO_PARAMS)
 
@@ -77,8 +78,8 @@ class DriveSettings:
         found = [lookup(self.values, key) for key in LINK_PARAMS + INFO_PARAMS]
         others = ", ".join(f"{name}={_number(value)}" for name, value in filter(None, found))
         return (
-            f"RC mapping from the {self.source}: {channel('steering', self.steer)}, {channel('throttle', self.throttle)}"
-            + (f"; {others}" if others else "")
+            f"RC mapping from the {self.source}: {channel('steering', self.steer)}, "
+            f"{channel('throttle', self.throttle)}" + (f"; {others}" if others else "")
         )
 
 
@@ -87,7 +88,8 @@ def advisories(values: dict[str, float]) -> list[str]:
     notes = []
     if values.get("RC_OVERRIDE_TIME", 0) < 0:
         notes.append(
-            "RC_OVERRIDE_TIME < 0: overrides never time out, the car keeps the last command if this computer dies; set 3"
+            "RC_OVERRIDE_TIME < 0: overrides never time out, the car keeps the last command if this computer "
+            "dies; set 3"
         )
     if values.get("FS_GCS_ENABLE") == 0:
         notes.append(
@@ -97,9 +99,13 @@ def advisories(values: dict[str, float]) -> list[str]:
 
 
 def missing_error(missing: list[str], firmware: FirmwareVersion | None, where: str) -> LinkError:
-    """The LinkError for required keys the vehicle did not answer: a renamed one names both names and the version seen."""
+    """The LinkError for required keys the vehicle did not answer: a renamed one names both names and the
+    version seen."""
     renamed = [key for key in missing if key in PARAM_NAMES]
-    fix = "set vehicle.read_params=false to drive with the configured channels (vehicle.steer_channel / throttle_channel, vehicle.gcs_sysid)"
+    fix = (
+        "set vehicle.read_params=false to drive with the configured channels "
+        "(vehicle.steer_channel / throttle_channel, vehicle.gcs_sysid)"
+    )
     if renamed:
         names = "; ".join(" nor ".join(param_candidates(key, firmware)) for key in renamed)
         return LinkError(

@@ -1,4 +1,5 @@
-"""ArduPilot Rover constants the link and its test peer share (Rover/mode.h; the GCS system id SYSID_MYGCS, MAV_GCS_SYSID from 4.7, default 255)."""
+"""ArduPilot Rover constants the link and its test peer share (Rover/mode.h; the GCS system id SYSID_MYGCS,
+MAV_GCS_SYSID from 4.7, default 255)."""
 
 from __future__ import annotations
 

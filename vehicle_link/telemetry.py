@@ -128,13 +128,15 @@ class Telemetry:
         return [text for t, _sev, text in self.statustext if t >= t0]
 
     def take_imu_window(self) -> tuple[float, int]:
-        """Stats of the body-z specific force received since the last call (vertical_window_stats), and start a new window."""
+        """Stats of the body-z specific force received since the last call (vertical_window_stats), and start
+        a new window."""
         stats = vertical_window_stats(self.imu_z_window)
         self.imu_z_window.clear()
         return stats
 
     def take_bumper(self) -> bool | None:
-        """Whether the switch read closed in any RC_CHANNELS since the last call (None: no reading), and start a new window."""
+        """Whether the switch read closed in any RC_CHANNELS since the last call (None: no reading), and
+        start a new window."""
         closed, self.bumper_window = self.bumper_window, None
         return closed
 

@@ -27,8 +27,8 @@ def row(name: str, run_dir: Path) -> str:
 
 def main(pairs: list[str]) -> None:
     print(
-        "| planner | goals (95% CI of the rate) | collisions per run (95% CI) | hit | mean return | speed mean / std (m/s) "
-        "| mean uncertainty (nats) | planning median / p95 (ms) |"
+        "| planner | goals (95% CI of the rate) | collisions per run (95% CI) | hit | mean return "
+        "| speed mean / std (m/s) | mean uncertainty (nats) | planning median / p95 (ms) |"
     )
     print("|---|---|---|---|---:|---|---:|---|")
     for pair in pairs:

@@ -1,4 +1,5 @@
-"""Uncertainty makes the car careful: a steering cost on the ensemble's uncertainty and a speed limit that falls with it.
+"""Uncertainty makes the car careful: a steering cost on the ensemble's uncertainty and a speed limit
+that falls with it.
 
 Both are measured against the checkpoint's own in-distribution uncertainty: `sigma_ref`, per
 step, is the quantile at `level` of the planner's uncertainty terms on the validation split (the

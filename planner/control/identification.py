@@ -324,9 +324,11 @@ def fit_parameters(
     )
     lower = np.array([1e-3 if k in _POSITIVE else 0.0 for k in PARAMETERS])
     lower = np.concatenate([lower, np.tile(lower[columns], len(rows))])
-    everywhere = lambda x: np.concatenate(
-        [x[:size], np.tile(x[columns], len(rows))]
-    )  # the global set on every row
+
+    def everywhere(x: np.ndarray) -> np.ndarray:
+        """The global parameters with the row columns copied to every row."""
+        return np.concatenate([x[:size], np.tile(x[columns], len(rows))])
+
     results = []
 
     def solve(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, free: np.ndarray) -> np.ndarray:
@@ -350,7 +352,9 @@ def fit_parameters(
         )
         return with_free(results[-1].x)
 
-    blind_fun = lambda x: fun(everywhere(x))
+    def blind_fun(x: np.ndarray) -> np.ndarray:
+        return fun(everywhere(x))
+
     glob, blind_columns = np.arange(size), np.array(columns, int)
     x = everywhere(solve(blind_fun, everywhere(initial.vector()), glob))
     if rows:

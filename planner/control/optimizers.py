@@ -197,7 +197,7 @@ class _BatchedCMA(cma.CMAEvolutionStrategy):
         if self.countiter == 0:
             self.timer = cma_utils.ElapsedWCTime()
         else:
-            self.timer.tic
+            self.timer.tic  # noqa: B018 -- a property of cma's timer that starts the lap, as cma's own ask() reads it
         pop_geno = self.ask_geno(number, xmean, sigma_fac, **kwargs)
         if not (isinstance(pop_geno, np.ndarray) and pop_geno.ndim == 2 and pop_geno.dtype == np.float64):
             pop_pheno = [

@@ -3,8 +3,8 @@
 Each item is the image at a window's start (with `frames=2` stacked with the image
 `frame_gap` strides earlier, or the first row's near an episode start) plus its H actions,
 the start speed and per-step targets (`planner.learning.windows`). The stride (1, 2 or 3 frames) and
-the augmentation are drawn from a generator seeded by (seed, epoch, item), so a sample is the same whatever the number of
-DataLoader workers, and a resumed run sees the same data as an uninterrupted one.
+the augmentation are drawn from a generator seeded by (seed, epoch, item), so a sample is the same
+whatever the number of DataLoader workers, and a resumed run sees the same data as an uninterrupted one.
 Each worker opens the HDF5 files itself, lazily; handles are never pickled.
 """
 
@@ -87,7 +87,8 @@ class WindowDataset(Dataset):
         return handle["images"][row]
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
-        """Image (3 x frames, h, w) in [0, 1], actions (H, 2), speed (), event/collision/bumpy (H,), displacement (H, 2)."""
+        """Image (3 x frames, h, w) in [0, 1], actions (H, 2), speed (), event/collision/bumpy (H,),
+        displacement (H, 2)."""
         pos, start, count = (int(v) for v in self.index[item])
         episode = self.episodes[pos]
         rng = self._rng(item, self.epoch)

@@ -284,7 +284,8 @@ def step_metrics(p: Predictions, confusion_steps: tuple[int, ...] = (0, 3, 6)) -
 
 
 def head_eces(p: Predictions, t: int) -> dict[str, float]:
-    """Expected calibration error of the collision, bumpiness and event (top label) heads at step t, labelled steps only."""
+    """Expected calibration error of the collision, bumpiness and event (top label) heads at step t, labelled
+    steps only."""
     out = {}
     for head in CALIBRATED_HEADS:
         cal = head_reliability(p, head, t)

@@ -130,7 +130,8 @@ def member_losses(
     weights: LossWeights,
     all_reduce: Callable[[torch.Tensor], object] | None = None,
 ) -> dict[str, torch.Tensor]:
-    """Each member's loss per head (mean over its labelled terms, bootstrap-weighted) and their weighted sum "total", (M,) each.
+    """Each member's loss per head (mean over its labelled terms, bootstrap-weighted) and their weighted sum
+    "total", (M,) each.
 
     `all_reduce` (torch.distributed's, under torchrun) sums the weight and label counts over every
     rank first, so each rank returns its share of the global batch's loss.

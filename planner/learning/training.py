@@ -338,7 +338,8 @@ def _provenance(
 
 
 def _same_run_keys(info: dict) -> dict:
-    """The parts of a checkpoint's info that must match for a resume: each dir's data, split and weight, and the rest."""
+    """The parts of a checkpoint's info that must match for a resume: each dir's data, split and weight, and
+    the rest."""
     data = [
         {k: entry.get(k, 1.0 if k == "weight" else None) for k in ("fingerprint", "split", "weight")}
         for entry in trained_data(info)
@@ -347,7 +348,8 @@ def _same_run_keys(info: dict) -> dict:
 
 
 def initial_ensemble(settings: TrainSettings, dataset: WindowDataset, stats: dict) -> Ensemble:
-    """The ensemble of `settings.init` to fine-tune: same model config, ensemble size and horizon, or CheckpointError."""
+    """The ensemble of `settings.init` to fine-tune: same model config, ensemble size and horizon, or
+    CheckpointError."""
     if settings.init_normalization not in INIT_NORMALIZATIONS:
         raise ValueError(
             f"init_normalization must be one of {list(INIT_NORMALIZATIONS)}, got {settings.init_normalization!r}"
@@ -392,8 +394,8 @@ def _resume(
     state = torch.load(state_path, map_location="cpu", weights_only=True)
     if state.get("epoch") != saved.get("epoch"):
         raise CheckpointError(
-            f"{state_path} is from epoch {state.get('epoch')}, {ckpt_path} from {saved.get('epoch')} (interrupted while "
-            "saving); delete the run dir to start again"
+            f"{state_path} is from epoch {state.get('epoch')}, {ckpt_path} from {saved.get('epoch')} "
+            "(interrupted while saving); delete the run dir to start again"
         )
     return ensemble, list(saved.get("history", [])), state["optimizer"]
 

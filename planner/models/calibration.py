@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import torch
@@ -220,12 +221,12 @@ def fit_calibration(
     with torch.enable_grad():
         log_t = torch.zeros(horizon, dtype=torch.float64, requires_grad=True)
         event_logits, event_target = raw["event_logits"].double(), targets["event"].long()
-        _minimise(lambda: event_nll(event_logits, event_target, log_t), [log_t], max_iter)
+        _minimise(partial(event_nll, event_logits, event_target, log_t), [log_t], max_iter)
         fitted["event_temperature"] = log_t.detach().exp()
         for head in ("collision", "bumpy"):
             log_a = torch.zeros(horizon, dtype=torch.float64, requires_grad=True)
             b = torch.zeros(horizon, dtype=torch.float64, requires_grad=True)
             z, y = raw[f"{head}_logit"].double(), targets[head].double()
-            _minimise(lambda: binary_nll(z, y, log_a, b), [log_a, b], max_iter)
+            _minimise(partial(binary_nll, z, y, log_a, b), [log_a, b], max_iter)
             fitted[f"{head}_scale"], fitted[f"{head}_bias"] = log_a.detach().exp(), b.detach()
     return Calibration(*(fitted[name].float() for name in PARAMETERS))

@@ -103,7 +103,8 @@ class ImageEncoder(nn.Module):
     def stacked_forward(
         self, params: dict[str, torch.Tensor], image: torch.Tensor, speed: torch.Tensor | None = None
     ) -> torch.Tensor:
-        """All members at once from weights stacked to (M, ...): (B, 3 x frames, h, w) -> (M, B, state_tokens * embed_dim).
+        """All members at once from weights stacked to (M, ...):
+        (B, 3 x frames, h, w) -> (M, B, state_tokens * embed_dim).
 
         The image is shared, so the first conv is one conv with M x C output channels and the
         others are grouped convs (groups = M); twice as fast as torch.func.vmap, which copies
@@ -219,7 +220,8 @@ class TransformerBlock(nn.Module):
     def forward_cached(
         self, x: torch.Tensor, past: tuple[torch.Tensor, torch.Tensor], mask: torch.Tensor
     ) -> torch.Tensor:
-        """`forward` for the later tokens (G, N, L, D) only, the shared earlier ones (seen by all) given by their keys and values."""
+        """`forward` for the later tokens (G, N, L, D) only, the shared earlier ones (seen by all) given by
+        their keys and values."""
         x = x + self.drop(self.attn.attend_cached(layer_norm(x, self.norm1.eps), past, mask))
         return x + self.drop(self.ff(layer_norm(x, self.norm2.eps)))
 
@@ -276,7 +278,8 @@ class TransformerCore(nn.Module):
         return tuple(past)
 
     def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
-        """`forward` from `prepare`'s output for N candidates: embedded actions (G, N, H, D) -> features (G, N, H, D)."""
+        """`forward` from `prepare`'s output for N candidates: embedded actions (G, N, H, D) -> features (G,
+        N, H, D)."""
         if not self.causal:
             (state,) = prepared
             return self(state.expand(-1, actions.shape[1], -1), actions)
@@ -310,7 +313,8 @@ class LSTMCore(nn.Module):
         return torch.tanh(self.init_state(self.norm(state))).chunk(2 * len(self.inputs), dim=-1)
 
     def decode(self, prepared: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
-        """Run the layers from `prepare`'s initial states (broadcast over candidates) on embedded actions (..., H, D)."""
+        """Run the layers from `prepare`'s initial states (broadcast over candidates) on embedded actions
+        (..., H, D)."""
         x = actions
         for layer, (inp, rec) in enumerate(zip(self.inputs, self.recurrent)):
             h, c = prepared[2 * layer], prepared[2 * layer + 1]
