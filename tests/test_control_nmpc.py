@@ -10,12 +10,15 @@ from omegaconf import OmegaConf
 
 from planner.control.dynamics import VehicleParams, rk4_step, rollout
 from planner.control.nmpc import ThrottleNMPC
+from planner.control.nmpc_cmaes import CMAESNMPC
+from planner.control.nmpc_surrogate import IpoptNMPC, SqpNMPC
 from planner.control.speed_surrogate import SpeedSurrogate
 
 CONSTANTS = VehicleParams()
 THETA = CONSTANTS.vector()
 H = 10
 NLP_SOLVERS = ("ipopt", "sqpmethod")
+NMPC = {"ipopt": IpoptNMPC, "sqpmethod": SqpNMPC, "cmaes": CMAESNMPC}
 CONF = Path(__file__).resolve().parents[1] / "conf" / "planner" / "nmpc"
 
 
@@ -55,8 +58,8 @@ def flat(v, t):
 def test_a_large_beta_sigma_plans_slower_and_zero_drives_at_the_limit(solver):
     x0, steering = start(), np.zeros(H)
     query = query_for(x0, steering, growing)
-    fast = ThrottleNMPC(CONSTANTS, H, beta_sigma=0.0, solver=solver).solve(x0, THETA, steering, query)
-    slow = ThrottleNMPC(CONSTANTS, H, beta_sigma=50.0, solver=solver).solve(x0, THETA, steering, query)
+    fast = NMPC[solver](CONSTANTS, H, beta_sigma=0.0).solve(x0, THETA, steering, query)
+    slow = NMPC[solver](CONSTANTS, H, beta_sigma=50.0).solve(x0, THETA, steering, query)
     assert fast.status == slow.status == "ok"
     assert fast.throttle[0] == pytest.approx(1.0, abs=1e-4)
     assert fast.speed[-3:] == pytest.approx(np.full(3, 3.0), abs=1e-4)
@@ -74,10 +77,10 @@ def slightly_growing(v, t):
 @pytest.mark.parametrize("solver", [*NLP_SOLVERS, "cmaes"])
 def test_a_fixed_reference_ignores_small_low_uncertainty_but_slows_for_a_large_one(solver):
     x0, steering = start(), np.zeros(H)
-    per_tick = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, solver=solver).solve(
+    per_tick = NMPC[solver](CONSTANTS, H, beta_sigma=10.0).solve(
         x0, THETA, steering, query_for(x0, steering, slightly_growing)
     )
-    fixed = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, sigma_ref=0.1, solver=solver)
+    fixed = NMPC[solver](CONSTANTS, H, beta_sigma=10.0, sigma_ref=0.1)
     confident = fixed.solve(x0, THETA, steering, query_for(x0, steering, slightly_growing))
     fixed.reset()
     unsure = fixed.solve(x0, THETA, steering, query_for(x0, steering, growing))
@@ -86,13 +89,13 @@ def test_a_fixed_reference_ignores_small_low_uncertainty_but_slows_for_a_large_o
     assert confident.speed[1:].mean() > 2.0  # the saturating term lets the speed win there
     assert unsure.speed[1:].mean() < confident.speed[1:].mean() - 1.0  # and slows where sigma >> sigma_ref
     with pytest.raises(ValueError, match="sigma_ref"):
-        ThrottleNMPC(CONSTANTS, H, sigma_ref=0.0)
+        IpoptNMPC(CONSTANTS, H, sigma_ref=0.0)
 
 
 @pytest.mark.parametrize("solver", NLP_SOLVERS)
 def test_flat_sigma_gives_full_speed(solver):
     x0, steering = start(0.0), np.linspace(-0.3, 0.3, H)
-    plan = ThrottleNMPC(CONSTANTS, H, beta_sigma=10.0, v_max=2.5, solver=solver).solve(
+    plan = NMPC[solver](CONSTANTS, H, beta_sigma=10.0, v_max=2.5).solve(
         x0, THETA, steering, query_for(x0, steering, flat)
     )
     assert plan.status == "ok"
@@ -112,7 +115,7 @@ def test_planned_speeds_follow_the_dynamics_and_obey_the_limit(solver):
     x0 = np.array([2.0, -1.0, 0.7, 1.0, 0.05])  # heading north-east, nose up on a slope
     steering = np.sin(np.linspace(0.0, 3.0, H))
     dt = 0.4  # stride 2
-    plan = ThrottleNMPC(CONSTANTS, H, dt=dt, beta_sigma=1.0, v_max=2.0, solver=solver).solve(
+    plan = NMPC[solver](CONSTANTS, H, dt=dt, beta_sigma=1.0, v_max=2.0).solve(
         x0, theta, steering, query_for(x0, steering, growing, theta=theta, dt=dt)
     )
     assert plan.status == "ok" and plan.throttle.shape == (H,) and plan.speed.shape == (H + 1,)
@@ -125,7 +128,7 @@ def test_planned_speeds_follow_the_dynamics_and_obey_the_limit(solver):
 @pytest.mark.parametrize("solver", NLP_SOLVERS)
 def test_a_car_above_the_limit_slows_as_fast_as_it_can(solver):
     x0, steering = start(3.5), np.zeros(H)
-    plan = ThrottleNMPC(CONSTANTS, H, beta_sigma=0.0, v_max=2.0, solver=solver).solve(
+    plan = NMPC[solver](CONSTANTS, H, beta_sigma=0.0, v_max=2.0).solve(
         x0, THETA, steering, query_for(x0, steering, flat)
     )
     coasting = speeds_of(np.zeros((1, H)), x0, steering)[0]
@@ -143,8 +146,8 @@ def test_the_chance_constraint_lowers_the_speed_where_risk_is_high(solver):
         return np.where(t >= 5, 1.0 / (1.0 + np.exp(-4.0 * (v - 1.5))), 0.001)
 
     query = query_for(x0, steering, flat, risk_of)
-    free = ThrottleNMPC(CONSTANTS, H, solver=solver).solve(x0, THETA, steering, query)
-    capped = ThrottleNMPC(CONSTANTS, H, solver=solver, risk_limit=0.2).solve(x0, THETA, steering, query)
+    free = NMPC[solver](CONSTANTS, H).solve(x0, THETA, steering, query)
+    capped = NMPC[solver](CONSTANTS, H, risk_limit=0.2).solve(x0, THETA, steering, query)
     limit_speed = 1.5 - np.log(4.0) / 4.0
     assert free.status == capped.status == "ok"
     assert free.speed[6:].min() > 2.9
@@ -158,7 +161,7 @@ def test_the_chance_constraint_lowers_the_speed_where_risk_is_high(solver):
 def test_a_standstill_too_risky_for_the_limit_stays_feasible_and_slow(solver):
     x0, steering = start(1.0), np.zeros(H)
     query = query_for(x0, steering, flat, lambda v, t: 1.0 / (1.0 + np.exp(-4.0 * (v + 0.5))))
-    plan = ThrottleNMPC(CONSTANTS, H, solver=solver, risk_limit=0.2).solve(x0, THETA, steering, query)
+    plan = NMPC[solver](CONSTANTS, H, risk_limit=0.2).solve(x0, THETA, steering, query)
     coasting = speeds_of(np.zeros((1, H)), x0, steering)[0]
     assert plan.status == "ok" and plan.penalty_term > 0.0
     assert plan.speed[1:] == pytest.approx(coasting, abs=1e-3)
@@ -168,7 +171,7 @@ def test_the_solvers_agree_on_a_least_uncertain_speed():
     x0, steering = start(1.0), np.zeros(H)
     query = query_for(x0, steering, lambda v, t: 0.1 * np.exp(2.0 * (v - 1.5) ** 2))
     plans = {
-        solver: ThrottleNMPC(CONSTANTS, H, solver=solver).solve(x0, THETA, steering, query)
+        solver: NMPC[solver](CONSTANTS, H).solve(x0, THETA, steering, query)
         for solver in ("ipopt", "sqpmethod", "cmaes")
     }
     assert all(plan.status == "ok" for plan in plans.values())
@@ -184,8 +187,7 @@ def test_cmaes_is_seeded_and_leaves_the_global_random_state_alone():
     query = query_for(x0, steering, growing)
     state = np.random.get_state()[1].copy()
     first, second = (
-        ThrottleNMPC(CONSTANTS, H, solver="cmaes", seed=3, generations=3).solve(x0, THETA, steering, query)
-        for _ in range(2)
+        NMPC["cmaes"](CONSTANTS, H, seed=3, generations=3).solve(x0, THETA, steering, query) for _ in range(2)
     )
     assert np.array_equal(first.throttle, second.throttle)
     assert np.array_equal(np.random.get_state()[1], state)
@@ -198,7 +200,7 @@ def test_cmaes_is_seeded_and_leaves_the_global_random_state_alone():
 def test_an_unconverged_solve_gives_zero_throttle_not_an_exception(solver):
     x0, steering = start(1.0), np.zeros(H)
     query = query_for(x0, steering, growing)
-    nmpc = ThrottleNMPC(CONSTANTS, H, solver=solver, max_iter=0)
+    nmpc = NMPC[solver](CONSTANTS, H, max_iter=0)
     plan = nmpc.solve(x0, THETA, steering, query)
     assert plan.status == "solver_failed"
     assert np.array_equal(plan.throttle, np.zeros(H))
@@ -222,7 +224,7 @@ def test_unusable_answers_give_zero_throttle_and_the_next_solve_recovers(solver,
             risk[:, 3] = 1.5
         return sigma, risk
 
-    nmpc = ThrottleNMPC(CONSTANTS, H, solver=solver, generations=2)
+    nmpc = NMPC[solver](CONSTANTS, H, **({"generations": 2} if solver == "cmaes" else {}))
     failed = nmpc.solve(x0, THETA, steering, bad)
     assert failed.status == "solver_failed" and np.array_equal(failed.throttle, np.zeros(H))
     assert nmpc.solve(x0, THETA, steering, good).status == "ok"
@@ -231,7 +233,6 @@ def test_unusable_answers_give_zero_throttle_and_the_next_solve_recovers(solver,
 @pytest.mark.parametrize(
     "settings, key",
     [
-        ({"solver": "osqp"}, "solver"),
         ({"beta_sigma": -1.0}, "beta_sigma"),
         ({"beta_v": -0.5}, "beta_v"),
         ({"beta_sigma": 0.0, "beta_v": 0.0}, "beta_sigma"),
@@ -249,7 +250,7 @@ def test_unusable_answers_give_zero_throttle_and_the_next_solve_recovers(solver,
 def test_bad_config_is_refused_by_name(settings, key):
     arguments = {"constants": CONSTANTS, "horizon": H, **settings}
     with pytest.raises(ValueError, match=rf"nmpc {key} "):
-        ThrottleNMPC(**arguments)
+        (CMAESNMPC if "population" in settings else IpoptNMPC)(**arguments)
 
 
 @pytest.mark.parametrize(
@@ -266,13 +267,13 @@ def test_bad_inputs_raise(name, change):
     x0, steering = start(), np.zeros(H)
     arguments = {"x0": x0, "theta": THETA, "steering": steering, "query": query_for(x0, steering, growing)}
     with pytest.raises(ValueError, match=name):
-        ThrottleNMPC(CONSTANTS, H).solve(**change(arguments))
+        IpoptNMPC(CONSTANTS, H).solve(**change(arguments))
 
 
 def test_a_warm_start_is_one_of_the_starts_and_never_makes_the_plan_worse():
     x0, steering = start(1.0), np.zeros(H)
     query = query_for(x0, steering, lambda v, t: 0.1 * np.exp(2.0 * (v - 1.5) ** 2))
-    nmpc = ThrottleNMPC(CONSTANTS, H)
+    nmpc = IpoptNMPC(CONSTANTS, H)
     cold = nmpc.solve(x0, THETA, steering, query)
     nmpc.reset()
     warm = nmpc.solve(x0, THETA, steering, query, warm_start=cold.throttle)
@@ -283,7 +284,7 @@ def test_a_warm_start_is_one_of_the_starts_and_never_makes_the_plan_worse():
 @pytest.mark.parametrize("name", ["ipopt", "cmaes"])
 def test_the_configs_build_the_nmpc(name):
     nmpc = instantiate(OmegaConf.load(CONF / f"{name}.yaml"), constants=CONSTANTS, horizon=H, dt=0.2, seed=0)
-    assert isinstance(nmpc, ThrottleNMPC) and nmpc.solver == name
+    assert isinstance(nmpc, ThrottleNMPC) and type(nmpc) is NMPC[name]
     x0, steering = start(), np.zeros(H)
     assert nmpc.solve(x0, THETA, steering, query_for(x0, steering, growing)).status == "ok"
 

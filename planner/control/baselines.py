@@ -14,11 +14,11 @@ from collections.abc import Callable
 import numpy as np
 
 from planner.control.dynamics import VehicleParams, rollout
-from planner.control.estimation import Estimate, Measurement
-from planner.control.nmpc import NMPCResult
+from planner.control.estimation import Estimate, Measurement, StateEstimator
+from planner.control.throttle import NMPCResult, ThrottlePlanner
 
 
-class FixedThrottle:
+class FixedThrottle(ThrottlePlanner):
     """The same throttle at every step, as BADGR drives; `solve` reports its speeds, sigma and risk."""
 
     def __init__(
@@ -72,7 +72,7 @@ class FixedThrottle:
         )
 
 
-class MeasuredState:
+class MeasuredState(StateEstimator):
     """No estimation: the measured [x, y, yaw, speed, pitch] is the state, the prior parameters stay."""
 
     def __init__(self, params: VehicleParams, dt: float = 0.2) -> None:

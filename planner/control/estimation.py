@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
+from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
@@ -132,6 +133,22 @@ class Estimate:
     iterations: int
 
 
+class StateEstimator(ABC):
+    """The hybrid planner's estimator stage: one Estimate per Measurement; `reset` for a new run.
+
+    The planner builds one from `conf/planner/estimator/` as `factory(params=VehicleParams, dt=step)`;
+    `MovingHorizonEstimator` and the baseline's `MeasuredState` (planner/control/baselines.py) are two.
+    """
+
+    @abstractmethod
+    def update(self, measurement: Measurement) -> Estimate:
+        """The estimate at this measurement's time; solver trouble is a status, never an exception."""
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Forget every measurement and estimate (a new run)."""
+
+
 def _positive_vector(values: Sequence[float], name: str) -> np.ndarray:
     """A (5,) vector of positive finite stds, or ValueError naming the key."""
     array = np.asarray(list(values), dtype=np.float64)
@@ -142,7 +159,7 @@ def _positive_vector(values: Sequence[float], name: str) -> np.ndarray:
     return array
 
 
-class MovingHorizonEstimator:
+class MovingHorizonEstimator(StateEstimator):
     """update(measurement) -> Estimate over a sliding window of `window` measurements; reset() forgets everything.
 
     Measurements are expected every `dt` seconds with increasing t (ValueError otherwise); one
@@ -232,7 +249,10 @@ class MovingHorizonEstimator:
         return np.array(rows, dtype=np.float64).reshape(len(self.estimated), 2)
 
     def _build_solver(self) -> casadi.Function:
-        """The window NLP with all data as parameters: x = [x_0..x_N, p], p = [Y, U, active, x_prior, prior_std, p_prior]."""
+        """The window NLP with all data as parameters.
+
+        x = [x_0..x_N, p], p = [Y, U, active, x_prior, prior_std, p_prior].
+        """
         n, n_p = self.window, len(self.estimated)
         states = casadi.SX.sym("x", len(STATE), n + 1)
         p_est = casadi.SX.sym("p", n_p)
@@ -359,7 +379,7 @@ class MovingHorizonEstimator:
         return self._estimate(status, iterations, elapsed)
 
     def _anchor(self, measurement: Measurement) -> Estimate:
-        """Start a window at this measurement: it becomes the prior of the first state; parameters keep their estimate."""
+        """Start a window at this measurement: the prior of its first state; the parameters keep their estimate."""
         self._measured.clear()
         self._commands.clear()
         self._x_prior, self._prior_std, self._p_prior = (

@@ -30,11 +30,11 @@ import torch
 from offroad_types import Command, Observation
 from planner.control.caution import UncertaintyCaution
 from planner.control.dynamics import VehicleParams, load_dynamics
-from planner.control.estimation import Measurement, MovingHorizonEstimator
-from planner.control.nmpc import ThrottleNMPC
+from planner.control.estimation import Measurement, StateEstimator
 from planner.control.optimizers import TrajectoryOptimizer
 from planner.control.reward import BadgrReward
 from planner.control.safety import BackupRecovery, PersonMemory, RiskModel, StopRule
+from planner.control.throttle import ThrottlePlanner
 from planner.models.ensemble import UNCERTAINTY_TERMS
 from planner.planners.learned import FRAME_STEP_S, Candidates, EnsemblePlanner, Situation
 
@@ -45,6 +45,15 @@ THROTTLE_DEADBAND = 0.02  # a planned throttle below this is neutral, so the ESC
 SIGMA_FLOOR = 1e-4  # nats: the NMPC divides by sigma^2
 
 
+def _stage(name: str, stage, base: type):
+    """A built stage, refused (TypeError naming the config key and the contract) unless it is a `base`."""
+    if not isinstance(stage, base):
+        raise TypeError(
+            f"planner.{name} must make a {base.__module__}.{base.__name__}, got {type(stage).__name__}"
+        )
+    return stage
+
+
 class HybridPlanner(EnsemblePlanner):
     """MHE -> steering optimizer over the ensemble -> uncertainty-aware throttle NMPC."""
 
@@ -52,8 +61,8 @@ class HybridPlanner(EnsemblePlanner):
         self,
         checkpoint: str | Path,
         optimizer: Callable[..., TrajectoryOptimizer],
-        nmpc: Callable[..., ThrottleNMPC],
-        estimator: Callable[..., MovingHorizonEstimator],
+        nmpc: Callable[..., ThrottlePlanner],
+        estimator: Callable[..., StateEstimator],
         reward: BadgrReward,
         risk: RiskModel | None = None,
         caution: UncertaintyCaution | None = None,
@@ -124,13 +133,14 @@ class HybridPlanner(EnsemblePlanner):
             )
         self.params = load_dynamics(dynamics)[0] if dynamics is not None else VehicleParams()
         self.stride, self.dt = int(stride), FRAME_STEP_S * int(stride)
-        self.optimizer, self.reward = optimizer(seed=int(seed)), reward
-        if not isinstance(self.optimizer, TrajectoryOptimizer):
-            raise ValueError(
-                f"planner.optimizer must make a TrajectoryOptimizer, got {type(self.optimizer).__name__}"
-            )
-        self.nmpc = nmpc(constants=self.params, horizon=self.horizon, dt=self.dt, seed=int(seed))
-        self.estimator = estimator(params=self.params, dt=FRAME_STEP_S)
+        self.optimizer = _stage("optimizer", optimizer(seed=int(seed)), TrajectoryOptimizer)
+        self.reward = reward
+        self.nmpc = _stage(
+            "nmpc",
+            nmpc(constants=self.params, horizon=self.horizon, dt=self.dt, seed=int(seed)),
+            ThrottlePlanner,
+        )
+        self.estimator = _stage("estimator", estimator(params=self.params, dt=FRAME_STEP_S), StateEstimator)
         self.uncertainty = tuple(uncertainty)
         if not (math.isfinite(risk_weight) and risk_weight >= 0 and berth_m >= 0):
             raise ValueError(

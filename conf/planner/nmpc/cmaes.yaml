@@ -1,7 +1,6 @@
-# Throttle NMPC by CMA-ES on the exact ensemble answers (planner/control/nmpc.py): one query at
-# the throttle levels, then one per generation. The planner passes constants, horizon, dt and seed.
-_target_: planner.control.nmpc.ThrottleNMPC
-solver: cmaes
+# Throttle NMPC by CMA-ES on the exact ensemble answers (planner/control/nmpc_cmaes.py): one query
+# at the throttle levels, then one per generation. The planner passes constants, horizon, dt and seed.
+_target_: planner.control.nmpc_cmaes.CMAESNMPC
 beta_sigma: 1.0               # weight of the uncertainty term (module doc of planner/control/nmpc.py; the paper: 10, which keeps the car slow here: docs/results)
 sigma_ref: 0.1                # nats: the term saturates below this uncertainty (null: the tick's least queried sigma)
 beta_v: 1.0                   # weight of mean (V / v_max)^2

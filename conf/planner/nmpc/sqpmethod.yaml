@@ -1,0 +1,8 @@
+# The surrogate NLP of planner/nmpc=ipopt solved by casadi's sqpmethod with qrqp
+# (planner/control/nmpc_surrogate.py): about 2x faster, rarely stops at a worse local optimum.
+# Every other key as in ipopt.yaml (solver_options here are sqpmethod's).
+defaults:
+  - ipopt
+  - _self_
+
+_target_: planner.control.nmpc_surrogate.SqpNMPC
