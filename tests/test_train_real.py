@@ -19,7 +19,7 @@ from planner.learning.data import WindowDataset, WindowSpec
 from planner.learning.evaluation import evaluate_checkpoint
 from planner.learning.losses import LossWeights, ensemble_loss, per_sample_loss
 from planner.learning.shards import DataError, load_dataset
-from planner.learning.training import TrainSettings, file_fingerprint, train
+from planner.learning.training import TrainSettings, file_fingerprint, portable_path, train
 from planner.models.checkpoint import CheckpointError, read_checkpoint
 from planner.models.config import ModelConfig
 from planner.models.ensemble import Ensemble
@@ -111,6 +111,15 @@ def test_the_mean_is_over_labelled_terms_only(dirs):
     assert parts["collision"] == pytest.approx(float(full["collision"][0, 1::2].detach().mean()), rel=1e-5)
     _, unmasked = ensemble_loss(full, weights, LossWeights())
     assert parts["displacement"] == pytest.approx(unmasked["displacement"], rel=1e-6)
+
+
+def test_a_checkpoint_names_data_under_the_working_directory_by_a_relative_path(tmp_path, monkeypatch):
+    (tmp_path / "data" / "synth").mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    assert portable_path(tmp_path / "data" / "synth") == "data/synth"
+    assert portable_path("data/synth") == "data/synth"
+    outside = tmp_path.parent / "elsewhere"
+    assert portable_path(outside) == str(outside)  # outside the working directory: as given
 
 
 def test_sim_plus_recorded_trains_splits_per_dir_and_moves_the_collision_head(dirs, tmp_path):

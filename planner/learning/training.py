@@ -278,6 +278,13 @@ def file_fingerprint(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
+def portable_path(path: str | Path) -> str:
+    """`path` relative to the working directory when it lies under it, else as given: a checkpoint names its data
+    the way the README's commands do, not by one machine's absolute path (the fingerprint identifies the data)."""
+    resolved, here = Path(path).resolve(), Path.cwd().resolve()
+    return str(resolved.relative_to(here)) if resolved.is_relative_to(here) else str(path)
+
+
 def trained_data(saved: dict) -> list[dict]:
     """A checkpoint's data dirs as [{path, fingerprint, split, weight}] (also for checkpoints of one dir before
     `data_dirs` was recorded)."""
@@ -306,7 +313,7 @@ def _provenance(
     """
     entries = [
         {
-            "path": str(Path(d).resolve()),
+            "path": portable_path(d),
             "fingerprint": info.fingerprint(),
             "geometry": info.geometry(),
             "split": split,
@@ -317,7 +324,7 @@ def _provenance(
     init = None
     if settings.init:
         init = {
-            "path": str(Path(settings.init).resolve()),
+            "path": portable_path(settings.init),
             "sha256": file_fingerprint(settings.init),
             "normalization": settings.init_normalization,
         }
