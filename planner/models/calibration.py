@@ -12,6 +12,7 @@ log-likelihood of the ensemble-mean probability (what the planner reads) on held
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -45,6 +46,7 @@ class Calibration:
     fitted_on: dict = field(
         default_factory=dict
     )  # data (relative path, fingerprint, split, episodes), command, metrics
+    _inverse_temperature: torch.Tensor = field(init=False, repr=False, compare=False)  # set by __post_init__
 
     def __post_init__(self) -> None:
         """Keep 1 / T as a (H, 1) column: the per-call work is then three fused ops."""
@@ -64,7 +66,7 @@ class Calibration:
     def apply(self, raw: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Raw member outputs (M, N, H, ...) with calibrated event, collision and bumpiness logits."""
         z = raw["collision_logit"]
-        params = (
+        params: tuple[torch.Tensor, ...] = (
             self._inverse_temperature,
             self.collision_scale,
             self.collision_bias,
@@ -124,7 +126,11 @@ class Calibration:
         for mode, table in quantiles.items():
             check_quantiles(table, horizon, mode)
         return cls(
-            *(record[name].float().clone() for name in PARAMETERS),
+            event_temperature=record["event_temperature"].float().clone(),
+            collision_scale=record["collision_scale"].float().clone(),
+            collision_bias=record["collision_bias"].float().clone(),
+            bumpy_scale=record["bumpy_scale"].float().clone(),
+            bumpy_bias=record["bumpy_bias"].float().clone(),
             quantiles=copy.deepcopy(quantiles),
             fitted_on=copy.deepcopy(record.get("fitted_on", {})),
         )
@@ -188,7 +194,7 @@ def event_nll(logits: torch.Tensor, target: torch.Tensor, log_temperature: torch
     return (terms.sum(0) / labelled.sum(0).clamp(min=1)).sum()
 
 
-def _minimise(loss_fn, params: list[torch.Tensor], max_iter: int) -> None:
+def _minimise(loss_fn: Callable[[], torch.Tensor], params: list[torch.Tensor], max_iter: int) -> None:
     """L-BFGS (strong Wolfe) on `params` in place, with a small pull toward 0 (the identity map)."""
     optimizer = torch.optim.LBFGS(
         params,
@@ -229,4 +235,10 @@ def fit_calibration(
             z, y = raw[f"{head}_logit"].double(), targets[head].double()
             _minimise(partial(binary_nll, z, y, log_a, b), [log_a, b], max_iter)
             fitted[f"{head}_scale"], fitted[f"{head}_bias"] = log_a.detach().exp(), b.detach()
-    return Calibration(*(fitted[name].float() for name in PARAMETERS))
+    return Calibration(
+        event_temperature=fitted["event_temperature"].float(),
+        collision_scale=fitted["collision_scale"].float(),
+        collision_bias=fitted["collision_bias"].float(),
+        bumpy_scale=fitted["bumpy_scale"].float(),
+        bumpy_bias=fitted["bumpy_bias"].float(),
+    )

@@ -15,6 +15,7 @@ import copy
 import ctypes
 import sys
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -127,7 +128,10 @@ class EncodedImage:
     prepared: tuple[torch.Tensor, ...]  # the decoder's image-only part (ActionDecoder.prepare)
 
 
-def with_parameters(module: nn.Module, parameters: dict[str, nn.Parameter]) -> nn.Module:
+ModuleT = TypeVar("ModuleT", bound=nn.Module)
+
+
+def with_parameters(module: ModuleT, parameters: dict[str, nn.Parameter]) -> ModuleT:
     """A copy of `module` whose named parameters are the given objects (shared, not copied)."""
     out = copy.deepcopy(module)
     for name, parameter in parameters.items():
@@ -138,6 +142,10 @@ def with_parameters(module: nn.Module, parameters: dict[str, nn.Parameter]) -> n
 
 class Ensemble(nn.Module):
     """M members of one ModelConfig with stacked weights; `forward` trains, `predict` plans."""
+
+    image_mean: torch.Tensor  # (3, 1, 1) buffers: the normalisation the ensemble applies
+    image_std: torch.Tensor  # (3, 1, 1)
+    disp_scale: torch.Tensor  # (H, 2) metres per normalised displacement unit
 
     def __init__(
         self, cfg: ModelConfig, size: int, seed: int = 0, normalization: Normalization | None = None
@@ -264,6 +272,8 @@ class Ensemble(nn.Module):
         """Turn raw outputs into probabilities and metres, through the calibration maps when `calibrated`
         (None: as the ensemble is set)."""
         if self._calibrated if calibrated is None else calibrated:
+            if self.calibration is None:
+                raise ValueError("this ensemble has no calibration record to apply")
             raw = self.calibration.apply(raw)
         return Prediction(
             event_probs=softmax(raw["event_logits"], -1),

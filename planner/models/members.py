@@ -14,6 +14,8 @@ Gaussian over the normalised planar displacement (mean, bounded log-variance).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import cast
 
 import torch
 import torch.nn as nn
@@ -234,6 +236,8 @@ class TransformerCore(nn.Module):
     wider embed_dim costs every token quadratically.
     """
 
+    mask: torch.Tensor  # (L, L) additive attention mask, a buffer
+
     def __init__(self, cfg: ModelConfig) -> None:
         """Blocks plus a final LayerNorm; the mask lets action token j see the image and actions 1..j."""
         super().__init__()
@@ -271,7 +275,7 @@ class TransformerCore(nn.Module):
         k = self.state_tokens
         x = state[:, 0].unflatten(-1, (k, state.shape[-1] // k)) + self.position[..., :k, :]
         past: list[torch.Tensor] = []
-        for index, block in enumerate(self.blocks):
+        for index, block in enumerate(cast(Sequence[TransformerBlock], self.blocks)):
             past += block.attn.keys_values(block.norm1(x))
             if index + 1 < len(self.blocks):
                 x = block(x, self.mask[:k, :k])
@@ -285,8 +289,8 @@ class TransformerCore(nn.Module):
             return self(state.expand(-1, actions.shape[1], -1), actions)
         k = self.state_tokens
         x = actions + self.position[..., k:, :].unsqueeze(-3)
-        for index, block in enumerate(self.blocks):
-            x = block.forward_cached(x, prepared[2 * index : 2 * index + 2], self.mask[k:, k:])
+        for index, block in enumerate(cast(Sequence[TransformerBlock], self.blocks)):
+            x = block.forward_cached(x, (prepared[2 * index], prepared[2 * index + 1]), self.mask[k:, k:])
         return layer_norm(x, self.norm.eps)
 
 
