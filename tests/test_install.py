@@ -1,13 +1,14 @@
-"""The environment stays headless and lean: OpenCV is the headless build, MAVProxy comes without its GUI dependencies."""
+"""The environment stays headless and lean: OpenCV is the headless build, MAVProxy comes without its GUI packages."""
 
 from __future__ import annotations
 
 import importlib.metadata as metadata
-import shutil
+from pathlib import Path
 
 import cv2
 import pytest
 from packaging.version import Version
+from programs import script
 
 
 def test_cv2_is_the_headless_build():
@@ -27,5 +28,5 @@ def test_no_gui_package_is_installed(name):
 
 
 def test_mavproxy_router_is_installed():
-    assert shutil.which("mavproxy.py") is not None
+    assert Path(script("mavproxy.py")).is_file()  # beside this interpreter, whether or not its venv is active
     assert Version(metadata.version("MAVProxy")) < Version("1.8.75")  # 1.8.75 requires opencv-python and vtk

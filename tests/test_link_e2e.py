@@ -10,6 +10,7 @@ import threading
 import time
 
 import pytest
+from programs import script
 from pymavlink import mavutil
 from rover_peer import drive_for, free_port, rover_and_link, wait_until
 
@@ -64,7 +65,10 @@ def test_connect_arm_drive_telemetry_in_enu_and_tlog(tmp_path):
     assert types["RC_CHANNELS_OVERRIDE"] == {255}
     assert {"GLOBAL_POSITION_INT", "ATTITUDE", "SCALED_IMU", "COMMAND_ACK", "COMMAND_LONG"} <= set(types)
     dump = subprocess.run(
-        ["mavlogdump.py", "--types", "COMMAND_ACK", str(tlog)], capture_output=True, text=True, timeout=30
+        [script("mavlogdump.py"), "--types", "COMMAND_ACK", str(tlog)],
+        capture_output=True,
+        text=True,
+        timeout=30,
     )
     assert dump.returncode == 0 and "COMMAND_ACK" in dump.stdout
 

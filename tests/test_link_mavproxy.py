@@ -6,6 +6,7 @@ import socket
 import subprocess
 
 import pytest
+from programs import script
 from rover_peer import drive_for, free_port, rover_and_link, wait_until
 
 from vehicle_link import watchdog as wd
@@ -15,7 +16,7 @@ def start_mavproxy(tcp_port: int, udp_port: int, tmp_path) -> subprocess.Popen:
     """MAVProxy as users run it: --master to the vehicle, --out to the ground station."""
     return subprocess.Popen(
         [
-            "mavproxy.py",
+            script("mavproxy.py"),
             f"--master=tcp:127.0.0.1:{tcp_port}",
             f"--out=udp:127.0.0.1:{udp_port}",
             "--daemon",
@@ -39,8 +40,8 @@ def test_drive_through_mavproxy(tmp_path):
         peer_url=f"tcpin:127.0.0.1:{tcp_port}",
         link_url=f"udpin:127.0.0.1:{udp_port}",
         arm=True,
-        connect_timeout_s=30.0,
         tlog=str(tmp_path / "v.tlog"),
+        link={"connect_timeout_s": 30.0},
     ) as (peer, vehicle):
         proxy = start_mavproxy(tcp_port, udp_port, tmp_path)
         try:

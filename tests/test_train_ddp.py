@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -90,7 +91,9 @@ def test_rank_batches_split_each_global_batch_and_drop_a_tail_shorter_than_the_r
 def test_torchrun_trains_with_tools_train_and_refuses_a_batch_it_cannot_split(tmp_path):
     data = shared_dataset()
     args = [
-        "torchrun",
+        sys.executable,  # torchrun of this interpreter: its venv need not be active
+        "-m",
+        "torch.distributed.run",
         "--standalone",
         "--nproc_per_node=2",
         "-m",
