@@ -13,6 +13,7 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Protocol
 
 import torch
 import torch.distributed as dist
@@ -59,6 +60,14 @@ def process_group_from_env() -> Iterator[Ranks]:
         dist.destroy_process_group()
 
 
+class IndexSampler(Protocol):
+    """What RankBatches draws from: a sized iterable of dataset indices (a torch Sampler with a length)."""
+
+    def __iter__(self) -> Iterator[int]: ...
+
+    def __len__(self) -> int: ...
+
+
 class RankBatches(Sampler[list[int]]):
     """Global batches of `batch_size` indices in `sampler`'s order, each cut to this rank's share
     (every `world`-th index from `rank`), so the ranks' batches together are the one-process batch.
@@ -66,7 +75,7 @@ class RankBatches(Sampler[list[int]]):
     A last batch with fewer indices than ranks is dropped (every rank must take a step).
     """
 
-    def __init__(self, sampler: Sampler[int], batch_size: int, ranks: Ranks) -> None:
+    def __init__(self, sampler: IndexSampler, batch_size: int, ranks: Ranks) -> None:
         self.sampler, self.batch_size, self.ranks = sampler, batch_size, ranks
 
     def __iter__(self) -> Iterator[list[int]]:

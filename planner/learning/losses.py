@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -73,7 +74,7 @@ def per_sample_loss(
     collision_pos_weight: float,
     bumpy_pos_weight: float,
     weights: LossWeights,
-) -> dict[str, torch.Tensor]:
+) -> dict[str, Any]:
     """Per head, (M, B): the sample's loss summed over its labelled steps / H; under "labelled", per head,
     (B,): the fraction of the sample's H steps that are labelled (the terms' share of a full sample)."""
     logits = raw["event_logits"]  # (M, B, H, C)

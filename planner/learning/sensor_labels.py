@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 GRAVITY = 9.80665
 
@@ -110,14 +111,14 @@ def bumpiness_labels(
 
 
 def sensor_labels(
-    timestamps,
-    throttle,
-    speed,
-    imu_accel,
-    imu_vertical_rms,
-    positions,
+    timestamps: ArrayLike,
+    throttle: ArrayLike,
+    speed: ArrayLike,
+    imu_accel: ArrayLike,
+    imu_vertical_rms: ArrayLike | None,
+    positions: ArrayLike | None,
     settings: SensorLabelSettings = SensorLabelSettings(),
-    bumper=None,
+    bumper: ArrayLike | None = None,
 ) -> dict[str, np.ndarray]:
     """collision uint8, bumpiness float32 and bumpy uint8 (T,) per row from the car's own sensors.
 

@@ -202,6 +202,7 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
                 continue
             val_stats = evaluate_loss(ensemble, val_ds, loss_args, settings) if val_ds else {}
             record.update({f"val/{k}": v for k, v in val_stats.items()})
+            assert writer is not None  # the main rank writes, the others went on above
             for key, value in record.items():
                 if key != "epoch":
                     writer.add_scalar(key, value, epoch + 1)
@@ -361,6 +362,8 @@ def initial_ensemble(settings: TrainSettings, dataset: WindowDataset, stats: dic
         raise ValueError(
             f"init_normalization must be one of {list(INIT_NORMALIZATIONS)}, got {settings.init_normalization!r}"
         )
+    if settings.init is None:
+        raise CheckpointError("no init checkpoint to fine-tune from (settings.init is None)")
     if not Path(settings.init).is_file():
         raise CheckpointError(f"init={settings.init} does not exist or is not a file")
     loaded, _ = load_checkpoint(settings.init, expect_config=settings.model)
@@ -493,6 +496,7 @@ def _loader(
     with `window_weights`, windows are drawn with replacement in proportion to them."""
     if generator is None:
         return DataLoader(dataset, batch_size=settings.batch_size, num_workers=settings.num_workers)
+    sampler: RandomSampler | WeightedRandomSampler
     if window_weights is None:
         sampler = RandomSampler(dataset, num_samples=settings.samples_per_epoch, generator=generator)
     else:
@@ -510,6 +514,7 @@ def clip_per_member(ensemble: Ensemble, max_norm: float) -> None:
     """Clip each member's gradient to `max_norm` separately (members stay independent)."""
     grads = [p.grad for p in ensemble.parameters() if p.grad is not None]
     sq = sum(g.pow(2).flatten(1).sum(1) for g in grads)
+    assert isinstance(sq, torch.Tensor)  # called after backward: the members' parameters have gradients
     scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.view(-1, *([1] * (g.ndim - 1))))
@@ -595,8 +600,8 @@ def evaluate_loss(
         known = batch["event"][:, 0] >= 0
         true.append(batch["event"][known, 0])
         pred.append(raw["event_logits"].softmax(-1).mean(0)[known, 0].argmax(-1))
-    terms = {k: sums[k] / labelled[k] if labelled[k] else 0.0 for k in HEADS}
-    stats = {"total": sum(getattr(loss_args["weights"], k) * terms[k] for k in HEADS), **terms}
+    means = {k: sums[k] / labelled[k] if labelled[k] else 0.0 for k in HEADS}
+    stats = {"total": sum(getattr(loss_args["weights"], k) * means[k] for k in HEADS), **means}
     true_all = torch.cat(true).numpy()
     if len(true_all):
         report = classification_report(true_all, torch.cat(pred).numpy(), len(EVENT_CLASSES))

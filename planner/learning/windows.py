@@ -49,6 +49,7 @@ def valid_strides(episode: Episode, horizon: int, strides: tuple[int, ...]) -> t
     """Window starts of an episode and, per start, how many of the sorted `strides` fit there."""
     last = episode.length - 1
     starts = np.arange(max(last, 0))
+    count: np.ndarray | int  # an int 0 without strides
     if episode.ends_in_collision:
         count = np.full(starts.shape, len(strides))
     else:
