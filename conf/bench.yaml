@@ -33,4 +33,4 @@ record:               # a sim-vehicle tick at 128x72 with and without record=tru
 hydra:
   callbacks:
     output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck

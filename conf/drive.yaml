@@ -23,4 +23,4 @@ viz: none                   # rerun: record a live view (camera, candidate paths
 hydra:
   callbacks:
     output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck

@@ -21,16 +21,16 @@ resume_after_link_loss: false
 viz: none                   # rerun: record a live view (camera, candidate paths, predictions, command) to drive.rrd; needs pip install -e ".[viz]"
 progress: true
 compare_to: null            # another evaluation's closed_loop.json: per-world pairs, McNemar, paired bootstrap
-score:                      # the return every run is scored by (tools/drive_metrics.py), the same for every planner
+score:                      # the return every run is scored by (tools/driving/metrics.py), the same for every planner
   position_weight: 1.0      # BADGR's a_pos: angle between the car's motion and the goal direction / pi
   bumpiness_weight: 0.5     # BADGR's a_bum: per bumpy step
 
 hydra:
   callbacks:
     output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck
     sweep_summary:          # after -m: sweep.json / sweep.md rank the runs of the sweep
-      _target_: tools.drive_report.SweepSummary
+      _target_: tools.driving.report.SweepSummary
   run:
     dir: outputs/evaluate_drive/${now:%Y-%m-%d_%H-%M-%S}
   sweep:                    # -m planner.collision_weight=4,8 ...: one evaluation per combination

@@ -17,6 +17,6 @@ threads: null         # torch threads; null = cores left after the workers
 hydra:
   callbacks:
     output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck
   run:
     dir: outputs/evaluate_model/${now:%Y-%m-%d_%H-%M-%S}

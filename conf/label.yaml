@@ -9,6 +9,6 @@ sheet_columns: 6
 hydra:
   callbacks:
     output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck
   run:
     dir: outputs/label/${now:%Y-%m-%d_%H-%M-%S}

@@ -6,6 +6,6 @@ strides: [1, 2, 3]      # the training strides; step 0 is `stride` frames after 
 hydra:
   callbacks:
     output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck
   run:
     dir: outputs/label_visibility/${now:%Y-%m-%d_%H-%M-%S}

@@ -60,9 +60,9 @@ progress: false
 hydra:
   callbacks:
     output_dir_check:
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck
     study_report:             # after -m: aggregate.csv / aggregate.md in the sweep dir, failed jobs named
-      _target_: tools.study.StudyReport
+      _target_: tools.studies.job.StudyReport
   run:
     dir: outputs/study/${name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -46,7 +46,7 @@ run_name: ${model.kind}_h${horizon}_m${ensemble.size}_s${seed}
 hydra:
   callbacks:
     output_dir_check:         # hydra.run.dir / hydra.sweep.dir that is a file: one line, exit 2
-      _target_: tools.cli.OutputDirCheck
+      _target_: tools.common.cli.OutputDirCheck
   run:
     dir: outputs/train/${run_name}
   sweep:

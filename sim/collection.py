@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 import multiprocessing as mp
-import os
 import signal
 import time
 from dataclasses import dataclass
@@ -24,16 +23,25 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
+from dataset_format import (
+    PART_PREFIX,
+    SHARD_DIR,
+    SHARD_SUFFIX,
+    TMP_SUFFIX,
+    code_version,
+    manifest_path,
+    part_dir,
+    read_manifest,
+    shard_path,
+)
+from dataset_format import write_manifest as write_manifest_file
 from offroad_types import EVENT_CLASSES, EVENT_INDEX, OBSTACLE_CLASSES
 from sim import randomization
-from sim.dataset_writer import SHARD_DIR, EpisodeRecorder, code_version, shard_path
+from sim.dataset_writer import EpisodeRecorder
 from sim.exploration import ExplorationPolicy, target_probabilities
 from sim.labels import near_distances
 from sim.sensors import camera_record
 from sim.simulator import OffroadSim
-
-MANIFEST = "manifest.json"
-PART_PREFIX = "part_"
 
 
 class CollectionError(ValueError):
@@ -193,7 +201,7 @@ def part_episodes(cfg: DictConfig) -> list[int]:
 def dataset_root(cfg: DictConfig) -> Path:
     """Where this job writes: out_dir itself, or out_dir/part_<shard> when the collection has several jobs."""
     shard, shards = job_part(cfg)
-    return Path(cfg.out_dir) if shards == 1 else Path(cfg.out_dir) / f"{PART_PREFIX}{shard}"
+    return Path(cfg.out_dir) if shards == 1 else part_dir(cfg.out_dir, shard)
 
 
 def validate(cfg: DictConfig) -> Path:
@@ -224,15 +232,14 @@ def validate(cfg: DictConfig) -> Path:
         raise CollectionError(str(err)) from None
     _check_layout(cfg)
     root = dataset_root(cfg)
-    manifest = root / MANIFEST
-    if manifest.exists() and not cfg.overwrite:
-        old = json.loads(manifest.read_text())
+    if manifest_path(root).exists() and not cfg.overwrite:
+        old = read_manifest(root)
         if old.get("fingerprint") != config_fingerprint(cfg):
             raise CollectionError(
                 f"{root} holds a dataset made with a different config or seed "
                 f"(fingerprint {old.get('fingerprint')}); pass overwrite=true to replace it"
             )
-    elif root.exists() and not cfg.overwrite and any((root / SHARD_DIR).glob("*.h5")):
+    elif root.exists() and not cfg.overwrite and any((root / SHARD_DIR).glob(f"*{SHARD_SUFFIX}")):
         raise CollectionError(f"{root} holds shards but no manifest; pass overwrite=true to replace them")
     return root
 
@@ -248,7 +255,7 @@ def _check_layout(cfg: DictConfig) -> None:
                 "collect into it with the same shards=K, or use another out_dir"
             )
         return
-    if (out / MANIFEST).exists():
+    if manifest_path(out).exists():
         raise CollectionError(
             f"out_dir {out} holds a one-job collection (manifest.json); "
             "collect the parts into another out_dir"
@@ -257,9 +264,9 @@ def _check_layout(cfg: DictConfig) -> None:
         return
     fingerprint = config_fingerprint(cfg)
     for part in parts:
-        if not (part / MANIFEST).is_file():
+        if not manifest_path(part).is_file():
             continue
-        other = json.loads((part / MANIFEST).read_text())
+        other = read_manifest(part)
         count = other.get("part", {}).get("count")
         if count != shards:
             raise CollectionError(
@@ -313,9 +320,7 @@ def write_manifest(root: Path, cfg: DictConfig, summaries: dict[int, EpisodeSumm
     shard, shards = job_part(cfg)
     if shards > 1:
         manifest["part"] = {"index": shard, "count": shards, "dataset_episodes": int(cfg.episodes)}
-    tmp = root / (MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=2))
-    os.replace(tmp, root / MANIFEST)
+    write_manifest_file(root, manifest)
     return manifest
 
 
@@ -324,13 +329,15 @@ def collect(cfg: DictConfig) -> dict:
     root = validate(cfg)
     shards = root / SHARD_DIR
     if cfg.overwrite and shards.exists():
-        for old in shards.glob("*.h5"):
+        for old in shards.glob(f"*{SHARD_SUFFIX}"):
             old.unlink()
     shards.mkdir(parents=True, exist_ok=True)
-    for stale in shards.glob("*.tmp"):  # left by an interrupted run: never complete
+    for stale in shards.glob(f"*{TMP_SUFFIX}"):  # left by an interrupted run: never complete
         stale.unlink()
     owned = set(part_episodes(cfg))
-    summaries = {s.index: s for s in map(read_summary, sorted(shards.glob("*.h5"))) if s.index in owned}
+    summaries = {
+        s.index: s for s in map(read_summary, sorted(shards.glob(f"*{SHARD_SUFFIX}"))) if s.index in owned
+    }
     todo = [i for i in part_episodes(cfg) if i not in summaries]
     write_manifest(root, cfg, summaries, 0.0)
     started, written = time.perf_counter(), 0
@@ -365,10 +372,10 @@ def collect(cfg: DictConfig) -> dict:
             else:
                 pool.terminate()
             pool.join()
-        for stale in shards.glob("*.tmp"):
+        for stale in shards.glob(f"*{TMP_SUFFIX}"):
             stale.unlink()
         # a worker may have finished a shard the loop had not yet seen: the manifest lists it too
-        for path in shards.glob("*.h5"):
+        for path in shards.glob(f"*{SHARD_SUFFIX}"):
             summary = read_summary(path)
             if summary.index in owned and summary.index not in summaries:
                 summaries[summary.index] = summary

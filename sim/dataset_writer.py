@@ -1,45 +1,18 @@
-"""Write one episode as an HDF5 shard (docs/dataset.md), atomically: temp name, then rename."""
+"""Write one episode as an HDF5 shard (docs/dataset.md), atomically: temp name, then rename.
+
+The format's names (where a shard goes, its temporary name) are dataset_format's."""
 
 from __future__ import annotations
 
 import os
-import subprocess
 from dataclasses import dataclass, field
-from functools import lru_cache
-from importlib import metadata
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from dataset_format import TMP_SUFFIX
 from sim.simulator import SimStep
-
-SHARD_DIR = "shards"
-
-
-def shard_path(root: Path, episode_index: int) -> Path:
-    """Where episode `episode_index` lives under a dataset root."""
-    return Path(root) / SHARD_DIR / f"episode_{episode_index:06d}.h5"
-
-
-@lru_cache(maxsize=1)
-def code_version() -> str:
-    """Package version plus the git commit of the checkout (when there is one)."""
-    try:
-        version = metadata.version("offroad-testbed")
-    except metadata.PackageNotFoundError:
-        version = "0+unknown"
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).parent,
-            timeout=5,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
-    return f"{version}+{commit}" if commit else version
 
 
 @dataclass
@@ -76,7 +49,7 @@ class EpisodeRecorder:
         """Write the shard under a temporary name and rename it into place; returns the arrays."""
         arrays = self.arrays()
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
+        tmp = path.with_name(path.name + TMP_SUFFIX)
         with h5py.File(tmp, "w") as f:
             for name, data in arrays.items():
                 if name == "images":

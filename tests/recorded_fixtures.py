@@ -2,7 +2,7 @@
 
 A recorded run differs from a sim episode by its attributes (`source`, `vehicle`, `camera`,
 `labels`, `started_at`), the time and IMU-window datasets, and missing-label sentinels (event -1
-until tools.label imports intervals); the manifest is the recorder's (tools.recording.write_manifest).
+until tools.label imports intervals); the manifest is the recorder's (tools.recorder.recorder.write_manifest).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import h5py
 import numpy as np
 from planner_fixtures import write_synthetic_dataset
 
-from tools.recording import write_manifest
+from tools.recorder.recorder import write_manifest
 
 
 def write_recorded_dataset(

@@ -16,8 +16,8 @@ import torch
 import yaml
 from scipy import stats
 
-from tools.aggregate import aggregate, find_jobs
-from tools.outcome_stats import paired_bootstrap, wilson_interval
+from tools.studies.aggregation import aggregate, find_jobs
+from tools.studies.outcome_stats import paired_bootstrap, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 

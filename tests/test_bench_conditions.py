@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.bench_conditions import busy_warning, measure, merge_runs
+from tools.bench_suites.conditions import busy_warning, measure, merge_runs
 
 REPO = Path(__file__).resolve().parent.parent
 

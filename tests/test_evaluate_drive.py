@@ -17,8 +17,8 @@ from rover_peer import wait_until
 
 from sim.config import load_group_config
 from sim.layout import generate_layout
-from tools.drive_metrics import mean_uncertainty, proportion_interval, speed_stats, timing_stats
-from tools.drive_report import ReturnWeights, aggregate, hit_approach, legend_handles, outcome, score_run
+from tools.driving.metrics import mean_uncertainty, proportion_interval, speed_stats, timing_stats
+from tools.driving.report import ReturnWeights, aggregate, hit_approach, legend_handles, outcome, score_run
 
 REPO = Path(__file__).resolve().parent.parent
 SHORT = "vehicle.sim_overrides={max_episode_steps: 12}"  # 12 ticks = 2.4 s of sim time per world
@@ -350,7 +350,7 @@ def test_hit_approach_finds_the_hit_obstacle_a_second_before(tmp_path):
 
 def test_a_cut_summary_counts_as_not_driven(tmp_path):
     """A summary.json cut by an interrupt (or none) means the world is driven again on resume."""
-    from tools.evaluate_drive import is_finished
+    from tools.driving.evaluation import is_finished
 
     assert not is_finished(tmp_path)
     (tmp_path / "summary.json").write_text('{"end_reason": "go')

@@ -16,8 +16,8 @@ from recorded_fixtures import write_recorded_dataset
 
 from offroad_types import EVENT_CLASSES, EVENT_INDEX
 from planner.learning.shards import DataError, load_dataset
-from tools.label import import_labels
-from tools.label_intervals import LabelError
+from tools.recorder.intervals import LabelError
+from tools.recorder.labelling import import_labels
 
 ROOT = Path(__file__).resolve().parents[1]
 

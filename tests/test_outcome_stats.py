@@ -1,4 +1,4 @@
-"""tools.outcome_stats against known values: Wilson intervals by hand, McNemar against scipy's binomtest,
+"""tools.studies.outcome_stats against known values: Wilson intervals by hand, McNemar against scipy's binomtest,
 the paired bootstrap seeded and dropping NaN pairs, and runs paired by (world, seed)."""
 
 from __future__ import annotations
@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from tools.outcome_stats import mcnemar_exact, pair_runs, paired_bootstrap, seed_spread, wilson_interval
+from tools.studies.outcome_stats import (
+    mcnemar_exact,
+    pair_runs,
+    paired_bootstrap,
+    seed_spread,
+    wilson_interval,
+)
 
 
 def test_wilson_interval_matches_hand_computed_values():

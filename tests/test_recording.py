@@ -20,8 +20,8 @@ from rover_peer import RoverPeer, free_port, wait_until
 
 from planner.learning.shards import load_dataset
 from tools import recording
-from tools.camera_info import camera_geometry
-from tools.record_journal import JournalWriter, is_live, row_dtype
+from tools.recorder.camera import camera_geometry
+from tools.recorder.journal import JournalWriter, is_live, row_dtype
 
 REPO = Path(__file__).resolve().parent.parent
 CONTRACT_FIELDS = (

@@ -19,8 +19,8 @@ from rover_peer import rover_and_link
 from offroad_types import Command
 from planner.learning.sensor_labels import sensor_labels
 from planner.planners.base import Planner
-from tools.drive import drive_once
-from tools.recording import NO_BUMPER, open_recorder
+from tools.driving.loop import drive_once
+from tools.recorder.recorder import NO_BUMPER, open_recorder
 from vehicle_link.mavlink import MavlinkVehicle
 from vehicle_link.sim import SimVehicle
 

@@ -256,7 +256,7 @@ def test_a_calibration_of_the_fov_camera_renders_its_images(tmp_path, empty_worl
 def test_a_recorded_sim_drive_names_the_calibrated_camera(tmp_path):
     from omegaconf import OmegaConf
 
-    from tools.camera_info import camera_geometry
+    from tools.recorder.camera import camera_geometry
 
     calibration = write_json(tmp_path / "c.json")
     vehicle = OmegaConf.create({"sim_overrides": {"sensors": {"camera": {"calibration": str(calibration)}}}})

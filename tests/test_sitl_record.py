@@ -28,8 +28,8 @@ from rover_peer import rover_and_link
 from offroad_types import Command
 from planner.planners.base import Planner
 from sim.labels import bumpiness
-from tools.drive import drive_once
-from tools.recording import open_recorder
+from tools.driving.loop import drive_once
+from tools.recorder.recorder import open_recorder
 
 ROOT = Path(__file__).resolve().parents[1]
 GPS_NOISE_M = 0.3  # conf/sim/default.yaml sensors.gps.noise_std_m: what a recorded position may be off by

@@ -202,7 +202,7 @@ def test_each_planner_drives_its_own_model_unless_the_study_names_one(planner, c
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from tools.study_stages import drive_config
+    from tools.studies.stages import drive_config
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
         cfg = compose("study", overrides=["+experiment=planner", f"planner={planner}"])

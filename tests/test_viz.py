@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from tools.viz import check_viz
+from tools.driving.viz import check_viz
 
 REPO = Path(__file__).resolve().parents[1]
 SHORT = "vehicle.sim_overrides={max_episode_steps: 10}"  # 10 ticks of the sim
@@ -81,7 +81,7 @@ def test_viz_none_does_not_import_rerun():
             sys.executable,
             "-c",
             (
-                "import sys; from omegaconf import OmegaConf; import tools.drive; from tools.viz import open_viz; "
+                "import sys; from omegaconf import OmegaConf; import tools.drive; from tools.driving.viz import open_viz; "
                 "cfg = OmegaConf.create({'viz': 'none'}); assert open_viz(cfg, None, None) is None; "
                 "assert not any(m.split('.')[0] in ('rerun', 'rerun_bindings') for m in sys.modules), 'rerun imported'"
             ),

@@ -4,7 +4,7 @@ Benchmarks (not timed tests) are how the project shows its speed targets; every 
 run is measured on the same machine in the same process, so ratios between rows are fair.
 Each suite runs `repeats` times: a row's number is the median, with its min, the load average,
 CPU time against wall time, and the CPU other processes took meanwhile; a warning says when
-they took more than `busy_cores` cores (tools/bench_conditions.py).
+they took more than `busy_cores` cores (tools/bench_suites/conditions.py).
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from tools.bench_conditions import busy_warning, conditions_record, measure, merge_runs
-from tools.cli import fail
+from tools.bench_suites.conditions import busy_warning, conditions_record, measure, merge_runs
+from tools.common.cli import fail
 
 SUITES = (
     "sim",
@@ -88,7 +88,7 @@ def main(cfg: DictConfig) -> None:
     for suite in cfg.suites:
         module = importlib.import_module(f"tools.bench_suites.{suite}")
         suite_cfg = cfg.get(suite, OmegaConf.create({}))
-        runs = [measure(lambda: module.run(suite_cfg)) for _ in range(repeats)]
+        runs = [measure(lambda: module.run(suite_cfg)) for _ in range(repeats)]  # noqa: B023 (run at once)
         results["suites"][suite] = merge_runs(runs)
         results["conditions"][suite] = conditions_record([cond for _, cond in runs])
         print(f"\n## {suite}\n\n{format_table(results['suites'][suite])}")

@@ -13,10 +13,10 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
+from dataset_format import shard_paths
 from sim.collection import CollectionError, class_table, collect, dataset_root
-from sim.dataset_writer import SHARD_DIR
 from sim.preview import write_preview
-from tools.cli import check_folder, user_errors
+from tools.common.cli import check_folder, user_errors
 
 
 def _interrupt(signum, frame) -> None:
@@ -46,9 +46,7 @@ def main(cfg: DictConfig) -> None:
         f"{manifest['frames_per_second']:.1f} labelled frames/s; dataset at {root}{part}"
     )
     if cfg.preview:
-        out = write_preview(
-            sorted((root / SHARD_DIR).glob("*.h5")), root / "preview.png", cfg.preview_frames, cfg.seed
-        )
+        out = write_preview(shard_paths(root), root / "preview.png", cfg.preview_frames, cfg.seed)
         print(f"preview written to {out}")
 
 

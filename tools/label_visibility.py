@@ -9,48 +9,15 @@ writes visibility.json into Hydra's output dir.
 from __future__ import annotations
 
 import json
-from collections import Counter
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from planner.learning.shards import DataError, DatasetInfo, load_dataset
-from sim.layout import Layout, generate_layout
-from sim.visibility import OBSTACLE_CLASSES, CameraFootprint, step0_obstacle_places
-from tools.cli import fail, user_errors
-
-TOOL = "tools.label_visibility"
-
-PLACES = ("in_view", "under_view", "outside_fov")
-
-
-def dataset_visibility(info: DatasetInfo, strides: list[int]) -> dict[str, Counter]:
-    """Counts of sim.visibility.step0_obstacle_places summed over a dataset, with its own world and camera config."""
-    config = OmegaConf.create(info.manifest["config"])
-    footprint = CameraFootprint.from_config(config.sim.sensors.camera)
-    total = {name: Counter() for name in OBSTACLE_CLASSES}
-    layouts: dict[int, Layout] = {}  # episodes share worlds (episodes_per_world)
-    for episode in info.episodes:
-        if episode.world_seed not in layouts:
-            layouts[episode.world_seed] = generate_layout(config.world, episode.world_seed)
-        layout = layouts[episode.world_seed]
-        places = step0_obstacle_places(
-            layout, episode.event, episode.pose, float(info.manifest["dt"]), strides, footprint
-        )
-        for name, c in places.items():
-            total[name].update(c)
-    return total
-
-
-def table(counts: dict[str, Counter]) -> str:
-    """Markdown table of the shares per class."""
-    lines = ["| class | windows | " + " | ".join(PLACES) + " |", "|---|---:|" + "---:|" * len(PLACES)]
-    for name, c in counts.items():
-        n = sum(c.values())
-        lines.append(f"| {name} | {n} | " + " | ".join(f"{c[p] / max(n, 1):.2f}" for p in PLACES) + " |")
-    return "\n".join(lines)
+from planner.learning.shards import DataError, load_dataset
+from tools.common.cli import fail, user_errors
+from tools.learning.visibility import TOOL, dataset_visibility, table
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="label_visibility")

@@ -5,7 +5,7 @@ study under multirun/study/<name>/<time>/. Each is aggregated first (tools.aggre
 so the page and the dir's tables show the same numbers. Per study the page shows what it swept and
 fixed, its question (the experiment file's opening comment), the rates with Wilson intervals, the
 settings paired by world and seed against the reference (--reference, else the experiment's), the
-seed-to-seed spread, its figures with captions (embedded, tools/report_html.py says why), the
+seed-to-seed spread, its figures with captions (embedded, tools/studies/html.py says why), the
 trajectory sheets linked, the jobs, the command that reruns it into the same dir and its source tables.
 """
 
@@ -15,10 +15,10 @@ import argparse
 import shlex
 from pathlib import Path
 
-from tools.aggregate import add_reference_options
-from tools.cli import check_folder, fail
-from tools.report_html import page
-from tools.report_study import MULTIRUN_FILE, is_multirun_dir, load_study
+from tools.common.cli import check_folder, fail
+from tools.studies.aggregation import add_reference_options
+from tools.studies.html import page
+from tools.studies.report import MULTIRUN_FILE, is_multirun_dir, load_study
 
 TOOL = "tools.report"
 STUDIES = Path("multirun/study")  # tools.study's sweep dirs: multirun/study/<name>/<time>
@@ -48,7 +48,7 @@ def build(
     pairs: dict[str, str] | None = None,
 ) -> Path:
     """Aggregate every dir (refused in one line when the reference is not one of its settings), then write the page."""
-    from tools.aggregate import aggregate
+    from tools.studies.aggregation import aggregate
 
     studies = []
     for path in dirs:

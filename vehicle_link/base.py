@@ -52,6 +52,10 @@ class Vehicle(ABC):
     """
 
     origin: GeoOrigin | None = None
+    # True when the vehicle's time moves only as it is commanded (the in-process sim: each command() steps it one
+    # control period, its observations carry its own clock); the drive loop then runs on that clock, not the wall's.
+    # False (the default) for anything that runs in real time: a car, ArduPilot SITL.
+    lockstep: bool = False
 
     @abstractmethod
     def start(self) -> None:

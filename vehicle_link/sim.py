@@ -18,6 +18,8 @@ from vehicle_link.limits import CommandGate
 class SimVehicle(Vehicle):
     """OffroadSim episode driven through the Vehicle interface; refused commands step it at neutral."""
 
+    lockstep = True  # every command() steps the sim one control period; its timestamps are simulated time
+
     def __init__(
         self,
         world: str = "default",

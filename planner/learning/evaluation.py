@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from dataset_format import manifest_path
 from offroad_types import EVENT_CLASSES
 from planner.learning.data import WindowDataset, WindowSpec
 from planner.learning.metrics import (
@@ -365,7 +366,7 @@ def load_collection(root: str | Path) -> DatasetInfo:
     episodes of the parts present, which must agree on their collection settings."""
     root = Path(root)
     parts = part_dirs(root) if root.is_dir() else []
-    if not parts or (root / "manifest.json").exists():
+    if not parts or manifest_path(root).exists():
         return load_dataset(root)
     loaded = [load_dataset(path) for _, path in parts]
     first = loaded[0]

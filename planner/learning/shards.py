@@ -14,12 +14,20 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from dataset_format import (
+    MANIFEST,
+    PART_PREFIX,
+    SHARD_DIR,
+    SHARD_GLOB,
+    manifest_path,
+    read_manifest,
+    shard_paths,
+)
 from offroad_types import EVENT_CLASSES
 
 MISSING_EVENT = -1  # contract sentinels of a row without that label (docs/dataset.md "Missing labels")
 MISSING_FLAG = 255  # collision, bumpy
 REQUIRED_DATASETS = ("images", "actions", "event", "collision", "bumpy", "pose", "speed")
-PART_PREFIX = "part_"
 PARTS_AGREE_ON = (
     "fingerprint",
     "seed",
@@ -109,9 +117,9 @@ def load_dataset(root: str | Path) -> DatasetInfo:
     parts = part_dirs(root)
     if not parts:
         return _load_one(root)
-    if (root / "manifest.json").exists():
+    if manifest_path(root).exists():
         raise DataError(
-            f"data_dir {root} holds both a manifest.json and parts ({parts[0][1].name}, ...); "
+            f"data_dir {root} holds both a {MANIFEST} and parts ({parts[0][1].name}, ...); "
             "a dataset is one or the other"
         )
     return _load_parts(root, parts)
@@ -133,21 +141,21 @@ def part_dirs(root: Path) -> list[tuple[int, Path]]:
 
 def _load_one(root: Path) -> DatasetInfo:
     """One dataset directory: manifest.json and shards/."""
-    manifest_path = root / "manifest.json"
-    if not manifest_path.is_file():
-        raise DataError(f"data_dir {root} has no manifest.json; is it a `tools.collect` output?")
+    manifest_file = manifest_path(root)
+    if not manifest_file.is_file():
+        raise DataError(f"data_dir {root} has no {MANIFEST}; is it a `tools.collect` output?")
     try:
-        manifest = json.loads(manifest_path.read_text())
+        manifest = read_manifest(root)
     except json.JSONDecodeError as exc:
-        raise DataError(f"{manifest_path} is not valid JSON: {exc}") from exc
+        raise DataError(f"{manifest_file} is not valid JSON: {exc}") from exc
     classes = list(manifest.get("class_counts", {}).keys())
     if classes != list(EVENT_CLASSES):
         raise DataError(
-            f"{manifest_path}: class_counts lists classes {classes}, expected {list(EVENT_CLASSES)} in that order"
+            f"{manifest_file}: class_counts lists classes {classes}, expected {list(EVENT_CLASSES)} in that order"
         )
-    paths = sorted((root / "shards").glob("episode_*.h5"))
+    paths = shard_paths(root)
     if not paths:
-        raise DataError(f"data_dir {root} has no shards (expected {root / 'shards' / 'episode_*.h5'})")
+        raise DataError(f"data_dir {root} has no shards (expected {root / SHARD_DIR / SHARD_GLOB})")
     image_shape = tuple(int(v) for v in manifest.get("image_shape", ()))
     episodes = []
     for path in paths:
@@ -168,9 +176,9 @@ def _load_one(root: Path) -> DatasetInfo:
 def _load_parts(root: Path, parts: list[tuple[int, Path]]) -> DatasetInfo:
     """The parts of one collection as one dataset: each complete, all agreeing, every episode once."""
     for i, path in parts:
-        if not (path / "manifest.json").is_file() or not any((path / "shards").glob("episode_*.h5")):
+        if not manifest_path(path).is_file() or not shard_paths(path):
             raise DataError(
-                f"{path} is incomplete: no manifest.json or no episodes yet; run or rerun its job "
+                f"{path} is incomplete: no {MANIFEST} or no episodes yet; run or rerun its job "
                 f"(tools.collect shard={i} shards=K) to finish it"
             )
     loaded = [(i, _load_one(path)) for i, path in parts]

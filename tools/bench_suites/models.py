@@ -242,14 +242,19 @@ def fast_path_rows(cfg: dict) -> list[dict]:
         encoded = ens.encode(image)
         for threads in fp["threads"]:
             torch.set_num_threads(threads)
-            setup = f"{label}, {ens.size} members, {_describe(ens.cfg)}, {threads} thread(s), load {os.getloadavg()[0]:.1f}"
-            fns = {"encode": lambda: ens.encode(image)}
+            setup = (
+                f"{label}, {ens.size} members, {_describe(ens.cfg)}, {threads} thread(s), "
+                f"load {os.getloadavg()[0]:.1f}"
+            )
+            # every lambda is timed within its iteration (B023: the loop variables are the ones meant)
+            fns = {"encode": lambda: ens.encode(image)}  # noqa: B023
             for n, a in actions.items():
-                fns[f"plain_predict/N{n}"] = lambda a=a: _plain_predict(ens, image, a)
-                fns[f"encode_and_predict_encoded/N{n}"] = lambda a=a: ens.predict_encoded(
-                    ens.encode(image), a
+                fns[f"plain_predict/N{n}"] = lambda a=a: _plain_predict(ens, image, a)  # noqa: B023
+                fns[f"encode_and_predict_encoded/N{n}"] = lambda a=a: ens.predict_encoded(  # noqa: B023
+                    ens.encode(image),  # noqa: B023
+                    a,
                 )
-                fns[f"predict_encoded/N{n}"] = lambda a=a: ens.predict_encoded(encoded, a)
+                fns[f"predict_encoded/N{n}"] = lambda a=a: ens.predict_encoded(encoded, a)  # noqa: B023
             ms = _lowest_medians_ms(fns, repeats, rounds)
             prefix = f"fast_path/H{h}/threads{threads}"
             rows += [
@@ -290,7 +295,7 @@ def _flop_rate_rows(
         }
     ]
     for n, a in actions.items():
-        flops = count_flops(lambda: ens.predict_encoded(encoded, a))
+        flops = count_flops(lambda: ens.predict_encoded(encoded, a))  # noqa: B023 (counted at once)
         rate = flops / (ms[f"predict_encoded/N{n}"] / 1e3)
         rows.append(
             {
@@ -298,7 +303,8 @@ def _flop_rate_rows(
                 "value": rate / 1e9,
                 "unit": "GFLOP/s",
                 "mflop_per_call": flops / 1e6,
-                "setup": f"{flops / 1e6:.1f} MFLOP of matmuls per call, {100 * rate / peak:.0f}% of the {size}^2 matmul rate",
+                "setup": f"{flops / 1e6:.1f} MFLOP of matmuls per call, "
+                f"{100 * rate / peak:.0f}% of the {size}^2 matmul rate",
             }
         )
     return rows
@@ -307,7 +313,7 @@ def _flop_rate_rows(
 def _sdpa_row(
     ens: Ensemble, encoded, actions: dict, repeats: int, rounds: int, prefix: str, setup: str
 ) -> dict:
-    """First-layer cached attention at the middle candidate count: `attend_cached` (kept) vs scaled_dot_product_attention."""
+    """First-layer cached attention at the middle candidate count: `attend_cached` (kept) vs PyTorch's SDPA."""
     n = sorted(actions)[len(actions) // 2]
     core, k = ens.stacked.decoder.core, ens.cfg.state_tokens
     block = core.blocks[0]
@@ -336,14 +342,15 @@ def _sdpa_row(
         "name": f"{prefix}/attention_sdpa_vs_cached/N{n}",
         "value": ms["sdpa"] / ms["cached"],
         "unit": "x (time ratio)",
-        "setup": f"layer 1 attention: SDPA {ms['sdpa']:.3f} ms, attend_cached {ms['cached']:.3f} ms, max diff {diff:.1e}; {setup}",
+        "setup": f"layer 1 attention: SDPA {ms['sdpa']:.3f} ms, attend_cached {ms['cached']:.3f} ms, "
+        f"max diff {diff:.1e}; {setup}",
     }
 
 
 def _compile_rows(
     ens: Ensemble, encoded, actions: dict, repeats: int, rounds: int, prefix: str, setup: str
 ) -> list[dict]:
-    """torch.compile (inductor, dynamic shapes) of the stacked decoder's `decode`, in a fresh cache that is removed after."""
+    """torch.compile (inductor, dynamic shapes) of the stacked decoder's `decode`, in a fresh cache removed after."""
     from torch._inductor.utils import fresh_cache
 
     decoder = ens.stacked.decoder

@@ -1,5 +1,5 @@
 """Recording benchmark: a sim-vehicle control tick (observe + command) with and without record=true's journal write,
-the journal write alone, and the finalisation of the run into a shard (tools/recording.py)."""
+the journal write alone, and the finalisation of the run into a shard (tools/recorder/recorder.py)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
+from dataset_format import SHARD_DIR
 from offroad_types import Command
-from sim.dataset_writer import SHARD_DIR
-from tools.recording import Recorder, finalize_journal
+from tools.recorder.recorder import Recorder, finalize_journal
 from vehicle_link.sim import SimVehicle
 
 

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from tools.study_compare import BOOTSTRAP, Run, by_setting  # noqa: E402
+from tools.studies.compare import BOOTSTRAP, Run, by_setting  # noqa: E402
 
 GOAL, OTHER = "#3a923a", "#c8c8c8"
 HIT_COLOURS = {"tree": "#8c564b", "human": "#d62728", "other_obstacle": "#ff7f0e", "unknown": "#7f7f7f"}
@@ -216,7 +216,8 @@ def plot_speed_uncertainty(
         else "per-run means (the study keeps no per-tick drive logs), dots the runs"
     )
     return _save(fig, out / "speed_uncertainty.png"), (
-        f"Speed against the planner's uncertainty, {what}: lines the mean speed at the median uncertainty of {len(edges) - 1} quantile bins of the "
+        f"Speed against the planner's uncertainty, {what}: lines the mean speed at the median uncertainty of "
+        f"{len(edges) - 1} quantile bins of the "
         f"pooled uncertainty (bins of at least {MIN_PER_BIN} points); settings that log no uncertainty are left out"
         + (
             f"; {beyond} point{'s' if beyond != 1 else ''} beyond {1.5 * top:.2g} nats off the axis (in the bins)."

@@ -14,7 +14,7 @@ import re
 from html import escape
 from pathlib import Path
 
-from tools.report_study import Study, Table
+from tools.studies.report import Study, Table
 
 MIME = {".png": "image/png", ".svg": "image/svg+xml", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
 NUMBER = re.compile(r"^-?(\d+\.?\d*|\.\d+)(e[-+]?\d+)?%?( \[.*\])?$")  # a value, or a mean with its interval

@@ -62,7 +62,7 @@ def measure(run: Callable[[], list[dict]]) -> tuple[list[dict], RunConditions]:
 
 
 def merge_runs(runs: list[tuple[list[dict], RunConditions]]) -> list[dict]:
-    """One row per figure: every float is the median over the runs; the main number also has its `min`; plus the conditions."""
+    """One row per figure: every float the median over the runs; the main number also has its `min`; the conditions."""
     merged: dict[str, dict] = {}
     floats: dict[str, dict[str, list[float]]] = {}
     conditions: dict[str, list[RunConditions]] = {}

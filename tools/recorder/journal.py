@@ -25,7 +25,8 @@ FORMAT_VERSION = 2  # 2: the bumper switch byte
 
 
 def row_dtype(image_shape: tuple[int, int, int], version: int = FORMAT_VERSION) -> np.dtype:
-    """One record of a journal of format `version`: the frame and everything the shard's row holds, then a CRC-32 of the bytes before it."""
+    """One record of a journal of format `version`: the frame and everything the shard's row holds, then a CRC-32
+    of the bytes before it."""
     bumper = [("bumper", np.uint8)] if version >= 2 else []
     return np.dtype(
         [

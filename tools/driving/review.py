@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tools.outcome_stats import mcnemar_exact, pair_runs, paired_bootstrap  # noqa: E402
+from tools.studies.outcome_stats import mcnemar_exact, pair_runs, paired_bootstrap  # noqa: E402
 
 RISK_KEYS = ("stop_risk",)
 PLAN_KEYS = ("steering_risk_plan", "risk_plan")

@@ -72,7 +72,7 @@ class RerunView:
         self.rec.log("command", rr.SeriesLines(names=["steer", "throttle"]), static=True)
 
     def tick(self, t: float, obs: Observation, cmd: Command, diag: dict) -> None:
-        """Log one tick at loop time `t` seconds: image, positions, the planner's candidates and predictions, the command."""
+        """Log one tick at loop time `t` s: image, positions, the planner's candidates and predictions, the command."""
         rr, rec = self.rr, self.rec
         rec.set_time(TIMELINE, duration=t)
         rec.log("camera/image", rr.Image(obs.image, color_model="RGB"))

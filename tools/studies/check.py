@@ -1,7 +1,7 @@
 """Check a study's command line before Hydra starts any job: the experiment exists, every swept key composes.
 
 Hydra reports a missing config or key as a multi-line block with exit code 1, and a launcher may have
-queued jobs by then; a study fails before that, in one line with exit code 2 (tools/cli.py's rule).
+queued jobs by then; a study fails before that, in one line with exit code 2 (tools/common/cli.py's rule).
 With `hydra/launcher=joblib` and no `hydra.launcher.n_jobs`, it runs one job per core; `-m` may stand
 anywhere among the overrides.
 """
@@ -16,10 +16,10 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
-from tools.cli import fail
+from tools.common.cli import fail
 
 CONF_DIR = (
-    Path(__file__).resolve().parents[1] / "conf"
+    Path(__file__).resolve().parents[2] / "conf"
 )  # tools.study's config_path; not sim.config's, whose import
 # loads PyBullet and Gymnasium into the launching process and into every joblib worker
 

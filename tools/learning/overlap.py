@@ -11,17 +11,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import dataset_format
+
 
 def read_manifest(data_dir: str | Path) -> dict | None:
     """manifest.json of a dataset, None when it is missing or unreadable."""
     try:
-        return json.loads((Path(data_dir) / "manifest.json").read_text())
+        return dataset_format.read_manifest(data_dir)
     except (OSError, json.JSONDecodeError):
         return None
 
 
 def training_overlap(saved: dict, data_dir: str | Path, evaluated: list[int]) -> dict | None:
-    """Of the `evaluated` episode indices of data_dir: how many, and how many of their worlds, the checkpoint trained on.
+    """Of the `evaluated` episode indices of data_dir: how many, and how many of their worlds, the checkpoint saw.
 
     `saved` is the checkpoint's info (its data fingerprint and split). None when the data is not
     from the checkpoint's collection (other seed or world) or the checkpoint records no split.

@@ -20,16 +20,17 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from dataset_format import manifest_path, read_manifest
 from sim.collection import collect, config_fingerprint
 from sim.config import CONF_DIR, load_group_config
-from tools.cli import check_folder
+from tools.common.cli import check_folder
 
 log = logging.getLogger(__name__)
 CHECKPOINT = "ensemble.pt"  # tools.train's checkpoint of the last epoch
 
 
 def tool_defaults(name: str) -> DictConfig:
-    """conf/<name>.yaml without its defaults list and hydra section: the tool's own values for the keys a study leaves alone."""
+    """conf/<name>.yaml without its defaults list and hydra section: the tool's values for keys a study leaves alone."""
     cfg = OmegaConf.load(CONF_DIR / f"{name}.yaml")
     for key in ("defaults", "hydra", "run_name"):
         if key in cfg:
@@ -80,9 +81,8 @@ def collect_stage(
     folder = store / "data" / f"{settings.world.name}_e{episodes}_s{seed}_{config_fingerprint(settings)[:12]}"
     settings.out_dir = str(check_folder("store", folder))
     with locked(folder):
-        manifest = folder / "manifest.json"
-        if manifest.is_file():
-            done = json.loads(manifest.read_text())
+        if manifest_path(folder).is_file():
+            done = read_manifest(folder)
             if done.get("complete") and done.get("episodes_requested") == episodes:
                 log.info("collect: reusing the complete collection %s (%d samples)", folder, done["samples"])
                 return folder, "reused"
@@ -100,7 +100,7 @@ def collect_stage(
 
 
 def train_config(cfg: DictConfig, data_dir: Path) -> DictConfig:
-    """tools.train's config for the study: conf/train.yaml under the study's model, horizon, seed, strides and train keys."""
+    """tools.train's config for the study: conf/train.yaml under the study's model, horizon, seed, strides, train."""
     return OmegaConf.merge(
         tool_defaults("train"),
         cfg.train,
@@ -119,7 +119,7 @@ def train_stage(cfg: DictConfig, store: Path, data_dir: Path) -> tuple[tuple[Pat
     """(checkpoint, history) of the run for these training settings, trained (or resumed) unless finished."""
     from planner.learning.training import train
     from planner.models.checkpoint import read_checkpoint
-    from tools.train import settings_from_cfg
+    from tools.learning.training import settings_from_cfg
 
     settings = settings_from_cfg(train_config(cfg, data_dir))
     keyed = {
@@ -157,7 +157,7 @@ def evaluate_model_stage(
 ) -> tuple[dict, str]:
     """tools.evaluate_model's result for the checkpoint (its metrics.json's one model) into out_dir."""
     from planner.learning.training import compute_threads
-    from tools.evaluate_model import evaluate_models
+    from tools.learning.evaluation import evaluate_models
 
     path = out_dir / "metrics.json"
     if path.is_file():
@@ -217,8 +217,14 @@ def drive_config(cfg: DictConfig, checkpoint: str | None) -> DictConfig:
 
 def evaluate_drive_stage(cfg: DictConfig, checkpoint: str, out_dir: Path) -> tuple[dict, str]:
     """tools.evaluate_drive's closed_loop.json for the study's planner into out_dir (finished worlds are kept)."""
-    from tools.drive import check_inputs
-    from tools.evaluate_drive import check_settings, drive_worlds, driving_settings, score_worlds, world_seeds
+    from tools.driving.evaluation import (
+        check_settings,
+        drive_worlds,
+        driving_settings,
+        score_worlds,
+        world_seeds,
+    )
+    from tools.driving.loop import check_inputs
 
     settings = drive_config(cfg, checkpoint)
     if int(settings.worlds) < 1:

@@ -3,7 +3,7 @@
 Model and sweep studies: per_step.png (metrics per prediction step, a line per group), calibration.png
 (the collision head's reliability per group), beta_sigma.png (goal rate and return against a swept
 beta_sigma) and speed_uncertainty.png (mean uncertainty against training stride), means over seed
-replicates with 95% t-intervals. Closed-loop studies: tools/study_plots.py, over every run.
+replicates with 95% t-intervals. Closed-loop studies: tools/studies/drive_plots.py, over every run.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from tools.study_metrics import t_interval  # noqa: E402
+from tools.studies.metrics import t_interval  # noqa: E402
 
 STEP_METRICS = ("macro_f1", "collision_auroc", "displacement_error_m", "uncertainty/event_mi")
 BETA_METRICS = ("goal_rate", "mean_return")

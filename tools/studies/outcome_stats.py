@@ -32,7 +32,7 @@ def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float
 
 
 def mcnemar_exact(a: Sequence[bool], b: Sequence[bool]) -> dict:
-    """McNemar's exact test on paired binary outcomes: the 2x2 counts and the two-sided binomial p on the discordant pairs."""
+    """McNemar's exact test on paired binary outcomes: 2x2 counts, the two-sided binomial p of the discordant pairs."""
     if len(a) != len(b):
         raise ValueError(f"paired outcomes differ in length: {len(a)} and {len(b)}")
     xa = np.asarray(a, dtype=bool)

@@ -69,7 +69,7 @@ def model_per_step(run: dict) -> dict[str, list]:
 
 
 def drive_scalars(result: dict) -> dict[str, float]:
-    """closed_loop.json of tools.evaluate_drive: goal and collision counts and rates, progress, return, speed, planning."""
+    """closed_loop.json of tools.evaluate_drive: goal and collision counts and rates, progress, return, speed, plan."""
     totals = result.get("totals", {})
     out = {name: _finite(totals.get(name)) for name in DRIVE_TOTALS}
     runs = totals.get("runs") or 0

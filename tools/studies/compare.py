@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.outcome_stats import mcnemar_exact, pair_runs, paired_bootstrap, wilson_interval
+from tools.studies.outcome_stats import mcnemar_exact, pair_runs, paired_bootstrap, wilson_interval
 
 CLOSED_LOOP = ("closed_loop.json", "evaluate_drive/closed_loop.json")  # tools.evaluate_drive's, tools.study's
 BOOTSTRAP = {"n_resamples": 10000, "seed": 0}

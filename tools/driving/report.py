@@ -2,7 +2,7 @@
 
 One run's score: how it ended (goal, collision and what was hit, or another reason), the distance to the
 goal at the start and at the end, the share of that start distance covered, the path
-length, the simulated time (ticks x control period), and how it drove (tools.drive_metrics:
+length, the simulated time (ticks x control period), and how it drove (tools.driving.metrics:
 return, speed, uncertainty, planning time per stage). For a collision, where the hit
 obstacle was a second before (`hit_approach`): could the camera have seen it coming?
 """
@@ -27,7 +27,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 from offroad_types import wrap_angle  # noqa: E402
 from sim.layout import Layout  # noqa: E402
-from tools.drive_metrics import mean_uncertainty, proportion_interval, run_return, speed_stats, timing_stats  # noqa: E402
+from tools.driving.metrics import mean_uncertainty, proportion_interval, run_return, speed_stats, timing_stats  # noqa: E402
 
 GOAL_REASONS = ("goal", "episode_goal")
 COLLISION_REASONS = ("episode_collision",)
@@ -65,7 +65,7 @@ def speeds_of(records: list[dict]) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ReturnWeights:
-    """How `tools.drive_metrics.run_return` scores a run: the episode's length and the reward's weights."""
+    """How `tools.driving.metrics.run_return` scores a run: the episode's length and the reward's weights."""
 
     episode_steps: int
     position_weight: float = 1.0
@@ -189,10 +189,14 @@ def markdown(scores: dict[int, dict], totals: dict) -> str:
         what = f"{r['outcome']} ({r['hit']})" if r["hit"] else r["outcome"]
         if r.get("contact"):
             c = r["contact"]
-            what += f", {'car drove into it' if c['struck_by'] == 'car' else 'it reached the car'} at {c['bearing_deg']:+.0f} deg"
+            who = "car drove into it" if c["struck_by"] == "car" else "it reached the car"
+            what += f", {who} at {c['bearing_deg']:+.0f} deg"
         if r.get("warning_before"):
             w = r["warning_before"]
-            what += f"; risk {w['risk']:.2f} {w['seconds_before']:g} s before at throttle {w['throttle']:.2f}, {w['speed_m_s']:.1f} m/s"
+            what += (
+                f"; risk {w['risk']:.2f} {w['seconds_before']:g} s before at throttle {w['throttle']:.2f}, "
+                f"{w['speed_m_s']:.1f} m/s"
+            )
         if r.get("hit_approach"):
             a = r["hit_approach"]
             what += (

@@ -10,7 +10,7 @@ import csv
 import math
 from pathlib import Path
 
-from tools.study_compare import BOOTSTRAP, Run
+from tools.studies.compare import BOOTSTRAP, Run
 
 
 def sig(value: float, digits: int = 3) -> str:
