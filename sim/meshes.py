@@ -148,3 +148,36 @@ def grid_mesh(heights: np.ndarray, size: float) -> dict:
         "normals": normals.tolist(),
         "uvs": uvs.tolist(),
     }
+
+
+def angular_rock(radius: float, rng: np.random.Generator, squash: float = 1.0, points: int = 12):
+    """Random convex polyhedron (angular rocks): the hull of points drawn inside a sphere of `radius`, flattened by
+    `squash` vertically and centred at the origin; no vertex is farther than `radius` from the vertical axis."""
+    from scipy.spatial import ConvexHull
+
+    directions = rng.normal(size=(points, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    v = directions * rng.uniform(0.7, 1.0, size=(points, 1)) * radius
+    v[:, 2] *= squash
+    hull = ConvexHull(v)
+    used = np.unique(hull.simplices)
+    remap = np.full(points, -1)
+    remap[used] = np.arange(len(used))
+    v, faces = v[used], remap[hull.simplices]
+    centre = v.mean(axis=0)
+    tri = v[faces]
+    outward = np.einsum(
+        "ij,ij->i", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), tri[:, 0] - centre
+    )
+    faces[outward < 0] = faces[outward < 0][:, ::-1]
+    return v, faces
+
+
+def merged(parts: list[tuple[tuple[np.ndarray, np.ndarray], tuple[float, float, float]]]):
+    """One mesh of several (mesh, offset) parts (a tree's several crowns, a cluster of rocks)."""
+    vertices, faces, count = [], [], 0
+    for (v, f), offset in parts:
+        vertices.append(v + np.asarray(offset, dtype=float))
+        faces.append(f + count)
+        count += len(v)
+    return np.vstack(vertices), np.vstack(faces)

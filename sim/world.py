@@ -17,7 +17,7 @@ import pybullet as p
 from omegaconf import DictConfig
 
 from sim import meshes
-from sim.appearance import ground_texture, pick_colour
+from sim.appearance import ground_texture, pick_colour, world_look
 from sim.config import scratch_dir
 from sim.layout import HumanPath, Layout, Obstacle, Ramp
 from sim.terrain import Terrain
@@ -80,7 +80,8 @@ class World:
 
     def __init__(self, client: p, layout: Layout, terrain: Terrain, cfg: DictConfig, seed: int):
         self.client, self.layout, self.terrain, self.cfg = client, layout, terrain, cfg
-        self.palette = cfg.appearance.palette
+        self.look = world_look(cfg.appearance, seed)  # drawn per world from the lists a config gives
+        self.palette = self.look.palette
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0xC0102]))
         self.light_direction = _light_direction(rng, cfg.appearance.light_elevation_deg)
         self.bodies = WorldBodies(self._build_terrain(rng, seed))
@@ -240,7 +241,7 @@ class World:
     def _build_obstacle(self, ob: Obstacle) -> int:
         rng = np.random.default_rng(ob.colour_seed)
         z = self.terrain.height_at(ob.x, ob.y)
-        shape = self.cfg.appearance
+        shape = self.look
         if ob.shape == "trunk":
             radius, height, canopy = ob.size
             collision = self.client.createCollisionShape(
@@ -254,6 +255,8 @@ class World:
             leaves = pick_colour(self.palette, "canopy", rng)
             if shape.tree_shape == "conifer":
                 crown, crown_z = meshes.cone(7, canopy * 0.8, height * 0.75), z + height * 0.3
+            elif shape.tree_shape in ("columnar", "broad"):
+                crown, crown_z = _crown(shape.tree_shape, radius, height, canopy, rng), z
             else:
                 crown, crown_z = (
                     meshes.blob(canopy, rng, bumpiness=0.15, squash=0.8),
@@ -261,6 +264,8 @@ class World:
                 )
             self._body(-1, self._mesh(crown, leaves), [ob.x, ob.y, crown_z], float(rng.uniform(0, math.pi)))
             return body
+        if ob.shape == "rock" and shape.rock_shape in ("angular", "cluster"):
+            return self._build_rock(ob, shape.rock_shape, rng, z)
         if ob.shape == "rock":
             radius = ob.size[0]
             squash = (
@@ -301,6 +306,33 @@ class World:
         )
         return self._body(collision, visual, [ob.x, ob.y, z + half[2] - 0.03], ob.yaw)
 
+    def _build_rock(self, ob: Obstacle, rock_shape: str, rng: np.random.Generator, z: float) -> int:
+        """An angular rock (a convex hull, collision the same hull) or a cluster of two or three boulders (one
+        sphere each), both inside the rock's footprint: radius `ob.size[0]` around (x, y)."""
+        radius = ob.size[0]
+        squash = min(1.0, max(0.6, ob.size[1] / radius))
+        colour = pick_colour(self.palette, "rock", rng)
+        if rock_shape == "angular":
+            v, f = meshes.angular_rock(radius, rng, squash)
+            collision = self.client.createCollisionShape(p.GEOM_MESH, vertices=v.tolist())
+            position = [ob.x, ob.y, z + radius * (squash - 0.8)]  # sunk as a boulder is
+            return self._body(collision, self._mesh((v, f), colour), position, ob.yaw)
+        parts, spheres = [], []
+        count = int(rng.integers(2, 4))
+        start = rng.uniform(0, 2 * math.pi)
+        for i, (size, reach) in enumerate([(0.55, 0.36), (0.45, 0.47), (0.38, 0.55)][:count]):
+            r = radius * size * rng.uniform(0.9, 1.0)
+            angle = start + 2 * math.pi * i / count + rng.uniform(-0.3, 0.3)
+            offset = (reach * radius * math.cos(angle), reach * radius * math.sin(angle), r * (squash - 0.8))
+            parts.append((meshes.blob(r, rng, bumpiness=0.12, squash=squash), offset))
+            spheres.append((r, offset))
+        collision = self.client.createCollisionShapeArray(
+            shapeTypes=[p.GEOM_SPHERE] * count,
+            radii=[r for r, _ in spheres],
+            collisionFramePositions=[list(o) for _, o in spheres],
+        )
+        return self._body(collision, self._mesh(meshes.merged(parts), colour), [ob.x, ob.y, z], ob.yaw)
+
     def _build_human(self, path: HumanPath) -> tuple[int, int]:
         rng = np.random.default_rng(path.colour_seed)
         body_height = path.height - 0.22
@@ -316,6 +348,27 @@ class World:
             0, -1, self._mesh(meshes.blob(0.12), pick_colour(self.palette, "skin", rng))
         )
         return body, head
+
+
+def _crown(
+    tree_shape: str, trunk_radius: float, height: float, canopy: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The crown of a columnar tree (one tall ellipsoid from 0.45 to 1.25 of its height) or a broad one (two or
+    three overlapping spheres around its top), relative to the foot of its trunk; like every crown, not solid."""
+    if tree_shape == "columnar":
+        half_height, across = 0.4 * height, max(0.5 * canopy, 2.0 * trunk_radius)
+        crown = meshes.blob(across, rng, bumpiness=0.1, squash=half_height / across, rings=6)
+        return crown[0] + [0.0, 0.0, 0.85 * height], crown[1]
+    count = int(rng.integers(2, 4))
+    start = rng.uniform(0, 2 * math.pi)
+    parts = []
+    for i in range(count):
+        r = canopy * rng.uniform(0.55, 0.75)
+        angle = start + 2 * math.pi * i / count + rng.uniform(-0.4, 0.4)
+        reach = canopy * rng.uniform(0.45, 0.7)
+        offset = (reach * math.cos(angle), reach * math.sin(angle), height - canopy * rng.uniform(0.3, 0.7))
+        parts.append((meshes.blob(r, rng, bumpiness=0.15, squash=0.8), offset))
+    return meshes.merged(parts)
 
 
 def _light_direction(rng: np.random.Generator, elevation_range) -> list[float]:

@@ -43,7 +43,7 @@ corridor_fraction: 0.7       # share of features placed near the start-goal corr
 corridor_width_m: 14.0
 start_clear_radius_m: 3.0
 appearance:
-  palette: temperate         # sim/appearance.py PALETTES key
-  tree_shape: round          # round | conifer
-  rock_shape: boulder        # boulder | slab
+  palette: temperate         # sim/appearance.py PALETTES key (or a list: one drawn per world)
+  tree_shape: round          # round | conifer | columnar | broad (or a list: one drawn per world)
+  rock_shape: boulder        # boulder | slab | angular | cluster (or a list: one drawn per world)
   light_elevation_deg: [35.0, 75.0]
