@@ -26,9 +26,11 @@ one planned step of 0.2, 0.4 or 0.6 s.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from types import SimpleNamespace
+from typing import TypeVar
 
 import casadi
 import numpy as np
@@ -41,6 +43,10 @@ PARAMETERS = ("C1", "C2", "Cm1", "Cm2", "Cr2", "Cr0")
 V_STOP = 0.1  # m/s: speed scale of the smoothed rolling resistance
 V_REVERSE = 0.15  # m/s: below this forward speed a negative throttle reverses instead of braking
 SUBSTEP_S = 0.1  # longest RK4 substep; a 0.6-s planned step takes 6
+
+# what the model computes on: every argument of one call the same kind, and so the result
+Array = TypeVar("Array", np.ndarray, torch.Tensor, casadi.SX, casadi.MX, casadi.DM)
+Batch = TypeVar("Batch", np.ndarray, torch.Tensor)  # what `rollout` stacks
 
 
 @dataclass(frozen=True)
@@ -76,7 +82,7 @@ class VehicleParams:
         """The identified parameters in PARAMETERS order, float64 (6,)."""
         return np.array([getattr(self, name) for name in PARAMETERS], dtype=np.float64)
 
-    def with_vector(self, values) -> VehicleParams:
+    def with_vector(self, values: Iterable[float]) -> VehicleParams:
         """A copy with the PARAMETERS replaced by `values` (6,)."""
         return VehicleParams(**{**asdict(self), **{n: float(v) for n, v in zip(PARAMETERS, values)}})
 
@@ -115,7 +121,7 @@ def load_dynamics(path: str | Path) -> tuple[VehicleParams, dict[str, VehiclePar
     return params, surfaces
 
 
-def _namespace(x):
+def _namespace(x: object) -> SimpleNamespace:
     """Array operations for numpy arrays, torch tensors or casadi symbols."""
     if isinstance(x, torch.Tensor):
         return SimpleNamespace(
@@ -145,7 +151,9 @@ def _namespace(x):
     )
 
 
-def motor(v, duty, cm1, cm2, constants: VehicleParams, ops):
+def motor(
+    v: Array, duty: Array, cm1: Array, cm2: Array, constants: VehicleParams, ops: SimpleNamespace
+) -> Array:
     """Acceleration from the ESC at a signed throttle: drive, brake while rolling forward, reverse standing."""
     forward, backward = 0.5 * (duty + ops.abs(duty)), 0.5 * (duty - ops.abs(duty))  # D >= 0 and D <= 0 parts
     rolling = 0.5 * (
@@ -157,7 +165,7 @@ def motor(v, duty, cm1, cm2, constants: VehicleParams, ops):
     )
 
 
-def derivative(state, control, theta, constants: VehicleParams):
+def derivative(state: Array, control: Array, theta: Array, constants: VehicleParams) -> Array:
     """d state / dt for state (..., 5), control (..., 2), parameters theta (..., 6) in PARAMETERS order.
 
     numpy and torch broadcast over leading axes; casadi takes column vectors (5,1), (2,1), (6,1).
@@ -186,7 +194,7 @@ def substeps(dt: float) -> int:
     return max(1, math.ceil(dt / SUBSTEP_S - 1e-9))
 
 
-def rk4_step(state, control, theta, dt: float, constants: VehicleParams):
+def rk4_step(state: Array, control: Array, theta: Array, dt: float, constants: VehicleParams) -> Array:
     """State after dt seconds at a constant control (classic RK4 over `substeps(dt)` substeps)."""
     n = substeps(dt)
     h = dt / n
@@ -199,7 +207,7 @@ def rk4_step(state, control, theta, dt: float, constants: VehicleParams):
     return state
 
 
-def rollout(state, controls, theta, dt: float, constants: VehicleParams):
+def rollout(state: Batch, controls: Batch, theta: Batch, dt: float, constants: VehicleParams) -> Batch:
     """States (..., T + 1, 5) from a start (..., 5) under controls (..., T, 2), numpy or torch, batched."""
     states = [state]
     for t in range(controls.shape[-2]):

@@ -132,7 +132,7 @@ class IdentifySettings:
             raise ValueError(f"loss: must be one of {list(LOSSES)}, got {self.loss!r}")
 
 
-def _positive_int(value) -> bool:
+def _positive_int(value: object) -> bool:
     """An int (not a bool) above zero."""
     return isinstance(value, int) and not isinstance(value, bool) and value > 0
 

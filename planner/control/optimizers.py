@@ -15,6 +15,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
+from typing import Any
 
 import cma
 import numpy as np
@@ -123,6 +124,7 @@ class TrajectoryOptimizer(ABC):
                 break
             population = search.send(costs)
         search.close()
+        assert best is not None  # _evaluate refuses non-finite costs: the first population beat math.inf
         return OptimizerResult(
             best,
             best_cost,
@@ -151,7 +153,7 @@ def into_bounds(transform: BoxConstraintsLinQuadTransformation, population: np.n
     lb, ub, al, au = transform._lb, transform._ub, transform._al, transform._au
     y, changed = population, np.zeros(len(population), dtype=bool)
 
-    def step(mask: np.ndarray, value) -> np.ndarray:
+    def step(mask: np.ndarray, value: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
         """y with value(y) where mask (evaluated only when some element needs it)."""
         nonlocal changed
         if not mask.any():
@@ -180,7 +182,15 @@ class _BatchedCMA(cma.CMAEvolutionStrategy):
     is cma's own ask. Options it does not cover (a gradient, another transform) take cma's path.
     """
 
-    def ask(self, number=None, xmean=None, sigma_fac=1, gradf=None, args=(), **kwargs):
+    def ask(
+        self,
+        number: int | None = None,
+        xmean: np.ndarray | None = None,
+        sigma_fac: float = 1,
+        gradf: Callable[..., Any] | None = None,
+        args: tuple = (),
+        **kwargs: Any,
+    ) -> list[np.ndarray]:
         """cma's `ask`, the bound transform batched; the same solutions, archived as cma archives them."""
         handler = self.boundary_handler
         if not (

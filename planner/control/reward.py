@@ -20,6 +20,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import torch
+from numpy.typing import ArrayLike
 
 from offroad_types import EVENT_CLASSES, EVENT_INDEX
 
@@ -46,7 +47,7 @@ DEFAULT_EVENT_WEIGHTS: dict[str, float] = {
 }
 
 
-def _array(value, name: str, shape_text: str, ndim: int) -> np.ndarray:
+def _array(value: ArrayLike | torch.Tensor, name: str, shape_text: str, ndim: int) -> np.ndarray:
     """A prediction as float64 numpy (torch tensors detached), refused by name if its rank is wrong."""
     if isinstance(value, torch.Tensor):
         value = value.detach().cpu().numpy()

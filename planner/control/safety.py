@@ -20,12 +20,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from offroad_types import EVENT_INDEX, OBSTACLE_CLASSES
 from planner.control.stopping import StoppingModel
+
+if TYPE_CHECKING:
+    from planner.models.ensemble import Prediction
 
 OBSTACLES = [EVENT_INDEX[name] for name in OBSTACLE_CLASSES]
 HUMAN = EVENT_INDEX["human"]
@@ -63,7 +67,7 @@ class RiskModel:
         )
         self.kappa, self.person_weight = float(kappa), float(person_weight)
 
-    def __call__(self, prediction) -> Risk:
+    def __call__(self, prediction: Prediction) -> Risk:
         """Risk of a `Prediction` (members first): the larger of collision and the weighted obstacle events."""
         events = prediction.event_probs
         person = events[..., HUMAN]
@@ -205,6 +209,8 @@ class PersonMemory:
 class BackupRecovery:
     """After `stuck_s` standing with the stop rule on (`person_wait_s` when a person blocks the way: they walk
     on), back off for `backup_s` at `throttle`, no faster than `speed_mps`, at most `max_tries` a run."""
+
+    stuck_since: float | None  # when the current blocked standstill began; None while not blocked
 
     def __init__(
         self,
