@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -50,6 +51,6 @@ def load_key(key_file: str | None = None, key_env: str | None = None) -> bytes |
     return None
 
 
-def allow_unsigned(_mav, msg_id: int) -> bool:
+def allow_unsigned(_mav: Any, msg_id: int) -> bool:
     """pymavlink callback: accept only radio status messages unsigned, like ArduPilot."""
     return msg_id in UNSIGNED_ALLOWED

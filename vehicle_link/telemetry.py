@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from offroad_types import GeoOrigin, wrap_angle
 from vehicle_link.pwm import OVERRIDE_CHANNELS, UINT16_MAX
@@ -40,7 +43,7 @@ POSE_MESSAGES = (
 PWM_RANGE = (800.0, 2200.0)  # microseconds: anything an RC input reads
 
 
-def bumper_settings(channel, pwm) -> tuple[int | None, float]:
+def bumper_settings(channel: int | str | None, pwm: float | str) -> tuple[int | None, float]:
     """(channel, threshold) of a bumper switch from the config; ValueError naming the key when either is not usable."""
     if channel is not None:
         text = str(channel).strip()
@@ -62,7 +65,7 @@ def bumper_settings(channel, pwm) -> tuple[int | None, float]:
     return channel, threshold
 
 
-def vertical_window_stats(samples) -> tuple[float, int]:
+def vertical_window_stats(samples: ArrayLike) -> tuple[float, int]:
     """(RMS of the samples' deviation from their mean, count); NaN below 2 samples. The recorder's imu_vertical_rms."""
     z = np.asarray(samples, dtype=np.float64)
     if len(z) < 2:
@@ -70,7 +73,7 @@ def vertical_window_stats(samples) -> tuple[float, int]:
     return float(np.sqrt(np.mean(np.square(z - z.mean())))), len(z)
 
 
-def frd_to_flu(v) -> np.ndarray:
+def frd_to_flu(v: np.ndarray | Sequence[float]) -> np.ndarray:
     """Body forward-right-down (ArduPilot) vector to forward-left-up (the project's body frame)."""
     return np.array([v[0], -v[1], -v[2]], dtype=np.float64)
 
@@ -101,8 +104,9 @@ class Telemetry:
     armed: bool = False
     custom_mode: int | None = None
     times: dict[str, float] = field(default_factory=dict)
-    statustext: deque = field(default_factory=lambda: deque(maxlen=32))
-    imu_z_window: deque = field(
+    # the latest STATUSTEXT lines as (monotonic time, severity, text)
+    statustext: deque[tuple[float, int, str]] = field(default_factory=lambda: deque(maxlen=32))
+    imu_z_window: deque[float] = field(
         default_factory=lambda: deque(maxlen=IMU_WINDOW_MAX)
     )  # body-z FLU since take_imu_window()
     bumper_channel: int | None = None  # RC input channel wired to a bumper switch (None: no switch)
@@ -111,7 +115,7 @@ class Telemetry:
         None  # closed at any RC_CHANNELS since take_bumper() (None: no reading since)
     )
 
-    def update(self, msg, now: float) -> None:
+    def update(self, msg: Any, now: float) -> None:
         """Fold one message from the vehicle into the state."""
         kind = msg.get_type()
         self.times[kind] = now
@@ -147,7 +151,12 @@ class Telemetry:
 
     def enu_state(self, origin: GeoOrigin) -> dict:
         """Local ENU pose, forward speed and FLU IMU vectors (the Observation's physical fields)."""
-        x, y = origin.to_local(self.lat, self.lon) if self.has_fix() else (0.0, 0.0)
+        lat, lon = self.lat, self.lon
+        x, y = (
+            origin.to_local(lat, lon)
+            if lat is not None and lon is not None and self.has_fix()
+            else (0.0, 0.0)
+        )
         yaw_source = self.yaw_ned if self.yaw_ned is not None else (self.heading_ned or 0.0)
         yaw = yaw_ned_to_enu(yaw_source)
         v_east, v_north = self.vel_ned[1], self.vel_ned[0]
@@ -162,37 +171,37 @@ class Telemetry:
             "gyro": frd_to_flu(self.gyro_frd),
         }
 
-    def _on_heartbeat(self, msg, now: float) -> None:
+    def _on_heartbeat(self, msg: Any, now: float) -> None:
         self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
         self.custom_mode = int(msg.custom_mode)
 
-    def _on_global_position_int(self, msg, now: float) -> None:
+    def _on_global_position_int(self, msg: Any, now: float) -> None:
         self.lat, self.lon, self.alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
         self.vel_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64) * 0.01
         if msg.hdg != 65535:
             self.heading_ned = math.radians(msg.hdg * 0.01)
 
-    def _on_attitude(self, msg, now: float) -> None:
+    def _on_attitude(self, msg: Any, now: float) -> None:
         self.roll, self.pitch, self.yaw_ned = float(msg.roll), float(msg.pitch), float(msg.yaw)
         self.gyro_frd = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=np.float64)
 
-    def _on_scaled_imu(self, msg, now: float) -> None:
+    def _on_scaled_imu(self, msg: Any, now: float) -> None:
         self.accel_frd = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=np.float64) * (G0 / 1000.0)
         self.imu_z_window.append(-float(self.accel_frd[2]))  # FRD down -> FLU up
         self.gyro_frd = np.array([msg.xgyro, msg.ygyro, msg.zgyro], dtype=np.float64) * 1e-3
 
     _on_raw_imu = _on_scaled_imu  # ArduPilot fills RAW_IMU in the same mG and mrad/s units
 
-    def _on_vfr_hud(self, msg, now: float) -> None:
+    def _on_vfr_hud(self, msg: Any, now: float) -> None:
         self.groundspeed = float(msg.groundspeed)
 
-    def _on_gps_raw_int(self, msg, now: float) -> None:
+    def _on_gps_raw_int(self, msg: Any, now: float) -> None:
         self.fix_type, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 
-    def _on_sys_status(self, msg, now: float) -> None:
+    def _on_sys_status(self, msg: Any, now: float) -> None:
         self.battery_v = msg.voltage_battery * 1e-3 if msg.voltage_battery != 65535 else None
 
-    def _on_rc_channels(self, msg, now: float) -> None:
+    def _on_rc_channels(self, msg: Any, now: float) -> None:
         # ArduPilot (GCS_MAVLINK::send_rc_channels): chancount = the receiver's valid channels, chanN_raw = each
         # channel's radio_in (an RC override replaces it); a channel beyond chancount, 0 or UINT16_MAX has no reading
         channel = self.bumper_channel
@@ -202,6 +211,6 @@ class Telemetry:
         if 0 < pwm < UINT16_MAX:
             self.bumper_window = bool(self.bumper_window) or pwm > self.bumper_pwm
 
-    def _on_statustext(self, msg, now: float) -> None:
+    def _on_statustext(self, msg: Any, now: float) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
         self.statustext.append((now, int(msg.severity), text.rstrip("\x00")))
