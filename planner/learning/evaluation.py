@@ -47,6 +47,7 @@ from planner.learning.shards import (
     PARTS_AGREE_ON,
     DataError,
     DatasetInfo,
+    Episode,
     load_dataset,
     merge_manifests,
     part_dirs,
@@ -54,7 +55,7 @@ from planner.learning.shards import (
 from planner.learning.training import episodes_of, trained_data
 from planner.models.calibration import Calibration, fit_calibration, quantile_table
 from planner.models.checkpoint import check_camera, load_checkpoint
-from planner.models.ensemble import Ensemble
+from planner.models.ensemble import Ensemble, Prediction
 
 UNCERTAINTY_MEASURES = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
 CALIBRATED_HEADS = ("collision", "bumpy", "event")  # the heads the calibration maps change
@@ -80,7 +81,7 @@ class Predictions:
     world: np.ndarray  # (N,) world seed of each window's episode: the unit the F1 intervals resample
 
 
-def select_episodes(info, saved: dict, split: str) -> list:
+def select_episodes(info: DatasetInfo, saved: dict, split: str) -> list[Episode]:
     """Episodes of `split`; train/val/test need the data the checkpoint was trained on."""
     if split == "all":
         return list(info.episodes)
@@ -443,7 +444,7 @@ def portable_path(path: str | Path) -> str:
         return path.as_posix() if not path.is_absolute() else absolute.name
 
 
-def labelled_means(pred, targets: dict[str, torch.Tensor]) -> Predictions:
+def labelled_means(pred: Prediction, targets: dict[str, torch.Tensor]) -> Predictions:
     """The classification heads' ensemble means beside their targets, as Predictions (no displacement or
     uncertainty): what the ECE functions read."""
     mean, none = pred.mean(), np.zeros(0)
@@ -560,7 +561,7 @@ def evaluate_checkpoint(
         **step_metrics(preds),
         "calibration": None,
     }
-    if calibrated:
+    if calibrated and ensemble.calibration is not None:  # the calibrated mode runs only with a record
         result["calibration"] = {
             "fitted_on": ensemble.calibration.fitted_on,
             "before": calibration_metrics(preds),
