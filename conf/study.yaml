@@ -5,7 +5,7 @@
 #   evaluate_model tools.evaluate_model of the trained checkpoint on its held-out test episodes (and ood data)
 #   evaluate_drive tools.evaluate_drive: closed loop on drive.worlds sim worlds with `planner`
 # A stage whose output exists complete is reused (the job log says so). Every seed comes from this config,
-# so rerunning a job reproduces it. The multirun ends by writing aggregate.md (python -m tools.aggregate DIR).
+# so rerunning a job reproduces it. The multirun ends by writing aggregate.md (python -m tools.aggregate dir=DIR).
 defaults:
   - world: default          # the collection's world
   - sim: default            # the collection's sim (camera, labels, episode length)

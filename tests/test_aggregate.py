@@ -152,24 +152,24 @@ def test_cli_writes_into_out_and_refuses_a_missing_or_empty_dir(tmp_path):
 
     def run(*args):
         return subprocess.run(
-            [sys.executable, "-m", "tools.aggregate", *args],
+            [sys.executable, "-m", "tools.aggregate", *args, f"hydra.run.dir={tmp_path / 'hydra'}"],
             cwd=ROOT,
             capture_output=True,
             text=True,
             timeout=120,
         )
 
-    ok = run(str(tmp_path / "mr"), "--out", str(tmp_path / "table"))
+    ok = run(f"dir={tmp_path / 'mr'}", f"out={tmp_path / 'table'}")
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / "table" / "aggregate.csv").is_file() and "1 of 1 jobs finished" in ok.stdout
-    missing = run(str(tmp_path / "nope"))
+    missing = run(f"dir={tmp_path / 'nope'}")
     assert (
         missing.returncode == 2
         and missing.stderr.strip()
-        == f"tools.aggregate: error: DIR={tmp_path / 'nope'} does not exist or is not a directory"
+        == f"tools.aggregate: error: dir={tmp_path / 'nope'} does not exist or is not a directory"
     )
     (tmp_path / "empty").mkdir()
-    empty = run(str(tmp_path / "empty"))
+    empty = run(f"dir={tmp_path / 'empty'}")
     assert (
         empty.returncode == 2 and "holds no Hydra job" in empty.stderr and len(empty.stderr.splitlines()) == 1
     )
@@ -275,7 +275,14 @@ def test_a_reference_the_study_does_not_hold_is_one_line_exit_2(tmp_path):
 
     def run(*args):
         return subprocess.run(
-            [sys.executable, "-m", "tools.aggregate", str(tmp_path / "mr"), *args],
+            [
+                sys.executable,
+                "-m",
+                "tools.aggregate",
+                f"dir={tmp_path / 'mr'}",
+                *args,
+                f"hydra.run.dir={tmp_path / 'h'}",
+            ],
             cwd=ROOT,
             capture_output=True,
             text=True,
@@ -284,14 +291,14 @@ def test_a_reference_the_study_does_not_hold_is_one_line_exit_2(tmp_path):
 
     named = run()
     assert named.returncode == 2 and named.stderr.splitlines() == [
-        f"tools.aggregate: error: DIR={tmp_path / 'mr'}: reference setting sampling (named by experiment planner) "
+        f"tools.aggregate: error: dir={tmp_path / 'mr'}: reference setting sampling (named by experiment planner) "
         "is not in the study; it holds hybrid, pursuit"
     ]
-    given = run("--reference", "badgr")
+    given = run("reference=badgr")
     assert given.returncode == 2 and given.stderr.strip().endswith(
         "badgr (given) is not in the study; it holds hybrid, pursuit"
     )
     assert not (tmp_path / "mr" / "aggregate.md").exists()  # refused before anything was written
-    ok = run("--reference", "pursuit")
+    ok = run("reference=pursuit")
     assert ok.returncode == 0, ok.stderr
     assert "| hybrid | pursuit | 4 | 2 / 0 | 0.5 | 0 / 2 | 0.5 |" in ok.stdout

@@ -19,7 +19,6 @@ from omegaconf import OmegaConf
 from rover_peer import RoverPeer, free_port, wait_until
 
 from planner.learning.shards import load_dataset
-from tools import recording
 from tools.recorder.camera import camera_geometry
 from tools.recorder.journal import JournalWriter, is_live, row_dtype
 
@@ -175,7 +174,7 @@ def test_killed_run_is_finalised_by_the_next_recording(tmp_path):
     assert json.loads((data / "manifest.json").read_text())["samples"] == len(arrays["images"]) + 8
 
 
-def test_finalize_cli_drops_a_torn_record(tmp_path, capsys):
+def test_finalize_cli_drops_a_torn_record(tmp_path):
     shape = (4, 6, 3)
     meta = {
         "vehicle": "mavlink",
@@ -202,12 +201,30 @@ def test_finalize_cli_drops_a_torn_record(tmp_path, capsys):
     writer.close()
     with open(tmp_path / "shards" / "episode_000000.journal" / "frames.bin", "ab") as f:
         f.write(b"\x01" * (row_dtype(shape).itemsize // 2))  # the write a power cut interrupted
-    assert recording.main(["finalize", str(tmp_path)]) == 0
-    assert "finalised 1 journal(s); 1 episodes, 3 frames" in capsys.readouterr().out
+
+    def finalize(record_dir: Path) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "tools.recording",
+                f"record_dir={record_dir}",
+                f"hydra.run.dir={tmp_path / 'h'}",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+
+    done = finalize(tmp_path)
+    assert done.returncode == 0 and "finalised 1 journal(s); 1 episodes, 3 frames" in done.stdout, done.stderr
     arrays, attrs = shard(tmp_path / "shards" / "episode_000000.h5")
     assert attrs["dropped_records"] == 1 and attrs["end_reason"] == "killed"
     assert [int(img[0, 0, 0]) for img in arrays["images"]] == [0, 1, 2]
-    assert recording.main(["finalize", str(tmp_path / "nothing")]) == 2
+    refused = finalize(tmp_path / "nothing")
+    assert refused.returncode == 2 and refused.stderr.splitlines() == [
+        f"tools.recording: error: record_dir={tmp_path / 'nothing'} is not a record_dir (no shards/ folder)"
+    ]
 
 
 @pytest.mark.timeout(120)

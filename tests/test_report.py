@@ -21,8 +21,6 @@ from urllib.parse import unquote, urlparse
 import pytest
 from test_study import PURSUIT, ROOT, TINY, job_logs, study
 
-from tools.report import main
-
 NAME = 'tiny <model> & "lstm"'  # the page must escape it
 CHECK = (
     '<script>addEventListener("load", () => document.body.setAttribute("data-check", JSON.stringify({'
@@ -106,8 +104,22 @@ def studies(tmp_path_factory) -> tuple[Path, Path, Path]:
 def page(studies) -> tuple[Path, str]:
     tmp, model, drive = studies
     out = tmp / "site" / "report.html"
-    main([str(model), str(drive), "--out", str(out), "--reference=planner.throttle=0.3"])
+    made = report(
+        f"dirs=[{model},{drive}]", f"out={out}", "reference='planner.throttle=0.3'", hydra=tmp / "hydra"
+    )
+    assert made.returncode == 0, made.stderr
     return out, out.read_text()
+
+
+def report(*overrides: str, hydra: Path, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """`python -m tools.report` with these overrides, its Hydra output dir `hydra`."""
+    return subprocess.run(
+        [sys.executable, "-m", "tools.report", *overrides, f"hydra.run.dir={hydra}"],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def md_rows(path: Path) -> list[str]:
@@ -263,15 +275,15 @@ def test_headless_chromium_draws_every_figure_resolves_every_link_and_fits_1280_
     assert found["view"] == 1280 and found["width"] <= found["view"], found  # no horizontal overflow
 
 
-def test_bad_input_is_one_line_exit_2(studies, tmp_path, monkeypatch, capsys):
+def test_bad_input_is_one_line_exit_2(studies, tmp_path, tmp_path_factory):
     _, model, _ = studies
     cases = [
-        ([str(tmp_path / "nope")], f"DIR={tmp_path / 'nope'} does not exist or is not a directory"),
-        ([str(model / "0")], f"DIR={model / '0'} is not a multirun dir (no multirun.yaml in it)"),
-        ([str(model), "--out", str(tmp_path)], f"--out={tmp_path} is a directory; give the page's file name"),
+        ([f"dirs=[{tmp_path / 'nope'}]"], f"dirs: {tmp_path / 'nope'} does not exist or is not a directory"),
+        ([f"dirs={model / '0'}"], f"dirs: {model / '0'} is not a multirun dir (no multirun.yaml in it)"),
+        ([f"dirs=[{model}]", f"out={tmp_path}"], f"out={tmp_path} is a directory; give the page's file name"),
         (
             [],
-            "no studies: no DIR given and no multirun/study/<name>/<time>/multirun.yaml; run tools.study first",
+            "no studies: no dirs given and no multirun/study/<name>/<time>/multirun.yaml; run tools.study first",
         ),
     ]
     broken = tmp_path / "broken"
@@ -280,24 +292,25 @@ def test_bad_input_is_one_line_exit_2(studies, tmp_path, monkeypatch, capsys):
     (broken / "multirun.yaml").write_text("hydra: {job: {name: study}}\n")
     cases.append(
         (
-            [str(broken)],
-            f"DIR={broken}: its multirun.yaml is not Hydra's multirun config (no runtime, overrides section)",
+            [f"dirs=[{broken}]"],
+            f"dirs: {broken}: its multirun.yaml is not Hydra's multirun config (no runtime, overrides section)",
         )
     )
     _, _, drive = studies
     cases.append(
         (
-            [str(drive), "--reference", "sampling", "--out", str(tmp_path / "r.html")],
-            f"DIR={drive}: reference setting sampling (given) is not in the study; it holds "
+            [f"dirs=[{drive}]", "reference=sampling", f"out={tmp_path / 'r.html'}"],
+            f"dirs: {drive}: reference setting sampling (given) is not in the study; it holds "
             "planner.throttle=0.3, planner.throttle=0.6",
         )
     )
-    monkeypatch.chdir(tmp_path)
-    for argv, message in cases:
-        with pytest.raises(SystemExit) as exit_info:
-            main(argv)
-        assert exit_info.value.code == 2
-        assert capsys.readouterr().err.splitlines() == [f"tools.report: error: {message}"]
+    hydra = tmp_path_factory.mktemp(
+        "hydra"
+    )  # outside the folder the run starts in, which must stay as it was
+    for overrides, message in cases:
+        refused = report(*overrides, hydra=hydra, cwd=tmp_path)
+        assert refused.returncode == 2
+        assert refused.stderr.splitlines() == [f"tools.report: error: {message}"]
     assert (
         sorted(p.name for p in tmp_path.iterdir()) == ["broken"] and not (broken / "aggregate.csv").exists()
     )
@@ -306,13 +319,7 @@ def test_bad_input_is_one_line_exit_2(studies, tmp_path, monkeypatch, capsys):
 
 def test_the_module_runs_as_a_command(studies, tmp_path):
     _, model, _ = studies
-    result = subprocess.run(
-        [sys.executable, "-m", "tools.report", str(model), "--out", str(tmp_path / "r.html")],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = report(f"dirs=[{model}]", f"out={tmp_path / 'r.html'}", hydra=tmp_path / "hydra")
     assert result.returncode == 0 and result.stdout.strip() == f"1 study: {tmp_path / 'r.html'}", (
         result.stderr
     )

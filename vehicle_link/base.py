@@ -46,8 +46,8 @@ def _finite(value: float) -> float | None:
 class Vehicle(ABC):
     """A car the control loop drives: start, observe, command, stop, close.
 
-    `command()` takes steer in [-1, 1] (positive = left) and throttle in [-1, 1] (negative brakes, then reverses); anything
-    else is clamped or, when not finite, refused and counted. A vehicle never moves unless
+    `command()` takes steer in [-1, 1] (positive = left) and throttle in [-1, 1] (negative brakes, then
+    reverses); anything else is clamped or, when not finite, refused and counted. A vehicle never moves unless
     it has a fresh command and its watchdog allows it.
     """
 

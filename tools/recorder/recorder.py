@@ -4,7 +4,7 @@ Each tick's frame, command and telemetry go to an append-only journal at once
 (tools/recorder/journal.py); every normal way out of the drive finalises the journal into
 `shards/episode_NNNNNN.h5` (labels from the car's sensors, written as `.h5.tmp` and renamed) and
 rewrites `manifest.json` atomically. A journal left by a killed run is finalised by the next
-recording into the same folder, or by `python -m tools.recording finalize DIR`.
+recording into the same folder, or by `python -m tools.recording record_dir=DIR`.
 """
 
 from __future__ import annotations

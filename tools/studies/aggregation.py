@@ -7,7 +7,7 @@ ensemble.pt. A job without metrics is `failed`, with the error its log recorded 
 it) or, under submitit, the last line of the job's .err file or the error in its result .pkl.
 Writes aggregate.csv (a row per job: status, error, every override, every scalar), aggregate.md (the
 rows, then for a closed-loop study the rates of every setting over all its runs with Wilson intervals,
-the settings paired by (world, seed) against a reference (--reference, else the one the experiment
+the settings paired by (world, seed) against a reference (`reference`, else the one the experiment
 names) and the seed-to-seed spread; for other studies means with 95% t-intervals over seed replicates),
 for a closed-loop study runs.csv, settings.csv, paired.csv and seeds.csv (the same numbers unrounded),
 figures where they apply and study.json (what was swept and fixed, unfinished jobs, figure captions).
@@ -15,12 +15,12 @@ figures where they apply and study.json (what was swept and fixed, unfinished jo
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
 import pickle
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -424,31 +424,27 @@ def _json_default(value):
     return str(value)
 
 
-def pair_option(text: str) -> tuple[str, str]:
-    """--pair SETTING:REFERENCE as a tuple."""
-    setting, sep, ref = text.partition(":")
-    if not sep or not setting or not ref:
-        raise argparse.ArgumentTypeError(
-            f"--pair={text}: give SETTING:REFERENCE, e.g. hybrid:hybrid_no_uncertainty"
+def reference_settings(cfg) -> tuple[str | None, dict[str, str] | None]:
+    """`reference` and `pairs` of a tools.aggregate / tools.report config as (reference, {setting: reference}).
+
+    pairs is a list of SETTING:REFERENCE (`pairs=[hybrid:hybrid_no_uncertainty]`); ValueError naming the key.
+    """
+    reference = cfg.get("reference")
+    pairs = cfg.get("pairs")
+    if pairs is None:
+        return (None if reference is None else str(reference)), None
+    if isinstance(pairs, str):
+        pairs = [pairs]
+    if not isinstance(pairs, Sequence):
+        raise ValueError(
+            f"pairs={pairs}: give a list of SETTING:REFERENCE, e.g. pairs=[hybrid:hybrid_no_uncertainty]"
         )
-    return setting, ref
-
-
-def add_reference_options(parser: argparse.ArgumentParser) -> None:
-    """--reference and --pair, shared with tools.report."""
-    parser.add_argument(
-        "--reference",
-        default=None,
-        metavar="SETTING",
-        help="the setting every other is compared with, paired by world and seed "
-        "(default: the one the experiment names, e.g. sampling for planner)",
-    )
-    parser.add_argument(
-        "--pair",
-        type=pair_option,
-        action="append",
-        default=None,
-        metavar="SETTING:REFERENCE",
-        help="also compare SETTING with its own REFERENCE (default: the experiment's, e.g. "
-        "hybrid:hybrid_no_uncertainty for planner)",
-    )
+    chosen = {}
+    for text in map(str, pairs):
+        setting, sep, ref = text.partition(":")
+        if not sep or not setting or not ref:
+            raise ValueError(
+                f"pairs: {text}: give SETTING:REFERENCE, e.g. pairs=[hybrid:hybrid_no_uncertainty]"
+            )
+        chosen[setting] = ref
+    return (None if reference is None else str(reference)), chosen

@@ -101,21 +101,21 @@ def describe(name: str, info: dict) -> tuple[str, str]:
     return title, " ".join(parts)
 
 
-def is_multirun_dir(path: Path) -> str:
-    """Why path is not a multirun dir of Hydra jobs, or "" when it is one."""
+def is_multirun_dir(path: Path, key: str = "dirs") -> str:
+    """Why path is not a multirun dir of Hydra jobs, or "" when it is one; the message names the config key."""
     if not path.is_dir():
-        return f"DIR={path} does not exist or is not a directory"
+        return f"{key}: {path} does not exist or is not a directory"
     if not (path / MULTIRUN_FILE).is_file():
-        return f"DIR={path} is not a multirun dir (no {MULTIRUN_FILE} in it)"
+        return f"{key}: {path} is not a multirun dir (no {MULTIRUN_FILE} in it)"
     if not any(path.rglob(".hydra/overrides.yaml")):
-        return f"DIR={path} holds no Hydra job (no .hydra/overrides.yaml under it)"
+        return f"{key}: {path} holds no Hydra job (no .hydra/overrides.yaml under it)"
     try:
         hydra = yaml.safe_load((path / MULTIRUN_FILE).read_text())["hydra"]
         missing = [key for key in ("runtime", "job", "overrides") if not isinstance(hydra.get(key), dict)]
     except (yaml.YAMLError, TypeError, KeyError, AttributeError):
         missing = ["hydra"]
     if missing:
-        return f"DIR={path}: its {MULTIRUN_FILE} is not Hydra's multirun config (no {', '.join(missing)} section)"
+        return f"{key}: {path}: its {MULTIRUN_FILE} is not Hydra's multirun config (no {', '.join(missing)} section)"
     return ""
 
 

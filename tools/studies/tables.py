@@ -81,7 +81,7 @@ def drive_markdown(
     else:
         lines += [
             "",
-            "No reference setting: give one (`--reference SETTING`) to compare the settings paired by "
+            "No reference setting: give one (`reference=SETTING`) to compare the settings paired by "
             "world and seed.",
         ]
     lines += [
