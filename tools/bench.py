@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -21,7 +19,14 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from tools.bench_suites.conditions import busy_warning, conditions_record, measure, merge_runs
+from tools.bench_suites.conditions import (
+    busy_warning,
+    conditions_record,
+    format_table,
+    machine_info,
+    measure,
+    merge_runs,
+)
 from tools.common.cli import fail
 
 SUITES = (
@@ -33,39 +38,6 @@ SUITES = (
     "sweep",
     "record",
 )  # the modules of tools/bench_suites with a run(cfg)
-
-
-def machine_info() -> dict:
-    """Describe the machine a benchmark ran on (quoted next to every figure)."""
-    return {
-        "host": platform.node(),
-        "cpu": platform.processor() or platform.machine(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "load_average": list(os.getloadavg()),
-    }
-
-
-def format_table(rows: list[dict]) -> str:
-    """Render rows as a Markdown table with the union of their keys as columns."""
-    columns: list[str] = []
-    for row in rows:
-        columns += [key for key in row if key not in columns]
-    cells = [[_fmt(row.get(col, "")) for col in columns] for row in rows]
-    widths = [
-        max(len(col), *(len(c[i]) for c in cells)) if cells else len(col) for i, col in enumerate(columns)
-    ]
-
-    def line(values: list[str]) -> str:
-        return "| " + " | ".join(v.ljust(w) for v, w in zip(values, widths)) + " |"
-
-    return "\n".join([line(columns), "|" + "|".join("-" * (w + 2) for w in widths) + "|", *map(line, cells)])
-
-
-def _fmt(value) -> str:
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="bench")

@@ -1,4 +1,4 @@
-"""How busy the machine was while a benchmark figure was measured, and the min / median over repeated runs.
+"""How busy the machine was while a benchmark figure was measured, the min / median over repeated runs, the table.
 
 A figure measured while other processes use the CPU reads slow with nothing in it saying so, so
 every run records the 1-minute load average, this process's CPU time against wall time, and the
@@ -8,6 +8,7 @@ CPU time the rest of the machine used meanwhile (/proc/stat minus ours, in cores
 from __future__ import annotations
 
 import os
+import platform
 import resource
 import statistics
 import time
@@ -109,3 +110,36 @@ def busy_warning(suite: str, runs: list[RunConditions], busy_cores: float) -> st
 def conditions_record(runs: list[RunConditions]) -> list[dict]:
     """The runs' conditions for bench.json."""
     return [{**asdict(c), "cpu_per_wall": c.cpu_per_wall} for c in runs]
+
+
+def machine_info() -> dict:
+    """Describe the machine a benchmark ran on (quoted next to every figure)."""
+    return {
+        "host": platform.node(),
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "load_average": list(os.getloadavg()),
+    }
+
+
+def format_table(rows: list[dict]) -> str:
+    """Render rows as a Markdown table with the union of their keys as columns."""
+    columns: list[str] = []
+    for row in rows:
+        columns += [key for key in row if key not in columns]
+    cells = [[_fmt(row.get(col, "")) for col in columns] for row in rows]
+    widths = [
+        max(len(col), *(len(c[i]) for c in cells)) if cells else len(col) for i, col in enumerate(columns)
+    ]
+
+    def line(values: list[str]) -> str:
+        return "| " + " | ".join(v.ljust(w) for v, w in zip(values, widths)) + " |"
+
+    return "\n".join([line(columns), "|" + "|".join("-" * (w + 2) for w in widths) + "|", *map(line, cells)])
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
