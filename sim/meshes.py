@@ -150,14 +150,14 @@ def grid_mesh(heights: np.ndarray, size: float) -> dict:
     }
 
 
-def angular_rock(radius: float, rng: np.random.Generator, squash: float = 1.0, points: int = 12):
+def angular_rock(radius: float, rng: np.random.Generator, squash: float = 1.0, points: int = 14):
     """Random convex polyhedron (angular rocks): the hull of points drawn inside a sphere of `radius`, flattened by
     `squash` vertically and centred at the origin; no vertex is farther than `radius` from the vertical axis."""
     from scipy.spatial import ConvexHull
 
     directions = rng.normal(size=(points, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    v = directions * rng.uniform(0.7, 1.0, size=(points, 1)) * radius
+    v = directions * rng.uniform(0.8, 1.0, size=(points, 1)) * radius
     v[:, 2] *= squash
     hull = ConvexHull(v)
     used = np.unique(hull.simplices)

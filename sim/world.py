@@ -307,15 +307,20 @@ class World:
         return self._body(collision, visual, [ob.x, ob.y, z + half[2] - 0.03], ob.yaw)
 
     def _build_rock(self, ob: Obstacle, rock_shape: str, rng: np.random.Generator, z: float) -> int:
-        """An angular rock (a convex hull, collision the same hull) or a cluster of two or three boulders (one
-        sphere each), both inside the rock's footprint: radius `ob.size[0]` around (x, y)."""
+        """An angular rock (a convex hull, its collision shape the same hull) or a cluster of two or three round
+        stones (a sphere each), both inside the rock's footprint: radius `ob.size[0]` around (x, y)."""
         radius = ob.size[0]
-        squash = min(1.0, max(0.6, ob.size[1] / radius))
         colour = pick_colour(self.palette, "rock", rng)
         if rock_shape == "angular":
+            squash = min(1.0, max(0.6, ob.size[1] / radius))
             v, f = meshes.angular_rock(radius, rng, squash)
             collision = self.client.createCollisionShape(p.GEOM_MESH, vertices=v.tolist())
-            position = [ob.x, ob.y, z + radius * (squash - 0.8)]  # sunk as a boulder is
+            low, high = float(v[:, 2].min()), float(v[:, 2].max())
+            position = [
+                ob.x,
+                ob.y,
+                z - low - 0.4 * (high - low),
+            ]  # 0.4 of its height sunk, as deep as a boulder
             return self._body(collision, self._mesh((v, f), colour), position, ob.yaw)
         parts, spheres = [], []
         count = int(rng.integers(2, 4))
@@ -323,8 +328,9 @@ class World:
         for i, (size, reach) in enumerate([(0.55, 0.36), (0.45, 0.47), (0.38, 0.55)][:count]):
             r = radius * size * rng.uniform(0.9, 1.0)
             angle = start + 2 * math.pi * i / count + rng.uniform(-0.3, 0.3)
-            offset = (reach * radius * math.cos(angle), reach * radius * math.sin(angle), r * (squash - 0.8))
-            parts.append((meshes.blob(r, rng, bumpiness=0.12, squash=squash), offset))
+            # round, as its sphere is, and sunk 0.8 of its radius
+            offset = (reach * radius * math.cos(angle), reach * radius * math.sin(angle), 0.2 * r)
+            parts.append((meshes.blob(r, rng, bumpiness=0.12), offset))
             spheres.append((r, offset))
         collision = self.client.createCollisionShapeArray(
             shapeTypes=[p.GEOM_SPHERE] * count,

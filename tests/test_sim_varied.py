@@ -211,6 +211,24 @@ def test_a_new_rock_is_near_within_the_near_distance_as_a_boulder_is(rock_shape)
     assert label(11.5) == "other_obstacle" and label(13.0) == "grass"
 
 
+@pytest.mark.parametrize("rock_shape", ["boulder", "angular", "cluster"])
+def test_a_rock_is_seen_where_it_is_solid(rock_shape):
+    """From 2 m the camera sees the rock: moving its body away changes the image (an obstacle drawn under the
+    ground, yet solid above it, could not be told from grass)."""
+    sim, seed = scene(
+        {"rock_shape": rock_shape}, Obstacle("other_obstacle", "rock", 12.0, 10.0, 0.5, (0.4, 0.3, 0.0), 5)
+    )
+    sim.reset(seed, 0, start=(10.0, 10.0, 0.0))
+    (body,) = sim.world.bodies.obstacle_event
+    state = sim.car.state()
+    with_rock = sim.camera.render(state, sim.world.light_direction, np.random.default_rng(0)).astype(int)
+    pos, orn = sim.client.getBasePositionAndOrientation(body)
+    sim.client.resetBasePositionAndOrientation(body, [pos[0], pos[1], pos[2] - 50.0], orn)
+    without = sim.camera.render(state, sim.world.light_direction, np.random.default_rng(0)).astype(int)
+    sim.close()
+    assert (np.abs(with_rock - without).sum(axis=2) > 20).sum() > 100  # pixels of 128 x 72
+
+
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
