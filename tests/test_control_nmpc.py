@@ -187,7 +187,8 @@ def test_cmaes_is_seeded_and_leaves_the_global_random_state_alone():
     query = query_for(x0, steering, growing)
     state = np.random.get_state()[1].copy()
     first, second = (
-        NMPC["cmaes"](CONSTANTS, H, seed=3, generations=3).solve(x0, THETA, steering, query) for _ in range(2)
+        NMPC["cmaes"](CONSTANTS, H, seed=3, cma={"generations": 3}).solve(x0, THETA, steering, query)
+        for _ in range(2)
     )
     assert np.array_equal(first.throttle, second.throttle)
     assert np.array_equal(np.random.get_state()[1], state)
@@ -200,7 +201,7 @@ def test_cmaes_is_seeded_and_leaves_the_global_random_state_alone():
 def test_an_unconverged_solve_gives_zero_throttle_not_an_exception(solver):
     x0, steering = start(1.0), np.zeros(H)
     query = query_for(x0, steering, growing)
-    nmpc = NMPC[solver](CONSTANTS, H, max_iter=0)
+    nmpc = NMPC[solver](CONSTANTS, H, nlp={"max_iter": 0})
     plan = nmpc.solve(x0, THETA, steering, query)
     assert plan.status == "solver_failed"
     assert np.array_equal(plan.throttle, np.zeros(H))
@@ -224,7 +225,7 @@ def test_unusable_answers_give_zero_throttle_and_the_next_solve_recovers(solver,
             risk[:, 3] = 1.5
         return sigma, risk
 
-    nmpc = NMPC[solver](CONSTANTS, H, **({"generations": 2} if solver == "cmaes" else {}))
+    nmpc = NMPC[solver](CONSTANTS, H, **({"cma": {"generations": 2}} if solver == "cmaes" else {}))
     failed = nmpc.solve(x0, THETA, steering, bad)
     assert failed.status == "solver_failed" and np.array_equal(failed.throttle, np.zeros(H))
     assert nmpc.solve(x0, THETA, steering, good).status == "ok"
@@ -243,14 +244,14 @@ def test_unusable_answers_give_zero_throttle_and_the_next_solve_recovers(solver,
         ({"v_max": 0.0}, "v_max"),
         ({"dt": -0.2}, "dt"),
         ({"horizon": 0}, "horizon"),
-        ({"max_iter": -1}, "max_iter"),
-        ({"population": 2}, "population"),
+        ({"nlp": {"max_iter": -1}}, "nlp.max_iter"),
+        ({"cma": {"population": 2}}, "cma.population"),
     ],
 )
 def test_bad_config_is_refused_by_name(settings, key):
     arguments = {"constants": CONSTANTS, "horizon": H, **settings}
     with pytest.raises(ValueError, match=rf"nmpc {key} "):
-        (CMAESNMPC if "population" in settings else IpoptNMPC)(**arguments)
+        (CMAESNMPC if "cma" in settings else IpoptNMPC)(**arguments)
 
 
 @pytest.mark.parametrize(

@@ -117,7 +117,10 @@ def test_pursuit_latlon_goal_uses_the_observation_fix():
 
 def test_pursuit_slows_then_stops_on_stale_camera():
     planner = PursuitPlanner(
-        goal=[50.0, 0.0], throttle=0.5, require_camera=True, image_slow_after_s=0.5, image_stop_after_s=1.5
+        goal=[50.0, 0.0],
+        throttle=0.5,
+        require_camera=True,
+        taper={"image_slow_after_s": 0.5, "image_stop_after_s": 1.5},
     )
     throttles = [planner.plan(_obs(image_age=age))[0].throttle for age in (0.1, 1.0, 1.6, math.inf)]
     assert (
@@ -141,7 +144,7 @@ def test_stopping_model_limits_speed_by_the_distance_left():
 
 
 def test_pursuit_cuts_the_throttle_in_time_to_stop_and_boosts_a_stalled_car():
-    planner = PursuitPlanner(goal=[2.5, 0.0], throttle=1.0, slow_radius_m=0.0)
+    planner = PursuitPlanner(goal=[2.5, 0.0], throttle=1.0, taper={"slow_radius_m": 0.0})
     fast, diag = planner.plan(_obs(speed=3.0))
     assert fast.throttle == 0.0 and diag["speed_limit"] < 3.0, "3 m/s cannot stop within 2.5 m: brake now"
     assert planner.plan(_obs(speed=0.5))[0].throttle == pytest.approx(1.0)

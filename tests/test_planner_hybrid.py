@@ -133,6 +133,10 @@ def test_an_overrun_of_the_deadline_gives_the_safe_command(empty_world_cfg):
         ("planner.uncertainty=[entropy]", "planner.uncertainty must name"),
         ("planner.dynamics=/nonexistent/dynamics.yaml", "not found"),
         ("planner.optimizer._target_=planner.control.optimizers.NoSuchOptimizer", "NoSuchOptimizer"),
+        (
+            "planner.estimator._target_=builtins.dict",
+            "planner.estimator must make a planner.control.estimation",
+        ),
     ],
 )
 def test_bad_planner_configs_are_refused_before_driving(override, message):

@@ -20,10 +20,11 @@ uncertainty: [event_mi, collision_mi]   # Prediction.uncertainty() terms summed 
 steering_throttle: 0.5        # throttle the steering is scored at before the first NMPC plan
 deadline_s: ${deadline_s}     # longer ticks give the safe command (zero throttle, last steering); null: none
 nmpc_reserve_s: 0.02          # the steering optimizer's budget is the deadline less this
-goal_tolerance_m: 1.0
-slow_radius_m: 3.0            # throttle tapers linearly inside this distance to the goal
-image_slow_after_s: 0.5
-image_stop_after_s: 1.5
+taper:                        # where the throttle tapers (planner/planners/base.py ThrottleTaper)
+  goal_tolerance_m: 1.0       # status at_goal (neutral) this close to the goal
+  slow_radius_m: 3.0          # throttle tapers linearly inside this distance to the goal
+  image_slow_after_s: 0.5     # a camera frame older than this slows the car...
+  image_stop_after_s: 1.5     # ...and one this old stops it
 seed: 0                       # seeds the optimizer and the NMPC
 threads: 1                    # torch threads of the drive process (null: torch's default)
 risk_weight: 1.0              # steering cost per unit of summed risk-averse obstacle risk (on top of BADGR's reward)

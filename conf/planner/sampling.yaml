@@ -13,9 +13,10 @@ collision_over_steps: mean    # or max: the most likely collision step sets the 
 uncertainty_weight: 2.0       # mean collision + event mutual information (nats)
 event_costs: {}               # class name -> weight of its mean predicted probability, on the command line +planner.event_costs.human=4
 scored_steps: null            # score only the first K predicted steps (null: all of the model's horizon)
-goal_tolerance_m: 1.0
-slow_radius_m: 3.0
-image_slow_after_s: 0.5
-image_stop_after_s: 1.5
+taper:                        # where the throttle tapers (planner/planners/base.py ThrottleTaper)
+  goal_tolerance_m: 1.0       # status at_goal (neutral) this close to the goal
+  slow_radius_m: 3.0          # throttle tapers linearly inside this distance to the goal
+  image_slow_after_s: 0.5     # a camera frame older than this slows the car...
+  image_stop_after_s: 1.5     # ...and one this old stops it
 seed: 0
 threads: 1                    # torch threads of the drive process (null: torch's default)

@@ -7,6 +7,9 @@ module doc: the objective).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+
 import cma
 import numpy as np
 
@@ -22,6 +25,16 @@ from planner.control.nmpc import (
     _TimedQuery,
 )
 from planner.control.speed_surrogate import logit
+from planner.settings import settings_of
+
+
+@dataclass(frozen=True)
+class CMASettings:
+    """`planner.nmpc.cma`: the search (the cma package's ask/tell)."""
+
+    population: int = 24  # sequences per generation: one ensemble call each
+    generations: int = 10
+    sigma0: float = 0.1  # initial step size, throttle units
 
 
 class CMAESNMPC(ThrottleNMPC):
@@ -39,15 +52,12 @@ class CMAESNMPC(ThrottleNMPC):
         throttle_levels: tuple[float, ...] | list[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
         risk_limit: float | None = None,
         constraint_penalty: float = 1000.0,
-        population: int = 24,
-        generations: int = 10,
-        cma_sigma0: float = 0.1,
+        cma: CMASettings | Mapping | None = None,
         seed: int = 0,
         sigma_ref: float | None = None,
     ) -> None:
-        """Check the configuration (ValueError naming the key): `population` sequences per
-        generation, `generations`, `cma_sigma0` the initial step size in throttle units; the rest
-        is `ThrottleNMPC`'s."""
+        """Check the configuration (ValueError naming the key): `cma` (`CMASettings`) drives the
+        search; the rest is `ThrottleNMPC`'s."""
         super().__init__(
             constants,
             horizon,
@@ -62,13 +72,20 @@ class CMAESNMPC(ThrottleNMPC):
             seed,
             sigma_ref,
         )
-        _positive("cma_sigma0", cma_sigma0)
-        _require(_integer(population, 4), "population", f"must be an integer >= 4, got {population!r}")
-        _require(_integer(generations, 1), "generations", f"must be an integer >= 1, got {generations!r}")
+        cma = settings_of(CMASettings, cma, "nmpc cma")
+        _positive("cma.sigma0", cma.sigma0)
+        _require(
+            _integer(cma.population, 4), "cma.population", f"must be an integer >= 4, got {cma.population!r}"
+        )
+        _require(
+            _integer(cma.generations, 1),
+            "cma.generations",
+            f"must be an integer >= 1, got {cma.generations!r}",
+        )
         self.population, self.generations, self.cma_sigma0 = (
-            int(population),
-            int(generations),
-            float(cma_sigma0),
+            int(cma.population),
+            int(cma.generations),
+            float(cma.sigma0),
         )
         self.reset()
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from abc import abstractmethod
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import casadi
 import numpy as np
@@ -28,6 +29,7 @@ from planner.control.nmpc import (
     _TimedQuery,
 )
 from planner.control.speed_surrogate import SpeedSurrogate, logit
+from planner.settings import settings_of
 
 # nlpsol return statuses that hold a solution; sqpmethod's second one is a vanishing QP step,
 # which for its convexified QP means a KKT point (typically a start already at throttle bounds)
@@ -162,6 +164,17 @@ def _plain(options: Mapping) -> dict:
     return plain
 
 
+@dataclass(frozen=True)
+class NLPSettings:
+    """`planner.nmpc.nlp`: the casadi solve. A solve that does not converge within `max_iter` gives
+    solver_failed and zero throttle; `options` adds or overrides casadi nlpsol options, e.g.
+    {"ipopt.hessian_approximation": "limited-memory"}."""
+
+    max_iter: int = 100
+    tol: float = 1e-6
+    options: Mapping = field(default_factory=dict)
+
+
 class SurrogateNMPC(ThrottleNMPC):
     """The NLP on the fitted surrogate, by the casadi nlpsol plugin a subclass names."""
 
@@ -180,17 +193,14 @@ class SurrogateNMPC(ThrottleNMPC):
         risk_limit: float | None = None,
         constraint_penalty: float = 1000.0,
         ridge: float = 1e-3,
-        max_iter: int = 100,
-        tol: float = 1e-6,
+        nlp: NLPSettings | Mapping | None = None,
         seed: int = 0,
-        solver_options: Mapping | None = None,
         sigma_ref: float | None = None,
     ) -> None:
         """Check the configuration (ValueError naming the key) and build the NLP.
 
-        `ridge` regularises the surrogate fits, `max_iter` and `tol` the NLP solver
-        (`solver_options` adds or overrides casadi nlpsol options, e.g.
-        {"ipopt.hessian_approximation": "limited-memory"}); the rest is `ThrottleNMPC`'s.
+        `ridge` regularises the surrogate fits, `nlp` (`NLPSettings`) the casadi solve; the rest
+        is `ThrottleNMPC`'s.
         """
         super().__init__(
             constants,
@@ -206,9 +216,10 @@ class SurrogateNMPC(ThrottleNMPC):
             seed,
             sigma_ref,
         )
-        for key, value in (("tol", tol), ("ridge", ridge)):
+        nlp = settings_of(NLPSettings, nlp, "nmpc nlp")
+        for key, value in (("nlp.tol", nlp.tol), ("ridge", ridge)):
             _positive(key, value)
-        _require(_integer(max_iter, 0), "max_iter", f"must be an integer >= 0, got {max_iter!r}")
+        _require(_integer(nlp.max_iter, 0), "nlp.max_iter", f"must be an integer >= 0, got {nlp.max_iter!r}")
         self.ridge = float(ridge)
         self._nlp = _SurrogateNLP(
             constants,
@@ -221,7 +232,7 @@ class SurrogateNMPC(ThrottleNMPC):
             risk_limit,
             self.constraint_penalty,
             self.plugin,
-            {**self.options(int(max_iter), float(tol)), **_plain(solver_options or {})},
+            {**self.options(int(nlp.max_iter), float(nlp.tol)), **_plain(nlp.options or {})},
             sigma_ref is not None,
         )
         self._candidate_speeds = self._nlp.speeds.map(len(self.levels) + 2)

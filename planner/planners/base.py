@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 from offroad_types import Command, GeoOrigin, Observation
 
@@ -23,8 +24,23 @@ class Planner(ABC):
     def plan(self, observation: Observation) -> tuple[Command, dict]:
         """Next command for this observation and what the planner wants logged about it."""
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 (a default: stateless planners need nothing)
         """Forget internal state before a new run (stateless planners need nothing)."""
+
+
+@dataclass(frozen=True)
+class ThrottleTaper:
+    """`planner.taper`: where a planner's throttle tapers, the same for every planner.
+
+    The run ends within `goal_tolerance_m` of the goal and the throttle tapers linearly inside
+    `slow_radius_m` of it (0: no taper); it is full while the camera frame is younger than
+    `image_slow_after_s`, tapers to zero at `image_stop_after_s` (`image_age_scale`).
+    """
+
+    goal_tolerance_m: float = 1.0
+    slow_radius_m: float = 3.0
+    image_slow_after_s: float = 0.5
+    image_stop_after_s: float = 1.5
 
 
 def image_age_scale(image_age: float, slow_after_s: float, stop_after_s: float) -> float:
@@ -59,7 +75,10 @@ def _pair(value) -> tuple[float, float] | None:
 def goal_in_local(
     observation: Observation, goal_xy: tuple[float, float] | None, goal_latlon: tuple[float, float] | None
 ) -> tuple[float, float] | None:
-    """Goal in the observation's local ENU frame: explicit x/y, else lat/lon via the observation's own fix, else the vehicle's goal."""
+    """Goal in the observation's local ENU frame.
+
+    Explicit x/y, else lat/lon via the observation's own fix, else the vehicle's goal.
+    """
     if goal_xy is not None:
         return float(goal_xy[0]), float(goal_xy[1])
     if goal_latlon is not None:

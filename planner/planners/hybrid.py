@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ from planner.control.reward import BadgrReward
 from planner.control.safety import BackupRecovery, PersonMemory, RiskModel, StopRule
 from planner.control.throttle import ThrottlePlanner
 from planner.models.ensemble import UNCERTAINTY_TERMS
+from planner.planners.base import ThrottleTaper
 from planner.planners.learned import FRAME_STEP_S, Candidates, EnsemblePlanner, Situation
 
 log = logging.getLogger(__name__)
@@ -80,10 +81,7 @@ class HybridPlanner(EnsemblePlanner):
         steering_throttle: float = 0.5,
         deadline_s: float | None = 0.15,
         nmpc_reserve_s: float = 0.02,
-        goal_tolerance_m: float = 1.0,
-        slow_radius_m: float = 3.0,
-        image_slow_after_s: float = 0.5,
-        image_stop_after_s: float = 1.5,
+        taper: ThrottleTaper | Mapping | None = None,
         seed: int = 0,
         threads: int | None = 1,
     ) -> None:
@@ -106,10 +104,7 @@ class HybridPlanner(EnsemblePlanner):
             checkpoint,
             goal,
             goal_latlon,
-            goal_tolerance_m,
-            slow_radius_m,
-            image_slow_after_s,
-            image_stop_after_s,
+            taper,
             threads,
         )
         if horizon is not None and int(horizon) != self.horizon:

@@ -8,6 +8,7 @@ before a subclass searches; the sampling and hybrid planners differ only in that
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,8 +18,16 @@ import torch
 from offroad_types import NEUTRAL, Command, Observation
 from planner.control.stopping import CAR_STOPPING
 from planner.models.checkpoint import load_checkpoint
-from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
+from planner.planners.base import (
+    Planner,
+    ThrottleTaper,
+    camera_status,
+    goal_arguments,
+    goal_in_local,
+    image_age_scale,
+)
 from planner.planners.frame_history import FrameHistory
+from planner.settings import settings_of
 
 FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
 
@@ -65,18 +74,15 @@ class EnsemblePlanner(Planner):
         checkpoint: str | Path,
         goal,
         goal_latlon,
-        goal_tolerance_m: float,
-        slow_radius_m: float,
-        image_slow_after_s: float,
-        image_stop_after_s: float,
+        taper: ThrottleTaper | Mapping | None,
         threads: int | None,
     ) -> None:
         """Load the ensemble (eval mode); `threads` sets torch's intra-op threads (None leaves them).
 
         One thread is fastest for these small calls next to the sim or a MAVLink link. The
-        throttle tapers inside `slow_radius_m` of the goal and with the camera frame's age
-        (full up to `image_slow_after_s`, zero from `image_stop_after_s`).
+        throttle tapers near the goal and with the camera frame's age (`taper`).
         """
+        taper = settings_of(ThrottleTaper, taper, "planner.taper")
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         if not Path(checkpoint).is_file():
             raise FileNotFoundError(
@@ -94,10 +100,10 @@ class EnsemblePlanner(Planner):
         self.max_stride = max(info.get("strides", [1]))
         gap_s = FRAME_STEP_S * self.ensemble.cfg.frame_gap_steps  # the planner drives stride-1 steps
         self.frames = FrameHistory(gap_s, keep_s=gap_s + 0.8) if self.ensemble.cfg.frames == 2 else None
-        self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
+        self.goal_tolerance_m, self.slow_radius_m = float(taper.goal_tolerance_m), float(taper.slow_radius_m)
         self.image_slow_after_s, self.image_stop_after_s = (
-            float(image_slow_after_s),
-            float(image_stop_after_s),
+            float(taper.image_slow_after_s),
+            float(taper.image_stop_after_s),
         )
 
     def reset(self) -> None:

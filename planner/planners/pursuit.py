@@ -3,22 +3,31 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from offroad_types import NEUTRAL, Command, Observation, wrap_angle
 from planner.control.stopping import CAR_STOPPING, StoppingModel
-from planner.planners.base import Planner, camera_status, goal_arguments, goal_in_local, image_age_scale
+from planner.planners.base import (
+    Planner,
+    ThrottleTaper,
+    camera_status,
+    goal_arguments,
+    goal_in_local,
+    image_age_scale,
+)
+from planner.settings import settings_of
 
 
 class PursuitPlanner(Planner):
     """Steers along the pure-pursuit arc to the goal; fixed throttle, cut in time to stop at the goal.
 
-    The throttle tapers inside `slow_radius_m` and is cut whenever the speed is more than the car
+    The throttle tapers inside `taper.slow_radius_m` and is cut whenever the speed is more than the car
     can stop from before the goal (`brake_decel_mps2`, `reaction_s`: planner/control/stopping.py).
     A car stalled below `stall_speed_mps` (mud, a slope) gets `stall_boost_per_s` more throttle per
     second, up to full, given back at the same rate once it moves.
 
     With `require_camera`, stale or missing frames slow the car down and stop it
-    (`image_slow_after_s` .. `image_stop_after_s`), the same guard a learned planner needs.
+    (`taper.image_slow_after_s` .. `taper.image_stop_after_s`), the same guard a learned planner needs.
     """
 
     def __init__(
@@ -29,27 +38,25 @@ class PursuitPlanner(Planner):
         wheelbase_m: float = 0.33,
         max_steer_rad: float = 0.55,
         lookahead_m: float = 3.0,
-        goal_tolerance_m: float = 1.0,
-        slow_radius_m: float = 3.0,
+        taper: ThrottleTaper | Mapping | None = None,
         brake_decel_mps2: float = CAR_STOPPING.decel_mps2,
         reaction_s: float = CAR_STOPPING.reaction_s,
         stall_speed_mps: float = 0.2,
         stall_boost_per_s: float = 0.1,
         require_camera: bool = False,
-        image_slow_after_s: float = 0.5,
-        image_stop_after_s: float = 1.5,
     ) -> None:
+        taper = settings_of(ThrottleTaper, taper, "planner.taper")
         self.goal, self.goal_latlon = goal_arguments(goal, goal_latlon)
         self.throttle = float(throttle)
         self.wheelbase_m, self.max_steer_rad = float(wheelbase_m), float(max_steer_rad)
         self.lookahead_m = float(lookahead_m)
-        self.goal_tolerance_m, self.slow_radius_m = float(goal_tolerance_m), float(slow_radius_m)
+        self.goal_tolerance_m, self.slow_radius_m = float(taper.goal_tolerance_m), float(taper.slow_radius_m)
         self.stopping = StoppingModel(float(brake_decel_mps2), float(reaction_s))
         self.stall_speed_mps, self.stall_boost_per_s = float(stall_speed_mps), float(stall_boost_per_s)
         self.require_camera = bool(require_camera)
         self.image_slow_after_s, self.image_stop_after_s = (
-            float(image_slow_after_s),
-            float(image_stop_after_s),
+            float(taper.image_slow_after_s),
+            float(taper.image_stop_after_s),
         )
         self.reset()
 
@@ -67,7 +74,8 @@ class PursuitPlanner(Planner):
         return self._boost
 
     def plan(self, observation: Observation) -> tuple[Command, dict]:
-        """Pure-pursuit steering toward the goal; fixed throttle tapered near the goal and on stale frames, boosted when stalled."""
+        """Pure-pursuit steering toward the goal; fixed throttle tapered near the goal and on stale frames,
+        boosted when stalled."""
         goal = goal_in_local(observation, self.goal, self.goal_latlon)
         if goal is None:
             return NEUTRAL, {"status": "no_goal"}

@@ -15,6 +15,7 @@ the closed-loop check that a shipped checkpoint steers the car at all.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ import torch
 
 from offroad_types import EVENT_INDEX, Command, Observation
 from planner.control.optimizers import shooting_population
+from planner.planners.base import ThrottleTaper
 from planner.planners.learned import Candidates, EnsemblePlanner, Situation
 
 ARCS = 9  # constant-steering candidates, evenly spaced over [-1, 1]
@@ -45,10 +47,7 @@ class SamplingPlanner(EnsemblePlanner):
         uncertainty_weight: float = 2.0,
         scored_steps: int | None = None,
         event_costs: dict[str, float] | None = None,
-        goal_tolerance_m: float = 1.0,
-        slow_radius_m: float = 3.0,
-        image_slow_after_s: float = 0.5,
-        image_stop_after_s: float = 1.5,
+        taper: ThrottleTaper | Mapping | None = None,
         seed: int = 0,
         threads: int | None = 1,
     ) -> None:
@@ -82,10 +81,7 @@ class SamplingPlanner(EnsemblePlanner):
             checkpoint,
             goal,
             goal_latlon,
-            goal_tolerance_m,
-            slow_radius_m,
-            image_slow_after_s,
-            image_stop_after_s,
+            taper,
             threads,
         )
         self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)

@@ -9,6 +9,7 @@ v_max: 2.0                    # m/s speed limit (never below what zero throttle 
 throttle_levels: [0.0, 0.25, 0.5, 0.75, 1.0]   # constant sequences of the first query (>= 3 in [0, 1])
 risk_limit: null              # per-step obstacle/collision probability cap (soft), e.g. 0.3; null: off
 constraint_penalty: 1000.0    # weight of the mean excess over the speed limit (/ v_max) and the risk limit (logit)
-population: 24                # sequences per generation: one ensemble call each
-generations: 10
-cma_sigma0: 0.1               # initial step size, throttle units
+cma:                          # the search (the cma package, ask/tell)
+  population: 24              # sequences per generation: one ensemble call each
+  generations: 10
+  sigma0: 0.1                 # initial step size, throttle units

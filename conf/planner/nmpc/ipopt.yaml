@@ -11,6 +11,7 @@ throttle_levels: [0.0, 0.25, 0.5, 0.75, 1.0]   # constant sequences queried for 
 risk_limit: null              # per-step obstacle/collision probability cap (soft), e.g. 0.3; null: off
 constraint_penalty: 1000.0    # weight of the mean slack of the risk limit (logit units)
 ridge: 0.001                  # on slope and curvature of the surrogate fits
-max_iter: 100                 # a solve that does not converge gives solver_failed and zero throttle
-tol: 1.0e-6
-solver_options: {}            # extra casadi nlpsol options, e.g. {ipopt.hessian_approximation: limited-memory}
+nlp:                          # the casadi solve
+  max_iter: 100               # a solve that does not converge gives solver_failed and zero throttle
+  tol: 1.0e-6
+  options: {}                 # extra casadi nlpsol options, e.g. {ipopt.hessian_approximation: limited-memory}
