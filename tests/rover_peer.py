@@ -500,13 +500,13 @@ def rover_and_link(
     port = free_port()
     peer = RoverPeer(peer_url or f"udpout:127.0.0.1:{port}", **(peer_kwargs or {})).start()
     options = {
-        "url": link_url or f"udpin:127.0.0.1:{port}",
+        "link": {"url": link_url or f"udpin:127.0.0.1:{port}", "connect_timeout_s": 5.0},
         "origin": asdict(peer.home),
-        "connect_timeout_s": 5.0,
-        "arm_timeout_s": 5.0,
+        "arming": {"timeout_s": 5.0},
         "throttle_cap": 1.0,
     }
-    options.update(vehicle_kwargs)
+    for key, value in vehicle_kwargs.items():  # link={...}, arming={...} add to these defaults
+        options[key] = {**options[key], **value} if key in ("link", "arming") else value
     vehicle = MavlinkVehicle(**options)
     try:
         yield peer, vehicle

@@ -17,7 +17,7 @@ from vehicle_link.mavlink import MavlinkVehicle
 @pytest.mark.timeout(20)
 def test_unreachable_tcp_is_a_clear_error():
     port = free_port(socket.SOCK_STREAM)
-    vehicle = MavlinkVehicle(url=f"tcp:127.0.0.1:{port}")
+    vehicle = MavlinkVehicle(link={"url": f"tcp:127.0.0.1:{port}"})
     t0 = time.monotonic()
     with pytest.raises(LinkError, match=f"tcp:127.0.0.1:{port}.*refused"):
         vehicle.start()
@@ -27,7 +27,7 @@ def test_unreachable_tcp_is_a_clear_error():
 @pytest.mark.timeout(20)
 def test_silent_udp_times_out_naming_the_connection():
     url = f"udpin:127.0.0.1:{free_port()}"
-    vehicle = MavlinkVehicle(url=url, connect_timeout_s=1.0)
+    vehicle = MavlinkVehicle(link={"url": url, "connect_timeout_s": 1.0})
     t0 = time.monotonic()
     with pytest.raises(LinkError, match=f"no heartbeat .*{url}.*nothing received"):
         vehicle.start()
@@ -45,7 +45,7 @@ def test_silent_udp_times_out_naming_the_connection():
 )
 def test_bad_connection_strings(url, message):
     with pytest.raises(LinkError, match=message):
-        MavlinkVehicle(url=url).start()
+        MavlinkVehicle(link={"url": url}).start()
 
 
 @pytest.mark.timeout(20)
@@ -64,7 +64,7 @@ def test_wrong_baud_on_a_pty_is_diagnosed():
     writer = threading.Thread(target=garbage, daemon=True)
     writer.start()
     try:
-        vehicle = MavlinkVehicle(url=os.ttyname(slave), baud=57600, connect_timeout_s=1.5)
+        vehicle = MavlinkVehicle(link={"url": os.ttyname(slave), "baud": 57600, "connect_timeout_s": 1.5})
         with pytest.raises(LinkError, match="wrong baud rate \\(57600\\)"):
             vehicle.start()
     finally:
@@ -76,7 +76,9 @@ def test_wrong_baud_on_a_pty_is_diagnosed():
 
 @pytest.mark.timeout(30)
 def test_vehicle_that_never_arms_reports_its_statustext():
-    with rover_and_link(peer_kwargs={"never_arm": True}, arm=True, arm_timeout_s=2.0, arm_retry_s=0.3) as (
+    with rover_and_link(
+        peer_kwargs={"never_arm": True}, arm=True, arming={"timeout_s": 2.0, "retry_s": 0.3}
+    ) as (
         peer,
         vehicle,
     ):

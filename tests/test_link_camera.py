@@ -67,7 +67,7 @@ def test_missing_camera_gives_black_frames_of_infinite_age():
     frame, age = camera.latest()
     camera.close()
     assert frame is None and age == float("inf") and camera.failures >= 1
-    obs = MavlinkVehicle(url="udpin:127.0.0.1:1", image_width=8, image_height=6).observe()
+    obs = MavlinkVehicle(image_width=8, image_height=6, link={"url": "udpin:127.0.0.1:1"}).observe()
     assert obs.image.shape == (6, 8, 3) and obs.image_age == float("inf")
 
 

@@ -30,7 +30,7 @@ def mavlink_overrides(port: int, peer: RoverPeer) -> list[str]:
     home = peer.home
     return [
         "vehicle=mavlink",
-        f"vehicle.url=udpin:127.0.0.1:{port}",
+        f"vehicle.link.url=udpin:127.0.0.1:{port}",
         "vehicle.arm=true",
         "vehicle.throttle_cap=1.0",
         f"vehicle.origin={{lat:{home.lat},lon:{home.lon},alt:{home.alt}}}",
@@ -115,7 +115,7 @@ def test_a_parameter_under_neither_name_is_one_line_and_exit_2(tmp_path):
     with RoverPeer(f"udpout:127.0.0.1:{port}", firmware=FIRMWARE_47) as peer:
         del peer.params["MAV_GCS_SYSID"]
         proc = drive(
-            tmp_path, *mavlink_overrides(port, peer), "goal=[4.0,0.0]", "vehicle.param_timeout_s=0.6"
+            tmp_path, *mavlink_overrides(port, peer), "goal=[4.0,0.0]", "vehicle.rc.param_timeout_s=0.6"
         )
         out, _ = proc.communicate(timeout=60)
         assert proc.returncode == 2, out

@@ -75,7 +75,10 @@ def test_connect_arm_drive_telemetry_in_enu_and_tlog(tmp_path):
 
 @pytest.mark.timeout(60)
 def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
-    with rover_and_link(arm=True, heartbeat_timeout_s=1.0, resume_healthy_s=0.5) as (peer, vehicle):
+    with rover_and_link(arm=True, watchdog={"heartbeat_timeout_s": 1.0, "resume_healthy_s": 0.5}) as (
+        peer,
+        vehicle,
+    ):
         vehicle.start()
         drive_for(vehicle, 1.0, 0.0, 0.6)
         assert peer.rc_input(3) > TRIM
@@ -132,7 +135,9 @@ def freeze_when_arming(peer, seconds: float) -> threading.Thread:
 def test_a_link_loss_while_waiting_to_arm_is_waited_out_and_the_run_drives(caplog):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     peer_kwargs = {"prearm_s": 3.0, "prearm_text": "PreArm: Accels inconsistent"}
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arm_retry_s=0.3, resume_healthy_s=0.5) as (
+    with rover_and_link(
+        peer_kwargs=peer_kwargs, arm=True, arming={"retry_s": 0.3}, watchdog={"resume_healthy_s": 0.5}
+    ) as (
         peer,
         vehicle,
     ):
@@ -153,7 +158,9 @@ def test_a_link_loss_while_waiting_to_arm_is_waited_out_and_the_run_drives(caplo
 
 @pytest.mark.timeout(60)
 def test_a_link_that_stays_lost_before_arming_ends_without_arming():
-    with rover_and_link(peer_kwargs={"prearm_s": 3.0}, arm=True, arm_retry_s=0.3, connect_timeout_s=2.0) as (
+    with rover_and_link(
+        peer_kwargs={"prearm_s": 3.0}, arm=True, arming={"retry_s": 0.3}, link={"connect_timeout_s": 2.0}
+    ) as (
         peer,
         vehicle,
     ):
@@ -197,7 +204,7 @@ def test_negative_throttle_arrives_below_trim_brakes_harder_than_neutral_then_re
 
 @pytest.mark.timeout(60)
 def test_planner_stall_goes_neutral_and_nan_is_refused():
-    with rover_and_link(arm=True, planner_deadline_s=0.3, throttle_cap=0.5) as (peer, vehicle):
+    with rover_and_link(arm=True, throttle_cap=0.5, watchdog={"planner_deadline_s": 0.3}) as (peer, vehicle):
         vehicle.start()
         drive_for(vehicle, 0.5, 0.0, 0.8)
         assert peer.rc_input(3) == 1765, (
@@ -225,7 +232,9 @@ def test_planner_stall_goes_neutral_and_nan_is_refused():
 
 @pytest.mark.timeout(60)
 def test_failsafe_hold_and_geofence():
-    with rover_and_link(arm=True, planner_deadline_s=0.3, failsafe_hold=True, geofence_radius_m=4.0) as (
+    with rover_and_link(
+        arm=True, geofence_radius_m=4.0, watchdog={"planner_deadline_s": 0.3, "failsafe_hold": True}
+    ) as (
         peer,
         vehicle,
     ):
@@ -249,7 +258,9 @@ def test_failsafe_hold_and_geofence():
 def test_signing_same_key_accepted(tmp_path, monkeypatch):
     key = bytes(range(32))
     monkeypatch.setenv("TEST_MAVLINK_KEY", key.hex())
-    with rover_and_link(peer_kwargs={"signing_key": key}, arm=True, signing_key_env="TEST_MAVLINK_KEY") as (
+    with rover_and_link(
+        peer_kwargs={"signing_key": key}, arm=True, link={"signing_key_env": "TEST_MAVLINK_KEY"}
+    ) as (
         peer,
         vehicle,
     ):
@@ -267,8 +278,7 @@ def test_signing_wrong_key_rejected(tmp_path):
     with rover_and_link(
         peer_kwargs={"signing_key": b"\x07" * 32},
         arm=True,
-        signing_key_file=str(key_file),
-        connect_timeout_s=2.0,
+        link={"signing_key_file": str(key_file), "connect_timeout_s": 2.0},
     ) as (peer, vehicle):
         with pytest.raises(LinkError, match="signature"):
             vehicle.start()
@@ -279,7 +289,9 @@ def test_signing_wrong_key_rejected(tmp_path):
 @pytest.mark.timeout(60)
 def test_unsigned_link_rejected_by_signing_vehicle():
     with rover_and_link(
-        peer_kwargs={"signing_key": b"\x05" * 32}, arm=True, connect_timeout_s=2.0, ack_timeout_s=0.5
+        peer_kwargs={"signing_key": b"\x05" * 32},
+        arm=True,
+        link={"connect_timeout_s": 2.0, "ack_timeout_s": 0.5},
     ) as (peer, vehicle):
         with pytest.raises(LinkError, match="acknowledged no"):
             vehicle.start()

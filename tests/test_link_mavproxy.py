@@ -40,8 +40,8 @@ def test_drive_through_mavproxy(tmp_path):
         peer_url=f"tcpin:127.0.0.1:{tcp_port}",
         link_url=f"udpin:127.0.0.1:{udp_port}",
         arm=True,
-        connect_timeout_s=30.0,
         tlog=str(tmp_path / "v.tlog"),
+        link={"connect_timeout_s": 30.0},
     ) as (peer, vehicle):
         proxy = start_mavproxy(tcp_port, udp_port, tmp_path)
         try:

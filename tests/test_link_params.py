@@ -124,7 +124,9 @@ def test_the_link_reads_each_generations_names_and_drives(caplog, firmware, answ
         "params": {"RC3_TRIM": 1520},
     }
     gcs_name = "MAV_GCS_SYSID" if firmware >= (4, 7) else "SYSID_MYGCS"
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, param_timeout_s=1.0, ack_timeout_s=0.5) as (
+    with rover_and_link(
+        peer_kwargs=peer_kwargs, arm=True, rc={"param_timeout_s": 1.0}, link={"ack_timeout_s": 0.5}
+    ) as (
         peer,
         vehicle,
     ):
@@ -167,7 +169,9 @@ def test_the_link_reads_each_generations_names_and_drives(caplog, firmware, answ
 )
 def test_a_parameter_under_neither_name_is_an_error_naming_both(answers_version, seen):
     peer_kwargs = {"firmware": FIRMWARE_47, "answer_version": answers_version}
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, param_timeout_s=0.6, ack_timeout_s=0.5) as (
+    with rover_and_link(
+        peer_kwargs=peer_kwargs, arm=True, rc={"param_timeout_s": 0.6}, link={"ack_timeout_s": 0.5}
+    ) as (
         peer,
         vehicle,
     ):
@@ -190,9 +194,8 @@ def test_a_vehicle_that_answers_no_parameter_reads_is_driven_with_the_configured
     with rover_and_link(
         peer_kwargs={"answer_params": False},
         arm=True,
-        param_timeout_s=0.5,
-        connect_timeout_s=1.5,
-        throttle_channel=configured,
+        rc={"param_timeout_s": 0.5, "throttle": configured},
+        link={"connect_timeout_s": 1.5},
     ) as (peer, vehicle):
         vehicle.start()
         assert vehicle.settings.source == "config" and vehicle.throttle_map == ChannelMap(**configured)
@@ -207,16 +210,16 @@ def test_a_vehicle_that_answers_no_parameter_reads_is_driven_with_the_configured
     [
         (
             {"SYSID_MYGCS": 200},
-            r"SYSID_MYGCS \(MAV_GCS_SYSID from 4.7\)=200 .*set vehicle.gcs_sysid=200 or SYSID_MYGCS=255",
+            r"SYSID_MYGCS \(MAV_GCS_SYSID from 4.7\)=200 .*set vehicle.link.gcs_sysid=200 or SYSID_MYGCS=255",
             FIRMWARE_46,
         ),
         (
             {"MAV_GCS_SYSID": 200},
-            r"MAV_GCS_SYSID \(SYSID_MYGCS before 4.7\)=200 .*set vehicle.gcs_sysid=200 or MAV_GCS_SYSID=255",
+            r"MAV_GCS_SYSID \(SYSID_MYGCS before 4.7\)=200 .*set vehicle.link.gcs_sysid=200 or MAV_GCS_SYSID=255",
             FIRMWARE_47,
         ),
         ({"RC_OVERRIDE_TIME": 0}, "RC_OVERRIDE_TIME=0", FIRMWARE_46),
-        ({"RCMAP_THROTTLE": 2}, "RCMAP_THROTTLE=2 .*throttle_channel.channel=2", FIRMWARE_47),
+        ({"RCMAP_THROTTLE": 2}, "RCMAP_THROTTLE=2 .*rc.throttle.channel=2", FIRMWARE_47),
         ({"RC3_MIN": 1600}, "unusable RC3 settings", FIRMWARE_46),
     ],
     ids=["gcs_sysid", "gcs_sysid_4.7", "overrides_off", "rcmap_4.7", "range"],
@@ -232,7 +235,7 @@ def test_settings_that_cannot_work_are_refused_before_any_override(params, messa
 
 @pytest.mark.timeout(60)
 def test_parameters_that_do_not_all_arrive_are_refused():
-    with rover_and_link(peer_kwargs={"params": {}}, arm=True, param_timeout_s=0.6) as (peer, vehicle):
+    with rover_and_link(peer_kwargs={"params": {}}, arm=True, rc={"param_timeout_s": 0.6}) as (peer, vehicle):
         del peer.params["RC3_DZ"]
         with pytest.raises(LinkError, match="could not read RC3_DZ .*read_params=false"):
             vehicle.start()
@@ -243,7 +246,7 @@ def test_parameters_that_do_not_all_arrive_are_refused():
 def test_arming_waits_out_checks_that_clear_by_themselves(caplog):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     peer_kwargs = {"prearm_s": 2.5, "prearm_text": "PreArm: Accels inconsistent"}
-    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arm_timeout_s=1.0, arm_retry_s=0.3) as (
+    with rover_and_link(peer_kwargs=peer_kwargs, arm=True, arming={"timeout_s": 1.0, "retry_s": 0.3}) as (
         peer,
         vehicle,
     ):
@@ -257,4 +260,4 @@ def test_arming_waits_out_checks_that_clear_by_themselves(caplog):
 def test_a_refused_tcp_port_names_the_fix():
     port = free_port(socket.SOCK_STREAM)
     with pytest.raises(LinkError, match=f"nothing accepts connections on tcp:127.0.0.1:{port} .*SITL .*5760"):
-        MavlinkVehicle(url=f"tcp:127.0.0.1:{port}").start()
+        MavlinkVehicle(link={"url": f"tcp:127.0.0.1:{port}"}).start()

@@ -235,7 +235,7 @@ def test_mavlink_drive_records_imu_windows(tmp_path):
         proc = drive(
             tmp_path,
             "vehicle=mavlink",
-            f"vehicle.url=udpin:127.0.0.1:{port}",
+            f"vehicle.link.url=udpin:127.0.0.1:{port}",
             "vehicle.arm=true",
             "vehicle.throttle_cap=1.0",
             f"vehicle.origin={{lat:{home.lat},lon:{home.lon},alt:{home.alt}}}",

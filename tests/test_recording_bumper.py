@@ -197,7 +197,7 @@ def test_a_bad_bumper_setting_is_one_line_before_the_vehicle_starts(tmp_path, ov
             f"hydra.run.dir={tmp_path}",
             "planner=pursuit",
             "vehicle=mavlink",
-            "vehicle.url=udpin:127.0.0.1:9",
+            "vehicle.link.url=udpin:127.0.0.1:9",
             "vehicle.tlog=null",
             "record=true",
             override,

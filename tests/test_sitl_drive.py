@@ -96,7 +96,7 @@ def drive_documented(
                 sys.executable,
                 *command[1:],
                 f"hydra.run.dir={out}",
-                f"vehicle.url=tcp:127.0.0.1:{mavlink}",
+                f"vehicle.link.url=tcp:127.0.0.1:{mavlink}",
                 f"vehicle.camera=http://127.0.0.1:{http}/stream.mjpg",
                 f"vehicle.world_url=http://127.0.0.1:{http}/world.json",
                 *extra,
@@ -120,10 +120,7 @@ def drive_documented(
 @pytest.mark.timeout(300)
 def test_documented_pursuit_reaches_the_published_goal_and_rests_there(bridge, tmp_path):
     (command,) = [c for c in documented("python -m tools.drive vehicle=sitl") if "planner=pursuit" in c]
-    assert not any(
-        a.startswith(("goal=", "vehicle.throttle_cap", "vehicle.steer_channel", "vehicle.throttle_channel"))
-        for a in command
-    )
+    assert not any(a.startswith(("goal=", "vehicle.throttle_cap", "vehicle.rc")) for a in command)
     output, summary, rest = drive_documented(
         command,
         bridge,

@@ -101,8 +101,8 @@ def test_no_vehicle_answering_is_one_line_and_nothing_claims_it_stopped(tmp_path
         "drive",
         "vehicle=mavlink",
         "planner=pursuit",
-        f"vehicle.url=udpin:127.0.0.1:{port}",
-        "vehicle.connect_timeout_s=1",
+        f"vehicle.link.url=udpin:127.0.0.1:{port}",
+        "vehicle.link.connect_timeout_s=1",
         f"hydra.run.dir={tmp_path}",
     )
     assert_refused(proc, "drive", f"no heartbeat from the vehicle on udpin:127.0.0.1:{port}")

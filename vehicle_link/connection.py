@@ -70,7 +70,7 @@ def open_connection(
         raise LinkError(
             f"nothing accepts connections on {url} (connection refused): start the vehicle first; SITL "
             f"(ardurover) serves MAVLink on tcp:127.0.0.1:5760, MAVProxy forwards to udpin:0.0.0.0:14550; "
-            f"set vehicle.url to match"
+            f"set vehicle.link.url to match"
         ) from None
     except Exception as exc:  # socket, serial and value errors all mean "could not open"
         raise LinkError(f"cannot open MAVLink connection {describe(url, baud)}: {exc}") from exc

@@ -13,6 +13,8 @@ import math
 import threading
 import time
 from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, is_dataclass
 
 import numpy as np
 
@@ -54,40 +56,101 @@ def result_name(result: int | None) -> str:
 
 
 def _git_hash(custom_version) -> str | None:
-    """AUTOPILOT_VERSION.flight_custom_version as ArduPilot fills it (the git hash's first 8 characters), None if not text."""
+    """AUTOPILOT_VERSION.flight_custom_version as ArduPilot fills it (the git hash's first 8 characters).
+
+    None if not text.
+    """
     raw = bytes(custom_version) if not isinstance(custom_version, (bytes, str)) else custom_version
     text = (raw.decode("ascii", "replace") if isinstance(raw, bytes) else raw).rstrip("\x00")
     return text if text and all(c in "0123456789abcdefABCDEF" for c in text) else None
 
 
+@dataclass(frozen=True)
+class LinkSettings:
+    """`vehicle.link`: the connection, who is who on it, how long to wait for answers, MAVLink2 signing."""
+
+    url: str = "udpin:0.0.0.0:14550"
+    baud: int = 57600
+    gcs_sysid: int = DEFAULT_GCS_SYSID
+    gcs_compid: int = MAV_COMP_ID_MISSIONPLANNER
+    vehicle_sysid: int | None = 1  # None: the first autopilot heard
+    vehicle_compid: int = MAV_COMP_ID_AUTOPILOT1
+    connect_timeout_s: float = 10.0
+    ack_timeout_s: float = 1.0
+    signing_key_file: str | None = None
+    signing_key_env: str | None = None
+
+
+@dataclass(frozen=True)
+class RCSettings:
+    """`vehicle.rc`: the RC override channels (the fallback when the vehicle's RCn_* are not read) and their stream."""
+
+    steer: ChannelMap = ChannelMap(1)
+    throttle: ChannelMap = ChannelMap(3)
+    read_params: bool = True
+    param_timeout_s: float = 3.0
+    stream_hz: float = 20.0
+
+
+@dataclass(frozen=True)
+class WatchdogSettings:
+    """`vehicle.watchdog`: what sends neutral (vehicle_link/watchdog.py) and whether a trip also switches to HOLD."""
+
+    heartbeat_timeout_s: float = 1.0
+    planner_deadline_s: float = 0.5
+    resume_healthy_s: float = 2.0
+    failsafe_hold: bool = False
+
+
+@dataclass(frozen=True)
+class ArmingSettings:
+    """`vehicle.arming`: how long `start()` keeps asking to arm (only with vehicle.arm=true)."""
+
+    timeout_s: float = 20.0
+    settle_timeout_s: float = 90.0
+    retry_s: float = 1.0
+
+
+def settings_of(cls: type, value, key: str):
+    """A settings dataclass from itself, None (its defaults) or a config mapping; nested settings likewise.
+
+    ValueError naming `key` for anything but a mapping of the dataclass' fields.
+    """
+    if isinstance(value, cls):
+        return value
+    value = plain(value)
+    if value is None:
+        return cls()
+    names = [f.name for f in fields(cls)]
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{key} must be a mapping of {', '.join(names)}, got {value!r}")
+    unknown = sorted(set(value) - set(names))
+    if unknown:
+        raise ValueError(f"{key}: unknown key {', '.join(unknown)} (known: {', '.join(names)})")
+    nested = {
+        f.name: settings_of(type(f.default), value[f.name], f"{key}.{f.name}")
+        for f in fields(cls)
+        if f.name in value and is_dataclass(f.default)
+    }
+    return cls(**{**value, **nested})
+
+
 class MavlinkVehicle(Vehicle):
-    """ArduPilot Rover over MAVLink: RC override steering/throttle, telemetry as ENU observations."""
+    """ArduPilot Rover over MAVLink: RC override steering/throttle, telemetry as ENU observations.
+
+    The groups of settings (`link`, `rc`, `watchdog`, `arming`) are their dataclasses or config
+    mappings of their fields; the others are plain values.
+    """
 
     def __init__(
         self,
-        url: str = "udpin:0.0.0.0:14550",
-        baud: int = 57600,
-        gcs_sysid: int = DEFAULT_GCS_SYSID,
-        gcs_compid: int = MAV_COMP_ID_MISSIONPLANNER,
-        vehicle_sysid: int | None = 1,
-        vehicle_compid: int = MAV_COMP_ID_AUTOPILOT1,
-        connect_timeout_s: float = 10.0,
-        heartbeat_timeout_s: float = 1.0,
-        ack_timeout_s: float = 1.0,
+        link: LinkSettings | Mapping | None = None,
         telemetry_rates_hz: dict[str, float] | None = None,
         mode: str | int | None = "MANUAL",
         arm: bool = False,
-        arm_timeout_s: float = 20.0,
-        arm_settle_timeout_s: float = 90.0,
-        arm_retry_s: float = 1.0,
-        read_params: bool = True,
-        param_timeout_s: float = 3.0,
-        steer_channel: dict | None = None,
-        throttle_channel: dict | None = None,
-        stream_hz: float = 20.0,
-        planner_deadline_s: float = 0.5,
-        resume_healthy_s: float = 2.0,
-        failsafe_hold: bool = False,
+        arming: ArmingSettings | Mapping | None = None,
+        rc: RCSettings | Mapping | None = None,
+        watchdog: WatchdogSettings | Mapping | None = None,
         throttle_cap: float = 0.5,
         geofence_radius_m: float | None = 50.0,
         origin: dict | None = None,
@@ -95,8 +158,6 @@ class MavlinkVehicle(Vehicle):
         home_tolerance_m: float = 5.0,
         require_fix: bool = True,
         fix_timeout_s: float = 15.0,
-        signing_key_file: str | None = None,
-        signing_key_env: str | None = None,
         tlog: str | None = None,
         camera: int | str | None = None,
         image_width: int = 160,
@@ -106,14 +167,20 @@ class MavlinkVehicle(Vehicle):
         bumper_channel: int | None = None,
         bumper_pwm: float = 1700.0,
     ) -> None:
-        if stream_hz < 15.0:
-            raise ValueError(f"stream_hz={stream_hz}: must be >= 15 so RC overrides never fall below 10 Hz")
+        link = settings_of(LinkSettings, link, "vehicle.link")
+        rc = settings_of(RCSettings, rc, "vehicle.rc")
+        watchdog = settings_of(WatchdogSettings, watchdog, "vehicle.watchdog")
+        arming = settings_of(ArmingSettings, arming, "vehicle.arming")
+        if rc.stream_hz < 15.0:
+            raise ValueError(
+                f"vehicle.rc.stream_hz={rc.stream_hz}: must be >= 15 so RC overrides never fall below 10 Hz"
+            )
         self.bumper_channel, self.bumper_pwm = bumper_settings(bumper_channel, bumper_pwm)
-        self.url, self.baud = str(url), int(baud)
-        self.gcs_sysid, self.gcs_compid = int(gcs_sysid), int(gcs_compid)
-        self.target_sysid = None if vehicle_sysid is None else int(vehicle_sysid)
-        self.target_compid = int(vehicle_compid)
-        self.connect_timeout_s, self.ack_timeout_s = float(connect_timeout_s), float(ack_timeout_s)
+        self.url, self.baud = str(link.url), int(link.baud)
+        self.gcs_sysid, self.gcs_compid = int(link.gcs_sysid), int(link.gcs_compid)
+        self.target_sysid = None if link.vehicle_sysid is None else int(link.vehicle_sysid)
+        self.target_compid = int(link.vehicle_compid)
+        self.connect_timeout_s, self.ack_timeout_s = float(link.connect_timeout_s), float(link.ack_timeout_s)
         rates = plain(telemetry_rates_hz)
         self.telemetry_rates_hz = dict(DEFAULT_RATES_HZ if rates is None else rates)
         if self.bumper_channel is not None and "RC_CHANNELS" not in self.telemetry_rates_hz:
@@ -124,24 +191,23 @@ class MavlinkVehicle(Vehicle):
         self.drive_mode = None if mode is None else mode_number(mode)
         self.arm_requested, self.arm_timeout_s, self.arm_retry_s = (
             bool(arm),
-            float(arm_timeout_s),
-            float(arm_retry_s),
+            float(arming.timeout_s),
+            float(arming.retry_s),
         )
-        self.arm_settle_timeout_s = max(float(arm_settle_timeout_s), self.arm_timeout_s)
-        self.steer_map = ChannelMap(**(plain(steer_channel) or {"channel": 1}))
-        self.throttle_map = ChannelMap(**(plain(throttle_channel) or {"channel": 3}))
-        self.read_params, self.param_timeout_s = bool(read_params), float(param_timeout_s)
+        self.arm_settle_timeout_s = max(float(arming.settle_timeout_s), self.arm_timeout_s)
+        self.steer_map, self.throttle_map = rc.steer, rc.throttle
+        self.read_params, self.param_timeout_s = bool(rc.read_params), float(rc.param_timeout_s)
         self.settings = DriveSettings(self.steer_map, self.throttle_map, "config", {})
         self._check_bumper_channel("the configured")
-        self.stream_hz = float(stream_hz)
-        self.failsafe_hold = bool(failsafe_hold)
+        self.stream_hz = float(rc.stream_hz)
+        self.failsafe_hold = bool(watchdog.failsafe_hold)
         self.geofence_radius_m = None if geofence_radius_m is None else float(geofence_radius_m)
         origin = plain(origin)
         self.origin = GeoOrigin(**origin) if origin else None
         self.world_url, self.home_tolerance_m = world_url, float(home_tolerance_m)
         self.world: WorldInfo | None = None
         self.require_fix, self.fix_timeout_s = bool(require_fix), float(fix_timeout_s)
-        self.signing_key = load_key(signing_key_file, signing_key_env)
+        self.signing_key = load_key(link.signing_key_file, link.signing_key_env)
         self.tlog_path = tlog
         self.camera_source = camera
         self.image_shape = (int(image_height), int(image_width), 3)
@@ -150,7 +216,9 @@ class MavlinkVehicle(Vehicle):
         self.camera_calibration = camera_calibration
 
         self.gate = CommandGate(throttle_cap)
-        self.watchdog = wd.Watchdog(planner_deadline_s, heartbeat_timeout_s, resume_healthy_s)
+        self.watchdog = wd.Watchdog(
+            watchdog.planner_deadline_s, watchdog.heartbeat_timeout_s, watchdog.resume_healthy_s
+        )
         self.telemetry = Telemetry(bumper_channel=self.bumper_channel, bumper_pwm=self.bumper_pwm)
         self.interval_results: dict[str, str] = {}
         self.counters: Counter = Counter()
@@ -424,7 +492,10 @@ class MavlinkVehicle(Vehicle):
             )
 
     def _check_bumper_channel(self, whose: str) -> None:
-        """ValueError when the bumper switch shares a channel this link overrides (RC_CHANNELS would report the override)."""
+        """ValueError when the bumper switch shares a channel this link overrides.
+
+        RC_CHANNELS would report the override, not the switch.
+        """
         for role, channel_map in (("steer", self.steer_map), ("throttle", self.throttle_map)):
             if self.bumper_channel == channel_map.channel:
                 raise ValueError(
@@ -564,19 +635,23 @@ class MavlinkVehicle(Vehicle):
         hints = []
         if self.counters["bad_signature"]:
             hints.append(
-                f"{self.counters['bad_signature']} packets failed the signature check (signing key mismatch, or the vehicle does not sign)"
+                f"{self.counters['bad_signature']} packets failed the signature check "
+                "(signing key mismatch, or the vehicle does not sign)"
             )
         if self.other_systems:
             hints.append(
-                f"heard MAVLink systems {sorted(self.other_systems)} but not the configured vehicle_sysid={self.target_sysid}"
+                f"heard MAVLink systems {sorted(self.other_systems)} "
+                f"but not the configured vehicle_sysid={self.target_sysid}"
             )
         if self.counters["bad_data"] and not self.counters["received"]:
             hints.append(
-                f"{self._conn.mav.total_bytes_received} bytes arrived but no valid MAVLink packet: wrong baud rate ({self.baud}) or not a MAVLink port"
+                f"{self._conn.mav.total_bytes_received} bytes arrived but no valid MAVLink packet: "
+                f"wrong baud rate ({self.baud}) or not a MAVLink port"
             )
         if not hints:
             hints.append(
-                "nothing received: check the connection string, that the vehicle or router is running and sends MAVLink 2 (SERIALn_PROTOCOL=2)"
+                "nothing received: check the connection string, that the vehicle or router is running "
+                "and sends MAVLink 2 (SERIALn_PROTOCOL=2)"
             )
         raise LinkError(
             f"no heartbeat from the vehicle on {self.describe()} within {self.connect_timeout_s:.1f} s; "
@@ -622,7 +697,8 @@ class MavlinkVehicle(Vehicle):
                 break
         texts = self.telemetry.texts_since(t0)
         raise ArmingError(
-            f"vehicle on {self.describe()} did not enter {mode_name(number)}: ack {result_name(result)}; vehicle said: {texts or 'nothing'}"
+            f"vehicle on {self.describe()} did not enter {mode_name(number)}: ack {result_name(result)}; "
+            f"vehicle said: {texts or 'nothing'}"
         )
 
     def _read_firmware(self) -> None:
@@ -658,7 +734,7 @@ class MavlinkVehicle(Vehicle):
         """Read the RC mapping and link parameters under the names the firmware uses (both when it is unknown); the
         config is the fallback for a vehicle that answers none, even after connect_timeout_s of booting."""
         if not self.read_params:
-            log.info("%s (vehicle.read_params=false)", self.settings.describe())
+            log.info("%s (vehicle.rc.read_params=false)", self.settings.describe())
             return
         required, info = wanted_params(self.steer_map, self.throttle_map)
         firmware = self.firmware_version
@@ -676,7 +752,7 @@ class MavlinkVehicle(Vehicle):
         if not self._wait_first_param(names, boot_wait):
             log.warning(
                 "the vehicle on %s answered no PARAM_REQUEST_READ within %.1f s; driving with the configured "
-                "channels (vehicle.steer_channel / throttle_channel)",
+                "channels (vehicle.rc.steer / rc.throttle)",
                 self.describe(),
                 boot_wait,
             )
@@ -750,7 +826,8 @@ class MavlinkVehicle(Vehicle):
     def _wait_fix(self) -> None:
         if not self._wait_for(self.telemetry.has_fix, self.fix_timeout_s):
             raise LinkError(
-                f"no position (GLOBAL_POSITION_INT with a fix) from the vehicle on {self.describe()} within {self.fix_timeout_s:.1f} s"
+                f"no position (GLOBAL_POSITION_INT with a fix) from the vehicle on {self.describe()} "
+                f"within {self.fix_timeout_s:.1f} s"
             )
         with self._lock:
             if self.origin is None:
@@ -809,7 +886,8 @@ class MavlinkVehicle(Vehicle):
         if not self._wait_for(lambda: self.watchdog.clear_before_driving(time.monotonic()), limit):
             raise LinkError(
                 f"the vehicle on {self.describe()} lost its heartbeat during start-up ({reason}) and the link was "
-                f"not healthy again within {limit:.1f} s; nothing was driven{' or armed' if not self._armed_by_us else ''}: "
+                f"not healthy again within {limit:.1f} s; "
+                f"nothing was driven{' or armed' if not self._armed_by_us else ''}: "
                 f"check the vehicle and the radio, then start again"
             )
         log.info(

@@ -103,8 +103,8 @@ def missing_error(missing: list[str], firmware: FirmwareVersion | None, where: s
     version seen."""
     renamed = [key for key in missing if key in PARAM_NAMES]
     fix = (
-        "set vehicle.read_params=false to drive with the configured channels "
-        "(vehicle.steer_channel / throttle_channel, vehicle.gcs_sysid)"
+        "set vehicle.rc.read_params=false to drive with the configured channels "
+        "(vehicle.rc.steer / rc.throttle, vehicle.link.gcs_sysid)"
     )
     if renamed:
         names = "; ".join(" nor ".join(param_candidates(key, firmware)) for key in renamed)
@@ -114,7 +114,7 @@ def missing_error(missing: list[str], firmware: FirmwareVersion | None, where: s
         )
     return LinkError(
         f"could not read {', '.join(missing)} from the vehicle on {where} ({describe_firmware(firmware)}) within "
-        f"vehicle.param_timeout_s, asked twice: lost replies (radio losses: retry) or a firmware without them; {fix}"
+        f"vehicle.rc.param_timeout_s, asked twice: lost replies (radio losses: retry) or a firmware without them; {fix}"
     )
 
 
@@ -155,13 +155,13 @@ def settings_from_vehicle(
         if name in values and int(values[name]) != channel:
             raise LinkError(
                 f"the vehicle on {where} has {name}={int(values[name])} but the link drives channel {channel}: "
-                f"set vehicle.{'steer' if name == 'RCMAP_ROLL' else 'throttle'}_channel.channel={int(values[name])}"
+                f"set vehicle.rc.{'steer' if name == 'RCMAP_ROLL' else 'throttle'}.channel={int(values[name])}"
             )
     name, value = lookup(values, "GCS_SYSID")
     if int(value) != gcs_sysid:
         raise LinkError(
             f"the vehicle on {where} has {shown('GCS_SYSID', name)}={int(value)} and ignores RC overrides from "
-            f"system {gcs_sysid}: set vehicle.gcs_sysid={int(value)} or {name}={gcs_sysid} on the vehicle"
+            f"system {gcs_sysid}: set vehicle.link.gcs_sysid={int(value)} or {name}={gcs_sysid} on the vehicle"
         )
     if values["RC_OVERRIDE_TIME"] == 0:
         raise LinkError(

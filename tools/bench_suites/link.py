@@ -130,13 +130,12 @@ class FakeVehicle:
 
 def _vehicle(port: int) -> MavlinkVehicle:
     return MavlinkVehicle(
-        url=f"udpin:127.0.0.1:{port}",
         mode=None,
         telemetry_rates_hz={},
         require_fix=False,
-        planner_deadline_s=5.0,
         throttle_cap=1.0,
-        connect_timeout_s=5.0,
+        link={"url": f"udpin:127.0.0.1:{port}", "connect_timeout_s": 5.0},
+        watchdog={"planner_deadline_s": 5.0},
     )
 
 
