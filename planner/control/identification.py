@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from dataset_format import manifest_path
 from offroad_types import EVENT_CLASSES
 from planner.control.dynamics import PARAMETERS, VehicleParams, rk4_step
 from planner.learning.shards import MISSING_EVENT, Episode, load_dataset
@@ -442,7 +443,7 @@ def identify(
     dt = data.manifest.get("dt")
     if not isinstance(dt, (int, float)) or not dt > 0:
         raise ValueError(
-            f"data_dir: {data.root / 'manifest.json'} has no positive 'dt' (row period), got {dt!r}"
+            f"data_dir: {manifest_path(data.root)} has no positive 'dt' (row period), got {dt!r}"
         )
     steps = {}
     for h in settings.horizons_s:
