@@ -8,9 +8,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import fields
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
-def settings_of(cls: type, value, key: str):
+def settings_of(cls: type[T], value: Any, key: str) -> T:
     """A settings dataclass from itself, None (its defaults) or a config mapping of its fields.
 
     ValueError naming `key` for anything else (an unknown key, not a mapping).
@@ -19,7 +22,7 @@ def settings_of(cls: type, value, key: str):
         return value
     if value is None:
         return cls()
-    names = [f.name for f in fields(cls)]
+    names = [f.name for f in fields(cls)]  # type: ignore[arg-type]  # cls is a dataclass
     if not isinstance(value, Mapping):
         raise ValueError(f"{key} must be a mapping of {', '.join(names)}, got {value!r}")
     unknown = sorted(set(value) - set(names))

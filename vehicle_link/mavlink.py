@@ -15,6 +15,7 @@ import time
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, is_dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -45,6 +46,7 @@ from vehicle_link.world import WorldInfo, fetch_world, origin_offset_m
 
 log = logging.getLogger(__name__)
 mav = mavutil.mavlink
+T = TypeVar("T")
 
 
 def result_name(result: int | None) -> str:
@@ -111,7 +113,7 @@ class ArmingSettings:
     retry_s: float = 1.0
 
 
-def settings_of(cls: type, value, key: str):
+def settings_of(cls: type[T], value: Any, key: str) -> T:
     """A settings dataclass from itself, None (its defaults) or a config mapping; nested settings likewise.
 
     ValueError naming `key` for anything but a mapping of the dataclass' fields.
@@ -121,7 +123,7 @@ def settings_of(cls: type, value, key: str):
     value = plain(value)
     if value is None:
         return cls()
-    names = [f.name for f in fields(cls)]
+    names = [f.name for f in fields(cls)]  # type: ignore[arg-type]  # cls is a dataclass
     if not isinstance(value, Mapping):
         raise ValueError(f"{key} must be a mapping of {', '.join(names)}, got {value!r}")
     unknown = sorted(set(value) - set(names))
@@ -129,7 +131,7 @@ def settings_of(cls: type, value, key: str):
         raise ValueError(f"{key}: unknown key {', '.join(unknown)} (known: {', '.join(names)})")
     nested = {
         f.name: settings_of(type(f.default), value[f.name], f"{key}.{f.name}")
-        for f in fields(cls)
+        for f in fields(cls)  # type: ignore[arg-type]
         if f.name in value and is_dataclass(f.default)
     }
     return cls(**{**value, **nested})

@@ -23,6 +23,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -44,9 +45,10 @@ log = logging.getLogger(__name__)
 STANDING_MPS = 0.15  # below this forward speed a brake command would reverse: hold at neutral instead
 THROTTLE_DEADBAND = 0.02  # a planned throttle below this is neutral, so the ESC's drag brake holds the car
 SIGMA_FLOOR = 1e-4  # nats: the NMPC divides by sigma^2
+T = TypeVar("T")
 
 
-def _stage(name: str, stage, base: type):
+def _stage(name: str, stage: object, base: type[T]) -> T:
     """A built stage, refused (TypeError naming the config key and the contract) unless it is a `base`."""
     if not isinstance(stage, base):
         raise TypeError(
