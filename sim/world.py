@@ -161,6 +161,22 @@ class World:
         orn = self.client.getQuaternionFromEuler([0, 0, yaw])
         return self.client.createMultiBody(0, collision, visual, basePosition=pos, baseOrientation=orn)
 
+    def _build_slab(self, ob: Obstacle, rng: np.random.Generator, z: float) -> int:
+        """A flat rock (ood worlds): a blob squashed to 0.35 of its radius, 60% of its height above the ground,
+        solid as the hull of what is drawn (so what the camera sees is what the car hits)."""
+        v, f = meshes.blob(ob.size[0], rng, bumpiness=0.2, squash=0.35)
+        v *= min(1.0, ob.size[0] / float(np.hypot(v[:, 0], v[:, 1]).max()))  # within the labelled footprint
+        return self._solid_hull(ob, (v, f), pick_colour(self.palette, "rock", rng), z)
+
+    def _solid_hull(self, ob: Obstacle, mesh: tuple[np.ndarray, np.ndarray], colour, z: float) -> int:
+        """A rock drawn as `mesh` and solid as its convex hull, 0.4 of its height sunk (as deep as a boulder)."""
+        v, f = mesh
+        collision = self.client.createCollisionShape(p.GEOM_MESH, vertices=v.tolist())
+        low, high = float(v[:, 2].min()), float(v[:, 2].max())
+        return self._body(
+            collision, self._mesh((v, f), colour), [ob.x, ob.y, z - low - 0.4 * (high - low)], ob.yaw
+        )
+
     def _mesh(self, mesh: tuple[np.ndarray, np.ndarray], colour) -> int:
         return self.client.createVisualShape(
             p.GEOM_MESH, rgbaColor=[*colour, 1.0], **meshes.flat_shaded(*mesh)
@@ -266,11 +282,11 @@ class World:
             return body
         if ob.shape == "rock" and shape.rock_shape in ("angular", "cluster"):
             return self._build_rock(ob, shape.rock_shape, rng, z)
+        if ob.shape == "rock" and shape.rock_shape == "slab":
+            return self._build_slab(ob, rng, z)
         if ob.shape == "rock":
             radius = ob.size[0]
-            squash = (
-                min(1.0, max(0.6, ob.size[1] / radius)) if shape.rock_shape == "boulder" else 0.35
-            )  # slab: flat
+            squash = min(1.0, max(0.6, ob.size[1] / radius))
             collision = self.client.createCollisionShape(p.GEOM_SPHERE, radius=radius)
             visual = self._mesh(
                 meshes.blob(radius, rng, bumpiness=0.2, squash=squash), pick_colour(self.palette, "rock", rng)
@@ -313,15 +329,7 @@ class World:
         colour = pick_colour(self.palette, "rock", rng)
         if rock_shape == "angular":
             squash = min(1.0, max(0.6, ob.size[1] / radius))
-            v, f = meshes.angular_rock(radius, rng, squash)
-            collision = self.client.createCollisionShape(p.GEOM_MESH, vertices=v.tolist())
-            low, high = float(v[:, 2].min()), float(v[:, 2].max())
-            position = [
-                ob.x,
-                ob.y,
-                z - low - 0.4 * (high - low),
-            ]  # 0.4 of its height sunk, as deep as a boulder
-            return self._body(collision, self._mesh((v, f), colour), position, ob.yaw)
+            return self._solid_hull(ob, meshes.angular_rock(radius, rng, squash), colour, z)
         parts, spheres = [], []
         count = int(rng.integers(2, 4))
         start = rng.uniform(0, 2 * math.pi)

@@ -152,8 +152,8 @@ def farthest_solid(world_cfg, seed: int) -> list[tuple[Obstacle, float | None]]:
     return out
 
 
-@pytest.mark.parametrize("rock_shape", ["angular", "cluster"])
-def test_new_rocks_are_solid_within_their_labelled_footprint(rock_shape):
+@pytest.mark.parametrize("rock_shape", ["angular", "cluster", "slab"])
+def test_rocks_are_solid_within_their_labelled_footprint(rock_shape):
     cfg = load_group_config(
         "world", "default", {**SMALL, "appearance": {"rock_shape": rock_shape, "tree_shape": "broad"}}
     )
@@ -178,6 +178,7 @@ NEW_SHAPES = [
     ({"tree_shape": "broad"}, Obstacle("tree", "trunk", 14.0, 10.0, 0.0, (0.25, 4.0, 1.2), 1)),
     ({"rock_shape": "angular"}, Obstacle("other_obstacle", "rock", 14.0, 10.0, 0.0, (0.45, 0.45, 0.0), 3)),
     ({"rock_shape": "cluster"}, Obstacle("other_obstacle", "rock", 14.0, 10.0, 0.0, (0.45, 0.45, 0.0), 3)),
+    ({"rock_shape": "slab"}, Obstacle("other_obstacle", "rock", 14.0, 10.0, 0.0, (0.45, 0.45, 0.0), 3)),
 ]
 
 
@@ -196,7 +197,7 @@ def test_driving_into_a_new_shape_is_a_collision_labelled_by_its_class(look, obs
     assert EVENT_CLASSES[step.labels.event] == obstacle.event
 
 
-@pytest.mark.parametrize("rock_shape", ["angular", "cluster"])
+@pytest.mark.parametrize("rock_shape", ["angular", "cluster", "slab"])
 def test_a_new_rock_is_near_within_the_near_distance_as_a_boulder_is(rock_shape):
     def label(x: float) -> str:
         sim, seed = scene(
@@ -211,7 +212,7 @@ def test_a_new_rock_is_near_within_the_near_distance_as_a_boulder_is(rock_shape)
     assert label(11.5) == "other_obstacle" and label(13.0) == "grass"
 
 
-@pytest.mark.parametrize("rock_shape", ["boulder", "angular", "cluster"])
+@pytest.mark.parametrize("rock_shape", ["boulder", "angular", "cluster", "slab"])
 def test_a_rock_is_seen_where_it_is_solid(rock_shape):
     """From 2 m the camera sees the rock: moving its body away changes the image (an obstacle drawn under the
     ground, yet solid above it, could not be told from grass)."""
