@@ -127,9 +127,9 @@ def _channel_from(values: dict[str, float], configured: ChannelMap, where: str) 
         attr: int(round(values[f"RC{configured.channel}_{suffix}"]))
         for suffix, attr in CHANNEL_FIELDS.items()
     }
-    fields["reversed"] = bool(fields["reversed"])
+    reversed_ = bool(fields.pop("reversed"))
     try:
-        return replace(configured, **fields)
+        return replace(configured, **fields, reversed=reversed_)
     except ValueError as err:
         raise LinkError(
             f"the vehicle on {where} has unusable RC{configured.channel} settings ({err}): "
@@ -157,7 +157,10 @@ def settings_from_vehicle(
                 f"the vehicle on {where} has {name}={int(values[name])} but the link drives channel {channel}: "
                 f"set vehicle.rc.{'steer' if name == 'RCMAP_ROLL' else 'throttle'}.channel={int(values[name])}"
             )
-    name, value = lookup(values, "GCS_SYSID")
+    found = lookup(values, "GCS_SYSID")
+    if found is None:  # a required parameter: refused as missing above
+        raise missing_error(["GCS_SYSID"], firmware, where)
+    name, value = found
     if int(value) != gcs_sysid:
         raise LinkError(
             f"the vehicle on {where} has {shown('GCS_SYSID', name)}={int(value)} and ignores RC overrides from "
