@@ -27,7 +27,8 @@ def write_recorded_dataset(
     fov_h_deg: float = 100.0,
     missing_events: bool = True,
 ) -> Path:
-    """A recorded-format dir of `episodes` runs: synthetic shards re-attributed as recorded, events -1 if `missing_events`."""
+    """A recorded-format dir of `episodes` runs: synthetic shards re-attributed as recorded, events -1 if
+    `missing_events`."""
     root = Path(root)
     sim = write_synthetic_dataset(
         root.with_name(root.name + "_sim"),

@@ -33,7 +33,8 @@ class CarTruth:
 
 @dataclass(frozen=True)
 class TickTruth:
-    """What the sim knows about one tick: when it ended (monotonic s), obstacle contact, per-physics-step vertical accel, x/y."""
+    """What the sim knows about one tick: when it ended (monotonic s), obstacle contact, per-physics-step vertical
+    accel, x/y."""
 
     time: float
     contact: bool

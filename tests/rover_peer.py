@@ -4,7 +4,8 @@ What it reproduces (ArduPilot sources named in docs/vehicle.md): HEARTBEAT as MA
 MAV_AUTOPILOT_ARDUPILOTMEGA with the Rover mode number in custom_mode and the armed flag;
 COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE and MAV_CMD_SET_MESSAGE_INTERVAL;
 arming refused (FAILED + "PreArm: ..." STATUSTEXT) until its checks pass; RC_CHANNELS_OVERRIDE accepted
-only from the GCS system id (SYSID_MYGCS, MAV_GCS_SYSID from 4.7) and ignored after RC_OVERRIDE_TIME; telemetry only at requested intervals;
+only from the GCS system id (SYSID_MYGCS, MAV_GCS_SYSID from 4.7) and ignored after RC_OVERRIDE_TIME; telemetry
+only at requested intervals;
 MAVLink 2 signing with unsigned packets rejected except RADIO_STATUS; RC_CHANNELS as GCS_MAVLINK::send_rc_channels
 sends it (chancount = the receiver's channels, each channel's input with an RC override in its place; the receiver's
 inputs over time given by `rc_inputs`); parameters answered to
@@ -451,7 +452,8 @@ class RoverPeer:
         )
 
     def _send_autopilot_version(self) -> None:
-        """AUTOPILOT_VERSION as GCS_MAVLINK::send_autopilot_version fills it: flight_sw_version = major.minor.patch.type."""
+        """AUTOPILOT_VERSION as GCS_MAVLINK::send_autopilot_version fills it:
+        flight_sw_version = major.minor.patch.type."""
         major, minor, patch, kind = self.firmware
         version = (major << 24) | (minor << 16) | (patch << 8) | kind
         git = list(b"3e5f7a9c")  # flight_custom_version: the git hash's first 8 characters

@@ -54,7 +54,8 @@ REMOVED_47 = ("SYSID_ENFORCE",)
 
 
 def rover_params(firmware: tuple[int, int, int, int] | None) -> dict[str, float]:
-    """The parameters of SITL's Rover under the names its firmware (major, minor, patch, type) uses; None = 4.5/4.6 names."""
+    """The parameters of SITL's Rover under the names its firmware (major, minor, patch, type) uses;
+    None = 4.5/4.6 names."""
     if firmware is None or tuple(firmware[:2]) < (4, 7):
         return dict(ROVER_SITL_PARAMS)
     params = {

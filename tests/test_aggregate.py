@@ -120,11 +120,11 @@ def test_each_tools_own_outputs_and_failed_jobs_with_their_errors(tmp_path):
         "[2026-01-01 00:00:00,000][__main__][INFO] - study custom\n"
         "[2026-01-01 00:00:01,000][__main__][ERROR] - drive.worlds must be at least 1, got 0\n"
     )
-    submitted = job(tmp_path, "submitted", ["worlds=0"], job_id="4242")
+    job(tmp_path, "submitted", ["worlds=0"], job_id="4242")
     err = tmp_path / ".submitit" / "4242"
     err.mkdir(parents=True)
     (err / "4242_0_log.err").write_text("tools.evaluate_drive: error: worlds must be at least 1, got 0\n\n")
-    silent = job(tmp_path, "silent", ["x=1"])
+    job(tmp_path, "silent", ["x=1"])
     jobs = {j.path.name: j for j in find_jobs(tmp_path)}
     assert set(jobs) == {"drive", "model", "train", "logged", "submitted", "silent"}
     assert jobs["drive"].scalars["goal_rate"] == 0.75 and jobs["drive"].scalars["plan_time_median_ms"] == 3.0

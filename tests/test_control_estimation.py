@@ -146,7 +146,8 @@ def test_estimates_below_gps_error_on_a_pybullet_drive():
 def do_mpc_window_estimate(
     mhe: MovingHorizonEstimator, prior: np.ndarray, measured: np.ndarray, commands: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """do-mpc's MHE on one full window with the same model, weights, bounds and arrival cost: (last state, estimated p)."""
+    """do-mpc's MHE on one full window with the same model, weights, bounds and arrival cost:
+    (last state, estimated p)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # do-mpc warns at import about its optional ONNX / OPC UA extras
         import do_mpc

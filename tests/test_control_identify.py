@@ -83,7 +83,10 @@ def test_with_every_surface_listed_the_global_set_is_the_surface_blind_fit():
         "road": pytest.approx({k: getattr(TRUE, k) for k in MUD}, rel=0.04),
         "mud": pytest.approx(MUD, rel=0.04),
     }
-    error = lambda p: open_loop_errors(segments, predict(segments, p, {}, DT))["overall"]["speed_rel"]
+
+    def error(p):
+        return open_loop_errors(segments, predict(segments, p, {}, DT))["overall"]["speed_rel"]
+
     assert error(fit.params) < 1.1 * error(blind.params)
     assert TRUE.Cr0 + 0.1 < fit.params.Cr0 < MUD["Cr0"] - 0.1  # rolling resistance between road's and mud's
 

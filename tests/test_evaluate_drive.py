@@ -1,4 +1,5 @@
-"""`python -m tools.evaluate_drive`: one scored drive per world with the shipped model, resume, bad input, the figure's legend."""
+"""`python -m tools.evaluate_drive`: one scored drive per world with the shipped model, resume, bad input, the
+figure's legend."""
 
 from __future__ import annotations
 

@@ -28,7 +28,8 @@ torch.set_num_threads(1)
 
 
 def overconfident(n: int, horizon: int = 3, members: int = 4, classes: int = 5, seed: int = 0):
-    """Member logits 3x too sharp and shifted (as a positive-weighted loss leaves them), and labels drawn from the truth."""
+    """Member logits 3x too sharp and shifted (as a positive-weighted loss leaves them), and labels drawn from the
+    truth."""
     g = torch.Generator().manual_seed(seed)
     true_logit = torch.randn(n, horizon, generator=g) * 1.5 - 1.0
     member_noise = 0.3 * torch.randn(members, n, horizon, generator=g)

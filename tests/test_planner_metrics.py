@@ -22,8 +22,8 @@ from planner.learning.metrics import (
 
 def pairwise_auroc(scores, labels):
     """P(score of a positive > score of a negative), ties counting half, by enumerating pairs."""
-    pos = [s for s, l in zip(scores, labels) if l]
-    neg = [s for s, l in zip(scores, labels) if not l]
+    pos = [s for s, y in zip(scores, labels) if y]
+    neg = [s for s, y in zip(scores, labels) if not y]
     wins = sum(1.0 if p > n else 0.5 if p == n else 0.0 for p, n in itertools.product(pos, neg))
     return wins / (len(pos) * len(neg))
 

@@ -54,7 +54,9 @@ def test_cmaes_searches_as_with_cmas_own_ask(monkeypatch):
     def run() -> list:
         optimizer, x0, results = CMAES(population=32, iterations=5, seed=3), np.zeros(10), []
         for target in targets:
-            result = optimizer.optimize(lambda p: ((p - target) ** 2).sum(1) + 0.1 * np.sin(7 * p).sum(1), x0)
+            result = optimizer.optimize(
+                lambda p, target=target: ((p - target) ** 2).sum(1) + 0.1 * np.sin(7 * p).sum(1), x0
+            )
             results.append((result.best, result.best_cost, result.best_cost_per_iteration, result.population))
             x0 = np.clip(np.r_[result.best[1:], result.best[-1:]], -1.0, 1.0)
         return results

@@ -77,7 +77,10 @@ def test_closed_form_divergences():
     assert kl_diag_gaussian(mu_a, var_a, mu_b, var_b).item() == pytest.approx(ref.item(), rel=1e-9)
     # Bhattacharyya distance = -log of the integral of sqrt(p q), here on a 1-D grid
     x = np.linspace(-15, 15, 200001)
-    pdf = lambda m, v: np.exp(-0.5 * (x - m) ** 2 / v) / np.sqrt(2 * np.pi * v)
+
+    def pdf(m, v):
+        return np.exp(-0.5 * (x - m) ** 2 / v) / np.sqrt(2 * np.pi * v)
+
     numeric = -np.log(np.trapezoid(np.sqrt(pdf(0.3, 0.5) * pdf(-1.0, 2.0)), x))
     got = bhattacharyya_diag_gaussian(
         *(torch.tensor([v], dtype=torch.float64) for v in (0.3, 0.5, -1.0, 2.0))

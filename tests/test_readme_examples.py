@@ -1,4 +1,5 @@
-"""The README's sim driving examples do what its text says: each reaches its goal, the main job in the time it states."""
+"""The README's sim driving examples do what its text says: each reaches its goal, the main job in the time it
+states."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""planner.learning.sensor_labels on hand-built sensor traces: each collision rule, its exclusions, bumpiness sources."""
+"""planner.learning.sensor_labels on hand-built sensor traces: each collision rule, its exclusions, bumpiness
+sources."""
 
 from __future__ import annotations
 

@@ -144,7 +144,8 @@ def test_the_record_names_the_rendered_camera(tmp_path):
 
 
 def marker_errors(world_cfg, calibration: Path, dist: np.ndarray) -> list[float]:
-    """Pixel distance between a small marker's rendered centroid and cv2.projectPoints of its centre, over a 3x3 grid."""
+    """Pixel distance between a small marker's rendered centroid and cv2.projectPoints of its centre, over a 3x3
+    grid."""
     camera = {"calibration": str(calibration), "noise_std": 0.0, "height_m": 1.5, "tilt_down_deg": 0.0}
     sim = OffroadSim(world_cfg, load_group_config("sim", "default", {"sensors": {"camera": camera}}))
     try:

@@ -1,5 +1,5 @@
-"""The tools as a user runs them: bad inputs refused in one line (exit 2), before the car moves for tools.drive; the sim's
-clock and summary.json of a drive."""
+"""The tools as a user runs them: bad inputs refused in one line (exit 2), before the car moves for tools.drive;
+the sim's clock and summary.json of a drive."""
 
 from __future__ import annotations
 

@@ -23,7 +23,10 @@ MISSING = 'viz=rerun needs rerun-sdk: pip install -e ".[viz]"'
 
 def run(module: str, *args: str, prelude: str = "pass") -> subprocess.CompletedProcess:
     """`python -m module args` from the repo, with `prelude` run first in the same interpreter."""
-    code = f"import runpy, sys; {prelude}; sys.argv = ['{module}', *sys.argv[1:]]; runpy.run_module('{module}', run_name='__main__')"
+    code = (
+        f"import runpy, sys; {prelude}; sys.argv = ['{module}', *sys.argv[1:]]; "
+        f"runpy.run_module('{module}', run_name='__main__')"
+    )
     return subprocess.run(
         [sys.executable, "-c", code, *args], cwd=REPO, capture_output=True, text=True, timeout=300
     )
@@ -81,7 +84,8 @@ def test_viz_none_does_not_import_rerun():
             sys.executable,
             "-c",
             (
-                "import sys; from omegaconf import OmegaConf; import tools.drive; from tools.driving.viz import open_viz; "
+                "import sys; from omegaconf import OmegaConf; import tools.drive; "
+                "from tools.driving.viz import open_viz; "
                 "cfg = OmegaConf.create({'viz': 'none'}); assert open_viz(cfg, None, None) is None; "
                 "assert not any(m.split('.')[0] in ('rerun', 'rerun_bindings') for m in sys.modules), 'rerun imported'"
             ),
