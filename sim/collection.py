@@ -36,7 +36,7 @@ from dataset_format import (
 )
 from dataset_format import write_manifest as write_manifest_file
 from offroad_types import EVENT_CLASSES, EVENT_INDEX, OBSTACLE_CLASSES
-from sim import randomization
+from sim import appearance, randomization
 from sim.dataset_writer import EpisodeRecorder
 from sim.exploration import ExplorationPolicy, target_probabilities
 from sim.labels import near_distances
@@ -225,6 +225,7 @@ def validate(cfg: DictConfig) -> Path:
         raise CollectionError("out_dir is required, e.g. out_dir=data/run1")
     try:
         camera_record(cfg.sim.sensors.camera)  # a bad calibration file
+        appearance.check(cfg.world.appearance)
         randomization.check(cfg.sim.get("randomization"))
         near_distances(cfg.sim.labels.near_distance_m)
         target_probabilities(OmegaConf.to_container(cfg.exploration.target_weights))

@@ -264,7 +264,6 @@ def test_collect_refuses_a_bad_look_with_exit_2_naming_the_key(tmp_path):
             "workers=1",
             "world=varied",
             "world.appearance.tree_shape=[round,oak]",
-            "progress=false",
         ],
         cwd=ROOT,
         capture_output=True,
@@ -274,3 +273,4 @@ def test_collect_refuses_a_bad_look_with_exit_2_naming_the_key(tmp_path):
     lines = run_.stderr.strip().splitlines()
     assert len(lines) == 1, run_.stderr
     assert lines[0].startswith("tools.collect: error: world.appearance.tree_shape: unknown tree shape 'oak'")
+    assert not (tmp_path / "out").exists()  # refused before any work: no dataset dir, no manifest
