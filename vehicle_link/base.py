@@ -89,5 +89,5 @@ class Vehicle(ABC):
         self.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()

@@ -7,12 +7,15 @@ The only vehicle_link module that imports `sim`. The simulation is lockstep: eac
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from offroad_types import NEUTRAL, GeoOrigin, Observation
 from vehicle_link.base import Vehicle, VehicleStatus
 from vehicle_link.config import plain
 from vehicle_link.limits import CommandGate
+
+if TYPE_CHECKING:
+    from sim.simulator import OffroadSim, SimStep
 
 
 class SimVehicle(Vehicle):
@@ -35,8 +38,8 @@ class SimVehicle(Vehicle):
         self.bumper = bumper
         self.sim_overrides = plain(sim_overrides) or {}
         self.gate = CommandGate(throttle_cap)
-        self.sim = None
-        self._step = None
+        self.sim: OffroadSim | None = None
+        self._step: SimStep | None = None
         self._stopped = False
         self.steps = 0
 
@@ -44,11 +47,11 @@ class SimVehicle(Vehicle):
         """Build the sim and reset the episode."""
         from sim import make_sim
 
-        self.sim = make_sim(world=self.world, **self.sim_overrides)
+        self.sim = sim = make_sim(world=self.world, **self.sim_overrides)
         self._step = self._with_window(
-            self.sim.reset(world_seed=self.world_seed, episode_seed=self.episode_seed), 0
+            sim.reset(world_seed=self.world_seed, episode_seed=self.episode_seed), 0
         )
-        self.origin = GeoOrigin(**plain(self.sim.cfg.sensors.gps.origin))
+        self.origin = GeoOrigin(**plain(sim.cfg.sensors.gps.origin))
 
     def observe(self) -> Observation:
         """Observation of the latest step (rendered at that step: image_age 0), with the step's IMU window.
@@ -59,9 +62,15 @@ class SimVehicle(Vehicle):
         `bumper` is whether the chassis touched an obstacle during the step (the sim's collision), as a bumper switch
         on the car would report it; the contact then does not end the episode (a real car drives on).
         """
-        return self._step.observation
+        return self._running()[1].observation
 
-    def _with_window(self, step, samples: int):
+    def _running(self) -> tuple[OffroadSim, SimStep]:
+        """The sim and its latest step; RuntimeError before start() or after close()."""
+        if self.sim is None or self._step is None:
+            raise RuntimeError("the sim vehicle is not running: call start() first")
+        return self.sim, self._step
+
+    def _with_window(self, step: SimStep, samples: int) -> SimStep:
         """The step with its IMU-window extras and, with a bumper, the switch (see observe)."""
         obs = step.observation
         obs.extras.update(
@@ -75,22 +84,25 @@ class SimVehicle(Vehicle):
             if (
                 step.end_reason == "collision"
             ):  # the sim's other ends still apply while the car touches the obstacle
-                reason = self.sim.end_reason(self.sim.car_state(), step.labels, collision_ends=False)
+                sim = self._running()[0]
+                reason = sim.end_reason(sim.car_state(), step.labels, collision_ends=False)
                 step = replace(step, done=reason is not None, end_reason=reason)
         return step
 
     def command(self, steer: float, throttle: float) -> bool:
         """Advance one control period with the (clamped) command, or at neutral when refused."""
-        if self._stopped or self._step.done:
+        sim, step = self._running()
+        if self._stopped or step.done:
             return False
         cmd = self.gate.check(steer, throttle)
-        self._step = self._with_window(self.sim.step(NEUTRAL if cmd is None else cmd), self.sim.substeps)
+        self._step = self._with_window(sim.step(NEUTRAL if cmd is None else cmd), sim.substeps)
         self.steps += 1
         return cmd is not None
 
     def status(self) -> VehicleStatus:
         """Always linked; done when the episode ended (collision, flip, goal, ...); a collision names what was hit."""
-        done = self._step is not None and self._step.done
+        step = self._step
+        done = step is not None and step.done
         state = "stopped" if self._stopped else ("done" if done else "ok")
         return VehicleStatus(
             connected=self.sim is not None,
@@ -99,13 +111,13 @@ class SimVehicle(Vehicle):
             link_healthy=True,
             watchdog=state,
             drive_allowed=state == "ok",
-            reason=f"hit {self._step.hit}" if done and self._step.hit else None,
+            reason=f"hit {step.hit}" if step is not None and done and step.hit else None,
             heartbeat_age=0.0,
             refused_commands=self.gate.refused,
             clamped_commands=self.gate.clamped,
             done=done,
-            end_reason=self._step.end_reason if done else None,
-            contact=self._step.contact if done else None,
+            end_reason=step.end_reason if step is not None and done else None,
+            contact=step.contact if step is not None and done else None,
         )
 
     def stop(self) -> None:

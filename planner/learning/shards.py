@@ -156,8 +156,11 @@ def _load_one(root: Path) -> DatasetInfo:
     paths = shard_paths(root)
     if not paths:
         raise DataError(f"data_dir {root} has no shards (expected {root / SHARD_DIR / SHARD_GLOB})")
-    image_shape = tuple(int(v) for v in manifest.get("image_shape", ()))
-    episodes = []
+    listed = [int(v) for v in manifest.get("image_shape", ())]
+    if listed and len(listed) != 3:
+        raise DataError(f"{manifest_path(root)}: image_shape {listed} is not [height, width, channels]")
+    image_shape = (listed[0], listed[1], listed[2]) if listed else None
+    episodes: list[Episode] = []
     for path in paths:
         episode, shape = _read_episode(path)
         if image_shape and shape != image_shape:
@@ -170,6 +173,7 @@ def _load_one(root: Path) -> DatasetInfo:
             )
         episodes.append(episode)
     episodes.sort(key=lambda ep: ep.index)
+    assert image_shape is not None  # set by the first shard: `paths` is not empty
     return DatasetInfo(root=root, manifest=manifest, episodes=tuple(episodes), image_shape=image_shape)
 
 
