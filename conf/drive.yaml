@@ -19,6 +19,7 @@ resume_after_link_loss: false  # true: after a link loss, ask to resume once the
 record: false               # true: write the run as a dataset (docs/dataset.md "Recorded runs"): frames, commands, telemetry
 record_dir: null            # folder of the recorded dataset; null = dataset/ in the run's output dir. Runs append shards
 viz: none                   # rerun: record a live view (camera, candidate paths, predictions, command) to drive.rrd; needs pip install -e ".[viz]"
+video: false                # true: drive.mp4 (camera image, chosen and candidate paths, speed, command, risk, uncertainty per tick) and drive_plan.png (its riskiest tick)
 
 hydra:
   callbacks:

@@ -33,6 +33,7 @@ from sim import randomization
 from sim.config import load_group_config
 from sim.sensors import camera_record
 from tools.driving.goal import check_goal
+from tools.driving.video import check_video, open_video
 from tools.driving.viz import check_viz, open_viz
 from tools.recorder.recorder import Recorder
 from vehicle_link import watchdog as wd
@@ -106,6 +107,7 @@ class DriveLoop:
         self.started = time.monotonic()
         self.sim_start = 0.0
         self.viz = open_viz(cfg, planner, out_dir)  # viz=rerun: a live view of every tick; None for viz=none
+        self.video = open_video(cfg, planner, out_dir, self.clock)  # video=true: drive.mp4; None otherwise
 
     def elapsed(self) -> float:
         """Time since the loop started on its clock: simulated seconds on the sim, wall-clock seconds otherwise."""
@@ -150,6 +152,8 @@ class DriveLoop:
                 log_file.write(json.dumps(self._record(elapsed, obs, cmd, accepted, diag, status)) + "\n")
                 if self.viz is not None:
                     self.viz.tick(elapsed, obs, cmd, diag)
+                if self.video is not None:
+                    self.video.tick(elapsed, obs, cmd, accepted, diag)
                 if elapsed >= next_print:
                     rec = f" rec={self.recorder.frames} frames" if self.recorder is not None else ""
                     print(self._line(elapsed, self.clock, status, cmd, diag) + rec, flush=True)
@@ -274,6 +278,8 @@ def drive_once(
             recorder.close(reason)
         if loop.viz is not None:
             loop.viz.close()
+        if loop.video is not None:
+            loop.video.close()
     summary = run_summary(loop, reason, error, run_time, final)
     partial = out_dir / "summary.json.tmp"  # renamed when complete: an interrupt never leaves half a summary
     partial.write_text(json.dumps(summary, indent=2))
@@ -315,6 +321,7 @@ def check_inputs(cfg: DictConfig) -> Planner:
     """Everything checkable before the car moves (goal, world, planner, model camera); ValueError naming the key."""
     check_goal(cfg)
     check_viz(cfg)
+    check_video(cfg)
     if "world" in cfg.vehicle:
         try:
             load_group_config("world", cfg.vehicle.world)
