@@ -258,7 +258,10 @@ def plot_runs(
     n = len(runs)
     cols = min(n, 5)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows), squeeze=False)
+    legend_cols = 5 if cols >= 3 else 3  # one or two worlds: a narrower legend, in more rows
+    legend_in = 0.55 + 0.2 * (math.ceil(len(legend_handles()) / legend_cols) - 2)  # its height, inches
+    width, height = (3.2 * cols, 3.2 * rows) if cols >= 3 else (6.4, 3.8 * rows)  # wide enough for the legend
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height + legend_in - 0.55), squeeze=False)
     for ax in axes.flat[n:]:
         ax.axis("off")
     speed_colours = plt.Normalize(0.0, top_speed)
@@ -293,8 +296,8 @@ def plot_runs(
         ax.set_title(f"world {seed}: {what}, {score['progress']:.0%}", fontsize=9)
         ax.tick_params(labelsize=7)
     fig.suptitle("closed loop: the car's path coloured by speed", fontsize=9)
-    fig.legend(handles=legend_handles(), loc="lower center", ncol=5, fontsize=7, frameon=False)
-    fig.tight_layout(rect=(0.0, 0.55 / fig.get_figheight(), 0.92, 1.0 - 0.3 / fig.get_figheight()))
+    fig.legend(handles=legend_handles(), loc="lower center", ncol=legend_cols, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0.0, legend_in / fig.get_figheight(), 0.92, 1.0 - 0.3 / fig.get_figheight()))
     colour_bar = fig.add_axes((0.94, 0.25, 0.012, 0.5))
     fig.colorbar(
         plt.cm.ScalarMappable(norm=speed_colours, cmap="viridis"), cax=colour_bar, label="speed (m/s)"
