@@ -1,10 +1,11 @@
 """The dependency rule (docs/architecture.md), checked on every module's imports (their AST, functions' too).
 
-    offroad_types, dataset_format  <-  sim, planner, vehicle_link  <-  tools/<family>/  <-  tools/<entry point>.py
+    offroad_types, dataset_format, config_settings
+        <-  sim, planner, vehicle_link  <-  tools/<family>/  <-  tools/<entry point>.py
 
 `planner` imports neither sim, vehicle_link nor tools; `sim` and `vehicle_link` never import tools or
-planner, and only vehicle_link/sim.py imports sim; offroad_types and dataset_format import no project
-package. In tools/, every top-level module is an entry point (`python -m tools.<name>`): entry points
+planner, and only vehicle_link/sim.py imports sim; offroad_types, dataset_format and config_settings import
+no project package. In tools/, every top-level module is an entry point (`python -m tools.<name>`): entry points
 never import each other, and the library subpackages never import an entry point.
 """
 
@@ -14,11 +15,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PROJECT = ("offroad_types", "dataset_format", "sim", "planner", "vehicle_link", "tools")
-BASE = {"offroad_types", "dataset_format"}
+PROJECT = ("offroad_types", "dataset_format", "config_settings", "sim", "planner", "vehicle_link", "tools")
+BASE = {"offroad_types", "dataset_format", "config_settings"}
 MAY_IMPORT = {  # package -> the project packages its modules may import
     "offroad_types": set(),
     "dataset_format": set(),
+    "config_settings": set(),
     "sim": BASE | {"sim"},
     "planner": BASE | {"planner"},
     "vehicle_link": BASE | {"vehicle_link"},
@@ -51,7 +53,7 @@ def imports(path: Path) -> list[str]:
 
 
 def project_modules() -> list[Path]:
-    paths = [ROOT / "offroad_types.py", ROOT / "dataset_format.py"]
+    paths = [ROOT / "offroad_types.py", ROOT / "dataset_format.py", ROOT / "config_settings.py"]
     for package in ("sim", "planner", "vehicle_link", "tools"):
         paths += sorted((ROOT / package).rglob("*.py"))
     return paths

@@ -14,11 +14,11 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, is_dataclass
-from typing import Any, TypeVar
+from dataclasses import dataclass
 
 import numpy as np
 
+from config_settings import settings_of
 from offroad_types import NEUTRAL, Command, GeoOrigin, Observation
 from vehicle_link import watchdog as wd
 from vehicle_link.base import Vehicle, VehicleStatus
@@ -46,7 +46,6 @@ from vehicle_link.world import WorldInfo, fetch_world, origin_offset_m
 
 log = logging.getLogger(__name__)
 mav = mavutil.mavlink
-T = TypeVar("T")
 
 
 def result_name(result: int | None) -> str:
@@ -111,30 +110,6 @@ class ArmingSettings:
     timeout_s: float = 20.0
     settle_timeout_s: float = 90.0
     retry_s: float = 1.0
-
-
-def settings_of(cls: type[T], value: Any, key: str) -> T:
-    """A settings dataclass from itself, None (its defaults) or a config mapping; nested settings likewise.
-
-    ValueError naming `key` for anything but a mapping of the dataclass' fields.
-    """
-    if isinstance(value, cls):
-        return value
-    value = plain(value)
-    if value is None:
-        return cls()
-    names = [f.name for f in fields(cls)]  # type: ignore[arg-type]  # cls is a dataclass
-    if not isinstance(value, Mapping):
-        raise ValueError(f"{key} must be a mapping of {', '.join(names)}, got {value!r}")
-    unknown = sorted(set(value) - set(names))
-    if unknown:
-        raise ValueError(f"{key}: unknown key {', '.join(unknown)} (known: {', '.join(names)})")
-    nested = {
-        f.name: settings_of(type(f.default), value[f.name], f"{key}.{f.name}")
-        for f in fields(cls)  # type: ignore[arg-type]
-        if f.name in value and is_dataclass(f.default)
-    }
-    return cls(**{**value, **nested})
 
 
 class MavlinkVehicle(Vehicle):

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cma
 import numpy as np
 
+from config_settings import settings_of
 from planner.control.dynamics import VehicleParams
 from planner.control.nmpc import (
     NMPCResult,
@@ -25,7 +26,6 @@ from planner.control.nmpc import (
     _TimedQuery,
 )
 from planner.control.speed_surrogate import logit
-from planner.settings import settings_of
 
 
 @dataclass(frozen=True)

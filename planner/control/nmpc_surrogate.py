@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import casadi
 import numpy as np
 
+from config_settings import settings_of
 from planner.control.dynamics import VehicleParams, casadi_step
 from planner.control.nmpc import (
     NMPCResult,
@@ -29,7 +30,6 @@ from planner.control.nmpc import (
     _TimedQuery,
 )
 from planner.control.speed_surrogate import SpeedSurrogate, logit
-from planner.settings import settings_of
 
 # nlpsol return statuses that hold a solution; sqpmethod's second one is a vanishing QP step,
 # which for its convexified QP means a KKT point (typically a start already at throttle bounds)

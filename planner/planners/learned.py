@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from config_settings import settings_of
 from offroad_types import NEUTRAL, Command, Observation
 from planner.control.stopping import CAR_STOPPING
 from planner.models.checkpoint import load_checkpoint
@@ -27,7 +28,6 @@ from planner.planners.base import (
     image_age_scale,
 )
 from planner.planners.frame_history import FrameHistory
-from planner.settings import settings_of
 
 FRAME_STEP_S = 0.2  # one model step at stride 1: one data row
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from config_settings import settings_of
 from offroad_types import NEUTRAL, Command, Observation, wrap_angle
 from planner.control.stopping import CAR_STOPPING, StoppingModel
 from planner.planners.base import (
@@ -15,7 +16,6 @@ from planner.planners.base import (
     goal_in_local,
     image_age_scale,
 )
-from planner.settings import settings_of
 
 
 class PursuitPlanner(Planner):
