@@ -21,6 +21,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from filelock import FileLock
 
 from offroad_types import EVENT_CLASSES
 from sim.config import load_group_config
@@ -177,14 +178,39 @@ def write_synthetic_dataset(
     return root
 
 
+# the folder of one test run, made by conftest.py before xdist starts the workers (they inherit it)
+SHARED_ENV = "OFFROAD_TEST_SHARED"
+
+
+def built_once(name: str, build) -> Path:
+    """`build(folder)` once per test run however many processes ask (xdist workers): the first one builds it
+    under a file lock, the others wait for it and reuse it. Returns the folder (with `build`'s relative path
+    in it, when it returns one)."""
+    if SHARED_ENV not in os.environ:  # imported outside pytest: a folder of this process
+        os.environ[SHARED_ENV] = tempfile.mkdtemp(prefix="offroad_tests_")
+        atexit.register(shutil.rmtree, os.environ[SHARED_ENV], ignore_errors=True)
+    folder = Path(os.environ[SHARED_ENV]) / name
+    done = folder.with_name(name + ".done")
+    with FileLock(folder.with_name(name + ".lock")):
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)  # a build that died half way
+            folder.mkdir(parents=True)
+            inner = build(folder)
+            done.write_text(str(Path(inner).relative_to(folder)) if inner is not None else ".")
+    return folder / done.read_text()
+
+
 @functools.cache
 def shared_dataset(kind: str = "default") -> Path:
-    """A synthetic dataset written once per test session (kind: default, ood)."""
-    root = Path(tempfile.mkdtemp(prefix=f"planner_{kind}_"))
-    atexit.register(shutil.rmtree, root, ignore_errors=True)
+    """A synthetic dataset written once per test run, shared by its xdist workers (kind: default, ood)."""
     if kind == "ood":
-        return write_synthetic_dataset(root, episodes=4, frames=50, seed=99, ood=True)
-    return write_synthetic_dataset(root, episodes=12, frames=60, seed=1)
+        return built_once(
+            "planner_ood",
+            lambda root: write_synthetic_dataset(root, episodes=4, frames=50, seed=99, ood=True),
+        )
+    return built_once(
+        "planner_default", lambda root: write_synthetic_dataset(root, episodes=12, frames=60, seed=1)
+    )
 
 
 SMALL_MODEL = {"image_size": (24, 40), "conv_channels": (8, 16, 16)}
@@ -192,15 +218,14 @@ SMALL_MODEL = {"image_size": (24, 40), "conv_channels": (8, 16, 16)}
 
 @functools.cache
 def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool = False) -> Path:
-    """A small ensemble trained once per session on `shared_dataset()`; returns its checkpoint.
+    """A small ensemble trained once per test run (shared by its xdist workers) on `shared_dataset()`; returns
+    its checkpoint.
 
     `motion` builds the two-frame model (the earlier frame two steps back) that also takes the car's speed.
     """
     from planner.learning.training import TrainSettings, train
     from planner.models.config import ModelConfig
 
-    out = Path(tempfile.mkdtemp(prefix=f"planner_run_{kind}_{horizon}_{int(motion)}_"))
-    atexit.register(shutil.rmtree, out, ignore_errors=True)
     motion_inputs = {"frames": 2, "frame_gap_steps": 2, "speed_input": True} if motion else {}
     settings = TrainSettings(
         data_dir=str(shared_dataset()),
@@ -213,7 +238,9 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool
         threads=1,
         progress=False,
     )
-    return train(settings, out).checkpoint
+    return built_once(
+        f"planner_run_{kind}_{horizon}_{int(motion)}", lambda out: train(settings, out).checkpoint
+    )
 
 
 def evaluate_model_tool(run_dir: Path, *overrides: str) -> subprocess.CompletedProcess:
