@@ -13,9 +13,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 from rover_peer import RoverPeer, free_port, wait_until
 
-from tools.driving.video import SCALE
+from sim.simulator import OffroadSim
+from tools.driving.video import SCALE, GroundProjection
+
+pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -50,6 +54,30 @@ def ticks_of(run_dir: Path) -> int:
     ticks = json.loads((run_dir / "summary.json").read_text())["ticks"]
     assert len((run_dir / "drive.jsonl").read_text().splitlines()) == ticks
     return ticks
+
+
+def test_paths_are_drawn_where_the_sim_renders_the_ground(empty_world_cfg):
+    """Car-frame ground points land within a pixel of where PyBullet's own view and projection put them."""
+    sim = OffroadSim(empty_world_cfg, "default")
+    try:
+        sim.reset(0, 0)
+        state = sim.car_state()
+        view = np.array(sim.camera.view_matrix(state)).reshape(4, 4).T
+        proj = np.array(sim.camera.projection).reshape(4, 4).T
+        ground = sim.world_for(0)[1].ground_top
+        points = np.array([[1.0, 0.0], [2.0, 0.5], [4.0, -1.0], [8.0, 2.0]])
+        c, s = np.cos(state.yaw), np.sin(state.yaw)
+        expected = []
+        for x, y in points:
+            wx, wy = state.position[0] + c * x - s * y, state.position[1] + s * x + c * y
+            clip = proj @ view @ np.array([wx, wy, ground(wx, wy), 1.0])
+            ndc = clip[:3] / clip[3]
+            expected.append(((ndc[0] + 1) * 64, (1 - ndc[1]) * 36 - 1))  # docs/camera.md's pixel convention
+    finally:
+        sim.close()
+    projection = GroundProjection.from_vehicle(OmegaConf.load(REPO / "conf" / "vehicle" / "sim.yaml"))
+    drawn = [projection.pixels(np.array([[p * 0.999, p]]), (72, 128, 3))[0][-1] for p in points]
+    assert np.abs(np.array(drawn) - expected).max() < 1.0
 
 
 @pytest.mark.timeout(120)

@@ -17,7 +17,9 @@ planner gives only text, and so does a camera whose field of view is unknown
 OpenCV's MPEG-4 Part 2 encoder (`mp4v`, in opencv-python-headless) at the loop's rate, and
 `drive_plan.png` is the frame of the tick with the highest predicted risk (the first such tick;
 the first planned tick when no risk is reported). Drawing only reads the observation, command and
-diagnostics: the commands are those of video=false.
+diagnostics, after the command went out: the commands are those of video=false. What it costs a
+tick: about 15 ms here, and for a learned planner the one more ensemble call (before the command)
+that predicts the driven plan's path.
 """
 
 from __future__ import annotations
@@ -116,13 +118,11 @@ class GroundProjection:
         right = -left
         down = c * self.height_m - s * ahead  # below the optical axis
         camera = np.stack([right, down, depth], axis=-1).reshape(-1, 3)
-        flat, _ = cv2.projectPoints(
-            np.where(camera[:, 2:] > MIN_DEPTH_M, camera, [0.0, 0.0, 1.0]),
-            np.zeros(3),
-            np.zeros(3),
-            self.matrix,
-            self.dist,
-        )
+        camera = np.where(camera[:, 2:] > MIN_DEPTH_M, camera, [0.0, 0.0, 1.0])
+        if self.dist.any():  # a calibration's lens distortion: OpenCV's model
+            flat, _ = cv2.projectPoints(camera, np.zeros(3), np.zeros(3), self.matrix, self.dist)
+        else:  # a pinhole: the same numbers, without projectPoints' cost per point
+            flat = camera[:, :2] / camera[:, 2:] * self.matrix[[0, 1], [0, 1]] + self.matrix[:2, 2]
         uv = flat.reshape(*paths.shape[:2], 2)
         uv = (uv + 0.5) * [image_shape[1] / self.width, image_shape[0] / self.height] - 0.5
         lines = []
