@@ -129,9 +129,8 @@ class GroundProjection:
         for path, ok in zip(uv, depth > MIN_DEPTH_M):
             if not ok.any():
                 continue
-            first = int(
-                np.argmax(ok)
-            )  # the first point in front of the camera, then up to the next one that is not
+            # from the first point in front of the camera up to the next one that is not
+            first = int(np.argmax(ok))
             last = first + (int(np.argmin(ok[first:])) if not ok[first:].all() else len(ok) - first)
             if last - first >= 2:
                 lines.append(path[first:last])
