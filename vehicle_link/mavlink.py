@@ -13,8 +13,9 @@ import math
 import threading
 import time
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,7 @@ def result_name(result: int | None) -> str:
     return entry.name.replace("MAV_RESULT_", "") if entry else str(result)
 
 
-def _git_hash(custom_version) -> str | None:
+def _git_hash(custom_version: bytes | str | Iterable[int]) -> str | None:
     """AUTOPILOT_VERSION.flight_custom_version as ArduPilot fills it (the git hash's first 8 characters).
 
     None if not text.
@@ -217,7 +218,7 @@ class MavlinkVehicle(Vehicle):
         self._armed_by_us = False
         self._started = self._stopped = self._closed = False
         self._rx_stop = threading.Event()
-        self._conn = None
+        self._connection: mavutil.mavfile | None = None  # the pymavlink link, open from start() to close()
         self._tlog: TlogWriter | None = None
         self._camera: CameraReader | None = None
         self._rx_thread: threading.Thread | None = None
@@ -236,7 +237,7 @@ class MavlinkVehicle(Vehicle):
             self._read_firmware()
             self._read_settings()
             if self.world_url:
-                self._read_world()
+                self._read_world(self.world_url)
             self._request_telemetry()
             if self.drive_mode is not None:
                 self.set_mode(self.drive_mode)
@@ -262,12 +263,10 @@ class MavlinkVehicle(Vehicle):
     def _open(self) -> None:
         if self.tlog_path:
             self._tlog = TlogWriter(self.tlog_path)
-        self._conn = open_connection(self.url, self.baud, self.gcs_sysid, self.gcs_compid)
+        conn = self._connection = open_connection(self.url, self.baud, self.gcs_sysid, self.gcs_compid)
         if self.signing_key is not None:
-            self._conn.setup_signing(
-                self.signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned
-            )
-        self._conn.mav.set_send_callback(self._on_sent)
+            conn.setup_signing(self.signing_key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
+        conn.mav.set_send_callback(self._on_sent)
         self._rx_thread = threading.Thread(target=self._receive_loop, name="mavlink-rx", daemon=True)
         self._rx_thread.start()
         self._heartbeat_thread = PeriodicThread(
@@ -275,9 +274,15 @@ class MavlinkVehicle(Vehicle):
         )
         self._heartbeat_thread.start()
 
+    def _conn(self) -> mavutil.mavfile:
+        """The open pymavlink connection; RuntimeError before start() opened it."""
+        if self._connection is None:
+            raise RuntimeError("not connected: call start() first")
+        return self._connection
+
     def stop(self) -> None:
         """Neutral, release the RC overrides, HOLD if configured, disarm if this link armed the vehicle."""
-        if self._stopped or self._conn is None:
+        if self._stopped or self._connection is None:
             return
         self._stopped = True
         with self._lock:
@@ -316,8 +321,8 @@ class MavlinkVehicle(Vehicle):
             self._rx_thread.join(timeout=5.0)
         if self._camera is not None:
             self._camera.close()
-        if self._conn is not None:
-            self._conn.close()
+        if self._connection is not None:
+            self._connection.close()
         if self._tlog is not None:
             self._tlog.close()
 
@@ -335,7 +340,7 @@ class MavlinkVehicle(Vehicle):
     # ----------------------------------------------------------------- driving
     def command(self, steer: float, throttle: float) -> bool:
         """Clamp/refuse, remember as the target, send at once; False when refused or held at neutral."""
-        if self._conn is None:
+        if self._connection is None:
             raise LinkError("command() before start(): the MAVLink vehicle is not connected")
         cmd = self.gate.check(steer, throttle)
         now = time.monotonic()
@@ -367,12 +372,19 @@ class MavlinkVehicle(Vehicle):
     def _check_geofence(self) -> None:
         if self.geofence_radius_m is None or self.origin is None or not self.telemetry.has_fix():
             return
-        x, y = self.origin.to_local(self.telemetry.lat, self.telemetry.lon)
+        x, y = self.origin.to_local(*self._position())
         distance = math.hypot(x, y)
         if distance > self.geofence_radius_m:
             self.watchdog.fault(
                 wd.GEOFENCE, f"{distance:.1f} m from origin > geofence {self.geofence_radius_m:.1f} m"
             )
+
+    def _position(self) -> tuple[float, float]:
+        """The latest (lat, lon); RuntimeError before any position arrived (callers check has_fix() first)."""
+        lat, lon = self.telemetry.lat, self.telemetry.lon
+        if lat is None or lon is None:
+            raise RuntimeError("no position from the vehicle yet: wait for a fix first")
+        return lat, lon
 
     def _stream_tick(self) -> None:
         now = time.monotonic()
@@ -453,7 +465,7 @@ class MavlinkVehicle(Vehicle):
             state = self.watchdog.evaluate(now)
             ages = {kind: now - t for kind, t in self.telemetry.times.items()}
             return VehicleStatus(
-                connected=self._conn is not None and not self._closed,
+                connected=self._connection is not None and not self._closed,
                 armed=self.telemetry.armed,
                 mode=self._mode_name(),
                 link_healthy=state.link_healthy,
@@ -487,7 +499,7 @@ class MavlinkVehicle(Vehicle):
     def _receive_loop(self) -> None:
         while not self._rx_stop.is_set():
             try:
-                msg = self._conn.recv_match(blocking=True, timeout=0.05)
+                msg = self._conn().recv_match(blocking=True, timeout=0.05)
             except Exception:  # a broken socket/serial read: count it, keep going until closed
                 self.counters["rx_errors"] += 1
                 self._rx_stop.wait(0.05)
@@ -495,7 +507,7 @@ class MavlinkVehicle(Vehicle):
             if msg is not None:
                 self._handle(msg)
 
-    def _handle(self, msg) -> None:
+    def _handle(self, msg: Any) -> None:  # a pymavlink message (untyped)
         kind = msg.get_type()
         if kind == "BAD_DATA":
             reason = str(getattr(msg, "reason", ""))
@@ -538,13 +550,13 @@ class MavlinkVehicle(Vehicle):
                 self._params[name.rstrip("\x00")] = float(msg.param_value)
 
     # ----------------------------------------------------------------- send
-    def _on_sent(self, msg) -> None:
+    def _on_sent(self, msg: Any) -> None:
         if self._tlog is not None:
             self._tlog.write(msg.get_msgbuf())
 
-    def _send(self, method: str, *args) -> None:
+    def _send(self, method: str, *args: Any) -> None:
         with self._send_lock:
-            getattr(self._conn.mav, method)(*args)
+            getattr(self._conn().mav, method)(*args)
 
     def _tsys(self) -> int:
         return self.target_sysid or 0
@@ -595,7 +607,7 @@ class MavlinkVehicle(Vehicle):
                     return None
                 self._ack_cond.wait(remaining)
 
-    def _wait_for(self, predicate, timeout: float) -> bool:
+    def _wait_for(self, predicate: Callable[[], bool], timeout: float) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             with self._lock:
@@ -622,7 +634,7 @@ class MavlinkVehicle(Vehicle):
             )
         if self.counters["bad_data"] and not self.counters["received"]:
             hints.append(
-                f"{self._conn.mav.total_bytes_received} bytes arrived but no valid MAVLink packet: "
+                f"{self._conn().mav.total_bytes_received} bytes arrived but no valid MAVLink packet: "
                 f"wrong baud rate ({self.baud}) or not a MAVLink port"
             )
         if not hints:
@@ -694,7 +706,9 @@ class MavlinkVehicle(Vehicle):
             self.describe(),
         )
 
-    def _request_params(self, names: list[str], done, timeout: float, attempts: int = 2) -> None:
+    def _request_params(
+        self, names: list[str], done: Callable[[], bool], timeout: float, attempts: int = 2
+    ) -> None:
         """PARAM_REQUEST_READ for the names not answered yet, `attempts` times within `timeout`, until done() holds."""
         deadline = time.monotonic() + timeout
         for attempt in range(attempts):  # a second request for what the first did not bring (lossy radios)
@@ -776,9 +790,9 @@ class MavlinkVehicle(Vehicle):
             if time.monotonic() >= deadline:
                 return False
 
-    def _read_world(self) -> None:
-        """The goal and origin the simulator publishes; the local frame is the sim's."""
-        self.world = fetch_world(self.world_url)
+    def _read_world(self, url: str) -> None:
+        """The goal and origin the simulator publishes at `url` (vehicle.world_url); the local frame is the sim's."""
+        self.world = fetch_world(url)
         if self.origin is None:
             self.origin = self.world.origin
         elif origin_offset_m(self.origin, self.world.origin) > 1.0:
@@ -791,10 +805,12 @@ class MavlinkVehicle(Vehicle):
 
     def _check_home(self) -> None:
         """The vehicle's position must be the simulated car's: SITL's home is the sim's GPS origin."""
-        x, y = self.origin.to_local(self.telemetry.lat, self.telemetry.lon)
-        off = math.hypot(x - self.world.car[0], y - self.world.car[1])
+        o, world = self.origin, self.world
+        if o is None or world is None:
+            raise RuntimeError("home check before the simulator's world and the origin were read")
+        x, y = o.to_local(*self._position())
+        off = math.hypot(x - world.car[0], y - world.car[1])
         if off > self.home_tolerance_m:
-            o = self.origin
             raise LinkError(
                 f"the vehicle reports a position {off:.0f} m from the simulated car: SITL's home is not the sim's "
                 f"GPS origin; restart ardurover with --home {o.lat},{o.lon},{o.alt:g},0"
@@ -808,7 +824,7 @@ class MavlinkVehicle(Vehicle):
             )
         with self._lock:
             if self.origin is None:
-                self.origin = GeoOrigin(self.telemetry.lat, self.telemetry.lon, self.telemetry.alt or 0.0)
+                self.origin = GeoOrigin(*self._position(), self.telemetry.alt or 0.0)
         log.info("local ENU origin %s", self.origin)
 
     def _arm(self) -> None:

@@ -436,18 +436,25 @@ class MovingHorizonEstimator(StateEstimator):
         self._lam_x = solution["lam_x"].full().ravel()
         return status, iterations, elapsed
 
+    def _window_states(self) -> np.ndarray:
+        """The window's states (N + 1, 5); RuntimeError before the first measurement started a window."""
+        if self._states is None:
+            raise RuntimeError("no estimation window yet: call update() with a measurement first")
+        return self._states
+
     def _rewind_yaw(self) -> None:
         """Keep the window's yaw near [-pi, pi) by shifting it, the measured yaws and the prior by whole turns."""
-        turns = round(self._states[-1, 2] / (2.0 * math.pi))
+        states = self._window_states()
+        turns = round(states[-1, 2] / (2.0 * math.pi))
         if turns:
             shift = 2.0 * math.pi * turns
-            self._states[:, 2] -= shift
+            states[:, 2] -= shift
             self._x_prior[2] -= shift
             for y in self._measured:
                 y[2] -= shift
 
     def _estimate(self, status: str, iterations: int, elapsed: float) -> Estimate:
         """Estimate at the latest measurement from the stored window states."""
-        state = self._states[-1].copy()
+        state = self._window_states()[-1].copy()
         state[2] = wrap_angle(state[2])
         return Estimate(self._t, state, self._theta(), status, elapsed, iterations)

@@ -56,6 +56,7 @@ import time
 from abc import abstractmethod
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from planner.control.dynamics import VehicleParams, rollout
 from planner.control.speed_surrogate import logit
@@ -307,12 +308,12 @@ def _require(condition: bool, key: str, message: str) -> None:
         raise ValueError(f"nmpc {key} {message}")
 
 
-def _integer(value, least: int) -> bool:
+def _integer(value: object, least: int) -> bool:
     """Whether a config value is an integer (not a bool) of at least `least`."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= least
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and int(value) >= least
 
 
-def _finite(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+def _finite(name: str, value: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
     """A float64 copy of a solve input, refused when misshapen or not finite."""
     array = np.array(value, dtype=np.float64)
     if array.shape != shape:
@@ -322,6 +323,6 @@ def _finite(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     return array
 
 
-def _positive(key: str, value) -> None:
+def _positive(key: str, value: float) -> None:
     """ValueError naming the key unless the value is a positive finite number."""
     _require(math.isfinite(value) and value > 0, key, f"must be a positive number, got {value!r}")

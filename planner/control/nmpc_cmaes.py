@@ -114,9 +114,12 @@ class CMAESNMPC(ThrottleNMPC):
         if answers is None:
             return self._failed(zero_speed, 0)
         sigma_ref = self._sigma_ref(answers[0])
-        best, strategy = None, None
+        # (score, throttle, speed, sigma, risk, terms) of the best candidate so far; the search, made at generation 0
+        best: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[float, ...]] | None = None
+        strategy: cma.CMAEvolutionStrategy | None = None
         for generation in range(self.generations + 1):
             if generation > 0:
+                assert strategy is not None  # made at generation 0
                 solutions = strategy.ask()  # inside [0, 1]: cma's bound transform
                 candidates = np.array(solutions)
                 answers = timed(candidates)
@@ -149,6 +152,8 @@ class CMAESNMPC(ThrottleNMPC):
                     },
                 )
             else:
+                assert strategy is not None  # made at generation 0
                 strategy.tell(solutions, list(-scores))
+        assert best is not None  # generation 0 always sets it
         _, throttle, speed, plan_sigma, plan_risk, best_terms = best
         return _result(throttle, speed, plan_sigma, plan_risk, best_terms, self.generations)

@@ -67,7 +67,7 @@ class _SurrogateNLP:
         x0, theta = casadi.SX.sym("x0", 5), casadi.SX.sym("theta", 6)
         steer, duty, speed = casadi.SX.sym("steer", h), casadi.SX.sym("D", h), casadi.SX.sym("V", h)
 
-        def speed_step(v, t):
+        def speed_step(v: casadi.SX, t: int) -> casadi.SX:
             """V after planned step t from V = v (X, Y, psi do not enter V's equation: zeros)."""
             return step(casadi.vertcat(0.0, 0.0, 0.0, v, x0[4]), casadi.vertcat(steer[t], duty[t]), theta)[3]
 
@@ -145,7 +145,7 @@ class _SurrogateNLP:
         return np.clip(throttle, 0.0, 1.0), iterations
 
 
-def _quadratic(coefficients, u):
+def _quadratic(coefficients: casadi.SX, u: casadi.SX) -> casadi.SX:
     """c0 + c1 u + c2 u^2 per step for casadi coefficients (H, 3) and speeds u (H, 1)."""
     return coefficients[:, 0] + coefficients[:, 1] * u + coefficients[:, 2] * u * u
 

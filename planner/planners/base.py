@@ -59,7 +59,12 @@ def camera_status(scale: float) -> str:
     return "camera_stale" if scale > 0.0 else "camera_lost"
 
 
-def goal_arguments(goal, goal_latlon) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+GoalPair = list[float] | tuple[float, float]  # a goal as the config gives it: [x, y] or [lat, lon]
+
+
+def goal_arguments(
+    goal: GoalPair | None, goal_latlon: GoalPair | None
+) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
     """A planner's goal as (x, y) metres or (lat, lon) degrees, floats; refuses both at once."""
     if goal is not None and goal_latlon is not None:
         raise ValueError(
@@ -68,7 +73,7 @@ def goal_arguments(goal, goal_latlon) -> tuple[tuple[float, float] | None, tuple
     return _pair(goal), _pair(goal_latlon)
 
 
-def _pair(value) -> tuple[float, float] | None:
+def _pair(value: GoalPair | None) -> tuple[float, float] | None:
     return None if value is None else (float(value[0]), float(value[1]))
 
 

@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
@@ -35,8 +35,8 @@ from planner.control.estimation import Measurement, StateEstimator
 from planner.control.optimizers import TrajectoryOptimizer
 from planner.control.reward import BadgrReward
 from planner.control.safety import BackupRecovery, PersonMemory, RiskModel, StopRule
-from planner.control.throttle import ThrottlePlanner
-from planner.models.ensemble import UNCERTAINTY_TERMS
+from planner.control.throttle import NMPCResult, ThrottlePlanner
+from planner.models.ensemble import UNCERTAINTY_TERMS, EncodedImage, Prediction
 from planner.planners.base import ThrottleTaper
 from planner.planners.learned import FRAME_STEP_S, Candidates, EnsemblePlanner, Situation
 
@@ -48,8 +48,12 @@ SIGMA_FLOOR = 1e-4  # nats: the NMPC divides by sigma^2
 T = TypeVar("T")
 
 
-def _stage(name: str, stage: object, base: type[T]) -> T:
-    """A built stage, refused (TypeError naming the config key and the contract) unless it is a `base`."""
+def _stage(name: str, stage: T, base: type[Any]) -> T:
+    """A built stage, refused (TypeError naming the config key and the contract) unless it is a `base`.
+
+    `base` is the stage's abstract base (`type[Any]`: mypy takes only a concrete class for a `type[T]`);
+    `stage` has its factory's declared type, which the check makes true.
+    """
     if not isinstance(stage, base):
         raise TypeError(
             f"planner.{name} must make a {base.__module__}.{base.__name__}, got {type(stage).__name__}"
@@ -189,7 +193,7 @@ class HybridPlanner(EnsemblePlanner):
         self.last_command = command
         return command, diagnostics
 
-    def _safe(self, reason: str, here: Situation, started: float, **extra) -> tuple[Command, dict]:
+    def _safe(self, reason: str, here: Situation, started: float, **extra: Any) -> tuple[Command, dict]:
         """Zero throttle and the last steering (a sudden straight wheel is a manoeuvre too)."""
         return Command(self.last_command.steer, 0.0), {
             "status": "safe_stop",
@@ -240,16 +244,16 @@ class HybridPlanner(EnsemblePlanner):
         ] = []  # (paths, costs) of every generation, for keep_candidates
         best: dict = {"cost": math.inf}  # what the cheapest candidate so far predicts
         last: dict = {}  # the last generation's paths and risks, for the berth and the way out
-        careful = self.caution is not None and self.caution.active
+        caution = self.caution if self.caution is not None and self.caution.active else None
 
         def steering_cost(population: np.ndarray) -> np.ndarray:
             prediction = self._predict(encoded, population, np.broadcast_to(throttle_plan, population.shape))
             mean = prediction.mean()
             risk = self.risk_model(prediction)
-            sigma = self._sigma(prediction) if careful else None
+            sigma = self._sigma(prediction) if caution is not None else None
             cost = -self.reward(mean, goal_local) + self.risk_weight * risk.obstacle.sum(-1)
-            if careful:
-                cost = cost + self.caution.steering_cost(sigma)
+            if caution is not None and sigma is not None:
+                cost = cost + caution.steering_cost(sigma)
             paths = mean["displacement"].numpy()
             i = int(np.argmin(cost))
             if cost[i] < best["cost"]:
@@ -281,8 +285,8 @@ class HybridPlanner(EnsemblePlanner):
         steering = np.clip(np.asarray(result.best, dtype=float), -1.0, 1.0)
         person = self._person_near_path(best, last)
         limits = {"caution": math.inf, "person": math.inf}
-        if careful:
-            limits["caution"] = self.caution.speed_limit(best["sigma"])
+        if caution is not None:
+            limits["caution"] = caution.speed_limit(best["sigma"])
         if self.person_memory is not None:
             self.person_memory.update(now, person)
             limits["person"] = self.person_memory.speed_limit(now)
@@ -327,14 +331,12 @@ class HybridPlanner(EnsemblePlanner):
             if asked
             else None,  # (2, L): constant throttles, mean risk
             "detour_deg": math.degrees(detour),
-            "speed_limited_by": min(limits, key=limits.get) if math.isfinite(speed_limit) else None,
+            "speed_limited_by": min(limits, key=limits.__getitem__) if math.isfinite(speed_limit) else None,
         }
-        if careful:
-            diagnostics["sigma_ratio"] = float(
-                np.max(self.caution.ratio(best["sigma"])[: self.caution.steps])
-            )
+        if caution is not None:
+            diagnostics["sigma_ratio"] = float(np.max(caution.ratio(best["sigma"])[: caution.steps]))
             # an old checkpoint without quantiles: the fallback reference, named in every tick and the summary
-            diagnostics["sigma_reference"] = "checkpoint" if self.caution.calibrated else "fallback"
+            diagnostics["sigma_reference"] = "checkpoint" if caution.calibrated else "fallback"
         if speed_plan.status != "ok":
             return self._safe(f"nmpc {speed_plan.status}", here, started, **diagnostics)
         if self.deadline_s is not None and times["time_total_s"] > self.deadline_s:
@@ -351,7 +353,7 @@ class HybridPlanner(EnsemblePlanner):
         now: float,
         best: dict,
         last: dict,
-        speed_plan,
+        speed_plan: NMPCResult,
         diagnostics: dict,
     ) -> tuple[Command, dict]:
         """The stop rule over the chosen plan, then the backup recovery; else the planned command, shaped."""
@@ -383,7 +385,7 @@ class HybridPlanner(EnsemblePlanner):
                 **diagnostics,
             }
         planned = float(self.throttle[0]) if self.throttle[0] >= THROTTLE_DEADBAND else 0.0
-        if creep and observation.speed >= self.stop_rule.creep_mps:
+        if creep and self.stop_rule is not None and observation.speed >= self.stop_rule.creep_mps:
             planned = 0.0  # a risk just under the brake's: no faster than a crawl
         throttle, status = self.shaped_throttle(planned, observation, here)
         return Command(steer, throttle), {
@@ -407,7 +409,7 @@ class HybridPlanner(EnsemblePlanner):
         safest = int(np.argmin(last["obstacle"].sum(-1)))
         return float(np.mean(last["population"][safest][:3]))
 
-    def _candidates(self, encoded, scored: list[tuple[np.ndarray, np.ndarray]]) -> Candidates:
+    def _candidates(self, encoded: EncodedImage, scored: list[tuple[np.ndarray, np.ndarray]]) -> Candidates:
         """The tick's scored generations and one more ensemble call for what the driven plan predicts."""
         prediction = self._predict(encoded, self.steering[None], self.throttle[None])
         mean = prediction.mean()
@@ -420,15 +422,16 @@ class HybridPlanner(EnsemblePlanner):
             self._sigma(prediction)[0],
         )
 
-    def _predict(self, encoded, steering: np.ndarray, throttles: np.ndarray):
+    def _predict(self, encoded: EncodedImage, steering: np.ndarray, throttles: np.ndarray) -> Prediction:
         """Ensemble prediction of (P, H) steering and throttle sequences at this planner's stride."""
         features = throttles * self.stride / self.max_stride
         actions = torch.from_numpy(np.stack([steering, features], axis=-1).astype(np.float32))
         return self.ensemble.predict_encoded(encoded, actions)
 
-    def _sigma(self, prediction) -> np.ndarray:
+    def _sigma(self, prediction: Prediction) -> np.ndarray:
         """(P, H) epistemic uncertainty: the configured MI terms summed, floored away from 0."""
-        total = sum(prediction.uncertainty(self.uncertainty).values())
+        terms = list(prediction.uncertainty(self.uncertainty).values())  # at least one (checked in __init__)
+        total = sum(terms[1:], terms[0])
         return np.maximum(total.numpy().astype(np.float64), SIGMA_FLOOR)
 
     @staticmethod

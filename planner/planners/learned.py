@@ -20,6 +20,7 @@ from offroad_types import NEUTRAL, Command, Observation
 from planner.control.stopping import CAR_STOPPING
 from planner.models.checkpoint import load_checkpoint
 from planner.planners.base import (
+    GoalPair,
     Planner,
     ThrottleTaper,
     camera_status,
@@ -72,8 +73,8 @@ class EnsemblePlanner(Planner):
     def __init__(
         self,
         checkpoint: str | Path,
-        goal,
-        goal_latlon,
+        goal: GoalPair | None,
+        goal_latlon: GoalPair | None,
         taper: ThrottleTaper | Mapping | None,
         threads: int | None,
     ) -> None:
@@ -123,7 +124,7 @@ class EnsemblePlanner(Planner):
             return NEUTRAL, {"status": "at_goal", **here.diagnostics()}
         return here
 
-    def earlier_image(self, observation: Observation):
+    def earlier_image(self, observation: Observation) -> np.ndarray | None:
         """The partner frame of a two-frame model (None for a one-frame model)."""
         if self.frames is None:
             return None

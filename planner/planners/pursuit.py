@@ -62,7 +62,8 @@ class PursuitPlanner(Planner):
 
     def reset(self) -> None:
         """Forget the stall boost."""
-        self._boost, self._last_t = 0.0, None
+        self._boost: float = 0.0
+        self._last_t: float | None = None  # the previous observation's timestamp
 
     def _stall_boost(self, observation: Observation, wanted: float) -> float:
         """Extra throttle for a car that does not move under the throttle it gets (grows while stalled)."""
