@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 T = TypeVar("T", bound="DataclassInstance")
 
 
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
     """An OmegaConf DictConfig/ListConfig as plain Python containers (resolved); other values unchanged.
 
     Without omegaconf imported no value can be one of its containers, so it is not imported here.
@@ -37,7 +37,7 @@ def settings_of(cls: type[T], value: Any, key: str) -> T:
     """
     if isinstance(value, cls):
         return value
-    value = _plain(value)
+    value = plain(value)
     if value is None:
         return cls()
     names = [f.name for f in fields(cls)]

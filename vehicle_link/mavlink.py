@@ -19,12 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from config_settings import settings_of
+from config_settings import plain, settings_of
 from offroad_types import NEUTRAL, Command, GeoOrigin, Observation
 from vehicle_link import watchdog as wd
 from vehicle_link.base import Vehicle, VehicleStatus
 from vehicle_link.camera import CameraReader
-from vehicle_link.config import plain
 from vehicle_link.connection import describe, mavutil, open_connection
 from vehicle_link.errors import ArmingError, LinkError
 from vehicle_link.firmware import FirmwareVersion, describe_firmware, expected, param_candidates

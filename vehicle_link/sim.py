@@ -9,9 +9,9 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
+from config_settings import plain
 from offroad_types import NEUTRAL, GeoOrigin, Observation
 from vehicle_link.base import Vehicle, VehicleStatus
-from vehicle_link.config import plain
 from vehicle_link.limits import CommandGate
 
 if TYPE_CHECKING:
