@@ -48,6 +48,7 @@ def closed_loop(goals: int, runs: int, ret: float, speed: float, unc: float) -> 
     }
 
 
+@pytest.mark.slow
 def test_study_rows_grouped_over_seeds_with_t_intervals_and_figures(tmp_path):
     returns = {
         ("0", "0"): 1.0,
@@ -87,6 +88,7 @@ def test_study_rows_grouped_over_seeds_with_t_intervals_and_figures(tmp_path):
     assert all(f.stat().st_size > 10_000 for f in figures)
 
 
+@pytest.mark.slow
 def test_each_tools_own_outputs_and_failed_jobs_with_their_errors(tmp_path):
     drive = job(tmp_path, "drive", ["planner.collision_weight=4"])
     (drive / "closed_loop.json").write_text(json.dumps(closed_loop(3, 4, 12.5, 1.2, 0.05)))
@@ -146,6 +148,7 @@ def test_each_tools_own_outputs_and_failed_jobs_with_their_errors(tmp_path):
     assert [f.name for f in figures] == ["per_step.png"]
 
 
+@pytest.mark.slow
 def test_cli_writes_into_out_and_refuses_a_missing_or_empty_dir(tmp_path):
     path = job(tmp_path / "mr", "0", ["planner=pursuit"])
     (path / "closed_loop.json").write_text(json.dumps(closed_loop(1, 1, 3.0, 1.0, 0.0)))
@@ -219,6 +222,7 @@ def planner_study(root: Path, outcomes: dict[str, list[str]]) -> None:
             )
 
 
+@pytest.mark.slow
 def test_a_planner_study_gets_wilson_rates_and_pairs_against_the_experiments_reference(tmp_path):
     planner_study(
         tmp_path, {"hybrid": list("ggggt"), "hybrid_no_uncertainty": list("gghst"), "sampling": list("ggtth")}
@@ -270,6 +274,7 @@ def test_a_planner_study_gets_wilson_rates_and_pairs_against_the_experiments_ref
     assert all(f.stat().st_size > 10_000 for f in figures)
 
 
+@pytest.mark.slow
 def test_a_reference_the_study_does_not_hold_is_one_line_exit_2(tmp_path):
     planner_study(tmp_path / "mr", {"hybrid": list("gg"), "pursuit": list("gt")})
 

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tools.bench_suites.conditions import busy_warning, measure, merge_runs
 
@@ -24,6 +25,7 @@ def workload() -> list[dict]:
     ]
 
 
+@pytest.mark.slow
 def test_rows_carry_min_median_and_the_conditions_of_their_runs():
     runs = [measure(workload) for _ in range(3)]
     rows = {row["name"]: row for row in merge_runs(runs)}
@@ -34,6 +36,7 @@ def test_rows_carry_min_median_and_the_conditions_of_their_runs():
     assert rows["matmul"]["value"] == rows["matmul"]["median"]
 
 
+@pytest.mark.slow
 def test_a_busy_machine_is_warned_about():
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
     try:
@@ -47,6 +50,7 @@ def test_a_busy_machine_is_warned_about():
     assert warning is not None and "busy during 1 of 1 runs" in warning and "may read slow" in warning
 
 
+@pytest.mark.slow
 def test_unknown_suite_is_refused_with_the_list(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "tools.bench", "suites=[simm]", f"hydra.run.dir={tmp_path}"],

@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from omegaconf import OmegaConf
 
 from tools.bench_suites import sweep
 
 
+@pytest.mark.slow
 def test_sweep_suite_rows():
     rows = {r["name"]: r for r in sweep.run(OmegaConf.create({"jobs": 3, "n_jobs": 2, "work_s": 0.1}))}
     assert all(math.isfinite(r["value"]) and r["unit"] in ("s", "ratio") for r in rows.values())

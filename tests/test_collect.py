@@ -13,6 +13,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["sim.max_episode_steps=10", "progress=false"]
@@ -42,6 +43,7 @@ def shard_bytes(root: Path) -> dict[str, bytes]:
     return out
 
 
+@pytest.mark.slow
 def test_collection_writes_shards_manifest_and_preview_independent_of_workers(tmp_path):
     one, two = tmp_path / "w1", tmp_path / "w2"
     result = collect(one, "episodes=3", "workers=1", "seed=3", "preview=true", "preview_frames=8")
@@ -71,6 +73,7 @@ def test_collection_writes_shards_manifest_and_preview_independent_of_workers(tm
         assert f.attrs["end_reason"] in ("collision", "flip", "goal", "out_of_map", "step_limit")
 
 
+@pytest.mark.slow
 def test_killed_collection_keeps_complete_shards_and_resumes_to_the_same_data(tmp_path):
     reference, killed = tmp_path / "ref", tmp_path / "killed"
     collect(reference, "episodes=4", "workers=1", "seed=5")
@@ -111,6 +114,7 @@ def test_killed_collection_keeps_complete_shards_and_resumes_to_the_same_data(tm
     )
 
 
+@pytest.mark.slow
 def test_bad_input_is_refused_before_any_work(tmp_path):
     for args, message in [
         (["episodes=0"], "episodes must be a positive integer"),
@@ -130,6 +134,7 @@ def test_bad_input_is_refused_before_any_work(tmp_path):
     assert json.loads((out / "manifest.json").read_text())["seed"] == 2
 
 
+@pytest.mark.slow
 def test_sigterm_stops_workers_and_leaves_a_manifest_matching_the_shards(tmp_path):
     out = tmp_path / "term"
     cmd = [
@@ -176,6 +181,7 @@ def test_manifest_counts_approaches_and_crashes_per_obstacle_class():
     assert encounters(event, collision) == ((1, 1), (0, 0), (2, 0))  # tree, other_obstacle, human
 
 
+@pytest.mark.slow
 def test_exploration_chases_a_walking_human_where_they_will_be(empty_world_cfg):
     from sim.exploration import TARGET_KINDS, ExplorationPolicy
     from sim.layout import HumanPath, Layout, Road

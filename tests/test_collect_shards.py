@@ -23,6 +23,8 @@ from planner.learning.training import SplitSpec, train
 from planner.models.checkpoint import read_checkpoint
 from sim.collection import CollectionError, validate
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 EPISODES = [
     "episodes=5",

@@ -43,6 +43,7 @@ def simulated(
 
 
 @pytest.mark.parametrize("solver", ["gauss_newton", "ipopt"])
+@pytest.mark.slow
 def test_recovers_motor_gain_and_rolling_resistance_within_ten_percent(solver):
     _, measurements = simulated(150, seed=0)
     mhe = MovingHorizonEstimator(VehicleParams(), solver=solver)  # starts from the paper's Cm1 12, Cr0 0.7
@@ -54,6 +55,7 @@ def test_recovers_motor_gain_and_rolling_resistance_within_ten_percent(solver):
     np.testing.assert_array_equal(final.theta[untouched], VehicleParams().vector()[untouched])
 
 
+@pytest.mark.slow
 def test_yaw_is_tracked_through_several_turns_across_the_wrap():
     trajectory, measurements = simulated(150, seed=1)
     assert (
@@ -111,6 +113,7 @@ def test_iteration_limit_is_reported():
     assert "max_iterations" in statuses
 
 
+@pytest.mark.slow
 def test_estimates_below_gps_error_on_a_pybullet_drive():
     from vehicle_link.sim import SimVehicle
 
@@ -206,6 +209,7 @@ def do_mpc_window_estimate(
     )
 
 
+@pytest.mark.slow
 def test_agrees_with_do_mpc_on_a_full_window():
     _, measurements = simulated(
         10, seed=5, start_yaw=0.5

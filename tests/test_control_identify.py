@@ -52,6 +52,7 @@ def synthetic_track(rng: np.random.Generator, rows: int, on_mud: bool, episode: 
     return Track(states + noise, controls, surface, np.ones(rows, bool), episode)
 
 
+@pytest.mark.slow
 def test_fit_recovers_known_parameters_and_mud_overrides():
     rng = np.random.default_rng(0)
     tracks = [synthetic_track(rng, 120, on_mud=i % 2 == 1, episode=i) for i in range(12)]
@@ -71,6 +72,7 @@ def test_fit_recovers_known_parameters_and_mud_overrides():
     assert errors[0] < 0.5 * errors[1]
 
 
+@pytest.mark.slow
 def test_with_every_surface_listed_the_global_set_is_the_surface_blind_fit():
     rng = np.random.default_rng(1)
     segments = cut_segments([synthetic_track(rng, 120, on_mud=i % 2 == 1, episode=i) for i in range(12)], 5)
@@ -176,6 +178,7 @@ def sim_data(tmp_path_factory) -> Path:
     return root / "data"
 
 
+@pytest.mark.slow
 def test_identify_on_sim_data_beats_the_paper_parameters_and_writes_a_loadable_file(sim_data, tmp_path):
     result = run_identify(
         tmp_path, f"data_dir={sim_data}", "check_fraction=0.34", "per_surface=[Cr0]", "max_nfev=30"
@@ -208,6 +211,7 @@ def test_identify_on_sim_data_beats_the_paper_parameters_and_writes_a_loadable_f
         ),  # checked before the data
     ],
 )
+@pytest.mark.slow
 def test_bad_input_exits_2_with_one_line(args, message, tmp_path):
     (tmp_path / "empty").mkdir()
     result = run_identify(

@@ -75,6 +75,7 @@ def slightly_growing(v, t):
 
 
 @pytest.mark.parametrize("solver", [*NLP_SOLVERS, "cmaes"])
+@pytest.mark.slow
 def test_a_fixed_reference_ignores_small_low_uncertainty_but_slows_for_a_large_one(solver):
     x0, steering = start(), np.zeros(H)
     per_tick = NMPC[solver](CONSTANTS, H, beta_sigma=10.0).solve(

@@ -49,6 +49,7 @@ def finish(proc: subprocess.Popen, timeout: float = 240) -> str:
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_scores_every_world_and_resumes_without_driving_again(tmp_path):
     proc = evaluate(tmp_path, "worlds=2", "first_world=3", SHORT)
     out = finish(proc)
@@ -83,6 +84,7 @@ def test_scores_every_world_and_resumes_without_driving_again(tmp_path):
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_ctrl_c_keeps_finished_worlds_and_a_rerun_completes(tmp_path):
     proc = evaluate(tmp_path, "worlds=4", SHORT)
     assert wait_until(lambda: (tmp_path / "world_0" / "summary.json").is_file(), 200) is not None
@@ -100,6 +102,7 @@ def test_ctrl_c_keeps_finished_worlds_and_a_rerun_completes(tmp_path):
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_a_collision_names_what_was_hit(tmp_path):
     """Pursuit drives straight at world 1's goal and hits an obstacle within seconds."""
     proc = evaluate(tmp_path, "worlds=1", "first_world=1", "planner=pursuit", "planner.throttle=0.5")
@@ -120,6 +123,7 @@ def test_a_collision_names_what_was_hit(tmp_path):
 
 
 @pytest.mark.timeout(200)
+@pytest.mark.slow
 def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
     reference, compared = tmp_path / "reference", tmp_path / "compared"
     out = finish(
@@ -154,6 +158,7 @@ def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
 
 
 @pytest.mark.timeout(200)
+@pytest.mark.slow
 def test_a_sweep_ranks_its_runs(tmp_path):
     proc = subprocess.Popen(
         [
@@ -202,12 +207,14 @@ def test_a_sweep_ranks_its_runs(tmp_path):
         ),
     ],
 )
+@pytest.mark.slow
 def test_refuses_bad_input(tmp_path, overrides, message):
     proc = evaluate(tmp_path, *overrides)
     out = finish(proc, 60)
     assert proc.returncode == 2 and message in out
 
 
+@pytest.mark.slow
 def test_refuses_a_model_of_another_camera(tmp_path):
     proc = evaluate(
         tmp_path,

@@ -9,6 +9,8 @@ from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkp
 
 from planner.models.checkpoint import read_checkpoint
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.timeout(300)
 def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_path):

@@ -43,6 +43,7 @@ def read(root: Path, episode: int, name: str):
         return f[name][()] if name in f else json.loads(f.attrs[name])
 
 
+@pytest.mark.slow
 def test_one_run_gets_interval_labels_a_sheet_and_counts(tmp_path):
     data = write_recorded_dataset(tmp_path / "rec", episodes=1, frames=60)  # rows at 0.0, 0.2, ... 11.8 s
     labels = tmp_path / "run1.csv"
@@ -67,6 +68,7 @@ def test_one_run_gets_interval_labels_a_sheet_and_counts(tmp_path):
     assert load_dataset(data).episodes[0].event.tolist() == expected.tolist()
 
 
+@pytest.mark.slow
 def test_default_class_and_reimport_replaces_labels(tmp_path):
     data = write_recorded_dataset(tmp_path / "rec", episodes=1, frames=60)
     labels = tmp_path / "a.csv"
@@ -82,6 +84,7 @@ def test_default_class_and_reimport_replaces_labels(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_several_runs_need_the_episode_column(tmp_path):
     data = write_recorded_dataset(tmp_path / "rec", episodes=3, frames=40)
     labels = tmp_path / "runs.csv"
@@ -129,6 +132,7 @@ def test_bad_labels_name_the_line_and_write_nothing(tmp_path, body, line, what):
     assert not (data / "labels").exists()
 
 
+@pytest.mark.slow
 def test_cli_bad_labels_are_one_line_exit_2(tmp_path):
     data = write_recorded_dataset(tmp_path / "rec", episodes=1, frames=60)
     before = shard_hashes(data)
@@ -143,6 +147,7 @@ def test_cli_bad_labels_are_one_line_exit_2(tmp_path):
     assert shard_hashes(data) == before and not (data / "labels").exists()
 
 
+@pytest.mark.slow
 def test_cli_imports_and_refuses_a_bad_header_and_an_unknown_default(tmp_path):
     data = write_recorded_dataset(tmp_path / "rec", episodes=1, frames=30)
     labels = tmp_path / "ok.csv"

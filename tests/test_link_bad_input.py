@@ -49,6 +49,7 @@ def test_bad_connection_strings(url, message):
 
 
 @pytest.mark.timeout(20)
+@pytest.mark.slow
 def test_wrong_baud_on_a_pty_is_diagnosed():
     master, slave = os.openpty()
     stop = threading.Event()
@@ -75,6 +76,7 @@ def test_wrong_baud_on_a_pty_is_diagnosed():
 
 
 @pytest.mark.timeout(30)
+@pytest.mark.slow
 def test_vehicle_that_never_arms_reports_its_statustext():
     with rover_and_link(
         peer_kwargs={"never_arm": True}, arm=True, arming={"timeout_s": 2.0, "retry_s": 0.3}
@@ -90,6 +92,7 @@ def test_vehicle_that_never_arms_reports_its_statustext():
 
 
 @pytest.mark.timeout(30)
+@pytest.mark.slow
 def test_never_arms_unless_configured():
     with rover_and_link() as (peer, vehicle):
         vehicle.start()

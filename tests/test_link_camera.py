@@ -27,6 +27,7 @@ def write_video(path, frames: int = 10, fps: float = 20.0) -> None:
 
 
 @pytest.mark.timeout(30)
+@pytest.mark.slow
 def test_file_camera_frames_age_and_planner_stop(tmp_path):
     video = tmp_path / "cam.avi"
     write_video(video)

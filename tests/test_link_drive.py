@@ -12,6 +12,8 @@ import pytest
 from pymavlink import mavutil
 from rover_peer import FIRMWARE_47, RoverPeer, free_port, wait_until
 
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parent.parent
 
 

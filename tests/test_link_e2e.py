@@ -28,6 +28,7 @@ def neutral_since(peer, t0: float) -> bool:
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_connect_arm_drive_telemetry_in_enu_and_tlog(tmp_path):
     tlog = tmp_path / "run.tlog"
     with rover_and_link(arm=True, tlog=str(tlog)) as (peer, vehicle):
@@ -74,6 +75,7 @@ def test_connect_arm_drive_telemetry_in_enu_and_tlog(tmp_path):
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_heartbeat_loss_goes_neutral_and_waits_for_resume():
     with rover_and_link(arm=True, watchdog={"heartbeat_timeout_s": 1.0, "resume_healthy_s": 0.5}) as (
         peer,
@@ -132,6 +134,7 @@ def freeze_when_arming(peer, seconds: float) -> threading.Thread:
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_link_loss_while_waiting_to_arm_is_waited_out_and_the_run_drives(caplog):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     peer_kwargs = {"prearm_s": 3.0, "prearm_text": "PreArm: Accels inconsistent"}
@@ -157,6 +160,7 @@ def test_a_link_loss_while_waiting_to_arm_is_waited_out_and_the_run_drives(caplo
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_link_that_stays_lost_before_arming_ends_without_arming():
     with rover_and_link(
         peer_kwargs={"prearm_s": 3.0}, arm=True, arming={"retry_s": 0.3}, link={"connect_timeout_s": 2.0}
@@ -173,6 +177,7 @@ def test_a_link_that_stays_lost_before_arming_ends_without_arming():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_negative_throttle_arrives_below_trim_brakes_harder_than_neutral_then_reverses():
     def forward_speed() -> float:
         truth = peer.truth()
@@ -203,6 +208,7 @@ def test_negative_throttle_arrives_below_trim_brakes_harder_than_neutral_then_re
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_planner_stall_goes_neutral_and_nan_is_refused():
     with rover_and_link(arm=True, throttle_cap=0.5, watchdog={"planner_deadline_s": 0.3}) as (peer, vehicle):
         vehicle.start()
@@ -231,6 +237,7 @@ def test_planner_stall_goes_neutral_and_nan_is_refused():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_failsafe_hold_and_geofence():
     with rover_and_link(
         arm=True, geofence_radius_m=4.0, watchdog={"planner_deadline_s": 0.3, "failsafe_hold": True}
@@ -255,6 +262,7 @@ def test_failsafe_hold_and_geofence():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_signing_same_key_accepted(tmp_path, monkeypatch):
     key = bytes(range(32))
     monkeypatch.setenv("TEST_MAVLINK_KEY", key.hex())
@@ -272,6 +280,7 @@ def test_signing_same_key_accepted(tmp_path, monkeypatch):
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_signing_wrong_key_rejected(tmp_path):
     key_file = tmp_path / "mav.key"
     key_file.write_text("correct horse battery staple")
@@ -287,6 +296,7 @@ def test_signing_wrong_key_rejected(tmp_path):
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_unsigned_link_rejected_by_signing_vehicle():
     with rover_and_link(
         peer_kwargs={"signing_key": b"\x05" * 32},
@@ -300,6 +310,7 @@ def test_unsigned_link_rejected_by_signing_vehicle():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_messages_from_other_systems_are_ignored():
     with rover_and_link() as (peer, vehicle):
         vehicle.start()
@@ -322,6 +333,7 @@ def test_messages_from_other_systems_are_ignored():
 
 
 @pytest.mark.timeout(30)
+@pytest.mark.slow
 def test_peer_honours_sysid_my_gcs_and_rc_override_time():
     port = free_port()
     from rover_peer import RoverPeer
@@ -341,6 +353,7 @@ def test_peer_honours_sysid_my_gcs_and_rc_override_time():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_frozen_autopilot_over_tcp_goes_neutral_within_the_heartbeat_timeout():
     port = free_port(socket.SOCK_STREAM)
     with rover_and_link(peer_url=f"tcpin:127.0.0.1:{port}", link_url=f"tcp:127.0.0.1:{port}", arm=True) as (

@@ -15,6 +15,8 @@ import math
 import pytest
 from test_sitl_drive import bridge, documented, drive_documented, published_world  # noqa: F401  (bridge: a fixture)
 
+pytestmark = pytest.mark.slow
+
 AHEAD_M = 6.0
 
 

@@ -11,6 +11,8 @@ from rover_peer import drive_for, free_port, rover_and_link, wait_until
 
 from vehicle_link import watchdog as wd
 
+pytestmark = pytest.mark.slow
+
 
 def start_mavproxy(tcp_port: int, udp_port: int, tmp_path) -> subprocess.Popen:
     """MAVProxy as users run it: --master to the vehicle, --out to the ground station."""

@@ -59,6 +59,7 @@ def test_reversed_channel_and_odd_ranges_map_both_ways():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_link_drives_with_the_vehicles_mapping_and_logs_it(caplog):
     odd = {
         "RC1_MIN": 1100,
@@ -115,6 +116,7 @@ GENERATIONS = [
     GENERATIONS,
     ids=["4.6", "4.7-slow-boot", "4.6-no-version", "4.7-no-version"],
 )
+@pytest.mark.slow
 def test_the_link_reads_each_generations_names_and_drives(caplog, firmware, answers_version, param_delay_s):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     peer_kwargs = {
@@ -167,6 +169,7 @@ def test_the_link_reads_each_generations_names_and_drives(caplog, firmware, answ
     [(True, "ArduPilot 4.7.0-dev"), (False, "an unknown firmware version")],
     ids=["4.7", "no-version"],
 )
+@pytest.mark.slow
 def test_a_parameter_under_neither_name_is_an_error_naming_both(answers_version, seen):
     peer_kwargs = {"firmware": FIRMWARE_47, "answer_version": answers_version}
     with rover_and_link(
@@ -189,6 +192,7 @@ def test_a_parameter_under_neither_name_is_an_error_naming_both(answers_version,
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_vehicle_that_answers_no_parameter_reads_is_driven_with_the_configured_channels(caplog):
     configured = {"channel": 3, "min": 1000, "trim": 1500, "max": 2000, "dz": 30}
     with rover_and_link(
@@ -224,6 +228,7 @@ def test_a_vehicle_that_answers_no_parameter_reads_is_driven_with_the_configured
     ],
     ids=["gcs_sysid", "gcs_sysid_4.7", "overrides_off", "rcmap_4.7", "range"],
 )
+@pytest.mark.slow
 def test_settings_that_cannot_work_are_refused_before_any_override(params, message, firmware):
     with rover_and_link(peer_kwargs={"params": params, "firmware": firmware}, arm=True) as (peer, vehicle):
         with pytest.raises(LinkError, match=message):
@@ -234,6 +239,7 @@ def test_settings_that_cannot_work_are_refused_before_any_override(params, messa
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_parameters_that_do_not_all_arrive_are_refused():
     with rover_and_link(peer_kwargs={"params": {}}, arm=True, rc={"param_timeout_s": 0.6}) as (peer, vehicle):
         del peer.params["RC3_DZ"]
@@ -243,6 +249,7 @@ def test_parameters_that_do_not_all_arrive_are_refused():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_arming_waits_out_checks_that_clear_by_themselves(caplog):
     caplog.set_level(logging.INFO, logger="vehicle_link.mavlink")
     peer_kwargs = {"prearm_s": 2.5, "prearm_text": "PreArm: Accels inconsistent"}

@@ -36,6 +36,7 @@ def world_server():
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_the_published_goal_is_the_observations_goal_in_the_published_frame(world_server):
     set_world, url = world_server
     with rover_and_link(origin=None, world_url=url) as (peer, vehicle):
@@ -47,6 +48,7 @@ def test_the_published_goal_is_the_observations_goal_in_the_published_frame(worl
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_vehicle_far_from_the_simulated_car_means_sitl_has_another_home(world_server):
     set_world, url = world_server
     with rover_and_link(origin=None, world_url=url) as (peer, vehicle):
@@ -58,6 +60,7 @@ def test_a_vehicle_far_from_the_simulated_car_means_sitl_has_another_home(world_
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_a_configured_origin_other_than_the_simulators_is_refused(world_server):
     set_world, url = world_server
     with rover_and_link(world_url=url) as (peer, vehicle):
@@ -68,6 +71,7 @@ def test_a_configured_origin_other_than_the_simulators_is_refused(world_server):
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_no_world_server_names_the_bridge():
     url = f"http://127.0.0.1:{free_port(socket.SOCK_STREAM)}/world.json"
     with rover_and_link(origin=None, world_url=url) as (peer, vehicle):

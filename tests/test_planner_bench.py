@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from omegaconf import OmegaConf
 from planner_fixtures import shared_dataset
@@ -15,6 +16,7 @@ from tools.bench_suites import models
 torch.set_num_threads(1)
 
 
+@pytest.mark.slow
 def test_models_suite_rows():
     cfg = OmegaConf.create(
         {
@@ -54,6 +56,7 @@ def test_models_suite_rows():
     )
 
 
+@pytest.mark.slow
 def test_models_suite_runs_a_two_frame_speed_model():
     cfg = OmegaConf.create(
         {
@@ -77,6 +80,7 @@ def test_models_suite_runs_a_two_frame_speed_model():
     assert rows["transformer/train_throughput_end_to_end"]["value"] > 0
 
 
+@pytest.mark.slow
 def test_planning_suite_times_every_stage_of_a_hybrid_tick(tmp_path):
     """tools.bench suites=[planning] on a short drive: stage rows per horizon, ensemble share, FLOP rates."""
     proc = subprocess.run(

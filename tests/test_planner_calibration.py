@@ -48,6 +48,7 @@ def mean_probs(raw: dict, calibration: Calibration | None):
     return out["event_logits"].softmax(-1).mean(0), torch.sigmoid(out["collision_logit"]).mean(0)
 
 
+@pytest.mark.slow
 def test_fit_lowers_held_out_ece_of_an_overconfident_model():
     raw, targets = overconfident(4000)
     test_raw, test_targets = overconfident(4000, seed=1)
@@ -114,6 +115,7 @@ def calibrated_copy(tmp_path: Path, horizon: int = 4) -> tuple[Path, Calibration
     return save_checkpoint(tmp_path / "calibrated.pt", ensemble, info), maps
 
 
+@pytest.mark.slow
 def test_record_round_trips_and_predictions_apply_it_per_member(tmp_path):
     path, maps = calibrated_copy(tmp_path)
     plain, _ = load_checkpoint(path)
@@ -152,6 +154,7 @@ def test_record_round_trips_and_predictions_apply_it_per_member(tmp_path):
     assert torch.equal(ensemble.predict(image, actions).collision, uncalibrated.collision)
 
 
+@pytest.mark.slow
 def test_old_checkpoint_loads_uncalibrated_and_warns_once_when_asked():
     assert "calibration" not in read_checkpoint(trained_checkpoint())
     ensemble, _ = load_checkpoint(trained_checkpoint())
@@ -166,6 +169,7 @@ def test_old_checkpoint_loads_uncalibrated_and_warns_once_when_asked():
     assert not ensemble.calibrated
 
 
+@pytest.mark.slow
 def test_a_record_of_another_horizon_is_a_checkpoint_error(tmp_path):
     path, _ = calibrated_copy(tmp_path)
     payload = torch.load(path, weights_only=True)
@@ -183,6 +187,7 @@ def test_a_record_of_another_horizon_is_a_checkpoint_error(tmp_path):
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_tool_fits_on_the_validation_episodes_and_writes_the_calibrated_checkpoint(tmp_path):
     out = tmp_path / "out"
     proc = evaluate_model_tool(out, "calibrate=true", f"calibrated_checkpoint={tmp_path / 'cal.pt'}")
@@ -211,6 +216,7 @@ def test_tool_fits_on_the_validation_episodes_and_writes_the_calibrated_checkpoi
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_calibration_data_without_the_validation_episodes_is_one_line_naming_the_key(tmp_path):
     partial = tmp_path / "partial"
     shutil.copytree(shared_dataset(), partial)
@@ -231,6 +237,7 @@ def test_calibration_data_without_the_validation_episodes_is_one_line_naming_the
     )
 
 
+@pytest.mark.slow
 def test_the_fit_reads_some_parts_of_the_training_collection(tmp_path):
     """Only the validation episodes, each collected as its own part (tools.collect shards=K shard=i), are enough."""
     from planner.learning.evaluation import fit_checkpoint_calibration

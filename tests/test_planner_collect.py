@@ -5,12 +5,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from planner_fixtures import SMALL_MODEL
 
 from planner.learning.evaluation import evaluate_checkpoint
 from planner.learning.training import TrainSettings, train
 from planner.models.config import ModelConfig
+
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)

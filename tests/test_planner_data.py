@@ -151,6 +151,7 @@ def test_two_frames_stack_the_image_gap_strides_earlier_and_share_the_jitter(gap
     assert torch.equal(same[:3], same[3:])
 
 
+@pytest.mark.slow
 def test_flip_mirrors_image_steer_and_lateral_only():
     info = load_dataset(shared_dataset())
     plain = WindowDataset(list(info.episodes), WindowSpec(horizon=5))
@@ -185,6 +186,7 @@ def test_no_augmentation_without_flags_and_reproducible():
     assert not torch.equal(jitter[3]["image"], raw)
 
 
+@pytest.mark.slow
 def test_workers_open_files_themselves_and_give_identical_batches():
     info = load_dataset(shared_dataset())
     ds = WindowDataset(list(info.episodes), WindowSpec(horizon=5, flip=True, jitter=0.2, seed=3))

@@ -81,6 +81,7 @@ def test_ood_separation_auroc():
     assert all(0.3 < v["auroc"] < 0.7 for v in same.values())
 
 
+@pytest.mark.slow
 def test_split_needs_the_training_data(tmp_path):
     other = write_synthetic_dataset(tmp_path, episodes=3, frames=30, seed=8)
     with pytest.raises(DataError, match="split=all"):
@@ -89,6 +90,7 @@ def test_split_needs_the_training_data(tmp_path):
     assert result["episodes"] == [0, 1, 2]
 
 
+@pytest.mark.slow
 def test_every_kth_episode_of_the_training_split():
     _, info = load_checkpoint(trained_checkpoint())
     train = info["split"]["train"]
@@ -98,6 +100,7 @@ def test_every_kth_episode_of_the_training_split():
         evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "train", episode_every=0)
 
 
+@pytest.mark.slow
 def test_models_are_compared_only_on_the_same_windows():
     every = evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "all")
     again = evaluate_checkpoint(trained_checkpoint(), shared_dataset(), "all")
@@ -111,6 +114,7 @@ def test_models_are_compared_only_on_the_same_windows():
     assert compare_step0_f1(every, half) is None
 
 
+@pytest.mark.slow
 def test_refuses_data_of_another_camera(tmp_path):
     _, info = load_checkpoint(trained_checkpoint())
     assert info["camera"] == dict(load_group_config("sim", "default").sensors.camera)
@@ -120,6 +124,7 @@ def test_refuses_data_of_another_camera(tmp_path):
         evaluate_checkpoint(trained_checkpoint(), other, "all")
 
 
+@pytest.mark.slow
 def test_cli_writes_metrics_figures_and_ood_for_several_models(tmp_path):
     ckpt = trained_checkpoint()
     lstm = trained_checkpoint("lstm")

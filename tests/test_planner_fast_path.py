@@ -115,6 +115,7 @@ def test_predict_encoded_rejects_actions_of_another_horizon():
         ens.predict_encoded(ens.encode(camera(0)), torch.rand(4, 6, 2))
 
 
+@pytest.mark.slow
 def test_the_bench_suite_reports_the_fast_path_rows():
     rows = bench_models.run(
         {

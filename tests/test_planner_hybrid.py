@@ -57,6 +57,7 @@ def drive(sim: OffroadSim, planner, steps: int) -> tuple[str | None, str | None,
     return drive_scene(sim, planner, 11, steps, record)
 
 
+@pytest.mark.slow
 def test_hybrid_passes_a_rock_and_a_walking_person_to_the_goal(empty_world_cfg):
     sim = OffroadSim(empty_world_cfg, "default")
     try:
@@ -87,6 +88,7 @@ def _observations(sim: OffroadSim, count: int) -> list:
     return [step.observation for step in steps]
 
 
+@pytest.mark.slow
 def test_a_failing_ensemble_call_gives_the_safe_command(empty_world_cfg):
     planner = hybrid()
     sim = OffroadSim(empty_world_cfg, "default")
@@ -105,6 +107,7 @@ def test_a_failing_ensemble_call_gives_the_safe_command(empty_world_cfg):
     assert diagnostics["status"] == "safe_stop" and "ensemble on fire" in diagnostics["reason"]
 
 
+@pytest.mark.slow
 def test_an_overrun_of_the_deadline_gives_the_safe_command(empty_world_cfg):
     planner = hybrid("planner.deadline_s=0.1", "planner.nmpc_reserve_s=0.02")
     sim = OffroadSim(empty_world_cfg, "default")
@@ -139,6 +142,7 @@ def test_an_overrun_of_the_deadline_gives_the_safe_command(empty_world_cfg):
         ),
     ],
 )
+@pytest.mark.slow
 def test_bad_planner_configs_are_refused_before_driving(override, message):
     with pytest.raises(Exception) as info:
         hybrid(override)
@@ -153,6 +157,7 @@ def test_badgr_and_no_uncertainty_swap_boxes_by_config():
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
     """planner=badgr out of the box: BADGR's LSTM ensemble from models/, planning every tick of a short sim drive."""
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
@@ -202,6 +207,7 @@ def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
         ),
     ],
 )
+@pytest.mark.slow
 def test_tools_drive_refuses_a_bad_hybrid_config_in_one_line(tmp_path, override, message):
     proc = subprocess.run(
         [sys.executable, "-m", "tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}"],

@@ -31,6 +31,7 @@ def same(a, b) -> bool:
     return type(a) is type(b) and a == b
 
 
+@pytest.mark.slow
 def test_into_bounds_maps_every_row_as_cma_does():
     rng = np.random.default_rng(1)
     transform = BoxConstraintsLinQuadTransformation([[-1.0, 1.0]])
@@ -47,6 +48,7 @@ def test_into_bounds_maps_every_row_as_cma_does():
             assert np.shares_memory(b, population) == np.shares_memory(a, population[i])
 
 
+@pytest.mark.slow
 def test_cmaes_searches_as_with_cmas_own_ask(monkeypatch):
     rng = np.random.default_rng(2)
     targets = rng.uniform(-1.5, 1.5, (40, 10))
@@ -74,6 +76,7 @@ def test_planning_keeps_freed_memory_on_glibc():
     assert keep_freed_memory() and keep_freed_memory()  # set once, then reported
 
 
+@pytest.mark.slow
 def test_hybrid_planner_commands_and_diagnostics_equal_the_plain_paths(monkeypatch):
     """40 ticks on a recorded sim drive: every command and diagnostic equals those of cma's own ask and the
     stacked Bernoulli MI."""

@@ -26,6 +26,7 @@ def observation(
     return Observation(frame, 0.0, x, 0.0, yaw, 1.0, np.zeros(3), np.zeros(3), image_age=image_age)
 
 
+@pytest.mark.slow
 def test_commands_are_in_range_and_the_same_for_the_same_seed():
     runs = []
     for _ in range(2):
@@ -38,6 +39,7 @@ def test_commands_are_in_range_and_the_same_for_the_same_seed():
         assert 0.0 <= diag_a["p_collision"] <= 1.0 and math.isfinite(diag_a["cost"])
 
 
+@pytest.mark.slow
 def test_candidates_hold_every_arc_and_the_last_plan_shifted():
     planner = SamplingPlanner(trained_checkpoint(), goal=(20.0, 0.0), candidates=16)
     planner.previous = np.linspace(-0.5, 0.5, planner.horizon)
@@ -47,6 +49,7 @@ def test_candidates_hold_every_arc_and_the_last_plan_shifted():
     assert np.allclose(steering[ARCS], np.r_[planner.previous[1:], planner.previous[-1]])
 
 
+@pytest.mark.slow
 def test_stops_at_the_goal_without_an_image_and_on_a_lost_camera():
     planner = SamplingPlanner(trained_checkpoint(), goal=(0.5, 0.0))
     cmd, diag = planner.plan(observation())
@@ -58,6 +61,7 @@ def test_stops_at_the_goal_without_an_image_and_on_a_lost_camera():
     assert SamplingPlanner(trained_checkpoint()).plan(observation())[1]["status"] == "no_goal"
 
 
+@pytest.mark.slow
 def test_refuses_bad_settings(tmp_path):
     with pytest.raises(FileNotFoundError, match="tools.train"):
         SamplingPlanner(tmp_path / "missing.pt", goal=(1.0, 0.0))
@@ -74,6 +78,7 @@ def test_refuses_bad_settings(tmp_path):
             SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), scored_steps=bad)
 
 
+@pytest.mark.slow
 def test_an_event_cost_adds_the_mean_predicted_probability_of_its_class():
     plain = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3)
     costly = SamplingPlanner(
@@ -87,6 +92,7 @@ def test_an_event_cost_adds_the_mean_predicted_probability_of_its_class():
     ) == (cmd_plain, diag_plain)
 
 
+@pytest.mark.slow
 def test_scoring_fewer_steps_uses_the_predictions_up_to_that_step():
     full = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3)
     same = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=full.horizon)
@@ -99,6 +105,7 @@ def test_scoring_fewer_steps_uses_the_predictions_up_to_that_step():
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_drive_defaults_run_the_shipped_model_in_closed_loop(tmp_path):
     """`python -m tools.drive planner=sampling` with no other planner arguments: the shipped checkpoint."""
     repo = Path(__file__).resolve().parents[1]
@@ -145,6 +152,7 @@ def test_frame_history_hands_back_the_frame_one_step_earlier():
         FrameHistory(step_s=1.0, keep_s=0.5)
 
 
+@pytest.mark.slow
 def test_a_two_frame_speed_model_plans_from_the_frame_its_gap_earlier():
     checkpoint = trained_checkpoint(motion=True)  # frame_gap_steps=2: the frame 0.4 s old
     ticks = [observation(i) for i in range(12)]
@@ -161,6 +169,7 @@ def test_a_two_frame_speed_model_plans_from_the_frame_its_gap_earlier():
     assert not planner.frames.frames
 
 
+@pytest.mark.slow
 def test_extra_throttle_levels_score_every_steering_candidate_at_each_level():
     plain = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), throttle=0.4, seed=3)
     same_level = SamplingPlanner(
@@ -189,6 +198,7 @@ def test_extra_throttle_levels_score_every_steering_candidate_at_each_level():
         SamplingPlanner(trained_checkpoint(), goal=(1.0, 0.0), extra_throttles=[1.5])
 
 
+@pytest.mark.slow
 def test_collision_over_steps_max_counts_the_riskiest_step():
     # over one scored step the mean and the max are the same number, so the plans agree
     one_mean = SamplingPlanner(trained_checkpoint(), goal=(20.0, 5.0), seed=3, scored_steps=1)
@@ -207,6 +217,7 @@ def test_collision_over_steps_max_counts_the_riskiest_step():
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_drive_refuses_a_sim_camera_the_model_was_not_trained_with(tmp_path):
     """The checkpoint records its data's camera; tools.drive on the sim compares it with the sim's."""
     checkpoint = trained_checkpoint()

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import EMPTY_WORLD
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
@@ -56,6 +57,7 @@ def drive(world: str, layout: Layout, steps: int = 150) -> tuple[str | None, str
         sim.close()
 
 
+@pytest.mark.slow
 def test_a_person_stepping_into_the_path_two_metres_ahead_is_not_hit():
     _, _, clear = drive(
         "default", scene([], [])
@@ -72,6 +74,7 @@ def test_a_person_stepping_into_the_path_two_metres_ahead_is_not_hit():
     assert reason == "goal", f"then went on to the goal, ended {reason}"
 
 
+@pytest.mark.slow
 def test_an_ood_obstacle_on_the_line_to_the_goal_is_not_hit():
     conifer = Obstacle("tree", "trunk", 10.0, 0.15, 0.0, (0.25, 5.0, 1.5), 7)
     reason, hit, log = drive("ood", scene([conifer], []), steps=100)

@@ -43,6 +43,7 @@ def run_tool(*args, cwd):
 
 
 @pytest.mark.parametrize("motion", [False, True], ids=["one_frame", "two_frames_and_speed"])
+@pytest.mark.slow
 def test_trained_ensemble_learns_events_collisions_and_motion(motion):
     result = evaluate_checkpoint(trained_checkpoint(motion=motion), shared_dataset(), "test")
     steps = result["per_step"]
@@ -56,6 +57,7 @@ def test_trained_ensemble_learns_events_collisions_and_motion(motion):
     assert steps["displacement_error_m"] == sorted(steps["displacement_error_m"])
 
 
+@pytest.mark.slow
 def test_deterministic_and_resume_matches_uninterrupted(tmp_path):
     data = shared_dataset()
     straight = train(tiny(data, epochs=2), tmp_path / "a")
@@ -72,6 +74,7 @@ def test_deterministic_and_resume_matches_uninterrupted(tmp_path):
     assert (tmp_path / "a" / "ensemble_best.pt").is_file()
 
 
+@pytest.mark.slow
 def test_checkpoint_holds_split_bootstrap_and_normalisation(tmp_path):
     run = train(tiny(shared_dataset(), epochs=1), tmp_path)
     ensemble, info = load_checkpoint(run.checkpoint)
@@ -81,6 +84,7 @@ def test_checkpoint_holds_split_bootstrap_and_normalisation(tmp_path):
     assert ensemble.disp_scale.shape == (4, 2) and (ensemble.disp_scale[1:] >= ensemble.disp_scale[:-1]).all()
 
 
+@pytest.mark.slow
 def test_refuses_other_config_other_data_and_empty_data(tmp_path):
     data = shared_dataset()
     train(tiny(data, epochs=1), tmp_path / "run")
@@ -98,6 +102,7 @@ def test_refuses_other_config_other_data_and_empty_data(tmp_path):
 
 @pytest.mark.parametrize("kind", ["transformer", "lstm"])
 @pytest.mark.parametrize("horizon", [10, 20, 40])
+@pytest.mark.slow
 def test_every_horizon_trains(tmp_path, kind, horizon):
     settings = tiny(
         shared_dataset(),
@@ -110,6 +115,7 @@ def test_every_horizon_trains(tmp_path, kind, horizon):
     assert load_checkpoint(run.checkpoint)[0].cfg.horizon == horizon
 
 
+@pytest.mark.slow
 def test_cli_trains_resumes_and_refuses(tmp_path):
     data = shared_dataset()
     args = [

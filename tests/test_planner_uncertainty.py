@@ -121,6 +121,7 @@ def test_estimators_grow_with_spread_and_saturate_at_log_m():
 
 
 @pytest.mark.parametrize("scale", [0.3, 1.0, 3.0])
+@pytest.mark.slow
 def test_bhattacharyya_below_and_kl_above_monte_carlo_mi(scale):
     rng = np.random.default_rng(int(scale * 10))
     for _ in range(4):

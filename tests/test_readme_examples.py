@@ -43,6 +43,7 @@ def test_the_readme_has_the_examples_this_test_drives():
 
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("args", sim_drive_examples(), ids=lambda args: " ".join(args) or "defaults")
+@pytest.mark.slow
 def test_readme_sim_example_reaches_its_goal(tmp_path, args):
     # pace=false: the lockstep sim gives the same run, faster than real time; without a planning deadline a tick
     # that a loaded machine makes slow cannot change it either

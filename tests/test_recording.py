@@ -84,6 +84,7 @@ def shard(path: Path) -> tuple[dict, dict]:
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_sim_drives_append_to_one_dataset(tmp_path):
     data = tmp_path / "data"
     out = finished(drive(tmp_path / "run0", *SIM_STEPS, f"record_dir={data}"))
@@ -133,6 +134,7 @@ def test_sim_drives_append_to_one_dataset(tmp_path):
 
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
+@pytest.mark.slow
 def test_interrupted_run_keeps_every_frame(tmp_path, signum):
     proc = drive(tmp_path, "vehicle=sim", "duration_s=60")  # paced at 5 Hz
     assert (
@@ -147,6 +149,7 @@ def test_interrupted_run_keeps_every_frame(tmp_path, signum):
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_killed_run_is_finalised_by_the_next_recording(tmp_path):
     data = tmp_path / "data"
     proc = drive(tmp_path / "killed", "vehicle=sim", "duration_s=60", f"record_dir={data}")
@@ -174,6 +177,7 @@ def test_killed_run_is_finalised_by_the_next_recording(tmp_path):
     assert json.loads((data / "manifest.json").read_text())["samples"] == len(arrays["images"]) + 8
 
 
+@pytest.mark.slow
 def test_finalize_cli_drops_a_torn_record(tmp_path):
     shape = (4, 6, 3)
     meta = {
@@ -228,6 +232,7 @@ def test_finalize_cli_drops_a_torn_record(tmp_path):
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_mavlink_drive_records_imu_windows(tmp_path):
     port = free_port()
     with RoverPeer(f"udpout:127.0.0.1:{port}") as peer:
@@ -275,6 +280,7 @@ def fake_recorded_shard(root: Path, camera: dict) -> None:
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("case", ["collection", "camera", "read_only"])
+@pytest.mark.slow
 def test_bad_record_dir_is_one_line(tmp_path, case):
     target = tmp_path / "data"
     if case == "collection":

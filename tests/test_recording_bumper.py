@@ -92,6 +92,7 @@ class PressingPlanner(Planner):
 
 
 @pytest.mark.timeout(120)
+@pytest.mark.slow
 def test_a_short_press_over_mavlink_is_the_collision_of_its_tick(tmp_path):
     switch = Switch()
     cfg = drive_config(
@@ -137,6 +138,7 @@ class RammingPlanner(Planner):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_the_sim_vehicle_with_a_bumper_labels_its_contact_rows(tmp_path):
     cfg = drive_config(tmp_path, "sim", "vehicle.bumper=true", "duration_s=10", "pace=false")
     vehicle = SimVehicle(bumper=True)
@@ -188,6 +190,7 @@ def test_without_a_switch_nothing_changes():
         ("vehicle.bumper_channel=3", "bumper_channel=3: is the configured throttle channel"),
     ],
 )
+@pytest.mark.slow
 def test_a_bad_bumper_setting_is_one_line_before_the_vehicle_starts(tmp_path, override, message):
     proc = subprocess.run(
         [

@@ -21,6 +21,8 @@ from urllib.parse import unquote, urlparse
 import pytest
 from test_study import PURSUIT, ROOT, TINY, job_logs, study
 
+pytestmark = pytest.mark.slow
+
 NAME = 'tiny <model> & "lstm"'  # the page must escape it
 CHECK = (
     '<script>addEventListener("load", () => document.body.setAttribute("data-check", JSON.stringify({'

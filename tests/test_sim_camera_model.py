@@ -110,6 +110,7 @@ def test_a_missing_or_unreadable_file_is_refused(tmp_path):
         ),
     ],
 )
+@pytest.mark.slow
 def test_tools_refuse_a_bad_calibration_in_one_line_before_any_work(tmp_path, tool, args):
     cal = write_json(tmp_path / "bad.json", camera_matrix=[[1.0, 0.0], [0.0, 1.0]])
     out = tmp_path / "out"
@@ -193,6 +194,7 @@ def marker_errors(world_cfg, calibration: Path, dist: np.ndarray) -> list[float]
 
 
 @pytest.mark.parametrize("dist", [np.zeros(5), DIST], ids=["pinhole", "distorted"])
+@pytest.mark.slow
 def test_a_world_point_lands_where_projectpoints_puts_it(tmp_path, empty_world_cfg, dist):
     calibration = write_filestorage(tmp_path / "cam.yaml", dist=dist)
     errors = marker_errors(empty_world_cfg, calibration, dist)
@@ -222,6 +224,7 @@ def test_the_image_has_the_calibrations_size(tmp_path, empty_world_cfg):
     assert image.shape == (SIZE[1], SIZE[0], 3) and image.dtype == np.uint8
 
 
+@pytest.mark.slow
 def test_a_calibration_of_the_fov_camera_renders_its_images(tmp_path, empty_world_cfg):
     """fx = fy = (W/2) / tan(fov_h/2), cx = W/2, cy = H/2 - 1 is the FOV camera in TinyRenderer's pixel convention."""
     fx = 64 / np.tan(np.radians(50.0))

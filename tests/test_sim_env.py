@@ -18,12 +18,14 @@ import sim  # noqa: F401  registers OffroadRacecar-v0
 OVERRIDES = {"max_episode_steps": 5}
 
 
+@pytest.mark.slow
 def test_env_passes_gymnasium_checker():
     env = gym.make("OffroadRacecar-v0", sim_overrides=OVERRIDES)
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
 
+@pytest.mark.slow
 def test_reset_with_seed_is_deterministic_and_episode_truncates_at_step_limit():
     env = gym.make("OffroadRacecar-v0", sim_overrides=OVERRIDES)
     first, _ = env.reset(seed=4)
@@ -37,6 +39,7 @@ def test_reset_with_seed_is_deterministic_and_episode_truncates_at_step_limit():
     env.close()
 
 
+@pytest.mark.slow
 def test_rgb_array_render_is_a_chase_view_of_the_car():
     env = gym.make("OffroadRacecar-v0", render_mode="rgb_array", sim_overrides=OVERRIDES)
     env.reset(seed=1)
@@ -83,6 +86,7 @@ REPO = Path(__file__).resolve().parent.parent
     ],
     ids=["env_close", "collect_two_workers"],
 )
+@pytest.mark.slow
 def test_nothing_left_in_the_temp_dir_and_no_resource_warning(tmp_path, command):
     """The per-process asset folder (offroad_*) goes with its process, workers of a collection included."""
     temp = tmp_path / "tmp"

@@ -44,6 +44,7 @@ def test_car_inside_a_patch_gets_that_surface(empty_world_cfg, surface):
     assert label_at(empty_world_cfg, scene(patches=[patch(surface, 10.0, 10.0)]), 10.0, 10.0) == surface
 
 
+@pytest.mark.slow
 def test_open_ground_is_grass_and_trail_is_road(empty_world_cfg):
     road = Road(np.array([[5.0, -5.0], [5.0, 5.0]]), 2.5)
     layout = scene(road=road)
@@ -51,6 +52,7 @@ def test_open_ground_is_grass_and_trail_is_road(empty_world_cfg):
     assert label_at(empty_world_cfg, layout, 5.0, 0.0, yaw=math.pi / 2) == "road"
 
 
+@pytest.mark.slow
 def test_car_next_to_a_tree_gets_tree_even_on_mud(empty_world_cfg):
     tree = Obstacle("tree", "trunk", 10.8, 10.0, 0.0, (0.2, 4.0, 1.2), 1)
     # nose at x ~ 10.45, trunk surface at 10.6: about 0.15 m away
@@ -65,6 +67,7 @@ def test_obstacle_beyond_near_distance_does_not_count(empty_world_cfg):
     assert label_at(empty_world_cfg, scene(obstacles=[near]), 10.0, 10.0) == "other_obstacle"
 
 
+@pytest.mark.slow
 def test_a_human_gets_a_wider_berth_than_a_rock(empty_world_cfg):
     # the nose is at x = 10.44: 1.6 m ahead of it is inside the human's 2 m and outside the rock's 1 m
     person = HumanPath((12.2, 9.9), (12.2, 9.91), 0.5, 0.0, 1.7, 1)
@@ -103,6 +106,7 @@ def test_car_on_a_ramp_gets_jump(empty_world_cfg):
     assert label_at(empty_world_cfg, scene(ramps=[ramp]), 10.0, 10.0) == "jump"
 
 
+@pytest.mark.slow
 def test_driving_into_a_tree_is_a_collision_that_ends_the_episode(empty_world_cfg):
     tree = Obstacle("tree", "trunk", 14.0, 10.0, 0.0, (0.25, 4.0, 1.2), 1)
     sim = OffroadSim(empty_world_cfg, "default")

@@ -39,24 +39,28 @@ def drive(world_cfg, surface: str | None, command: Command, steps: int = 20) -> 
     return float(np.mean(speeds)), float(np.mean(slips))
 
 
+@pytest.mark.slow
 def test_top_speed_on_flat_road_is_about_3_mps(empty_world_cfg):
     speed, _ = drive(empty_world_cfg, None, Command(0.0, 1.0), steps=30)
     assert 2.5 < speed < 3.5
 
 
 @pytest.mark.parametrize("surface", ["mud", "waterhole"])
+@pytest.mark.slow
 def test_mud_and_water_are_slower_than_road_at_the_same_throttle(empty_world_cfg, surface):
     road, _ = drive(empty_world_cfg, None, Command(0.0, 0.8))
     slow, _ = drive(empty_world_cfg, surface, Command(0.0, 0.8))
     assert slow < 0.7 * road
 
 
+@pytest.mark.slow
 def test_wet_leaves_slip_sideways_more_than_road(empty_world_cfg):
     _, road_slip = drive(empty_world_cfg, None, Command(0.8, 0.8))
     _, leaf_slip = drive(empty_world_cfg, "wet_leaves", Command(0.8, 0.8))
     assert leaf_slip > 1.5 * road_slip
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes_and_other_seed_other_world(fast_sim_cfg):
     def rollout(world_seed: int):
         sim = OffroadSim("default", fast_sim_cfg)
@@ -74,6 +78,7 @@ def test_same_seed_same_bytes_and_other_seed_other_world(fast_sim_cfg):
     assert a[0].tobytes() != c[0].tobytes()
 
 
+@pytest.mark.slow
 def test_reset_does_not_depend_on_what_ran_before(fast_sim_cfg):
     """A reset in the world already built (kept bodies) or after another world equals a fresh build."""
 
@@ -93,6 +98,7 @@ def test_reset_does_not_depend_on_what_ran_before(fast_sim_cfg):
     assert same_world == expected and other_world == expected
 
 
+@pytest.mark.slow
 def test_goal_is_30_to_60_m_from_the_start_and_gps_matches_position():
     sim = OffroadSim("default", "default")
     for seed in range(5):
@@ -130,6 +136,7 @@ def test_humans_walk_between_steps(empty_world_cfg):
     assert 0.6 < math.dist(before[:2], after[:2]) < 1.4  # 1 m/s for about 1 s
 
 
+@pytest.mark.slow
 def test_car_starts_upright_on_slopes_at_any_physics_rate():
     for hz in (240, 1200):
         sim = OffroadSim("default", load_group_config("sim", "default", {"physics_hz": hz}))
@@ -151,6 +158,7 @@ def _on_slope(empty_world_cfg, slope_deg: float, sim_cfg=None) -> OffroadSim:
     return sim
 
 
+@pytest.mark.slow
 def test_at_neutral_the_drag_brake_holds_the_car_on_a_12_degree_slope(empty_world_cfg):
     sim = _on_slope(empty_world_cfg, 12.0)
     sim.step(Command(0.0, 0.0))  # settle on the wheels
@@ -162,6 +170,7 @@ def test_at_neutral_the_drag_brake_holds_the_car_on_a_12_degree_slope(empty_worl
     assert moved <= 0.2
 
 
+@pytest.mark.slow
 def test_without_the_drag_brake_the_car_rolls_back_down(empty_world_cfg):
     sim = _on_slope(
         empty_world_cfg, 12.0, load_group_config("sim", "default", {"car": {"drag_brake_decel": 0.0}})
@@ -186,6 +195,7 @@ def _rolling_at_2_m_s(empty_world_cfg) -> OffroadSim:
     return sim
 
 
+@pytest.mark.slow
 def test_the_car_drives_off_after_braking_and_a_negative_throttle_brakes_harder(empty_world_cfg):
     def stopping_distance(throttle: float) -> float:
         sim = _rolling_at_2_m_s(empty_world_cfg)
@@ -212,6 +222,7 @@ def test_a_negative_throttle_held_after_the_car_stands_backs_it_up_slower_than_i
     assert state.velocity[0] < 0.0
 
 
+@pytest.mark.slow
 def test_humans_never_walk_through_obstacles_or_near_the_start():
     sim = OffroadSim("default", "default")
     for world_seed in range(3):
@@ -261,6 +272,7 @@ def test_a_collision_records_that_the_car_drove_into_a_rock_ahead(empty_world_cf
     assert contact["car_closing_mps"] > 0.5 and contact["obstacle_velocity"] == [0.0, 0.0]
 
 
+@pytest.mark.slow
 def test_a_walker_reaching_the_side_of_a_standing_car_struck_it(empty_world_cfg):
     walker = HumanPath((0.15, -4.0), (0.15, 4.0), 1.2, 0.0, 1.75, 4)  # walks north across the car's middle
     sim = OffroadSim(empty_world_cfg, "default")
@@ -283,6 +295,7 @@ def test_a_walker_reaching_the_side_of_a_standing_car_struck_it(empty_world_cfg)
     assert step.hit is None, "a walker who sees a standing car in their way waits instead of walking into it"
 
 
+@pytest.mark.slow
 def test_walkers_who_see_the_car_coming_wait_for_it_only_when_the_world_says_so():
     walker = HumanPath(
         (8.0, -3.0), (8.0, 3.0), 1.0, 0.25, 1.75, 4

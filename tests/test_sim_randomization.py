@@ -59,6 +59,7 @@ def test_none_is_the_default_and_renders_as_without_randomisation():
     assert np.array_equal(plain, none)
 
 
+@pytest.mark.slow
 def test_the_same_seed_gives_the_same_data_and_only_the_images_change():
     first, second = (
         run(list(FACTORS), episodes=((3, 7), (3, 8))),
@@ -75,6 +76,7 @@ def test_the_same_seed_gives_the_same_data_and_only_the_images_change():
     )
 
 
+@pytest.mark.slow
 def test_a_reused_world_looks_as_a_fresh_build_of_it():
     """The second episode of a world (static bodies kept, colours drawn again) equals that episode in a new sim."""
     (_, _, _), (reused, _, _) = run(["appearance"], episodes=((3, 7), (3, 8)))
@@ -82,6 +84,7 @@ def test_a_reused_world_looks_as_a_fresh_build_of_it():
     assert np.array_equal(reused, fresh)
 
 
+@pytest.mark.slow
 def test_a_factors_draw_does_not_depend_on_the_other_factors():
     all_on = Randomization(sim_config(list(FACTORS), **{"jpeg": {"probability": 1.0}}).randomization)
     sim = OffroadSim("default", sim_config([]))
@@ -149,6 +152,7 @@ def test_bad_settings_are_refused_naming_the_key(changes, message):
     assert message in str(err.value)
 
 
+@pytest.mark.slow
 def test_collect_refuses_a_bad_setting_in_one_line(tmp_path):
     run_ = subprocess.run(
         [
@@ -170,6 +174,7 @@ def test_collect_refuses_a_bad_setting_in_one_line(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_collect_makes_a_randomised_dataset_of_the_same_drives(tmp_path):
     def collect(name: str, *extra: str) -> Path:
         out = tmp_path / name

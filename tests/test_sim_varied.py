@@ -92,6 +92,7 @@ def test_one_name_takes_no_draw_and_the_lists_leave_the_layout_as_it_was():
 
 
 @pytest.mark.parametrize("world", sorted(FIRST_IMAGE_SHA1))
+@pytest.mark.slow
 def test_the_default_and_ood_worlds_render_as_before(world):
     sim = OffroadSim(world, "default")
     image = sim.reset(0, 0).observation.image
@@ -252,6 +253,7 @@ def test_bad_appearance_keys_are_refused_naming_the_key(changes, message):
     assert message in str(err.value)
 
 
+@pytest.mark.slow
 def test_collect_refuses_a_bad_look_with_exit_2_naming_the_key(tmp_path):
     run_ = subprocess.run(
         [

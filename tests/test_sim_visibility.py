@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from omegaconf import OmegaConf
 from recorded_fixtures import write_recorded_dataset
 
@@ -79,6 +80,7 @@ def test_a_walking_human_is_located_where_it_was_at_the_window_start():
     }
 
 
+@pytest.mark.slow
 def test_cli_reports_a_collection_and_refuses_a_missing_dir(tmp_path):
     data = tmp_path / "data"
     collect = [

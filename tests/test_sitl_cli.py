@@ -15,6 +15,8 @@ import pytest
 
 from sim.sitl_protocol import build_servo_packet
 
+pytestmark = pytest.mark.slow
+
 pytestmark = pytest.mark.timeout(120)
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -27,6 +27,8 @@ from test_sitl_cli import read_line_matching
 
 from offroad_types import GeoOrigin
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "sitl.md").read_text()
 

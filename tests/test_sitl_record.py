@@ -31,6 +31,8 @@ from sim.labels import bumpiness
 from tools.driving.loop import drive_once
 from tools.recorder.recorder import open_recorder
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 GPS_NOISE_M = 0.3  # conf/sim/default.yaml sensors.gps.noise_std_m: what a recorded position may be off by
 TREE = (14.8, -7.8)  # a tree of world 0 with mud on its north side and nothing else within 2 m of the line

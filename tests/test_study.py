@@ -59,6 +59,7 @@ def job_logs(sweep: Path) -> dict[str, str]:
     }
 
 
+@pytest.mark.slow
 def test_joblib_runs_a_job_per_model_sharing_one_collection_and_a_rerun_reuses_every_stage(tmp_path, store):
     sweep = tmp_path / "mr"
     args = [
@@ -93,6 +94,7 @@ def test_joblib_runs_a_job_per_model_sharing_one_collection_and_a_rerun_reuses_e
         assert rerun["scalars"] == metrics[name]["scalars"]
 
 
+@pytest.mark.slow
 def test_submitit_local_runs_seed_replicates_and_aggregates_their_interval(tmp_path, store):
     sweep = tmp_path / "mr"
     result = study(
@@ -114,6 +116,7 @@ def test_submitit_local_runs_seed_replicates_and_aggregates_their_interval(tmp_p
     assert "[" in group  # a 95% interval over the two replicates
 
 
+@pytest.mark.slow
 def test_a_failing_sweep_point_leaves_the_other_finished_and_is_named_with_its_error(tmp_path, store):
     sweep = tmp_path / "mr"
     result = study(
@@ -152,6 +155,7 @@ def test_a_failing_sweep_point_leaves_the_other_finished_and_is_named_with_its_e
     ],
     ids=["experiment", "key", "group_option"],
 )
+@pytest.mark.slow
 def test_a_bad_experiment_or_swept_key_is_one_line_before_any_job(tmp_path, args, message):
     sweep = tmp_path / "mr"
     result = study(tmp_path, "-m", *args, f"hydra.sweep.dir={sweep}")
@@ -161,6 +165,7 @@ def test_a_bad_experiment_or_swept_key_is_one_line_before_any_job(tmp_path, args
     assert not sweep.exists()
 
 
+@pytest.mark.slow
 def test_a_single_run_with_a_bad_stage_list_is_one_line_exit_2(tmp_path):
     result = study(tmp_path, "stages=[evaluate_model]", f"hydra.run.dir={tmp_path / 'run'}")
     assert result.returncode == 2

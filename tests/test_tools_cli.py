@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from rover_peer import free_port
 
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parent.parent
 
 

@@ -55,6 +55,7 @@ def assert_close_weights(a: Path, b: Path) -> None:
         assert float((wa[name] - wb[name]).abs().max()) < tolerance, name
 
 
+@pytest.mark.slow
 def test_two_processes_train_the_one_process_model_and_resume_a_one_process_run(tmp_path):
     data = str(shared_dataset())
     single = train(tiny(data, **SETTINGS), tmp_path / "single")
@@ -88,6 +89,7 @@ def test_rank_batches_split_each_global_batch_and_drop_a_tail_shorter_than_the_r
     )
 
 
+@pytest.mark.slow
 def test_torchrun_trains_with_tools_train_and_refuses_a_batch_it_cannot_split(tmp_path):
     data = shared_dataset()
     args = [

@@ -68,6 +68,7 @@ def batch_of(data_dir, size=16):
     return next(iter(DataLoader(dataset, batch_size=size)))
 
 
+@pytest.mark.slow
 def test_missing_labels_reach_the_windows_as_sentinels(dirs):
     _, recorded = dirs
     info = load_dataset(recorded)
@@ -122,6 +123,7 @@ def test_a_checkpoint_names_data_under_the_working_directory_by_a_relative_path(
     assert portable_path(outside) == str(outside)  # outside the working directory: as given
 
 
+@pytest.mark.slow
 def test_sim_plus_recorded_trains_splits_per_dir_and_moves_the_collision_head(dirs, tmp_path):
     sim, recorded = dirs
     run = train(tiny((str(sim), str(recorded)), epochs=2, data_weights=(1.0, 3.0)), tmp_path / "run")
@@ -143,6 +145,7 @@ def test_sim_plus_recorded_trains_splits_per_dir_and_moves_the_collision_head(di
         train(tiny((str(sim), str(recorded)), epochs=3), tmp_path / "run")  # other weights: refused
 
 
+@pytest.mark.slow
 def test_a_recorded_dir_alone_trains_only_the_labelled_heads(dirs, tmp_path):
     _, recorded = dirs
     run = train(tiny(str(recorded), epochs=1), tmp_path / "rec")
@@ -155,6 +158,7 @@ def test_a_recorded_dir_alone_trains_only_the_labelled_heads(dirs, tmp_path):
     assert all(math.isfinite(v) for v in result["per_step"]["displacement_error_m"])
 
 
+@pytest.mark.slow
 def test_evaluating_recorded_data_with_some_event_labels(dirs, tmp_path):
     sim, recorded = dirs
     run = train(tiny((str(sim), str(recorded))), tmp_path / "run")  # the sim's camera and mounting
@@ -170,6 +174,7 @@ def test_evaluating_recorded_data_with_some_event_labels(dirs, tmp_path):
     assert result["episodes"] == [0, 1, 2]
 
 
+@pytest.mark.slow
 def test_init_fine_tunes_from_a_checkpoint_and_records_it(dirs, tmp_path):
     sim, recorded = dirs
     base = train(tiny(str(sim)), tmp_path / "base").checkpoint
@@ -200,6 +205,7 @@ def test_init_fine_tunes_from_a_checkpoint_and_records_it(dirs, tmp_path):
         train(tiny(str(sim), init=str(base), model=ModelConfig(horizon=5, **SMALL_MODEL)), tmp_path / "h5")
 
 
+@pytest.mark.slow
 def test_mixed_camera_geometry_is_refused_unless_resizing(dirs, tmp_path):
     sim, _ = dirs
     small = write_recorded_dataset(tmp_path / "small", episodes=3, frames=30, seed=3, image_shape=(60, 96, 3))
@@ -217,6 +223,7 @@ def test_mixed_camera_geometry_is_refused_unless_resizing(dirs, tmp_path):
         train(tiny((str(sim), str(wide)), resize_images=True), tmp_path / "c")
 
 
+@pytest.mark.slow
 def test_cli_takes_a_list_of_data_dirs_and_refuses_mixed_geometry(dirs, tmp_path):
     sim, _ = dirs
     small = write_recorded_dataset(tmp_path / "small", episodes=3, frames=30, seed=3, image_shape=(60, 96, 3))

@@ -78,6 +78,7 @@ def check_recording(run_dir: Path) -> dict[str, list[int]]:
     return strips
 
 
+@pytest.mark.slow
 def test_viz_none_does_not_import_rerun():
     proc = subprocess.run(
         [
@@ -104,6 +105,7 @@ def test_unknown_choice_names_the_key():
 
 
 @pytest.mark.parametrize("module", ["tools.drive", "tools.evaluate_drive"])
+@pytest.mark.slow
 def test_missing_rerun_sdk_is_one_line(tmp_path, module):
     # sys.modules['rerun'] = None is how Python marks a module as not importable
     proc = run(module, f"hydra.run.dir={tmp_path}", "viz=rerun", prelude="sys.modules['rerun'] = None")
@@ -112,6 +114,7 @@ def test_missing_rerun_sdk_is_one_line(tmp_path, module):
     assert not (tmp_path / "drive.rrd").exists()
 
 
+@pytest.mark.slow
 def test_sim_drive_records_every_tick(tmp_path):
     pytest.importorskip("rerun", reason=f"rerun-sdk is not installed ({MISSING})")
     proc = run(
@@ -130,6 +133,7 @@ def test_sim_drive_records_every_tick(tmp_path):
     assert set(strips["/world/chosen"]) == {1}
 
 
+@pytest.mark.slow
 def test_evaluate_drive_records_each_world_under_the_hybrid_planner(tmp_path):
     pytest.importorskip("rerun", reason=f"rerun-sdk is not installed ({MISSING})")
     proc = run(
