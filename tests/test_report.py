@@ -13,6 +13,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import tempfile
 from html import unescape
 from html.parser import HTMLParser
 from pathlib import Path
@@ -243,6 +244,9 @@ def test_headless_chromium_draws_every_figure_resolves_every_link_and_fits_1280_
     out, html = page
     check = out.parent / "check.html"  # beside the page, so it resolves everything as the page does
     check.write_text(html.replace("</body>", CHECK + "</body>"))
+    # Chromium's SingletonSocket goes in TMPDIR, and a unix socket's path holds at most 107 bytes: tmp_path,
+    # under pytest-xdist one folder deeper, can be too long for it, so its temporary files go in a short folder
+    short = tempfile.TemporaryDirectory(prefix="chromium_")
     try:
         result = subprocess.run(
             [
@@ -258,10 +262,11 @@ def test_headless_chromium_draws_every_figure_resolves_every_link_and_fits_1280_
             capture_output=True,
             text=True,
             timeout=120,
-            env=scratch_env(tmp_path),
+            env={**scratch_env(tmp_path), "TMPDIR": short.name},
         )
     finally:
         check.unlink()
+        short.cleanup()
     assert result.returncode == 0, result.stderr[-2000:]
     marker = 'data-check="'
     found = json.loads(unescape(result.stdout.split(marker, 1)[1].split('"', 1)[0]))
