@@ -19,6 +19,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from planner_fixtures import SHARED_ENV  # noqa: E402
 
+from planner.learning.training import use_private_inductor_cache  # noqa: E402
 from sim.config import load_group_config  # noqa: E402
 
 EMPTY_WORLD = {
@@ -59,6 +60,7 @@ def pytest_configure(config):
     folder per run, made here by the process that runs the session (with xdist: the controller, before it starts
     the workers, which inherit its environment) and removed when that process ends the run."""
     atexit.register(_remove_empty_tmp_root)
+    use_private_inductor_cache()  # a test that builds a torch optimizer would leave /tmp/torchinductor_<user>
     if SHARED_ENV not in os.environ:
         shared = tempfile.mkdtemp(prefix="offroad_tests_")
         os.environ[SHARED_ENV] = shared
