@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import cma
 import numpy as np
@@ -44,34 +45,12 @@ class CMAESNMPC(ThrottleNMPC):
         self,
         constants: VehicleParams,
         horizon: int,
-        dt: float = 0.2,
-        beta_sigma: float = 10.0,
-        beta_v: float = 1.0,
-        v_max: float = 3.0,
-        risk_weight: float = 0.0,
-        throttle_levels: tuple[float, ...] | list[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-        risk_limit: float | None = None,
-        constraint_penalty: float = 1000.0,
         cma: CMASettings | Mapping | None = None,
-        seed: int = 0,
-        sigma_ref: float | None = None,
+        **objective: Any,
     ) -> None:
         """Check the configuration (ValueError naming the key): `cma` (`CMASettings`) drives the
-        search; the rest is `ThrottleNMPC`'s."""
-        super().__init__(
-            constants,
-            horizon,
-            dt,
-            beta_sigma,
-            beta_v,
-            v_max,
-            risk_weight,
-            throttle_levels,
-            risk_limit,
-            constraint_penalty,
-            seed,
-            sigma_ref,
-        )
+        search; `objective` is `ThrottleNMPC`'s keywords."""
+        super().__init__(constants, horizon, **objective)
         cma = settings_of(CMASettings, cma, "nmpc cma")
         _positive("cma.sigma0", cma.sigma0)
         _require(

@@ -13,6 +13,7 @@ import math
 from abc import abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi
 import numpy as np
@@ -184,38 +185,16 @@ class SurrogateNMPC(ThrottleNMPC):
         self,
         constants: VehicleParams,
         horizon: int,
-        dt: float = 0.2,
-        beta_sigma: float = 10.0,
-        beta_v: float = 1.0,
-        v_max: float = 3.0,
-        risk_weight: float = 0.0,
-        throttle_levels: tuple[float, ...] | list[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-        risk_limit: float | None = None,
-        constraint_penalty: float = 1000.0,
         ridge: float = 1e-3,
         nlp: NLPSettings | Mapping | None = None,
-        seed: int = 0,
-        sigma_ref: float | None = None,
+        **objective: Any,
     ) -> None:
         """Check the configuration (ValueError naming the key) and build the NLP.
 
-        `ridge` regularises the surrogate fits, `nlp` (`NLPSettings`) the casadi solve; the rest
-        is `ThrottleNMPC`'s.
+        `ridge` regularises the surrogate fits, `nlp` (`NLPSettings`) the casadi solve;
+        `objective` is `ThrottleNMPC`'s keywords.
         """
-        super().__init__(
-            constants,
-            horizon,
-            dt,
-            beta_sigma,
-            beta_v,
-            v_max,
-            risk_weight,
-            throttle_levels,
-            risk_limit,
-            constraint_penalty,
-            seed,
-            sigma_ref,
-        )
+        super().__init__(constants, horizon, **objective)
         nlp = settings_of(NLPSettings, nlp, "nmpc nlp")
         for key, value in (("nlp.tol", nlp.tol), ("ridge", ridge)):
             _positive(key, value)
@@ -229,11 +208,11 @@ class SurrogateNMPC(ThrottleNMPC):
             self.beta_v,
             self.v_max,
             self.risk_weight,
-            risk_limit,
+            self.risk_limit,
             self.constraint_penalty,
             self.plugin,
             {**self.options(int(nlp.max_iter), float(nlp.tol)), **_plain(nlp.options or {})},
-            sigma_ref is not None,
+            self.sigma_ref is not None,
         )
         self._candidate_speeds = self._nlp.speeds.map(len(self.levels) + 2)
         self.reset()
