@@ -1,14 +1,6 @@
 """`python -m tools.drive vehicle=... planner=... goal=[x,y] duration_s=...`: run the control loop on any vehicle.
 
-Every tick: observe, plan, command, and log observation, command and planner diagnostics as
-JSON lines in Hydra's output dir (the MAVLink vehicle writes its .tlog beside it; video=true adds
-drive.mp4, every tick's camera frame with the planned paths and the command drawn on it). Ctrl-C,
-SIGTERM, errors, the time limit and the goal all end in vehicle.stop() and close(). On the sim
-vehicle the time limit and the printed `t` are simulated time (lockstep: pace=false runs faster
-than real time); on a real or SITL vehicle they are wall-clock time. Once the
-loop runs, the first Ctrl-C or SIGTERM only sets a flag that the loop checks every tick,
-so the signal never lands in the middle of a MAVLink exchange; a second one (or one during
-start-up) interrupts at once.
+What a tick does, what is logged (drive.jsonl; video=true adds drive.mp4) and how a run ends: tools/driving/loop.py.
 """
 
 from __future__ import annotations

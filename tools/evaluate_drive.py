@@ -1,14 +1,6 @@
 """`python -m tools.evaluate_drive worlds=N first_world=S [planner=...] [checkpoint=FILE]`: closed-loop sim evaluation.
 
-Drives the sim car once per world seed with the configured planner (tools.drive's loop, in
-lockstep, flat out), each run in its own `world_<seed>/` folder, then writes
-closed_loop.json (a score per world and the totals; per collision who ran into whom and the
-riskiest prediction of the 2 s before it; warnings not acted on; recoveries), closed_loop.md,
-trajectories.png and speed_sigma.png (speed over every tick against the plan's uncertainty) into
-Hydra's output dir. `compare_to=DIR/closed_loop.json` pairs the worlds with another evaluation of
-them (McNemar's exact test on goals and collisions, a paired bootstrap of the return). Worlds
-already driven there are kept, so an interrupted evaluation resumes when rerun with the same
-hydra.run.dir; a rerun with other driving settings (planner, vehicle, checkpoint, ...) is refused there.
+What it drives, writes and resumes: tools/driving/evaluation.py.
 """
 
 from __future__ import annotations

@@ -1,12 +1,6 @@
 """`python -m tools.label data_dir=DIR labels=FILE [default_class=NAME]`: import time-interval event labels.
 
-FILE is a CSV `start,end,class` (seconds since the run start; a 4th column `episode` names the
-run when DIR holds several). Each run the file names gets new event labels (rows outside every
-interval: -1, no label, or `default_class`), its `labels` attribute says `event: imported:<FILE
-name>`, and a contact sheet `DIR/labels/episode_NNNNNN.png` shows frames along the run captioned
-with time and label. Everything is checked before anything is written; each shard is rewritten
-as a copy and renamed over the old one, then the manifest is rebuilt from the shards as the
-recorder does (see docs/dataset.md).
+What the import does and checks: tools/recorder/labelling.py.
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@
 vehicle built from the config, and every check before the car moves.
 
 Every tick: observe, plan, command, and log observation, command and planner diagnostics as
-JSON lines in Hydra's output dir (the MAVLink vehicle writes its .tlog beside it). Ctrl-C,
+JSON lines in Hydra's output dir (the MAVLink vehicle writes its .tlog beside it; video=true adds
+drive.mp4, every tick's camera frame with the planned paths and the command drawn on it). Ctrl-C,
 SIGTERM, errors, the time limit and the goal all end in vehicle.stop() and close(). On the sim
 vehicle the time limit and the printed `t` are simulated time (lockstep: pace=false runs faster
 than real time); on a real or SITL vehicle they are wall-clock time. Once the
