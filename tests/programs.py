@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
+import os
+import runpy
+import signal
+import subprocess
 import sys
 import sysconfig
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
+
+import torch
 
 
 def script(name: str) -> str:
@@ -13,3 +24,78 @@ def script(name: str) -> str:
         if (folder / name).is_file():
             return str(folder / name)
     raise FileNotFoundError(f"{name} is not installed beside {sys.executable} (pip install -e '.[dev]')")
+
+
+def run_tool(
+    module: str, *args: str, cwd: str | Path, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """`python -m <module> <args>` run inside this process, answered as subprocess.run(capture_output=True,
+    text=True) would answer: exit code, stdout, stderr.
+
+    For the tools' refusals, which exit before any work: a subprocess pays 2-3 s of imports each
+    time, this pays them once per worker. What a run changes in the process is put back: argv, cwd,
+    `env`, signal handlers, the root logger, torch's thread count. Warnings print to the captured
+    stderr as they would in a fresh interpreter, not into pytest's record.
+    """
+    stdout, stderr = io.StringIO(), io.StringIO()
+    saved_argv, saved_cwd = sys.argv, os.getcwd()
+    saved_signals = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    root = logging.getLogger()
+    saved_logging = (root.handlers[:], root.level)
+    saved_threads = torch.get_num_threads()
+    sys.argv = [module, *args]
+    os.chdir(cwd)
+    try:
+        with (
+            environ_with(env or {}),
+            contextlib.redirect_stdout(stdout),
+            contextlib.redirect_stderr(stderr),
+            warnings.catch_warnings(),
+        ):
+            warnings.simplefilter("default")
+            warnings.showwarning = _print_warning
+            code = _exit_code(module)
+    finally:
+        sys.argv = saved_argv
+        os.chdir(saved_cwd)
+        for sig, handler in saved_signals.items():
+            signal.signal(sig, handler)
+        for handler in root.handlers:
+            if handler not in saved_logging[0]:
+                handler.close()
+        root.handlers[:], root.level = saved_logging
+        torch.set_num_threads(saved_threads)
+    return subprocess.CompletedProcess(
+        [sys.executable, "-m", module, *args], code, stdout.getvalue(), stderr.getvalue()
+    )
+
+
+def _exit_code(module: str) -> int:
+    """The exit code `python -m <module>` ends with, run as `__main__` (so Hydra finds its config beside the file)."""
+    try:
+        runpy.run_module(module, run_name="__main__")
+    except SystemExit as exit_:
+        if exit_.code is None or isinstance(exit_.code, int):
+            return exit_.code or 0
+        print(exit_.code, file=sys.stderr)
+        return 1
+    return 0
+
+
+def _print_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
+@contextlib.contextmanager
+def environ_with(values: dict[str, str]) -> Iterator[None]:
+    """os.environ with `values` set, restored after."""
+    saved = {key: os.environ.get(key) for key in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
