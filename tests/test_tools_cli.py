@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import programs
 import pytest
 from rover_peer import free_port
 
@@ -16,14 +17,9 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parent.parent
 
 
-def run_tool(tool: str, *overrides: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", f"tools.{tool}", *overrides],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+def run_tool(tool: str, *overrides: str) -> subprocess.CompletedProcess:
+    """`python -m tools.<tool> <overrides>` from the repo, inside this process (tests/programs.py)."""
+    return programs.run_tool(f"tools.{tool}", *overrides, cwd=REPO)
 
 
 def assert_refused(proc: subprocess.CompletedProcess, tool: str, *fragments: str) -> None:
@@ -92,7 +88,21 @@ def test_output_dir_that_is_a_file_is_refused(tmp_path, tool):
 def test_collect_out_dir_that_is_a_file_is_refused(tmp_path):
     file = tmp_path / "taken"
     file.write_text("a file")
-    proc = run_tool("collect", f"out_dir={file / 'data'}", "episodes=1", f"hydra.run.dir={tmp_path / 'run'}")
+    # a real `python -m` process, so the entry point's own exit path is covered too
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.collect",
+            f"out_dir={file / 'data'}",
+            "episodes=1",
+            f"hydra.run.dir={tmp_path / 'run'}",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert_refused(proc, "collect", f"out_dir={file / 'data'} is inside {file}, which is a file")
 
 
