@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -13,6 +11,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from planner_fixtures import drive_scene
+from programs import run_tool
 
 from offroad_types import Command
 from sim.layout import HumanPath, Layout, Obstacle, Road
@@ -163,22 +162,15 @@ def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         planner = instantiate(compose("drive", ["planner=badgr"]).planner)
     assert planner.ensemble.cfg.kind == "lstm" and planner.horizon == 10 and planner.ensemble.size == 5
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tools.drive",
-            "planner=badgr",
-            "pace=false",
-            "print_every_s=0",
-            "deadline_s=null",  # lockstep: a loaded machine must not turn ticks into safe stops
-            "vehicle.sim_overrides={max_episode_steps: 10}",
-            f"hydra.run.dir={tmp_path}",
-        ],
+    proc = run_tool(
+        "tools.drive",
+        "planner=badgr",
+        "pace=false",
+        "print_every_s=0",
+        "deadline_s=null",  # lockstep: a loaded machine must not turn ticks into safe stops
+        "vehicle.sim_overrides={max_episode_steps: 10}",
+        f"hydra.run.dir={tmp_path}",
         cwd=CONF.parent,
-        capture_output=True,
-        text=True,
-        timeout=100,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = [json.loads(line) for line in (tmp_path / "drive.jsonl").read_text().splitlines()]
@@ -209,18 +201,8 @@ def test_badgr_drives_the_shipped_lstm_on_its_defaults(tmp_path):
 )
 @pytest.mark.slow
 def test_tools_drive_refuses_a_bad_hybrid_config_in_one_line(tmp_path, override, message):
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=CONF.parent,
-    )
+    proc = run_tool("tools.drive", "planner=hybrid", override, f"hydra.run.dir={tmp_path}", cwd=CONF.parent)
     assert proc.returncode == 2, proc.stderr[-1500:]
-    errors = [
-        line
-        for line in proc.stderr.splitlines()
-        if line.strip() and not line.startswith("pybullet build time")
-    ]
+    errors = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(errors) == 1 and message in errors[0], errors  # one line, no traceback
     assert not (tmp_path / "drive.jsonl").exists()  # refused before the car moved
