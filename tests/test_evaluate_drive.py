@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from planner_fixtures import trained_checkpoint
+from programs import run_tool
 from rover_peer import wait_until
 
 from sim.config import load_group_config
@@ -25,8 +26,8 @@ REPO = Path(__file__).resolve().parent.parent
 SHORT = "vehicle.sim_overrides={max_episode_steps: 12}"  # 12 ticks = 2.4 s of sim time per world
 
 
-def evaluate(out_dir: Path, *overrides: str) -> subprocess.Popen:
-    """Start tools.evaluate_drive with its defaults (sampling planner, shipped checkpoint) into out_dir."""
+def start(out_dir: Path, *overrides: str) -> subprocess.Popen:
+    """Start tools.evaluate_drive (sampling planner, shipped checkpoint by default) into out_dir, as a process."""
     return subprocess.Popen(
         [
             sys.executable,
@@ -48,12 +49,19 @@ def finish(proc: subprocess.Popen, timeout: float = 240) -> str:
     return out
 
 
+def evaluate(out_dir: Path, *overrides: str) -> tuple[int, str]:
+    """Run tools.evaluate_drive as `start` does, inside this process: its exit code and stdout + stderr."""
+    proc = run_tool(
+        "tools.evaluate_drive", f"hydra.run.dir={out_dir}", "progress=false", *overrides, cwd=REPO
+    )
+    return proc.returncode, proc.stdout + proc.stderr
+
+
 @pytest.mark.timeout(300)
 @pytest.mark.slow
 def test_scores_every_world_and_resumes_without_driving_again(tmp_path):
-    proc = evaluate(tmp_path, "worlds=2", "first_world=3", SHORT)
-    out = finish(proc)
-    assert proc.returncode == 0, out
+    code, out = evaluate(tmp_path, "worlds=2", "first_world=3", SHORT)
+    assert code == 0, out
     result = json.loads((tmp_path / "closed_loop.json").read_text())
     assert set(result["worlds"]) == {"3", "4"} and result["totals"]["runs"] == 2
     assert result["checkpoint"] == "models/transformer_h10.pt"  # the sampling planner's model
@@ -71,22 +79,20 @@ def test_scores_every_world_and_resumes_without_driving_again(tmp_path):
     assert "| 3 |" in (tmp_path / "closed_loop.md").read_text()
     first_log = (tmp_path / "world_3" / "drive.jsonl").read_bytes()
 
-    proc = evaluate(tmp_path, "worlds=3", "first_world=3", SHORT)
-    out = finish(proc)
-    assert proc.returncode == 0, out
+    code, out = evaluate(tmp_path, "worlds=3", "first_world=3", SHORT)
+    assert code == 0, out
     again = json.loads((tmp_path / "closed_loop.json").read_text())
     assert again["totals"]["runs"] == 3 and again["worlds"]["3"] == result["worlds"]["3"]
     assert (tmp_path / "world_3" / "drive.jsonl").read_bytes() == first_log
 
-    proc = evaluate(tmp_path, "worlds=3", "first_world=3", SHORT, "planner.throttle=0.3")
-    out = finish(proc, 60)
-    assert proc.returncode == 2 and "planner differ" in out and "new hydra.run.dir" in out
+    code, out = evaluate(tmp_path, "worlds=3", "first_world=3", SHORT, "planner.throttle=0.3")
+    assert code == 2 and "planner differ" in out and "new hydra.run.dir" in out
 
 
 @pytest.mark.timeout(300)
 @pytest.mark.slow
 def test_ctrl_c_keeps_finished_worlds_and_a_rerun_completes(tmp_path):
-    proc = evaluate(tmp_path, "worlds=4", SHORT)
+    proc = start(tmp_path, "worlds=4", SHORT)
     assert wait_until(lambda: (tmp_path / "world_0" / "summary.json").is_file(), 200) is not None
     proc.send_signal(signal.SIGINT)
     out = finish(proc)
@@ -94,7 +100,7 @@ def test_ctrl_c_keeps_finished_worlds_and_a_rerun_completes(tmp_path):
     assert "rerun with hydra.run.dir" in out and not (tmp_path / "closed_loop.json").exists()
     kept = (tmp_path / "world_0" / "drive.jsonl").read_bytes()
 
-    proc = evaluate(tmp_path, "worlds=4", SHORT)
+    proc = start(tmp_path, "worlds=4", SHORT)
     out = finish(proc)
     assert proc.returncode == 0, out
     assert json.loads((tmp_path / "closed_loop.json").read_text())["totals"]["runs"] == 4
@@ -105,9 +111,8 @@ def test_ctrl_c_keeps_finished_worlds_and_a_rerun_completes(tmp_path):
 @pytest.mark.slow
 def test_a_collision_names_what_was_hit(tmp_path):
     """Pursuit drives straight at world 1's goal and hits an obstacle within seconds."""
-    proc = evaluate(tmp_path, "worlds=1", "first_world=1", "planner=pursuit", "planner.throttle=0.5")
-    out = finish(proc, 100)
-    assert proc.returncode == 0, out
+    code, out = evaluate(tmp_path, "worlds=1", "first_world=1", "planner=pursuit", "planner.throttle=0.5")
+    assert code == 0, out
     result = json.loads((tmp_path / "closed_loop.json").read_text())
     score = result["worlds"]["1"]
     assert result["checkpoint"] is None  # pursuit drives no model
@@ -126,10 +131,10 @@ def test_a_collision_names_what_was_hit(tmp_path):
 @pytest.mark.slow
 def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
     reference, compared = tmp_path / "reference", tmp_path / "compared"
-    out = finish(
-        evaluate(reference, "worlds=2", "first_world=1", "planner=pursuit", "planner.throttle=0.5", SHORT)
+    _, out = evaluate(
+        reference, "worlds=2", "first_world=1", "planner=pursuit", "planner.throttle=0.5", SHORT
     )
-    proc = evaluate(
+    code, out = evaluate(
         compared,
         "worlds=2",
         "first_world=1",
@@ -138,8 +143,7 @@ def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
         SHORT,
         f"compare_to={reference / 'closed_loop.json'}",
     )
-    out = finish(proc)
-    assert proc.returncode == 0, out
+    assert code == 0, out
     mine = json.loads((compared / "closed_loop.json").read_text())
     theirs = json.loads((reference / "closed_loop.json").read_text())["worlds"]
     paired = mine["paired"]
@@ -160,27 +164,19 @@ def test_a_comparison_pairs_the_worlds_with_a_reference_evaluation(tmp_path):
 @pytest.mark.timeout(200)
 @pytest.mark.slow
 def test_a_sweep_ranks_its_runs(tmp_path):
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "tools.evaluate_drive",
-            "-m",
-            f"hydra.sweep.dir={tmp_path}",
-            "progress=false",
-            "worlds=1",
-            "first_world=1",
-            "planner=pursuit",
-            "planner.throttle=0.3,0.5",
-            SHORT,
-        ],
+    proc = run_tool(
+        "tools.evaluate_drive",
+        "-m",
+        f"hydra.sweep.dir={tmp_path}",
+        "progress=false",
+        "worlds=1",
+        "first_world=1",
+        "planner=pursuit",
+        "planner.throttle=0.3,0.5",
+        SHORT,
         cwd=REPO,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
     )
-    out = finish(proc)
-    assert proc.returncode == 0, out
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     rows = json.loads((tmp_path / "sweep.json").read_text())
     assert sorted(r["overrides"][-2] for r in rows) == ["planner.throttle=0.3", "planner.throttle=0.5"]
     for row in rows:
@@ -209,20 +205,18 @@ def test_a_sweep_ranks_its_runs(tmp_path):
 )
 @pytest.mark.slow
 def test_refuses_bad_input(tmp_path, overrides, message):
-    proc = evaluate(tmp_path, *overrides)
-    out = finish(proc, 60)
-    assert proc.returncode == 2 and message in out
+    code, out = evaluate(tmp_path, *overrides)
+    assert code == 2 and message in out
 
 
 @pytest.mark.slow
 def test_refuses_a_model_of_another_camera(tmp_path):
-    proc = evaluate(
+    code, out = evaluate(
         tmp_path,
         f"checkpoint={trained_checkpoint()}",
         "vehicle.sim_overrides={sensors: {camera: {fov_h_deg: 90.0}}}",
     )
-    out = finish(proc, 120)
-    assert proc.returncode == 2 and "another camera" in out and "fov_h_deg" in out
+    assert code == 2 and "another camera" in out and "fov_h_deg" in out
     assert not list(tmp_path.glob("world_*"))  # refused before any world was driven
 
 
