@@ -14,22 +14,15 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from programs import run_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["sim.max_episode_steps=10", "progress=false"]
 
 
 def collect(out: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-    cmd = [
-        sys.executable,
-        "-m",
-        "tools.collect",
-        f"out_dir={out}",
-        f"hydra.run.dir={out}_hydra",
-        *FAST,
-        *args,
-    ]
-    result = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=400)
+    """`python -m tools.collect` into `out` with short episodes, inside this process (tests/programs.py)."""
+    result = run_tool("tools.collect", f"out_dir={out}", f"hydra.run.dir={out}_hydra", *FAST, *args, cwd=ROOT)
     if check:
         assert result.returncode == 0, result.stderr[-2000:]
     return result
