@@ -117,7 +117,7 @@ def test_bad_input_is_refused_before_any_work(tmp_path):
         (["sim.labels.near_distance_m=-1"], "labels.near_distance_m must be finite and >= 0"),
     ]:
         result = collect(tmp_path / "bad", *args, check=False)
-        assert result.returncode != 0 and message in result.stderr, result.stderr[-800:]
+        assert result.returncode == 2 and message in result.stderr, result.stderr[-800:]
         assert not (tmp_path / "bad" / "shards").exists()
     out = tmp_path / "ds"
     collect(out, "episodes=1", "seed=1", "workers=1")

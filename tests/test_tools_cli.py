@@ -142,3 +142,22 @@ def test_lockstep_sim_limits_and_prints_simulated_time(tmp_path):
     assert "driving for up to 3 s of simulated time" in proc.stdout
     assert "after 3.0 s of simulated time" in proc.stdout
     assert not summary["collision"] and summary["hit"] is None and not summary["reached_goal"]
+
+
+@pytest.mark.parametrize(
+    ("tool", "overrides", "fragments"),
+    [
+        ("drive", ["planner=nope"], ["Could not find 'planner/nope'", "available: badgr, hybrid"]),
+        ("drive", ["nope=1"], ["Could not override 'nope'", "use +nope=1"]),
+        ("drive", ["goal=[1,2"], ["no viable alternative at input '[1,2'"]),
+        ("evaluate_drive", ["-m", "planner=pursuit,nope"], ["Could not find 'planner/nope'"]),
+        ("train", ["model=nope"], ["Could not find 'model/nope'", "available:"]),
+        ("collect", ["world=nowhere"], ["Could not find 'world/nowhere'"]),
+        ("study", ["study.nope=1"], ["Could not override 'study.nope'"]),
+    ],
+    ids=["group_option", "unknown_key", "malformed", "sweep_value", "train_model", "collect_world", "study_key"],
+)
+def test_an_override_hydra_cannot_compose_is_one_line(tmp_path, tool, overrides, fragments):
+    """What Hydra reports over several lines with exit 1 is one line and exit 2 before the tool starts."""
+    assert_refused(run_tool(tool, *overrides, f"hydra.run.dir={tmp_path}"), tool, *fragments)
+    assert not list(tmp_path.iterdir())

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import hydra
 from omegaconf import DictConfig
 
-from tools.common.cli import check_folder, fail, user_errors
+from tools.common.cli import check_folder, fail, tool_main, user_errors
 from tools.studies.aggregation import TOOL, aggregate, reference_settings
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="aggregate")
+@tool_main("aggregate")
 def main(cfg: DictConfig) -> None:
     """Aggregate dir into aggregate.csv, aggregate.md and figures (in dir, or out)."""
     if cfg.dir is None:

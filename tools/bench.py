@@ -15,7 +15,6 @@ import sys
 import time
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
@@ -27,7 +26,7 @@ from tools.bench_suites.conditions import (
     measure,
     merge_runs,
 )
-from tools.common.cli import fail
+from tools.common.cli import fail, tool_main
 
 SUITES = (
     "sim",
@@ -40,7 +39,7 @@ SUITES = (
 )  # the modules of tools/bench_suites with a run(cfg)
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="bench")
+@tool_main("bench")
 def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     repeats, busy_cores = int(cfg.get("repeats", 3)), float(cfg.get("busy_cores", 0.25))

@@ -10,13 +10,12 @@ from __future__ import annotations
 import signal
 import sys
 
-import hydra
 from omegaconf import DictConfig
 
 from dataset_format import shard_paths
 from sim.collection import CollectionError, class_table, collect, dataset_root
 from sim.preview import write_preview
-from tools.common.cli import check_folder, user_errors
+from tools.common.cli import check_folder, tool_main, user_errors
 
 
 def _interrupt(signum, frame) -> None:
@@ -24,7 +23,7 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="collect")
+@tool_main("collect")
 def main(cfg: DictConfig) -> None:
     signal.signal(signal.SIGTERM, _interrupt)
     try:

@@ -9,16 +9,15 @@ import json
 import os
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from tools.common.cli import DEBUG_ENV, fail, user_errors
+from tools.common.cli import DEBUG_ENV, fail, tool_main, user_errors
 from tools.driving.loop import VEHICLE_ERRORS, build_vehicle, check_inputs, drive_once
 from tools.recorder.recorder import open_recorder
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="drive")
+@tool_main("drive")
 def main(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     with user_errors("tools.drive", ValueError):  # CheckpointError is one

@@ -9,11 +9,10 @@ import signal
 import sys
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from tools.common.cli import user_errors
+from tools.common.cli import tool_main, user_errors
 from tools.driving.evaluation import (
     HIT_LOOKBACK_S,
     check_reference,
@@ -33,7 +32,7 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="evaluate_drive")
+@tool_main("evaluate_drive")
 def main(cfg: DictConfig) -> None:
     if int(cfg.worlds) < 1:
         print(f"tools.evaluate_drive: error: worlds must be at least 1, got {cfg.worlds}", file=sys.stderr)

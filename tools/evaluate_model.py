@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
@@ -19,11 +18,11 @@ from omegaconf import DictConfig
 from planner.learning.shards import DataError
 from planner.learning.training import compute_threads
 from planner.models.checkpoint import CheckpointError
-from tools.common.cli import fail, user_errors
+from tools.common.cli import fail, tool_main, user_errors
 from tools.learning.evaluation import calibrate_checkpoints, evaluate_models
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="evaluate_model")
+@tool_main("evaluate_model")
 def main(cfg: DictConfig) -> None:
     """Evaluate every given checkpoint on the same data and write results."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)

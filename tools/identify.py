@@ -10,18 +10,17 @@ import json
 import time
 from pathlib import Path
 
-import hydra
 import yaml
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
 from planner.control.identification import identify
-from tools.common.cli import user_errors
+from tools.common.cli import tool_main, user_errors
 from tools.learning.identification import dynamics_document, markdown, plot, settings_from_cfg
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="identify")
+@tool_main("identify")
 def main(cfg: DictConfig) -> None:
     """Fit, score on held-out episodes, write the dynamics file and the report."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)

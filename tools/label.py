@@ -5,15 +5,14 @@ What the import does and checks: tools/recorder/labelling.py.
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig
 
 from planner.learning.shards import DataError
-from tools.common.cli import user_errors
+from tools.common.cli import tool_main, user_errors
 from tools.recorder.labelling import import_labels
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="label")
+@tool_main("label")
 def main(cfg: DictConfig) -> None:
     """Import the labels and print per run how many rows got a label and where the contact sheets are."""
     with user_errors("tools.label", DataError, ValueError):

@@ -11,16 +11,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from planner.learning.shards import DataError, load_dataset
-from tools.common.cli import fail, user_errors
+from tools.common.cli import fail, tool_main, user_errors
 from tools.learning.visibility import TOOL, dataset_visibility, table
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="label_visibility")
+@tool_main("label_visibility")
 def main(cfg: DictConfig) -> None:
     with user_errors(TOOL, DataError):
         info = load_dataset(cfg.data_dir)

@@ -9,17 +9,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import hydra
 from omegaconf import DictConfig
 
 from dataset_format import SHARD_DIR, SHARD_PREFIX
-from tools.common.cli import fail, user_errors
+from tools.common.cli import fail, tool_main, user_errors
 from tools.recorder.recorder import JOURNAL_SUFFIX, check_not_collection, finalize_leftovers, write_manifest
 
 TOOL = "tools.recording"
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="recording")
+@tool_main("recording")
 def main(cfg: DictConfig) -> None:
     """Finalise the folder's journals that no running recorder holds, then print what the dataset holds."""
     if cfg.record_dir is None:

@@ -15,11 +15,10 @@ from __future__ import annotations
 import shlex
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, ListConfig
 
-from tools.common.cli import check_folder, fail, user_errors
+from tools.common.cli import check_folder, fail, tool_main, user_errors
 from tools.studies.aggregation import aggregate, reference_settings
 from tools.studies.html import page
 from tools.studies.report import MULTIRUN_FILE, is_multirun_dir, load_study
@@ -63,7 +62,7 @@ def build(
     return out
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="report")
+@tool_main("report")
 def main(cfg: DictConfig) -> None:
     """Write the page of the given studies (or of every study under multirun/study)."""
     out = Path(str(cfg.out))

@@ -16,19 +16,18 @@ import os
 import sys
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from tools.common.cli import DEBUG_ENV, fail
+from tools.common.cli import DEBUG_ENV, fail, tool_main
 from tools.studies.check import preflight
 from tools.studies.job import METRICS, TOOL, run_stages
 
 log = logging.getLogger(__name__)
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="study")
+@tool_main("study")
 def main(cfg: DictConfig) -> None:
     """One sweep point: its stages, then metrics.json; a refused config is logged and fails this job only."""
     hydra_cfg = HydraConfig.get()

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
@@ -17,11 +16,11 @@ from planner.learning.distributed import process_group_from_env
 from planner.learning.shards import DataError
 from planner.learning.training import train
 from planner.models.checkpoint import CheckpointError
-from tools.common.cli import user_errors
+from tools.common.cli import tool_main, user_errors
 from tools.learning.training import settings_from_cfg
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="train")
+@tool_main("train")
 def main(cfg: DictConfig) -> None:
     """Train (in every torchrun process), then print where the checkpoint and logs went (rank 0)."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
