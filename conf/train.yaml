@@ -40,6 +40,7 @@ loss:
   nll_beta: 0.5           # beta-NLL: keeps the variance term from dominating the shared trunk
 num_workers: 1            # DataLoader worker processes (each opens the HDF5 files itself)
 threads: null             # torch threads; null = cores left after the workers (1 on 2 cores)
+device: auto              # auto (a GPU when torch sees one) | cpu | cuda | cuda:N; checkpoints are saved on the CPU
 progress: true
 run_name: ${model.kind}_h${horizon}_m${ensemble.size}_s${seed}
 

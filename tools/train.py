@@ -16,6 +16,7 @@ from planner.learning.distributed import process_group_from_env
 from planner.learning.shards import DataError
 from planner.learning.training import train
 from planner.models.checkpoint import CheckpointError
+from planner.models.device import resolve_device
 from tools.common.cli import tool_main, user_errors
 from tools.learning.training import settings_from_cfg
 
@@ -27,8 +28,9 @@ def main(cfg: DictConfig) -> None:
     with user_errors(
         "tools.train", DataError, CheckpointError, ValueError, TypeError
     ):  # TypeError: an unknown key
-        with process_group_from_env() as ranks:
-            result = train(settings_from_cfg(cfg), out_dir)
+        settings = settings_from_cfg(cfg)
+        with process_group_from_env(resolve_device(settings.device)) as ranks:
+            result = train(settings, out_dir)
     if not ranks.main:
         return
     if result.resumed_from_epoch:

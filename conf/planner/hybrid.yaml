@@ -27,6 +27,7 @@ taper:                        # where the throttle tapers (planner/planners/base
   image_stop_after_s: 1.5     # ...and one this old stops it
 seed: 0                       # seeds the optimizer and the NMPC
 threads: 1                    # torch threads of the drive process (null: torch's default)
+device: cpu                   # where the ensemble runs: cpu, cuda, cuda:N, or auto (a GPU when torch sees one)
 risk_weight: 1.0              # steering cost per unit of summed risk-averse obstacle risk (on top of BADGR's reward)
 berth_m: 1.0                  # a scored path within this of the chosen one lends it its predicted person risk
 # The last layers (planner/control/safety.py, caution.py); a study swaps or tunes one by override,

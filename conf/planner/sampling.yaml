@@ -20,3 +20,4 @@ taper:                        # where the throttle tapers (planner/planners/base
   image_stop_after_s: 1.5     # ...and one this old stops it
 seed: 0
 threads: 1                    # torch threads of the drive process (null: torch's default)
+device: cpu                   # where the ensemble runs: cpu, cuda, cuda:N, or auto (a GPU when torch sees one)

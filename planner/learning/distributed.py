@@ -20,6 +20,7 @@ import torch.distributed as dist
 from torch.utils.data import Sampler
 
 from planner.learning.losses import LossWeights, member_losses
+from planner.models.device import local_device, process_group_backend
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,8 @@ class Ranks:
 
     rank: int = 0
     world: int = 1
-    local_world: int = 1  # processes on this machine, which share its cores
+    local_world: int = 1  # processes on this machine, which share its cores (or its GPUs)
+    local_rank: int = 0  # this process among them: its GPU, cuda:<local_rank>, when training on CUDA
 
     @property
     def main(self) -> bool:
@@ -41,19 +43,27 @@ def current() -> Ranks:
     if not dist.is_available() or not dist.is_initialized():
         return Ranks()
     world = dist.get_world_size()
-    return Ranks(dist.get_rank(), world, int(os.environ.get("LOCAL_WORLD_SIZE", world)))
+    return Ranks(
+        dist.get_rank(),
+        world,
+        int(os.environ.get("LOCAL_WORLD_SIZE", world)),
+        int(os.environ.get("LOCAL_RANK", dist.get_rank())),
+    )
 
 
 @contextmanager
-def process_group_from_env() -> Iterator[Ranks]:
+def process_group_from_env(device: torch.device | None = None) -> Iterator[Ranks]:
     """Join the process group torchrun describes (WORLD_SIZE > 1) for the block, then leave it.
 
-    The backend is gloo: training runs on the CPU (nccl only reduces CUDA tensors).
+    Training on CUDA: nccl, each process on its own GPU (cuda:<LOCAL_RANK>); on the CPU: gloo.
     """
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
         yield current()
         return
-    dist.init_process_group("gloo")
+    device = device or torch.device("cpu")
+    if device.type == "cuda":
+        torch.cuda.set_device(local_device(device, int(os.environ.get("LOCAL_RANK", "0"))))
+    dist.init_process_group(process_group_backend(device))
     try:
         yield current()
     finally:

@@ -101,7 +101,7 @@ def per_sample_loss(
         nll = nll * torch.exp(weights.nll_beta * logvar.detach())
     displacement = nll.sum(-1).mean(-1)
     labelled = {k: v.sum(-1) / h for k, v in known.items()}
-    labelled["displacement"] = torch.ones(b)
+    labelled["displacement"] = torch.ones(b, device=logvar.device)
     return {
         "event": event,
         "collision": collision,
@@ -120,7 +120,7 @@ def _masked_bce(
         logit,
         torch.where(known, target, 0.0).expand(m, b, h),
         reduction="none",
-        pos_weight=torch.tensor(pos_weight),
+        pos_weight=torch.tensor(pos_weight, device=logit.device),
     )
     return (loss * known).mean(-1)
 

@@ -47,6 +47,7 @@ from planner.learning.splits import bootstrap_counts, split_episodes
 from planner.learning.windows import make_window
 from planner.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from planner.models.config import ModelConfig
+from planner.models.device import local_device, resolve_device
 from planner.models.ensemble import Ensemble, Normalization
 
 log = logging.getLogger(__name__)
@@ -99,6 +100,9 @@ class TrainSettings:
     resize_images: bool = (
         False  # allow data dirs of different image sizes (all are resized to model.image_size)
     )
+    device: str = (
+        "auto"  # auto | cpu | cuda | cuda:N (planner.models.device); under torchrun each rank its own GPU
+    )
 
     @property
     def data_dirs(self) -> tuple[str, ...]:
@@ -129,6 +133,7 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
             f"batch_size must be a multiple of the number of processes ({ranks.world}), "
             f"got {settings.batch_size}"
         )
+    device = local_device(resolve_device(settings.device), ranks.local_rank)
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(compute_threads(settings.threads, settings.num_workers, ranks.local_world))
     cfg = settings.model
@@ -160,7 +165,7 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
     window_weights = None if len(set(weights)) == 1 else np.asarray(weights)[dir_of[train_ds.index[:, 0]]]
 
     ckpt_path, state_path = out_dir / CHECKPOINT_NAME, out_dir / STATE_NAME
-    provenance = _provenance(settings, dirs, infos, splits, weights)
+    provenance = {**_provenance(settings, dirs, infos, splits, weights), "device": device.type}
     stats = window_statistics(train_ds)
     if ckpt_path.exists():
         ensemble, history, opt_state = _resume(ckpt_path, state_path, settings, provenance)
@@ -172,16 +177,19 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
             cfg, settings.ensemble_size, settings.seed, compute_normalization(train_ds, stats)
         )
         history, opt_state = [], None
+    ensemble.to(device)
     optimizer = make_optimizer(ensemble, settings.lr, settings.weight_decay)
     if opt_state is not None:
-        optimizer.load_state_dict(opt_state)
+        optimizer.load_state_dict(opt_state)  # its state follows the parameters' device
     start_epoch = len(history)
 
     counts = torch.from_numpy(
         bootstrap_counts(len(train_eps), settings.ensemble_size, settings.seed, settings.bootstrap)
     )
     loss_args = {
-        "event_weight": torch.from_numpy(class_weights(stats["event_counts"], settings.class_weighting)),
+        "event_weight": torch.from_numpy(class_weights(stats["event_counts"], settings.class_weighting)).to(
+            device
+        ),
         "collision_pos_weight": positive_weight(stats["collision_rate"]),
         "bumpy_pos_weight": positive_weight(stats["bumpy_rate"]),
         "weights": settings.loss,
@@ -214,7 +222,8 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
                 ", ".join(f"{k}={v:.4g}" for k, v in record.items() if k != "epoch"),
             )
             torch.save(
-                {"epoch": epoch + 1, "optimizer": optimizer.state_dict()}, state_path.with_suffix(".tmp")
+                {"epoch": epoch + 1, "optimizer": on_cpu(optimizer.state_dict())},
+                state_path.with_suffix(".tmp"),
             )
             os.replace(state_path.with_suffix(".tmp"), state_path)
             save_checkpoint(ckpt_path, ensemble, {**provenance, "epoch": epoch + 1, "history": history})
@@ -225,6 +234,24 @@ def train(settings: TrainSettings, out_dir: str | Path) -> TrainResult:
         if writer is not None:
             writer.close()
     return TrainResult(ckpt_path, best_path, out_dir / "tb", history, start_epoch)
+
+
+def on_cpu(value: object) -> object:
+    """`value` with every tensor in it (nested dicts, lists, tuples) moved to the CPU: files stay device-free."""
+    if isinstance(value, torch.Tensor):
+        return value.cpu()
+    if isinstance(value, dict):
+        return {k: on_cpu(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(on_cpu(v) for v in value)
+    return value
+
+
+def to_device(batch: dict, device: torch.device) -> dict:
+    """A DataLoader batch with its tensors on `device` (a no-op on the CPU)."""
+    return {
+        k: v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v for k, v in batch.items()
+    }
 
 
 def compute_threads(threads: int | None, num_workers: int, processes: int = 1) -> int:
@@ -530,6 +557,7 @@ def train_step(
     ranks: Ranks = Ranks(),
 ) -> dict[str, float]:
     """One optimisation step of all members on a shared batch (this rank's share of it); returns the mean loss terms."""
+    batch, sample_weights = to_device(batch, ensemble.device), sample_weights.to(ensemble.device)
     raw = ensemble(batch["image"], batch["actions"], batch["speed"])
     terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
     if ranks.world == 1:
@@ -592,14 +620,15 @@ def evaluate_loss(
     labelled = {k: 0.0 for k in HEADS}
     true, pred = [], []
     for batch in _loader(dataset, settings, None):
+        batch = to_device(batch, ensemble.device)
         raw = ensemble(batch["image"], batch["actions"], batch["speed"])
         terms = per_sample_loss(raw, batch, ensemble.disp_scale, **loss_args)
         for k in HEADS:
             sums[k] += float(terms[k].mean(0).sum())
             labelled[k] += float(terms["labelled"][k].sum())
         known = batch["event"][:, 0] >= 0
-        true.append(batch["event"][known, 0])
-        pred.append(raw["event_logits"].softmax(-1).mean(0)[known, 0].argmax(-1))
+        true.append(batch["event"][known, 0].cpu())
+        pred.append(raw["event_logits"].softmax(-1).mean(0)[known, 0].argmax(-1).cpu())
     means = {k: sums[k] / labelled[k] if labelled[k] else 0.0 for k in HEADS}
     stats = {"total": sum(getattr(loss_args["weights"], k) * means[k] for k in HEADS), **means}
     true_all = torch.cat(true).numpy()

@@ -46,7 +46,7 @@ def save_checkpoint(path: str | Path, ensemble: Ensemble, info: dict) -> Path:
         "ensemble_size": ensemble.size,
         "classes": list(EVENT_CLASSES),
         "normalization": ensemble.normalization().to_dict(ensemble.cfg.horizon),
-        "weights": {name: t.clone() for name, t in ensemble.stacked_state().items()},
+        "weights": {name: t.cpu().clone() for name, t in ensemble.stacked_state().items()},  # device-free
         "info": info,
     }
     if ensemble.calibration is not None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import ctypes
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
@@ -215,6 +216,19 @@ class Ensemble(nn.Module):
         """The member module whose parameters are the stacked weights (M, ...): runs all members at once."""
         return self._stacked[0]
 
+    def _apply(self, fn: Callable[[torch.Tensor], torch.Tensor], recurse: bool = True) -> Ensemble:
+        """`.to(device)` and the like reach the hidden member modules too (their buffers; the stacked
+        one's parameters are this module's own weights)."""
+        super()._apply(fn, recurse)
+        self.base._apply(fn, recurse)
+        self.stacked._apply(fn, recurse)
+        return self
+
+    @property
+    def device(self) -> torch.device:
+        """Where the weights are (and every input is moved to)."""
+        return self.weights[0].device
+
     def train(self, mode: bool = True) -> Ensemble:
         """Switch train/eval mode, including the hidden member modules (dropout)."""
         super().train(mode)
@@ -227,11 +241,11 @@ class Ensemble(nn.Module):
         return Normalization(
             tuple(self.image_mean.flatten().tolist()),
             tuple(self.image_std.flatten().tolist()),
-            self.disp_scale.clone(),
+            self.disp_scale.detach().cpu().clone(),
         )
 
     def stacked_state(self) -> dict[str, torch.Tensor]:
-        """Member weights by parameter name, each stacked to (M, ...)."""
+        """Member weights by parameter name, each stacked to (M, ...), on the ensemble's device."""
         return {n: p.detach() for n, p in zip(self.names, self.weights)}
 
     def load_stacked_state(self, state: dict[str, torch.Tensor]) -> None:
@@ -270,17 +284,17 @@ class Ensemble(nn.Module):
 
     def to_prediction(self, raw: dict[str, torch.Tensor], calibrated: bool | None = None) -> Prediction:
         """Turn raw outputs into probabilities and metres, through the calibration maps when `calibrated`
-        (None: as the ensemble is set)."""
+        (None: as the ensemble is set); on the CPU, wherever the model ran, for the planners' numpy."""
         if self._calibrated if calibrated is None else calibrated:
             if self.calibration is None:
                 raise ValueError("this ensemble has no calibration record to apply")
             raw = self.calibration.apply(raw)
         return Prediction(
-            event_probs=softmax(raw["event_logits"], -1),
-            collision=torch.sigmoid(raw["collision_logit"]),
-            bumpy=torch.sigmoid(raw["bumpy_logit"]),
-            disp_mean=raw["disp_mean"] * self.disp_scale,
-            disp_var=raw["disp_logvar"].exp() * self.disp_scale**2,
+            event_probs=softmax(raw["event_logits"], -1).cpu(),
+            collision=torch.sigmoid(raw["collision_logit"]).cpu(),
+            bumpy=torch.sigmoid(raw["bumpy_logit"]).cpu(),
+            disp_mean=(raw["disp_mean"] * self.disp_scale).cpu(),
+            disp_var=(raw["disp_logvar"].exp() * self.disp_scale**2).cpu(),
         )
 
     @torch.inference_mode()
@@ -323,8 +337,9 @@ class Ensemble(nn.Module):
             if previous_image is None:
                 raise ValueError("this model also takes the previous step's image (frames=2); none was given")
             frames.append(previous_image)
-        images = torch.cat([self._model_input(f) for f in frames], dim=0).unsqueeze(0)
-        embedding = self._embed(images, None if speed is None else torch.tensor([float(speed)]))
+        images = torch.cat([self._model_input(f) for f in frames], dim=0).unsqueeze(0).to(self.device)
+        speeds = None if speed is None else torch.tensor([float(speed)], device=self.device)
+        embedding = self._embed(images, speeds)
         return EncodedImage(embedding, self.stacked.decoder.prepare(embedding))
 
     @torch.inference_mode()
@@ -333,7 +348,7 @@ class Ensemble(nn.Module):
 
         Actions are [steer, throttle feature] as in `planner.learning.windows`.
         """
-        actions = torch.as_tensor(actions, dtype=torch.float32)
+        actions = torch.as_tensor(actions, dtype=torch.float32, device=self.device)
         if actions.ndim != 3 or actions.shape[1:] != (self.cfg.horizon, self.cfg.action_dim):
             raise ValueError(
                 f"actions must be (N, {self.cfg.horizon}, {self.cfg.action_dim}), got {tuple(actions.shape)}"

@@ -90,10 +90,12 @@ class HybridPlanner(EnsemblePlanner):
         taper: ThrottleTaper | Mapping | None = None,
         seed: int = 0,
         threads: int | None = 1,
+        device: str = "cpu",
     ) -> None:
         """Build the stages from factories (Hydra `_partial_`) completed here with what they share.
 
-        `seed` seeds the optimizer and the NMPC.
+        `seed` seeds the optimizer and the NMPC; `device` is where the ensemble runs
+        (planner.models.device: cpu, cuda, cuda:N or auto).
         `dynamics` is a `tools.identify` file (None: the paper's initial parameters). `stride`
         k plans steps of k x 0.2 s (the model's 2x/3x speed); `horizon` must equal the
         checkpoint's (None: take it). `uncertainty` names the Prediction.uncertainty() terms
@@ -112,6 +114,7 @@ class HybridPlanner(EnsemblePlanner):
             goal_latlon,
             taper,
             threads,
+            device,
         )
         if horizon is not None and int(horizon) != self.horizon:
             raise ValueError(

@@ -19,6 +19,7 @@ from config_settings import settings_of
 from offroad_types import NEUTRAL, Command, Observation
 from planner.control.stopping import CAR_STOPPING
 from planner.models.checkpoint import load_checkpoint
+from planner.models.device import resolve_device
 from planner.planners.base import (
     GoalPair,
     Planner,
@@ -77,8 +78,9 @@ class EnsemblePlanner(Planner):
         goal_latlon: GoalPair | None,
         taper: ThrottleTaper | Mapping | None,
         threads: int | None,
+        device: str = "cpu",
     ) -> None:
-        """Load the ensemble (eval mode); `threads` sets torch's intra-op threads (None leaves them).
+        """Load the ensemble (eval mode) onto `device`; `threads` sets torch's intra-op threads (None leaves them).
 
         One thread is fastest for these small calls next to the sim or a MAVLink link. The
         throttle tapers near the goal and with the camera frame's age (`taper`).
@@ -92,7 +94,7 @@ class EnsemblePlanner(Planner):
         if threads is not None:
             torch.set_num_threads(int(threads))
         self.ensemble, info = load_checkpoint(checkpoint)
-        self.ensemble.eval()
+        self.ensemble.eval().to(resolve_device(device, "planner.device"))
         self.trained_camera = info.get(
             "camera"
         )  # the camera settings of its training data, None if not recorded

@@ -50,10 +50,12 @@ class SamplingPlanner(EnsemblePlanner):
         taper: ThrottleTaper | Mapping | None = None,
         seed: int = 0,
         threads: int | None = 1,
+        device: str = "cpu",
     ) -> None:
         """Load the ensemble; `candidates` >= ARCS + 1 sequences are scored per tick.
 
-        `threads` sets torch's intra-op threads for this process (None leaves them).
+        `threads` sets torch's intra-op threads for this process (None leaves them); `device`
+        where the ensemble runs (planner.models.device: cpu, cuda, cuda:N or auto).
         `scored_steps` K scores only the first K of the model's H steps (None: all): the goal
         term uses the predicted position at step K, the risk terms average steps 1..K. The
         models are causal, so this equals planning with a K-step model of the same weights.
@@ -83,6 +85,7 @@ class SamplingPlanner(EnsemblePlanner):
             goal_latlon,
             taper,
             threads,
+            device,
         )
         self.scored_steps = self.horizon if scored_steps is None else int(scored_steps)
         if not 1 <= self.scored_steps <= self.horizon:

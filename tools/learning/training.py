@@ -48,4 +48,5 @@ def settings_from_cfg(cfg: DictConfig) -> TrainSettings:
         init=c["init"],
         init_normalization=c["init_normalization"],
         resize_images=c["resize_images"],
+        device=c["device"],
     )
