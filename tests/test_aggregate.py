@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
+from programs import run_tool
 from scipy import stats
 
 from tools.studies.aggregation import aggregate, find_jobs
@@ -154,18 +155,24 @@ def test_cli_writes_into_out_and_refuses_a_missing_or_empty_dir(tmp_path):
     (path / "closed_loop.json").write_text(json.dumps(closed_loop(1, 1, 3.0, 1.0, 0.0)))
 
     def run(*args):
-        return subprocess.run(
-            [sys.executable, "-m", "tools.aggregate", *args, f"hydra.run.dir={tmp_path / 'hydra'}"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+        return run_tool("tools.aggregate", *args, f"hydra.run.dir={tmp_path / 'hydra'}", cwd=ROOT)
 
     ok = run(f"dir={tmp_path / 'mr'}", f"out={tmp_path / 'table'}")
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / "table" / "aggregate.csv").is_file() and "1 of 1 jobs finished" in ok.stdout
-    missing = run(f"dir={tmp_path / 'nope'}")
+    missing = subprocess.run(  # one refusal through a real `python -m`
+        [
+            sys.executable,
+            "-m",
+            "tools.aggregate",
+            f"dir={tmp_path / 'nope'}",
+            f"hydra.run.dir={tmp_path / 'hydra'}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert (
         missing.returncode == 2
         and missing.stderr.strip()
@@ -279,19 +286,8 @@ def test_a_reference_the_study_does_not_hold_is_one_line_exit_2(tmp_path):
     planner_study(tmp_path / "mr", {"hybrid": list("gg"), "pursuit": list("gt")})
 
     def run(*args):
-        return subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "tools.aggregate",
-                f"dir={tmp_path / 'mr'}",
-                *args,
-                f"hydra.run.dir={tmp_path / 'h'}",
-            ],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=120,
+        return run_tool(
+            "tools.aggregate", f"dir={tmp_path / 'mr'}", *args, f"hydra.run.dir={tmp_path / 'h'}", cwd=ROOT
         )
 
     named = run()
