@@ -14,6 +14,7 @@ import h5py
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from programs import run_tool
 from rover_peer import rover_and_link
 
 from offroad_types import Command
@@ -192,24 +193,21 @@ def test_without_a_switch_nothing_changes():
 )
 @pytest.mark.slow
 def test_a_bad_bumper_setting_is_one_line_before_the_vehicle_starts(tmp_path, override, message):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tools.drive",
-            f"hydra.run.dir={tmp_path}",
-            "planner=pursuit",
-            "vehicle=mavlink",
-            "vehicle.link.url=udpin:127.0.0.1:9",
-            "vehicle.tlog=null",
-            "record=true",
-            override,
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    args = [
+        f"hydra.run.dir={tmp_path}",
+        "planner=pursuit",
+        "vehicle=mavlink",
+        "vehicle.link.url=udpin:127.0.0.1:9",
+        "vehicle.tlog=null",
+        "record=true",
+        override,
+    ]
+    if override == "vehicle.bumper_channel=19":  # one case through a real `python -m`
+        proc = subprocess.run(
+            [sys.executable, "-m", "tools.drive", *args], cwd=ROOT, capture_output=True, text=True, timeout=90
+        )
+    else:
+        proc = run_tool("tools.drive", *args, cwd=ROOT)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert proc.stderr.startswith("tools.drive: error: vehicle: ") and message in proc.stderr, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "vehicle ready" not in proc.stdout
