@@ -11,6 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from programs import run_tool
 from recorded_fixtures import write_recorded_dataset
 
 from offroad_types import EVENT_CLASSES
@@ -145,16 +146,20 @@ def test_settings_name_the_bad_key():
             IdentifySettings(**{"data_dir": "data", **kwargs})
 
 
-def run_identify(tmp_path: Path, *args: str, progress: bool = False) -> subprocess.CompletedProcess:
-    cmd = [
-        sys.executable,
-        "-m",
-        "tools.identify",
-        f"hydra.run.dir={tmp_path / 'out'}",
-        f"progress={str(progress).lower()}",
-        *args,
-    ]
-    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+def run_identify(
+    tmp_path: Path, *args: str, progress: bool = False, fresh: bool = False
+) -> subprocess.CompletedProcess:
+    """`python -m tools.identify` into tmp_path/out: inside this process, or with `fresh` in a process of its own."""
+    argv = [f"hydra.run.dir={tmp_path / 'out'}", f"progress={str(progress).lower()}", *args]
+    if fresh:
+        return subprocess.run(
+            [sys.executable, "-m", "tools.identify", *argv],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    return run_tool("tools.identify", *argv, cwd=ROOT)
 
 
 @pytest.fixture(scope="module")
@@ -215,8 +220,11 @@ def test_identify_on_sim_data_beats_the_paper_parameters_and_writes_a_loadable_f
 def test_bad_input_exits_2_with_one_line(args, message, tmp_path):
     (tmp_path / "empty").mkdir()
     result = run_identify(
-        tmp_path, *(a.format(empty=tmp_path / "empty") for a in args), progress=True
-    )  # no bar either
+        tmp_path,
+        *(a.format(empty=tmp_path / "empty") for a in args),
+        progress=True,  # no bar either
+        fresh=not args,  # the first case through a real `python -m`
+    )
     assert result.returncode == 2
     assert result.stderr.startswith("tools.identify: error: ") and result.stderr.count("\n") == 1
     assert message in result.stderr
