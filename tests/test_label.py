@@ -12,6 +12,7 @@ import h5py
 import numpy as np
 import pytest
 from planner_fixtures import write_synthetic_dataset
+from programs import run_tool
 from recorded_fixtures import write_recorded_dataset
 
 from offroad_types import EVENT_CLASSES, EVENT_INDEX
@@ -22,7 +23,10 @@ from tools.recorder.labelling import import_labels
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_label(*args, cwd):
+def run_label(*args, cwd, fresh=False):
+    """`python -m tools.label args` from cwd: inside this process, or with `fresh` in a process of its own."""
+    if not fresh:
+        return run_tool("tools.label", *args, cwd=cwd)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run(
         [sys.executable, "-m", "tools.label", *args],
@@ -139,7 +143,7 @@ def test_cli_bad_labels_are_one_line_exit_2(tmp_path):
     labels = tmp_path / "bad.csv"
     labels.write_text("start,end,class\n0,2,mud\n1.5,3,road\n")
     proc = run_label(
-        f"data_dir={data}", f"labels={labels}", f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path
+        f"data_dir={data}", f"labels={labels}", f"hydra.run.dir={tmp_path / 'out'}", cwd=tmp_path, fresh=True
     )
     assert proc.returncode == 2 and proc.stderr.strip() == (
         "tools.label: error: labels=bad.csv line 3 ('1.5,3,road'): overlaps line 2 ('0,2,mud') in episode 0"
