@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
+from programs import run_tool
 from recorded_fixtures import write_recorded_dataset
 
 from offroad_types import EVENT_INDEX
@@ -96,8 +97,8 @@ def test_cli_reports_a_collection_and_refuses_a_missing_dir(tmp_path):
         "progress=false",
     ]
     assert subprocess.run(collect, cwd=ROOT, capture_output=True, timeout=300).returncode == 0
-    run = [sys.executable, "-m", "tools.label_visibility", f"hydra.run.dir={tmp_path / 'v'}"]
-    ok = subprocess.run([*run, f"data_dir={data}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    run = ["tools.label_visibility", f"hydra.run.dir={tmp_path / 'v'}"]
+    ok = run_tool(*run, f"data_dir={data}", cwd=ROOT)
     assert ok.returncode == 0, ok.stderr
     assert "| tree |" in ok.stdout and "outside_fov" in ok.stdout
     report = json.loads((tmp_path / "v" / "visibility.json").read_text())
@@ -106,14 +107,16 @@ def test_cli_reports_a_collection_and_refuses_a_missing_dir(tmp_path):
     obstacle_rows = sum(manifest["class_counts"][k] for k in ("tree", "other_obstacle", "human"))
     counted = sum(sum(c.values()) for c in report["counts"].values())
     assert counted <= 3 * obstacle_rows  # each labelled row is step 0 of at most one window per stride
-    bad = subprocess.run(
-        [*run, f"data_dir={tmp_path / 'nope'}"], cwd=ROOT, capture_output=True, text=True, timeout=120
+    bad = subprocess.run(  # through a real `python -m`
+        [sys.executable, "-m", *run, f"data_dir={tmp_path / 'nope'}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert bad.returncode == 2 and "does not exist" in bad.stderr
     runs = write_recorded_dataset(tmp_path / "runs", episodes=1, frames=20)
-    recorded = subprocess.run(
-        [*run, f"data_dir={runs}"], cwd=ROOT, capture_output=True, text=True, timeout=120
-    )
+    recorded = run_tool(*run, f"data_dir={runs}", cwd=ROOT)
     assert recorded.returncode == 2 and recorded.stderr.strip().splitlines() == [
         f"tools.label_visibility: error: data_dir: {runs} holds recorded runs; label_visibility rebuilds "
         "each episode's world and needs a tools.collect dataset"
