@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from omegaconf import OmegaConf
+from programs import run_tool
 
 from tools.driving.viz import check_viz
 
@@ -106,9 +107,13 @@ def test_unknown_choice_names_the_key():
 
 @pytest.mark.parametrize("module", ["tools.drive", "tools.evaluate_drive"])
 @pytest.mark.slow
-def test_missing_rerun_sdk_is_one_line(tmp_path, module):
+def test_missing_rerun_sdk_is_one_line(tmp_path, module, monkeypatch):
     # sys.modules['rerun'] = None is how Python marks a module as not importable
-    proc = run(module, f"hydra.run.dir={tmp_path}", "viz=rerun", prelude="sys.modules['rerun'] = None")
+    if module == "tools.drive":  # through a real `python -m`
+        proc = run(module, f"hydra.run.dir={tmp_path}", "viz=rerun", prelude="sys.modules['rerun'] = None")
+    else:
+        monkeypatch.setitem(sys.modules, "rerun", None)
+        proc = run_tool(module, f"hydra.run.dir={tmp_path}", "viz=rerun", cwd=REPO)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip() == f"{module}: error: {MISSING}"
     assert not (tmp_path / "drive.rrd").exists()
