@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
+from programs import run_tool
 from rover_peer import RoverPeer, free_port, wait_until
 
 from sim.simulator import OffroadSim
@@ -129,8 +130,20 @@ def test_interrupted_mavlink_drive_leaves_a_playable_video(tmp_path):
 
 @pytest.mark.parametrize("value", ["maybe", "1"])
 def test_a_video_value_that_is_not_a_bool_is_one_line(tmp_path, value):
-    proc = drive(tmp_path, "vehicle=sim", "planner=pursuit", f"video={value}")
-    out, err = proc.communicate(timeout=60)
+    if value == "maybe":  # through a real `python -m`
+        proc = drive(tmp_path, "vehicle=sim", "planner=pursuit", f"video={value}")
+        _, err = proc.communicate(timeout=60)
+    else:
+        proc = run_tool(
+            "tools.drive",
+            f"hydra.run.dir={tmp_path}",
+            "print_every_s=0",
+            "vehicle=sim",
+            "planner=pursuit",
+            f"video={value}",
+            cwd=REPO,
+        )
+        err = proc.stderr
     assert proc.returncode == 2, err
     shown = "'maybe'" if value == "maybe" else "1"
     assert err.strip() == f"tools.drive: error: video must be true or false, got {shown}"
