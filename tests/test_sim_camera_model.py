@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pybullet as p
 import pytest
+from programs import run_tool
 
 from sim.calibration import KEY, Intrinsics, load_calibration
 from sim.config import load_group_config
@@ -115,11 +116,13 @@ def test_tools_refuse_a_bad_calibration_in_one_line_before_any_work(tmp_path, to
     cal = write_json(tmp_path / "bad.json", camera_matrix=[[1.0, 0.0], [0.0, 1.0]])
     out = tmp_path / "out"
     argv = [a.format(out=out, cal=cal) for a in args]
-    if tool == "collect":
-        argv.append(f"sim.sensors.camera.calibration={cal}")
-    run = subprocess.run(
-        [sys.executable, "-m", f"tools.{tool}", *argv], cwd=ROOT, capture_output=True, text=True
-    )
+    if tool == "collect":  # through a real `python -m`, Hydra's files in tmp_path (not the repo's outputs/)
+        argv += [f"sim.sensors.camera.calibration={cal}", f"hydra.run.dir={tmp_path / 'hydra'}"]
+        run = subprocess.run(
+            [sys.executable, "-m", f"tools.{tool}", *argv], cwd=ROOT, capture_output=True, text=True
+        )
+    else:
+        run = run_tool(f"tools.{tool}", *argv, cwd=ROOT)
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert (
