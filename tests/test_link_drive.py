@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from programs import run_tool
 from pymavlink import mavutil
 from rover_peer import FIRMWARE_47, RoverPeer, free_port, wait_until
 
@@ -83,14 +84,17 @@ def test_ctrl_c_stops_the_car_and_releases_it(tmp_path, signum):
 
 @pytest.mark.timeout(90)
 def test_drive_on_the_sim_vehicle(tmp_path):
-    proc = drive(
-        tmp_path,
+    proc = run_tool(
+        "tools.drive",
+        f"hydra.run.dir={tmp_path}",
+        "planner=pursuit",
         "vehicle=sim",
         "pace=false",
         "duration_s=20",
         "vehicle.sim_overrides={max_episode_steps: 10}",
+        cwd=REPO,
     )
-    out, _ = proc.communicate(timeout=80)
+    out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["end_reason"] == "episode_step_limit" and summary["ticks"] == 10
