@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from programs import run_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
@@ -46,6 +47,11 @@ def study(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
         timeout=400,
         env={**os.environ, "TMPDIR": str(scratch), "PYTHONPATH": str(ROOT)},
     )
+
+
+def study_here(*args: str) -> subprocess.CompletedProcess:
+    """study()'s command inside this process, for the refusals that end before any job starts."""
+    return run_tool("tools.study", *args, cwd=ROOT)
 
 
 def rows(sweep: Path) -> list[dict]:
@@ -158,7 +164,7 @@ def test_a_failing_sweep_point_leaves_the_other_finished_and_is_named_with_its_e
 @pytest.mark.slow
 def test_a_bad_experiment_or_swept_key_is_one_line_before_any_job(tmp_path, args, message):
     sweep = tmp_path / "mr"
-    result = study(tmp_path, "-m", *args, f"hydra.sweep.dir={sweep}")
+    result = study_here("-m", *args, f"hydra.sweep.dir={sweep}")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"tools.study: error: {message}"), result.stderr
