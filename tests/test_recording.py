@@ -16,6 +16,7 @@ import h5py
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
+from programs import run_tool
 from rover_peer import RoverPeer, free_port, wait_until
 
 from planner.learning.shards import load_dataset
@@ -68,6 +69,14 @@ def drive(out_dir: Path, *overrides: str) -> subprocess.Popen:
     )
 
 
+def drive_here(out_dir: Path, *overrides: str) -> subprocess.CompletedProcess:
+    """drive()'s run inside this process, for the runs that end by themselves (the sim's temporary files go in
+    this process's own folder, removed when it ends)."""
+    return run_tool(
+        "tools.drive", f"hydra.run.dir={out_dir}", "planner=pursuit", "record=true", *overrides, cwd=REPO
+    )
+
+
 def finished(proc: subprocess.Popen, timeout: float = 120) -> str:
     out, err = proc.communicate(timeout=timeout)
     assert proc.returncode == 0, out + err
@@ -87,7 +96,9 @@ def shard(path: Path) -> tuple[dict, dict]:
 @pytest.mark.slow
 def test_sim_drives_append_to_one_dataset(tmp_path):
     data = tmp_path / "data"
-    out = finished(drive(tmp_path / "run0", *SIM_STEPS, f"record_dir={data}"))
+    done = drive_here(tmp_path / "run0", *SIM_STEPS, f"record_dir={data}")
+    assert done.returncode == 0, done.stdout + done.stderr
+    out = done.stdout
     assert "rec=1 frames" in out and f"recorded 8 frames to {data / 'shards' / 'episode_000000.h5'}" in out
     arrays, attrs = shard(data / "shards" / "episode_000000.h5")
     rows = jsonl(tmp_path / "run0")
@@ -120,7 +131,8 @@ def test_sim_drives_append_to_one_dataset(tmp_path):
     }
     assert attrs["end_reason"] == "step_limit" and attrs["dt"] == pytest.approx(0.2) and "started_at" in attrs
 
-    finished(drive(tmp_path / "run1", *SIM_STEPS, f"record_dir={data}", "vehicle.episode_seed=1"))
+    done = drive_here(tmp_path / "run1", *SIM_STEPS, f"record_dir={data}", "vehicle.episode_seed=1")
+    assert done.returncode == 0, done.stdout + done.stderr
     manifest = json.loads((data / "manifest.json").read_text())
     assert manifest["source"] == "recorded" and manifest["episodes"] == 2 and manifest["samples"] == 16
     assert (
@@ -207,17 +219,8 @@ def test_finalize_cli_drops_a_torn_record(tmp_path):
         f.write(b"\x01" * (row_dtype(shape).itemsize // 2))  # the write a power cut interrupted
 
     def finalize(record_dir: Path) -> subprocess.CompletedProcess:
-        return subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "tools.recording",
-                f"record_dir={record_dir}",
-                f"hydra.run.dir={tmp_path / 'h'}",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
+        return run_tool(
+            "tools.recording", f"record_dir={record_dir}", f"hydra.run.dir={tmp_path / 'h'}", cwd=REPO
         )
 
     done = finalize(tmp_path)
@@ -296,8 +299,12 @@ def test_bad_record_dir_is_one_line(tmp_path, case):
         # root writes through file modes: a kernel file system refuses it instead
         target = Path("/sys/offroad_record_test") if os.geteuid() == 0 else read_only / "data"
         expected = "is not writable"
-    proc = drive(tmp_path / "run", "vehicle=sim", f"record_dir={target}")
-    out, err = proc.communicate(timeout=90)
+    if case == "collection":  # one case through a real `python -m`
+        proc = drive(tmp_path / "run", "vehicle=sim", f"record_dir={target}")
+        out, err = proc.communicate(timeout=90)
+    else:
+        proc = drive_here(tmp_path / "run", "vehicle=sim", f"record_dir={target}")
+        out, err = proc.stdout, proc.stderr
     if case == "read_only":
         read_only.chmod(0o700)
     assert proc.returncode == 2 and err.startswith(f"tools.drive: error: record_dir={target}"), out + err
