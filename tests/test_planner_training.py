@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from planner_fixtures import SMALL_MODEL, shared_dataset, trained_checkpoint, write_synthetic_dataset
+from programs import run_tool
 
 from planner.learning.evaluation import evaluate_checkpoint
 from planner.learning.shards import DataError
@@ -35,7 +36,7 @@ def tiny(data_dir, **kw) -> TrainSettings:
     return TrainSettings(**{**base, **kw})
 
 
-def run_tool(*args, cwd):
+def run_subprocess(*args, cwd):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run(
         [sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300
@@ -131,11 +132,11 @@ def test_cli_trains_resumes_and_refuses(tmp_path):
         "num_workers=2",
         f"hydra.run.dir={tmp_path / 'run'}",
     ]
-    first = run_tool(*args, "epochs=1", cwd=tmp_path)
+    first = run_subprocess(*args, "epochs=1", cwd=tmp_path)  # DataLoader workers: a process of its own
     assert first.returncode == 0, first.stderr
     assert f"checkpoint written to {tmp_path / 'run' / 'ensemble.pt'}" in first.stdout
     assert "epoch 1/1" in first.stderr  # the tqdm bar
-    second = run_tool(*args, "epochs=2", cwd=tmp_path)
+    second = run_subprocess(*args, "epochs=2", cwd=tmp_path)
     assert second.returncode == 0, second.stderr
     assert "resumed from epoch 1" in second.stdout
     log = (tmp_path / "run" / "train.log").read_text()
@@ -144,7 +145,7 @@ def test_cli_trains_resumes_and_refuses(tmp_path):
     clash = run_tool(*args, "epochs=3", "model.embed_dim=16", cwd=tmp_path)
     assert clash.returncode == 2 and "another config" in clash.stderr
     (tmp_path / "empty").mkdir()
-    empty = run_tool(
+    empty = run_subprocess(  # one refusal through a real `python -m`
         "tools.train", f"data_dir={tmp_path / 'empty'}", f"hydra.run.dir={tmp_path / 'x'}", cwd=tmp_path
     )
     assert empty.returncode == 2 and "no manifest.json" in empty.stderr
