@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from planner_fixtures import trained_checkpoint
+from programs import run_tool
 
 from offroad_types import NEUTRAL, Observation
 from planner.planners.frame_history import FrameHistory
@@ -224,28 +225,28 @@ def test_drive_refuses_a_sim_camera_the_model_was_not_trained_with(tmp_path):
     assert SamplingPlanner(checkpoint).trained_camera["fov_h_deg"] > 0
     repo = Path(__file__).resolve().parents[1]
 
-    def drive(*overrides: str) -> subprocess.CompletedProcess:
-        return subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "tools.drive",
-                "planner=sampling",
-                f"hydra.run.dir={tmp_path}",
-                "pace=false",
-                f"checkpoint={checkpoint}",
-                "goal=[20,0]",
-                *overrides,
-            ],
-            cwd=repo,
-            capture_output=True,
-            text=True,
-            timeout=100,
-        )
-
-    tilted = drive("vehicle.sim_overrides={sensors: {camera: {tilt_down_deg: 31.0}}}")
+    args = [
+        "planner=sampling",
+        f"hydra.run.dir={tmp_path}",
+        "pace=false",
+        f"checkpoint={checkpoint}",
+        "goal=[20,0]",
+    ]
+    tilted = subprocess.run(  # the refusal through a real `python -m`
+        [
+            sys.executable,
+            "-m",
+            "tools.drive",
+            *args,
+            "vehicle.sim_overrides={sensors: {camera: {tilt_down_deg: 31.0}}}",
+        ],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        timeout=100,
+    )
     assert tilted.returncode == 2 and "another camera" in tilted.stderr and "tilt_down_deg=" in tilted.stderr
     assert not (tmp_path / "drive.jsonl").exists()  # refused before the car moved
-    same = drive("vehicle.sim_overrides={max_episode_steps: 3}")
+    same = run_tool("tools.drive", *args, "vehicle.sim_overrides={max_episode_steps: 3}", cwd=repo)
     assert same.returncode == 0, same.stdout + same.stderr
     assert json.loads((tmp_path / "summary.json").read_text())["ticks"] == 3
