@@ -20,6 +20,7 @@ from pathlib import Path
 from urllib.parse import unquote, urlparse
 
 import pytest
+from programs import run_tool
 from test_study import PURSUIT, ROOT, TINY, job_logs, study
 
 pytestmark = pytest.mark.slow
@@ -114,8 +115,13 @@ def page(studies) -> tuple[Path, str]:
     return out, out.read_text()
 
 
-def report(*overrides: str, hydra: Path, cwd: Path = ROOT) -> subprocess.CompletedProcess:
-    """`python -m tools.report` with these overrides, its Hydra output dir `hydra`."""
+def report(
+    *overrides: str, hydra: Path, cwd: Path = ROOT, fresh: bool = False
+) -> subprocess.CompletedProcess:
+    """`python -m tools.report` with these overrides, its Hydra output dir `hydra`: inside this process, or with
+    `fresh` in a process of its own."""
+    if not fresh:
+        return run_tool("tools.report", *overrides, f"hydra.run.dir={hydra}", cwd=cwd)
     return subprocess.run(
         [sys.executable, "-m", "tools.report", *overrides, f"hydra.run.dir={hydra}"],
         cwd=cwd,
@@ -315,7 +321,8 @@ def test_bad_input_is_one_line_exit_2(studies, tmp_path, tmp_path_factory):
         "hydra"
     )  # outside the folder the run starts in, which must stay as it was
     for overrides, message in cases:
-        refused = report(*overrides, hydra=hydra, cwd=tmp_path)
+        # the case without dirs through a real `python -m`, the others inside this process
+        refused = report(*overrides, hydra=hydra, cwd=tmp_path, fresh=not overrides)
         assert refused.returncode == 2
         assert refused.stderr.splitlines() == [f"tools.report: error: {message}"]
     assert (
@@ -326,7 +333,7 @@ def test_bad_input_is_one_line_exit_2(studies, tmp_path, tmp_path_factory):
 
 def test_the_module_runs_as_a_command(studies, tmp_path):
     _, model, _ = studies
-    result = report(f"dirs=[{model}]", f"out={tmp_path / 'r.html'}", hydra=tmp_path / "hydra")
+    result = report(f"dirs=[{model}]", f"out={tmp_path / 'r.html'}", hydra=tmp_path / "hydra", fresh=True)
     assert result.returncode == 0 and result.stdout.strip() == f"1 study: {tmp_path / 'r.html'}", (
         result.stderr
     )
