@@ -160,6 +160,7 @@ def test_collect_refuses_a_bad_setting_in_one_line(tmp_path):
             "-m",
             "tools.collect",
             f"out_dir={tmp_path / 'out'}",
+            f"hydra.run.dir={tmp_path / 'hydra'}",  # not the repo's outputs/
             "sim/randomization=default",
             "sim.randomization.blur.sigma_px=[2,1]",
         ],
