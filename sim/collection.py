@@ -171,9 +171,22 @@ _worker_sim: OffroadSim | None = None
 
 
 def _init_worker(world_cfg: dict, sim_cfg: dict) -> None:
-    global _worker_sim
     signal.signal(signal.SIGTERM, _leave)  # Pool.terminate() sends SIGTERM: leave through the exit hooks
+    _open_sim(world_cfg, sim_cfg)
+
+
+def _open_sim(world_cfg: dict, sim_cfg: dict) -> None:
+    """The sim `_work` drives: in a pool worker for its life, in the collecting process for one collection."""
+    global _worker_sim
     _worker_sim = OffroadSim(OmegaConf.create(world_cfg), OmegaConf.create(sim_cfg))
+
+
+def _close_sim() -> None:
+    """Disconnect the collecting process's own sim (workers=1), so a collection leaves no PyBullet client behind."""
+    global _worker_sim
+    if _worker_sim is not None:
+        _worker_sim.close()
+        _worker_sim = None
 
 
 def _leave(signum: int, frame) -> None:
@@ -350,7 +363,7 @@ def collect(cfg: DictConfig) -> dict:
     pool, finished = None, False
     try:
         if cfg.workers == 1:
-            _init_worker(world_cfg, sim_cfg)
+            _open_sim(world_cfg, sim_cfg)  # the process keeps its own SIGTERM handling
             results = map(_work, jobs)
         else:
             pool = mp.get_context("spawn").Pool(cfg.workers, _init_worker, (world_cfg, sim_cfg))
@@ -367,6 +380,7 @@ def collect(cfg: DictConfig) -> dict:
         finished = True
     finally:
         bar.close()
+        _close_sim()
         if pool is not None:
             if finished:  # idle workers leave normally, running their exit hooks (sim.config.scratch_dir)
                 pool.close()

@@ -72,6 +72,7 @@ def run_tool(
 
 def _exit_code(module: str) -> int:
     """The exit code `python -m <module>` ends with, run as `__main__` (so Hydra finds its config beside the file)."""
+    imported = sys.modules.pop(module, None)  # runpy warns on stderr about a module imported before
     try:
         runpy.run_module(module, run_name="__main__")
     except SystemExit as exit_:
@@ -79,6 +80,9 @@ def _exit_code(module: str) -> int:
             return exit_.code or 0
         print(exit_.code, file=sys.stderr)
         return 1
+    finally:
+        if imported is not None:
+            sys.modules[module] = imported
     return 0
 
 

@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 from programs import run_tool
 
+import sim.collection
+
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["sim.max_episode_steps=10", "progress=false"]
 
@@ -125,6 +127,8 @@ def test_bad_input_is_refused_before_any_work(tmp_path):
     assert refused.returncode == 2 and "different config" in refused.stderr
     collect(out, "episodes=1", "seed=2", "workers=1", "overwrite=true")
     assert json.loads((out / "manifest.json").read_text())["seed"] == 2
+    assert sim.collection._worker_sim is None  # the in-process collections closed their sim
+    assert signal.getsignal(signal.SIGTERM) is not sim.collection._leave
 
 
 @pytest.mark.slow
