@@ -22,6 +22,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 from filelock import FileLock
+from programs import run_tool
 
 from offroad_types import EVENT_CLASSES
 from sim.config import load_group_config
@@ -243,21 +244,22 @@ def trained_checkpoint(kind: str = "transformer", horizon: int = 4, motion: bool
     )
 
 
-def evaluate_model_tool(run_dir: Path, *overrides: str) -> subprocess.CompletedProcess:
-    """`python -m tools.evaluate_model` on the shared trained checkpoint and dataset, one thread, into run_dir."""
+def evaluate_model_tool(run_dir: Path, *overrides: str, fresh: bool = True) -> subprocess.CompletedProcess:
+    """`python -m tools.evaluate_model` on the shared trained checkpoint and dataset, one thread, into run_dir:
+    in a process of its own, or with `fresh=False` inside this one (tests/programs.py)."""
     root = Path(__file__).resolve().parents[1]
+    args = [
+        f"checkpoint={trained_checkpoint()}",
+        f"data_dir={shared_dataset()}",
+        "threads=1",
+        "num_workers=0",
+        f"hydra.run.dir={run_dir}",
+        *overrides,
+    ]
+    if not fresh:
+        return run_tool("tools.evaluate_model", *args, cwd=root)
     return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tools.evaluate_model",
-            f"checkpoint={trained_checkpoint()}",
-            f"data_dir={shared_dataset()}",
-            "threads=1",
-            "num_workers=0",
-            f"hydra.run.dir={run_dir}",
-            *overrides,
-        ],
+        [sys.executable, "-m", "tools.evaluate_model", *args],
         cwd=root,
         env={**os.environ, "PYTHONPATH": str(root)},
         capture_output=True,

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import pytest
 from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
-from programs import run_tool
 
 from planner.models.checkpoint import read_checkpoint
 
@@ -17,24 +15,10 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def evaluate_model_here(run_dir: Path, *overrides: str) -> subprocess.CompletedProcess:
-    """planner_fixtures.evaluate_model_tool's run inside this process."""
-    return run_tool(
-        "tools.evaluate_model",
-        f"checkpoint={trained_checkpoint()}",
-        f"data_dir={shared_dataset()}",
-        "threads=1",
-        "num_workers=0",
-        f"hydra.run.dir={run_dir}",
-        *overrides,
-        cwd=ROOT,
-    )
-
-
 @pytest.mark.timeout(300)
 def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_path):
     train = read_checkpoint(trained_checkpoint())["info"]["split"]["train"]
-    everything = evaluate_model_here(tmp_path / "all", "split=all")
+    everything = evaluate_model_tool(tmp_path / "all", "split=all", fresh=False)
     assert everything.returncode == 0, everything.stderr[-2000:]
     warning = [line for line in everything.stderr.splitlines() if "warning:" in line]
     assert len(warning) == 1 and f"data_dir={shared_dataset()}" in warning[0], everything.stderr
@@ -44,7 +28,9 @@ def test_split_all_on_the_training_data_warns_and_the_test_split_does_not(tmp_pa
     ]
     assert overlap == {"episodes": len(train), "of_episodes": 12, "worlds": len(train), "of_worlds": 12}
 
-    held_out = evaluate_model_here(tmp_path / "test", "split=test", f"ood_dir={shared_dataset('ood')}")
+    held_out = evaluate_model_tool(
+        tmp_path / "test", "split=test", f"ood_dir={shared_dataset('ood')}", fresh=False
+    )
     assert held_out.returncode == 0, held_out.stderr[-2000:]
     assert "warning:" not in held_out.stderr
     model = json.loads((tmp_path / "test" / "metrics.json").read_text())["models"]["transformer H4"]

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import torch
 from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
-from test_evaluate_model_cli import evaluate_model_here
 
 from planner.learning.metrics import reliability, top_label_reliability
 from planner.models.calibration import (
@@ -191,7 +190,9 @@ def test_a_record_of_another_horizon_is_a_checkpoint_error(tmp_path):
 @pytest.mark.slow
 def test_tool_fits_on_the_validation_episodes_and_writes_the_calibrated_checkpoint(tmp_path):
     out = tmp_path / "out"
-    proc = evaluate_model_here(out, "calibrate=true", f"calibrated_checkpoint={tmp_path / 'cal.pt'}")
+    proc = evaluate_model_tool(
+        out, "calibrate=true", f"calibrated_checkpoint={tmp_path / 'cal.pt'}", fresh=False
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     val = read_checkpoint(trained_checkpoint())["info"]["split"]["val"]
     ensemble, _ = load_checkpoint(tmp_path / "cal.pt", calibrated=True)
@@ -224,7 +225,7 @@ def test_calibration_data_without_the_validation_episodes_is_one_line_naming_the
     val = read_checkpoint(trained_checkpoint())["info"]["split"]["val"]
     for index in val:
         (partial / "shards" / f"episode_{index:06d}.h5").unlink()
-    proc = evaluate_model_here(tmp_path / "a", "calibrate=true", f"calibration_dir={partial}")
+    proc = evaluate_model_tool(tmp_path / "a", "calibrate=true", f"calibration_dir={partial}", fresh=False)
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith(
         f"tools.evaluate_model: error: calibration_dir={partial} lacks {len(val)} of"

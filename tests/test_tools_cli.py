@@ -155,7 +155,15 @@ def test_lockstep_sim_limits_and_prints_simulated_time(tmp_path):
         ("collect", ["world=nowhere"], ["Could not find 'world/nowhere'"]),
         ("study", ["study.nope=1"], ["Could not override 'study.nope'"]),
     ],
-    ids=["group_option", "unknown_key", "malformed", "sweep_value", "train_model", "collect_world", "study_key"],
+    ids=[
+        "group_option",
+        "unknown_key",
+        "malformed",
+        "sweep_value",
+        "train_model",
+        "collect_world",
+        "study_key",
+    ],
 )
 def test_an_override_hydra_cannot_compose_is_one_line(tmp_path, tool, overrides, fragments):
     """What Hydra reports over several lines with exit 1 is one line and exit 2 before the tool starts."""
