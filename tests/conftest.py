@@ -19,7 +19,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from planner_fixtures import SHARED_ENV  # noqa: E402
 
-from planner.learning.training import use_private_inductor_cache  # noqa: E402
+from planner.models.inductor_cache import use_private_inductor_cache  # noqa: E402
 from sim.config import load_group_config  # noqa: E402
 
 EMPTY_WORLD = {

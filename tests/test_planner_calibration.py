@@ -4,7 +4,10 @@ the checkpoint, old checkpoints load uncalibrated, the planner's quantiles, and 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -271,3 +274,25 @@ def test_the_fit_reads_some_parts_of_the_training_collection(tmp_path):
         ValueError, match=rf"calibration_dir=.* lacks 1 of the checkpoint's {len(val)} validation episodes"
     ):
         fit_checkpoint_calibration(trained_checkpoint(), tmp_path / "parts", key="calibration_dir")
+
+
+def test_fitting_leaves_no_inductor_cache_in_tmp(tmp_path):
+    """Building the L-BFGS optimizer makes torch create its inductor cache folder; a fit keeps it private and
+    removes it at exit (in a process of its own: the test process already has a private cache)."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    fit = (
+        "import torch; from planner.models.calibration import _minimise; "
+        "x = torch.zeros(3, dtype=torch.float64, requires_grad=True); "
+        "_minimise(lambda: ((x - 1) ** 2).sum(), [x], 20); assert float(x.sum()) > 2"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "TORCHINDUCTOR_CACHE_DIR"}
+    done = subprocess.run(
+        [sys.executable, "-c", fit],
+        env={**env, "TMPDIR": str(scratch)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr[-1500:]
+    assert not list(scratch.iterdir())

@@ -18,7 +18,6 @@ import logging
 import math
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,6 +48,7 @@ from planner.models.checkpoint import CheckpointError, load_checkpoint, save_che
 from planner.models.config import ModelConfig
 from planner.models.device import local_device, resolve_device
 from planner.models.ensemble import Ensemble, Normalization
+from planner.models.inductor_cache import use_private_inductor_cache
 
 log = logging.getLogger(__name__)
 
@@ -483,22 +483,6 @@ def compute_normalization(dataset: WindowDataset, stats: dict, max_images: int =
     std = images.std((0, 2, 3)).clamp_min(0.02)
     scale = torch.from_numpy(stats["disp_rms"].clip(min=0.05).astype(np.float32))
     return Normalization(tuple(mean.tolist()), tuple(std.tolist()), scale)
-
-
-_TORCH_CACHE: list[
-    tempfile.TemporaryDirectory
-] = []  # torch's inductor cache of this process, removed at exit
-
-
-def use_private_inductor_cache() -> None:
-    """Point an unset TORCHINDUCTOR_CACHE_DIR at a folder of this process, removed when it exits.
-
-    Building a torch optimizer or entering FlopCounterMode makes torch create its inductor cache
-    folder, by default /tmp/torchinductor_<user>, which nothing removes.
-    """
-    if "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
-        _TORCH_CACHE.append(tempfile.TemporaryDirectory(prefix="torch_cache_"))
-        os.environ["TORCHINDUCTOR_CACHE_DIR"] = _TORCH_CACHE[-1].name
 
 
 def make_optimizer(ensemble: Ensemble, lr: float, weight_decay: float = 0.0) -> torch.optim.AdamW:

@@ -19,6 +19,8 @@ from functools import partial
 import numpy as np
 import torch
 
+from planner.models.inductor_cache import use_private_inductor_cache
+
 QUANTILE_LEVELS = (0.5, 0.9, 0.95, 0.99)
 UNCERTAINTY_TERMS = ("event_mi", "collision_mi", "bumpy_mi", "kl_paide", "bhattacharyya_paide")
 SUM_TERM = "event_mi+collision_mi"
@@ -196,6 +198,7 @@ def event_nll(logits: torch.Tensor, target: torch.Tensor, log_temperature: torch
 
 def _minimise(loss_fn: Callable[[], torch.Tensor], params: list[torch.Tensor], max_iter: int) -> None:
     """L-BFGS (strong Wolfe) on `params` in place, with a small pull toward 0 (the identity map)."""
+    use_private_inductor_cache()
     optimizer = torch.optim.LBFGS(
         params,
         lr=1.0,

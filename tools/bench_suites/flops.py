@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 from torch.utils.flop_counter import FlopCounterMode
 
-from planner.learning.training import use_private_inductor_cache
+from planner.models.inductor_cache import use_private_inductor_cache
 
 
 def count_flops(call: Callable[[], object]) -> int:
