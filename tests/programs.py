@@ -12,8 +12,8 @@ import subprocess
 import sys
 import sysconfig
 import warnings
-from collections.abc import Iterator
 from pathlib import Path
+from unittest.mock import patch
 
 import torch
 
@@ -47,7 +47,7 @@ def run_tool(
     os.chdir(cwd)
     try:
         with (
-            environ_with(env or {}),
+            patch.dict(os.environ, env or {}),
             contextlib.redirect_stdout(stdout),
             contextlib.redirect_stderr(stderr),
             warnings.catch_warnings(),
@@ -88,18 +88,3 @@ def _exit_code(module: str) -> int:
 
 def _print_warning(message, category, filename, lineno, file=None, line=None) -> None:
     sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
-
-
-@contextlib.contextmanager
-def environ_with(values: dict[str, str]) -> Iterator[None]:
-    """os.environ with `values` set, restored after."""
-    saved = {key: os.environ.get(key) for key in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value

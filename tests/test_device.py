@@ -17,7 +17,7 @@ from planner.models.config import ModelConfig
 from planner.models.device import local_device, process_group_backend, resolve_device
 from planner.models.ensemble import Ensemble
 
-NO_GPU = not torch.cuda.is_available()
+HAS_GPU = torch.cuda.is_available()
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -27,7 +27,7 @@ def test_auto_and_cpu_resolve_to_what_torch_sees():
     assert resolve_device(" CPU ") == torch.device("cpu")
 
 
-@pytest.mark.skipif(not NO_GPU, reason="this machine has a GPU: a CUDA device is not refused")
+@pytest.mark.skipif(HAS_GPU, reason="this machine has a GPU: a CUDA device is not refused")
 @pytest.mark.parametrize("name", ["cuda", "cuda:0", "cuda:3"])
 def test_a_gpu_asked_for_without_one_names_the_key_and_why(name):
     with pytest.raises(ValueError) as refused:
@@ -104,7 +104,7 @@ def test_training_records_its_device_and_writes_files_any_device_loads(tmp_path)
     assert steps and {t.device.type for t in steps} == {"cpu"}
 
 
-@pytest.mark.skipif(not NO_GPU, reason="this machine has a GPU: a CUDA device is not refused")
+@pytest.mark.skipif(HAS_GPU, reason="this machine has a GPU: a CUDA device is not refused")
 @pytest.mark.parametrize(
     ("tool", "overrides", "fragment"),
     [

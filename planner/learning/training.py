@@ -100,9 +100,7 @@ class TrainSettings:
     resize_images: bool = (
         False  # allow data dirs of different image sizes (all are resized to model.image_size)
     )
-    device: str = (
-        "auto"  # auto | cpu | cuda | cuda:N (planner.models.device); under torchrun each rank its own GPU
-    )
+    device: str = "auto"  # auto | cpu | cuda | cuda:N (planner.models.device); torchrun: a GPU per rank
 
     @property
     def data_dirs(self) -> tuple[str, ...]:
