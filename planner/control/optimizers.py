@@ -10,7 +10,9 @@ iteration that would overrun it, estimated from the previous iteration's duratio
 
 from __future__ import annotations
 
+import io
 import math
+import pickle
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Generator
@@ -19,8 +21,11 @@ from typing import Any
 
 import cma
 import numpy as np
+from cma import evolution_strategy as cma_es
+from cma import sampler as cma_sampler
 from cma.boundary_handler import BoundTransform
-from cma.transformations import BoxConstraintsLinQuadTransformation
+from cma.logger import CMADataLogger
+from cma.transformations import BoxConstraintsLinQuadTransformation, GenoPheno
 from cma.utilities import utils as cma_utils
 
 CostFn = Callable[[np.ndarray], np.ndarray]
@@ -175,12 +180,248 @@ def into_bounds(transform: BoxConstraintsLinQuadTransformation, population: np.n
     return [y[i] if changed[i] else population[i] for i in range(len(population))]
 
 
-class _BatchedCMA(cma.CMAEvolutionStrategy):
-    """cma's strategy whose `ask` maps the whole population into the bounds at once (`into_bounds`).
+def from_bounds(transform: BoxConstraintsLinQuadTransformation, population: np.ndarray) -> np.ndarray:
+    """cma's inverse bound transform (`BoundTransform.inverse`, one `_inverse_i` per element) of every row (P, N).
 
-    cma maps it one row at a time (3-5 ms of a planning tick at population 32-64); everything else
-    is cma's own ask. Options it does not cover (a gradient, another transform) take cma's path.
+    cma computes each element in numpy scalars; here the subtractions and products run elementwise on
+    arrays (the same IEEE operations in the same order) and only the square roots stay the numpy
+    scalars' `** 0.5` cma takes, so the same numbers. An element outside the bounds is refused, as
+    cma refuses it.
     """
+    index = np.minimum(np.arange(population.shape[1]), len(transform.bounds) - 1)  # cma's `_index`
+    lb, ub, al, au = (
+        np.asarray(v)[index] for v in (transform._lb, transform._ub, transform._al, transform._au)
+    )
+    y = population
+    if not np.all((lb <= y) & (y <= ub)):
+        raise ValueError("argument of inverse must be within the given bounds")
+    lower = y < lb + al
+    upper = ~lower & ~(y < ub - au)
+    x = np.array(y, dtype=np.float64)
+    x[lower] = np.broadcast_to(lb - al, y.shape)[lower] + 2 * _roots((al * (y - lb))[lower])
+    x[upper] = np.broadcast_to(ub + au, y.shape)[upper] - 2 * _roots((au * (ub - y))[upper])
+    return x
+
+
+def _roots(values: np.ndarray) -> np.ndarray:
+    """`value ** 0.5` of each element as a numpy scalar, as cma takes it (an array's `** 0.5` is `np.sqrt`)."""
+    return np.array([v**0.5 for v in values], dtype=np.float64)
+
+
+_IMMUTABLE = (type(None), bool, int, float, str)  # option values pickling copies as they are
+
+
+class StrategyTemplate:
+    """A never-asked cma strategy kept frozen (pickled); `restarted(x0)` equals a fresh construction at x0.
+
+    cma's construction (~2 ms, mostly evaluating its options) depends on x0 only through `x0`, the
+    mean (`mean`, `mean0`, `mean_after_tell`, the stagnation tracker's reference to it) and the
+    record `inputargs`; the rest is a function of the dimension, sigma0 and the options. So an
+    unpickled copy with those set as construction sets them is the fresh strategy, once `dC` is
+    again construction's view into the sampler's covariance and the copy has a logger of its own
+    (constructed, ~10 us). The options' values stay the very objects the options hold (the
+    optimizer's `randn` among them), as in every construction from them; the warnings filter
+    construction adds is the template's.
+    """
+
+    def __init__(self, es: cma.CMAEvolutionStrategy) -> None:
+        """Freeze `es`, which must never have been asked and have no genotype-phenotype transformation."""
+        if es.countiter or es.number_of_solutions_asked or not es.gp.isidentity:
+            raise ValueError(
+                "a template is a never-asked strategy without a genotype-phenotype transformation"
+            )
+        self.shared = {id(v): v for v in es.inopts.values() if not isinstance(v, _IMMUTABLE)}
+        logger, es.logger = es.logger, None  # each copy gets its own, constructed as cma constructs it
+        frozen = io.BytesIO()
+        _SharingPickler(frozen, self.shared).dump(es)
+        es.logger = logger
+        self.frozen = frozen.getvalue()
+
+    def restarted(self, x0: np.ndarray) -> cma.CMAEvolutionStrategy:
+        """A fresh copy of the template with its mean at x0, set as cma's construction sets it."""
+        es = _SharingUnpickler(io.BytesIO(self.frozen), self.shared).load()
+        es.inputargs["x0"] = x0
+        es._set_x0(x0)
+        es.mean = es.gp.geno(np.array(es.x0, copy=True), from_bounds=es.boundary_handler.inverse, copy=False)
+        es.mean_after_tell = np.array(es.mean, copy=True)
+        es.mean0 = np.array(es.mean, copy=True)
+        es._stoptolxstagnation.x = es.mean
+        es.dC = es.sm.variances  # construction's view of the covariance diagonal, which pickling copies
+        es.logger = CMADataLogger(
+            es.opts["verb_filenameprefix"],
+            modulo=es.opts["verb_log"],
+            expensive_modulo=es.opts["verb_log_expensive"],
+        ).register(es)
+        cma_utils.global_verbosity = es.opts["verbose"]  # construction's module-level setting
+        return es
+
+
+class _SharingPickler(pickle.Pickler):
+    """A pickler that refers to the `shared` objects (by id) instead of copying them."""
+
+    def __init__(self, file: io.BytesIO, shared: dict[int, Any]) -> None:
+        """`shared`: the objects by their id."""
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self.shared = shared
+
+    def persistent_id(self, obj: Any) -> int | None:
+        """The id of a shared object, None (pickle it) for any other."""
+        return id(obj) if id(obj) in self.shared else None
+
+
+class _SharingUnpickler(pickle.Unpickler):
+    """The unpickler of `_SharingPickler`: a shared object's id gives the object itself."""
+
+    def __init__(self, file: io.BytesIO, shared: dict[int, Any]) -> None:
+        """`shared`: the objects by their id, as given to the pickler."""
+        super().__init__(file)
+        self.shared = shared
+
+    def persistent_load(self, pid: Any) -> Any:
+        """The shared object of that id."""
+        return self.shared[pid]
+
+
+class _SentSolutions(cma_es._CMASolutionDict_functional):
+    """cma's archive of asked solutions (`sent_solutions`) with its per-row Python calls cut, its content the same.
+
+    `tell` reads each told solution's genotype from it and pops it, `ask` inserts every row: these
+    do what cma's `key`, `pop` and `insert` do, a solution hashed once per operation.
+    """
+
+    def key(self, x: Any) -> Any:
+        """cma's key, `hash(x.tobytes())` for an array, without its type dispatch for the array case."""
+        return hash(x.tobytes()) if type(x) is np.ndarray else super().key(x)
+
+    def pop(self, key: Any, *default: Any) -> Any:
+        """MutableMapping's `pop` (`self[key]`, then `del self[key]`) with the solution hashed once."""
+        hashed = self.key(key)
+        if hashed not in self.data:
+            if default:
+                return default[0]
+            raise KeyError(key)
+        value = self.data[hashed]
+        self._delete(hashed)
+        return value
+
+    def _delete(self, hashed: int) -> None:
+        """`SolutionDict.__delitem__` of a solution's hash: the entry stacked under it comes back, or it goes."""
+        same_key = self.data_with_same_key
+        if hashed in same_key:
+            stack = same_key[hashed]
+            self.data[hashed] = same_key.pop(hashed)[0] if len(stack) == 1 else stack.pop(-1)
+        elif hashed in self.data:
+            self._unhashed_keys.pop(hashed, None)
+            del self.data[hashed]
+
+    def __getitem__(self, key: Any) -> Any:
+        """cma's `self.data[self.key(key)]`, the array case without a call of `key`."""
+        return self.data[hash(key.tobytes()) if type(key) is np.ndarray else self.key(key)]
+
+    def insert_population(self, phenos: list[np.ndarray], genos: np.ndarray, iteration: int) -> None:
+        """`insert(pheno, geno=geno, iteration=iteration)` of each row in turn, the rows after the first inlined.
+
+        The first insert does cma's bookkeeping of a new iteration (truncation, counters); for the
+        others, of the same iteration, cma's insert only counts the row and stores its entry with
+        `SolutionDict.__setitem__` (an equal solution stacked under the same key), as here.
+        """
+        if self.behave_as_queue:
+            raise ValueError("insert_population stores as a stack, as cma's archive of sent solutions does")
+        self.insert(phenos[0], geno=genos[0], iteration=iteration)
+        data, same_key, unhashed = self.data, self.data_with_same_key, self._unhashed_keys
+        for pheno, geno in zip(phenos[1:], genos[1:]):
+            self.last_solution_index += 1
+            hashed = self.key(pheno)
+            unhashed[hashed] = pheno
+            if hashed in same_key:
+                same_key[hashed] += [data[hashed]]
+            elif hashed in data:
+                same_key[hashed] = [data[hashed]]
+            data[hashed] = {"pheno": pheno, "geno": geno, "iteration": iteration}
+
+
+class _BatchedGaussFullSampler(cma_sampler.GaussFullSampler):
+    """cma's full-covariance sampler whose `update` normalises its negatively weighted vectors all at once."""
+
+    def update(self, vectors: Any, weights: Any, c1_times_delta_hsigma: float = 0) -> None:
+        """cma's `update`, its loop over the negative weights batched; the same numbers.
+
+        cma scales each negative weight by dimension / (norm + 1e-9)**2, with the Mahalanobis norm
+        `sum((np.dot(B.T, v) / D)**2)**0.5` of its vector: here `np.dot(B.T, v)` is still taken vector
+        by vector (a matrix product may round differently), the divisions, squares and the sum's
+        left-to-right additions (column by column) run on the stacked vectors, and the powers of
+        scalars stay numpy scalars' as in cma. Each weight's scaling depends on its vector alone.
+        """
+        weights = np.array(weights, copy=True)
+        vectors = np.asarray(vectors)
+        assert np.isfinite(vectors[0][0])
+        assert len(weights) == len(vectors)
+        self.C *= 1 + c1_times_delta_hsigma - sum(weights)
+        negative = np.nonzero(weights < 0)[0]
+        if len(negative):
+            squares = (np.array([np.dot(self.B.T, vectors[k]) for k in negative]) / self.D) ** 2
+            sums = 0 + squares[:, 0]  # builtin sum's start and additions, one column at a time
+            for column in squares.T[1:]:
+                sums = sums + column
+            norms = _roots(sums)
+            assert np.all(np.isfinite(norms))
+            weights[negative] *= vectors.shape[1] / np.array([(n + 1e-9) ** 2 for n in norms])
+            assert np.all(np.isfinite(weights[negative]))
+        self.C += np.dot(weights * vectors.T, vectors)
+        self.count_tell += 1
+
+
+class _ArchivedGenoPheno(GenoPheno):
+    """cma's genotype-phenotype map whose `geno` returns an archived genotype without cma's per-call set-up."""
+
+    def geno(
+        self,
+        y: Any,
+        from_bounds: Callable[..., Any] | None = None,
+        copy: bool = True,
+        repair: Callable[..., Any] | None = None,
+        archive: Any = None,
+    ) -> Any:
+        """cma's `geno`; a genotype a `_SentSolutions` holds for y in the current iteration is returned directly.
+
+        cma looks y up in the archive first and returns the genotype found as it is, unless the entry
+        is of an earlier iteration (then repaired); every other case is cma's own call.
+        """
+        if type(archive) is _SentSolutions:
+            entry = archive.data.get(archive.key(y))
+            geno = entry.get("geno") if type(entry) is dict else None
+            if geno is not None and not entry["iteration"] < archive.last_iteration:
+                return geno
+        return super().geno(y, from_bounds, copy, repair, archive)
+
+
+class _BatchedCMA(cma.CMAEvolutionStrategy):
+    """cma's strategy with its per-row Python work batched, the numbers the same as cma's own.
+
+    `ask` maps the whole population into the bounds at once (`into_bounds`; cma maps it one row at a
+    time, 3-5 ms of a planning tick at population 32-64) and archives it in one call (`_SentSolutions`).
+    `tell` is cma's: the archive, the sampler's update and the genotype look-up it calls are batched
+    or shortened, and two of its helpers skip work that changes nothing. Options `ask` does not cover
+    (a gradient, another transform) take cma's path.
+    """
+
+    sent_solutions: Any  # cma's archive of the solutions asked and not yet told
+
+    def __init__(
+        self, x0: Any, sigma0: float, inopts: dict | None = None, options: dict | None = None
+    ) -> None:
+        """cma's construction; its (empty) archive of asked solutions a `_SentSolutions`.
+
+        The sampler and the genotype-phenotype map stay the objects cma built, their classes the
+        subclasses that override one method each (`update`, `geno`).
+        """
+        super().__init__(x0, sigma0, inopts, options)
+        if type(self.sent_solutions) is cma_es._CMASolutionDict_functional and not self.sent_solutions:
+            self.sent_solutions = _SentSolutions()
+        if type(self.sm) is cma_sampler.GaussFullSampler:
+            self.sm.__class__ = _BatchedGaussFullSampler
+        if type(self.gp) is GenoPheno:
+            self.gp.__class__ = _ArchivedGenoPheno
 
     def ask(
         self,
@@ -201,6 +442,7 @@ class _BatchedCMA(cma.CMAEvolutionStrategy):
             and handler.bounds is not None
             and not (handler.bounds[0] is None and handler.bounds[1] is None)
             and type(handler.bounds_tf) is BoxConstraintsLinQuadTransformation
+            and type(self.sent_solutions) is _SentSolutions
         ):
             return super().ask(number, xmean, sigma_fac, gradf, args, **kwargs)
         assert self.countiter >= 0
@@ -215,10 +457,35 @@ class _BatchedCMA(cma.CMAEvolutionStrategy):
             ]
         else:
             pop_pheno = into_bounds(self.boundary_handler.bounds_tf, pop_geno)
-        for i in range(len(pop_geno)):
-            self.sent_solutions.insert(pop_pheno[i], geno=pop_geno[i], iteration=self.countiter)
+        self.sent_solutions.insert_population(pop_pheno, pop_geno, self.countiter)
         self._round_integer_variables.round_population(pop_pheno)
         return pop_pheno
+
+    def _clean_injected_solutions_archive(self, pop: np.ndarray) -> list[int]:
+        """cma's, offered only the rows its archive of injected solutions holds; indices into `pop` as cma's.
+
+        cma pops every row of `pop` from that archive and passes over those it does not hold (a
+        KeyError each): popping never adds an entry, so the rows held beforehand are all it finds.
+        """
+        archive = self._injected_solutions_archive
+        held = [i for i, x in enumerate(pop) if archive.key(x) in archive.data] if archive.data else []
+        return [held[j] for j in super()._clean_injected_solutions_archive([pop[i] for i in held])]
+
+    def _stds_into_limits(self, warn: bool = False) -> None:
+        """cma's, skipped when it would change nothing: no std outside its limits and no sigma_vec to redistribute.
+
+        cma's loop acts only on a coordinate whose std is below `minstd` or above `maxstd` (times its
+        early-iteration factor), tested here with the same comparisons on the whole vector.
+        """
+        minstd, maxstd = self.opts["minstd"], self.opts["maxstd"]
+        is_min, is_max = np.any(minstd > 0), np.any(np.isfinite(maxstd))
+        if not is_min and not is_max:
+            return
+        stds = self.stds
+        factor = np.exp(1e-4) if self.countiter <= 2 else 1
+        outside = (is_min & (stds < minstd)) | (is_max & (stds > maxstd * factor))
+        if outside.any() or np.min(self.sigma_vec) > cma_es._redistribute_sigma_vec_above > 1:
+            super()._stds_into_limits(warn)
 
 
 class CMAES(TrajectoryOptimizer):
@@ -226,7 +493,9 @@ class CMAES(TrajectoryOptimizer):
 
     The anchors are injected into the first generation (`inject(force=True)`), so cma's own
     update sees them. Sampling draws from this optimizer's Generator (cma's `randn` option), so
-    a seed fixes the search and numpy's global random state is never touched.
+    a seed fixes the search and numpy's global random state is never touched. Each call starts
+    from a copy of a strategy constructed once per horizon (`StrategyTemplate`), which is what a
+    construction at x0 would give.
     """
 
     def __init__(
@@ -237,6 +506,7 @@ class CMAES(TrajectoryOptimizer):
             raise ValueError(f"sigma0 must be positive, got {sigma0}")
         self.sigma0 = float(sigma0)
         self._options: dict[int, dict] = {}
+        self._templates: dict[int, StrategyTemplate] = {}
         super().__init__(population, iterations, arcs, seed)
 
     def _randn(self, *shape: int) -> np.ndarray:
@@ -261,10 +531,19 @@ class CMAES(TrajectoryOptimizer):
             self._options[horizon] = dict(options)
         return dict(self._options[horizon])
 
+    def _template(self, horizon: int) -> StrategyTemplate:
+        """The strategy of a horizon, constructed once (cma's construction costs ~2 ms) and restarted per call."""
+        if horizon not in self._templates:
+            es = _BatchedCMA(np.zeros(horizon), self.sigma0, self._cma_options(horizon))
+            self._templates[horizon] = StrategyTemplate(es)
+        return self._templates[horizon]
+
     def _search(self, x0: np.ndarray) -> Search:
         """cma ask/tell from mean x0; the first generation starts with the injected anchors."""
-        es = _BatchedCMA(x0, self.sigma0, self._cma_options(len(x0)))
-        es.inject([es.boundary_handler.inverse(a) for a in anchor_sequences(x0, self.arcs)], force=True)
+        es = self._template(len(x0)).restarted(x0)
+        es.inject(
+            list(from_bounds(es.boundary_handler.bounds_tf, anchor_sequences(x0, self.arcs))), force=True
+        )
         while True:
             asked = es.ask()
             costs = yield np.array(asked)
