@@ -9,6 +9,7 @@ import pytest
 from planner_fixtures import evaluate_model_tool, shared_dataset, trained_checkpoint
 
 from planner.models.checkpoint import read_checkpoint
+from tools.learning.evaluation import model_labels
 
 pytestmark = pytest.mark.slow
 
@@ -46,3 +47,17 @@ def test_missing_ood_dir_is_named_as_ood_dir(tmp_path):
         proc.stderr.strip()
         == f"tools.evaluate_model: error: ood_dir={tmp_path / 'missing'} does not exist or is not a directory"
     )
+
+
+def test_models_of_the_same_kind_get_labels_that_tell_them_apart():
+    transformer = {"model": {"kind": "transformer", "horizon": 10}}
+    lstm = {"model": {"kind": "lstm", "horizon": 10}}
+    assert model_labels(["a/x.pt", "b/y.pt"], [transformer, lstm]) == ["transformer H10", "lstm H10"]
+    assert model_labels(["a/x.pt", "b/y.pt"], [transformer, transformer]) == [
+        "transformer H10 (a/x)",
+        "transformer H10 (b/y)",
+    ]
+    two_runs = ["runs/one/calibrate/ensemble.pt", "runs/two/calibrate/ensemble.pt"]
+    assert model_labels(two_runs, [transformer, transformer]) == [f"transformer H10 ({p})" for p in two_runs]
+    twice = model_labels(["m.pt", "m.pt", "n.pt"], [transformer, transformer, lstm])
+    assert len(set(twice)) == 3 and twice[2] == "lstm H10"

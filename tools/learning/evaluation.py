@@ -32,12 +32,16 @@ from tools.learning.overlap import overlap_warning, read_manifest, training_over
 
 
 def model_labels(paths: list[str], results: list[dict]) -> list[str]:
-    """Short unique labels: '<kind> H<horizon>', with the file's parent dir appended if they clash."""
+    """Short unique labels: '<kind> H<horizon>', where they clash with the file's parent dir and name
+    appended, where those clash too (two runs' calibrate/ensemble.pt) its whole path, and a number
+    for a file given twice: the labels key the results, so a clash would drop a model."""
     base = [f"{r['model']['kind']} H{r['model']['horizon']}" for r in results]
-    return [
-        b if base.count(b) == 1 else f"{b} ({Path(p).parent.name}/{Path(p).stem})"
-        for b, p in zip(base, paths)
-    ]
+    labels = base
+    for detail in (lambda p: f"{Path(p).parent.name}/{Path(p).stem}", str):
+        if len(set(labels)) == len(labels):
+            return labels
+        labels = [b if base.count(b) == 1 else f"{b} ({detail(p)})" for b, p in zip(base, paths)]
+    return [label if labels.count(label) == 1 else f"{label} #{i + 1}" for i, label in enumerate(labels)]
 
 
 def check_data_dirs(cfg: DictConfig) -> None:
