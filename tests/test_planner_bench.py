@@ -110,4 +110,6 @@ def test_planning_suite_times_every_stage_of_a_hybrid_tick(tmp_path):
             assert row["ticks"] == 4 and 0 < row["median_ms"] <= row["p95_ms"]
         assert 0 < rows[f"{label}: share of the tick in ensemble calls"]["value"] < 1
         assert rows[f"{label}: ensemble calls' FLOP rate"]["value"] > 0
+        search = rows[f"{label}: search alone (free cost)"]
+        assert 0 < search["median_ms"] <= search["p95_ms"] and search["ticks"] == 200
     assert rows["large matmul (1024 x 1024 fp32), same process"]["value"] > 0

@@ -6,7 +6,9 @@ full) plans on each in order, at horizon 10 (the shipped model) and 20 (an untra
 the shipped weights with the position table extended). Rows: median and p95 of the whole
 tick and of each stage (MHE, image encoding, steering optimisation, NMPC), the share of the tick
 spent in ensemble calls, and the ensemble calls' achieved FLOP rate against a large matrix
-product in the same process. Ticks before the MHE window is full are not counted.
+product in the same process. Ticks before the MHE window is full are not counted. One more row per
+horizon and population times the CMA-ES search alone on a cost that costs nothing: the optimizer's
+own overhead in the steering stage.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from hydra import compose
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
+from planner.control.optimizers import CMAES
 from planner.models.checkpoint import load_checkpoint, save_checkpoint
 from planner.models.ensemble import Ensemble
 from planner.planners.pursuit import PursuitPlanner
@@ -122,6 +125,25 @@ class _CountingEnsemble:
         return out
 
 
+def search_overhead_row(horizon: int, population: int, repeats: int = 200) -> dict:
+    """Median and p95 of one CMA-ES `optimize` (3 generations) on a free cost: cma's own time per tick."""
+    optimizer = CMAES(population=population, iterations=3)
+    x0 = np.zeros(horizon)
+    seconds = []
+    for i in range(repeats + 10):
+        start = time.perf_counter()
+        result = optimizer.optimize(lambda pop: np.square(pop - 0.3).sum(-1), x0)
+        if i >= 10:  # the first calls build the strategy template
+            seconds.append(time.perf_counter() - start)
+        x0 = np.r_[result.best[1:], result.best[-1:]]
+    return {
+        "name": f"H{horizon}, CMA-ES population {population} x 3: search alone (free cost)",
+        "median_ms": 1000.0 * float(np.median(seconds)),
+        "p95_ms": 1000.0 * float(np.percentile(seconds, 95)),
+        "ticks": repeats,
+    }
+
+
 def tick_rows(horizon: int, population: int, checkpoint: Path, observations: list, cfg: dict) -> list[dict]:
     """Rows for the hybrid planner at this horizon and CMA-ES population."""
     # tools.bench is a Hydra app on the same conf/ folder: compose tools.drive's config within it
@@ -203,4 +225,5 @@ def run(cfg: DictConfig) -> list[dict]:
             checkpoint = _checkpoint_for(int(horizon), ROOT / cfg["checkpoint"], Path(folder))
             for population in cfg["populations"]:
                 rows += tick_rows(int(horizon), int(population), checkpoint, observations, cfg)
+                rows.append(search_overhead_row(int(horizon), int(population)))
     return rows
